@@ -1,0 +1,81 @@
+cmake_minimum_required(VERSION 3.25)
+project(gpmpc VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Gaussian-process model predictive control with exact moments, solved by iterated LPV-MPC")
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GPMPC_NATIVE "Compile for the host CPU (-march=native); users must then use the same flag" OFF)
+option(GPMPC_BUILD_TESTS "Build the unit tests" ${PROJECT_IS_TOP_LEVEL})
+option(GPMPC_BUILD_BENCHMARKS "Build the Google benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(GPMPC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_path(LBFGSPP_INCLUDE_DIR LBFGSB.h REQUIRED DOC "LBFGSpp (Debian: liblbfgspp-dev)")
+
+# ---------------------------------------------------------------------------------------------
+# The library: templates in include/, training and file I/O compiled in src/.
+add_library(gpmpc
+  src/gp/training.cpp
+  src/gp/dictionary.cpp
+  src/gp/fit.cpp
+  src/gp/model_file.cpp
+)
+add_library(gpmpc::gpmpc ALIAS gpmpc)
+target_compile_features(gpmpc PUBLIC cxx_std_17)
+target_include_directories(gpmpc PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(gpmpc PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
+target_include_directories(gpmpc SYSTEM PRIVATE ${LBFGSPP_INCLUDE_DIR})
+# A library and its users must agree on Eigen's alignment, whatever -march each one uses.
+target_compile_definitions(gpmpc PUBLIC EIGEN_MAX_ALIGN_BYTES=32)
+set_target_properties(gpmpc PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME gpmpc)
+if(GPMPC_NATIVE)
+  target_compile_options(gpmpc PUBLIC -march=native)
+endif()
+
+# Warnings for our own targets only.
+add_library(gpmpc_warnings INTERFACE)
+target_compile_options(gpmpc_warnings INTERFACE -Wall -Wextra -Wpedantic)
+target_link_libraries(gpmpc PRIVATE $<BUILD_INTERFACE:gpmpc_warnings>)
+
+# ---------------------------------------------------------------------------------------------
+# The command-line tool.
+find_package(CLI11 REQUIRED)
+add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp)
+set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc)
+target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11::CLI11 gpmpc_warnings)
+
+# ---------------------------------------------------------------------------------------------
+# Installation and the CMake package.
+set(GPMPC_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gpmpc)
+install(TARGETS gpmpc EXPORT gpmpcTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS gpmpc_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT gpmpcTargets NAMESPACE gpmpc:: DESTINATION ${GPMPC_CMAKE_DIR})
+configure_package_config_file(cmake/gpmpcConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake INSTALL_DESTINATION ${GPMPC_CMAKE_DIR})
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake ${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
+  DESTINATION ${GPMPC_CMAKE_DIR})
+
+# ---------------------------------------------------------------------------------------------
+if(GPMPC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GPMPC_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+if(GPMPC_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()

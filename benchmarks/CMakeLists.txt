@@ -1,0 +1,9 @@
+find_package(benchmark REQUIRED)
+
+add_executable(moments_benchmark moments_benchmark.cpp)
+target_link_libraries(moments_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
+target_include_directories(moments_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+add_executable(training_benchmark training_benchmark.cpp)
+target_link_libraries(training_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
+target_include_directories(training_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)

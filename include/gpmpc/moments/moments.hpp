@@ -1,0 +1,53 @@
+/// \file
+/// Moments of z = g(w) at an uncertain input w ~ N(μw, Σw): the result type, the methods and
+/// the status every evaluation returns (method.md §3, eq. (9)–(10)).
+#pragma once
+
+#include "gpmpc/fwd.hpp"
+
+namespace gpmpc {
+
+/// How the moments of a GP at an uncertain input are approximated.
+enum class MomentMethod {
+  mean_equivalent,  ///< μz = μGP(μw), Σz = diag σ²GP(μw), Σwz = 0.
+  taylor,           ///< First order, eq. (9): Σz = diag σ²GP(μw) + JΣwJᵀ, Σwz = ΣwJᵀ.
+  exact             ///< Exact moment matching for the SE kernel, eq. (10a)–(10h).
+};
+
+/// Outcome of one moment evaluation. Anything but `success` leaves the result unspecified
+/// but finite-free of NaN (it is zeroed).
+enum class MomentStatus {
+  success,
+  input_not_finite,          ///< μw or Σw holds NaN or Inf.
+  covariance_not_symmetric,  ///< Σw differs from Σwᵀ by more than a relative 1e-9.
+  covariance_not_psd,        ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖).
+};
+
+/// Human-readable name of a status.
+inline const char* to_string(MomentStatus s) {
+  switch (s) {
+    case MomentStatus::success: return "success";
+    case MomentStatus::input_not_finite: return "input mean or covariance is not finite";
+    case MomentStatus::covariance_not_symmetric: return "input covariance is not symmetric";
+    case MomentStatus::covariance_not_psd: return "input covariance is not positive semi-definite";
+  }
+  return "unknown status";
+}
+
+/// Moments of z = g(w) ∈ R^nz at w ~ N(μw, Σw), w ∈ R^nw.
+template <typename Scalar>
+struct MomentsTpl {
+  VectorX<Scalar> mean;       ///< μz = E[z], size nz.
+  MatrixX<Scalar> cov;        ///< Σz = Cov(z), nz × nz, symmetric PSD, full (cross-output).
+  MatrixX<Scalar> cross_cov;  ///< Σwz = Cov(w, z), nw × nz (rows: inputs, columns: outputs).
+
+  MomentsTpl() = default;
+  MomentsTpl(Index nw, Index nz) { resize(nw, nz); }
+  void resize(Index nw, Index nz) {
+    mean.setZero(nz);
+    cov.setZero(nz, nz);
+    cross_cov.setZero(nw, nz);
+  }
+};
+
+}  // namespace gpmpc

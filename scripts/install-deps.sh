@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Installs every Debian package gpmpc needs to build, test, benchmark and plot.
+# Idempotent: apt-get skips what is already installed. Run as root (or with sudo available).
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config git
+  libeigen3-dev          # linear algebra (the numerics are Eigen templates)
+  coinor-libipopt-dev    # NMPC reference solver (NL-Taylor, NL-EM)
+  libsuitesparse-dev     # sparse factorisations for the sparse QP solver
+  libgtest-dev libgmock-dev  # unit tests
+  libbenchmark-dev       # benchmarks
+  nlohmann-json3-dev     # model files (gpmpc.gp/1) and JSON output
+  libcli11-dev           # command-line parsing of the gpmpc tool
+  liblbfgspp-dev         # L-BFGS for marginal-likelihood training
+  python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
+  gawk                   # data generation in the quickstart script
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+as_root=()
+if [ "$(id -u)" -ne 0 ]; then
+  command -v sudo >/dev/null || { echo "install-deps: run as root (missing: ${missing[*]})" >&2; exit 1; }
+  as_root=(sudo)
+fi
+echo "install-deps: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+"${as_root[@]}" apt-get update -qq
+"${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,47 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Test-support code (random models, matrix matchers) shared by the tests and the benchmarks.
+add_library(gpmpc_test_support INTERFACE)
+target_include_directories(gpmpc_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(gpmpc_test_support INTERFACE gpmpc::gpmpc)
+
+# One executable per component; `heavy` tests are labelled and left out of the default presets.
+function(gpmpc_add_test name)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE gpmpc_test_support gpmpc_warnings GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ${ARGN})
+endfunction()
+
+gpmpc_add_test(gp_output_test)
+gpmpc_add_test(training_test)
+gpmpc_add_test(dictionary_test)
+gpmpc_add_test(moments_test)
+gpmpc_add_test(model_file_test)
+gpmpc_add_test(cli_test)
+target_compile_definitions(cli_test PRIVATE GPMPC_CLI_PATH="$<TARGET_FILE:gpmpc_cli>")
+add_dependencies(cli_test gpmpc_cli)
+
+# Every public header compiles on its own.
+file(GLOB_RECURSE GPMPC_PUBLIC_HEADERS RELATIVE ${PROJECT_SOURCE_DIR}/include
+     CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/gpmpc/*.hpp)
+set(header_sources "")
+foreach(header IN LISTS GPMPC_PUBLIC_HEADERS)
+  string(MAKE_C_IDENTIFIER ${header} stem)
+  set(source ${CMAKE_CURRENT_BINARY_DIR}/headers/${stem}.cpp)
+  file(CONFIGURE OUTPUT ${source} CONTENT "#include <${header}>\n")
+  list(APPEND header_sources ${source})
+endforeach()
+add_library(gpmpc_header_check OBJECT ${header_sources})
+target_link_libraries(gpmpc_header_check PRIVATE gpmpc::gpmpc gpmpc_warnings)
+target_compile_options(gpmpc_header_check PRIVATE -Werror)
+
+# Install into a temporary prefix, then build and run a downstream project against it.
+add_test(NAME downstream_find_package
+  COMMAND ${CMAKE_COMMAND}
+    -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/downstream
+    -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
+    -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
+set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 600)
