@@ -13,6 +13,7 @@ packages=(
   nlohmann-json3-dev     # model files (gpmpc.gp/1) and JSON output
   libcli11-dev           # command-line parsing of the gpmpc tool
   liblbfgspp-dev         # L-BFGS for marginal-likelihood training
+  libopenblas-dev        # LAPACK for the O(N^3) factorisations of training
   python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
   gawk                   # data generation in the quickstart script
 )

@@ -26,14 +26,14 @@ struct TrainingOptions {
   std::uint64_t seed = 1;          ///< Seed for the restarts and the data subset.
   Index max_points = 2000;         ///< Subset of data: at most this many points (random, seeded).
   double min_noise_ratio = 1e-3;   ///< Floor σv ≥ min_noise_ratio · std(y).
-  double gradient_tolerance = 1e-5;///< Stop when ‖∇‖∞ ≤ tol · max(1, |log p|).
+  double gradient_tolerance = 1e-5;  ///< Stop when ‖projected ∇ log p‖∞ ≤ tol · N.
 };
 
 /// What train_hyperparameters() found.
 struct TrainingResult {
   SeArdHyperparameters hyperparameters;
   double log_marginal_likelihood = 0;  ///< On the training subset.
-  int iterations = 0;                  ///< Summed over all starts.
+  int evaluations = 0;                 ///< Likelihood evaluations, summed over all starts.
   Index points_used = 0;               ///< Size of the training subset.
 };
 
