@@ -1,0 +1,34 @@
+// Uses the installed gpmpc: builds a GP, predicts, and computes exact moments.
+#include <gpmpc/gpmpc.hpp>
+
+#include <cmath>
+#include <iostream>
+
+int main() {
+  using namespace gpmpc;
+  const Index n = 20;
+  RowMatrixX<double> x(n, 1);
+  VectorXd y(n);
+  for (Index i = 0; i < n; ++i) {
+    x(i, 0) = -2.0 + 4.0 * double(i) / double(n - 1);
+    y[i] = std::sin(x(i, 0));
+  }
+  const GpModel model({GpOutput(SeArdHyperparameters{1.0, VectorXd::Constant(1, 0.8), 0.05}, x, y)});
+
+  const VectorXd w = VectorXd::Constant(1, 0.3);
+  const double mean = model.output(0).mean(w);
+  MomentEvaluator evaluator(model);
+  Moments moments = evaluator.make_result();
+  const MatrixXd cov = MatrixXd::Constant(1, 1, 0.01);
+  if (evaluator.evaluate(MomentMethod::exact, w, cov, moments) != MomentStatus::success) {
+    std::cerr << "exact moments failed\n";
+    return 1;
+  }
+  std::cout << "gpmpc " << version << ": mean " << mean << ", exact moments mean "
+            << moments.mean[0] << " var " << moments.cov(0, 0) << "\n";
+  // Sanity: close to sin(0.3) and a small positive variance (Var ≈ cos²(0.3)·0.01 + latent).
+  const bool ok = std::abs(mean - std::sin(0.3)) < 1e-2 &&
+                  std::abs(moments.mean[0] - mean) < 1e-2 && moments.cov(0, 0) > 0 &&
+                  moments.cov(0, 0) < 0.02;
+  return ok ? 0 : 1;
+}
