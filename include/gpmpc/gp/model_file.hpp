@@ -10,6 +10,7 @@ namespace gpmpc {
 
 /// The model as `gpmpc.gp/1` JSON text. Doubles are written with round-trip precision, so
 /// save → load → save is byte-identical and a reloaded model predicts bitwise the same.
+/// \throws std::invalid_argument if the model has no outputs (a default-constructed GpModel).
 std::string to_json(const GpModel& model);
 
 /// Parses `gpmpc.gp/1` JSON text.
