@@ -1,1 +1,369 @@
-int main() { return 0; }
+// `gpmpc`: fit a GP model from a CSV file, predict with it, and evaluate the moments of its
+// output at an uncertain input. Usage and exit statuses: docs/cli.md.
+//
+// Every error is one line on stderr ("gpmpc: <problem>") so that scripts can show or grep it;
+// status 2 means the input was at fault (arguments, files, data), 1 that the tool failed.
+
+#include <charconv>
+#include <cstdio>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "csv.hpp"
+#include "gpmpc/gp/fit.hpp"
+#include "gpmpc/gp/model_file.hpp"
+#include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/version.hpp"
+
+namespace {
+
+using gpmpc::GpModel;
+using gpmpc::Index;
+using gpmpc::MatrixXd;
+using gpmpc::VectorXd;
+using gpmpc::cli::InputError;
+// Keys in the documented order ("mean", "cov", "cross_cov"), not alphabetical.
+using ordered_json = nlohmann::ordered_json;
+
+constexpr int kExitInput = 2;
+constexpr int kExitFailure = 1;
+
+// ---------------------------------------------------------------------------------------------
+// Arguments of each subcommand, filled by CLI11.
+
+struct FitArgs {
+  std::string data, inputs, outputs, model_out;
+  gpmpc::FitOptions options;  // its defaults are the library's, and the help shows them
+};
+
+struct PredictArgs {
+  std::string model, at;
+};
+
+struct MomentsArgs {
+  std::string model, mean, cov, method = "exact";
+  bool noise = false;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Helpers.
+
+GpModel load(const std::string& path) {
+  try {
+    return gpmpc::load_model(path);
+  } catch (const std::exception& e) {  // unreadable (runtime_error) or malformed (invalid_argument)
+    throw InputError(e.what());
+  }
+}
+
+VectorXd to_vector(const std::vector<double>& v) {
+  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
+}
+
+// A model's input as given on the command line: exactly D finite values.
+VectorXd input_vector(const std::string& text, const std::string& option, Index dim) {
+  const std::vector<double> values = gpmpc::cli::parse_number_list(text, option);
+  if (static_cast<Index>(values.size()) != dim)
+    throw InputError(option + ": expected " + std::to_string(dim) +
+                     (dim == 1 ? " value" : " values") + " (model input_dim), got " +
+                     std::to_string(values.size()));
+  return to_vector(values);
+}
+
+template <typename Derived>
+ordered_json vector_json(const Eigen::MatrixBase<Derived>& v) {
+  ordered_json out = ordered_json::array();
+  for (Index i = 0; i < v.size(); ++i) out.push_back(double(v[i]));
+  return out;
+}
+
+template <typename Derived>
+ordered_json matrix_json(const Eigen::MatrixBase<Derived>& m) {
+  ordered_json out = ordered_json::array();
+  for (Index r = 0; r < m.rows(); ++r) out.push_back(vector_json(m.row(r)));
+  return out;
+}
+
+gpmpc::MomentMethod parse_method(const std::string& name) {
+  if (name == "exact") return gpmpc::MomentMethod::exact;
+  if (name == "taylor") return gpmpc::MomentMethod::taylor;
+  if (name == "mean") return gpmpc::MomentMethod::mean_equivalent;
+  throw InputError("--method: unknown method '" + name + "' (expected exact, taylor or mean)");
+}
+
+// CLI11's own range checks print their bounds as 300-digit numbers; these say what is wanted.
+CLI::Validator integer_at_least(unsigned long long min) {
+  return CLI::Validator(
+      [min](std::string& text) -> std::string {
+        unsigned long long v = 0;
+        const char* end = text.data() + text.size();
+        const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+        if (ec != std::errc() || ptr != end || v < min)
+          return "expected an integer >= " + std::to_string(min) + ", got '" + text + "'";
+        return {};
+      },
+      "");
+}
+
+CLI::Validator fraction() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        double v = 0;
+        if (!gpmpc::cli::parse_number(text, v) || v < 0 || v > 1)
+          return "expected a number in [0, 1], got '" + text + "'";
+        return {};
+      },
+      "");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Subcommands.
+
+int run_fit(const FitArgs& args) {
+  const gpmpc::cli::CsvTable table = gpmpc::cli::read_csv(args.data);
+  const std::vector<Index> in = gpmpc::cli::resolve_columns(table, args.inputs, "--inputs");
+  const std::vector<Index> out = gpmpc::cli::resolve_columns(table, args.outputs, "--outputs");
+  for (const Index i : in)
+    for (const Index o : out)
+      if (i == o)
+        throw InputError("column '" + table.columns[std::size_t(i)] +
+                         "' is in both --inputs and --outputs");
+  // Fail before a long fit, not after it, if the model cannot be written where asked.
+  const auto parent = std::filesystem::path(args.model_out).parent_path();
+  std::error_code ec;
+  if (!parent.empty() && !std::filesystem::is_directory(parent, ec))
+    throw InputError("-o: directory '" + parent.string() + "' does not exist");
+
+  const Index n = table.values.rows();
+  gpmpc::RowMatrixX<double> x(n, static_cast<Index>(in.size()));
+  MatrixXd y(n, static_cast<Index>(out.size()));
+  for (std::size_t k = 0; k < in.size(); ++k) x.col(Index(k)) = table.values.col(in[k]);
+  for (std::size_t k = 0; k < out.size(); ++k) y.col(Index(k)) = table.values.col(out[k]);
+
+  GpModel model;
+  try {
+    model = gpmpc::fit_model(x, y, args.options);
+  } catch (const std::invalid_argument& e) {  // the data or options are unusable
+    throw InputError(std::string("fit: ") + e.what());
+  }
+
+  auto names = [&](const std::vector<Index>& columns) {
+    std::string s;
+    for (const Index c : columns) s += (s.empty() ? "" : ", ") + table.columns[std::size_t(c)];
+    return s;
+  };
+  std::ostringstream summary;
+  summary << std::setprecision(4);
+  summary << "fitted " << out.size() << (out.size() == 1 ? " output" : " outputs") << " on " << n
+          << " points of " << args.data << "; inputs: " << names(in) << "\n";
+  for (std::size_t k = 0; k < out.size(); ++k) {
+    const gpmpc::GpOutput& o = model.output(Index(k));
+    const auto& h = o.hyperparameters();
+    summary << "  " << table.columns[std::size_t(out[k])] << ": signal_std " << h.signal_std
+            << ", noise_std " << h.noise_std << ", lengthscales [";
+    for (Index d = 0; d < h.lengthscales.size(); ++d)
+      summary << (d ? ", " : "") << h.lengthscales[d];
+    summary << "], dictionary " << o.size() << " of " << n << " points\n";
+  }
+
+  try {
+    gpmpc::save_model(model, args.model_out);
+  } catch (const std::runtime_error& e) {
+    throw InputError(e.what());
+  }
+  summary << "model written to " << args.model_out << "\n";
+  std::cout << summary.str();
+  return 0;
+}
+
+int run_predict(const PredictArgs& args) {
+  const GpModel model = load(args.model);
+  const VectorXd w = input_vector(args.at, "--at", model.input_dim());
+  VectorXd mean(model.output_dim()), var(model.output_dim()), var_noise(model.output_dim());
+  for (Index i = 0; i < model.output_dim(); ++i) {
+    const gpmpc::GpOutput& o = model.output(i);
+    mean[i] = o.mean(w);
+    var[i] = o.variance(w, gpmpc::Noise::exclude);
+    var_noise[i] = o.variance(w, gpmpc::Noise::include);
+  }
+  ordered_json result;
+  result["mean"] = vector_json(mean);
+  result["variance"] = vector_json(var);
+  result["variance_with_noise"] = vector_json(var_noise);
+  std::cout << result.dump() << "\n";
+  return 0;
+}
+
+int run_moments(const MomentsArgs& args) {
+  const gpmpc::MomentMethod method = parse_method(args.method);
+  const GpModel model = load(args.model);
+  const Index dim = model.input_dim();
+  const VectorXd mean = input_vector(args.mean, "--mean", dim);
+  const std::vector<double> cov_values = gpmpc::cli::parse_number_list(args.cov, "--cov");
+  if (static_cast<Index>(cov_values.size()) != dim * dim)
+    throw InputError("--cov: expected " + std::to_string(dim * dim) + " values (input_dim² = " +
+                     std::to_string(dim) + "×" + std::to_string(dim) + ", row-major), got " +
+                     std::to_string(cov_values.size()));
+  const MatrixXd cov = Eigen::Map<const gpmpc::RowMatrixX<double>>(cov_values.data(), dim, dim);
+
+  gpmpc::MomentEvaluator evaluator(model,
+                                   args.noise ? gpmpc::Noise::include : gpmpc::Noise::exclude);
+  gpmpc::Moments moments = evaluator.make_result();
+  const gpmpc::MomentStatus status = evaluator.evaluate(method, mean, cov, moments);
+  if (status != gpmpc::MomentStatus::success)
+    throw InputError(std::string("moments: ") + gpmpc::to_string(status));
+
+  ordered_json result;
+  result["mean"] = vector_json(moments.mean);
+  result["cov"] = matrix_json(moments.cov);
+  result["cross_cov"] = matrix_json(moments.cross_cov);
+  std::cout << result.dump() << "\n";
+  return 0;
+}
+
+// The single line we print for an error: CLI11's messages may span lines.
+void report(const std::string& message) {
+  std::string line = message;
+  for (char& c : line)
+    if (c == '\n' || c == '\r') c = ' ';
+  while (!line.empty() && line.back() == ' ') line.pop_back();
+  std::cerr << "gpmpc: " << line << std::endl;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmpc " + std::string(gpmpc::version) +
+                   ": Gaussian-process models for model predictive control.\n"
+                   "Fit a model to CSV data, predict with it, and propagate an uncertain input "
+                   "through it.",
+               "gpmpc"};
+  app.set_version_flag("--version", std::string("gpmpc ") + gpmpc::version);
+  app.require_subcommand(1);
+  app.footer("Exit status: 0 success, 2 bad arguments or input files, 1 internal failure.\n"
+             "See docs/cli.md.");
+
+  FitArgs fit;
+  CLI::App* fit_cmd = app.add_subcommand(
+      "fit", "Train one GP per output column on CSV data and write a gpmpc.gp/1 model file.");
+  fit_cmd->add_option("--data", fit.data, "CSV file with a header row of column names")
+      ->type_name("FILE")
+      ->required();
+  fit_cmd->add_option("--inputs", fit.inputs,
+                      "Input columns, comma-separated names (or 0-based indices)")
+      ->type_name("COLS")
+      ->required();
+  fit_cmd->add_option("--outputs", fit.outputs,
+                      "Output columns, comma-separated names (or 0-based indices)")
+      ->type_name("COLS")
+      ->required();
+  fit_cmd->add_option("-o,--out", fit.model_out, "Model file to write (gpmpc.gp/1 JSON)")
+      ->type_name("FILE")
+      ->required();
+  fit_cmd
+      ->add_option("--max-dictionary", fit.options.dictionary.max_size,
+                   "Most dictionary points per output")
+      ->type_name("N>=1")
+      ->check(integer_at_least(1))
+      ->capture_default_str();
+  fit_cmd
+      ->add_option("--threshold", fit.options.dictionary.variance_threshold,
+                   "Stop adding dictionary points when the largest posterior variance is below "
+                   "this fraction of the prior variance")
+      ->type_name("T in [0,1]")
+      ->check(fraction())
+      ->capture_default_str();
+  fit_cmd
+      ->add_option("--restarts", fit.options.training.restarts,
+                   "Extra random starts of the hyperparameter optimisation")
+      ->type_name("R>=0")
+      ->check(integer_at_least(0))
+      ->capture_default_str();
+  fit_cmd->add_option("--seed", fit.options.training.seed, "Seed of the restarts and subset")
+      ->type_name("S>=0")
+      ->check(integer_at_least(0))
+      ->capture_default_str();
+  fit_cmd
+      ->add_option("--max-points", fit.options.training.max_points,
+                   "Train the hyperparameters on a random subset of at most this many points")
+      ->type_name("M>=1")
+      ->check(integer_at_least(1))
+      ->capture_default_str();
+
+  PredictArgs predict;
+  CLI::App* predict_cmd = app.add_subcommand(
+      "predict", "Posterior mean and variance of every output at one input; prints JSON.");
+  predict_cmd->add_option("--model", predict.model, "Model file (gpmpc.gp/1)")
+      ->type_name("FILE")
+      ->required();
+  predict_cmd
+      ->add_option("--at", predict.at,
+                   "Input x1,...,xD")
+      ->type_name("X")
+      ->required();
+
+  MomentsArgs moments;
+  CLI::App* moments_cmd = app.add_subcommand(
+      "moments", "Mean, covariance and input-output covariance of g(w), w ~ N(mean, cov); "
+                 "prints JSON.");
+  moments_cmd->add_option("--model", moments.model, "Model file (gpmpc.gp/1)")
+      ->type_name("FILE")
+      ->required();
+  moments_cmd->add_option("--mean", moments.mean, "Input mean m1,...,mD")
+      ->type_name("M")
+      ->required();
+  moments_cmd
+      ->add_option("--cov", moments.cov, "Input covariance c11,c12,...,cDD (D² values, row-major)")
+      ->type_name("C")
+      ->required();
+  moments_cmd
+      ->add_option("--method", moments.method,
+                   "exact (moment matching, eq. 10), taylor (first order, eq. 9) or mean "
+                   "(mean equivalence)")
+      ->type_name("NAME")
+      ->capture_default_str();
+  moments_cmd->add_flag("--noise", moments.noise,
+                        "Add each output's noise variance to the diagonal of cov");
+
+  // CLI11 would call an unknown subcommand an unexpected argument after "a subcommand is
+  // required"; name it instead.
+  const auto named = [&](CLI::App* sub) { return sub->check_name(argv[1]); };
+  if (argc > 1 && argv[1][0] != '-' && app.get_subcommands(named).empty()) {
+    report(std::string("unknown subcommand '") + argv[1] +
+           "' (expected fit, predict or moments; see 'gpmpc --help')");
+    return kExitInput;
+  }
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version are "errors" with a success status: print them as CLI11 does.
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    std::string where = "gpmpc";
+    for (const CLI::App* sub : app.get_subcommands()) where += " " + sub->get_name();
+    report(std::string(e.what()) + " (see '" + where + " --help')");
+    return kExitInput;
+  }
+
+  try {
+    if (*fit_cmd) return run_fit(fit);
+    if (*predict_cmd) return run_predict(predict);
+    if (*moments_cmd) return run_moments(moments);
+  } catch (const InputError& e) {
+    report(e.what());
+    return kExitInput;
+  } catch (const std::exception& e) {
+    report(e.what());
+    return kExitFailure;
+  }
+  report("no subcommand given (see 'gpmpc --help')");
+  return kExitInput;
+}

@@ -1,0 +1,52 @@
+/// \file
+/// Text input of the `gpmpc` command-line tool: strict numbers, number lists and CSV tables.
+/// Private to the tool; see docs/cli.md for the rules a user sees.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "gpmpc/fwd.hpp"
+
+namespace gpmpc::cli {
+
+/// A problem with what the user gave us (an argument, a file, its contents). The tool prints
+/// its message as one line and exits with status 2; anything else is a failure of the tool.
+struct InputError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// Parses `token` as a finite decimal number, strictly: the whole token must be the number
+/// (an optional leading '+' is allowed; spaces, hex, "nan", "inf" and overflow are not).
+/// Locale-independent. \returns false if it is not such a number.
+bool parse_number(std::string_view token, double& value);
+
+/// Parses "v1,v2,…" (spaces around values allowed) into finite numbers.
+/// \throws InputError "<what>: value k ('tok') is not a finite number" (k counted from 1).
+std::vector<double> parse_number_list(const std::string& text, const std::string& what);
+
+/// A numeric CSV file: column names from its header row and one row of values per data line.
+struct CsvTable {
+  std::string path;                  ///< The file it came from (for messages).
+  std::vector<std::string> columns;  ///< Header names, in file order.
+  RowMatrixX<double> values;         ///< rows × columns.
+};
+
+/// Reads a comma-separated file whose first line (after blank and '#' comment lines, which are
+/// skipped anywhere) is a header of column names and whose other lines hold one finite number
+/// per column. Header names may be double-quoted; quoting inside data is not supported.
+/// \throws InputError "<path>:<line>: <problem>" for an unreadable file, a missing or numeric
+///         header, a line with the wrong number of fields, a field that is not a finite
+///         number, or a file without data rows.
+CsvTable read_csv(const std::string& path);
+
+/// Resolves "name1,name2,…" against the table's header. A token that names no column but is a
+/// non-negative integer is taken as a 0-based column index. `option` prefixes messages.
+/// \throws InputError for an empty list, an unknown or ambiguous name, an index out of range,
+///         or a column given twice.
+std::vector<Index> resolve_columns(const CsvTable& table, const std::string& spec,
+                                   const std::string& option);
+
+}  // namespace gpmpc::cli
