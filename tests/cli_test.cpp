@@ -1,1 +1,346 @@
+// The `gpmpc` executable, run as a user would: exit statuses, one-line errors, and JSON that
+// reproduces the library's numbers bit for bit.
+
 #include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "gpmpc/gp/model_file.hpp"
+#include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/version.hpp"
+
+#ifndef GPMPC_CLI_PATH
+#error "GPMPC_CLI_PATH must name the gpmpc executable"
+#endif
+
+namespace gpmpc {
+namespace {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+struct Outcome {
+  int status = -1;
+  std::string out, err;
+};
+
+std::string read(const fs::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+void write(const fs::path& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// %.17g: the text parses back to exactly `x`, so the tool sees the double the test uses.
+std::string text(double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
+
+template <typename Derived>
+std::string list(const Eigen::DenseBase<Derived>& v) {
+  std::string s;
+  for (Index i = 0; i < v.size(); ++i) s += (i ? "," : "") + text(v.derived().data()[i]);
+  return s;
+}
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+std::string fingerprint(const std::string& stderr_text) {
+  return "stderr was: \"" + stderr_text + "\"";
+}
+
+// One temporary directory for the whole suite, holding the models and CSV files.
+class Cli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::string pattern = ::testing::TempDir() + "gpmpc_cli_test_XXXXXX";
+    ASSERT_NE(::mkdtemp(pattern.data()), nullptr) << std::strerror(errno);
+    dir_ = pattern;
+    model_ = new GpModel(make_model());
+    save_model(*model_, (dir_ / "model.json").string());
+  }
+  static void TearDownTestSuite() {
+    delete model_;
+    model_ = nullptr;
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  // Runs `gpmpc <args>` in the suite's directory, capturing stdout and stderr.
+  static Outcome gpmpc(const std::string& args) {
+    const std::string cmd = "cd " + quote(dir_.string()) + " && " + quote(GPMPC_CLI_PATH) + " " +
+                            args + " > stdout.txt 2> stderr.txt";
+    const int raw = std::system(cmd.c_str());
+    Outcome r;
+    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    r.out = read(dir_ / "stdout.txt");
+    r.err = read(dir_ / "stderr.txt");
+    return r;
+  }
+
+  // Two outputs on R³ with dictionaries of 9 and 4 points.
+  static GpModel make_model() {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-1.5, 1.5);
+    std::vector<GpOutput> outs;
+    const std::vector<Index> sizes = {9, 4};
+    for (std::size_t i = 0; i < sizes.size(); ++i) {
+      SeArdHyperparameters h;
+      h.signal_std = 0.8 + 0.3 * double(i);
+      h.lengthscales = Eigen::Vector3d(0.7, 1.3, 2.1 - double(i));
+      h.noise_std = 0.05 + 0.1 * double(i);
+      RowMatrixX<double> x(sizes[i], 3);
+      VectorXd z(sizes[i]);
+      for (Index t = 0; t < sizes[i]; ++t) {
+        for (Index d = 0; d < 3; ++d) x(t, d) = u(rng);
+        z[t] = std::sin(x(t, 0)) * (i ? 1.0 : -0.5) + x(t, 1 + Index(i)) / 3.0;
+      }
+      outs.emplace_back(h, x, z);
+    }
+    return GpModel(std::move(outs));
+  }
+
+  static fs::path dir_;
+  static GpModel* model_;
+};
+
+fs::path Cli::dir_;
+GpModel* Cli::model_ = nullptr;
+
+// ---------------------------------------------------------------------------------------------
+
+TEST_F(Cli, HelpOfEverySubcommandExitsZero) {
+  for (const std::string sub : {"", "fit ", "predict ", "moments "}) {
+    const Outcome r = gpmpc(sub + "--help");
+    EXPECT_EQ(r.status, 0) << sub;
+    EXPECT_NE(r.out.find("Usage: gpmpc " + sub), std::string::npos) << r.out;
+    EXPECT_EQ(r.err, "") << sub;
+  }
+}
+
+TEST_F(Cli, VersionPrintsTheLibraryVersion) {
+  const Outcome r = gpmpc("--version");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_EQ(r.out, std::string("gpmpc ") + gpmpc::version + "\n");
+}
+
+TEST_F(Cli, PredictMatchesTheLibraryBitwise) {
+  const std::vector<Eigen::Vector3d> points = {
+      {0.1, -1.0 / 3.0, 0.7}, {-1.2, 0.4, 2.0}, {0.0, -0.0, 1e-300}, {5.0, 5.0, 5.0}};
+  for (const Eigen::Vector3d& w : points) {
+    const Outcome r = gpmpc("predict --model model.json --at=" + list(w));
+    ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+    EXPECT_EQ(r.err, "");
+    const json j = json::parse(r.out);
+    ASSERT_EQ(j.size(), 3u) << r.out;
+    for (Index i = 0; i < model_->output_dim(); ++i) {
+      const GpOutput& o = model_->output(i);
+      const auto k = std::size_t(i);
+      EXPECT_TRUE(same_bits(j.at("mean").at(k).get<double>(), o.mean(w))) << r.out;
+      EXPECT_TRUE(same_bits(j.at("variance").at(k).get<double>(), o.variance(w, Noise::exclude)));
+      EXPECT_TRUE(same_bits(j.at("variance_with_noise").at(k).get<double>(),
+                            o.variance(w, Noise::include)));
+    }
+  }
+}
+
+TEST_F(Cli, MomentsMatchTheEvaluatorBitwise) {
+  const Eigen::Vector3d mean(0.2, -0.7, 1.0 / 3.0);
+  Eigen::Matrix3d a;
+  a << 0.3, 0.1, -0.05, 0.0, 0.2, 0.1, 0.02, -0.1, 0.25;
+  Eigen::Matrix3d cov = a * a.transpose();
+  cov(0, 0) += 0.1 + 0.2;  // a last-bit-sensitive value
+  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> cov_rows = cov;
+
+  const std::vector<std::pair<std::string, MomentMethod>> methods = {
+      {"exact", MomentMethod::exact},
+      {"taylor", MomentMethod::taylor},
+      {"mean", MomentMethod::mean_equivalent}};
+  for (const auto& [name, method] : methods) {
+    for (const bool noise : {false, true}) {
+      SCOPED_TRACE(name + (noise ? " --noise" : ""));
+      const Outcome r = gpmpc("moments --model model.json --mean " + list(mean) + " --cov " +
+                          list(cov_rows) + " --method " + name + (noise ? " --noise" : ""));
+      ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+      EXPECT_EQ(r.err, "");
+
+      MomentEvaluator evaluator(*model_, noise ? Noise::include : Noise::exclude);
+      Moments expected = evaluator.make_result();
+      ASSERT_EQ(evaluator.evaluate(method, mean, cov, expected), MomentStatus::success);
+
+      // ordered_json keeps the file's key order: the documented one, not alphabetical.
+      const nlohmann::ordered_json j = nlohmann::ordered_json::parse(r.out);
+      ASSERT_EQ(j.size(), 3u) << r.out;
+      EXPECT_EQ(j.begin().key(), "mean");
+      const Index nz = model_->output_dim();
+      ASSERT_EQ(j.at("mean").size(), std::size_t(nz));
+      ASSERT_EQ(j.at("cov").size(), std::size_t(nz));
+      ASSERT_EQ(j.at("cross_cov").size(), 3u);  // D rows (inputs) × nz columns (outputs)
+      for (Index i = 0; i < nz; ++i) {
+        EXPECT_TRUE(same_bits(j.at("mean")[std::size_t(i)].get<double>(), expected.mean[i]));
+        for (Index k = 0; k < nz; ++k)
+          EXPECT_TRUE(same_bits(j.at("cov")[std::size_t(i)][std::size_t(k)].get<double>(),
+                                expected.cov(i, k)))
+              << i << "," << k;
+        for (Index d = 0; d < 3; ++d)
+          EXPECT_TRUE(same_bits(j.at("cross_cov")[std::size_t(d)][std::size_t(i)].get<double>(),
+                                expected.cross_cov(d, i)))
+              << d << "," << i;
+      }
+    }
+  }
+}
+
+// Each bad invocation: exit status 2, nothing on stdout, exactly one line on stderr that
+// names the problem.
+TEST_F(Cli, ErrorsAreOneLineWithStatusTwo) {
+  write(dir_ / "broken.json", R"({"format": "gpmpc.gp/1", "input_dim": 3, "outputs": [)"
+                              R"({"kernel": "se_ard", "signal_std": 1, "lengthscales": [1, 2],)"
+                              R"( "noise_std": 0.1, "inputs": [], "targets": []}]})");
+  write(dir_ / "good.csv", "x,y\n1,2\n2,3\n");
+  write(dir_ / "bad_number.csv", "x,y\n1,2\n2,three\n");
+  write(dir_ / "ragged.csv", "x,y\n1,2\n2\n");
+  write(dir_ / "no_header.csv", "1,2\n2,3\n");
+  write(dir_ / "header_only.csv", "# nothing\nx,y\n\n");
+  const std::string m = "--model model.json ";
+  const std::string fit = "fit --data good.csv --inputs x --outputs y -o out.json ";
+  const std::string mc = "moments --model model.json --mean 0,0,0 --cov ";
+  const struct {
+    std::string args, expected;
+  } cases[] = {
+      {"", "a subcommand is required"},
+      {"frobnicate", "unknown subcommand 'frobnicate'"},
+      {"predict --at 1,2,3", "--model is required"},
+      {"predict " + m, "--at is required"},
+      {"predict " + m + "--at 1,2", "--at: expected 3 values (model input_dim), got 2"},
+      {"predict " + m + "--at 1,abc,2", "--at: value 2 ('abc') is not a finite number"},
+      {"predict " + m + "--at 1,nan,2", "--at: value 2 ('nan') is not a finite number"},
+      {"predict " + m + "--at 1,2,inf", "--at: value 3 ('inf') is not a finite number"},
+      {"predict " + m + "--at 1,,2", "--at: value 2 ('') is not a finite number"},
+      {"predict " + m + "--at 1,2,1e999", "--at: value 3 ('1e999') is not a finite number"},
+      {"predict " + m + "--at 1,2,0x10", "--at: value 3 ('0x10') is not a finite number"},
+      {"predict " + m + "--at 1,2,3 surplus", "surplus"},
+      {"predict --model missing.json --at 1,2,3", "cannot open model file 'missing.json'"},
+      {"predict --model broken.json --at 1,2,3",
+       "broken.json: outputs[0].lengthscales: expected 3 values (input_dim), got 2"},
+      {"predict --model good.csv --at 1,2,3", "good.csv: invalid JSON at line 1"},
+      {mc + "1,0,0,0,1,0,0,0,1 --method simpson",
+       "--method: unknown method 'simpson' (expected exact, taylor or mean)"},
+      {mc + "1,0,0,0,1,0,0,0", "--cov: expected 9 values"},
+      {mc + "1,0.5,0,0,1,0,0,0,1", "moments: input covariance is not symmetric"},
+      {mc + "1,0,0,0,-1,0,0,0,1", "moments: input covariance is not positive semi-definite"},
+      {"moments " + m + "--mean 0,0 --cov 1,0,0,1", "--mean: expected 3 values"},
+      {"fit --data missing.csv --inputs x --outputs y -o out.json", "cannot open 'missing.csv'"},
+      {"fit --inputs x --outputs y -o out.json", "--data is required"},
+      {"fit --data good.csv --inputs x --outputs z -o out.json",
+       "--outputs: no column 'z' in good.csv (columns: x, y)"},
+      {"fit --data good.csv --inputs 7 --outputs y -o out.json", "--inputs: column index 7"},
+      {"fit --data good.csv --inputs x,x --outputs y -o out.json", "'x' is given twice"},
+      {"fit --data good.csv --inputs x --outputs x -o out.json",
+       "column 'x' is in both --inputs and --outputs"},
+      {"fit --data bad_number.csv --inputs x --outputs y -o out.json",
+       "bad_number.csv:3: column 'y': 'three' is not a finite number"},
+      {"fit --data ragged.csv --inputs x --outputs y -o out.json",
+       "ragged.csv:3: expected 2 fields (as in the header), got 1"},
+      {"fit --data no_header.csv --inputs 0 --outputs 1 -o out.json",
+       "no_header.csv:1: expected a header row of column names, got numbers"},
+      {"fit --data header_only.csv --inputs x --outputs y -o out.json", "no data rows"},
+      {fit + "--threshold 2", "--threshold: expected a number in [0, 1], got '2'"},
+      {fit + "--restarts -1", "--restarts: expected an integer >= 0, got '-1'"},
+      {fit + "--max-dictionary 0", "--max-dictionary: expected an integer >= 1, got '0'"},
+      {fit + "--max-points 1.5", "--max-points: expected an integer >= 1, got '1.5'"},
+      {"fit --data good.csv --inputs x --outputs y -o no/such/dir/out.json",
+       "-o: directory 'no/such/dir' does not exist"},
+  };
+  for (const auto& c : cases) {
+    const Outcome r = gpmpc(c.args);
+    SCOPED_TRACE("gpmpc " + c.args);
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.out, "");
+    ASSERT_FALSE(r.err.empty());
+    EXPECT_EQ(r.err.rfind("gpmpc: ", 0), 0u) << fingerprint(r.err);
+    EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "not exactly one line: " << r.err;
+    // CLI11 capitalises its messages; ours are lower case. Compare case-insensitively.
+    auto lower = [](std::string s) {
+      for (char& ch : s) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+      return s;
+    };
+    EXPECT_NE(lower(r.err).find(lower(c.expected)), std::string::npos) << fingerprint(r.err);
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "out.json"));  // nothing written by a failed fit
+}
+
+// Fits y = sin(x) from 60 noisy points with the real training code; the model written must
+// load and predict close to the truth.
+TEST_F(Cli, FitWritesAModelThatPredicts) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::ostringstream csv;
+  csv << "# y = sin(x) + noise, and a distractor column\n"
+      << "x, distractor ,y\n\n";
+  for (int k = 0; k < 60; ++k) {
+    const double x = u(rng);
+    csv << text(x) << "," << k << "," << text(std::sin(x) + noise(rng)) << "\r\n";
+    if (k == 30) csv << "\n# a comment in the middle\n";
+  }
+  write(dir_ / "sine.csv", csv.str());
+
+  const Outcome r = gpmpc("fit --data sine.csv --inputs x --outputs y -o sine.json --seed 4");
+  ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+  EXPECT_EQ(r.err, "");
+  EXPECT_NE(r.out.find("60 points"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("dictionary"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("sine.json"), std::string::npos) << r.out;
+
+  const GpModel fitted = load_model((dir_ / "sine.json").string());
+  ASSERT_EQ(fitted.input_dim(), 1);
+  ASSERT_EQ(fitted.output_dim(), 1);
+  EXPECT_GT(fitted.output(0).size(), 0);
+  EXPECT_LE(fitted.output(0).size(), 60);
+  for (const double x : {-2.5, -1.0, 0.0, 0.5, 2.0}) {
+    const Eigen::Matrix<double, 1, 1> w(x);
+    EXPECT_NEAR(fitted.output(0).mean(w), std::sin(x), 0.1) << "x = " << x;
+  }
+
+  // Columns by 0-based index, and the options reach fit_model.
+  const Outcome by_index = gpmpc("fit --data sine.csv --inputs 0 --outputs 2 -o sine2.json "
+                             "--max-dictionary 5 --restarts 1 --max-points 40");
+  ASSERT_EQ(by_index.status, 0) << fingerprint(by_index.err);
+  const GpModel small = load_model((dir_ / "sine2.json").string());
+  EXPECT_LE(small.output(0).size(), 5);
+
+  // The fitted file feeds predict directly.
+  const Outcome p = gpmpc("predict --model sine.json --at 0.5");
+  ASSERT_EQ(p.status, 0) << fingerprint(p.err);
+  const Eigen::Matrix<double, 1, 1> w(0.5);
+  EXPECT_TRUE(same_bits(json::parse(p.out)["mean"][0].get<double>(), fitted.output(0).mean(w)));
+}
+
+}  // namespace
+}  // namespace gpmpc
