@@ -45,3 +45,4 @@ add_test(NAME downstream_find_package
     -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
 set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 600)
+gpmpc_add_test(qp_test)

@@ -1,0 +1,75 @@
+/// \file
+/// Types shared by every QP solver of gpmpc (dense now, sparse later): the exit status, the
+/// side at which a constraint is active, the active set used for warm starts, and the settings.
+/// A solver implements the same small interface: set up with a problem (allocates, validates),
+/// `solve()` or `solve(warm_start)` returning a Status without allocating, `result()`.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "gpmpc/fwd.hpp"
+
+namespace gpmpc::qp {
+
+/// Exit flag of a QP solve (DAQP/qpOASES style: every solve returns one).
+enum class Status {
+  optimal,         ///< KKT conditions hold to the settings' tolerances.
+  infeasible,      ///< The constraints admit no point (dual unbounded ray, or lower > upper).
+  max_iterations,  ///< Iteration limit reached; the result holds the last (dual-feasible) iterate.
+  not_set_up,      ///< solve() called before setup().
+};
+
+/// Human-readable name of a status, for logs and test messages.
+inline const char* to_string(Status s) {
+  switch (s) {
+    case Status::optimal: return "optimal";
+    case Status::infeasible: return "infeasible";
+    case Status::max_iterations: return "max_iterations";
+    case Status::not_set_up: return "not_set_up";
+  }
+  return "unknown";
+}
+
+/// Which side of a two-sided constraint `lower ≤ aᵀx ≤ upper` holds with equality in the
+/// active set. An equality row (lower == upper) is active at one side: the sign of its
+/// multiplier tells which.
+enum class Side : std::int8_t { inactive = 0, lower = -1, upper = 1 };
+
+/// Active set of a problem with n box-bounded variables and m general rows: bounds[k] is the
+/// side of the bound on variable k (size n), rows[i] the side of general row i (size m).
+/// Returned in every result and accepted as a warm start.
+struct ActiveSet {
+  std::vector<Side> bounds;  ///< size n
+  std::vector<Side> rows;    ///< size m
+
+  /// Number of active entries (bounds and rows).
+  Index size() const {
+    Index k = 0;
+    for (Side s : bounds) k += s != Side::inactive;
+    for (Side s : rows) k += s != Side::inactive;
+    return k;
+  }
+};
+
+/// Solver settings. The tolerances are relative to the scale of the quantity they test, so a
+/// problem and its scaled copy take the same decisions.
+struct Settings {
+  /// Iteration limit (one iteration = one active-set change or one step).
+  int max_iterations = 1000;
+  /// A constraint is violated (and added) if it exceeds its bound by more than
+  /// primal_tolerance · (1 + |bound|).
+  double primal_tolerance = 1e-9;
+  /// A tentative multiplier λ* ≥ −dual_tolerance · (1 + max λ) counts as non-negative: the
+  /// zero multipliers of degenerate active constraints then do not cause pointless drops.
+  double dual_tolerance = 1e-12;
+  /// Adding constraint k is singular (k linearly dependent on the active rows) if its pivot
+  /// in the LDLᵀ factor of the active Gram matrix is below singular_tolerance · G_kk.
+  double singular_tolerance = 1e-10;
+};
+
+/// +∞, the bound of an unbounded side.
+inline constexpr double infinity = std::numeric_limits<double>::infinity();
+
+}  // namespace gpmpc::qp

@@ -1,0 +1,255 @@
+/// \file
+/// Condensing of the stage-structured QP (qp/stage_qp.hpp) into a dense QP in the inputs
+/// U = (u₀, …, u_{Np−1}) (qp/dense/model.hpp):
+///   min ½UᵀHU + fᵀU + constant  s.t.  lower ≤ A U ≤ upper,  lb ≤ U ≤ ub.
+///
+/// With the free response x̄ (x̄₀ = x₀, x̄_{i+1} = Aᵢx̄ᵢ + cᵢ) and the input-to-state blocks
+/// Γ_{k,j} = A_{k−1}⋯A_{j+1}B_j (k > j), the states are x_k = x̄_k + Σ_{j<k} Γ_{k,j}u_j. The
+/// condensing splits along what the data depend on:
+///  - update_matrices(): H and A from (A, B, Q, R, S, D, E), O(Np²·nx²·nu) by a backward
+///    recursion per input column j: Y ← Qᵢ Γ_{i,j} + Aᵢᵀ Y, H_{ij} = Bᵢᵀ Y_{i+1} (+ Sᵢ Γ_{i,j},
+///    + Rᵢ on the diagonal);
+///  - update_vectors(): f, constant and all bounds from (x₀, c, q, r, bounds) by one forward
+///    pass (x̄) and one backward costate pass λᵢ = Qᵢx̄ᵢ + qᵢ + Aᵢᵀλ_{i+1}, fᵢ = rᵢ + Sᵢx̄ᵢ +
+///    Bᵢᵀλ_{i+1}: O(Np·nx²), no allocation. This is all an LPV-EM iteration with constant A, B
+///    needs.
+///
+/// Condensed row order: for each stage i the nc_i polytopic rows, then one row per state
+/// component of stage i (i ≥ 1) with a finite x_lower or x_upper; then the terminal polytopic
+/// rows and the finite terminal state-bound components. Which state bounds are finite is part
+/// of the structure fixed by setup()/update_matrices().
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "gpmpc/qp/dense/model.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+
+namespace gpmpc::qp {
+
+/// Condensing workspace for one problem structure (Np, nx, nu, nc_i, finite state bounds).
+class Condenser {
+ public:
+  /// Validates `qp`, sizes the workspace and `out`, and condenses everything.
+  /// \throws std::invalid_argument from StageQp::validate().
+  void setup(const StageQp& qp, dense::Qp& out) {
+    qp.validate();
+    nx_ = qp.nx;
+    nu_ = qp.nu;
+    N_ = qp.horizon();
+    nc_.resize(static_cast<std::size_t>(N_ + 1));
+    row_offset_.resize(static_cast<std::size_t>(N_ + 2));
+    xrow_stage_.clear();
+    xrow_comp_.clear();
+    xrow_row_.clear();
+    Index rows = 0, max_nc = 0;
+    for (Index i = 0; i <= N_; ++i) {
+      const bool terminal = i == N_;
+      const Index nc = terminal ? qp.terminal.D.rows() : stage(qp, i).D.rows();
+      nc_[static_cast<std::size_t>(i)] = nc;
+      max_nc = std::max(max_nc, nc);
+      row_offset_[static_cast<std::size_t>(i)] = rows;
+      rows += nc;
+      if (i == 0) continue;
+      const VectorXd& xl = terminal ? qp.terminal.x_lower : stage(qp, i).x_lower;
+      const VectorXd& xu = terminal ? qp.terminal.x_upper : stage(qp, i).x_upper;
+      for (Index k = 0; k < nx_; ++k) {
+        if (std::isfinite(xl[k]) || std::isfinite(xu[k])) {
+          xrow_stage_.push_back(i);
+          xrow_comp_.push_back(k);
+          xrow_row_.push_back(rows);
+          ++rows;
+        }
+      }
+    }
+    m_ = rows;
+    const Index n = N_ * nu_;
+    Gamma_.setZero(N_ * nx_, n);
+    Y_.resize(nx_, nu_);
+    Ytmp_.resize(nx_, nu_);
+    Hij_.resize(nu_, nu_);
+    Xbar_.resize(nx_, N_ + 1);
+    lam_.resize(nx_);
+    lam_new_.resize(nx_);
+    tmp_x_.resize(nx_);
+    tmp_c_.resize(max_nc);
+    out.H.resize(n, n);
+    out.f.resize(n);
+    out.A.resize(m_, n);
+    out.lower.resize(m_);
+    out.upper.resize(m_);
+    out.lb.resize(n);
+    out.ub.resize(n);
+    is_set_up_ = true;
+    update_matrices(qp, out);
+  }
+
+  /// Re-condenses everything (H, A, then the vectors) for data with the structure of setup();
+  /// use it when A, B, Q, R, S, D or E changed.
+  /// \throws std::invalid_argument if the structure differs from setup().
+  void update_matrices(const StageQp& qp, dense::Qp& out) {
+    check_structure(qp);
+    const Index N = N_, nx = nx_, nu = nu_;
+    // Γ_{k,j} is stored in block row k − 1 (x_k, k = 1..N), block column j.
+    for (Index j = 0; j < N; ++j) {
+      Gamma_.block(j * nx, j * nu, nx, nu) = stage(qp, j).B;
+      for (Index k = j + 1; k < N; ++k)
+        Gamma_.block(k * nx, j * nu, nx, nu).noalias() =
+            stage(qp, k).A * Gamma_.block((k - 1) * nx, j * nu, nx, nu);
+    }
+    // H, column block j: backward recursion of Y = Σ_{k>i} (A_{k−1}⋯A_{i+1})ᵀ Q_k Γ_{k,j}.
+    for (Index j = 0; j < N; ++j) {
+      Y_.noalias() = qp.terminal.Q * gamma(N, j);
+      for (Index i = N - 1; i >= j; --i) {
+        const Stage& s = stage(qp, i);
+        Hij_.noalias() = s.B.transpose() * Y_;
+        if (i == j) {
+          Hij_ += s.R;
+        } else if (s.S.size() != 0) {
+          Hij_.noalias() += s.S * gamma(i, j);
+        }
+        out.H.block(i * nu, j * nu, nu, nu) = Hij_;
+        if (i != j) out.H.block(j * nu, i * nu, nu, nu) = Hij_.transpose();
+        if (i > j) {
+          Ytmp_.noalias() = s.Q * gamma(i, j);
+          Ytmp_.noalias() += s.A.transpose() * Y_;
+          Y_.swap(Ytmp_);
+        }
+      }
+    }
+    // Symmetrise exactly: the two triangles were computed by the same products, but R or S
+    // need not be bitwise symmetric in user data.
+    out.H = (0.5 * (out.H + out.H.transpose())).eval();
+    // A: polytopic rows D_i x_i + E_i u_i and state-bound rows.
+    out.A.setZero();
+    for (Index i = 0; i <= N; ++i) {
+      const Index nc = nc_[static_cast<std::size_t>(i)];
+      if (nc == 0) continue;
+      const Index r0 = row_offset_[static_cast<std::size_t>(i)];
+      const MatrixXd& D = i == N ? qp.terminal.D : stage(qp, i).D;
+      for (Index j = 0; j < i; ++j)
+        out.A.block(r0, j * nu, nc, nu).noalias() = D * gamma(i, j);
+      if (i < N) out.A.block(r0, i * nu, nc, nu) = stage(qp, i).E;
+    }
+    for (std::size_t t = 0; t < xrow_stage_.size(); ++t) {
+      const Index i = xrow_stage_[t], k = xrow_comp_[t], r = xrow_row_[t];
+      for (Index j = 0; j < i; ++j) out.A.block(r, j * nu, 1, nu) = gamma(i, j).row(k);
+    }
+    update_vectors(qp, out);
+  }
+
+  /// Re-condenses the parts that depend on (x₀, c, q, r and all bounds) only: f, constant,
+  /// lower, upper, lb, ub. A, B, Q, R, S, D, E must be those of the last update_matrices().
+  /// O(Np·nx²); does not allocate.
+  /// \throws std::invalid_argument if the structure (sizes, finite state bounds) changed.
+  void update_vectors(const StageQp& qp, dense::Qp& out) {
+    check_structure(qp);
+    const Index N = N_, nx = nx_, nu = nu_;
+    Xbar_.col(0) = qp.x0;
+    for (Index i = 0; i < N; ++i) {
+      const Stage& s = stage(qp, i);
+      Xbar_.col(i + 1) = s.c;
+      Xbar_.col(i + 1).noalias() += s.A * Xbar_.col(i);
+    }
+    tmp_x_.noalias() = qp.terminal.Q * Xbar_.col(N);
+    double constant = 0.5 * Xbar_.col(N).dot(tmp_x_) + qp.terminal.q.dot(Xbar_.col(N));
+    lam_ = tmp_x_ + qp.terminal.q;
+    for (Index i = N - 1; i >= 0; --i) {
+      const Stage& s = stage(qp, i);
+      auto fi = out.f.segment(i * nu, nu);
+      fi = s.r;
+      fi.noalias() += s.B.transpose() * lam_;
+      if (s.S.size() != 0) fi.noalias() += s.S * Xbar_.col(i);
+      tmp_x_.noalias() = s.Q * Xbar_.col(i);
+      constant += 0.5 * Xbar_.col(i).dot(tmp_x_) + s.q.dot(Xbar_.col(i));
+      lam_new_ = tmp_x_ + s.q;
+      lam_new_.noalias() += s.A.transpose() * lam_;
+      lam_.swap(lam_new_);
+      out.lb.segment(i * nu, nu) = s.u_lower;
+      out.ub.segment(i * nu, nu) = s.u_upper;
+    }
+    out.constant = constant;
+    for (Index i = 0; i <= N; ++i) {
+      const Index nc = nc_[static_cast<std::size_t>(i)];
+      if (nc == 0) continue;
+      const Index r0 = row_offset_[static_cast<std::size_t>(i)];
+      const MatrixXd& D = i == N ? qp.terminal.D : stage(qp, i).D;
+      const VectorXd& lo = i == N ? qp.terminal.lower : stage(qp, i).lower;
+      const VectorXd& up = i == N ? qp.terminal.upper : stage(qp, i).upper;
+      auto t = tmp_c_.head(nc);
+      t.noalias() = D * Xbar_.col(i);
+      out.lower.segment(r0, nc) = lo - t;
+      out.upper.segment(r0, nc) = up - t;
+    }
+    // A state bound that became finite after setup would have no row: refuse it. (One that
+    // became infinite just gives a row that can never be active.)
+    std::size_t t_check = 0;
+    for (Index i = 1; i <= N; ++i) {
+      const VectorXd& xl = i == N ? qp.terminal.x_lower : stage(qp, i).x_lower;
+      const VectorXd& xu = i == N ? qp.terminal.x_upper : stage(qp, i).x_upper;
+      for (Index k = 0; k < nx; ++k) {
+        const bool has_row = t_check < xrow_stage_.size() && xrow_stage_[t_check] == i &&
+                             xrow_comp_[t_check] == k;
+        if (has_row) {
+          ++t_check;
+        } else if (std::isfinite(xl[k]) || std::isfinite(xu[k])) {
+          throw std::invalid_argument(
+              "condensing: a state bound became finite after setup; call setup() again");
+        }
+      }
+    }
+    for (std::size_t t = 0; t < xrow_stage_.size(); ++t) {
+      const Index i = xrow_stage_[t], k = xrow_comp_[t];
+      const Index r = xrow_row_[t];
+      const VectorXd& xl = i == N ? qp.terminal.x_lower : stage(qp, i).x_lower;
+      const VectorXd& xu = i == N ? qp.terminal.x_upper : stage(qp, i).x_upper;
+      out.lower[r] = xl[k] - Xbar_(k, i);
+      out.upper[r] = xu[k] - Xbar_(k, i);
+    }
+  }
+
+  /// Number of condensed general rows m.
+  Index rows() const { return m_; }
+  /// Free response x̄ (nx × (Np+1)) of the last update_vectors(): the states at U = 0.
+  const MatrixXd& free_response() const { return Xbar_; }
+  /// Γ_{k,j} (nx×nu, k > j), the effect of u_j on x_k.
+  Eigen::Block<const MatrixXd> gamma(Index k, Index j) const { return Gamma_.block((k - 1) * nx_, j * nu_, nx_, nu_); }
+  /// Number of condensed state-bound rows; the t-th constrains component
+  /// state_bound_component(t) of x at stage state_bound_stage(t), in row state_bound_row(t).
+  std::size_t state_bound_count() const { return xrow_stage_.size(); }
+  Index state_bound_row(std::size_t t) const { return xrow_row_[t]; }
+  Index state_bound_stage(std::size_t t) const { return xrow_stage_[t]; }
+  Index state_bound_component(std::size_t t) const { return xrow_comp_[t]; }
+  /// First condensed row of the polytopic rows of stage i (i = Np: terminal).
+  Index polytope_row(Index i) const { return row_offset_[static_cast<std::size_t>(i)]; }
+
+ private:
+  static const Stage& stage(const StageQp& qp, Index i) {
+    return qp.stages[static_cast<std::size_t>(i)];
+  }
+  void check_structure(const StageQp& qp) const {
+    if (!is_set_up_) throw std::logic_error("Condenser used before setup");
+    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_)
+      throw std::invalid_argument("condensing: nx, nu or horizon differ from setup");
+    for (Index i = 0; i <= N_; ++i) {
+      const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
+      if (nc != nc_[static_cast<std::size_t>(i)])
+        throw std::invalid_argument("condensing: the number of polytopic rows of a stage "
+                                    "differs from setup");
+    }
+  }
+
+  Index nx_ = 0, nu_ = 0, N_ = 0, m_ = 0;
+  bool is_set_up_ = false;
+  std::vector<Index> nc_, row_offset_;
+  std::vector<Index> xrow_stage_, xrow_comp_, xrow_row_;
+  MatrixXd Gamma_;  ///< (Np·nx)×(Np·nu), block lower triangular Γ.
+  MatrixXd Y_, Ytmp_, Hij_, Xbar_;
+  VectorXd lam_, lam_new_, tmp_x_, tmp_c_;
+};
+
+}  // namespace gpmpc::qp

@@ -1,0 +1,192 @@
+/// \file
+/// The stage-structured (banded) MPC QP, eq. (27) of the method with the states kept as
+/// variables:
+///   min  Σ_{i<Np} ½xᵢᵀQᵢxᵢ + qᵢᵀxᵢ + ½uᵢᵀRᵢuᵢ + rᵢᵀuᵢ + uᵢᵀSᵢxᵢ  +  ½x_NᵀQ_N x_N + q_Nᵀx_N
+///   s.t. x_{i+1} = Aᵢxᵢ + Bᵢuᵢ + cᵢ,  x₀ given,
+///        lowerᵢ ≤ Dᵢxᵢ + Eᵢuᵢ ≤ upperᵢ,  u_lowerᵢ ≤ uᵢ ≤ u_upperᵢ,  x_lowerᵢ ≤ xᵢ ≤ x_upperᵢ,
+///        terminal: lower_N ≤ D_N x_N ≤ upper_N,  x_lower_N ≤ x_N ≤ x_upper_N.
+/// Stored per stage as small matrices; nothing horizon-sized.
+#pragma once
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "gpmpc/qp/common.hpp"
+
+namespace gpmpc::qp {
+
+/// Data of stage i (nx states, nu inputs, nc_i polytopic rows; nc_i may differ per stage).
+struct Stage {
+  MatrixXd A;         ///< nx×nx, dynamics x_{i+1} = A xᵢ + B uᵢ + c.
+  MatrixXd B;         ///< nx×nu.
+  VectorXd c;         ///< nx, affine term (the LPV c(p(i)) of eq. (23)).
+  MatrixXd Q;         ///< nx×nx, symmetric PSD state weight (Q₀ only adds a constant).
+  MatrixXd R;         ///< nu×nu, symmetric PD input weight.
+  MatrixXd S;         ///< nu×nx cross weight (cost term uᵀS x), or 0×0 for none.
+  VectorXd q;         ///< nx, linear state cost.
+  VectorXd r;         ///< nu, linear input cost.
+  MatrixXd D;         ///< nc×nx, polytopic rows on the state.
+  MatrixXd E;         ///< nc×nu, polytopic rows on the input.
+  VectorXd lower;     ///< nc, lower ≤ D x + E u (−∞ allowed).
+  VectorXd upper;     ///< nc, D x + E u ≤ upper (+∞ allowed).
+  VectorXd u_lower;   ///< nu, input box (±∞ allowed).
+  VectorXd u_upper;   ///< nu.
+  VectorXd x_lower;   ///< nx, state box; must be all −∞ at stage 0 (x₀ is given).
+  VectorXd x_upper;   ///< nx; must be all +∞ at stage 0.
+};
+
+/// Terminal data on x_N.
+struct TerminalStage {
+  MatrixXd Q;        ///< nx×nx, symmetric PSD terminal weight.
+  VectorXd q;        ///< nx.
+  MatrixXd D;        ///< nc_N×nx terminal polytope.
+  VectorXd lower;    ///< nc_N.
+  VectorXd upper;    ///< nc_N.
+  VectorXd x_lower;  ///< nx terminal box.
+  VectorXd x_upper;  ///< nx.
+};
+
+/// Stage-structured QP with horizon Np = stages.size().
+///
+/// Infeasibility: lower > upper in any field is not a setup error; it makes the condensed
+/// problem infeasible and the solver returns Status::infeasible.
+struct StageQp {
+  Index nx = 0;                ///< state dimension.
+  Index nu = 0;                ///< input dimension.
+  VectorXd x0;                 ///< nx, the given initial state.
+  std::vector<Stage> stages;   ///< Np stages.
+  TerminalStage terminal;
+
+  Index horizon() const { return static_cast<Index>(stages.size()); }
+
+  /// A problem of the given sizes with A = I, every other matrix and vector zero except
+  /// R = I, no polytopic rows (nc = 0) and infinite bounds: fill in what you need.
+  static StageQp sized(Index nx, Index nu, Index horizon) {
+    StageQp p;
+    p.nx = nx;
+    p.nu = nu;
+    p.x0 = VectorXd::Zero(nx);
+    p.stages.resize(static_cast<std::size_t>(horizon));
+    for (Stage& s : p.stages) {
+      s.A = MatrixXd::Identity(nx, nx);
+      s.B = MatrixXd::Zero(nx, nu);
+      s.c = VectorXd::Zero(nx);
+      s.Q = MatrixXd::Zero(nx, nx);
+      s.R = MatrixXd::Identity(nu, nu);
+      s.S.resize(0, 0);
+      s.q = VectorXd::Zero(nx);
+      s.r = VectorXd::Zero(nu);
+      s.D.resize(0, nx);
+      s.E.resize(0, nu);
+      s.lower.resize(0);
+      s.upper.resize(0);
+      s.u_lower = VectorXd::Constant(nu, -infinity);
+      s.u_upper = VectorXd::Constant(nu, infinity);
+      s.x_lower = VectorXd::Constant(nx, -infinity);
+      s.x_upper = VectorXd::Constant(nx, infinity);
+    }
+    p.terminal.Q = MatrixXd::Zero(nx, nx);
+    p.terminal.q = VectorXd::Zero(nx);
+    p.terminal.D.resize(0, nx);
+    p.terminal.lower.resize(0);
+    p.terminal.upper.resize(0);
+    p.terminal.x_lower = VectorXd::Constant(nx, -infinity);
+    p.terminal.x_upper = VectorXd::Constant(nx, infinity);
+    return p;
+  }
+
+  /// Checks sizes and values; the message names the stage and the field, e.g.
+  /// "stage QP: stage 3: B is 8×3, expected 8×4".
+  /// \throws std::invalid_argument
+  void validate() const {
+    if (nx <= 0 || nu <= 0) fail("", "nx and nu must be positive");
+    if (stages.empty()) fail("", "horizon must be at least 1");
+    vec("", "x0", x0, nx, false);
+    for (Index i = 0; i < horizon(); ++i) {
+      const Stage& s = stages[static_cast<std::size_t>(i)];
+      const std::string at = "stage " + std::to_string(i) + ": ";
+      mat(at, "A", s.A, nx, nx);
+      mat(at, "B", s.B, nx, nu);
+      vec(at, "c", s.c, nx, false);
+      mat(at, "Q", s.Q, nx, nx);
+      mat(at, "R", s.R, nu, nu);
+      if (s.S.size() != 0) mat(at, "S", s.S, nu, nx);
+      vec(at, "q", s.q, nx, false);
+      vec(at, "r", s.r, nu, false);
+      const Index nc = s.D.rows();
+      mat(at, "D", s.D, nc, nx);
+      mat(at, "E", s.E, nc, nu);
+      vec(at, "lower", s.lower, nc, true);
+      vec(at, "upper", s.upper, nc, true);
+      vec(at, "u_lower", s.u_lower, nu, true);
+      vec(at, "u_upper", s.u_upper, nu, true);
+      vec(at, "x_lower", s.x_lower, nx, true);
+      vec(at, "x_upper", s.x_upper, nx, true);
+      if (i == 0 && ((s.x_lower.array() > -infinity).any() || (s.x_upper.array() < infinity).any()))
+        fail(at, "x_lower/x_upper must be infinite at stage 0 (x0 is given, not a variable)");
+    }
+    const std::string at = "terminal: ";
+    mat(at, "Q", terminal.Q, nx, nx);
+    vec(at, "q", terminal.q, nx, false);
+    const Index nc = terminal.D.rows();
+    mat(at, "D", terminal.D, nc, nx);
+    vec(at, "lower", terminal.lower, nc, true);
+    vec(at, "upper", terminal.upper, nc, true);
+    vec(at, "x_lower", terminal.x_lower, nx, true);
+    vec(at, "x_upper", terminal.x_upper, nx, true);
+  }
+
+ private:
+  [[noreturn]] static void fail(const std::string& at, const std::string& what) {
+    throw std::invalid_argument("stage QP: " + at + what);
+  }
+  static void mat(const std::string& at, const char* name, const MatrixXd& M, Index rows,
+                  Index cols) {
+    if (M.rows() != rows || M.cols() != cols)
+      fail(at, std::string(name) + " is " + std::to_string(M.rows()) + "×" +
+                   std::to_string(M.cols()) + ", expected " + std::to_string(rows) + "×" +
+                   std::to_string(cols));
+    if (!M.allFinite()) fail(at, std::string(name) + " has a NaN or infinite entry");
+  }
+  static void vec(const std::string& at, const char* name, const VectorXd& v, Index size,
+                  bool infinite_ok) {
+    if (v.size() != size)
+      fail(at, std::string(name) + " has size " + std::to_string(v.size()) + ", expected " +
+                   std::to_string(size));
+    for (Index k = 0; k < size; ++k)
+      if (std::isnan(v[k]) || (!infinite_ok && std::isinf(v[k])))
+        fail(at, std::string(name) + " has a " + (std::isnan(v[k]) ? "NaN" : "infinite") +
+                     " entry at index " + std::to_string(k));
+  }
+};
+
+/// Simulates the dynamics of `qp` with inputs U = (u₀, …, u_{Np−1}) stacked (size Np·nu):
+/// X (nx × (Np+1)) gets x₀ … x_N.
+inline void simulate(const StageQp& qp, const Eigen::Ref<const VectorXd>& U, MatrixXd& X) {
+  const Index N = qp.horizon();
+  X.resize(qp.nx, N + 1);
+  X.col(0) = qp.x0;
+  for (Index i = 0; i < N; ++i) {
+    const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    X.col(i + 1).noalias() = s.A * X.col(i) + s.B * U.segment(i * qp.nu, qp.nu) + s.c;
+  }
+}
+
+/// Stage-wise cost of `qp` at inputs U (Np·nu) and the states X they produce (simulate()).
+inline double stage_cost(const StageQp& qp, const Eigen::Ref<const VectorXd>& U,
+                         const MatrixXd& X) {
+  double J = 0.0;
+  for (Index i = 0; i < qp.horizon(); ++i) {
+    const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    const VectorXd x = X.col(i);
+    const VectorXd u = U.segment(i * qp.nu, qp.nu);
+    J += 0.5 * x.dot(s.Q * x) + s.q.dot(x) + 0.5 * u.dot(s.R * u) + s.r.dot(u);
+    if (s.S.size() != 0) J += u.dot(s.S * x);
+  }
+  const VectorXd xN = X.col(qp.horizon());
+  return J + 0.5 * xN.dot(qp.terminal.Q * xN) + qp.terminal.q.dot(xN);
+}
+
+}  // namespace gpmpc::qp

@@ -1,0 +1,549 @@
+// Tests of the qp/ layer: stage-structured problem, condensing, dense dual active-set solver,
+// QP files. Optimality is checked through the KKT conditions, independently of the solver.
+
+// Every Eigen heap allocation inside a guarded region must fail the test, in Release too:
+// EIGEN_RUNTIME_NO_MALLOC turns allocations into eigen_assert failures, and eigen_assert is
+// made active (and reporting) here. Must precede every Eigen include.
+#include <cstdio>
+#include <cstdlib>
+void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int line);
+#define EIGEN_RUNTIME_NO_MALLOC
+#define eigen_assert(x)                                                    \
+  do {                                                                     \
+    if (!(x)) ::gpmpc_qp_test_eigen_assert_failed(#x, __FILE__, __LINE__); \
+  } while (false)
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <new>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+
+#include "gpmpc/qp/condensing.hpp"
+#include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+#include "support/random_qp.hpp"
+
+void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int line) {
+  std::fprintf(stderr, "eigen_assert failed: %s at %s:%d\n", what, file, line);
+  std::abort();
+}
+
+// ---- global operator new counter: solve() must not allocate ---------------------------------
+// GCC 12 flags free() on memory from the replaced operator new although the replacement does
+// allocate with malloc (a known false positive once the operators are inlined).
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+namespace {
+std::atomic<long> g_news{0};
+}
+void* operator new(std::size_t size) {
+  ++g_news;
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) {
+  ++g_news;
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace gpmpc::qp {
+namespace {
+
+using test::KnownQpOptions;
+using test::random_known_qp;
+
+/// Counts operator-new calls and forbids Eigen heap allocation while alive.
+class NoAllocationScope {
+ public:
+  NoAllocationScope() : start_(g_news.load()) { Eigen::internal::set_is_malloc_allowed(false); }
+  ~NoAllocationScope() { Eigen::internal::set_is_malloc_allowed(true); }
+  long count() const { return g_news.load() - start_; }
+
+ private:
+  long start_;
+};
+
+double inf_norm(const VectorXd& v) { return v.size() == 0 ? 0.0 : v.cwiseAbs().maxCoeff(); }
+
+/// KKT conditions of a dense QP at (x, y), relative tolerance tol:
+/// stationarity Hx + f + Aᵀy_rows + y_bounds = 0, primal feasibility, dual sign (y > 0 only at
+/// the upper side, y < 0 only at the lower side) and complementarity.
+::testing::AssertionResult kkt_holds(const dense::Qp& qp, const VectorXd& x,
+                                     const VectorXd& y_bounds, const VectorXd& y_rows,
+                                     double tol) {
+  std::ostringstream err;
+  const VectorXd Hx = qp.H * x, Aty = qp.A.transpose() * y_rows;
+  const VectorXd grad = Hx + qp.f + Aty + y_bounds;
+  const double scale =
+      1.0 + std::max({inf_norm(Hx), inf_norm(qp.f), inf_norm(Aty), inf_norm(y_bounds)});
+  if (inf_norm(grad) > tol * scale)
+    err << "stationarity residual " << inf_norm(grad) << " (scale " << scale << "); ";
+  const double yscale = 1.0 + std::max(inf_norm(y_bounds), inf_norm(y_rows));
+  auto check = [&](const char* what, Index i, double v, double lo, double up, double y) {
+    const double tl = tol * (1.0 + std::abs(lo)), tu = tol * (1.0 + std::abs(up));
+    if (v < lo - tl || v > up + tu)
+      err << what << " " << i << " infeasible: " << lo << " <= " << v << " <= " << up << "; ";
+    if (y > tol * yscale && !(std::abs(v - up) <= tu))
+      err << what << " " << i << " has y = " << y << " > 0 but is not at its upper bound (gap "
+          << up - v << "); ";
+    if (y < -tol * yscale && !(std::abs(v - lo) <= tl))
+      err << what << " " << i << " has y = " << y << " < 0 but is not at its lower bound (gap "
+          << v - lo << "); ";
+  };
+  const VectorXd Ax = qp.A * x;
+  for (Index i = 0; i < qp.n(); ++i) check("bound", i, x[i], qp.lb[i], qp.ub[i], y_bounds[i]);
+  for (Index i = 0; i < qp.m(); ++i) check("row", i, Ax[i], qp.lower[i], qp.upper[i], y_rows[i]);
+  if (err.str().empty()) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << err.str();
+}
+
+::testing::AssertionResult kkt_holds(const dense::Qp& qp, const dense::Result& r, double tol) {
+  return kkt_holds(qp, r.x, r.y_bounds, r.y_rows, tol);
+}
+
+// ---- dense solver ----------------------------------------------------------------------------
+
+TEST(DenseSolver, UnconstrainedEqualsMinusHinvF) {
+  std::mt19937_64 rng(11);
+  dense::Qp qp = dense::Qp::sized(30, 0);
+  qp.H = test::random_spd(rng, 30, 0.1);
+  qp.f = test::qp_normal_matrix(rng, 30, 1);
+  dense::Solver solver(qp);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  const VectorXd expected = -qp.H.llt().solve(qp.f);
+  EXPECT_LE((solver.result().x - expected).norm(), 1e-12 * (1.0 + expected.norm()));
+  EXPECT_EQ(solver.result().iterations, 1);
+  EXPECT_EQ(solver.result().active.size(), 0);
+  const VectorXd& x = solver.result().x;
+  EXPECT_NEAR(solver.result().objective, 0.5 * x.dot(qp.H * x) + qp.f.dot(x), 1e-10);
+}
+
+struct KnownCase {
+  Index n, m;
+  KnownQpOptions options;
+  const char* name;
+};
+
+class DenseKnown : public ::testing::TestWithParam<KnownCase> {};
+
+TEST_P(DenseKnown, MatchesKnownSolutionAndKkt) {
+  const KnownCase& c = GetParam();
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    std::mt19937_64 rng(1000 * seed + static_cast<std::uint64_t>(c.n + 7 * c.m));
+    const test::KnownQp k = random_known_qp(rng, c.n, c.m, c.options);
+    dense::Solver solver(k.qp);
+    const Status status = solver.solve();
+    ASSERT_EQ(status, Status::optimal) << c.name << " seed " << seed;
+    const dense::Result& r = solver.result();
+    EXPECT_TRUE(kkt_holds(k.qp, r, 1e-8)) << c.name << " seed " << seed;
+    // The solution is unique (H ≻ 0), so it must be the one the QP was built around.
+    EXPECT_LE(inf_norm(r.x - k.x), 1e-7 * (1.0 + inf_norm(k.x))) << c.name << " seed " << seed;
+    EXPECT_TRUE(r.x.allFinite());
+    // The built-in multipliers are a valid KKT certificate too (checks the checker).
+    EXPECT_TRUE(kkt_holds(k.qp, k.x, k.y_bounds, k.y_rows, 1e-10));
+  }
+}
+
+KnownQpOptions options_with(double pu, double pl, double pw, double pe, Index dup = 0) {
+  KnownQpOptions o;
+  o.p_upper = pu;
+  o.p_lower = pl;
+  o.p_weak = pw;
+  o.p_equality = pe;
+  o.duplicated_rows = dup;
+  return o;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    RandomQps, DenseKnown,
+    ::testing::Values(KnownCase{5, 3, options_with(0.15, 0.15, 0.05, 0.05), "small"},
+                      KnownCase{20, 10, options_with(0.15, 0.15, 0.05, 0.05), "medium"},
+                      KnownCase{60, 80, options_with(0.15, 0.15, 0.05, 0.05), "more rows"},
+                      KnownCase{200, 100, options_with(0.15, 0.15, 0.05, 0.05), "large"},
+                      KnownCase{40, 40, options_with(0.35, 0.35, 0.0, 0.0), "many active"},
+                      KnownCase{30, 60, options_with(0.3, 0.3, 0.2, 0.0), "more active than n"},
+                      KnownCase{40, 30, options_with(0.1, 0.1, 0.3, 0.0), "weakly active"},
+                      KnownCase{40, 30, options_with(0.05, 0.05, 0.0, 0.4), "equality rows"},
+                      KnownCase{40, 40, options_with(0.2, 0.2, 0.1, 0.1, 15), "duplicated rows"},
+                      KnownCase{10, 0, options_with(0.3, 0.3, 0.1, 0.1), "bounds only"}),
+    [](const ::testing::TestParamInfo<KnownCase>& info) {
+      std::string s = info.param.name;
+      for (char& ch : s)
+        if (ch == ' ') ch = '_';
+      return s;
+    });
+
+TEST(DenseSolver, WarmStartFromOptimalActiveSetTakesOneIteration) {
+  std::mt19937_64 rng(21);
+  const test::KnownQp k = random_known_qp(rng, 50, 40, options_with(0.2, 0.2, 0.0, 0.05));
+  dense::Solver solver(k.qp);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  const dense::Result cold = solver.result();
+  ASSERT_GT(cold.iterations, 5);
+  ASSERT_EQ(solver.solve(cold.active), Status::optimal);
+  const dense::Result& warm = solver.result();
+  EXPECT_LE(warm.iterations, 2);
+  EXPECT_LE(inf_norm(warm.x - cold.x), 1e-10 * (1.0 + inf_norm(cold.x)));
+  EXPECT_TRUE(kkt_holds(k.qp, warm, 1e-8));
+}
+
+TEST(DenseSolver, WarmStartAfterPerturbationIsOptimalAndCheaper) {
+  std::mt19937_64 rng(22);
+  test::KnownQp k = random_known_qp(rng, 60, 40, options_with(0.25, 0.25, 0.0, 0.0));
+  dense::Solver solver(k.qp);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  const ActiveSet previous = solver.result().active;
+  k.qp.f += 0.01 * test::qp_normal_matrix(rng, 60, 1);
+  k.qp.upper.array() += 0.01;
+  solver.update_vectors(k.qp);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  const dense::Result cold = solver.result();
+  ASSERT_EQ(solver.solve(previous), Status::optimal);
+  EXPECT_TRUE(kkt_holds(k.qp, solver.result(), 1e-8));
+  EXPECT_LE(inf_norm(solver.result().x - cold.x), 1e-9 * (1.0 + inf_norm(cold.x)));
+  EXPECT_LT(solver.result().iterations, cold.iterations);
+}
+
+TEST(DenseSolver, WarmStartWithWrongActiveSetStillOptimal) {
+  std::mt19937_64 rng(23);
+  const test::KnownQp k = random_known_qp(rng, 30, 30, options_with(0.2, 0.2, 0.05, 0.05, 5));
+  dense::Solver solver(k.qp);
+  ActiveSet wrong;
+  wrong.bounds.assign(30, Side::upper);  // all bounds at their upper side: mostly wrong
+  wrong.rows.assign(30, Side::lower);
+  ASSERT_EQ(solver.solve(wrong), Status::optimal);
+  EXPECT_TRUE(kkt_holds(k.qp, solver.result(), 1e-8));
+  EXPECT_LE(inf_norm(solver.result().x - k.x), 1e-7 * (1.0 + inf_norm(k.x)));
+}
+
+TEST(DenseSolver, ContradictoryRowsAreInfeasible) {
+  dense::Qp qp = dense::Qp::sized(1, 2);
+  qp.A << 1.0, 1.0;
+  qp.upper[0] = -1.0;  // x ≤ −1
+  qp.lower[1] = 1.0;   // x ≥ 1
+  dense::Solver solver(qp);
+  EXPECT_EQ(solver.solve(), Status::infeasible);
+  EXPECT_TRUE(solver.result().x.allFinite());
+}
+
+TEST(DenseSolver, RowAgainstBoundsIsInfeasible) {
+  std::mt19937_64 rng(31);
+  dense::Qp qp = dense::Qp::sized(5, 1);
+  qp.H = test::random_spd(rng, 5, 0.1);
+  qp.f = test::qp_normal_matrix(rng, 5, 1);
+  qp.A.setOnes();
+  qp.upper[0] = -1.0;      // Σx ≤ −1
+  qp.lb.setZero();         // x ≥ 0
+  dense::Solver solver(qp);
+  EXPECT_EQ(solver.solve(), Status::infeasible);
+  EXPECT_TRUE(solver.result().x.allFinite());
+}
+
+TEST(DenseSolver, LowerAboveUpperIsInfeasible) {
+  dense::Qp qp = dense::Qp::sized(3, 1);
+  qp.A << 1.0, 2.0, 3.0;
+  qp.lower[0] = 1.0;
+  qp.upper[0] = 0.0;
+  dense::Solver solver(qp);
+  EXPECT_EQ(solver.solve(), Status::infeasible);
+  qp.lower[0] = -1.0;
+  solver.update_vectors(qp);
+  EXPECT_EQ(solver.solve(), Status::optimal);
+  qp.lb[1] = 2.0;
+  qp.ub[1] = 1.0;
+  solver.update_vectors(qp);
+  EXPECT_EQ(solver.solve(), Status::infeasible);
+}
+
+TEST(DenseSolver, IterationLimitIsReported) {
+  std::mt19937_64 rng(41);
+  const test::KnownQp k = random_known_qp(rng, 40, 40, options_with(0.3, 0.3, 0.0, 0.0));
+  Settings s;
+  s.max_iterations = 3;
+  dense::Solver solver(k.qp, s);
+  EXPECT_EQ(solver.solve(), Status::max_iterations);
+  EXPECT_EQ(solver.result().iterations, 3);
+  EXPECT_TRUE(solver.result().x.allFinite());
+  s.max_iterations = 1000;
+  solver.set_settings(s);
+  EXPECT_EQ(solver.solve(), Status::optimal);
+}
+
+TEST(DenseSolver, RejectsBadProblems) {
+  dense::Qp qp = dense::Qp::sized(2, 1);
+  qp.H(0, 0) = -1.0;
+  EXPECT_THROW(dense::Solver{qp}, std::invalid_argument);
+  qp = dense::Qp::sized(2, 1);
+  qp.f[1] = std::nan("");
+  try {
+    dense::Solver solver(qp);
+    FAIL() << "NaN in f accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("f"), std::string::npos) << e.what();
+  }
+  qp = dense::Qp::sized(2, 1);
+  qp.lower.resize(3);
+  EXPECT_THROW(dense::Solver{qp}, std::invalid_argument);
+  dense::Solver unset;
+  EXPECT_EQ(unset.solve(), Status::not_set_up);
+}
+
+TEST(DenseSolver, SolveDoesNotAllocate) {
+  std::mt19937_64 rng(51);
+  test::KnownQp k = random_known_qp(rng, 80, 60, options_with(0.2, 0.2, 0.05, 0.05, 5));
+  dense::Solver solver(k.qp);
+  ActiveSet previous;
+  {
+    NoAllocationScope guard;
+    ASSERT_EQ(solver.solve(), Status::optimal);
+    EXPECT_EQ(guard.count(), 0);
+  }
+  previous = solver.result().active;
+  k.qp.f += 0.01 * test::qp_normal_matrix(rng, 80, 1);
+  {
+    NoAllocationScope guard;
+    solver.update_vectors(k.qp);
+    ASSERT_EQ(solver.solve(previous), Status::optimal);
+    EXPECT_EQ(guard.count(), 0);
+  }
+  // The guard itself works: an allocating call is counted.
+  {
+    NoAllocationScope guard;
+    std::vector<int>* v = new std::vector<int>(3);
+    EXPECT_GT(guard.count(), 0);
+    delete v;
+  }
+}
+
+// ---- stage QP and condensing -----------------------------------------------------------------
+
+TEST(StageQp, ValidationNamesStageAndField) {
+  std::mt19937_64 rng(61);
+  StageQp p = test::random_stage_qp(rng, 3, 2, 5);
+  EXPECT_NO_THROW(p.validate());
+  p.stages[3].B.resize(3, 3);
+  try {
+    p.validate();
+    FAIL() << "bad B accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("stage 3: B is 3×3, expected 3×2"), std::string::npos)
+        << e.what();
+  }
+  p = test::random_stage_qp(rng, 3, 2, 5);
+  p.stages[2].c[1] = std::nan("");
+  try {
+    p.validate();
+    FAIL() << "NaN accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("stage 2: c has a NaN"), std::string::npos) << e.what();
+  }
+  p = test::random_stage_qp(rng, 3, 2, 5);
+  p.terminal.lower.resize(7);
+  EXPECT_THROW(p.validate(), std::invalid_argument);
+  p = test::random_stage_qp(rng, 3, 2, 5);
+  p.stages[0].x_lower[0] = -1.0;
+  EXPECT_THROW(p.validate(), std::invalid_argument);
+}
+
+TEST(Condensing, CostAndConstraintsMatchStagewiseSimulation) {
+  std::mt19937_64 rng(71);
+  for (int trial = 0; trial < 5; ++trial) {
+    const Index nx = 2 + trial, nu = 1 + trial % 3, N = 4 + 3 * trial;
+    const StageQp p = test::random_stage_qp(rng, nx, nu, N);
+    Condenser condenser;
+    dense::Qp d;
+    condenser.setup(p, d);
+    EXPECT_NO_THROW(d.validate());
+    const VectorXd U = test::qp_normal_matrix(rng, N * nu, 1);
+    MatrixXd X;
+    simulate(p, U, X);
+    const double J = stage_cost(p, U, X);
+    const double Jc = 0.5 * U.dot(d.H * U) + d.f.dot(U) + d.constant;
+    EXPECT_NEAR(Jc, J, 1e-10 * (1.0 + std::abs(J))) << "trial " << trial;
+    const VectorXd AU = d.A * U;
+    const MatrixXd& xbar = condenser.free_response();
+    for (Index i = 0; i <= N; ++i) {
+      const bool term = i == N;
+      const MatrixXd& D = term ? p.terminal.D : p.stages[static_cast<std::size_t>(i)].D;
+      const VectorXd& up = term ? p.terminal.upper : p.stages[static_cast<std::size_t>(i)].upper;
+      VectorXd v = D * X.col(i);
+      if (!term) v += p.stages[static_cast<std::size_t>(i)].E * U.segment(i * nu, nu);
+      const Index r0 = condenser.polytope_row(i);
+      for (Index k = 0; k < D.rows(); ++k) {
+        // Condensed row + the bound shift it absorbed = stage-wise constraint value.
+        EXPECT_NEAR(AU[r0 + k] + (up[k] - d.upper[r0 + k]), v[k], 1e-10 * (1.0 + std::abs(v[k])));
+        EXPECT_NEAR(up[k] - d.upper[r0 + k], (D * xbar.col(i))[k], 1e-12 * (1 + std::abs(up[k])));
+      }
+    }
+    ASSERT_GT(condenser.state_bound_count(), 0u);
+    for (std::size_t t = 0; t < condenser.state_bound_count(); ++t) {
+      const Index i = condenser.state_bound_stage(t), k = condenser.state_bound_component(t);
+      const Index r = condenser.state_bound_row(t);
+      EXPECT_NEAR(AU[r] + xbar(k, i), X(k, i), 1e-10 * (1.0 + std::abs(X(k, i))));
+    }
+    for (Index i = 0; i < N; ++i) {
+      EXPECT_EQ(d.lb.segment(i * nu, nu), p.stages[static_cast<std::size_t>(i)].u_lower);
+      EXPECT_EQ(d.ub.segment(i * nu, nu), p.stages[static_cast<std::size_t>(i)].u_upper);
+    }
+  }
+}
+
+TEST(Condensing, UnconstrainedSolutionEqualsRiccatiLqr) {
+  std::mt19937_64 rng(81);
+  const Index nx = 4, nu = 2, N = 20;
+  StageQp p = StageQp::sized(nx, nu, N);
+  // Spectral radius pinned at 1.05 (mildly unstable, like a real plant): a random A with
+  // radius 1.5 makes cond(H) ~ 1e8 over 20 steps, and then neither reference is accurate.
+  MatrixXd A = MatrixXd::Identity(nx, nx) + 0.2 * test::qp_normal_matrix(rng, nx, nx);
+  A *= 1.05 / Eigen::EigenSolver<MatrixXd>(A).eigenvalues().cwiseAbs().maxCoeff();
+  const MatrixXd B = test::qp_normal_matrix(rng, nx, nu);
+  const MatrixXd Q = test::random_spd(rng, nx, 0.1), R = test::random_spd(rng, nu, 0.5);
+  for (Stage& s : p.stages) {
+    s.A = A;
+    s.B = B;
+    s.Q = Q;
+    s.R = R;
+  }
+  p.terminal.Q = test::random_spd(rng, nx, 1.0);
+  p.x0 = test::qp_normal_matrix(rng, nx, 1);
+  // Backward Riccati recursion, then the closed-loop rollout u_i = −K_i x_i.
+  std::vector<MatrixXd> K(static_cast<std::size_t>(N));
+  MatrixXd P = p.terminal.Q;
+  for (Index i = N - 1; i >= 0; --i) {
+    const MatrixXd Ki = (R + B.transpose() * P * B).ldlt().solve(B.transpose() * P * A);
+    P = Q + A.transpose() * P * (A - B * Ki);
+    P = (0.5 * (P + P.transpose())).eval();
+    K[static_cast<std::size_t>(i)] = Ki;
+  }
+  VectorXd U_lqr(N * nu), x = p.x0;
+  for (Index i = 0; i < N; ++i) {
+    U_lqr.segment(i * nu, nu) = -K[static_cast<std::size_t>(i)] * x;
+    x = A * x + B * U_lqr.segment(i * nu, nu);
+  }
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(p, d);
+  dense::Solver solver(d);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  EXPECT_LE(inf_norm(solver.result().x - U_lqr), 1e-9 * (1.0 + inf_norm(U_lqr)));
+  // The optimal cost is ½x₀ᵀP₀x₀.
+  EXPECT_NEAR(solver.result().objective, 0.5 * p.x0.dot(P * p.x0), 1e-9 * p.x0.squaredNorm());
+}
+
+TEST(Condensing, VectorUpdateEqualsFullCondensing) {
+  std::mt19937_64 rng(91);
+  StageQp p = test::random_stage_qp(rng, 5, 2, 12);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(p, d);
+  // Change only what LPV-EM changes: x0, c, linear costs, bounds.
+  p.x0 = test::qp_normal_matrix(rng, 5, 1);
+  for (Stage& s : p.stages) {
+    s.c = test::qp_normal_matrix(rng, 5, 1);
+    s.q = test::qp_normal_matrix(rng, 5, 1);
+    s.r = test::qp_normal_matrix(rng, 2, 1);
+    s.upper.array() += 0.1;
+    s.u_lower.array() -= 0.05;
+  }
+  p.stages[4].x_lower[0] -= 0.2;
+  {
+    NoAllocationScope guard;
+    condenser.update_vectors(p, d);
+    EXPECT_EQ(guard.count(), 0);
+  }
+  Condenser fresh;
+  dense::Qp e;
+  fresh.setup(p, e);
+  EXPECT_EQ(d.H, e.H);
+  EXPECT_EQ(d.A, e.A);
+  EXPECT_LE(inf_norm(d.f - e.f), 1e-13 * (1.0 + inf_norm(e.f)));
+  EXPECT_EQ(d.lb, e.lb);
+  EXPECT_EQ(d.ub, e.ub);
+  EXPECT_NEAR(d.constant, e.constant, 1e-12 * (1.0 + std::abs(e.constant)));
+  for (Index r = 0; r < d.m(); ++r) {
+    EXPECT_DOUBLE_EQ(d.lower[r], e.lower[r]);
+    EXPECT_DOUBLE_EQ(d.upper[r], e.upper[r]);
+  }
+  // A state bound that appears after setup has no row: refused.
+  p.stages[5].x_upper[2] = 1.0;
+  EXPECT_THROW(condenser.update_vectors(p, d), std::invalid_argument);
+}
+
+TEST(Condensing, RandomStageQpsSolveToKkt) {
+  std::mt19937_64 rng(101);
+  for (int trial = 0; trial < 6; ++trial) {
+    test::RandomStageOptions o;
+    o.tightness = trial % 2 == 0 ? 0.05 : 0.3;  // tight margins: many active constraints
+    const StageQp p = test::random_stage_qp(rng, 4, 2, 10 + 5 * trial, o);
+    Condenser condenser;
+    dense::Qp d;
+    condenser.setup(p, d);
+    dense::Solver solver(d);
+    ASSERT_EQ(solver.solve(), Status::optimal) << "trial " << trial;
+    EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8)) << "trial " << trial;
+    EXPECT_GT(solver.result().active.size(), 0);
+  }
+}
+
+TEST(Condensing, InfeasibleStageProblemIsReported) {
+  StageQp p = StageQp::sized(1, 1, 3);
+  for (Stage& s : p.stages) {
+    s.A(0, 0) = 1.0;
+    s.B(0, 0) = 1.0;
+    s.u_lower[0] = -1.0;
+    s.u_upper[0] = 1.0;
+  }
+  p.terminal.x_lower[0] = 10.0;  // three steps of |u| ≤ 1 cannot reach x ≥ 10 from 0
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(p, d);
+  dense::Solver solver(d);
+  EXPECT_EQ(solver.solve(), Status::infeasible);
+  p.terminal.x_lower[0] = 2.5;
+  condenser.update_vectors(p, d);
+  solver.update_vectors(d);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
+}
+
+TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
+  std::mt19937_64 rng(111);
+  StageQp p = test::qarm_stage_qp(rng);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(p, d);
+  dense::Solver solver(d);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  EXPECT_GT(solver.result().active.size(), 4);
+  EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
+  ActiveSet previous = solver.result().active;
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (int it = 0; it < 5; ++it) {
+    for (Stage& s : p.stages) {
+      for (Index k = 0; k < p.nx; ++k) s.c[k] = 1e-3 * n01(rng);
+      s.u_upper.setConstant(10.0 - 0.2 * std::abs(n01(rng)));
+    }
+    {
+      NoAllocationScope guard;
+      condenser.update_vectors(p, d);
+      solver.update_vectors(d);
+      ASSERT_EQ(solver.solve(previous), Status::optimal);
+      EXPECT_EQ(guard.count(), 0);
+    }
+    EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
+    previous = solver.result().active;
+  }
+}
+
+}  // namespace
+}  // namespace gpmpc::qp
