@@ -1,1 +1,685 @@
+// Tests of MomentEvaluator (method.md §3, eq. (9)–(10)) against independent references:
+// Monte Carlo sampling of w and of the GP posterior, finite differences, closed-form limits.
+#include "gpmpc/moments/evaluator.hpp"
+
 #include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <atomic>
+#include <cerrno>
+#include <cstdlib>
+#include <limits>
+#include <new>
+#include <random>
+#include <unsupported/Eigen/AutoDiff>
+
+#include "support/random_models.hpp"
+
+// ---------------------------------------------------------------------------------------------
+// Allocation counter for the no-allocation test. Eigen allocates with std::malloc, the standard
+// library with operator new: count both. malloc is interposed through glibc's __libc_* entry
+// points except under AddressSanitizer, which owns malloc (there only operator new is counted).
+namespace {
+std::atomic<bool> g_count_allocations{false};
+std::atomic<long> g_allocations{0};
+void note_allocation() {
+  if (g_count_allocations.load(std::memory_order_relaxed)) ++g_allocations;
+}
+}  // namespace
+
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
+#define GPMPC_TEST_COUNTS_MALLOC 1
+extern "C" {
+void* __libc_malloc(std::size_t);
+void __libc_free(void*);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void* __libc_valloc(std::size_t);
+void* __libc_pvalloc(std::size_t);
+void* malloc(std::size_t n) noexcept {
+  note_allocation();
+  return __libc_malloc(n);
+}
+void free(void* p) noexcept { __libc_free(p); }
+void* calloc(std::size_t a, std::size_t b) noexcept {
+  note_allocation();
+  return __libc_calloc(a, b);
+}
+void* realloc(void* p, std::size_t n) noexcept {
+  note_allocation();
+  return __libc_realloc(p, n);
+}
+void* memalign(std::size_t a, std::size_t n) noexcept {
+  note_allocation();
+  return __libc_memalign(a, n);
+}
+void* aligned_alloc(std::size_t a, std::size_t n) noexcept {
+  note_allocation();
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void** p, std::size_t a, std::size_t n) noexcept {
+  note_allocation();
+  void* r = __libc_memalign(a, n);
+  if (!r) return ENOMEM;
+  *p = r;
+  return 0;
+}
+void* valloc(std::size_t n) noexcept {
+  note_allocation();
+  return __libc_valloc(n);
+}
+void* pvalloc(std::size_t n) noexcept {
+  note_allocation();
+  return __libc_pvalloc(n);
+}
+}
+#else
+#define GPMPC_TEST_COUNTS_MALLOC 0
+#endif
+
+void* operator new(std::size_t n) {
+  note_allocation();
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  note_allocation();
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  note_allocation();
+  return std::malloc(n ? n : 1);
+}
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  note_allocation();
+  return std::malloc(n ? n : 1);
+}
+void* operator new(std::size_t n, std::align_val_t a) {
+  note_allocation();
+  void* p = nullptr;
+  if (posix_memalign(&p, static_cast<std::size_t>(a), n ? n : 1) != 0) throw std::bad_alloc();
+  return p;
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+namespace gpmpc {
+namespace {
+
+using test::random_covariance;
+using test::random_feedback_covariance;
+using test::random_gp_model;
+using test::random_vector;
+using test::RandomGpOptions;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+
+Moments evaluate_or_fail(MomentEvaluator& ev, MomentMethod m, const VectorXd& mu,
+                         const MatrixXd& cov) {
+  Moments out = ev.make_result();
+  const MomentStatus s = ev.evaluate(m, mu, cov, out);
+  EXPECT_EQ(s, MomentStatus::success) << to_string(s);
+  return out;
+}
+
+double min_eigenvalue(const MatrixXd& m) {
+  return Eigen::SelfAdjointEigenSolver<MatrixXd>(m, Eigen::EigenvaluesOnly).eigenvalues()[0];
+}
+
+// ---------------------------------------------------------------------------------------------
+// Monte Carlo reference: w ~ N(μw, Σw), then z_i = μGP,i(w) + σGP,i(w) ξ_i with independent
+// ξ_i ~ N(0, 1): given w the outputs are independent GPs; σ² is the latent variance, plus σv,i²
+// with Noise::include. Batched: the kernel matrices of a batch come from one GEMM.
+struct Samples {
+  MatrixXd w;  // n × D
+  MatrixXd z;  // n × nz
+};
+
+Samples sample_moments(const GpModel& model, const VectorXd& mu, const MatrixXd& cov, Noise noise,
+                       Index n, std::mt19937_64& rng) {
+  const Index dim = model.input_dim(), nz = model.output_dim();
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> es(cov);
+  const MatrixXd factor =
+      es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();  // Σ = FFᵀ
+  Samples s{MatrixXd(n, dim), MatrixXd(n, nz)};
+  const Index batch = 2000;
+  for (Index b0 = 0; b0 < n; b0 += batch) {
+    const Index nb = std::min(batch, n - b0);
+    MatrixXd w = factor * test::random_normal_matrix(rng, dim, nb);  // D × nb
+    w.colwise() += mu;
+    s.w.middleRows(b0, nb) = w.transpose();
+    const MatrixXd xi = test::random_normal_matrix(rng, nz, nb);
+    for (Index i = 0; i < nz; ++i) {
+      const GpOutput& o = model.output(i);
+      const auto& h = o.hyperparameters();
+      VectorXd mean = VectorXd::Zero(nb);
+      VectorXd var = VectorXd::Constant(nb, h.signal_variance());
+      if (o.size() > 0) {
+        const VectorXd inv_ell = h.lengthscales.cwiseInverse();
+        const MatrixXd ws = inv_ell.asDiagonal() * w;                            // D × nb
+        const MatrixXd xs = inv_ell.asDiagonal() * o.inputs().transpose();       // D × N
+        MatrixXd k = -2.0 * xs.transpose() * ws;                                  // N × nb
+        k.colwise() += xs.colwise().squaredNorm().transpose();
+        k.rowwise() += ws.colwise().squaredNorm();
+        k = (h.signal_variance() * (-0.5 * k.array()).exp()).matrix();
+        mean = k.transpose() * o.beta();
+        o.cholesky_lower().triangularView<Eigen::Lower>().solveInPlace(k);
+        var.array() -= k.colwise().squaredNorm().transpose().array();
+        var = var.cwiseMax(0.0);
+      }
+      if (noise == Noise::include) var.array() += h.noise_variance();
+      s.z.col(i).segment(b0, nb) = mean.array() + var.array().sqrt() * xi.row(i).transpose().array();
+    }
+  }
+  return s;
+}
+
+// Compares moments with the sample estimates. Every check is 5 standard errors: for a mean,
+// sd/√n with sd the sample standard deviation; for a covariance, the sample standard deviation
+// of the products (x − x̄)(y − ȳ) over √n. By the CLT a 5σ check fails falsely with probability
+// ~6e-7; the seeds are fixed anyway. Returns the number of failed checks (0 = consistent).
+int count_monte_carlo_mismatches(const Samples& s, const Moments& m, bool report) {
+  const double n = static_cast<double>(s.w.rows());
+  const Index dim = s.w.cols(), nz = s.z.cols();
+  const MatrixXd wc = s.w.rowwise() - s.w.colwise().mean();
+  const MatrixXd zc = s.z.rowwise() - s.z.colwise().mean();
+  int bad = 0;
+  auto check = [&](const char* what, Index r, Index c, double estimate, double se, double value) {
+    if (std::abs(estimate - value) <= 5 * se) return;
+    ++bad;
+    if (report)
+      ADD_FAILURE() << what << "(" << r << "," << c << "): evaluator " << value
+                    << ", Monte Carlo " << estimate << " ± " << se << " (5σ = " << 5 * se << ")";
+  };
+  for (Index i = 0; i < nz; ++i) {
+    const double sd = std::sqrt(zc.col(i).squaredNorm() / (n - 1));
+    check("mean", i, 0, s.z.col(i).mean(), sd / std::sqrt(n), m.mean[i]);
+  }
+  auto cov_check = [&](const char* what, Index r, Index c, const VectorXd& x, const VectorXd& y,
+                       double value) {
+    const VectorXd prod = x.cwiseProduct(y);
+    const double est = prod.sum() / (n - 1);
+    const double sd = std::sqrt((prod.array() - prod.mean()).square().sum() / (n - 1));
+    check(what, r, c, est, sd / std::sqrt(n), value);
+  };
+  for (Index i = 0; i < nz; ++i)
+    for (Index j = i; j < nz; ++j) cov_check("cov", i, j, zc.col(i), zc.col(j), m.cov(i, j));
+  for (Index d = 0; d < dim; ++d)
+    for (Index i = 0; i < nz; ++i)
+      cov_check("cross_cov", d, i, wc.col(d), zc.col(i), m.cross_cov(d, i));
+  return bad;
+}
+
+struct MonteCarloCase {
+  const char* name;
+  Index dim;
+  std::vector<Index> sizes;
+  Index nx;  // Σw rank-deficient feedback form with nu = dim − nx when nx < dim
+  double cov_scale;
+  Noise noise;
+  std::uint64_t seed;
+  bool taylor_must_fail;  // strongly nonlinear: the MC check must be able to reject Taylor
+};
+
+void PrintTo(const MonteCarloCase& c, std::ostream* os) { *os << c.name; }
+
+class ExactMonteCarlo : public ::testing::TestWithParam<MonteCarloCase> {};
+
+TEST_P(ExactMonteCarlo, AgreesWithSamplingOfInputAndPosterior) {
+  const MonteCarloCase& c = GetParam();
+  std::mt19937_64 rng(c.seed);
+  const GpModel model = random_gp_model(rng, c.dim, c.sizes);
+  const double ell = std::sqrt(static_cast<double>(c.dim));  // typical lengthscale
+  const VectorXd mu = random_vector(rng, c.dim, 1.0);
+  const MatrixXd cov = c.nx < c.dim
+                           ? random_feedback_covariance(rng, c.nx, c.dim - c.nx, c.cov_scale * ell)
+                           : random_covariance(rng, c.dim, c.dim, c.cov_scale * ell);
+  MomentEvaluator ev(model, c.noise);
+  const Moments exact = evaluate_or_fail(ev, MomentMethod::exact, mu, cov);
+  const Samples s = sample_moments(model, mu, cov, c.noise, 100000, rng);
+  EXPECT_EQ(count_monte_carlo_mismatches(s, exact, true), 0) << c.name;
+  if (c.taylor_must_fail) {
+    // The check has power: the first-order approximation is rejected on the same samples.
+    const Moments taylor = evaluate_or_fail(ev, MomentMethod::taylor, mu, cov);
+    EXPECT_GT(count_monte_carlo_mismatches(s, taylor, false), 0) << c.name;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Models, ExactMonteCarlo,
+    ::testing::Values(
+        MonteCarloCase{"D1_one_output", 1, {15}, 1, 0.6, Noise::exclude, 11, true},
+        MonteCarloCase{"D3_two_outputs", 3, {25, 8}, 3, 0.4, Noise::exclude, 12, true},
+        MonteCarloCase{"D3_feedback_with_prior_output", 3, {20, 0, 6}, 2, 0.4, Noise::include, 13,
+                       false},
+        MonteCarloCase{"D10_three_outputs_feedback", 10, {40, 12, 25}, 6, 0.3, Noise::include, 14,
+                       false},
+        MonteCarloCase{"D10_three_outputs_full_rank", 10, {30, 5, 18}, 10, 0.3, Noise::exclude,
+                       15, false}),
+    [](const ::testing::TestParamInfo<MonteCarloCase>& info) { return info.param.name; });
+
+// ---------------------------------------------------------------------------------------------
+// Σw → 0: every formula of (10) tends to the posterior at μw, at rate O(ε) for Σw = εΣ.
+TEST(ExactMoments, SmallCovarianceConvergesToPosteriorAtRateEpsilon) {
+  std::mt19937_64 rng(21);
+  const GpModel model = random_gp_model(rng, 3, {20, 9, 14});
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  const MatrixXd cov = random_covariance(rng, 3, 3, 0.3);
+  MomentEvaluator ev(model);
+  const Moments post = evaluate_or_fail(ev, MomentMethod::mean_equivalent, mu, cov);
+  auto gap = [&](double eps) {
+    const Moments m = evaluate_or_fail(ev, MomentMethod::exact, mu, eps * cov);
+    return std::max({(m.mean - post.mean).cwiseAbs().maxCoeff(),
+                     (m.cov - post.cov).cwiseAbs().maxCoeff(),
+                     (m.cross_cov - post.cross_cov).cwiseAbs().maxCoeff()});
+  };
+  const double g1 = gap(1e-3), g2 = gap(1e-4), g3 = gap(1e-5);
+  // First order: the gap shrinks tenfold per decade of ε (next term O(ε²) → ratio 10(1 + O(ε))).
+  EXPECT_NEAR(g1 / g2, 10.0, 0.5);
+  EXPECT_NEAR(g2 / g3, 10.0, 0.5);
+  EXPECT_LT(gap(1e-12), 1e-9);
+}
+
+TEST(ExactMoments, ZeroCovarianceGivesExactlyThePosterior) {
+  std::mt19937_64 rng(22);
+  const GpModel model = random_gp_model(rng, 4, {17, 0, 6});
+  const VectorXd mu = random_vector(rng, 4, 1.0);
+  const MatrixXd zero = MatrixXd::Zero(4, 4);
+  for (Noise noise : {Noise::exclude, Noise::include}) {
+    MomentEvaluator ev(model, noise);
+    const Moments exact = evaluate_or_fail(ev, MomentMethod::exact, mu, zero);
+    VectorXd mean(3), var(3);
+    for (Index i = 0; i < 3; ++i) {
+      mean[i] = model.output(i).mean(mu);
+      var[i] = model.output(i).variance(mu, noise);
+    }
+    EXPECT_EQ(exact.mean, mean);
+    EXPECT_EQ(exact.cov, MatrixXd(var.asDiagonal()));
+    EXPECT_EQ(exact.cross_cov, MatrixXd::Zero(4, 3));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Taylor, eq. (9): with Σw = I the cross covariance is Jᵀ itself; compare with central finite
+// differences of the posterior mean (error O(h²) ≈ 1e-10 · |μ'''| plus rounding ε|μ|/h ≈ 1e-11).
+TEST(TaylorMoments, JacobianMatchesFiniteDifferences) {
+  std::mt19937_64 rng(31);
+  const Index dim = 5;
+  const GpModel model = random_gp_model(rng, dim, {30, 11, 0});
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  MatrixXd jt_fd(dim, 3);
+  const double h = 1e-5;
+  for (Index d = 0; d < dim; ++d) {
+    VectorXd up = mu, down = mu, mu_up(3), mu_down(3);
+    up[d] += h;
+    down[d] -= h;
+    model.mean(up, mu_up);
+    model.mean(down, mu_down);
+    jt_fd.row(d) = ((mu_up - mu_down) / (2 * h)).transpose();
+  }
+  MomentEvaluator ev(model);
+  const Moments identity = evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
+  EXPECT_EIGEN_NEAR(identity.cross_cov, jt_fd, 1e-8);
+
+  const MatrixXd cov = random_feedback_covariance(rng, 3, 2, 0.4);
+  const Moments m = evaluate_or_fail(ev, MomentMethod::taylor, mu, cov);
+  const Moments me = evaluate_or_fail(ev, MomentMethod::mean_equivalent, mu, cov);
+  EXPECT_EIGEN_NEAR(m.mean, me.mean, 0.0);
+  EXPECT_EIGEN_NEAR(m.cross_cov, cov * jt_fd, 1e-8);
+  const MatrixXd expected = me.cov + jt_fd.transpose() * cov * jt_fd;
+  EXPECT_EIGEN_NEAR(m.cov, expected, 1e-8);
+}
+
+TEST(TaylorMoments, EqualsMeanEquivalentAtZeroCovariance) {
+  std::mt19937_64 rng(32);
+  const GpModel model = random_gp_model(rng, 3, {12, 7});
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  const MatrixXd zero = MatrixXd::Zero(3, 3);
+  for (Noise noise : {Noise::exclude, Noise::include}) {
+    MomentEvaluator ev(model, noise);
+    const Moments t = evaluate_or_fail(ev, MomentMethod::taylor, mu, zero);
+    const Moments me = evaluate_or_fail(ev, MomentMethod::mean_equivalent, mu, zero);
+    EXPECT_EQ(t.mean, me.mean);
+    EXPECT_EQ(t.cov, me.cov);
+    EXPECT_EQ(t.cross_cov, me.cross_cov);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Long lengthscales: scaling every lengthscale and dictionary point by s gives g_s(w) = g(w/s),
+// so at a fixed Σw the GP looks ever more linear, and exact → Taylor. To leading order (second-
+// order expansion of E[μ(w)], E[σ²(w)] and Stein's lemma for Cov(w, g(w))) the gaps in μz and
+// Σz,ii fall like s⁻², the relative gap of Σwz like s⁻²: a 4× longer lengthscale divides them
+// by 16 (1 + O(s⁻²)).
+TEST(ExactMoments, LongLengthscalesApproachTaylor) {
+  std::mt19937_64 rng(41);
+  const Index dim = 4;
+  const GpModel base = random_gp_model(rng, dim, {25, 10});
+  const VectorXd mu0 = random_vector(rng, dim, 1.0);
+  const MatrixXd cov = random_covariance(rng, dim, dim, 0.5);
+  struct Gaps {
+    double mean, var, cross;
+  };
+  auto gaps = [&](double s) {
+    const GpModel model = test::scaled_gp_model(base, s);
+    MomentEvaluator ev(model);
+    const VectorXd mu = s * mu0;
+    const Moments ex = evaluate_or_fail(ev, MomentMethod::exact, mu, cov);
+    const Moments ta = evaluate_or_fail(ev, MomentMethod::taylor, mu, cov);
+    return Gaps{(ex.mean - ta.mean).cwiseAbs().maxCoeff(),
+                (ex.cov - ta.cov).diagonal().cwiseAbs().maxCoeff(),
+                (ex.cross_cov - ta.cross_cov).norm() / ta.cross_cov.norm()};
+  };
+  const Gaps a = gaps(20), b = gaps(80);
+  EXPECT_NEAR(a.mean / b.mean, 16.0, 1.0);
+  EXPECT_NEAR(a.var / b.var, 16.0, 1.0);
+  EXPECT_NEAR(a.cross / b.cross, 16.0, 1.0);
+  EXPECT_LT(b.cross, 1e-3);  // and the approach is already close: Σwz within 0.1 %
+}
+
+// ---------------------------------------------------------------------------------------------
+// Status and errors.
+class MomentStatusTest : public ::testing::TestWithParam<MomentMethod> {
+ protected:
+  void expect_rejected(const VectorXd& mu, const MatrixXd& cov, MomentStatus expected) {
+    std::mt19937_64 rng(51);
+    const GpModel model = random_gp_model(rng, 3, {10, 4});
+    MomentEvaluator ev(model, Noise::include);
+    Moments out = ev.make_result();
+    out.mean.setConstant(7);
+    out.cov.setConstant(7);
+    out.cross_cov.setConstant(7);
+    EXPECT_EQ(ev.evaluate(GetParam(), mu, cov, out), expected);
+    EXPECT_TRUE(out.mean.isZero(0));
+    EXPECT_TRUE(out.cov.isZero(0));
+    EXPECT_TRUE(out.cross_cov.isZero(0));
+  }
+};
+
+TEST_P(MomentStatusTest, NonFiniteMeanOrCovariance) {
+  const MatrixXd cov = 0.1 * MatrixXd::Identity(3, 3);
+  VectorXd mu = VectorXd::Zero(3);
+  mu[1] = std::numeric_limits<double>::quiet_NaN();
+  expect_rejected(mu, cov, MomentStatus::input_not_finite);
+  mu[1] = std::numeric_limits<double>::infinity();
+  expect_rejected(mu, cov, MomentStatus::input_not_finite);
+  MatrixXd bad = cov;
+  bad(2, 0) = bad(0, 2) = std::numeric_limits<double>::quiet_NaN();
+  expect_rejected(VectorXd::Zero(3), bad, MomentStatus::input_not_finite);
+}
+
+TEST_P(MomentStatusTest, AsymmetricCovariance) {
+  MatrixXd cov = 0.1 * MatrixXd::Identity(3, 3);
+  cov(0, 1) = 1e-3;
+  expect_rejected(VectorXd::Zero(3), cov, MomentStatus::covariance_not_symmetric);
+}
+
+TEST_P(MomentStatusTest, IndefiniteCovariance) {
+  MatrixXd cov = 0.1 * MatrixXd::Identity(3, 3);
+  cov(0, 1) = cov(1, 0) = 0.2;  // eigenvalue 0.1 − 0.2 < 0
+  expect_rejected(VectorXd::Zero(3), cov, MomentStatus::covariance_not_psd);
+  expect_rejected(VectorXd::Zero(3), -cov.cwiseAbs(), MomentStatus::covariance_not_psd);
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, MomentStatusTest,
+                         ::testing::Values(MomentMethod::mean_equivalent, MomentMethod::taylor,
+                                           MomentMethod::exact));
+
+TEST(MomentEvaluator, RoundingLevelAsymmetryAndNegativeEigenvaluesAreAccepted) {
+  std::mt19937_64 rng(52);
+  const GpModel model = random_gp_model(rng, 4, {12, 5});
+  MomentEvaluator ev(model);
+  // Rank 2: the zero eigenvalues come out of rounding as ±1e-17, well inside −1e-9·max(1,‖Σ‖).
+  MatrixXd cov = random_feedback_covariance(rng, 2, 2, 0.5);
+  cov(0, 1) *= 1 + 1e-12;
+  Moments out = ev.make_result();
+  EXPECT_EQ(ev.evaluate(MomentMethod::exact, VectorXd::Zero(4), cov, out), MomentStatus::success);
+}
+
+TEST(MomentEvaluator, WrongSizesThrowNamingTheSizes) {
+  std::mt19937_64 rng(53);
+  const GpModel model = random_gp_model(rng, 3, {5});
+  MomentEvaluator ev(model);
+  Moments out = ev.make_result();
+  try {
+    ev.evaluate(MomentMethod::exact, VectorXd::Zero(2), MatrixXd::Identity(3, 3), out);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("input dimension 3"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("size 2"), std::string::npos) << msg;
+  }
+  EXPECT_THROW(ev.evaluate(MomentMethod::taylor, VectorXd::Zero(3), MatrixXd::Identity(3, 2), out),
+               std::invalid_argument);
+  EXPECT_THROW(ev.evaluate(MomentMethod::mean_equivalent, VectorXd::Zero(3),
+                           MatrixXd::Identity(4, 4), out),
+               std::invalid_argument);
+  EXPECT_THROW(MomentEvaluator{GpModel{}}, std::invalid_argument);
+}
+
+TEST(MomentEvaluator, ResizesAForeignResult) {
+  std::mt19937_64 rng(54);
+  const GpModel model = random_gp_model(rng, 3, {8, 3});
+  MomentEvaluator ev(model);
+  Moments out;  // empty
+  ASSERT_EQ(ev.evaluate(MomentMethod::exact, VectorXd::Zero(3), 0.1 * MatrixXd::Identity(3, 3), out),
+            MomentStatus::success);
+  EXPECT_EQ(out.mean.size(), 2);
+  EXPECT_EQ(out.cov.rows(), 2);
+  EXPECT_EQ(out.cross_cov.rows(), 3);
+  EXPECT_EQ(out.cross_cov.cols(), 2);
+  EXPECT_EQ(ev.input_dim(), 3);
+  EXPECT_EQ(ev.output_dim(), 2);
+  EXPECT_EQ(&ev.model(), &model);
+  EXPECT_EQ(ev.noise(), Noise::exclude);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Σz is symmetric PSD for any valid Σw (full rank, rank-deficient, feedback form, zero), for
+// every method. A model with two copies of the same output makes Σz nearly singular, where
+// rounding in (10b,c) would otherwise give small negative eigenvalues.
+TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
+  std::mt19937_64 rng(61);
+  const GpModel three = random_gp_model(rng, 4, {15, 10, 5});
+  RandomGpOptions low_noise;
+  low_noise.noise_std_min = low_noise.noise_std_max = 1e-3;
+  const GpOutput dup = test::random_gp_output(rng, 4, 40, low_noise);
+  const GpModel twins(std::vector<GpOutput>{dup, dup, test::random_gp_output(rng, 4, 7)});
+  std::uniform_int_distribution<Index> rank_dist(0, 4);
+  std::uniform_real_distribution<double> log_scale(-4.0, 1.0);
+  for (const GpModel* model : {&three, &twins}) {
+    MomentEvaluator ev(*model);
+    Moments out = ev.make_result();
+    for (int trial = 0; trial < 150; ++trial) {
+      const double scale = std::pow(10.0, log_scale(rng));
+      const MatrixXd cov = trial % 3 == 0 ? random_feedback_covariance(rng, 2, 2, scale)
+                                          : random_covariance(rng, 4, rank_dist(rng), scale);
+      const VectorXd mu = random_vector(rng, 4, 1.5);
+      for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+        ASSERT_EQ(ev.evaluate(m, mu, cov, out), MomentStatus::success);
+        ASSERT_TRUE(out.cov.allFinite());
+        EXPECT_EQ(out.cov, out.cov.transpose());
+        EXPECT_GE(out.cov.diagonal().minCoeff(), 0.0);
+        // After clipping, V·max(Λ, 0)·Vᵀ is PSD up to the rounding of that one product.
+        const double norm = out.cov.cwiseAbs().rowwise().sum().maxCoeff();
+        EXPECT_GE(min_eigenvalue(out.cov), -8.0 * 3 * kEps * norm)
+            << "trial " << trial << " method " << static_cast<int>(m);
+      }
+    }
+  }
+}
+
+// The noise option adds exactly σv,i² to Σz,ii, the same way for every method, and changes
+// nothing else.
+TEST(MomentEvaluator, NoiseIncludeAddsNoiseVarianceToTheDiagonal) {
+  std::mt19937_64 rng(62);
+  const GpModel model = random_gp_model(rng, 3, {20, 0, 9});
+  MomentEvaluator without(model, Noise::exclude), with(model, Noise::include);
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  for (const MatrixXd& cov : {random_covariance(rng, 3, 3, 0.4), random_feedback_covariance(rng, 2, 1, 0.4),
+                              MatrixXd(MatrixXd::Zero(3, 3))})
+    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+      const Moments a = evaluate_or_fail(without, m, mu, cov);
+      const Moments b = evaluate_or_fail(with, m, mu, cov);
+      EXPECT_EQ(a.mean, b.mean);
+      EXPECT_EQ(a.cross_cov, b.cross_cov);
+      for (Index i = 0; i < 3; ++i)
+        for (Index j = 0; j < 3; ++j) {
+          if (i != j) {
+            EXPECT_EQ(a.cov(i, j), b.cov(i, j));
+            continue;
+          }
+          const double sv2 = model.output(i).hyperparameters().noise_variance();
+          EXPECT_NEAR(b.cov(i, i) - a.cov(i, i), sv2, 2 * kEps * b.cov(i, i));  // one rounding
+        }
+    }
+}
+
+// An output with an empty dictionary is the prior: μ = 0, σ² = σg², uncorrelated with w.
+TEST(MomentEvaluator, EmptyDictionaryIsThePrior) {
+  std::mt19937_64 rng(63);
+  const GpModel model = random_gp_model(rng, 3, {0, 10, 0});
+  MomentEvaluator ev(model);
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  const MatrixXd cov = random_covariance(rng, 3, 3, 0.5);
+  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+    const Moments r = evaluate_or_fail(ev, m, mu, cov);
+    for (Index i : {0, 2}) {
+      EXPECT_EQ(r.mean[i], 0.0);
+      EXPECT_NEAR(r.cov(i, i), model.output(i).hyperparameters().signal_variance(), 1e-15);
+      EXPECT_TRUE(r.cross_cov.col(i).isZero(0));
+      for (Index j = 0; j < 3; ++j) {
+        if (j != i) {
+          EXPECT_NEAR(r.cov(i, j), 0.0, 1e-15);
+        }
+      }
+    }
+  }
+}
+
+// Relabelling the outputs relabels the moments (the pair loop treats i < j and i = j alike).
+TEST(ExactMoments, OutputOrderIsImmaterial) {
+  std::mt19937_64 rng(64);
+  const GpModel model = random_gp_model(rng, 3, {14, 5, 9});
+  const GpModel swapped(std::vector<GpOutput>{model.output(2), model.output(0), model.output(1)});
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  const MatrixXd cov = random_covariance(rng, 3, 3, 0.5);
+  MomentEvaluator ea(model), eb(swapped);
+  const Moments a = evaluate_or_fail(ea, MomentMethod::exact, mu, cov);
+  const Moments b = evaluate_or_fail(eb, MomentMethod::exact, mu, cov);
+  const Eigen::Vector3i perm(2, 0, 1);  // output k of `swapped` is output perm[k] of `model`
+  for (Index k = 0; k < 3; ++k) {
+    EXPECT_NEAR(b.mean[k], a.mean[perm[k]], 1e-14);
+    EXPECT_EIGEN_NEAR(b.cross_cov.col(k), a.cross_cov.col(perm[k]), 1e-14);
+    for (Index l = 0; l < 3; ++l) EXPECT_NEAR(b.cov(k, l), a.cov(perm[k], perm[l]), 1e-14);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// evaluate() does not allocate for double, for every method, including the Σw = 0 path and a
+// dictionary larger than one panel.
+TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
+  std::mt19937_64 rng(71);
+  const GpModel model = random_gp_model(rng, 10, {200, 30, 100});
+  MomentEvaluator ev(model, Noise::include);
+  Moments out = ev.make_result();
+  const VectorXd mu = random_vector(rng, 10, 1.0);
+  const MatrixXd full = random_covariance(rng, 10, 10, 0.3);
+  const MatrixXd feedback = random_feedback_covariance(rng, 6, 4, 0.3);
+  const MatrixXd zero = MatrixXd::Zero(10, 10);
+  MatrixXd bad = full;
+  bad(0, 1) += 1.0;
+  for (const MatrixXd* cov : std::initializer_list<const MatrixXd*>{&full, &feedback, &zero, &bad})
+    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+      ev.evaluate(m, mu, *cov, out);  // warm-up (lazily initialised statics such as cache sizes)
+      g_allocations = 0;
+      g_count_allocations = true;
+      const MomentStatus s = ev.evaluate(m, mu, *cov, out);
+      g_count_allocations = false;
+      EXPECT_EQ(g_allocations.load(), 0) << "method " << static_cast<int>(m);
+      EXPECT_EQ(s, cov == &bad ? MomentStatus::covariance_not_symmetric : MomentStatus::success);
+    }
+  // The counter itself works (a test that cannot fail proves nothing).
+  g_allocations = 0;
+  g_count_allocations = true;
+  {
+    MatrixXd eigen_heap(50, 50);
+    eigen_heap.setZero();
+    std::vector<int> std_heap(50);
+    (void)std_heap;
+  }
+  g_count_allocations = false;
+  EXPECT_GE(g_allocations.load(), GPMPC_TEST_COUNTS_MALLOC ? 2 : 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Automatic differentiation through the exact moments (for the Ipopt reference): the AD
+// derivative of μz, Σz, Σwz w.r.t. μw (and one symmetric direction of Σw) against central
+// finite differences of the double evaluator (truncation O(h²) ≈ 1e-10, rounding ≈ 1e-11).
+TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
+  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  std::mt19937_64 rng(81);
+  const Index dim = 3;
+  const GpModel model = random_gp_model(rng, dim, {12, 0, 6});
+  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  // Full rank: the finite differences perturb Σw(0,1), which must keep it PSD.
+  const MatrixXd cov = random_covariance(rng, dim, dim, 0.4);
+  const Index nder = dim + 1;  // ∂/∂μw and ∂/∂Σw(0,1) (= ∂/∂Σw(1,0))
+  VectorX<AD> mu_ad(dim);
+  for (Index d = 0; d < dim; ++d) mu_ad[d] = AD(mu[d], nder, d);
+  MatrixX<AD> cov_ad = cov.cast<AD>();
+  for (Index c = 0; c < dim; ++c)
+    for (Index r = 0; r < dim; ++r) cov_ad(r, c).derivatives() = VectorXd::Zero(nder);
+  cov_ad(0, 1).derivatives()[dim] = 1;
+  cov_ad(1, 0).derivatives()[dim] = 1;
+
+  MomentEvaluator ev(model, Noise::include);
+  MomentEvaluatorTpl<AD> ev_ad(model_ad, Noise::include);
+  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+    MomentsTpl<AD> r = ev_ad.make_result();
+    ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
+    const Moments value = evaluate_or_fail(ev, m, mu, cov);
+    auto der = [&](const AD& x, Index k) {
+      return x.derivatives().size() == 0 ? 0.0 : x.derivatives()[k];
+    };
+    for (Index k = 0; k < nder; ++k) {
+      if (k == dim && m == MomentMethod::mean_equivalent) continue;  // does not depend on Σw
+      const double h = 1e-5;
+      VectorXd mu_up = mu, mu_down = mu;
+      MatrixXd cov_up = cov, cov_down = cov;
+      if (k < dim) {
+        mu_up[k] += h;
+        mu_down[k] -= h;
+      } else {
+        cov_up(0, 1) += h, cov_up(1, 0) += h, cov_down(0, 1) -= h, cov_down(1, 0) -= h;
+      }
+      const Moments up = evaluate_or_fail(ev, m, mu_up, cov_up);
+      const Moments down = evaluate_or_fail(ev, m, mu_down, cov_down);
+      for (Index i = 0; i < 3; ++i) {
+        EXPECT_NEAR(r.mean[i].value(), value.mean[i], 1e-13);
+        EXPECT_NEAR(der(r.mean[i], k), (up.mean[i] - down.mean[i]) / (2 * h), 1e-7)
+            << "method " << static_cast<int>(m) << " mean " << i << " direction " << k;
+        for (Index j = 0; j < 3; ++j)
+          EXPECT_NEAR(der(r.cov(i, j), k), (up.cov(i, j) - down.cov(i, j)) / (2 * h), 1e-7)
+              << "method " << static_cast<int>(m) << " cov " << i << j << " direction " << k;
+        for (Index d = 0; d < dim; ++d)
+          EXPECT_NEAR(der(r.cross_cov(d, i), k),
+                      (up.cross_cov(d, i) - down.cross_cov(d, i)) / (2 * h), 1e-7)
+              << "method " << static_cast<int>(m) << " cross " << d << i << " direction " << k;
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace gpmpc

@@ -14,13 +14,17 @@ enum class MomentMethod {
   exact             ///< Exact moment matching for the SE kernel, eq. (10a)–(10h).
 };
 
-/// Outcome of one moment evaluation. Anything but `success` leaves the result unspecified
-/// but finite-free of NaN (it is zeroed).
+/// Outcome of one moment evaluation. Anything but `success` leaves the result zeroed (never
+/// NaN). The checks run in this order; the first that fails is reported.
 enum class MomentStatus {
-  success,
+  success,                   ///< The result holds the moments.
   input_not_finite,          ///< μw or Σw holds NaN or Inf.
-  covariance_not_symmetric,  ///< Σw differs from Σwᵀ by more than a relative 1e-9.
-  covariance_not_psd,        ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖).
+  covariance_not_symmetric,  ///< max|Σw − Σwᵀ| > 1e-9 · max|Σw| (entrywise).
+  covariance_not_psd,        ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖₂), or it is
+                             ///< so far from PSD at this model's lengthscales that Σw + Λi or
+                             ///< Σw(Λi⁻¹ + Λj⁻¹) + I is not positive definite.
+  numerical_failure,         ///< Finite, valid input whose moments overflowed (e.g. entries
+                             ///< near 1e150 or beyond); the result is zeroed.
 };
 
 /// Human-readable name of a status.
@@ -30,6 +34,7 @@ inline const char* to_string(MomentStatus s) {
     case MomentStatus::input_not_finite: return "input mean or covariance is not finite";
     case MomentStatus::covariance_not_symmetric: return "input covariance is not symmetric";
     case MomentStatus::covariance_not_psd: return "input covariance is not positive semi-definite";
+    case MomentStatus::numerical_failure: return "moments overflowed (input far outside the model's scale)";
   }
   return "unknown status";
 }

@@ -1,0 +1,503 @@
+/// \file
+/// MomentEvaluatorTpl: moments of z = g(w) at an uncertain input w ~ N(μw, Σw) for a
+/// GpModelTpl, by mean equivalence, first-order Taylor (eq. (9)) or exact moment matching for
+/// the SE kernel (eq. (10a)–(10h)). Conventions (orientation, noise, status): docs/conventions.md.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Jacobi>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/moments/moments.hpp"
+
+namespace gpmpc {
+
+namespace detail {
+
+/// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)
+/// for automatic-differentiation scalars such as Eigen::AutoDiffScalar.
+template <typename S>
+double scalar_value(const S& s) {
+  if constexpr (std::is_arithmetic_v<S>) return static_cast<double>(s);
+  else return scalar_value(s.value());
+}
+
+}  // namespace detail
+
+/// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) of z = g(w), w ~ N(μw, Σw),
+/// where g is a GpModelTpl (nz independent SE-ARD GPs on w ∈ R^D), method.md §3.
+///
+/// The evaluator is the mutable workspace of the (constant) model, in the spirit of
+/// Pinocchio's Model/Data split: the constructor sizes every buffer for the model's largest
+/// dictionary and precomputes what does not depend on (μw, Σw) — Λi⁻¹, log det Λi, the
+/// transposed dictionaries and Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — so that evaluate() neither
+/// allocates (for Scalar = double) nor resizes. One evaluator is not thread-safe; use one per
+/// thread (they may share the model).
+///
+/// With `Scalar` an automatic-differentiation type (Eigen::AutoDiffScalar, built from
+/// `model.cast<AD>()`), the same formulas are evaluated so μz, Σz, Σwz can be differentiated
+/// w.r.t. μw and Σw; the input checks then look at the values only, and the eigenvalue
+/// clipping of Σz (non-smooth, and a rounding safeguard only) is skipped.
+template <typename Scalar>
+class MomentEvaluatorTpl {
+ public:
+  using Vector = VectorX<Scalar>;
+  using Matrix = MatrixX<Scalar>;
+  using Model = GpModelTpl<Scalar>;
+  using Result = MomentsTpl<Scalar>;
+
+  /// Columns of Qi,j built, exponentiated and reduced at a time, eq. (10f): Qi,j is never
+  /// stored whole, so the working set (N × 32 doubles) stays in L1/L2 cache.
+  static constexpr Index panel_width = 32;
+
+  /// Keeps a reference to `model` (it must outlive the evaluator) and sizes every workspace.
+  /// \param model  nz ≥ 1 outputs on a D-dimensional input; dictionaries may differ in size
+  ///               (also 0: that output is its prior).
+  /// \param noise  whether σv,i² is added to Σz,ii (the same for every method).
+  /// \throws std::invalid_argument if the model has no output.
+  explicit MomentEvaluatorTpl(const Model& model, Noise noise = Noise::exclude)
+      : model_(&model),
+        noise_(noise),
+        dim_(model.input_dim()),
+        nz_(model.output_dim()),
+        input_eig_(dim_),
+        llt_(dim_) {
+    if (nz_ == 0) throw std::invalid_argument("MomentEvaluator: the GP model has no output");
+    const Index n_max = model.max_dictionary_size();
+    outputs_.resize(static_cast<std::size_t>(nz_));
+    for (Index i = 0; i < nz_; ++i) {
+      const auto& o = model.output(i);
+      auto& od = outputs_[static_cast<std::size_t>(i)];
+      const auto& ell = o.hyperparameters().lengthscales;
+      od.lambda = ell.cwiseProduct(ell);
+      od.inv_lambda = od.lambda.cwiseInverse();
+      using std::log;
+      od.log_det_lambda = Scalar(0);
+      for (Index d = 0; d < dim_; ++d) od.log_det_lambda += log(od.lambda[d]);
+      od.signal_variance = o.hyperparameters().signal_variance();
+      od.log_signal_variance = log(od.signal_variance);
+      od.noise_variance = o.hyperparameters().noise_variance();
+      od.inputs_t = o.inputs().transpose();
+      // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
+      od.w = o.gram_inverse() - o.beta() * o.beta().transpose();
+      od.zeta_t.resize(dim_, o.size());
+    }
+    for (Index i = 0; i < nz_; ++i)
+      for (Index j = i; j < nz_; ++j) {
+        PairData p;
+        p.i = i;
+        p.j = j;
+        const auto& a = outputs_[static_cast<std::size_t>(i)];
+        const auto& b = outputs_[static_cast<std::size_t>(j)];
+        using std::sqrt;
+        using std::log;
+        p.d.resize(dim_);
+        for (Index d = 0; d < dim_; ++d) p.d[d] = sqrt(a.inv_lambda[d] + b.inv_lambda[d]);
+        p.s_i = a.inv_lambda.cwiseQuotient(p.d);
+        p.s_j = b.inv_lambda.cwiseQuotient(p.d);
+        p.log_signal = log(a.signal_variance * b.signal_variance);
+        pairs_.push_back(std::move(p));
+      }
+
+    sigma_.setZero(dim_, dim_);
+    sigma_value_.setZero(dim_, dim_);
+    cov_value_.setZero(nz_, nz_);
+    eigvec_.setZero(nz_, nz_);
+    clip_work_.setZero(nz_, nz_);
+    eigval_.setZero(nz_);
+    m_dd_.setZero(dim_, dim_);
+    c_dd_.setZero(dim_, dim_);
+    h_dd_.setZero(dim_, dim_);
+    p_dd_.setZero(dim_, dim_);
+    v_d_.setZero(dim_);
+    dn_a_.setZero(dim_, n_max);
+    dn_b_.setZero(dim_, n_max);
+    row_.setZero(n_max);
+    col_.setZero(n_max);
+    u_.setZero(n_max);
+    q_.setZero(n_max);
+    panel_.setZero(n_max, panel_width);
+    var_work_.setZero(n_max);
+    variance_.setZero(nz_);
+    jt_.setZero(dim_, nz_);
+    sj_.setZero(dim_, nz_);
+  }
+
+  /// Moments of z = g(w), w ~ N(mean, cov), by `method`, into `out`.
+  ///
+  /// \param mean  μw, size D.
+  /// \param cov   Σw, D × D, symmetric positive semi-definite (singular is fine: the common
+  ///              case Σw = [Σx, −ΣxKᵀ; −KΣx, KΣxKᵀ] is rank-deficient). Σw = 0 gives the
+  ///              posterior at μw for every method.
+  /// \param out   resized to (D, nz) if its sizes differ; no allocation if it came from
+  ///              make_result(). On any status but success it is zeroed.
+  /// \returns success, or why the input was rejected (see MomentStatus).
+  /// \throws std::invalid_argument if mean or cov has the wrong size (a programming error).
+  MomentStatus evaluate(MomentMethod method, const Eigen::Ref<const VectorX<Scalar>>& mean,
+                        const Eigen::Ref<const MatrixX<Scalar>>& cov, Result& out) {
+    if (mean.size() != dim_ || cov.rows() != dim_ || cov.cols() != dim_) throw_size(mean, cov);
+    if (out.mean.size() != nz_ || out.cov.rows() != nz_ || out.cov.cols() != nz_ ||
+        out.cross_cov.rows() != dim_ || out.cross_cov.cols() != nz_)
+      out.resize(dim_, nz_);
+
+    MomentStatus status = check_input(mean, cov);
+    if (status == MomentStatus::success) {
+      switch (method) {
+        case MomentMethod::mean_equivalent: posterior(mean, out); break;
+        case MomentMethod::taylor: taylor(mean, out); break;
+        case MomentMethod::exact:
+          // Σw = 0 reduces (10) to the posterior at μw (method.md §3): take it exactly.
+          if (sigma_is_zero_) posterior(mean, out);
+          else status = exact(mean, out);
+          break;
+      }
+    }
+    // Σz is diagonal by construction for mean equivalence and for Σw = 0: nothing to clip.
+    const bool full_cov = method != MomentMethod::mean_equivalent && !sigma_is_zero_;
+    if (status == MomentStatus::success) status = finish(out, full_cov);
+    if (status != MomentStatus::success) {
+      out.mean.setZero();
+      out.cov.setZero();
+      out.cross_cov.setZero();
+    }
+    return status;
+  }
+
+  /// A result sized for this model: mean nz, cov nz × nz, cross_cov D × nz (all zero).
+  Result make_result() const { return Result(dim_, nz_); }
+  /// Whether σv,i² is added to Σz,ii.
+  Noise noise() const { return noise_; }
+  /// The model the evaluator refers to.
+  const Model& model() const { return *model_; }
+  /// D = nw, the input dimension.
+  Index input_dim() const { return dim_; }
+  /// nz, the number of outputs.
+  Index output_dim() const { return nz_; }
+
+ private:
+  static constexpr bool is_arithmetic = std::is_arithmetic_v<Scalar>;
+
+  struct OutputData {
+    Vector lambda;          // Λi = diag(ℓi²)
+    Vector inv_lambda;      // Λi⁻¹
+    Scalar log_det_lambda;  // log det Λi
+    Scalar signal_variance;
+    Scalar log_signal_variance;
+    Scalar noise_variance;
+    Matrix inputs_t;  // D × N dictionary, one point per column (contiguous for GEMM)
+    Matrix w;         // Wi = Ki⁻¹ − βiβiᵀ, N × N
+    Matrix zeta_t;    // workspace: ζτ = xτ − μw, D × N
+  };
+  struct PairData {
+    Index i = 0, j = 0;  // i ≤ j
+    Vector d;            // Λij^{1/2} = (Λi⁻¹ + Λj⁻¹)^{1/2}
+    Vector s_i, s_j;     // Λi⁻¹Λij^{-1/2}, Λj⁻¹Λij^{-1/2}
+    Scalar log_signal;   // log(σg,i² σg,j²)
+  };
+
+  [[noreturn]] void throw_size(const Eigen::Ref<const VectorX<Scalar>>& mean,
+                               const Eigen::Ref<const MatrixX<Scalar>>& cov) const {
+    throw std::invalid_argument(
+        "MomentEvaluator::evaluate: the model has input dimension " + std::to_string(dim_) +
+        " but the mean has size " + std::to_string(mean.size()) + " and the covariance is " +
+        std::to_string(cov.rows()) + "x" + std::to_string(cov.cols()));
+  }
+
+  // Finite, symmetric within 1e-9 (relative), PSD within −1e-9·max(1, ‖Σw‖₂). Leaves the
+  // symmetrised Σw in sigma_ (the formulas assume exact symmetry).
+  MomentStatus check_input(const Eigen::Ref<const VectorX<Scalar>>& mean,
+                           const Eigen::Ref<const MatrixX<Scalar>>& cov) {
+    using std::abs;
+    using std::isfinite;
+    for (Index d = 0; d < dim_; ++d)
+      if (!isfinite(detail::scalar_value(mean[d]))) return MomentStatus::input_not_finite;
+    double max_abs = 0, max_asym = 0;
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) {
+        const double v = detail::scalar_value(cov(r, c));
+        if (!isfinite(v)) return MomentStatus::input_not_finite;
+        max_abs = std::max(max_abs, abs(v));
+        max_asym = std::max(max_asym, abs(v - detail::scalar_value(cov(c, r))));
+      }
+    if (max_asym > 1e-9 * max_abs) return MomentStatus::covariance_not_symmetric;
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) {
+        const Scalar a = cov(r, c), b = cov(c, r);  // copies: AD may pad derivative vectors
+        sigma_(r, c) = sum_half(a, b);
+        sigma_value_(r, c) = detail::scalar_value(sigma_(r, c));
+      }
+    sigma_is_zero_ = (max_abs == 0);
+    if (sigma_is_zero_) return MomentStatus::success;
+    input_eig_.compute(sigma_value_, Eigen::EigenvaluesOnly);
+    if (input_eig_.info() != Eigen::Success) return MomentStatus::numerical_failure;
+    const auto& ev = input_eig_.eigenvalues();  // ascending
+    const double norm = std::max(abs(ev[0]), abs(ev[dim_ - 1]));
+    if (ev[0] < -1e-9 * std::max(1.0, norm)) return MomentStatus::covariance_not_psd;
+    return MomentStatus::success;
+  }
+
+  // Mean equivalence, and the exact Σw = 0 limit: μz = μGP(μw), Σz = diag σ²GP(μw), Σwz = 0.
+  void posterior(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
+    for (Index i = 0; i < nz_; ++i) {
+      const auto& o = model_->output(i);
+      out.mean[i] = o.mean(mean);
+      variance_[i] = o.variance(mean, Noise::exclude, var_work_.head(o.size()));
+    }
+    out.cov.setZero();
+    out.cov.diagonal() = variance_;
+    out.cross_cov.setZero();
+  }
+
+  // Eq. (9): J = ∂μGP/∂w(μw); Σz = diag σ² + JΣwJᵀ; Σwz = ΣwJᵀ.
+  void taylor(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
+    for (Index i = 0; i < nz_; ++i) {
+      const auto& o = model_->output(i);
+      out.mean[i] = o.mean_and_gradient(mean, jt_.col(i));
+      variance_[i] = o.variance(mean, Noise::exclude, var_work_.head(o.size()));
+    }
+    // Coefficient-based products: D and nz are small, and they never touch the heap.
+    sj_.noalias() = sigma_.lazyProduct(jt_);
+    out.cross_cov = sj_;
+    out.cov.noalias() = jt_.transpose().lazyProduct(sj_);
+    out.cov.diagonal() += variance_;
+  }
+
+  // Eq. (10a)–(10h) for Σw ≠ 0.
+  MomentStatus exact(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
+    using std::exp;
+    using std::log;
+    for (Index i = 0; i < nz_; ++i) {
+      auto& od = outputs_[static_cast<std::size_t>(i)];
+      const Index n = od.inputs_t.cols();
+      od.zeta_t = od.inputs_t;
+      od.zeta_t.colwise() -= mean;
+      if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
+        out.mean[i] = Scalar(0);
+        out.cross_cov.col(i).setZero();
+        continue;
+      }
+      // (10a,e) with the Cholesky factor of Σw + Λi (SPD even for singular Σw):
+      // det(ΣwΛi⁻¹ + I) = det(Σw + Λi)/det Λi, ζᵀ(Σw + Λi)⁻¹ζ = ‖L⁻¹ζ‖².
+      m_dd_ = sigma_;
+      m_dd_.diagonal() += od.lambda;
+      llt_.compute(m_dd_);
+      if (llt_.info() != Eigen::Success) return MomentStatus::covariance_not_psd;
+      Scalar log_det = llt_.matrixLLT().diagonal().array().log().sum();
+      log_det *= Scalar(2);
+      log_det -= od.log_det_lambda;
+      auto y = dn_a_.leftCols(n);
+      y = od.zeta_t;
+      llt_.matrixL().solveInPlace(y);
+      log_det *= Scalar(0.5);
+      const Scalar log_c = od.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
+      q_.head(n) = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
+      const auto& beta = model_->output(i).beta();
+      q_.head(n).array() *= beta.array();  // now βτ qτ
+      out.mean[i] = q_.head(n).sum();
+      // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
+      v_d_.noalias() = od.zeta_t * q_.head(n);
+      llt_.solveInPlace(v_d_);
+      out.cross_cov.col(i).noalias() = sigma_.lazyProduct(v_d_);
+    }
+    for (const auto& p : pairs_) {
+      Scalar s(0);
+      if (!pair_reduction(p, s)) return MomentStatus::covariance_not_psd;
+      const Index i = p.i, j = p.j;
+      Scalar mm = out.mean[i];
+      mm *= out.mean[j];
+      if (i == j) {  // (10b), with s = sum(Qii ∘ Wi)
+        Scalar v = outputs_[static_cast<std::size_t>(i)].signal_variance;
+        v -= mm;
+        v -= s;
+        out.cov(i, i) = v;
+      } else {  // (10c), with s = βiᵀ Qij βj
+        s -= mm;
+        out.cov(i, j) = s;
+        out.cov(j, i) = s;
+      }
+    }
+    return MomentStatus::success;
+  }
+
+  // One output pair of (10f,g), fused: builds Qij panel by panel (GEMM, exp), reduces each
+  // panel at once and never stores Qij. Returns sum(Qii ∘ Wi) for i = j, βiᵀQijβj otherwise.
+  bool pair_reduction(const PairData& p, Scalar& result) {
+    using std::log;
+    const auto& a = outputs_[static_cast<std::size_t>(p.i)];
+    const auto& b = outputs_[static_cast<std::size_t>(p.j)];
+    const Index ni = a.inputs_t.cols(), nj = b.inputs_t.cols();
+    result = Scalar(0);
+    if (ni == 0 || nj == 0) return true;  // Qij has no entry
+
+    // Symmetric forms with D = Λij^{1/2}, M = DΣwD + I (SPD): det Rij = det M and
+    // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed.
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) c_dd_(r, c) = p.d[r] * sigma_(r, c) * p.d[c];
+    m_dd_ = c_dd_;
+    m_dd_.diagonal().array() += Scalar(1);
+    llt_.compute(m_dd_);
+    if (llt_.info() != Eigen::Success) return false;
+    Scalar half_log_det_m = llt_.matrixLLT().diagonal().array().log().sum();
+    llt_.solveInPlace(c_dd_);  // G = M⁻¹(DΣwD), symmetric up to rounding
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < c; ++r) c_dd_(r, c) = c_dd_(c, r) = sum_half(c_dd_(r, c), c_dd_(c, r));
+    const auto& g = c_dd_;
+
+    // Exponent of (10f) = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of (10h) expanded:
+    // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹, row(τ) = log(σi²σj²) − ½log det M + ½ζτᵀ(Hii − Λi⁻¹)ζτ,
+    // col(τ') = ½ζτ'ᵀ(Hjj − Λj⁻¹)ζτ'. Every Q entry is ≤ σi²σj², so the sum does not overflow.
+    const Scalar log_c = p.log_signal - half_log_det_m;
+    auto half_quadratic = [&](const Vector& s, const OutputData& od, Eigen::Ref<Vector> term) {
+      const Index n = od.zeta_t.cols();
+      for (Index c = 0; c < dim_; ++c)
+        for (Index r = 0; r < dim_; ++r) p_dd_(r, c) = s[r] * g(r, c) * s[c];
+      p_dd_.diagonal() -= od.inv_lambda;
+      auto pz = dn_a_.leftCols(n);
+      pz.noalias() = p_dd_ * od.zeta_t;
+      term = Scalar(0.5) * (od.zeta_t.array() * pz.array()).colwise().sum().transpose();
+    };
+    half_quadratic(p.s_i, a, col_.head(ni));
+    row_.head(ni) = col_.head(ni).array() + log_c;
+    if (p.i != p.j) half_quadratic(p.s_j, b, col_.head(nj));
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) h_dd_(r, c) = p.s_i[r] * g(r, c) * p.s_j[c];
+    auto hz = dn_b_.leftCols(nj);
+    hz.noalias() = h_dd_ * b.zeta_t;
+
+    if (p.i == p.j) {
+      // Qii is symmetric: for each column panel build only the rows from the panel's first
+      // column down; entries below the panel's diagonal block count twice.
+      const auto& w = a.w;
+      for (Index c0 = 0; c0 < ni; c0 += panel_width) {
+        const Index nc = std::min(panel_width, ni - c0), nr = ni - c0;
+        auto e = panel_.topLeftCorner(nr, nc);
+        e.noalias() = a.zeta_t.middleCols(c0, nr).transpose() * hz.middleCols(c0, nc);
+        e = ((e.array().colwise() + row_.segment(c0, nr).array()).rowwise() +
+             col_.segment(c0, nc).transpose().array())
+                .exp()
+                .matrix();
+        Scalar all = (e.array() * w.block(c0, c0, nr, nc).array()).sum();
+        const Scalar diag_block =
+            (e.topRows(nc).array() * w.block(c0, c0, nc, nc).array()).sum();
+        all *= Scalar(2);
+        all -= diag_block;
+        result += all;
+      }
+    } else {
+      const auto& beta_i = model_->output(p.i).beta();
+      const auto& beta_j = model_->output(p.j).beta();
+      auto u = u_.head(ni);
+      u.setZero();
+      for (Index c0 = 0; c0 < nj; c0 += panel_width) {
+        const Index nc = std::min(panel_width, nj - c0);
+        auto e = panel_.topLeftCorner(ni, nc);
+        e.noalias() = a.zeta_t.transpose() * hz.middleCols(c0, nc);
+        e = ((e.array().colwise() + row_.head(ni).array()).rowwise() +
+             col_.segment(c0, nc).transpose().array())
+                .exp()
+                .matrix();
+        u.noalias() += e * beta_j.segment(c0, nc);
+      }
+      result = beta_i.dot(u);
+    }
+    return true;
+  }
+
+  // Σz symmetric PSD (rounding can break both in (10b,c) and in JΣwJᵀ), then the noise option.
+  MomentStatus finish(Result& out, bool full_cov) {
+    for (Index c = 0; c < nz_; ++c)
+      for (Index r = 0; r < c; ++r) out.cov(r, c) = out.cov(c, r) = sum_half(out.cov(r, c), out.cov(c, r));
+    if constexpr (is_arithmetic) {
+      if (full_cov && nz_ > 1) clip_negative_eigenvalues(out.cov);
+    }
+    for (Index i = 0; i < nz_; ++i) {
+      if (out.cov(i, i) < Scalar(0)) out.cov(i, i) = Scalar(0);
+      if (noise_ == Noise::include)
+        out.cov(i, i) += outputs_[static_cast<std::size_t>(i)].noise_variance;
+    }
+    using std::isfinite;
+    for (Index i = 0; i < nz_; ++i) {
+      if (!isfinite(detail::scalar_value(out.mean[i]))) return MomentStatus::numerical_failure;
+      for (Index j = 0; j < nz_; ++j)
+        if (!isfinite(detail::scalar_value(out.cov(i, j)))) return MomentStatus::numerical_failure;
+      for (Index d = 0; d < dim_; ++d)
+        if (!isfinite(detail::scalar_value(out.cross_cov(d, i))))
+          return MomentStatus::numerical_failure;
+    }
+    return MomentStatus::success;
+  }
+
+  // Replaces a symmetric `cov` by V·max(Λ, 0)·Vᵀ when an eigenvalue is negative. Cyclic Jacobi
+  // in preallocated nz × nz buffers: Eigen's SelfAdjointEigenSolver allocates a Householder
+  // workspace when it forms eigenvectors, and nz is small, so Jacobi costs next to nothing.
+  void clip_negative_eigenvalues(Eigen::Ref<MatrixXd> cov) {
+    cov_value_ = cov;
+    eigvec_.setIdentity();
+    for (int sweep = 0; sweep < 50; ++sweep) {
+      double off = 0, diag = 0;
+      for (Index c = 0; c < nz_; ++c) {
+        diag = std::max(diag, std::abs(cov_value_(c, c)));
+        for (Index r = 0; r < c; ++r) off = std::max(off, std::abs(cov_value_(r, c)));
+      }
+      if (off <= std::numeric_limits<double>::epsilon() * 1e-3 * diag || off == 0) break;
+      for (Index q = 1; q < nz_; ++q)
+        for (Index p = 0; p < q; ++p) {
+          if (cov_value_(p, q) == 0) continue;
+          Eigen::JacobiRotation<double> rot;
+          rot.makeJacobi(cov_value_, p, q);
+          cov_value_.applyOnTheLeft(p, q, rot.adjoint());
+          cov_value_.applyOnTheRight(p, q, rot);
+          eigvec_.applyOnTheRight(p, q, rot);
+        }
+    }
+    eigval_ = cov_value_.diagonal();
+    if (eigval_.minCoeff() >= 0) return;
+    clip_work_.noalias() = eigvec_ * eigval_.cwiseMax(0.0).asDiagonal();
+    cov_value_.noalias() = clip_work_.lazyProduct(eigvec_.transpose());
+    for (Index c = 0; c < nz_; ++c)
+      for (Index r = 0; r <= c; ++r) cov(r, c) = cov(c, r) = 0.5 * (cov_value_(r, c) + cov_value_(c, r));
+  }
+
+  // ½(a + b) in steps on plain scalars. With AD scalars, an expression mixing a constant (no
+  // derivatives) and a variable inside a larger expression trips Eigen::AutoDiffScalar; plain
+  // operands are made coherent automatically.
+  static Scalar sum_half(const Scalar& a, const Scalar& b) {
+    Scalar s = a;
+    s += b;
+    s *= Scalar(0.5);
+    return s;
+  }
+
+  const Model* model_;
+  Noise noise_;
+  Index dim_, nz_;
+  std::vector<OutputData> outputs_;
+  std::vector<PairData> pairs_;
+
+  // Workspaces, sized at construction.
+  Matrix sigma_;                // symmetrised Σw
+  MatrixXd sigma_value_;        // its values, for the PSD check
+  bool sigma_is_zero_ = false;  // Σw = 0 exactly
+  Eigen::SelfAdjointEigenSolver<MatrixXd> input_eig_;  // eigenvalues only: no allocation
+  Eigen::LLT<Matrix> llt_;
+  MatrixXd cov_value_, eigvec_, clip_work_;  // nz × nz, for clip_negative_eigenvalues()
+  VectorXd eigval_;
+  Matrix m_dd_, c_dd_, h_dd_, p_dd_;  // D × D
+  Vector v_d_;                        // D
+  Matrix dn_a_, dn_b_;                // D × max N
+  Vector row_, col_, u_, q_;          // max N
+  Matrix panel_;                      // max N × panel_width
+  Vector var_work_;                   // max N
+  Vector variance_;                   // nz
+  Matrix jt_, sj_;                    // D × nz: Jᵀ and ΣwJᵀ
+};
+
+}  // namespace gpmpc
