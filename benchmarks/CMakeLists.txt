@@ -7,3 +7,7 @@ target_include_directories(moments_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests
 add_executable(training_benchmark training_benchmark.cpp)
 target_link_libraries(training_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
 target_include_directories(training_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+add_executable(qp_benchmark qp_benchmark.cpp)
+target_link_libraries(qp_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
+target_include_directories(qp_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)

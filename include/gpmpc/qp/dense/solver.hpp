@@ -349,8 +349,8 @@ class Solver {
     rhs_.noalias() += A_.transpose() * r.y_rows;
     r.x = -rhs_;
     llt_.solveInPlace(r.x);
-    rhs_.noalias() = H_ * r.x;
-    r.objective = 0.5 * r.x.dot(rhs_) + f_.dot(r.x) + constant_;
+    // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.
+    r.objective = -0.5 * r.x.dot(rhs_) + f_.dot(r.x) + constant_;
   }
 
   Settings settings_;

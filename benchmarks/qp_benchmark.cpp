@@ -1,0 +1,163 @@
+// Benchmarks of the qp/ layer: condensing and the dense dual active-set solver on MPC-sized
+// problems. Run with --benchmark_repetitions=10 --benchmark_report_aggregates_only=true.
+#include <benchmark/benchmark.h>
+
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "gpmpc/qp/condensing.hpp"
+#include "gpmpc/qp/dense/solver.hpp"
+#include "support/random_qp.hpp"
+
+namespace {
+
+using namespace gpmpc;
+using namespace gpmpc::qp;
+
+/// Variants of a QArm problem as LPV-EM produces them between iterations: same A, B, Q, R;
+/// perturbed affine terms c_i (the frozen GP mean) and tightened input bounds.
+std::vector<StageQp> qarm_variants(Index N, int count) {
+  std::mt19937_64 rng(2024);
+  const StageQp base = test::qarm_stage_qp(rng, N);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<StageQp> out(static_cast<std::size_t>(count), base);
+  for (StageQp& p : out) {
+    for (Stage& s : p.stages) {
+      for (Index k = 0; k < p.nx; ++k) s.c[k] = 2e-2 * n01(rng);
+      const double tighten = 0.3 * std::abs(n01(rng));
+      s.u_lower.setConstant(-10.0 + tighten);
+      s.u_upper.setConstant(10.0 - tighten);
+    }
+  }
+  return out;
+}
+
+/// Warm-started solve after a perturbation, the vector re-condensing counted in.
+void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
+  const Index N = state.range(0);
+  const std::vector<StageQp> variants = qarm_variants(N, 16);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(variants[0], d);
+  dense::Solver solver(d);
+  if (solver.solve() != Status::optimal) throw std::runtime_error("QArm QP not solved");
+  ActiveSet previous = solver.result().active;
+  std::size_t v = 0;
+  long iterations = 0, active = 0, solves = 0;
+  for (auto _ : state) {
+    const StageQp& p = variants[v];
+    v = (v + 1) % variants.size();
+    condenser.update_vectors(p, d);
+    solver.update_vectors(d);
+    const Status status = solver.solve(previous);
+    if (status != Status::optimal) state.SkipWithError("not optimal");
+    previous = solver.result().active;  // same sizes: vector assignment does not allocate
+    iterations += solver.result().iterations;
+    active += previous.size();
+    ++solves;
+    benchmark::DoNotOptimize(solver.result().x.data());
+  }
+  state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
+  state.counters["active"] = static_cast<double>(active) / static_cast<double>(solves);
+}
+BENCHMARK(BM_QarmWarmStartedUpdateAndSolve)->Arg(50)->Unit(benchmark::kMicrosecond);
+
+/// The same problems solved cold (empty initial active set), for comparison.
+void BM_QarmColdUpdateAndSolve(benchmark::State& state) {
+  const Index N = state.range(0);
+  const std::vector<StageQp> variants = qarm_variants(N, 16);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(variants[0], d);
+  dense::Solver solver(d);
+  std::size_t v = 0;
+  long iterations = 0, solves = 0;
+  for (auto _ : state) {
+    condenser.update_vectors(variants[v], d);
+    v = (v + 1) % variants.size();
+    solver.update_vectors(d);
+    if (solver.solve() != Status::optimal) state.SkipWithError("not optimal");
+    iterations += solver.result().iterations;
+    ++solves;
+    benchmark::DoNotOptimize(solver.result().x.data());
+  }
+  state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
+}
+BENCHMARK(BM_QarmColdUpdateAndSolve)->Arg(50)->Unit(benchmark::kMicrosecond);
+
+/// Vector-only re-condensing alone (x̄, costate, bounds).
+void BM_QarmCondenseVectors(benchmark::State& state) {
+  const std::vector<StageQp> variants = qarm_variants(state.range(0), 16);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(variants[0], d);
+  std::size_t v = 0;
+  for (auto _ : state) {
+    condenser.update_vectors(variants[v], d);
+    v = (v + 1) % variants.size();
+    benchmark::DoNotOptimize(d.f.data());
+  }
+}
+BENCHMARK(BM_QarmCondenseVectors)->Arg(50)->Unit(benchmark::kMicrosecond);
+
+/// Structural work, once per (A, B, Q, R): H and A by the O(Np²) recursion, then the solver
+/// setup (Cholesky of H and the Gram matrix).
+void BM_QarmCondenseMatricesAndSetup(benchmark::State& state) {
+  const std::vector<StageQp> variants = qarm_variants(state.range(0), 1);
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(variants[0], d);
+  dense::Solver solver;
+  for (auto _ : state) {
+    condenser.update_matrices(variants[0], d);
+    solver.setup(d);
+    benchmark::DoNotOptimize(d.H.data());
+  }
+}
+BENCHMARK(BM_QarmCondenseMatricesAndSetup)->Arg(50)->Unit(benchmark::kMicrosecond);
+
+/// Van der Pol size (nx = 2, nu = 1, Np = 50) with A(p) changing every iteration: full
+/// re-condensing, solver setup and a warm-started solve.
+void BM_VanDerPolFullUpdateAndSolve(benchmark::State& state) {
+  std::mt19937_64 rng(7);
+  const Index nx = 2, nu = 1, N = state.range(0);
+  const double Ts = 0.02;
+  std::vector<StageQp> variants;
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (int v = 0; v < 16; ++v) {
+    StageQp p = StageQp::sized(nx, nu, N);
+    p.x0 << 2.0, 0.0;
+    for (Stage& s : p.stages) {
+      const double x1 = 2.0 + 0.5 * n01(rng), x2 = 0.5 * n01(rng);
+      // Euler-discretised Jacobian of ẋ1 = x2, ẋ2 = (1 − x1²)x2 − x1 + u along a schedule.
+      s.A << 1.0, Ts, Ts * (-2.0 * x1 * x2 - 1.0), 1.0 + Ts * (1.0 - x1 * x1);
+      s.B << 0.0, Ts;
+      s.c << 0.0, Ts * 0.01 * n01(rng);
+      s.Q = MatrixXd::Identity(nx, nx);
+      s.R = 0.1 * MatrixXd::Identity(nu, nu);
+      s.u_lower.setConstant(-3.0);
+      s.u_upper.setConstant(3.0);
+    }
+    p.terminal.Q = 10.0 * MatrixXd::Identity(nx, nx);
+    variants.push_back(p);
+  }
+  Condenser condenser;
+  dense::Qp d;
+  condenser.setup(variants[0], d);
+  dense::Solver solver(d);
+  solver.solve();
+  ActiveSet previous = solver.result().active;
+  std::size_t v = 0;
+  for (auto _ : state) {
+    condenser.update_matrices(variants[v], d);
+    v = (v + 1) % variants.size();
+    solver.setup(d);
+    if (solver.solve(previous) != Status::optimal) state.SkipWithError("not optimal");
+    previous = solver.result().active;
+    benchmark::DoNotOptimize(solver.result().x.data());
+  }
+}
+BENCHMARK(BM_VanDerPolFullUpdateAndSolve)->Arg(50)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
