@@ -16,6 +16,7 @@ include(CMakePackageConfigHelpers)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Boost 1.74 REQUIRED)  # header-only Boost.Math: the normal quantile of (21)
 find_path(LBFGSPP_INCLUDE_DIR LBFGSB.h REQUIRED DOC "LBFGSpp (Debian: liblbfgspp-dev)")
 # OpenBLAS's LAPACK factorises the N×N Gram matrices of training (12× Eigen's speed at N = 2000).
 set(BLA_VENDOR OpenBLAS)
@@ -39,7 +40,7 @@ target_include_directories(gpmpc PUBLIC
   $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 # Header-only private dependencies stay out of the exported link interface.
-target_link_libraries(gpmpc PUBLIC Eigen3::Eigen
+target_link_libraries(gpmpc PUBLIC Eigen3::Eigen Boost::headers
   PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> LAPACK::LAPACK)
 target_include_directories(gpmpc SYSTEM PRIVATE ${LBFGSPP_INCLUDE_DIR})
 # A library and its users must agree on Eigen's alignment, whatever -march each one uses.

@@ -6,6 +6,7 @@ set -euo pipefail
 packages=(
   build-essential cmake pkg-config git
   libeigen3-dev          # linear algebra (the numerics are Eigen templates)
+  libboost-dev           # Boost.Math (header-only): the normal quantile of the chance constraints
   coinor-libipopt-dev    # NMPC reference solver (NL-Taylor, NL-EM)
   libsuitesparse-dev     # sparse factorisations for the sparse QP solver
   libgtest-dev libgmock-dev  # unit tests

@@ -1,5 +1,5 @@
 /// \file
-/// Forward-mode automatic differentiation scalar used to differentiate through gpmpc's
+/// Forward-mode automatic differentiation scalars used to differentiate through gpmpc's
 /// Scalar-templated numerics (Eigen's unsupported AutoDiff module).
 #pragma once
 
@@ -10,8 +10,16 @@
 
 namespace gpmpc {
 
-/// A scalar carrying its value and a dynamic-size gradient.
+/// A scalar carrying its value and a dynamic-size gradient (allocates; for tests and setup).
 using AutoDiff = Eigen::AutoDiffScalar<VectorXd>;
+
+/// Largest number of variables a Jet differentiates with respect to: the state–input vector
+/// w = (x, u) of a stage, nx + nu ≤ 32.
+inline constexpr int kMaxJetVariables = 32;
+
+/// A scalar with a gradient of at most kMaxJetVariables entries stored inline: arithmetic on
+/// Jets never allocates, so Jacobians of the nominal model are real-time safe.
+using Jet = Eigen::AutoDiffScalar<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
 
 /// x as AutoDiff variables: entry k gets the unit derivative e_(offset+k) of size `total`.
 inline VectorX<AutoDiff> make_autodiff_variables(const Eigen::Ref<const VectorXd>& x,

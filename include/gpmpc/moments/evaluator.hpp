@@ -17,6 +17,7 @@
 
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/moments.hpp"
+#include "gpmpc/moments/vector_exp.hpp"
 
 namespace gpmpc {
 
@@ -145,7 +146,8 @@ class MomentEvaluatorTpl {
                         const Eigen::Ref<const MatrixX<Scalar>>& cov, Result& out) {
     if (mean.size() != dim_ || cov.rows() != dim_ || cov.cols() != dim_) throw_size(mean, cov);
     if (out.mean.size() != nz_ || out.cov.rows() != nz_ || out.cov.cols() != nz_ ||
-        out.cross_cov.rows() != dim_ || out.cross_cov.cols() != nz_)
+        out.cross_cov.rows() != dim_ || out.cross_cov.cols() != nz_ ||
+        out.cross_gain.rows() != dim_ || out.cross_gain.cols() != nz_)
       out.resize(dim_, nz_);
 
     MomentStatus status = check_input(mean, cov);
@@ -154,8 +156,9 @@ class MomentEvaluatorTpl {
         case MomentMethod::mean_equivalent: posterior(mean, out); break;
         case MomentMethod::taylor: taylor(mean, out); break;
         case MomentMethod::exact:
-          // Σw = 0 reduces (10) to the posterior at μw (method.md §3): take it exactly.
-          if (sigma_is_zero_) posterior(mean, out);
+          // Σw = 0 reduces (10) to the posterior at μw (method.md §3): take it exactly. Taylor
+          // at Σw = 0 is that posterior, with the gain G = Jᵀ that is (10d)'s limit.
+          if (sigma_is_zero_) taylor(mean, out);
           else status = exact(mean, out);
           break;
       }
@@ -167,6 +170,7 @@ class MomentEvaluatorTpl {
       out.mean.setZero();
       out.cov.setZero();
       out.cross_cov.setZero();
+      out.cross_gain.setZero();
     }
     return status;
   }
@@ -254,6 +258,7 @@ class MomentEvaluatorTpl {
     out.cov.setZero();
     out.cov.diagonal() = variance_;
     out.cross_cov.setZero();
+    out.cross_gain.setZero();
   }
 
   // Eq. (9): J = ∂μGP/∂w(μw); Σz = diag σ² + JΣwJᵀ; Σwz = ΣwJᵀ.
@@ -266,6 +271,7 @@ class MomentEvaluatorTpl {
     // Coefficient-based products: D and nz are small, and they never touch the heap.
     sj_.noalias() = sigma_.lazyProduct(jt_);
     out.cross_cov = sj_;
+    out.cross_gain = jt_;
     out.cov.noalias() = jt_.transpose().lazyProduct(sj_);
     out.cov.diagonal() += variance_;
   }
@@ -282,6 +288,7 @@ class MomentEvaluatorTpl {
       if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
         out.mean[i] = Scalar(0);
         out.cross_cov.col(i).setZero();
+        out.cross_gain.col(i).setZero();
         continue;
       }
       // (10a,e) with the Cholesky factor of Σw + Λi (SPD even for singular Σw):
@@ -305,6 +312,7 @@ class MomentEvaluatorTpl {
       // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
       v_d_.noalias() = od.zeta_t * q_.head(n);
       llt_.solveInPlace(v_d_);
+      out.cross_gain.col(i) = v_d_;
       out.cross_cov.col(i).noalias() = sigma_.lazyProduct(v_d_);
     }
     for (const auto& p : pairs_) {
@@ -374,22 +382,34 @@ class MomentEvaluatorTpl {
 
     if (p.i == p.j) {
       // Qii is symmetric: for each column panel build only the rows from the panel's first
-      // column down; entries below the panel's diagonal block count twice.
+      // column down. (10b) needs sum(Qii ∘ Wi) with Wi symmetric too: entries below the
+      // diagonal count twice.
       const auto& w = a.w;
       for (Index c0 = 0; c0 < ni; c0 += panel_width) {
         const Index nc = std::min(panel_width, ni - c0), nr = ni - c0;
         auto e = panel_.topLeftCorner(nr, nc);
         e.noalias() = a.zeta_t.middleCols(c0, nr).transpose() * hz.middleCols(c0, nc);
-        e = ((e.array().colwise() + row_.segment(c0, nr).array()).rowwise() +
-             col_.segment(c0, nc).transpose().array())
-                .exp()
-                .matrix();
-        Scalar all = (e.array() * w.block(c0, c0, nr, nc).array()).sum();
-        const Scalar diag_block =
-            (e.topRows(nc).array() * w.block(c0, c0, nc, nc).array()).sum();
-        all *= Scalar(2);
-        all -= diag_block;
-        result += all;
+        if constexpr (std::is_same_v<Scalar, double>) {
+          // Column k of the panel is column c = c0 + k of Qii: exponentiate rows c.. only.
+          for (Index k = 0; k < nc; ++k) {
+            const Index c = c0 + k, len = ni - c;
+            double* col = e.col(k).data() + k;
+            detail::exp_of_sum_inplace(col, row_.data() + c, col_[c], len);
+            const double lower = Eigen::Map<const VectorXd>(col, len).dot(w.col(c).tail(len));
+            result += 2 * lower - col[0] * w(c, c);
+          }
+        } else {
+          e = ((e.array().colwise() + row_.segment(c0, nr).array()).rowwise() +
+               col_.segment(c0, nc).transpose().array())
+                  .exp()
+                  .matrix();
+          Scalar all = (e.array() * w.block(c0, c0, nr, nc).array()).sum();
+          const Scalar diag_block =
+              (e.topRows(nc).array() * w.block(c0, c0, nc, nc).array()).sum();
+          all *= Scalar(2);
+          all -= diag_block;
+          result += all;
+        }
       }
     } else {
       const auto& beta_i = model_->output(p.i).beta();
@@ -400,11 +420,16 @@ class MomentEvaluatorTpl {
         const Index nc = std::min(panel_width, nj - c0);
         auto e = panel_.topLeftCorner(ni, nc);
         e.noalias() = a.zeta_t.transpose() * hz.middleCols(c0, nc);
-        e = ((e.array().colwise() + row_.head(ni).array()).rowwise() +
-             col_.segment(c0, nc).transpose().array())
-                .exp()
-                .matrix();
-        u.noalias() += e * beta_j.segment(c0, nc);
+        if constexpr (std::is_same_v<Scalar, double>) {
+          for (Index k = 0; k < nc; ++k)
+            detail::exp_of_sum_inplace(e.col(k).data(), row_.data(), col_[c0 + k], ni);
+        } else {
+          e = ((e.array().colwise() + row_.head(ni).array()).rowwise() +
+               col_.segment(c0, nc).transpose().array())
+                  .exp()
+                  .matrix();
+        }
+        u.noalias() += e * beta_j.segment(c0, nc);  // βiᵀQijβj = βiᵀ(Σ_panels Qij,panel βj,panel)
       }
       result = beta_i.dot(u);
     }

@@ -45,6 +45,11 @@ struct MomentsTpl {
   VectorX<Scalar> mean;       ///< μz = E[z], size nz.
   MatrixX<Scalar> cov;        ///< Σz = Cov(z), nz × nz, symmetric PSD, full (cross-output).
   MatrixX<Scalar> cross_cov;  ///< Σwz = Cov(w, z), nw × nz (rows: inputs, columns: outputs).
+  /// G, nw × nz, with Σwz = Σw G: Jᵀ for Taylor, Σ_τ βτ qτ (Σw + Λ)⁻¹ ζτ per output for exact
+  /// moments (and Jᵀ at Σw = 0, their limit), 0 for mean equivalence. For an input that is a
+  /// linear image w = S·v of a Gaussian v, Cov(v, z) = Σv Sᵀ G: no inverse of a (typically
+  /// singular) Σw is needed.
+  MatrixX<Scalar> cross_gain;
 
   MomentsTpl() = default;
   MomentsTpl(Index nw, Index nz) { resize(nw, nz); }
@@ -52,6 +57,7 @@ struct MomentsTpl {
     mean.setZero(nz);
     cov.setZero(nz, nz);
     cross_cov.setZero(nw, nz);
+    cross_gain.setZero(nw, nz);
   }
 };
 

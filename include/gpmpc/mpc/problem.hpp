@@ -1,0 +1,117 @@
+/// \file
+/// The GP-MPC problem: expected tracking cost (20) and tightened chance constraints (21).
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <optional>
+
+#include "gpmpc/model/propagation.hpp"
+#include "gpmpc/mpc/chance_constraints.hpp"
+
+namespace gpmpc {
+
+/// Weights, constraints and options of the GP-MPC problem over a horizon Np (method.md §5):
+///   J = Σ_{i=1..Np} ‖r(i) − Cμx(i)‖²_Q + Σ_{i=0..Np−1} ‖μu(i)‖²_R
+///     + Σ_{i=1..Np} Tr(Q C Σx(i) Cᵀ) + Σ_{i=0..Np−1} Tr(R K Σx(i) Kᵀ)          (20)
+/// (the trace terms switchable), subject to the polytopic chance constraints on x(i),
+/// i = 1..Np, and on u(i), i = 0..Np−1, tightened as in (21).
+class MpcProblem {
+ public:
+  /// \param system kept by reference. Q defaults to I (ny), R to I (nu); no constraints.
+  MpcProblem(const GpSystem& system, Index horizon) : system_(&system), horizon_(horizon) {
+    if (horizon < 1) throw std::invalid_argument("MpcProblem: horizon must be >= 1");
+    q_ = MatrixXd::Identity(system.output_dim(), system.output_dim());
+    r_ = MatrixXd::Identity(system.input_dim(), system.input_dim());
+  }
+
+  /// Q (ny × ny, symmetric PSD) and R (nu × nu, symmetric positive definite).
+  MpcProblem& set_weights(MatrixXd q, MatrixXd r) {
+    check_weight("Q", q, system_->output_dim(), /*definite=*/false);
+    check_weight("R", r, system_->input_dim(), /*definite=*/true);
+    q_ = std::move(q);
+    r_ = std::move(r);
+    return *this;
+  }
+  /// Whether the cost includes the variance trace terms of (20) (default: yes).
+  MpcProblem& set_variance_cost(bool include) {
+    variance_cost_ = include;
+    return *this;
+  }
+  /// P(Sx x(i) ≤ sx) ≥ probability for i = 1..Np.
+  MpcProblem& set_state_constraints(Polytope polytope, double probability) {
+    state_ = ChanceConstraint(std::move(polytope), probability, system_->state_dim(),
+                              "state constraints");
+    return *this;
+  }
+  /// P(Su u(i) ≤ su) ≥ probability for i = 0..Np−1, with u(i) = μu(i) − K(x(i) − μx(i)).
+  MpcProblem& set_input_constraints(Polytope polytope, double probability) {
+    input_ = ChanceConstraint(std::move(polytope), probability, system_->input_dim(),
+                              "input constraints");
+    return *this;
+  }
+
+  const GpSystem& system() const { return *system_; }
+  Index horizon() const { return horizon_; }
+  const MatrixXd& state_weight() const { return q_; }   ///< Q
+  const MatrixXd& input_weight() const { return r_; }   ///< R
+  bool variance_cost() const { return variance_cost_; }
+  const std::optional<ChanceConstraint>& state_constraints() const { return state_; }
+  const std::optional<ChanceConstraint>& input_constraints() const { return input_; }
+
+  /// Checks a reference r(1..Np) (ny × Np, column i−1 = r(i)).
+  /// \throws std::invalid_argument on a wrong size or a NaN/Inf entry.
+  void validate_reference(const Eigen::Ref<const MatrixXd>& reference) const {
+    if (reference.rows() != system_->output_dim() || reference.cols() != horizon_)
+      throw std::invalid_argument("reference must be " + std::to_string(system_->output_dim()) +
+                                  " x " + std::to_string(horizon_) + ", got " +
+                                  std::to_string(reference.rows()) + " x " +
+                                  std::to_string(reference.cols()));
+    if (!reference.allFinite()) throw std::invalid_argument("reference contains NaN or Inf");
+  }
+
+  /// The cost (20) of a propagated trajectory against `reference` (ny × Np, column i−1 = r(i)).
+  double cost(const Trajectory& t, const Eigen::Ref<const MatrixXd>& reference) const {
+    const MatrixXd& c = system_->output_matrix();
+    const MatrixXd& k = system_->feedback_gain();
+    double j = 0;
+    for (Index i = 1; i <= horizon_; ++i) {
+      const VectorXd e = reference.col(i - 1) - c * t.state_mean[std::size_t(i)];
+      j += e.dot(q_ * e);
+      if (variance_cost_) j += (q_ * c * t.state_cov[std::size_t(i)] * c.transpose()).trace();
+    }
+    for (Index i = 0; i < horizon_; ++i) {
+      const VectorXd& u = t.input_mean[std::size_t(i)];
+      j += u.dot(r_ * u);
+      if (variance_cost_) j += (r_ * k * t.state_cov[std::size_t(i)] * k.transpose()).trace();
+    }
+    return j;
+  }
+
+ private:
+  static void check_weight(const std::string& name, const MatrixXd& w, Index n, bool definite) {
+    if (w.rows() != n || w.cols() != n)
+      throw std::invalid_argument(name + " must be " + std::to_string(n) + " x " +
+                                  std::to_string(n) + ", got " + std::to_string(w.rows()) +
+                                  " x " + std::to_string(w.cols()));
+    if (!w.allFinite()) throw std::invalid_argument(name + " contains NaN or Inf");
+    if ((w - w.transpose()).cwiseAbs().maxCoeff() > 1e-12 * std::max(1.0, w.cwiseAbs().maxCoeff()))
+      throw std::invalid_argument(name + " is not symmetric");
+    const double min_eig = Eigen::SelfAdjointEigenSolver<MatrixXd>(w, Eigen::EigenvaluesOnly)
+                               .eigenvalues()
+                               .minCoeff();
+    const double tol = 1e-12 * std::max(1.0, w.cwiseAbs().maxCoeff());
+    if (definite ? !(min_eig > tol) : min_eig < -tol)
+      throw std::invalid_argument(name + (definite ? " is not positive definite"
+                                                   : " is not positive semi-definite") +
+                                  " (smallest eigenvalue " + std::to_string(min_eig) + ")");
+  }
+
+  const GpSystem* system_;
+  Index horizon_;
+  MatrixXd q_, r_;
+  bool variance_cost_ = true;
+  std::optional<ChanceConstraint> state_, input_;
+};
+
+}  // namespace gpmpc
