@@ -26,6 +26,7 @@ void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int l
 
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/qp_file.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "support/random_qp.hpp"
 
@@ -543,6 +544,119 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
     EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
     previous = solver.result().active;
   }
+}
+
+
+// ---- QP files --------------------------------------------------------------------------------
+
+TEST(QpFile, DenseRoundTripIsByteIdenticalAndSolvesIdentically) {
+  std::mt19937_64 rng(121);
+  test::KnownQp k = random_known_qp(rng, 25, 20, options_with(0.2, 0.2, 0.05, 0.1, 3));
+  k.qp.constant = 1.0 / 3.0;
+  k.qp.H(0, 1) = k.qp.H(1, 0) = 1e-300;  // extreme exponents survive too
+  const std::string text = to_text(k.qp);
+  const dense::Qp back = dense_qp_from_text(text);
+  EXPECT_EQ(to_text(back), text);
+  EXPECT_EQ(back.H, k.qp.H);
+  EXPECT_EQ(back.f, k.qp.f);
+  EXPECT_EQ(back.A, k.qp.A);
+  EXPECT_EQ(back.lower, k.qp.lower);  // ±inf compare equal
+  EXPECT_EQ(back.upper, k.qp.upper);
+  EXPECT_EQ(back.lb, k.qp.lb);
+  EXPECT_EQ(back.ub, k.qp.ub);
+  EXPECT_EQ(back.constant, k.qp.constant);
+  dense::Solver a(k.qp), b(back);
+  ASSERT_EQ(a.solve(), Status::optimal);
+  ASSERT_EQ(b.solve(), Status::optimal);
+  EXPECT_EQ(a.result().x, b.result().x);
+  EXPECT_EQ(a.result().objective, b.result().objective);
+}
+
+TEST(QpFile, StageRoundTripThroughAFileIsByteIdentical) {
+  std::mt19937_64 rng(131);
+  StageQp p = test::random_stage_qp(rng, 3, 2, 6);
+  p.stages[2].S.resize(0, 0);  // a stage without cross term
+  const std::string path = ::testing::TempDir() + "gpmpc_qp_test_stage.qp";
+  save_qp(p, path);
+  const StageQp back = load_stage_qp(path);
+  EXPECT_EQ(to_text(back), to_text(p));
+  EXPECT_NO_THROW(back.validate());
+  Condenser c1, c2;
+  dense::Qp d1, d2;
+  c1.setup(p, d1);
+  c2.setup(back, d2);
+  EXPECT_EQ(to_text(d1), to_text(d2));
+  dense::Solver s1(d1), s2(d2);
+  ASSERT_EQ(s1.solve(), Status::optimal);
+  ASSERT_EQ(s2.solve(), Status::optimal);
+  EXPECT_EQ(s1.result().x, s2.result().x);
+  // The condensed QP through a file as well.
+  const std::string dpath = ::testing::TempDir() + "gpmpc_qp_test_dense.qp";
+  save_qp(d1, dpath);
+  EXPECT_EQ(to_text(load_dense_qp(dpath)), to_text(d1));
+  std::remove(path.c_str());
+  std::remove(dpath.c_str());
+}
+
+/// Replaces the first occurrence of `from` in `text` by `to` (the test fails if absent).
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  const auto at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) text.replace(at, from.size(), to);
+  return text;
+}
+
+void expect_parse_error(const std::string& text, const std::string& message_part, bool stage) {
+  try {
+    if (stage) {
+      stage_qp_from_text(text);
+    } else {
+      dense_qp_from_text(text);
+    }
+    ADD_FAILURE() << "accepted malformed file, expected error containing: " << message_part;
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(message_part), std::string::npos) << e.what();
+  }
+}
+
+TEST(QpFile, MalformedFilesThrowWithLineAndExpectation) {
+  dense::Qp qp = dense::Qp::sized(2, 1);
+  qp.A << 1.0, 2.0;
+  qp.upper[0] = 3.0;
+  const std::string good = to_text(qp);
+  // Line 1 header, 2 comment, 3 n, 4 m, 5 constant, 6 "H 2 2", 7–8 rows, 9 "f 2", 10 values.
+  EXPECT_NO_THROW(dense_qp_from_text(good));
+  expect_parse_error(replaced(good, "gpmpc.qp/1 dense", "gpmpc.qp/2 dense"),
+                     "line 1: expected 'gpmpc.qp/1 dense'", false);
+  expect_parse_error(replaced(good, "H 2 2", "H 2 3"), "line 6: expected 'H 2 2', found 'H 2 3'",
+                     false);
+  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0"), "line 10: expected 2 numbers (f), found 1",
+                     false);
+  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0 x1"), "line 10: expected a number (f), found 'x1'",
+                     false);
+  expect_parse_error(replaced(good, "m 1", "m -1"), "line 4: expected 'm <non-negative integer>'",
+                     false);
+  expect_parse_error(good + "H 1 1\n", "expected end of file after 'end'", false);
+  expect_parse_error(good.substr(0, good.find("\nlb ") + 1), "expected 'lb 2', found end of file", false);
+  expect_parse_error(to_text(StageQp::sized(1, 1, 1)), "line 1: expected 'gpmpc.qp/1 dense'", false);
+  // Comments and blank lines are allowed anywhere; numbers keep their line numbers.
+  EXPECT_NO_THROW(dense_qp_from_text(replaced(good, "f 2\n", "\n# the linear cost\nf 2\n")));
+  expect_parse_error(replaced(replaced(good, "f 2\n", "\n# c\nf 2\n"), "f 2\n0 0", "f 2\n0"),
+                     "line 12: expected 2 numbers", false);
+
+  const std::string stage = to_text(StageQp::sized(2, 1, 2));
+  EXPECT_NO_THROW(stage_qp_from_text(stage));
+  expect_parse_error(replaced(stage, "stage 1", "stage 7"), "expected 'stage 1', found 'stage 7'",
+                     true);
+  expect_parse_error(replaced(stage, "B 2 1", "B 1 2"), "expected 'B 2 1', found 'B 1 2'", true);
+  expect_parse_error(replaced(stage, "terminal", "final"), "expected 'terminal', found 'final'",
+                     true);
+  expect_parse_error(replaced(stage, "E 0 1", "E 1 1\n5"), "expected 'E 0 1', found 'E 1 1'", true);
+  // NaN is not a format error: a QP that broke a solver must stay readable.
+  dense::Qp with_nan = qp;
+  with_nan.f[0] = std::nan("");
+  EXPECT_TRUE(std::isnan(dense_qp_from_text(to_text(with_nan)).f[0]));
+  EXPECT_THROW(load_dense_qp("/nonexistent/dir/x.qp"), std::runtime_error);
 }
 
 }  // namespace

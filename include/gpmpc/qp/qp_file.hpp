@@ -1,0 +1,377 @@
+/// \file
+/// Plain-text QP files `gpmpc.qp/1` (documented in docs/qp.md): the dense (condensed) form
+/// `H, f, A, lower, upper, lb, ub, constant` and the stage-structured form, so a failing or
+/// slow QP met in a closed loop can be replayed in a test or a benchmark and fed to another
+/// solver. Doubles are written with 17 significant digits: write → read → write is
+/// byte-identical and the data read back are bitwise those written.
+///
+/// The reader is strict (fixed order of keywords, declared sizes checked) and throws
+/// std::invalid_argument "qp file line N: expected …, found …". It does not validate the
+/// values (NaN, lower > upper are kept): a QP that made a solver fail must stay readable;
+/// the solver's setup validates.
+#pragma once
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "gpmpc/qp/dense/model.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+
+namespace gpmpc::qp {
+
+namespace file_detail {
+
+inline void put_number(std::string& out, double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  out += buf;
+}
+
+inline void put_vector(std::string& out, const char* name, const VectorXd& v) {
+  out += name;
+  out += ' ' + std::to_string(v.size()) + '\n';
+  if (v.size() == 0) return;
+  for (Index k = 0; k < v.size(); ++k) {
+    if (k > 0) out += ' ';
+    put_number(out, v[k]);
+  }
+  out += '\n';
+}
+
+inline void put_matrix(std::string& out, const char* name, const MatrixXd& M) {
+  out += name;
+  out += ' ' + std::to_string(M.rows()) + ' ' + std::to_string(M.cols()) + '\n';
+  if (M.cols() == 0) return;
+  for (Index i = 0; i < M.rows(); ++i) {
+    for (Index j = 0; j < M.cols(); ++j) {
+      if (j > 0) out += ' ';
+      put_number(out, M(i, j));
+    }
+    out += '\n';
+  }
+}
+
+/// Line-oriented strict reader; blank lines and lines starting with '#' are skipped.
+class Reader {
+ public:
+  explicit Reader(const std::string& text) {
+    std::istringstream in(text);
+    std::string line;
+    int number = 0;
+    while (std::getline(in, line)) {
+      ++number;
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      const auto first = line.find_first_not_of(" \t");
+      if (first == std::string::npos || line[first] == '#') continue;
+      lines_.emplace_back(number, line);
+    }
+    last_line_ = number;
+  }
+
+  /// Next line split in tokens; throws "expected <what>, found end of file" at the end.
+  std::vector<std::string> next(const std::string& what) {
+    if (pos_ >= lines_.size())
+      fail(last_line_, "expected " + what + ", found end of file");
+    line_ = lines_[pos_].first;
+    std::istringstream in(lines_[pos_++].second);
+    std::vector<std::string> tokens;
+    std::string t;
+    while (in >> t) tokens.push_back(t);
+    return tokens;
+  }
+
+  /// Reads "keyword" and returns nothing else on the line.
+  void keyword(const std::string& word) {
+    const auto t = next("'" + word + "'");
+    if (t.size() != 1 || t[0] != word) fail(line_, "expected '" + word + "', found '" + join(t) + "'");
+  }
+
+  /// Reads "name <integer>" (a size or index).
+  Index integer(const std::string& name) {
+    const auto t = next("'" + name + " <integer>'");
+    Index v = 0;
+    if (t.size() != 2 || t[0] != name || !to_index(t[1], v) || v < 0)
+      fail(line_, "expected '" + name + " <non-negative integer>', found '" + join(t) + "'");
+    return v;
+  }
+
+  /// Reads "name <double>".
+  double scalar(const std::string& name) {
+    const auto t = next("'" + name + " <number>'");
+    double v = 0.0;
+    if (t.size() != 2 || t[0] != name || !to_double(t[1], v))
+      fail(line_, "expected '" + name + " <number>', found '" + join(t) + "'");
+    return v;
+  }
+
+  /// Reads "name <size>" and the values line; size must equal `size`.
+  VectorXd vector(const std::string& name, Index size) {
+    const std::string header = name + " " + std::to_string(size);
+    const auto t = next("'" + header + "'");
+    Index s = -1;
+    if (t.size() != 2 || t[0] != name || !to_index(t[1], s) || s != size)
+      fail(line_, "expected '" + header + "', found '" + join(t) + "'");
+    VectorXd v(size);
+    if (size > 0) numbers(name, v.data(), size, 1);
+    return v;
+  }
+
+  /// Reads "name <rows> <cols>" and the rows; rows < 0 accepts any row count (a per-stage
+  /// constraint count), cols must match.
+  MatrixXd matrix(const std::string& name, Index rows, Index cols) {
+    const std::string header =
+        name + " " + (rows < 0 ? std::string("<rows>") : std::to_string(rows)) + " " +
+        std::to_string(cols);
+    const auto t = next("'" + header + "'");
+    Index r = -1, c = -1;
+    if (t.size() != 3 || t[0] != name || !to_index(t[1], r) || !to_index(t[2], c) || r < 0 ||
+        (rows >= 0 && r != rows) || c != cols)
+      fail(line_, "expected '" + header + "', found '" + join(t) + "'");
+    MatrixXd M(r, c);
+    if (c > 0)
+      for (Index i = 0; i < r; ++i) numbers(name + " row " + std::to_string(i), &M(i, 0), c, r);
+    return M;
+  }
+
+  /// Reads an optional matrix that is either 0×0 or rows×cols (the cross weight S).
+  MatrixXd optional_matrix(const std::string& name, Index rows, Index cols) {
+    const std::size_t save = pos_;
+    const auto t = next("'" + name + "'");
+    pos_ = save;
+    if (t.size() == 3 && t[0] == name && t[1] == "0" && t[2] == "0") {
+      next(name);
+      return MatrixXd(0, 0);
+    }
+    return matrix(name, rows, cols);
+  }
+
+  void end() {
+    keyword("end");
+    if (pos_ < lines_.size())
+      fail(lines_[pos_].first, "expected end of file after 'end', found '" + lines_[pos_].second + "'");
+  }
+
+  [[noreturn]] static void fail(int line, const std::string& what) {
+    throw std::invalid_argument("qp file line " + std::to_string(line) + ": " + what);
+  }
+  int line() const { return line_; }
+
+ private:
+  /// One line of `count` numbers stored with stride `stride`.
+  void numbers(const std::string& what, double* out, Index count, Index stride) {
+    const auto t = next(std::to_string(count) + " numbers (" + what + ")");
+    if (static_cast<Index>(t.size()) != count)
+      fail(line_, "expected " + std::to_string(count) + " numbers (" + what + "), found " +
+                      std::to_string(t.size()));
+    for (Index k = 0; k < count; ++k)
+      if (!to_double(t[static_cast<std::size_t>(k)], out[k * stride]))
+        fail(line_, "expected a number (" + what + "), found '" + t[static_cast<std::size_t>(k)] + "'");
+  }
+  static bool to_double(const std::string& s, double& v) {
+    const char* begin = s.c_str();
+    char* end = nullptr;
+    errno = 0;
+    v = std::strtod(begin, &end);
+    // ERANGE on underflow still returns the correctly rounded subnormal/zero: accept it.
+    return end != begin && *end == '\0';
+  }
+  static bool to_index(const std::string& s, Index& v) {
+    if (s.empty() || s.size() > 15) return false;
+    for (char ch : s)
+      if (ch < '0' || ch > '9') return false;
+    v = static_cast<Index>(std::stoll(s));
+    return true;
+  }
+  static std::string join(const std::vector<std::string>& t) {
+    std::string s;
+    for (const auto& x : t) s += (s.empty() ? "" : " ") + x;
+    return s;
+  }
+
+  std::vector<std::pair<int, std::string>> lines_;
+  std::size_t pos_ = 0;
+  int line_ = 0, last_line_ = 0;
+};
+
+inline void read_header(Reader& r, const char* kind) {
+  const auto t = r.next("'gpmpc.qp/1 " + std::string(kind) + "'");
+  if (t.size() != 2 || t[0] != "gpmpc.qp/1" || t[1] != kind)
+    Reader::fail(r.line(), "expected 'gpmpc.qp/1 " + std::string(kind) + "', found '" +
+                               (t.empty() ? std::string() : t[0]) + (t.size() > 1 ? " " + t[1] : "") + "'");
+}
+
+inline std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot open QP file '" + path + "'");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+inline void write_file(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out) throw std::runtime_error("cannot write QP file '" + path + "'");
+}
+
+}  // namespace file_detail
+
+/// The dense QP as `gpmpc.qp/1 dense` text.
+inline std::string to_text(const dense::Qp& qp) {
+  using namespace file_detail;
+  std::string out = "gpmpc.qp/1 dense\n";
+  out += "# min 1/2 x'Hx + f'x + constant  s.t.  lower <= A x <= upper,  lb <= x <= ub\n";
+  out += "n " + std::to_string(qp.n()) + "\nm " + std::to_string(qp.m()) + "\nconstant ";
+  put_number(out, qp.constant);
+  out += '\n';
+  put_matrix(out, "H", qp.H);
+  put_vector(out, "f", qp.f);
+  put_matrix(out, "A", qp.A);
+  put_vector(out, "lower", qp.lower);
+  put_vector(out, "upper", qp.upper);
+  put_vector(out, "lb", qp.lb);
+  put_vector(out, "ub", qp.ub);
+  out += "end\n";
+  return out;
+}
+
+/// The stage-structured QP as `gpmpc.qp/1 stage` text.
+inline std::string to_text(const StageQp& qp) {
+  using namespace file_detail;
+  std::string out = "gpmpc.qp/1 stage\n";
+  out += "nx " + std::to_string(qp.nx) + "\nnu " + std::to_string(qp.nu) + "\nhorizon " +
+         std::to_string(qp.horizon()) + '\n';
+  put_vector(out, "x0", qp.x0);
+  for (Index i = 0; i < qp.horizon(); ++i) {
+    const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    out += "stage " + std::to_string(i) + '\n';
+    put_matrix(out, "A", s.A);
+    put_matrix(out, "B", s.B);
+    put_vector(out, "c", s.c);
+    put_matrix(out, "Q", s.Q);
+    put_matrix(out, "R", s.R);
+    if (s.S.size() == 0) out += "S 0 0\n"; else put_matrix(out, "S", s.S);  // 0×0: no cross term
+    put_vector(out, "q", s.q);
+    put_vector(out, "r", s.r);
+    put_matrix(out, "D", s.D);
+    put_matrix(out, "E", s.E);
+    put_vector(out, "lower", s.lower);
+    put_vector(out, "upper", s.upper);
+    put_vector(out, "u_lower", s.u_lower);
+    put_vector(out, "u_upper", s.u_upper);
+    put_vector(out, "x_lower", s.x_lower);
+    put_vector(out, "x_upper", s.x_upper);
+  }
+  const TerminalStage& t = qp.terminal;
+  out += "terminal\n";
+  put_matrix(out, "Q", t.Q);
+  put_vector(out, "q", t.q);
+  put_matrix(out, "D", t.D);
+  put_vector(out, "lower", t.lower);
+  put_vector(out, "upper", t.upper);
+  put_vector(out, "x_lower", t.x_lower);
+  put_vector(out, "x_upper", t.x_upper);
+  out += "end\n";
+  return out;
+}
+
+/// Parses `gpmpc.qp/1 dense` text. \throws std::invalid_argument with the line number.
+inline dense::Qp dense_qp_from_text(const std::string& text) {
+  file_detail::Reader r(text);
+  file_detail::read_header(r, "dense");
+  dense::Qp qp;
+  const Index n = r.integer("n"), m = r.integer("m");
+  qp.constant = r.scalar("constant");
+  qp.H = r.matrix("H", n, n);
+  qp.f = r.vector("f", n);
+  qp.A = r.matrix("A", m, n);
+  qp.lower = r.vector("lower", m);
+  qp.upper = r.vector("upper", m);
+  qp.lb = r.vector("lb", n);
+  qp.ub = r.vector("ub", n);
+  r.end();
+  return qp;
+}
+
+/// Parses `gpmpc.qp/1 stage` text. \throws std::invalid_argument with the line number.
+inline StageQp stage_qp_from_text(const std::string& text) {
+  file_detail::Reader r(text);
+  file_detail::read_header(r, "stage");
+  StageQp qp;
+  qp.nx = r.integer("nx");
+  qp.nu = r.integer("nu");
+  const Index N = r.integer("horizon");
+  const Index nx = qp.nx, nu = qp.nu;
+  qp.x0 = r.vector("x0", nx);
+  qp.stages.resize(static_cast<std::size_t>(N));
+  for (Index i = 0; i < N; ++i) {
+    Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    const Index index = r.integer("stage");
+    if (index != i)
+      file_detail::Reader::fail(r.line(), "expected 'stage " + std::to_string(i) + "', found 'stage " +
+                                              std::to_string(index) + "'");
+    s.A = r.matrix("A", nx, nx);
+    s.B = r.matrix("B", nx, nu);
+    s.c = r.vector("c", nx);
+    s.Q = r.matrix("Q", nx, nx);
+    s.R = r.matrix("R", nu, nu);
+    s.S = r.optional_matrix("S", nu, nx);
+    s.q = r.vector("q", nx);
+    s.r = r.vector("r", nu);
+    s.D = r.matrix("D", -1, nx);
+    const Index nc = s.D.rows();
+    s.E = r.matrix("E", nc, nu);
+    s.lower = r.vector("lower", nc);
+    s.upper = r.vector("upper", nc);
+    s.u_lower = r.vector("u_lower", nu);
+    s.u_upper = r.vector("u_upper", nu);
+    s.x_lower = r.vector("x_lower", nx);
+    s.x_upper = r.vector("x_upper", nx);
+  }
+  r.keyword("terminal");
+  TerminalStage& t = qp.terminal;
+  t.Q = r.matrix("Q", nx, nx);
+  t.q = r.vector("q", nx);
+  t.D = r.matrix("D", -1, nx);
+  t.lower = r.vector("lower", t.D.rows());
+  t.upper = r.vector("upper", t.D.rows());
+  t.x_lower = r.vector("x_lower", nx);
+  t.x_upper = r.vector("x_upper", nx);
+  r.end();
+  return qp;
+}
+
+/// Writes to_text(qp) to `path`. \throws std::runtime_error if the file cannot be written.
+inline void save_qp(const dense::Qp& qp, const std::string& path) {
+  file_detail::write_file(path, to_text(qp));
+}
+/// Writes to_text(qp) to `path`. \throws std::runtime_error if the file cannot be written.
+inline void save_qp(const StageQp& qp, const std::string& path) {
+  file_detail::write_file(path, to_text(qp));
+}
+/// Reads a dense QP file. \throws std::runtime_error (cannot open) or std::invalid_argument
+/// ("<path>: qp file line N: …").
+inline dense::Qp load_dense_qp(const std::string& path) {
+  try {
+    return dense_qp_from_text(file_detail::read_file(path));
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(path + ": " + e.what());
+  }
+}
+/// Reads a stage-structured QP file. \throws as load_dense_qp().
+inline StageQp load_stage_qp(const std::string& path) {
+  try {
+    return stage_qp_from_text(file_detail::read_file(path));
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(path + ": " + e.what());
+  }
+}
+
+}  // namespace gpmpc::qp
