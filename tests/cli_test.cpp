@@ -2,7 +2,6 @@
 // reproduces the library's numbers bit for bit.
 
 #include <gtest/gtest.h>
-
 #include <sys/wait.h>
 
 #include <cmath>
@@ -11,12 +10,11 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "gpmpc/gp/model_file.hpp"
 #include "gpmpc/moments/evaluator.hpp"
@@ -69,6 +67,14 @@ std::string list(const Eigen::DenseBase<Derived>& v) {
 }
 
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+// EXPECT_PRED_FORMAT2(BitwiseEqual, a, b): a failure shows both values to the last digit.
+::testing::AssertionResult BitwiseEqual(const char* a_expr, const char* b_expr, double a,
+                                        double b) {
+  if (same_bits(a, b)) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << a_expr << " = " << text(a) << " differs from " << b_expr
+                                       << " = " << text(b) << " in its bits";
+}
 
 std::string fingerprint(const std::string& stderr_text) {
   return "stderr was: \"" + stderr_text + "\"";
@@ -161,10 +167,11 @@ TEST_F(Cli, PredictMatchesTheLibraryBitwise) {
     for (Index i = 0; i < model_->output_dim(); ++i) {
       const GpOutput& o = model_->output(i);
       const auto k = std::size_t(i);
-      EXPECT_TRUE(same_bits(j.at("mean").at(k).get<double>(), o.mean(w))) << r.out;
-      EXPECT_TRUE(same_bits(j.at("variance").at(k).get<double>(), o.variance(w, Noise::exclude)));
-      EXPECT_TRUE(same_bits(j.at("variance_with_noise").at(k).get<double>(),
-                            o.variance(w, Noise::include)));
+      EXPECT_PRED_FORMAT2(BitwiseEqual, j.at("mean").at(k).get<double>(), o.mean(w)) << r.out;
+      EXPECT_PRED_FORMAT2(BitwiseEqual, j.at("variance").at(k).get<double>(),
+                          o.variance(w, Noise::exclude));
+      EXPECT_PRED_FORMAT2(BitwiseEqual, j.at("variance_with_noise").at(k).get<double>(),
+                          o.variance(w, Noise::include));
     }
   }
 }
@@ -185,7 +192,7 @@ TEST_F(Cli, MomentsMatchTheEvaluatorBitwise) {
     for (const bool noise : {false, true}) {
       SCOPED_TRACE(name + (noise ? " --noise" : ""));
       const Outcome r = gpmpc("moments --model model.json --mean " + list(mean) + " --cov " +
-                          list(cov_rows) + " --method " + name + (noise ? " --noise" : ""));
+                              list(cov_rows) + " --method " + name + (noise ? " --noise" : ""));
       ASSERT_EQ(r.status, 0) << fingerprint(r.err);
       EXPECT_EQ(r.err, "");
 
@@ -202,14 +209,17 @@ TEST_F(Cli, MomentsMatchTheEvaluatorBitwise) {
       ASSERT_EQ(j.at("cov").size(), std::size_t(nz));
       ASSERT_EQ(j.at("cross_cov").size(), 3u);  // D rows (inputs) × nz columns (outputs)
       for (Index i = 0; i < nz; ++i) {
-        EXPECT_TRUE(same_bits(j.at("mean")[std::size_t(i)].get<double>(), expected.mean[i]));
+        EXPECT_PRED_FORMAT2(BitwiseEqual, j.at("mean")[std::size_t(i)].get<double>(),
+                            expected.mean[i]);
         for (Index k = 0; k < nz; ++k)
-          EXPECT_TRUE(same_bits(j.at("cov")[std::size_t(i)][std::size_t(k)].get<double>(),
-                                expected.cov(i, k)))
+          EXPECT_PRED_FORMAT2(BitwiseEqual,
+                              j.at("cov")[std::size_t(i)][std::size_t(k)].get<double>(),
+                              expected.cov(i, k))
               << i << "," << k;
         for (Index d = 0; d < 3; ++d)
-          EXPECT_TRUE(same_bits(j.at("cross_cov")[std::size_t(d)][std::size_t(i)].get<double>(),
-                                expected.cross_cov(d, i)))
+          EXPECT_PRED_FORMAT2(BitwiseEqual,
+                              j.at("cross_cov")[std::size_t(d)][std::size_t(i)].get<double>(),
+                              expected.cross_cov(d, i))
               << d << "," << i;
       }
     }
@@ -329,8 +339,9 @@ TEST_F(Cli, FitWritesAModelThatPredicts) {
   }
 
   // Columns by 0-based index, and the options reach fit_model.
-  const Outcome by_index = gpmpc("fit --data sine.csv --inputs 0 --outputs 2 -o sine2.json "
-                             "--max-dictionary 5 --restarts 1 --max-points 40");
+  const Outcome by_index = gpmpc(
+      "fit --data sine.csv --inputs 0 --outputs 2 -o sine2.json "
+      "--max-dictionary 5 --restarts 1 --max-points 40");
   ASSERT_EQ(by_index.status, 0) << fingerprint(by_index.err);
   const GpModel small = load_model((dir_ / "sine2.json").string());
   EXPECT_LE(small.output(0).size(), 5);
@@ -339,7 +350,8 @@ TEST_F(Cli, FitWritesAModelThatPredicts) {
   const Outcome p = gpmpc("predict --model sine.json --at 0.5");
   ASSERT_EQ(p.status, 0) << fingerprint(p.err);
   const Eigen::Matrix<double, 1, 1> w(0.5);
-  EXPECT_TRUE(same_bits(json::parse(p.out)["mean"][0].get<double>(), fitted.output(0).mean(w)));
+  EXPECT_PRED_FORMAT2(BitwiseEqual, json::parse(p.out)["mean"][0].get<double>(),
+                      fitted.output(0).mean(w));
 }
 
 }  // namespace

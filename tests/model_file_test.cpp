@@ -1,7 +1,10 @@
 // The gpmpc.gp/1 model file: exact round trips and a message naming the field for every
 // malformed file.
 
+#include "gpmpc/gp/model_file.hpp"
+
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -9,16 +12,12 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <stdexcept>
 #include <string>
-#include <unistd.h>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-
-#include "gpmpc/gp/model_file.hpp"
 
 namespace gpmpc {
 namespace {
@@ -83,8 +82,7 @@ GpModel awkward_model() {
 }
 
 std::string temp_path(const std::string& name) {
-  return ::testing::TempDir() + "gpmpc_model_file_test_" + std::to_string(::getpid()) + "_" +
-         name;
+  return ::testing::TempDir() + "gpmpc_model_file_test_" + std::to_string(::getpid()) + "_" + name;
 }
 
 void write_file(const std::string& path, const std::string& text) {
@@ -130,8 +128,8 @@ TEST(ModelFile, EveryDoubleSurvivesBitwise) {
   // The awkward values themselves, sign of zero included.
   EXPECT_TRUE(same_bits(loaded.output(0).targets()[1], -0.0));
   EXPECT_TRUE(same_bits(loaded.output(0).inputs()(1, 1), -0.0));
-  EXPECT_TRUE(same_bits(loaded.output(0).inputs()(3, 0),
-                        std::numeric_limits<double>::denorm_min()));
+  EXPECT_TRUE(
+      same_bits(loaded.output(0).inputs()(3, 0), std::numeric_limits<double>::denorm_min()));
   EXPECT_TRUE(same_bits(loaded.output(0).targets()[3], std::numeric_limits<double>::max()));
 }
 
@@ -243,70 +241,103 @@ TEST(ModelFile, MalformedFilesNameTheFieldAndOutput) {
   const double inf = std::numeric_limits<double>::infinity();
   const std::vector<Malformed> cases = {
       {"missing format", [](json& j) { j.erase("format"); }, {"format: missing field"}},
-      {"unknown format", [](json& j) { j["format"] = "gpmpc.gp/2"; },
+      {"unknown format",
+       [](json& j) { j["format"] = "gpmpc.gp/2"; },
        {"format: unsupported format \"gpmpc.gp/2\""}},
-      {"format not a string", [](json& j) { j["format"] = 1; },
+      {"format not a string",
+       [](json& j) { j["format"] = 1; },
        {"format: expected a string, got number"}},
       {"missing input_dim", [](json& j) { j.erase("input_dim"); }, {"input_dim: missing field"}},
-      {"input_dim zero", [](json& j) { j["input_dim"] = 0; },
+      {"input_dim zero",
+       [](json& j) { j["input_dim"] = 0; },
        {"input_dim: expected a positive integer"}},
-      {"input_dim fractional", [](json& j) { j["input_dim"] = 2.5; },
+      {"input_dim fractional",
+       [](json& j) { j["input_dim"] = 2.5; },
        {"input_dim: expected a positive integer, got 2.5"}},
       {"missing outputs", [](json& j) { j.erase("outputs"); }, {"outputs: missing field"}},
-      {"outputs not an array", [](json& j) { j["outputs"] = json::object(); },
+      {"outputs not an array",
+       [](json& j) { j["outputs"] = json::object(); },
        {"outputs: expected an array, got object"}},
       {"empty outputs", [](json& j) { j["outputs"] = json::array(); }, {"outputs: empty"}},
-      {"output not an object", [](json& j) { j["outputs"][1] = 3; },
+      {"output not an object",
+       [](json& j) { j["outputs"][1] = 3; },
        {"outputs[1]: expected an object, got number"}},
-      {"missing kernel", [](json& j) { j["outputs"][1].erase("kernel"); },
+      {"missing kernel",
+       [](json& j) { j["outputs"][1].erase("kernel"); },
        {"outputs[1].kernel: missing field"}},
-      {"unknown kernel", [](json& j) { j["outputs"][1]["kernel"] = "matern52"; },
+      {"unknown kernel",
+       [](json& j) { j["outputs"][1]["kernel"] = "matern52"; },
        {"outputs[1].kernel: unknown kernel \"matern52\""}},
-      {"missing signal_std", [](json& j) { j["outputs"][1].erase("signal_std"); },
+      {"missing signal_std",
+       [](json& j) { j["outputs"][1].erase("signal_std"); },
        {"outputs[1].signal_std: missing field"}},
-      {"signal_std string", [](json& j) { j["outputs"][1]["signal_std"] = "NaN"; },
+      {"signal_std string",
+       [](json& j) { j["outputs"][1]["signal_std"] = "NaN"; },
        {"outputs[1].signal_std: expected a number, got string"}},
-      {"signal_std null", [](json& j) { j["outputs"][0]["signal_std"] = nullptr; },
+      {"signal_std null",
+       [](json& j) { j["outputs"][0]["signal_std"] = nullptr; },
        {"outputs[0].signal_std: expected a number, got null"}},
-      {"signal_std zero", [](json& j) { j["outputs"][1]["signal_std"] = 0.0; },
+      {"signal_std zero",
+       [](json& j) { j["outputs"][1]["signal_std"] = 0.0; },
        {"outputs[1].signal_std: must be > 0"}},
-      {"signal_std negative", [](json& j) { j["outputs"][1]["signal_std"] = -1; },
+      {"signal_std negative",
+       [](json& j) { j["outputs"][1]["signal_std"] = -1; },
        {"outputs[1].signal_std: must be > 0, got -1"}},
-      {"signal_std infinite", [inf](json& j) { j["outputs"][1]["signal_std"] = inf; },
+      {"signal_std infinite",
+       [inf](json& j) { j["outputs"][1]["signal_std"] = inf; },
        {"outputs[1].signal_std"}},  // nlohmann writes inf as null
-      {"missing lengthscales", [](json& j) { j["outputs"][1].erase("lengthscales"); },
+      {"missing lengthscales",
+       [](json& j) { j["outputs"][1].erase("lengthscales"); },
        {"outputs[1].lengthscales: missing field"}},
-      {"lengthscales too short", [](json& j) { j["outputs"][1]["lengthscales"] = {1.0, 2.0}; },
+      {"lengthscales too short",
+       [](json& j) {
+         j["outputs"][1]["lengthscales"] = {1.0, 2.0};
+       },
        {"outputs[1].lengthscales: expected 3 values (input_dim), got 2"}},
-      {"lengthscales not an array", [](json& j) { j["outputs"][1]["lengthscales"] = 1.0; },
+      {"lengthscales not an array",
+       [](json& j) { j["outputs"][1]["lengthscales"] = 1.0; },
        {"outputs[1].lengthscales: expected an array, got number"}},
-      {"lengthscale zero", [](json& j) { j["outputs"][1]["lengthscales"][2] = 0; },
+      {"lengthscale zero",
+       [](json& j) { j["outputs"][1]["lengthscales"][2] = 0; },
        {"outputs[1].lengthscales[2]: must be > 0, got 0"}},
-      {"lengthscale negative", [](json& j) { j["outputs"][0]["lengthscales"][0] = -0.5; },
+      {"lengthscale negative",
+       [](json& j) { j["outputs"][0]["lengthscales"][0] = -0.5; },
        {"outputs[0].lengthscales[0]: must be > 0, got -0.5"}},
-      {"lengthscale string", [](json& j) { j["outputs"][1]["lengthscales"][1] = "1"; },
+      {"lengthscale string",
+       [](json& j) { j["outputs"][1]["lengthscales"][1] = "1"; },
        {"outputs[1].lengthscales[1]: expected a number, got string"}},
-      {"missing noise_std", [](json& j) { j["outputs"][1].erase("noise_std"); },
+      {"missing noise_std",
+       [](json& j) { j["outputs"][1].erase("noise_std"); },
        {"outputs[1].noise_std: missing field"}},
-      {"noise_std negative", [](json& j) { j["outputs"][1]["noise_std"] = -0.1; },
+      {"noise_std negative",
+       [](json& j) { j["outputs"][1]["noise_std"] = -0.1; },
        {"outputs[1].noise_std: must be >= 0, got -0.1"}},
-      {"noise_std boolean", [](json& j) { j["outputs"][1]["noise_std"] = true; },
+      {"noise_std boolean",
+       [](json& j) { j["outputs"][1]["noise_std"] = true; },
        {"outputs[1].noise_std: expected a number, got boolean"}},
-      {"missing inputs", [](json& j) { j["outputs"][1].erase("inputs"); },
+      {"missing inputs",
+       [](json& j) { j["outputs"][1].erase("inputs"); },
        {"outputs[1].inputs: missing field"}},
-      {"inputs row too long", [](json& j) { j["outputs"][1]["inputs"][1].push_back(4.0); },
+      {"inputs row too long",
+       [](json& j) { j["outputs"][1]["inputs"][1].push_back(4.0); },
        {"outputs[1].inputs[1]: expected 3 values (input_dim), got 4"}},
-      {"inputs row not an array", [](json& j) { j["outputs"][1]["inputs"][0] = 0.0; },
+      {"inputs row not an array",
+       [](json& j) { j["outputs"][1]["inputs"][0] = 0.0; },
        {"outputs[1].inputs[0]: expected an array, got number"}},
-      {"inputs entry string", [](json& j) { j["outputs"][1]["inputs"][1][2] = "Inf"; },
+      {"inputs entry string",
+       [](json& j) { j["outputs"][1]["inputs"][1][2] = "Inf"; },
        {"outputs[1].inputs[1][2]: expected a number, got string"}},
-      {"missing targets", [](json& j) { j["outputs"][1].erase("targets"); },
+      {"missing targets",
+       [](json& j) { j["outputs"][1].erase("targets"); },
        {"outputs[1].targets: missing field"}},
-      {"targets too short", [](json& j) { j["outputs"][1]["targets"].erase(1); },
+      {"targets too short",
+       [](json& j) { j["outputs"][1]["targets"].erase(1); },
        {"outputs[1].targets: expected 2 values (one per row of inputs), got 1"}},
-      {"target null", [](json& j) { j["outputs"][1]["targets"][0] = nullptr; },
+      {"target null",
+       [](json& j) { j["outputs"][1]["targets"][0] = nullptr; },
        {"outputs[1].targets[0]: expected a number, got null"}},
-      {"name not a string", [](json& j) { j["outputs"][1]["name"] = 5; },
+      {"name not a string",
+       [](json& j) { j["outputs"][1]["name"] = 5; },
        {"outputs[1].name: expected a string, got number"}},
       {"repeated inputs without noise",
        [](json& j) {

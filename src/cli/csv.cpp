@@ -62,8 +62,8 @@ std::vector<double> parse_number_list(const std::string& text, const std::string
     double v = 0;
     if (!parse_number(tokens[k], v)) {
       if (tokens.size() == 1 && tokens[k].empty()) throw InputError(what + ": no values given");
-      throw InputError(what + ": value " + std::to_string(k + 1) + " ('" +
-                       std::string(tokens[k]) + "') is not a finite number");
+      throw InputError(what + ": value " + std::to_string(k + 1) + " ('" + std::string(tokens[k]) +
+                       "') is not a finite number");
     }
     values.push_back(v);
   }
@@ -115,8 +115,8 @@ CsvTable read_csv(const std::string& path) {
     for (std::size_t c = 0; c < fields.size(); ++c) {
       double v = 0;
       if (!parse_number(fields[c], v))
-        throw InputError(where + "column '" + table.columns[c] + "': '" +
-                         std::string(fields[c]) + "' is not a finite number");
+        throw InputError(where + "column '" + table.columns[c] + "': '" + std::string(fields[c]) +
+                         "' is not a finite number");
       values.push_back(v);
     }
     ++rows;
@@ -125,8 +125,8 @@ CsvTable read_csv(const std::string& path) {
   if (table.columns.empty()) throw InputError(path + ": no header row (the file is empty)");
   if (rows == 0) throw InputError(path + ": no data rows after the header");
 
-  table.values = Eigen::Map<const RowMatrixX<double>>(
-      values.data(), static_cast<Index>(rows), static_cast<Index>(table.columns.size()));
+  table.values = Eigen::Map<const RowMatrixX<double>>(values.data(), static_cast<Index>(rows),
+                                                      static_cast<Index>(table.columns.size()));
   return table;
 }
 
@@ -148,8 +148,7 @@ std::vector<Index> resolve_columns(const CsvTable& table, const std::string& spe
       const long index = std::stol(std::string(token));
       if (index >= static_cast<long>(table.columns.size()))
         throw InputError(option + ": column index " + std::string(token) + " is out of range (" +
-                         table.path + " has " + std::to_string(table.columns.size()) +
-                         " columns)");
+                         table.path + " has " + std::to_string(table.columns.size()) + " columns)");
       found = static_cast<Index>(index);
     }
     if (found < 0)

@@ -4,18 +4,17 @@
 // Every error is one line on stderr ("gpmpc: <problem>") so that scripts can show or grep it;
 // status 2 means the input was at fault (arguments, files, data), 1 that the tool failed.
 
+#include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 
 #include "csv.hpp"
 #include "gpmpc/gp/fit.hpp"
@@ -209,9 +208,9 @@ int run_moments(const MomentsArgs& args) {
   const VectorXd mean = input_vector(args.mean, "--mean", dim);
   const std::vector<double> cov_values = gpmpc::cli::parse_number_list(args.cov, "--cov");
   if (static_cast<Index>(cov_values.size()) != dim * dim)
-    throw InputError("--cov: expected " + std::to_string(dim * dim) + " values (input_dim² = " +
-                     std::to_string(dim) + "×" + std::to_string(dim) + ", row-major), got " +
-                     std::to_string(cov_values.size()));
+    throw InputError("--cov: expected " + std::to_string(dim * dim) +
+                     " values (input_dim² = " + std::to_string(dim) + "×" + std::to_string(dim) +
+                     ", row-major), got " + std::to_string(cov_values.size()));
   const MatrixXd cov = Eigen::Map<const gpmpc::RowMatrixX<double>>(cov_values.data(), dim, dim);
 
   gpmpc::MomentEvaluator evaluator(model,
@@ -248,8 +247,9 @@ int main(int argc, char** argv) {
                "gpmpc"};
   app.set_version_flag("--version", std::string("gpmpc ") + gpmpc::version);
   app.require_subcommand(1);
-  app.footer("Exit status: 0 success, 2 bad arguments or input files, 1 internal failure.\n"
-             "See docs/cli.md.");
+  app.footer(
+      "Exit status: 0 success, 2 bad arguments or input files, 1 internal failure.\n"
+      "See docs/cli.md.");
 
   FitArgs fit;
   CLI::App* fit_cmd = app.add_subcommand(
@@ -257,12 +257,14 @@ int main(int argc, char** argv) {
   fit_cmd->add_option("--data", fit.data, "CSV file with a header row of column names")
       ->type_name("FILE")
       ->required();
-  fit_cmd->add_option("--inputs", fit.inputs,
-                      "Input columns, comma-separated names (or 0-based indices)")
+  fit_cmd
+      ->add_option("--inputs", fit.inputs,
+                   "Input columns, comma-separated names (or 0-based indices)")
       ->type_name("COLS")
       ->required();
-  fit_cmd->add_option("--outputs", fit.outputs,
-                      "Output columns, comma-separated names (or 0-based indices)")
+  fit_cmd
+      ->add_option("--outputs", fit.outputs,
+                   "Output columns, comma-separated names (or 0-based indices)")
       ->type_name("COLS")
       ->required();
   fit_cmd->add_option("-o,--out", fit.model_out, "Model file to write (gpmpc.gp/1 JSON)")
@@ -304,16 +306,13 @@ int main(int argc, char** argv) {
   predict_cmd->add_option("--model", predict.model, "Model file (gpmpc.gp/1)")
       ->type_name("FILE")
       ->required();
-  predict_cmd
-      ->add_option("--at", predict.at,
-                   "Input x1,...,xD")
-      ->type_name("X")
-      ->required();
+  predict_cmd->add_option("--at", predict.at, "Input x1,...,xD")->type_name("X")->required();
 
   MomentsArgs moments;
-  CLI::App* moments_cmd = app.add_subcommand(
-      "moments", "Mean, covariance and input-output covariance of g(w), w ~ N(mean, cov); "
-                 "prints JSON.");
+  CLI::App* moments_cmd =
+      app.add_subcommand("moments",
+                         "Mean, covariance and input-output covariance of g(w), w ~ N(mean, cov); "
+                         "prints JSON.");
   moments_cmd->add_option("--model", moments.model, "Model file (gpmpc.gp/1)")
       ->type_name("FILE")
       ->required();
