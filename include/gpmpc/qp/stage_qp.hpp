@@ -163,14 +163,17 @@ struct StageQp {
 };
 
 /// Simulates the dynamics of `qp` with inputs U = (u₀, …, u_{Np−1}) stacked (size Np·nu):
-/// X (nx × (Np+1)) gets x₀ … x_N.
+/// X (nx × (Np+1)) gets x₀ … x_N. Does not allocate if X already has that size.
 inline void simulate(const StageQp& qp, const Eigen::Ref<const VectorXd>& U, MatrixXd& X) {
   const Index N = qp.horizon();
   X.resize(qp.nx, N + 1);
   X.col(0) = qp.x0;
   for (Index i = 0; i < N; ++i) {
     const Stage& s = qp.stages[static_cast<std::size_t>(i)];
-    X.col(i + 1).noalias() = s.A * X.col(i) + s.B * U.segment(i * qp.nu, qp.nu) + s.c;
+    // One product per statement: a sum of two products would be evaluated via a temporary.
+    X.col(i + 1) = s.c;
+    X.col(i + 1).noalias() += s.A * X.col(i);
+    X.col(i + 1).noalias() += s.B * U.segment(i * qp.nu, qp.nu);
   }
 }
 

@@ -1,0 +1,13 @@
+/// \file
+/// The qp/ layer in one include: stage-structured QPs, condensing, the dense dual active-set
+/// solver, the stage-level solver interface and QP files. See docs/qp.md.
+#pragma once
+
+#include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/condensing.hpp"
+#include "gpmpc/qp/dense/model.hpp"
+#include "gpmpc/qp/dense/results.hpp"
+#include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/qp_file.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+#include "gpmpc/qp/stage_solver.hpp"

@@ -1,0 +1,103 @@
+/// \file
+/// The solver interface of gpmpc on stage-structured QPs (what the MPC layer calls), and its
+/// dense implementation: condensing (qp/condensing.hpp) + the dense dual active-set solver
+/// (qp/dense/solver.hpp). A sparse solver on the stage form implements the same interface, so
+/// the MPC layer, the tests and the benchmarks can swap them.
+///
+/// Active-set indexing shared by all implementations (so warm starts can be exchanged):
+/// `bounds` = the input bounds, stage-major (index i·nu + k is u_i[k]); `rows` = the
+/// polytopic rows and the finite state bounds in the order documented in qp/condensing.hpp.
+#pragma once
+
+#include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/condensing.hpp"
+#include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+
+namespace gpmpc::qp {
+
+/// Solution of a stage-structured QP, in stage terms.
+struct StageSolution {
+  Status status = Status::not_set_up;
+  VectorXd u;              ///< Np·nu, inputs u₀ … u_{Np−1} stacked.
+  MatrixXd x;              ///< nx × (Np+1), the predicted states x₀ … x_N (the QP's μ̂x).
+  double objective = 0.0;  ///< Stage-wise cost (eq. (25) form) at (u, x).
+  int iterations = 0;      ///< Solver iterations of the last solve.
+  ActiveSet active;        ///< Active set in the shared indexing above.
+};
+
+/// What changed since the last setup/update.
+enum class Change {
+  vectors,  ///< only x₀, c, q, r and bounds (LPV-EM with constant A, B: the cheap path)
+  all,      ///< also A, B, Q, R, S, D, E (same structure)
+};
+
+/// Interface of a QP solver on the stage-structured form.
+class StageQpSolver {
+ public:
+  virtual ~StageQpSolver() = default;
+  /// Validates, sizes every workspace and takes all data. Allocates.
+  /// \throws std::invalid_argument naming the stage and field.
+  virtual void setup(const StageQp& qp, const Settings& settings = {}) = 0;
+  /// Takes new data of the same structure. Change::vectors must not allocate.
+  virtual void update(const StageQp& qp, Change what) = 0;
+  /// Solves from an empty active set. Does not allocate.
+  virtual Status solve() = 0;
+  /// Solves warm-started from an active set (e.g. solution().active of the previous solve).
+  virtual Status solve(const ActiveSet& warm) = 0;
+  /// The last solution.
+  virtual const StageSolution& solution() const = 0;
+};
+
+/// Dense implementation: condense, then the dual active-set solver. Change::vectors costs the
+/// vector re-condensing and one Cholesky solve; Change::all re-condenses H and A and
+/// refactorises (allocates in the solver setup).
+class CondensingSolver final : public StageQpSolver {
+ public:
+  void setup(const StageQp& qp, const Settings& settings = {}) override {
+    condenser_.setup(qp, dense_);
+    solver_.setup(dense_, settings);
+    qp_ = &qp;
+    solution_ = StageSolution{};
+    solution_.u.setZero(dense_.n());
+    solution_.x.setZero(qp.nx, qp.horizon() + 1);
+  }
+  void update(const StageQp& qp, Change what) override {
+    if (what == Change::all) {
+      condenser_.update_matrices(qp, dense_);
+      solver_.setup(dense_, solver_.settings());
+    } else {
+      condenser_.update_vectors(qp, dense_);
+      solver_.update_vectors(dense_);
+    }
+    qp_ = &qp;
+  }
+  Status solve() override { return finish(solver_.solve()); }
+  Status solve(const ActiveSet& warm) override { return finish(solver_.solve(warm)); }
+  const StageSolution& solution() const override { return solution_; }
+
+  /// The condensed problem of the last setup/update (e.g. to write it to a QP file).
+  const dense::Qp& condensed() const { return dense_; }
+  /// The dense solver (its result carries the condensed multipliers).
+  const dense::Solver& dense_solver() const { return solver_; }
+
+ private:
+  Status finish(Status status) {
+    const dense::Result& r = solver_.result();
+    solution_.status = status;
+    solution_.iterations = r.iterations;
+    solution_.u = r.x;
+    solution_.active = r.active;  // same sizes every time: no allocation
+    solution_.objective = r.objective;
+    if (qp_ != nullptr) simulate(*qp_, solution_.u, solution_.x);
+    return status;
+  }
+
+  Condenser condenser_;
+  dense::Qp dense_;
+  dense::Solver solver_;
+  const StageQp* qp_ = nullptr;  ///< data of the last setup/update (must outlive solve())
+  StageSolution solution_;
+};
+
+}  // namespace gpmpc::qp
