@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <type_traits>
 #include <unsupported/Eigen/AutoDiff>
 
 #include "gpmpc/fwd.hpp"
@@ -20,6 +21,23 @@ inline constexpr int kMaxJetVariables = 32;
 /// A scalar with a gradient of at most kMaxJetVariables entries stored inline: arithmetic on
 /// Jets never allocates, so Jacobians of the nominal model are real-time safe.
 using Jet = Eigen::AutoDiffScalar<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
+
+/// Second-order scalar: a Jet-like scalar whose entries are AutoDiff. Used where a Jacobian
+/// (of the nominal model) must itself be differentiated, as in the NMPC reference.
+using AutoDiff2 = Eigen::AutoDiffScalar<VectorX<AutoDiff>>;
+
+/// The scalar in which the Jacobian of f is taken when the propagation runs in `Scalar`.
+template <typename Scalar> struct JacobianScalar;
+template <> struct JacobianScalar<double> { using type = Jet; };
+template <> struct JacobianScalar<AutoDiff> { using type = AutoDiff2; };
+
+/// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)
+/// for automatic-differentiation scalars.
+template <typename S>
+double value_of(const S& s) {
+  if constexpr (std::is_arithmetic_v<S>) return static_cast<double>(s);
+  else return value_of(s.value());
+}
 
 /// x as AutoDiff variables: entry k gets the unit derivative e_(offset+k) of size `total`.
 inline VectorX<AutoDiff> make_autodiff_variables(const Eigen::Ref<const VectorXd>& x,

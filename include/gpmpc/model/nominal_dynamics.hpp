@@ -22,8 +22,9 @@ namespace gpmpc {
 ///   };
 ///   NominalDynamics dynamics(2, 1, f);
 /// \endcode
-/// `x_next` arrives sized nx. f is instantiated for `double` and for `Jet` (and for any other
-/// scalar a later layer asks for); it must not resize its arguments. Its Jacobian
+/// `x_next` arrives sized nx. f is instantiated for `double`, `Jet` (real-time Jacobians),
+/// `AutoDiff` and `AutoDiff2` (the NMPC reference's derivatives); it must not resize its
+/// arguments, and allocates nothing unless it builds temporaries itself. Its Jacobian
 /// [∂f/∂x  ∂f/∂u] comes from forward-mode AD with inline-stored derivatives (no allocation),
 /// unless an analytic Jacobian is supplied with set_jacobian().
 class NominalDynamics {
@@ -48,7 +49,8 @@ class NominalDynamics {
                                   std::to_string(kMaxJetVariables));
     f_double_ = f;
     f_jet_ = f;
-    f_autodiff_ = std::move(f);
+    f_autodiff_ = f;
+    f_autodiff2_ = std::move(f);
   }
 
   /// Replaces automatic differentiation by an analytic Jacobian [∂f/∂x  ∂f/∂u].
@@ -58,49 +60,60 @@ class NominalDynamics {
   Index state_dim() const { return nx_; }  ///< nx
   Index input_dim() const { return nu_; }  ///< nu
 
-  /// x_next = f(x, u) in any supported scalar (double, Jet, AutoDiff).
+  /// x_next = f(x, u) in any supported scalar (double, Jet, AutoDiff, AutoDiff2).
   template <typename Scalar>
   void evaluate(const VectorX<Scalar>& x, const VectorX<Scalar>& u,
                 VectorX<Scalar>& x_next) const {
     if constexpr (std::is_same_v<Scalar, double>) f_double_(x, u, x_next);
     else if constexpr (std::is_same_v<Scalar, Jet>) f_jet_(x, u, x_next);
     else if constexpr (std::is_same_v<Scalar, AutoDiff>) f_autodiff_(x, u, x_next);
+    else if constexpr (std::is_same_v<Scalar, AutoDiff2>) f_autodiff2_(x, u, x_next);
     else static_assert(sizeof(Scalar) == 0, "NominalDynamics: unsupported scalar type");
   }
 
  private:
-  friend class NominalLinearization;
+  template <typename> friend class NominalLinearizationTpl;
   Index nx_ = 0, nu_ = 0;
   Function<double> f_double_;
   Function<Jet> f_jet_;
   Function<AutoDiff> f_autodiff_;
+  Function<AutoDiff2> f_autodiff2_;
   JacobianFunction jacobian_;
 };
 
-/// The workspace that evaluates f and its Jacobian at a point without allocating.
-class NominalLinearization {
+/// The workspace that evaluates f and its Jacobian at a point without allocating (for
+/// Scalar = double; with Scalar = AutoDiff the Jacobian is differentiated too, through
+/// AutoDiff2, and the analytic Jacobian, a double function, is not used).
+template <typename Scalar>
+class NominalLinearizationTpl {
  public:
-  explicit NominalLinearization(const NominalDynamics& dynamics)
+  using Vector = VectorX<Scalar>;
+  using Matrix = MatrixX<Scalar>;
+  using JetType = typename JacobianScalar<Scalar>::type;
+
+  explicit NominalLinearizationTpl(const NominalDynamics& dynamics)
       : dynamics_(&dynamics),
         x_jet_(dynamics.state_dim()),
         u_jet_(dynamics.input_dim()),
         next_jet_(dynamics.state_dim()) {}
 
   /// value = f(x, u) (nx) and jacobian = [∂f/∂x  ∂f/∂u] (nx × (nx + nu), sized by the caller).
-  void linearize(const VectorXd& x, const VectorXd& u, VectorXd& value, MatrixXd& jacobian) {
+  void linearize(const Vector& x, const Vector& u, Vector& value, Matrix& jacobian) {
     const Index nx = dynamics_->nx_, nu = dynamics_->nu_, nw = nx + nu;
-    if (dynamics_->jacobian_) {
-      dynamics_->f_double_(x, u, value);
-      dynamics_->jacobian_(x, u, jacobian);
-      return;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (dynamics_->jacobian_) {
+        dynamics_->f_double_(x, u, value);
+        dynamics_->jacobian_(x, u, jacobian);
+        return;
+      }
     }
-    for (Index k = 0; k < nx; ++k) x_jet_[k] = Jet(x[k], nw, k);
-    for (Index k = 0; k < nu; ++k) u_jet_[k] = Jet(u[k], nw, nx + k);
+    for (Index k = 0; k < nx; ++k) seed(x_jet_[k], x[k], nw, k);
+    for (Index k = 0; k < nu; ++k) seed(u_jet_[k], u[k], nw, nx + k);
     for (Index k = 0; k < nx; ++k) {
-      next_jet_[k].value() = 0;
+      next_jet_[k].value() = Scalar(0);
       next_jet_[k].derivatives().setZero(nw);
     }
-    dynamics_->f_jet_(x_jet_, u_jet_, next_jet_);
+    dynamics_->evaluate(x_jet_, u_jet_, next_jet_);
     for (Index r = 0; r < nx; ++r) {
       value[r] = next_jet_[r].value();
       // A component that does not depend on (x, u) may come back with an empty gradient.
@@ -112,8 +125,16 @@ class NominalLinearization {
   }
 
  private:
+  static void seed(JetType& jet, const Scalar& value, Index n, Index k) {
+    jet.value() = value;
+    jet.derivatives().setZero(n);
+    jet.derivatives()[k] = Scalar(1);
+  }
+
   const NominalDynamics* dynamics_;
-  VectorX<Jet> x_jet_, u_jet_, next_jet_;
+  VectorX<JetType> x_jet_, u_jet_, next_jet_;
 };
+
+using NominalLinearization = NominalLinearizationTpl<double>;
 
 }  // namespace gpmpc

@@ -1,0 +1,251 @@
+/// \file
+/// The NMPC problem (22) as a nonlinear program in the mean inputs, with exact first
+/// derivatives through the same templated propagation the fast path runs.
+#pragma once
+
+#include <vector>
+
+#include "gpmpc/autodiff.hpp"
+#include "gpmpc/mpc/problem.hpp"
+
+namespace gpmpc {
+
+/// NMPC (22) by single shooting: variables U = (μu(0), …, μu(Np−1)) ∈ R^{Np·nu}; cost (20);
+/// constraints g(U) ≤ g_upper with one row per polytope row and stage:
+///   state rows, stage i = 1..Np:    Sᵀ_j μx(i) + φx sqrt(Sᵀ_j Σx(i) S_j)       ≤ s_j,
+///   input rows, stage i = 0..Np−1:  Sᵀ_j μu(i) + φu sqrt(Sᵀ_j K Σx(i) Kᵀ S_j)  ≤ s_j  (21).
+///
+/// Derivatives: every stage map (μx, Σx, μu) → (μx+, Σx+) of (12) is differentiated by
+/// forward-mode AD through PropagatorTpl<AutoDiff> (the nominal model's Jacobian through
+/// AutoDiff2), and the stage Jacobians are chained by forward sensitivities along the horizon.
+/// Σx enters as its lower triangle, column by column ("vech"), each entry standing for itself
+/// and its mirror image.
+class GpMpcNlp {
+ public:
+  /// \param problem kept by reference (must outlive the NLP).
+  GpMpcNlp(const MpcProblem& problem, MomentMethod method)
+      : problem_(&problem),
+        method_(method),
+        propagator_(problem.system(), problem.horizon()),
+        ad_propagator_(problem.system(), 1) {
+    const GpSystem& sys = problem.system();
+    nx_ = sys.state_dim();
+    nu_ = sys.input_dim();
+    np_ = problem.horizon();
+    nsig_ = nx_ * (nx_ + 1) / 2;
+    ns_ = nx_ + nsig_;
+    trajectory_ = propagator_.make_trajectory();
+    inputs_.setZero(nu_, np_);
+    x0_.setZero(nx_);
+    reference_.setZero(sys.output_dim(), np_);
+    state_rows_ = problem.state_constraints() ? problem.state_constraints()->rows() : 0;
+    input_rows_ = problem.input_constraints() ? problem.input_constraints()->rows() : 0;
+    stage_ad_ = ad_propagator_.make_stage();
+    sensitivity_.assign(std::size_t(np_ + 1), MatrixXd::Zero(ns_, num_variables()));
+    stage_jacobian_.setZero(ns_, ns_ + nu_);
+  }
+
+  Index num_variables() const { return np_ * nu_; }
+  Index num_constraints() const { return np_ * (state_rows_ + input_rows_); }
+  MomentMethod method() const { return method_; }
+  const MpcProblem& problem() const { return *problem_; }
+
+  /// The measured state x(k) and the reference r(k+1..k+Np) (ny × Np).
+  /// \throws std::invalid_argument on wrong sizes or non-finite entries.
+  void set_data(const Eigen::Ref<const VectorXd>& x0, const Eigen::Ref<const MatrixXd>& reference) {
+    if (x0.size() != nx_) throw std::invalid_argument("NMPC: the state must have " +
+                                                      std::to_string(nx_) + " entries");
+    if (!x0.allFinite()) throw std::invalid_argument("NMPC: the state contains NaN or Inf");
+    problem_->validate_reference(reference);
+    x0_ = x0;
+    reference_ = reference;
+  }
+
+  /// Upper bounds s_j of g, in the row order of evaluate() (+∞ rows allowed).
+  VectorXd constraint_upper_bounds() const {
+    VectorXd upper(num_constraints());
+    Index row = 0;
+    for (Index i = 0; i < np_; ++i) {
+      if (state_rows_) upper.segment(row, state_rows_) = problem_->state_constraints()->polytope().bounds;
+      row += state_rows_;
+      if (input_rows_) upper.segment(row, input_rows_) = problem_->input_constraints()->polytope().bounds;
+      row += input_rows_;
+    }
+    return upper;
+  }
+
+  /// Row order of g: for i = 0..Np−1, the state rows of stage i+1, then the input rows of
+  /// stage i. Returns the propagation status; only on success are the outputs written.
+  /// \param u          U, size Np·nu (block i = μu(i)).
+  /// \param cost       (20).
+  /// \param gradient   ∂cost/∂U (optional, size Np·nu).
+  /// \param g          constraint values (optional, size num_constraints()).
+  /// \param jacobian   ∂g/∂U (optional, num_constraints() × Np·nu, dense).
+  PropagationStatus evaluate(const Eigen::Ref<const VectorXd>& u, double& cost,
+                             VectorXd* gradient = nullptr, VectorXd* g = nullptr,
+                             MatrixXd* jacobian = nullptr) {
+    if (u.size() != num_variables())
+      throw std::invalid_argument("NMPC: U must have " + std::to_string(num_variables()) +
+                                  " entries");
+    inputs_ = Eigen::Map<const MatrixXd>(u.data(), nu_, np_);
+    const PropagationStatus status = propagator_.propagate(method_, x0_, inputs_, trajectory_);
+    if (status != PropagationStatus::success) return status;
+    cost = problem_->cost(trajectory_, reference_);
+    const bool derivatives = gradient || jacobian;
+    if (derivatives) {
+      const PropagationStatus s = sensitivities();
+      if (s != PropagationStatus::success) return s;
+    }
+    if (gradient) cost_gradient(*gradient);
+    if (g || jacobian) constraints(g, jacobian);
+    return PropagationStatus::success;
+  }
+
+  /// The propagated trajectory of the last evaluate().
+  const Trajectory& trajectory() const { return trajectory_; }
+
+ private:
+  Index vech_index(Index a, Index b) const {  // a ≥ b: column-major lower triangle
+    return b * nx_ - b * (b - 1) / 2 + (a - b);
+  }
+
+  // Forward sensitivities P_i = ∂(μx(i), vech Σx(i))/∂U: P_0 = 0,
+  // P_{i+1} = J_s(i) P_i + J_u(i) E_i, with J(i) the AD Jacobian of stage i.
+  PropagationStatus sensitivities() {
+    const Index nv = ns_ + nu_;
+    VectorX<AutoDiff> mean(nx_), input(nu_), mean_next(nx_);
+    MatrixX<AutoDiff> cov(nx_, nx_), cov_next(nx_, nx_);
+    sensitivity_[0].setZero();
+    for (Index i = 0; i < np_; ++i) {
+      const auto si = std::size_t(i);
+      const VectorXd& mx = trajectory_.state_mean[si];
+      const MatrixXd& sx = trajectory_.state_cov[si];
+      for (Index k = 0; k < nx_; ++k) mean[k] = AutoDiff(mx[k], nv, k);
+      for (Index b = 0; b < nx_; ++b)
+        for (Index a = b; a < nx_; ++a)
+          cov(a, b) = cov(b, a) = AutoDiff(sx(a, b), nv, nx_ + vech_index(a, b));
+      for (Index k = 0; k < nu_; ++k) input[k] = AutoDiff(inputs_(k, i), nv, ns_ + k);
+      const PropagationStatus s =
+          ad_propagator_.step(method_, mean, cov, input, stage_ad_, mean_next, cov_next);
+      if (s != PropagationStatus::success) return s;
+      for (Index k = 0; k < nx_; ++k) stage_jacobian_.row(k) = gradient_of(mean_next[k], nv);
+      for (Index b = 0; b < nx_; ++b)
+        for (Index a = b; a < nx_; ++a)
+          stage_jacobian_.row(nx_ + vech_index(a, b)) = gradient_of(cov_next(a, b), nv);
+      MatrixXd& next = sensitivity_[si + 1];
+      next.noalias() = stage_jacobian_.leftCols(ns_) * sensitivity_[si];
+      next.middleCols(i * nu_, nu_) += stage_jacobian_.rightCols(nu_);
+    }
+    return PropagationStatus::success;
+  }
+
+  static Eigen::RowVectorXd gradient_of(const AutoDiff& v, Index n) {
+    if (v.derivatives().size() == 0) return Eigen::RowVectorXd::Zero(n);
+    return v.derivatives().transpose();
+  }
+
+  // ∂/∂vech(Σ) of Tr(M Σ) for symmetric M: M_aa on the diagonal, 2 M_ab off it.
+  Eigen::RowVectorXd trace_gradient(const MatrixXd& m) const {
+    Eigen::RowVectorXd g(nsig_);
+    for (Index b = 0; b < nx_; ++b)
+      for (Index a = b; a < nx_; ++a) g[vech_index(a, b)] = a == b ? m(a, a) : m(a, b) + m(b, a);
+    return g;
+  }
+
+  void cost_gradient(VectorXd& grad) const {
+    const GpSystem& sys = problem_->system();
+    const MatrixXd& c = sys.output_matrix();
+    const MatrixXd& k = sys.feedback_gain();
+    const MatrixXd& q = problem_->state_weight();
+    const MatrixXd& r = problem_->input_weight();
+    const bool traces = problem_->variance_cost();
+    grad.setZero(num_variables());
+    Eigen::RowVectorXd ds(ns_);
+    const Eigen::RowVectorXd dsig_x = trace_gradient(c.transpose() * q * c);
+    const Eigen::RowVectorXd dsig_u = trace_gradient(k.transpose() * r * k);
+    for (Index i = 1; i <= np_; ++i) {  // ‖r(i) − Cμx(i)‖²_Q + Tr(QCΣx(i)Cᵀ)
+      const VectorXd e = reference_.col(i - 1) - c * trajectory_.state_mean[std::size_t(i)];
+      ds.head(nx_) = -2.0 * (c.transpose() * (q * e)).transpose();
+      if (traces) ds.tail(nsig_) = dsig_x;
+      else ds.tail(nsig_).setZero();
+      grad.noalias() += (ds * sensitivity_[std::size_t(i)]).transpose();
+    }
+    for (Index i = 0; i < np_; ++i) {  // ‖μu(i)‖²_R + Tr(RKΣx(i)Kᵀ)
+      grad.segment(i * nu_, nu_) += 2.0 * r * inputs_.col(i);
+      if (traces)
+        grad.noalias() += (dsig_u * sensitivity_[std::size_t(i)].bottomRows(nsig_)).transpose();
+    }
+  }
+
+  // One tightened row h = Sᵀμ + φ sqrt(Tᵀ Σ T) and, if asked, ∂h/∂(μ-part, vech Σ).
+  double tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t, const MatrixXd& sigma,
+                       double factor, Eigen::RowVectorXd* dsig) const {
+    const double var = std::max(0.0, t.dot(sigma * t.transpose()));
+    const double sd = std::sqrt(var);
+    if (dsig) {
+      dsig->setZero(nsig_);
+      // d sqrt(v) = dv / (2 sqrt v); at v = 0 (a deterministic stage) the variance cannot
+      // decrease, so the one-sided derivative used is 0.
+      if (sd > 1e-150)
+        for (Index b = 0; b < nx_; ++b)
+          for (Index a = b; a < nx_; ++a)
+            (*dsig)[vech_index(a, b)] =
+                factor / (2 * sd) * (a == b ? t[a] * t[a] : 2 * t[a] * t[b]);
+    }
+    return factor * sd;
+  }
+
+  void constraints(VectorXd* g, MatrixXd* jac) const {
+    const MatrixXd& k = problem_->system().feedback_gain();
+    if (g) g->setZero(num_constraints());
+    if (jac) jac->setZero(num_constraints(), num_variables());
+    Eigen::RowVectorXd dsig;
+    Index row = 0;
+    for (Index i = 0; i < np_; ++i) {
+      if (state_rows_) {
+        const ChanceConstraint& c = *problem_->state_constraints();
+        const auto si = std::size_t(i + 1);
+        for (Index j = 0; j < state_rows_; ++j, ++row) {
+          const auto s = c.polytope().normals.row(j);
+          const double h = s.dot(trajectory_.state_mean[si]) +
+                           tightened_row(s, trajectory_.state_cov[si], c.factor(),
+                                         jac ? &dsig : nullptr);
+          if (g) (*g)[row] = h;
+          if (jac)
+            jac->row(row) = s * sensitivity_[si].topRows(nx_) +
+                            dsig * sensitivity_[si].bottomRows(nsig_);
+        }
+      }
+      if (input_rows_) {
+        const ChanceConstraint& c = *problem_->input_constraints();
+        const auto si = std::size_t(i);
+        for (Index j = 0; j < input_rows_; ++j, ++row) {
+          const auto s = c.polytope().normals.row(j);
+          const Eigen::RowVectorXd t = s * k;  // Sᵀ_j K
+          const double h = s.dot(inputs_.col(i)) +
+                           tightened_row(t, trajectory_.state_cov[si], c.factor(),
+                                         jac ? &dsig : nullptr);
+          if (g) (*g)[row] = h;
+          if (jac) {
+            jac->row(row) = dsig * sensitivity_[si].bottomRows(nsig_);
+            jac->block(row, i * nu_, 1, nu_) += s;
+          }
+        }
+      }
+    }
+  }
+
+  const MpcProblem* problem_;
+  MomentMethod method_;
+  Propagator propagator_;
+  PropagatorTpl<AutoDiff> ad_propagator_;
+  Index nx_ = 0, nu_ = 0, np_ = 0, nsig_ = 0, ns_ = 0, state_rows_ = 0, input_rows_ = 0;
+  Trajectory trajectory_;
+  MatrixXd inputs_, reference_;
+  VectorXd x0_;
+  StageLinearizationTpl<AutoDiff> stage_ad_;
+  std::vector<MatrixXd> sensitivity_;
+  MatrixXd stage_jacobian_;
+};
+
+}  // namespace gpmpc
