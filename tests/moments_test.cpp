@@ -585,6 +585,42 @@ TEST(ExactMoments, OutputOrderIsImmaterial) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The cross gain G with Σwz = Σw G (moments.hpp), which lets a caller map Cov(w, z) back to a
+// variable v with w = S·v without inverting a singular Σw: consistent with cross_cov for every
+// method; Jᵀ for Taylor, 0 for mean equivalence; the exact G tends to Jᵀ as Σw → 0 (first
+// order, like every formula of (10)) and is Jᵀ at Σw = 0.
+TEST(MomentEvaluator, CrossGainReproducesCrossCovariance) {
+  std::mt19937_64 rng(65);
+  const Index dim = 4;
+  const GpModel model = random_gp_model(rng, dim, {18, 0, 7});
+  MomentEvaluator ev(model);
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  for (const MatrixXd& cov : {random_covariance(rng, dim, dim, 0.5),
+                              random_feedback_covariance(rng, 2, 2, 0.5),
+                              random_covariance(rng, dim, 1, 0.5)})
+    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+      const Moments r = evaluate_or_fail(ev, m, mu, cov);
+      EXPECT_EIGEN_NEAR(r.cross_cov, cov * r.cross_gain,
+                        1e-14 * (1 + cov.norm() * r.cross_gain.norm()));
+      if (m == MomentMethod::mean_equivalent) {
+        EXPECT_TRUE(r.cross_gain.isZero(0));
+      }
+    }
+  const Moments taylor = evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
+  const MatrixXd jt = taylor.cross_cov;  // = Jᵀ (Σw = I), itself checked against FD above
+  EXPECT_EIGEN_NEAR(taylor.cross_gain, jt, 1e-15);
+  const Moments at_zero = evaluate_or_fail(ev, MomentMethod::exact, mu, MatrixXd::Zero(dim, dim));
+  EXPECT_EIGEN_NEAR(at_zero.cross_gain, jt, 1e-15);
+  const MatrixXd cov = random_covariance(rng, dim, dim, 0.5);
+  auto gap = [&](double eps) {
+    return (evaluate_or_fail(ev, MomentMethod::exact, mu, eps * cov).cross_gain - jt)
+        .cwiseAbs()
+        .maxCoeff();
+  };
+  EXPECT_NEAR(gap(1e-3) / gap(1e-4), 10.0, 0.5);
+}
+
+// ---------------------------------------------------------------------------------------------
 // evaluate() does not allocate for double, for every method, including the Σw = 0 path and a
 // dictionary larger than one panel.
 TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
@@ -678,6 +714,41 @@ TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
               << "method " << static_cast<int>(m) << " cross " << d << i << " direction " << k;
       }
     }
+  }
+}
+
+// At Σw = 0 the derivatives w.r.t. Σw must be those of (10), not of the posterior shortcut:
+// ∂μz/∂Σw = ½∇²μ ≠ 0. Σw = t·E with E PSD, one-sided second-order differences in t ≥ 0
+// (f'(0) ≈ (−3f(0) + 4f(h) − f(2h))/2h, error O(h²) ≈ 1e-8, rounding ε/h ≈ 1e-12).
+TEST(MomentEvaluator, AutoDiffDerivativeAtZeroCovarianceIsThatOfExactMoments) {
+  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  std::mt19937_64 rng(82);
+  const Index dim = 3;
+  const GpModel model = random_gp_model(rng, dim, {14, 6});
+  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  const MatrixXd dir = random_covariance(rng, dim, 2, 0.5);  // E, PSD of rank 2
+  MatrixX<AD> cov_ad(dim, dim);
+  for (Index c = 0; c < dim; ++c)
+    for (Index r = 0; r < dim; ++r) cov_ad(r, c) = AD(0.0, VectorXd::Constant(1, dir(r, c)));
+  const VectorX<AD> mu_ad = mu.cast<AD>();
+  MomentEvaluatorTpl<AD> ev_ad(model_ad);
+  MomentEvaluator ev(model);
+  MomentsTpl<AD> r = ev_ad.make_result();
+  ASSERT_EQ(ev_ad.evaluate(MomentMethod::exact, mu_ad, cov_ad, r), MomentStatus::success);
+  const double h = 1e-4;
+  const Moments f0 = evaluate_or_fail(ev, MomentMethod::exact, mu, MatrixXd::Zero(dim, dim));
+  const Moments f1 = evaluate_or_fail(ev, MomentMethod::exact, mu, h * dir);
+  const Moments f2 = evaluate_or_fail(ev, MomentMethod::exact, mu, 2 * h * dir);
+  auto der = [](const AD& x) { return x.derivatives().size() == 0 ? 0.0 : x.derivatives()[0]; };
+  for (Index i = 0; i < 2; ++i) {
+    EXPECT_NEAR(r.mean[i].value(), f0.mean[i], 1e-14);
+    const double fd_mean = (-3 * f0.mean[i] + 4 * f1.mean[i] - f2.mean[i]) / (2 * h);
+    EXPECT_NEAR(der(r.mean[i]), fd_mean, 1e-6);
+    EXPECT_GT(std::abs(fd_mean), 1e-3);  // the shortcut would give 0
+    for (Index j = 0; j < 2; ++j)
+      EXPECT_NEAR(der(r.cov(i, j)),
+                  (-3 * f0.cov(i, j) + 4 * f1.cov(i, j) - f2.cov(i, j)) / (2 * h), 1e-6);
   }
 }
 

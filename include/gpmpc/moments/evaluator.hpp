@@ -31,6 +31,19 @@ double scalar_value(const S& s) {
   else return scalar_value(s.value());
 }
 
+/// Whether a scalar is exactly zero, value and (for AD scalars, recursively) every derivative.
+template <typename S>
+bool is_exactly_zero(const S& s) {
+  if constexpr (std::is_arithmetic_v<S>) {
+    return s == S(0);
+  } else {
+    if (!is_exactly_zero(s.value())) return false;
+    for (Index k = 0; k < s.derivatives().size(); ++k)
+      if (!is_exactly_zero(s.derivatives()[k])) return false;
+    return true;
+  }
+}
+
 }  // namespace detail
 
 /// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) of z = g(w), w ~ N(μw, Σw),
@@ -137,7 +150,7 @@ class MomentEvaluatorTpl {
   /// \param mean  μw, size D.
   /// \param cov   Σw, D × D, symmetric positive semi-definite (singular is fine: the common
   ///              case Σw = [Σx, −ΣxKᵀ; −KΣx, KΣxKᵀ] is rank-deficient). Σw = 0 gives the
-  ///              posterior at μw for every method.
+  ///              posterior at μw for every method (and G = Jᵀ for Taylor and exact).
   /// \param out   resized to (D, nz) if its sizes differ; no allocation if it came from
   ///              make_result(). On any status but success it is zeroed.
   /// \returns success, or why the input was rejected (see MomentStatus).
@@ -175,7 +188,7 @@ class MomentEvaluatorTpl {
     return status;
   }
 
-  /// A result sized for this model: mean nz, cov nz × nz, cross_cov D × nz (all zero).
+  /// A result sized for this model: mean nz, cov nz × nz, cross_cov and cross_gain D × nz.
   Result make_result() const { return Result(dim_, nz_); }
   /// Whether σv,i² is added to Σz,ii.
   Noise noise() const { return noise_; }
@@ -238,8 +251,15 @@ class MomentEvaluatorTpl {
         sigma_(r, c) = sum_half(a, b);
         sigma_value_(r, c) = detail::scalar_value(sigma_(r, c));
       }
+    // With AD scalars the shortcut Σw = 0 would lose ∂/∂Σw (e.g. ∂μz/∂Σw = ½∇²μ ≠ 0): take it
+    // only if the derivatives vanish too; (10) itself is well defined at Σw = 0 (M = I).
     sigma_is_zero_ = (max_abs == 0);
-    if (sigma_is_zero_) return MomentStatus::success;
+    if constexpr (!is_arithmetic) {
+      for (Index c = 0; c < dim_ && sigma_is_zero_; ++c)
+        for (Index r = 0; r < dim_ && sigma_is_zero_; ++r)
+          sigma_is_zero_ = detail::is_exactly_zero(sigma_(r, c));
+    }
+    if (max_abs == 0) return MomentStatus::success;
     input_eig_.compute(sigma_value_, Eigen::EigenvaluesOnly);
     if (input_eig_.info() != Eigen::Success) return MomentStatus::numerical_failure;
     const auto& ev = input_eig_.eigenvalues();  // ascending
@@ -454,7 +474,8 @@ class MomentEvaluatorTpl {
       for (Index j = 0; j < nz_; ++j)
         if (!isfinite(detail::scalar_value(out.cov(i, j)))) return MomentStatus::numerical_failure;
       for (Index d = 0; d < dim_; ++d)
-        if (!isfinite(detail::scalar_value(out.cross_cov(d, i))))
+        if (!isfinite(detail::scalar_value(out.cross_cov(d, i))) ||
+            !isfinite(detail::scalar_value(out.cross_gain(d, i))))
           return MomentStatus::numerical_failure;
     }
     return MomentStatus::success;
