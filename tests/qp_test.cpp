@@ -228,6 +228,24 @@ TEST(DenseSolver, WarmStartWithWrongActiveSetStillOptimal) {
   EXPECT_LE(inf_norm(solver.result().x - k.x), 1e-7 * (1.0 + inf_norm(k.x)));
 }
 
+TEST(DenseSolver, IllConditionedDegenerateProblemsDoNotCycle) {
+  // cond(H) ~ 1e5 with weakly active constraints: a rounding-level violation of a
+  // zero-multiplier constraint once made the solver add and drop it until the iteration limit.
+  for (const std::uint64_t seed : {34u, 65u, 115u}) {
+    std::mt19937_64 rng(seed * 31 + 5);
+    const Index n = 5 + static_cast<Index>((seed * 7) % 120), m = static_cast<Index>((seed * 13) % 150);
+    KnownQpOptions o;
+    o.h_shift = 1e-4;
+    const test::KnownQp k = random_known_qp(rng, n, m, o);
+    dense::Solver solver(k.qp);
+    ASSERT_EQ(solver.solve(), Status::optimal) << "seed " << seed;
+    EXPECT_TRUE(kkt_holds(k.qp, solver.result(), 1e-8)) << "seed " << seed;
+    EXPECT_LE(inf_norm(solver.result().x - k.x), 1e-7 * (1.0 + inf_norm(k.x)));
+    ASSERT_EQ(solver.solve(solver.result().active), Status::optimal) << "seed " << seed;
+    EXPECT_TRUE(kkt_holds(k.qp, solver.result(), 1e-8)) << "seed " << seed;
+  }
+}
+
 TEST(DenseSolver, ContradictoryRowsAreInfeasible) {
   dense::Qp qp = dense::Qp::sized(1, 2);
   qp.A << 1.0, 1.0;

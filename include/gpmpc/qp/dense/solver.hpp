@@ -76,6 +76,7 @@ class Solver {
     vu_.resize(nc);
     v_.resize(nc);
     side_.assign(static_cast<std::size_t>(nc), Side::inactive);
+    ignored_.assign(static_cast<std::size_t>(nc), 0);
     const Index cap = n_ + 1;
     act_.assign(static_cast<std::size_t>(cap), 0);
     Lt_.setZero(cap, cap);
@@ -193,13 +194,35 @@ class Solver {
     for (Index c = 0; c < q_; ++c) {
       const Index k = act_[c];
       const Side s = side_[k];
-      z_[c] = sign(s) * (vu_[k] - bound(k, s)) - Lt_.col(c).head(c).dot(z_.head(c));
+      z_[c] = sign(s) * (vu_[k] - bound(k, s));
     }
+    ldl_solve(lam_star_);
+  }
+
+  /// out = G̃_W⁻¹ z_ (z_ holds the right-hand side and is overwritten).
+  void ldl_solve(VectorXd& out) {
+    for (Index c = 0; c < q_; ++c) z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
     for (Index c = q_ - 1; c >= 0; --c) {
       double t = z_[c] / D_[c];
-      for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * lam_star_[r];
-      lam_star_[c] = t;
+      for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * out[r];
+      out[c] = t;
     }
+  }
+
+  /// x = −H⁻¹(f + Āᵀy) for the current λ, y the signed multipliers.
+  void primal_from_multipliers() {
+    Result& r = result_;
+    r.y_bounds.setZero();
+    r.y_rows.setZero();
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = act_[c];
+      const double y = sign(side_[k]) * lam_[c];
+      if (k < n_) r.y_bounds[k] = y; else r.y_rows[k - n_] = y;
+    }
+    rhs_ = f_ + r.y_bounds;
+    rhs_.noalias() += A_.transpose() * r.y_rows;
+    r.x = -rhs_;
+    llt_.solveInPlace(r.x);
   }
 
   /// v = Ā x(λ) for the current λ, O(q·(n + m)).
@@ -214,7 +237,7 @@ class Solver {
     double worst = 0.0;
     const Index nc = n_ + m_;
     for (Index k = 0; k < nc; ++k) {
-      if (side_[k] != Side::inactive) continue;
+      if (side_[k] != Side::inactive || ignored_[static_cast<std::size_t>(k)]) continue;
       const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
       const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
       if (up > settings_.primal_tolerance && up > worst) {
@@ -231,11 +254,25 @@ class Solver {
     return best;
   }
 
+  /// Whether an ignored constraint is violated by more than 100× the primal tolerance.
+  bool ignored_violated() const {
+    for (Index k = 0; k < n_ + m_; ++k) {
+      if (!ignored_[static_cast<std::size_t>(k)]) continue;
+      const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
+      const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
+      if (std::max(up, lo) > 100.0 * settings_.primal_tolerance) return true;
+    }
+    return false;
+  }
+
   Status run(const ActiveSet* warm) {
     if (!is_set_up_) return result_.status = Status::not_set_up;
     q_ = 0;
     std::fill(side_.begin(), side_.end(), Side::inactive);
+    std::fill(ignored_.begin(), ignored_.end(), 0);
     int iterations = 0;
+    Index just_added = -1;  // constraint appended by the previous iteration, λ still 0
+    int resets = 0;
     Status status = Status::optimal;
     if (inconsistent_bounds_) {
       status = Status::infeasible;
@@ -257,6 +294,8 @@ class Solver {
           break;
         }
         ++iterations;
+        const Index added_before = just_added;
+        just_added = -1;
         if (pending < 0) {
           solve_multipliers();
           double lam_max = 0.0;
@@ -277,9 +316,19 @@ class Solver {
             constraint_values();
             Side s = Side::inactive;
             const Index k = most_violated(s);
-            if (k < 0) break;  // optimal
+            if (k < 0) {
+              // Ignored constraints must still hold to noise level once x has moved on;
+              // otherwise reconsider them (a bounded number of times).
+              if (ignored_violated() && resets < 3) {
+                ++resets;
+                std::fill(ignored_.begin(), ignored_.end(), 0);
+                continue;
+              }
+              break;  // optimal
+            }
             if (append(k, s)) {
               lam_[q_ - 1] = 0.0;
+              just_added = k;
             } else {
               pending = k;
               pending_side = s;
@@ -287,6 +336,12 @@ class Solver {
             }
           } else {
             for (Index c = 0; c < q_; ++c) lam_[c] += alpha * (lam_star_[c] - lam_[c]);
+            // Adding a violated constraint gives it λ* > 0 in exact arithmetic; if it is
+            // dropped at once, its violation was rounding noise (ill-conditioned H, weakly
+            // active constraint). Ignoring it for the rest of this solve prevents an
+            // add/drop cycle; it stays within noise of feasibility.
+            if (act_[blocking] == added_before && blocking == q_ - 1 && lam_[blocking] == 0.0)
+              ignored_[static_cast<std::size_t>(added_before)] = 1;
             remove(blocking);
           }
         } else {
@@ -330,25 +385,27 @@ class Solver {
     Result& r = result_;
     r.status = status;
     r.iterations = iterations;
-    r.y_bounds.setZero();
-    r.y_rows.setZero();
     std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
     std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
     for (Index c = 0; c < q_; ++c) {
       const Index k = act_[c];
-      const double y = sign(side_[k]) * lam_[c];
-      if (k < n_) {
-        r.y_bounds[k] = y;
-        r.active.bounds[static_cast<std::size_t>(k)] = side_[k];
-      } else {
-        r.y_rows[k - n_] = y;
-        r.active.rows[static_cast<std::size_t>(k - n_)] = side_[k];
-      }
+      if (k < n_) r.active.bounds[static_cast<std::size_t>(k)] = side_[k];
+      else r.active.rows[static_cast<std::size_t>(k - n_)] = side_[k];
     }
-    rhs_ = f_ + r.y_bounds;
-    rhs_.noalias() += A_.transpose() * r.y_rows;
-    r.x = -rhs_;
-    llt_.solveInPlace(r.x);
+    primal_from_multipliers();
+    // Iterative refinement of the active equalities: the Gram matrix carries the rounding
+    // of H⁻¹ (cond(H)·ε), the residual Ā_W x − b_W computed from x does not. Two steps
+    // G̃_W δλ = s∘(Ā_W x − b_W) bring the active constraints to working accuracy.
+    for (int step = 0; step < 2 && q_ > 0; ++step) {
+      for (Index c = 0; c < q_; ++c) {
+        const Index k = act_[c];
+        const double value = k < n_ ? r.x[k] : A_.row(k - n_).dot(r.x);
+        z_[c] = sign(side_[k]) * (value - bound(k, side_[k]));
+      }
+      ldl_solve(p_);
+      lam_.head(q_) += p_.head(q_);
+      primal_from_multipliers();
+    }
     // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.
     r.objective = -0.5 * r.x.dot(rhs_) + f_.dot(r.x) + constant_;
   }
@@ -365,6 +422,7 @@ class Solver {
   VectorXd xu_;           ///< n, unconstrained minimiser −H⁻¹ f.
   VectorXd vu_, v_;       ///< n + m, Ā x_u and Ā x(λ).
   std::vector<Side> side_;
+  std::vector<char> ignored_;  ///< constraints whose violation proved to be rounding noise
   std::vector<Index> act_;  ///< active constraint indices, in factor order (q_ of them).
   Index q_ = 0;
   MatrixXd Lt_;             ///< transposed unit lower LDLᵀ factor of G̃_W: column c = row c of L.
