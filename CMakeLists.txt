@@ -56,6 +56,15 @@ target_compile_options(gpmpc_warnings INTERFACE -Wall -Wextra -Wpedantic)
 target_link_libraries(gpmpc PRIVATE $<BUILD_INTERFACE:gpmpc_warnings>)
 
 # ---------------------------------------------------------------------------------------------
+# The NMPC reference (22) with Ipopt: a compiled library so that users need no Ipopt headers.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
+add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
+target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
+set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON)
+
+# ---------------------------------------------------------------------------------------------
 # The command-line tool.
 find_package(CLI11 REQUIRED)
 add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp)
@@ -65,7 +74,7 @@ target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11
 # ---------------------------------------------------------------------------------------------
 # Installation and the CMake package.
 set(GPMPC_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gpmpc)
-install(TARGETS gpmpc EXPORT gpmpcTargets
+install(TARGETS gpmpc gpmpc_ipopt EXPORT gpmpcTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS gpmpc_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -5,44 +5,11 @@
 #include <random>
 
 #include "gpmpc/mpc/nlp.hpp"
-#include "support/random_models.hpp"
+#include "support/mpc_setups.hpp"
 
 namespace gpmpc {
 namespace {
 using namespace gpmpc::test;
-
-struct VanDerPolSetup {
-  std::shared_ptr<const GpModel> gp;
-  GpSystem system;
-  MpcProblem problem;
-
-  explicit VanDerPolSetup(std::uint64_t seed, Index horizon)
-      : gp(make_gp(seed)), system(make_system(gp)), problem(system, horizon) {
-    problem.set_weights(MatrixXd::Identity(2, 2) * 10.0, MatrixXd::Identity(1, 1) * 0.1);
-    MatrixXd sx(2, 2);
-    sx << 1, 0, 0.3, 1;
-    problem.set_state_constraints({sx, VectorXd::Constant(2, 2.0)}, 0.9);
-    problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -3), VectorXd::Constant(1, 3)),
-                                  0.95);
-  }
-  static std::shared_ptr<const GpModel> make_gp(std::uint64_t seed) {
-    std::mt19937_64 rng(seed);
-    return std::make_shared<const GpModel>(random_gp_model(rng, 2, {15, 8}));
-  }
-  static GpSystem make_system(const std::shared_ptr<const GpModel>& gp) {
-    NominalDynamics vdp(2, 1, [](const auto& x, const auto& u, auto& xn) {
-      const double ts = 0.05;
-      xn[0] = x[0] + ts * x[1];
-      xn[1] = x[1] + ts * ((1.0 - x[0] * x[0]) * x[1] - x[0] + u[0]);
-    });
-    MatrixXd s = MatrixXd::Zero(2, 3);  // the GP sees (x2, u)
-    s(0, 1) = 1;
-    s(1, 2) = 1;
-    GpSystem sys(vdp, gp, (MatrixXd(2, 2) << 0.0, 0.02, 0.05, 0.03).finished(), s);
-    sys.set_feedback_gain((MatrixXd(1, 2) << 0.4, 0.7).finished()).set_gp_noise(Noise::include);
-    return sys;
-  }
-};
 
 class NlpDerivatives : public ::testing::TestWithParam<MomentMethod> {};
 

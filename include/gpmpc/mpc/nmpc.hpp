@@ -1,0 +1,78 @@
+/// \file
+/// The NMPC reference (22) solved by Ipopt: NL-Taylor and NL-EM (library gpmpc::ipopt).
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "gpmpc/mpc/problem.hpp"
+
+namespace gpmpc {
+
+/// Options of NmpcController. Anything else Ipopt understands goes through the option maps
+/// (they are applied last, so they override the fields).
+struct NmpcSettings {
+  MomentMethod method = MomentMethod::exact;  ///< exact → NL-EM, taylor → NL-Taylor.
+  int max_iterations = 200;
+  double tolerance = 1e-8;          ///< Ipopt's `tol`.
+  double max_cpu_time_s = 1e6;      ///< Ipopt's `max_cpu_time`.
+  int print_level = 0;              ///< Ipopt's `print_level` (0: silent).
+  /// The Hessian of the Lagrangian is approximated by L-BFGS (Ipopt's limited-memory
+  /// quasi-Newton); an exact Hessian is not provided.
+  std::map<std::string, std::string> string_options;
+  std::map<std::string, int> integer_options;
+  std::map<std::string, double> numeric_options;
+};
+
+/// How an NMPC step ended.
+enum class NmpcStatus {
+  success,         ///< Ipopt converged to the requested tolerance.
+  acceptable,      ///< Ipopt stopped at its "acceptable" tolerance.
+  max_iterations,  ///< Iteration or time limit: the fallback plan is applied.
+  infeasible,      ///< Ipopt found the (tightened) constraints locally infeasible: fallback.
+  solver_failed,   ///< Any other Ipopt failure (restoration, evaluation errors): fallback.
+  invalid_input,   ///< NaN/Inf or wrong size in the state or the reference: fallback.
+};
+
+const char* to_string(NmpcStatus status);
+
+/// What one NMPC step produced. `input` is always finite and inside the input box.
+struct NmpcResult {
+  NmpcStatus status = NmpcStatus::solver_failed;
+  std::string solver_message;  ///< Ipopt's own return status, for logs.
+  VectorXd input;              ///< u(k) to apply: μu(0) of the plan.
+  MatrixXd plan;               ///< μu(0..Np−1), nu × Np (the fallback plan after a failure).
+  double cost = 0;             ///< (20) of the plan (NaN-free; 0 if it could not be evaluated).
+  int iterations = 0;          ///< Ipopt iterations.
+  double solve_time_s = 0;     ///< Wall time of the step.
+  bool used_fallback = false;  ///< The plan is the shifted previous plan, clipped to the box.
+};
+
+/// NMPC (22) with Ipopt: minimises (20) over the mean inputs subject to (12) and (21), with
+/// exact first derivatives (GpMpcNlp) and an L-BFGS Hessian. Between steps the previous plan
+/// is shifted (30) and used as the starting point. After a failure the shifted previous plan,
+/// clipped to the box of the input constraints, is applied — never NaN.
+class NmpcController {
+ public:
+  /// \param problem kept by reference (must outlive the controller).
+  explicit NmpcController(const MpcProblem& problem, NmpcSettings settings = {});
+  ~NmpcController();
+  NmpcController(const NmpcController&) = delete;
+  NmpcController& operator=(const NmpcController&) = delete;
+
+  /// One step at the measured state x(k) with the reference r(k+1..k+Np) (ny × Np).
+  NmpcResult solve(const Eigen::Ref<const VectorXd>& state,
+                   const Eigen::Ref<const MatrixXd>& reference);
+
+  /// Sets the plan the next solve() starts from (nu × Np); it is not shifted first.
+  void set_initial_plan(const Eigen::Ref<const MatrixXd>& plan);
+  /// Forgets the previous plan (the next start is zero, clipped to the input box).
+  void reset();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace gpmpc

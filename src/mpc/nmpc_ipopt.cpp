@@ -1,0 +1,303 @@
+// The Ipopt adapter of the NMPC reference: GpMpcNlp behind Ipopt's TNLP interface.
+#include "gpmpc/mpc/nmpc.hpp"
+
+#include <IpIpoptApplication.hpp>
+#include <IpSolveStatistics.hpp>
+#include <IpTNLP.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "gpmpc/mpc/nlp.hpp"
+
+namespace gpmpc {
+
+const char* to_string(NmpcStatus status) {
+  switch (status) {
+    case NmpcStatus::success: return "success";
+    case NmpcStatus::acceptable: return "acceptable";
+    case NmpcStatus::max_iterations: return "max_iterations";
+    case NmpcStatus::infeasible: return "infeasible";
+    case NmpcStatus::solver_failed: return "solver_failed";
+    case NmpcStatus::invalid_input: return "invalid_input";
+  }
+  return "unknown";
+}
+
+namespace {
+
+constexpr double kIpoptInfinity = 1e19;  // Ipopt's default nlp_upper_bound_inf
+
+/// GpMpcNlp as an Ipopt TNLP. Everything at a point is computed once (Ipopt asks for f, ∇f,
+/// g and ∂g at the same x in turn) and cached until x changes.
+class IpoptProgram : public Ipopt::TNLP {
+ public:
+  IpoptProgram(GpMpcNlp& nlp, const VectorXd& start) : nlp_(nlp), start_(start) {
+    upper_ = nlp.constraint_upper_bounds();
+    for (Index r = 0; r < upper_.size(); ++r)
+      if (!(upper_[r] < kIpoptInfinity)) upper_[r] = kIpoptInfinity;
+  }
+
+  bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
+                    Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
+    n = Ipopt::Index(nlp_.num_variables());
+    m = Ipopt::Index(nlp_.num_constraints());
+    nnz_jac_g = n * m;  // dense: stage i's rows depend on all earlier inputs
+    nnz_h_lag = 0;      // L-BFGS
+    index_style = C_STYLE;
+    return true;
+  }
+
+  bool get_bounds_info(Ipopt::Index n, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index m,
+                       Ipopt::Number* g_l, Ipopt::Number* g_u) override {
+    for (Ipopt::Index k = 0; k < n; ++k) x_l[k] = -kIpoptInfinity, x_u[k] = kIpoptInfinity;
+    for (Ipopt::Index r = 0; r < m; ++r) g_l[r] = -kIpoptInfinity, g_u[r] = upper_[r];
+    return true;
+  }
+
+  bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool, Ipopt::Number*,
+                          Ipopt::Number*, Ipopt::Index, bool, Ipopt::Number*) override {
+    if (init_x)
+      for (Ipopt::Index k = 0; k < n; ++k) x[k] = start_[k];
+    return true;
+  }
+
+  bool eval_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number& f) override {
+    if (!update(n, x, new_x)) return false;
+    f = cost_;
+    return true;
+  }
+  bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x,
+                   Ipopt::Number* grad) override {
+    if (!update(n, x, new_x)) return false;
+    Eigen::Map<VectorXd>(grad, n) = gradient_;
+    return true;
+  }
+  bool eval_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m,
+              Ipopt::Number* g) override {
+    if (!update(n, x, new_x)) return false;
+    Eigen::Map<VectorXd>(g, m) = g_;
+    return true;
+  }
+  bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m,
+                  Ipopt::Index, Ipopt::Index* rows, Ipopt::Index* cols,
+                  Ipopt::Number* values) override {
+    if (!values) {
+      Ipopt::Index e = 0;
+      for (Ipopt::Index r = 0; r < m; ++r)
+        for (Ipopt::Index c = 0; c < n; ++c, ++e) rows[e] = r, cols[e] = c;
+      return true;
+    }
+    if (!update(n, x, new_x)) return false;
+    Ipopt::Index e = 0;
+    for (Ipopt::Index r = 0; r < m; ++r)
+      for (Ipopt::Index c = 0; c < n; ++c, ++e) values[e] = jacobian_(r, c);
+    return true;
+  }
+
+  void finalize_solution(Ipopt::SolverReturn status, Ipopt::Index n, const Ipopt::Number* x,
+                         const Ipopt::Number*, const Ipopt::Number*, Ipopt::Index,
+                         const Ipopt::Number*, const Ipopt::Number*, Ipopt::Number obj,
+                         const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+    solution_ = Eigen::Map<const VectorXd>(x, n);
+    objective_ = obj;
+    solver_return_ = status;
+  }
+
+  VectorXd solution_;
+  double objective_ = 0;
+  Ipopt::SolverReturn solver_return_ = Ipopt::INTERNAL_ERROR;
+
+ private:
+  bool update(Ipopt::Index n, const Ipopt::Number* x, bool new_x) {
+    const Eigen::Map<const VectorXd> u(x, n);
+    if (!new_x && valid_ && u == point_) return true;
+    point_ = u;
+    valid_ = nlp_.evaluate(u, cost_, &gradient_, &g_, &jacobian_) == PropagationStatus::success &&
+             std::isfinite(cost_) && gradient_.allFinite() && g_.allFinite() &&
+             jacobian_.allFinite();
+    return valid_;  // false: Ipopt treats it as an evaluation error and backtracks
+  }
+
+  GpMpcNlp& nlp_;
+  VectorXd start_, upper_, point_, gradient_, g_;
+  MatrixXd jacobian_;
+  double cost_ = 0;
+  bool valid_ = false;
+};
+
+NmpcStatus status_of(Ipopt::ApplicationReturnStatus s) {
+  switch (s) {
+    case Ipopt::Solve_Succeeded: return NmpcStatus::success;
+    case Ipopt::Solved_To_Acceptable_Level: return NmpcStatus::acceptable;
+    case Ipopt::Maximum_Iterations_Exceeded:
+    case Ipopt::Maximum_CpuTime_Exceeded: return NmpcStatus::max_iterations;
+    case Ipopt::Infeasible_Problem_Detected: return NmpcStatus::infeasible;
+    default: return NmpcStatus::solver_failed;
+  }
+}
+
+const char* name_of(Ipopt::ApplicationReturnStatus s) {
+  switch (s) {
+    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed: return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option: return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
+    case Ipopt::Unrecoverable_Exception: return "Unrecoverable_Exception";
+    case Ipopt::NonIpopt_Exception_Thrown: return "NonIpopt_Exception_Thrown";
+    case Ipopt::Insufficient_Memory: return "Insufficient_Memory";
+    case Ipopt::Internal_Error: return "Internal_Error";
+  }
+  return "unknown Ipopt status";
+}
+
+}  // namespace
+
+struct NmpcController::Impl {
+  Impl(const MpcProblem& p, NmpcSettings s)
+      : problem(p), settings(std::move(s)), nlp(p, settings.method),
+        app(IpoptApplicationFactory()) {
+    const GpSystem& sys = p.system();
+    nu = sys.input_dim();
+    np = p.horizon();
+    plan.setZero(nu, np);
+    input_lower = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
+    input_upper = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
+    // The box implied by the input polytope's axis-aligned rows (±e_k) bounds the fallback.
+    if (p.input_constraints()) {
+      const Polytope& poly = p.input_constraints()->polytope();
+      for (Index j = 0; j < poly.rows(); ++j) {
+        Index nonzero = 0, k = -1;
+        for (Index c = 0; c < nu; ++c)
+          if (poly.normals(j, c) != 0) ++nonzero, k = c;
+        if (nonzero != 1) continue;
+        const double bound = poly.bounds[j] / poly.normals(j, k);
+        if (poly.normals(j, k) > 0) input_upper[k] = std::min(input_upper[k], bound);
+        else input_lower[k] = std::max(input_lower[k], bound);
+      }
+    }
+    configure();
+  }
+
+  void configure() {
+    app->Options()->SetStringValue("hessian_approximation", "limited-memory");
+    app->Options()->SetStringValue("sb", "yes");  // no banner
+    app->Options()->SetIntegerValue("max_iter", settings.max_iterations);
+    app->Options()->SetIntegerValue("print_level", settings.print_level);
+    app->Options()->SetNumericValue("tol", settings.tolerance);
+    app->Options()->SetNumericValue("max_cpu_time", settings.max_cpu_time_s);
+    for (const auto& [k, v] : settings.string_options) app->Options()->SetStringValue(k, v);
+    for (const auto& [k, v] : settings.integer_options) app->Options()->SetIntegerValue(k, v);
+    for (const auto& [k, v] : settings.numeric_options) app->Options()->SetNumericValue(k, v);
+    if (app->Initialize() != Ipopt::Solve_Succeeded)
+      throw std::invalid_argument("NmpcController: Ipopt rejected the options");
+  }
+
+  MatrixXd clipped(const MatrixXd& m) const {
+    MatrixXd c = m;
+    for (Index i = 0; i < c.cols(); ++i)
+      c.col(i) = c.col(i).cwiseMax(input_lower).cwiseMin(input_upper);
+    return c;
+  }
+
+  // (30): μu(i|k) = μu(i+1|k−1), the last input repeated.
+  void shift() {
+    if (np > 1) plan.leftCols(np - 1) = plan.rightCols(np - 1).eval();
+  }
+
+  NmpcResult fallback(NmpcResult r) const {
+    r.plan = clipped(plan);
+    r.input = r.plan.col(0);
+    r.used_fallback = true;
+    return r;
+  }
+
+  const MpcProblem& problem;
+  NmpcSettings settings;
+  GpMpcNlp nlp;
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  Index nu = 0, np = 0;
+  MatrixXd plan;
+  bool shift_next = false;
+  VectorXd input_lower, input_upper;
+};
+
+NmpcController::NmpcController(const MpcProblem& problem, NmpcSettings settings)
+    : impl_(std::make_unique<Impl>(problem, std::move(settings))) {}
+
+NmpcController::~NmpcController() = default;
+
+void NmpcController::set_initial_plan(const Eigen::Ref<const MatrixXd>& plan) {
+  if (plan.rows() != impl_->nu || plan.cols() != impl_->np)
+    throw std::invalid_argument("NmpcController: the plan must be " + std::to_string(impl_->nu) +
+                                " x " + std::to_string(impl_->np));
+  if (!plan.allFinite()) throw std::invalid_argument("NmpcController: the plan is not finite");
+  impl_->plan = plan;
+  impl_->shift_next = false;
+}
+
+void NmpcController::reset() {
+  impl_->plan.setZero();
+  impl_->shift_next = false;
+}
+
+NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
+                                 const Eigen::Ref<const MatrixXd>& reference) {
+  Impl& s = *impl_;
+  const auto start = std::chrono::steady_clock::now();
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  if (s.shift_next) s.shift();
+  s.shift_next = true;
+  s.plan = s.clipped(s.plan);
+
+  NmpcResult result;
+  try {
+    s.nlp.set_data(state, reference);
+  } catch (const std::invalid_argument& e) {
+    result.status = NmpcStatus::invalid_input;
+    result.solver_message = e.what();
+    result = s.fallback(std::move(result));
+    result.solve_time_s = elapsed();
+    return result;
+  }
+
+  const VectorXd start_point = Eigen::Map<const VectorXd>(s.plan.data(), s.plan.size());
+  Ipopt::SmartPtr<IpoptProgram> program = new IpoptProgram(s.nlp, start_point);
+  const Ipopt::ApplicationReturnStatus ipopt_status = s.app->OptimizeTNLP(program);
+  result.status = status_of(ipopt_status);
+  result.solver_message = name_of(ipopt_status);
+  Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = s.app->Statistics();
+  if (IsValid(stats)) result.iterations = stats->IterationCount();
+
+  const bool solved = result.status == NmpcStatus::success || result.status == NmpcStatus::acceptable;
+  if (solved && program->solution_.allFinite()) {
+    s.plan = Eigen::Map<const MatrixXd>(program->solution_.data(), s.nu, s.np);
+    result.plan = s.plan;
+    result.input = s.clipped(s.plan.col(0));  // inside the box up to Ipopt's tolerance
+    result.cost = program->objective_;
+  } else {
+    result = s.fallback(std::move(result));
+    double cost = 0;
+    const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
+    if (s.nlp.evaluate(u, cost) == PropagationStatus::success && std::isfinite(cost))
+      result.cost = cost;
+  }
+  result.solve_time_s = elapsed();
+  return result;
+}
+
+}  // namespace gpmpc
