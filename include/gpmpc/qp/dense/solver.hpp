@@ -396,12 +396,18 @@ class Solver {
     // Iterative refinement of the active equalities: the Gram matrix carries the rounding
     // of H⁻¹ (cond(H)·ε), the residual Ā_W x − b_W computed from x does not. Two steps
     // G̃_W δλ = s∘(Ā_W x − b_W) bring the active constraints to working accuracy.
+    // Skipped when the residual is already far below the primal tolerance (the common,
+    // well-conditioned case: it saves two solves with the factor of H).
     for (int step = 0; step < 2 && q_ > 0; ++step) {
+      double worst = 0.0;
       for (Index c = 0; c < q_; ++c) {
         const Index k = act_[c];
         const double value = k < n_ ? r.x[k] : A_.row(k - n_).dot(r.x);
-        z_[c] = sign(side_[k]) * (value - bound(k, side_[k]));
+        const double b = bound(k, side_[k]);
+        z_[c] = sign(side_[k]) * (value - b);
+        worst = std::max(worst, std::abs(z_[c]) / (1.0 + std::abs(b)));
       }
+      if (!(worst > 1e-3 * settings_.primal_tolerance)) break;
       ldl_solve(p_);
       lam_.head(q_) += p_.head(q_);
       primal_from_multipliers();
