@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdlib>
@@ -78,6 +79,10 @@ void* pvalloc(std::size_t n) noexcept {
 #define GPMPC_TEST_COUNTS_MALLOC 0
 #endif
 
+// GCC (-O2 and up) inlines these replacements and then flags free() on memory from operator
+// new as mismatched, though our operator new returns malloc'ed memory: a false positive.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   note_allocation();
   if (void* p = std::malloc(n ? n : 1)) return p;
@@ -111,6 +116,7 @@ void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace gpmpc {
 namespace {
@@ -485,35 +491,87 @@ TEST(MomentEvaluator, ResizesAForeignResult) {
 
 // ---------------------------------------------------------------------------------------------
 // Σz is symmetric PSD for any valid Σw (full rank, rank-deficient, feedback form, zero), for
-// every method. A model with two copies of the same output makes Σz nearly singular, where
-// rounding in (10b,c) would otherwise give small negative eigenvalues.
-TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
-  std::mt19937_64 rng(61);
-  const GpModel three = random_gp_model(rng, 4, {15, 10, 5});
+// every method. Two copies of one low-noise output make Σz nearly singular: its small
+// eigenvalue E[σ²(w)] is then below the rounding of (10b)–(10c), which leaves negative
+// eigenvalues that the projection must remove (the test checks that it was exercised).
+struct PsdCase {
+  GpModel model;
+  bool must_clip;
+};
+
+std::vector<PsdCase> psd_cases(std::mt19937_64& rng) {
+  std::vector<PsdCase> cases;
+  cases.push_back({random_gp_model(rng, 4, {15, 10, 5}), false});
   RandomGpOptions low_noise;
   low_noise.noise_std_min = low_noise.noise_std_max = 1e-3;
-  const GpOutput dup = test::random_gp_output(rng, 4, 40, low_noise);
-  const GpModel twins(std::vector<GpOutput>{dup, dup, test::random_gp_output(rng, 4, 7)});
-  std::uniform_int_distribution<Index> rank_dist(0, 4);
+  const GpOutput dup4 = test::random_gp_output(rng, 4, 40, low_noise);
+  cases.push_back({GpModel({dup4, dup4, test::random_gp_output(rng, 4, 7)}), false});
+  low_noise.noise_std_min = low_noise.noise_std_max = 1e-4;
+  const GpOutput dup1 = test::random_gp_output(rng, 1, 40, low_noise);
+  cases.push_back({GpModel({dup1, dup1}), true});
+  return cases;
+}
+
+TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
+  std::mt19937_64 rng(61);
   std::uniform_real_distribution<double> log_scale(-4.0, 1.0);
-  for (const GpModel* model : {&three, &twins}) {
-    MomentEvaluator ev(*model);
+  for (const PsdCase& c : psd_cases(rng)) {
+    const Index dim = c.model.input_dim();
+    std::uniform_int_distribution<Index> rank_dist(0, dim);
+    MomentEvaluator ev(c.model);
     Moments out = ev.make_result();
+    int singular = 0;
     for (int trial = 0; trial < 150; ++trial) {
       const double scale = std::pow(10.0, log_scale(rng));
-      const MatrixXd cov = trial % 3 == 0 ? random_feedback_covariance(rng, 2, 2, scale)
-                                          : random_covariance(rng, 4, rank_dist(rng), scale);
-      const VectorXd mu = random_vector(rng, 4, 1.5);
+      const MatrixXd cov = trial % 3 == 0 && dim > 1
+                               ? random_feedback_covariance(rng, dim / 2, dim - dim / 2, scale)
+                               : random_covariance(rng, dim, rank_dist(rng), scale);
+      const VectorXd mu = random_vector(rng, dim, 1.5);
       for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
         ASSERT_EQ(ev.evaluate(m, mu, cov, out), MomentStatus::success);
         ASSERT_TRUE(out.cov.allFinite());
         EXPECT_EQ(out.cov, out.cov.transpose());
         EXPECT_GE(out.cov.diagonal().minCoeff(), 0.0);
-        // After clipping, V·max(Λ, 0)·Vᵀ is PSD up to the rounding of that one product.
+        // After a projection, V·max(Λ, 0)·Vᵀ is PSD up to the rounding of that one product.
         const double norm = out.cov.cwiseAbs().rowwise().sum().maxCoeff();
-        EXPECT_GE(min_eigenvalue(out.cov), -8.0 * 3 * kEps * norm)
-            << "trial " << trial << " method " << static_cast<int>(m);
+        const double lmin = min_eigenvalue(out.cov);
+        EXPECT_GE(lmin, -8.0 * 3 * kEps * norm) << "trial " << trial << " method " << static_cast<int>(m);
+        if (m == MomentMethod::exact && std::abs(lmin) <= 8.0 * 3 * kEps * norm) ++singular;
       }
+    }
+    if (c.must_clip) {
+      EXPECT_GT(singular, 10) << "the PSD projection was not exercised";
+    }
+  }
+}
+
+// PsdProjector against Eigen's eigen-decomposition: V·max(Λ, 0)·Vᵀ for indefinite input, the
+// input unchanged (bitwise) if it is PSD.
+TEST(PsdProjector, MatchesEigenDecompositionReference) {
+  std::mt19937_64 rng(66);
+  for (Index n = 1; n <= 6; ++n) {
+    PsdProjector proj(n);
+    for (int trial = 0; trial < 50; ++trial) {
+      MatrixXd a = test::random_normal_matrix(rng, n, n);
+      a = (0.5 * (a + a.transpose())).eval();
+      if (trial % 5 == 0) a = random_covariance(rng, n, n - 1, 1.0);  // singular PSD
+      const Eigen::SelfAdjointEigenSolver<MatrixXd> es(a);
+      const MatrixXd expected =
+          es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
+      const bool indefinite = es.eigenvalues()[0] < -1e-12;
+      MatrixXd b = a;
+      const bool changed = proj.project(b);
+      if (indefinite) {
+        EXPECT_TRUE(changed);
+      }
+      if (!changed) {
+        EXPECT_EQ(b, a);
+      }
+      EXPECT_EIGEN_NEAR(b, expected, 1e-13 * (1 + a.norm()));
+      EXPECT_EQ(b, b.transpose());
+      VectorXd ev = proj.eigenvalues();
+      std::sort(ev.data(), ev.data() + n);
+      EXPECT_EIGEN_NEAR(ev, es.eigenvalues(), 1e-13 * (1 + a.norm()));
     }
   }
 }
@@ -644,6 +702,30 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
       EXPECT_EQ(g_allocations.load(), 0) << "method " << static_cast<int>(m);
       EXPECT_EQ(s, cov == &bad ? MomentStatus::covariance_not_symmetric : MomentStatus::success);
     }
+  // The PSD projection (Jacobi) does not allocate either: the low-noise twins need it.
+  std::mt19937_64 rng2(61);
+  const std::vector<PsdCase> cases = psd_cases(rng2);
+  MomentEvaluator twins(cases[2].model);
+  Moments t_out = twins.make_result();
+  PsdProjector proj(2);
+  bool projected = false;
+  for (int trial = 0; trial < 200 && !projected; ++trial) {
+    const VectorXd m1 = random_vector(rng2, 1, 1.5);
+    const MatrixXd c1 = random_covariance(rng2, 1, 1, 0.1);
+    ASSERT_EQ(twins.evaluate(MomentMethod::exact, m1, c1, t_out), MomentStatus::success);
+    MatrixXd copy = t_out.cov;
+    const bool singular = std::abs(min_eigenvalue(t_out.cov)) <= 8.0 * 2 * kEps * t_out.cov.norm();
+    if (!singular) continue;
+    projected = true;
+    g_allocations = 0;
+    g_count_allocations = true;
+    twins.evaluate(MomentMethod::exact, m1, c1, t_out);
+    proj.project(copy);
+    g_count_allocations = false;
+    EXPECT_EQ(g_allocations.load(), 0) << "PSD projection";
+  }
+  EXPECT_TRUE(projected);
+
   // The counter itself works (a test that cannot fail proves nothing).
   g_allocations = 0;
   g_count_allocations = true;

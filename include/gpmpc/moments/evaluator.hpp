@@ -6,7 +6,6 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <Eigen/Jacobi>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -17,6 +16,7 @@
 
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/moments.hpp"
+#include "gpmpc/moments/psd_projection.hpp"
 #include "gpmpc/moments/vector_exp.hpp"
 
 namespace gpmpc {
@@ -83,7 +83,8 @@ class MomentEvaluatorTpl {
         dim_(model.input_dim()),
         nz_(model.output_dim()),
         input_eig_(dim_),
-        llt_(dim_) {
+        llt_(dim_),
+        psd_(nz_) {
     if (nz_ == 0) throw std::invalid_argument("MomentEvaluator: the GP model has no output");
     const Index n_max = model.max_dictionary_size();
     outputs_.resize(static_cast<std::size_t>(nz_));
@@ -123,10 +124,6 @@ class MomentEvaluatorTpl {
 
     sigma_.setZero(dim_, dim_);
     sigma_value_.setZero(dim_, dim_);
-    cov_value_.setZero(nz_, nz_);
-    eigvec_.setZero(nz_, nz_);
-    clip_work_.setZero(nz_, nz_);
-    eigval_.setZero(nz_);
     m_dd_.setZero(dim_, dim_);
     c_dd_.setZero(dim_, dim_);
     h_dd_.setZero(dim_, dim_);
@@ -460,8 +457,8 @@ class MomentEvaluatorTpl {
   MomentStatus finish(Result& out, bool full_cov) {
     for (Index c = 0; c < nz_; ++c)
       for (Index r = 0; r < c; ++r) out.cov(r, c) = out.cov(c, r) = sum_half(out.cov(r, c), out.cov(c, r));
-    if constexpr (is_arithmetic) {
-      if (full_cov && nz_ > 1) clip_negative_eigenvalues(out.cov);
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (full_cov && nz_ > 1) psd_.project(out.cov);
     }
     for (Index i = 0; i < nz_; ++i) {
       if (out.cov(i, i) < Scalar(0)) out.cov(i, i) = Scalar(0);
@@ -479,37 +476,6 @@ class MomentEvaluatorTpl {
           return MomentStatus::numerical_failure;
     }
     return MomentStatus::success;
-  }
-
-  // Replaces a symmetric `cov` by V·max(Λ, 0)·Vᵀ when an eigenvalue is negative. Cyclic Jacobi
-  // in preallocated nz × nz buffers: Eigen's SelfAdjointEigenSolver allocates a Householder
-  // workspace when it forms eigenvectors, and nz is small, so Jacobi costs next to nothing.
-  void clip_negative_eigenvalues(Eigen::Ref<MatrixXd> cov) {
-    cov_value_ = cov;
-    eigvec_.setIdentity();
-    for (int sweep = 0; sweep < 50; ++sweep) {
-      double off = 0, diag = 0;
-      for (Index c = 0; c < nz_; ++c) {
-        diag = std::max(diag, std::abs(cov_value_(c, c)));
-        for (Index r = 0; r < c; ++r) off = std::max(off, std::abs(cov_value_(r, c)));
-      }
-      if (off <= std::numeric_limits<double>::epsilon() * 1e-3 * diag || off == 0) break;
-      for (Index q = 1; q < nz_; ++q)
-        for (Index p = 0; p < q; ++p) {
-          if (cov_value_(p, q) == 0) continue;
-          Eigen::JacobiRotation<double> rot;
-          rot.makeJacobi(cov_value_, p, q);
-          cov_value_.applyOnTheLeft(p, q, rot.adjoint());
-          cov_value_.applyOnTheRight(p, q, rot);
-          eigvec_.applyOnTheRight(p, q, rot);
-        }
-    }
-    eigval_ = cov_value_.diagonal();
-    if (eigval_.minCoeff() >= 0) return;
-    clip_work_.noalias() = eigvec_ * eigval_.cwiseMax(0.0).asDiagonal();
-    cov_value_.noalias() = clip_work_.lazyProduct(eigvec_.transpose());
-    for (Index c = 0; c < nz_; ++c)
-      for (Index r = 0; r <= c; ++r) cov(r, c) = cov(c, r) = 0.5 * (cov_value_(r, c) + cov_value_(c, r));
   }
 
   // ½(a + b) in steps on plain scalars. With AD scalars, an expression mixing a constant (no
@@ -534,8 +500,7 @@ class MomentEvaluatorTpl {
   bool sigma_is_zero_ = false;  // Σw = 0 exactly
   Eigen::SelfAdjointEigenSolver<MatrixXd> input_eig_;  // eigenvalues only: no allocation
   Eigen::LLT<Matrix> llt_;
-  MatrixXd cov_value_, eigvec_, clip_work_;  // nz × nz, for clip_negative_eigenvalues()
-  VectorXd eigval_;
+  PsdProjector psd_;                                    // nz × nz
   Matrix m_dd_, c_dd_, h_dd_, p_dd_;  // D × D
   Vector v_d_;                        // D
   Matrix dn_a_, dn_b_;                // D × max N
