@@ -46,8 +46,9 @@ bool is_exactly_zero(const S& s) {
 
 }  // namespace detail
 
-/// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) of z = g(w), w ~ N(μw, Σw),
-/// where g is a GpModelTpl (nz independent SE-ARD GPs on w ∈ R^D), method.md §3.
+/// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) (and the gain G with
+/// Σwz = Σw G) of z = g(w), w ~ N(μw, Σw), where g is a GpModelTpl (nz independent SE-ARD GPs
+/// on w ∈ R^D), method.md §3. Shapes, units, noise option and status: docs/conventions.md.
 ///
 /// The evaluator is the mutable workspace of the (constant) model, in the spirit of
 /// Pinocchio's Model/Data split: the constructor sizes every buffer for the model's largest
@@ -265,7 +266,7 @@ class MomentEvaluatorTpl {
     return MomentStatus::success;
   }
 
-  // Mean equivalence, and the exact Σw = 0 limit: μz = μGP(μw), Σz = diag σ²GP(μw), Σwz = 0.
+  // Mean equivalence: μz = μGP(μw), Σz = diag σ²GP(μw), Σwz = 0, G = 0.
   void posterior(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
     for (Index i = 0; i < nz_; ++i) {
       const auto& o = model_->output(i);
@@ -278,7 +279,8 @@ class MomentEvaluatorTpl {
     out.cross_gain.setZero();
   }
 
-  // Eq. (9): J = ∂μGP/∂w(μw); Σz = diag σ² + JΣwJᵀ; Σwz = ΣwJᵀ.
+  // Eq. (9): J = ∂μGP/∂w(μw); Σz = diag σ² + JΣwJᵀ; Σwz = ΣwJᵀ, G = Jᵀ. Also the exact
+  // moments at Σw = 0: the posterior, with G = Jᵀ the limit of (10d)'s gain.
   void taylor(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
     for (Index i = 0; i < nz_; ++i) {
       const auto& o = model_->output(i);
