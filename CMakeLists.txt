@@ -31,6 +31,7 @@ add_library(gpmpc
   src/gp/dictionary.cpp
   src/gp/fit.cpp
   src/gp/model_file.cpp
+  src/mpc/lpv_mpc.cpp
 )
 add_library(gpmpc::gpmpc ALIAS gpmpc)
 target_compile_features(gpmpc PUBLIC cxx_std_17)

@@ -1,0 +1,127 @@
+/// \file
+/// Iterated LPV-MPC, the paper's Algorithm 1: the GP-MPC problem solved as a short sequence
+/// of QPs along a frozen scheduling trajectory, eq. (23)–(32).
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <vector>
+
+#include "gpmpc/mpc/problem.hpp"
+#include "gpmpc/qp/stage_solver.hpp"
+
+namespace gpmpc {
+
+/// Options of Algorithm 1 (names of the paper in brackets).
+struct LpvSettings {
+  MomentMethod method = MomentMethod::exact;  ///< LPV-EM (exact) or LPV-Taylor.
+  double scheduling_tolerance = 1e-3;  ///< [εp] stop when max_i ‖p_new(i) − p(i)‖∞ < εp (29).
+  int max_iterations = 10;             ///< [nloop] QPs per control step; 1 is Remark 2's mode.
+  int acceleration_iterations = 0;     ///< [nacc] early iterations that may schedule on μ̂x (31).
+  double acceleration_tolerance = 1e-3;  ///< [εacc] accelerate while max_i ‖μx − μ̂x‖² ≥ εacc (32).
+  qp::Settings qp;                     ///< Settings of the QP solver.
+};
+
+/// How a control step of Algorithm 1 ended.
+enum class LpvStatus {
+  converged,           ///< The scheduling converged (29).
+  max_iterations,      ///< nloop QPs without convergence: the last plan is applied.
+  qp_failed,           ///< A QP failed: the best plan so far is applied (see qp_status).
+  propagation_failed,  ///< The mean–variance model failed: the best plan so far is applied.
+  invalid_input,       ///< NaN/Inf or wrong size in the state or the reference.
+};
+
+inline const char* to_string(LpvStatus s) {
+  switch (s) {
+    case LpvStatus::converged: return "converged";
+    case LpvStatus::max_iterations: return "max_iterations";
+    case LpvStatus::qp_failed: return "qp_failed";
+    case LpvStatus::propagation_failed: return "propagation_failed";
+    case LpvStatus::invalid_input: return "invalid_input";
+  }
+  return "unknown";
+}
+
+/// One control step's outcome. `input` is always finite and inside the input box.
+struct LpvResult {
+  LpvStatus status = LpvStatus::invalid_input;
+  qp::Status qp_status = qp::Status::not_set_up;  ///< Of the last QP solved.
+  VectorXd input;                     ///< u(k) = μu(0).
+  MatrixXd plan;                      ///< μu(0..Np−1), nu × Np.
+  int iterations = 0;                 ///< QPs solved in this step.
+  std::vector<double> scheduling_difference;  ///< max_i ‖p_new(i) − p(i)‖∞ of each iteration.
+  std::vector<bool> accelerated;      ///< Whether iteration l scheduled on the QP's μ̂x.
+  double qp_time_s = 0;               ///< Building, updating and solving the QPs.
+  double simulation_time_s = 0;       ///< Propagating (12) and evaluating the scheduling.
+  double total_time_s = 0;
+};
+
+/// Algorithm 1. With the scheduling p(i) = (μx(i), μu(i), Σx(i)) frozen, the mean dynamics
+/// are affine, μx(i+1) = A(p(i)) [μx(i); μu(i)] + c(p(i)) (23), with
+///   LPV-EM (14):     A = ∂f/∂w,                c = f(p) − A·(μx, μu) + Bd μEM(p),
+///   LPV-Taylor (13): A = ∂f/∂w + Bd ∂μGP/∂w,   c = f(p) + Bd μGP(p) − A·(μx, μu),
+/// the cost is (20) without the trace terms (25), and the constraints are (21) with Σx taken
+/// from p (26): a QP in μu (27), solved by a StageQpSolver. Each iteration solves the QP,
+/// simulates (12) with its inputs, updates p and stops on (29). The first step starts from
+/// (28), p(i) = (x(0), 0, 0); later steps from the shifted plan (30) re-simulated at x(k).
+///
+/// Setup sizes everything; step() does not allocate (with the default dense solver, whose
+/// matrix update allocates only when A or B changed: nonlinear f or LPV-Taylor).
+class LpvMpc {
+ public:
+  /// \param problem kept by reference (must outlive the controller).
+  /// \param solver  the QP solver (default: condensing + dense dual active set).
+  explicit LpvMpc(const MpcProblem& problem, LpvSettings settings = {},
+                  std::unique_ptr<qp::StageQpSolver> solver = nullptr);
+
+  /// One control step at the measured state x(k), reference r(k+1..k+Np) (ny × Np).
+  const LpvResult& step(const Eigen::Ref<const VectorXd>& state,
+                        const Eigen::Ref<const MatrixXd>& reference);
+
+  /// Forgets the previous plan: the next step starts from (28).
+  void reset() {
+    has_plan_ = false;
+    shift_next_ = false;
+  }
+  /// Sets the plan (nu × Np) the next step starts from, unshifted: its scheduling is the
+  /// simulation of this plan from the measured state.
+  /// \throws std::invalid_argument on a wrong size or a non-finite entry.
+  void set_plan(const Eigen::Ref<const MatrixXd>& plan);
+
+  /// The propagated prediction (12) of the applied plan at the last step.
+  const Trajectory& prediction() const { return trajectory_; }
+  /// The QP of the last iteration (e.g. to write it with qp/qp_file.hpp and replay it).
+  const qp::StageQp& last_qp() const { return qp_; }
+  const LpvSettings& settings() const { return settings_; }
+
+ private:
+  void build_qp(const MatrixXd& reference);
+  void schedule_stage(Index i);
+  double scheduling_difference() const;
+  bool propagate_plan();
+  void clip_to_box(Eigen::Ref<VectorXd> u) const;
+
+  const MpcProblem* problem_;
+  LpvSettings settings_;
+  std::unique_ptr<qp::StageQpSolver> solver_;
+  Propagator propagator_;
+  Trajectory trajectory_;  // the simulation of the current plan
+  // The scheduling p(i) = (μx(i), μu(i), Σx(i)) and the stage data evaluated at it.
+  std::vector<VectorXd> p_mean_, p_mean_old_, p_input_old_;
+  std::vector<MatrixXd> p_cov_, p_cov_old_;
+  std::vector<StageLinearization> p_stage_;
+  qp::StageQp qp_;
+  bool qp_ready_ = false;
+  bool matrices_changed_ = false;  // A or B differ from the previous QP's
+  bool has_plan_ = false;
+  bool shift_next_ = false;  // shift (30) the plan at the next step
+  MatrixXd plan_, best_plan_;
+  VectorXd x0_, input_box_lower_, input_box_upper_;
+  VectorXd scratch_mean_;
+  MatrixXd scratch_cov_, a_full_, gp_jacobian_, cost_gain_, k_sigma_, input_cov_;
+  std::vector<Index> state_rows_general_, input_rows_general_;  // non-box polytope rows
+  LpvResult result_;
+};
+
+}  // namespace gpmpc

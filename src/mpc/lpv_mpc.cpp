@@ -1,0 +1,383 @@
+// Iterated LPV-MPC, Algorithm 1 of the paper (eq. (23)–(32)).
+#include "gpmpc/mpc/lpv_mpc.hpp"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace gpmpc {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// The single nonzero column of row j, or −1 if the row is not axis-aligned.
+Index axis_of(const MatrixXd& normals, Index j) {
+  Index axis = -1;
+  for (Index c = 0; c < normals.cols(); ++c)
+    if (normals(j, c) != 0) {
+      if (axis >= 0) return -1;
+      axis = c;
+    }
+  return axis;
+}
+
+// Sᵀ Σ S for a row S of `normals`, written out to allocate nothing.
+double row_variance(const MatrixXd& normals, Index j, const MatrixXd& cov) {
+  double v = 0;
+  for (Index b = 0; b < cov.cols(); ++b) {
+    if (normals(j, b) == 0) continue;
+    double s = 0;
+    for (Index a = 0; a < cov.rows(); ++a) s += normals(j, a) * cov(a, b);
+    v += s * normals(j, b);
+  }
+  return std::max(0.0, v);
+}
+
+// The constraint rows of one chance constraint, split into box rows (one variable) and general
+// rows, with their tightened bounds at a covariance (21).
+struct RowSplit {
+  std::vector<Index> box, general;
+  void split(const ChanceConstraint* c) {
+    box.clear();
+    general.clear();
+    if (!c) return;
+    for (Index j = 0; j < c->rows(); ++j) (axis_of(c->polytope().normals, j) >= 0 ? box : general).push_back(j);
+  }
+};
+
+}  // namespace
+
+LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
+               std::unique_ptr<qp::StageQpSolver> solver)
+    : problem_(&problem),
+      settings_(std::move(settings)),
+      solver_(solver ? std::move(solver) : std::make_unique<qp::CondensingSolver>()),
+      propagator_(problem.system(), problem.horizon()) {
+  if (settings_.max_iterations < 1)
+    throw std::invalid_argument("LPV-MPC: max_iterations (nloop) must be >= 1");
+  if (settings_.acceleration_iterations < 0)
+    throw std::invalid_argument("LPV-MPC: acceleration_iterations (nacc) must be >= 0");
+  if (!(settings_.scheduling_tolerance > 0))
+    throw std::invalid_argument("LPV-MPC: scheduling_tolerance (eps_p) must be > 0");
+  const GpSystem& sys = problem.system();
+  const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem.horizon();
+  trajectory_ = propagator_.make_trajectory();
+  p_mean_.assign(std::size_t(np + 1), VectorXd::Zero(nx));
+  p_mean_old_ = p_mean_;
+  p_cov_.assign(std::size_t(np + 1), MatrixXd::Zero(nx, nx));
+  p_cov_old_ = p_cov_;
+  p_input_old_.assign(std::size_t(np), VectorXd::Zero(nu));
+  p_stage_.assign(std::size_t(np), propagator_.make_stage());
+  plan_.setZero(nu, np);
+  best_plan_.setZero(nu, np);
+  x0_.setZero(nx);
+  scratch_mean_.setZero(nx);
+  scratch_cov_.setZero(nx, nx);
+  a_full_.setZero(nx, nx + nu);
+
+  // The input box implied by axis-aligned input rows bounds every applied input.
+  input_box_lower_ = VectorXd::Constant(nu, -kInf);
+  input_box_upper_ = VectorXd::Constant(nu, kInf);
+  RowSplit rows;
+  const ChanceConstraint* in = problem.input_constraints() ? &*problem.input_constraints() : nullptr;
+  const ChanceConstraint* st = problem.state_constraints() ? &*problem.state_constraints() : nullptr;
+  rows.split(in);
+  for (Index j : rows.box) {
+    const auto& poly = in->polytope();
+    const Index k = axis_of(poly.normals, j);
+    const double bound = poly.bounds[j] / poly.normals(j, k);
+    if (poly.normals(j, k) > 0) input_box_upper_[k] = std::min(input_box_upper_[k], bound);
+    else input_box_lower_[k] = std::max(input_box_lower_[k], bound);
+  }
+  input_rows_general_ = rows.general;
+  rows.split(st);
+  state_rows_general_ = rows.general;
+
+  // The QP's fixed structure: cost (25) as ½xᵀ(2CᵀQC)x − (2CᵀQr)ᵀx and ½uᵀ(2R)u; general
+  // rows as D/E rows, box rows as bounds.
+  qp_ = qp::StageQp::sized(nx, nu, np);
+  const MatrixXd& c = sys.output_matrix();
+  const MatrixXd cqc = 2.0 * c.transpose() * problem.state_weight() * c;
+  const Index n_in = Index(input_rows_general_.size()), n_st = Index(state_rows_general_.size());
+  for (Index i = 0; i < np; ++i) {
+    qp::Stage& s = qp_.stages[std::size_t(i)];
+    s.R = 2.0 * problem.input_weight();
+    if (i > 0) s.Q = cqc;
+    const Index nst = i > 0 ? n_st : 0;
+    s.D.setZero(n_in + nst, nx);
+    s.E.setZero(n_in + nst, nu);
+    s.lower = VectorXd::Constant(n_in + nst, -kInf);
+    s.upper = VectorXd::Constant(n_in + nst, kInf);
+    for (Index r = 0; r < n_in; ++r)
+      s.E.row(r) = in->polytope().normals.row(input_rows_general_[std::size_t(r)]);
+    for (Index r = 0; r < nst; ++r)
+      s.D.row(n_in + r) = st->polytope().normals.row(state_rows_general_[std::size_t(r)]);
+  }
+  qp_.terminal.Q = cqc;
+  qp_.terminal.D.setZero(n_st, nx);
+  qp_.terminal.lower = VectorXd::Constant(n_st, -kInf);
+  qp_.terminal.upper = VectorXd::Constant(n_st, kInf);
+  for (Index r = 0; r < n_st; ++r)
+    qp_.terminal.D.row(r) = st->polytope().normals.row(state_rows_general_[std::size_t(r)]);
+  cost_gain_ = -2.0 * c.transpose() * problem.state_weight();
+  k_sigma_.setZero(nu, nx);
+  input_cov_.setZero(nu, nu);
+  if (sys.has_gp()) gp_jacobian_.setZero(sys.gp_output_dim(), nx + nu);
+  result_.scheduling_difference.reserve(std::size_t(settings_.max_iterations));
+  result_.accelerated.reserve(std::size_t(settings_.max_iterations));
+  result_.plan.setZero(nu, np);
+  result_.input.setZero(nu);
+}
+
+void LpvMpc::set_plan(const Eigen::Ref<const MatrixXd>& plan) {
+  if (plan.rows() != plan_.rows() || plan.cols() != plan_.cols())
+    throw std::invalid_argument("LPV-MPC: the plan must be " + std::to_string(plan_.rows()) +
+                                " x " + std::to_string(plan_.cols()));
+  if (!plan.allFinite()) throw std::invalid_argument("LPV-MPC: the plan is not finite");
+  plan_ = plan;
+  has_plan_ = true;
+  shift_next_ = false;
+}
+
+void LpvMpc::clip_to_box(Eigen::Ref<VectorXd> u) const {
+  u = u.cwiseMax(input_box_lower_).cwiseMin(input_box_upper_);
+}
+
+// Stage data (moments, linearisation) at p(i), for a scheduling not produced by simulation.
+void LpvMpc::schedule_stage(Index i) {
+  const auto si = std::size_t(i);
+  VectorXd& input = trajectory_.input_mean[si];  // μu(i) of the scheduling = the plan's
+  propagator_.step(settings_.method, p_mean_[si], p_cov_[si], input, p_stage_[si],
+                   scratch_mean_, scratch_cov_);
+}
+
+double LpvMpc::scheduling_difference() const {
+  double d = 0;
+  for (std::size_t i = 0; i < p_input_old_.size(); ++i) {
+    d = std::max(d, (p_mean_[i] - p_mean_old_[i]).cwiseAbs().maxCoeff());
+    d = std::max(d, (trajectory_.input_mean[i] - p_input_old_[i]).cwiseAbs().maxCoeff());
+    d = std::max(d, (p_cov_[i] - p_cov_old_[i]).cwiseAbs().maxCoeff());
+  }
+  return d;
+}
+
+bool LpvMpc::propagate_plan() {
+  return propagator_.propagate(settings_.method, x0_, plan_, trajectory_) ==
+         PropagationStatus::success;
+}
+
+// (23) + (25) + (26) at the current scheduling.
+void LpvMpc::build_qp(const MatrixXd& reference) {
+  const GpSystem& sys = problem_->system();
+  const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
+  const MatrixXd& k = sys.feedback_gain();
+  const bool taylor = settings_.method == MomentMethod::taylor && sys.has_gp();
+  qp_.x0 = x0_;
+  matrices_changed_ = false;
+  for (Index i = 0; i < np; ++i) {
+    const auto si = std::size_t(i);
+    const StageLinearization& st = p_stage_[si];
+    qp::Stage& s = qp_.stages[si];
+    a_full_ = st.jacobian;
+    if (taylor) {  // ∂μGP/∂w = Gᵀ S: the GP's own Jacobian joins A (13)
+      gp_jacobian_.noalias() = st.gp.cross_gain.transpose() * sys.gp_input_selection();
+      a_full_.noalias() += sys.gp_output_matrix() * gp_jacobian_;
+    }
+    if (s.A != a_full_.leftCols(nx) || s.B != a_full_.rightCols(nu)) matrices_changed_ = true;
+    s.A = a_full_.leftCols(nx);
+    s.B = a_full_.rightCols(nu);
+    s.c = st.nominal;
+    if (sys.has_gp()) s.c.noalias() += sys.gp_output_matrix() * st.gp.mean;
+    s.c.noalias() -= s.A * p_mean_[si];
+    s.c.noalias() -= s.B * trajectory_.input_mean[si];
+    if (i > 0) s.q.noalias() = cost_gain_ * reference.col(i - 1);
+  }
+  qp_.terminal.q.noalias() = cost_gain_ * reference.col(np - 1);
+
+  // Tightened constraints (26) with Σx from the scheduling.
+  const ChanceConstraint* in = problem_->input_constraints() ? &*problem_->input_constraints() : nullptr;
+  const ChanceConstraint* stc = problem_->state_constraints() ? &*problem_->state_constraints() : nullptr;
+  const Index n_in = Index(input_rows_general_.size());
+  for (Index i = 0; i <= np; ++i) {
+    const auto si = std::size_t(i);
+    const MatrixXd& sigma = p_cov_[si];
+    if (i < np && in) {
+      qp::Stage& s = qp_.stages[si];
+      k_sigma_.noalias() = k * sigma;
+      input_cov_.noalias() = k_sigma_ * k.transpose();  // K Σx Kᵀ
+      const auto& poly = in->polytope();
+      s.u_lower.setConstant(-kInf);
+      s.u_upper.setConstant(kInf);
+      for (Index j = 0; j < poly.rows(); ++j) {
+        const double t = poly.bounds[j] - in->factor() * std::sqrt(row_variance(poly.normals, j, input_cov_));
+        const Index axis = axis_of(poly.normals, j);
+        if (axis >= 0) {
+          const double a = poly.normals(j, axis);
+          if (a > 0) s.u_upper[axis] = std::min(s.u_upper[axis], t / a);
+          else s.u_lower[axis] = std::max(s.u_lower[axis], t / a);
+        }
+      }
+      for (Index r = 0; r < n_in; ++r) {
+        const Index j = input_rows_general_[std::size_t(r)];
+        s.upper[r] = poly.bounds[j] - in->factor() * std::sqrt(row_variance(poly.normals, j, input_cov_));
+      }
+    }
+    if (i > 0 && stc) {
+      const auto& poly = stc->polytope();
+      VectorXd& xl = i < np ? qp_.stages[si].x_lower : qp_.terminal.x_lower;
+      VectorXd& xu = i < np ? qp_.stages[si].x_upper : qp_.terminal.x_upper;
+      xl.setConstant(-kInf);
+      xu.setConstant(kInf);
+      for (Index j = 0; j < poly.rows(); ++j) {
+        const Index axis = axis_of(poly.normals, j);
+        if (axis < 0) continue;
+        const double t = poly.bounds[j] - stc->factor() * std::sqrt(row_variance(poly.normals, j, sigma));
+        const double a = poly.normals(j, axis);
+        if (a > 0) xu[axis] = std::min(xu[axis], t / a);
+        else xl[axis] = std::max(xl[axis], t / a);
+      }
+      VectorXd& upper = i < np ? qp_.stages[si].upper : qp_.terminal.upper;
+      const Index offset = i < np ? n_in : 0;
+      for (std::size_t r = 0; r < state_rows_general_.size(); ++r) {
+        const Index j = state_rows_general_[r];
+        upper[offset + Index(r)] = poly.bounds[j] - stc->factor() * std::sqrt(row_variance(poly.normals, j, sigma));
+      }
+    }
+  }
+}
+
+const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
+                              const Eigen::Ref<const MatrixXd>& reference) {
+  const auto start = Clock::now();
+  const GpSystem& sys = problem_->system();
+  const Index nx = sys.state_dim(), np = problem_->horizon();
+  LpvResult& r = result_;
+  r.iterations = 0;
+  r.scheduling_difference.clear();
+  r.accelerated.clear();
+  r.qp_time_s = r.simulation_time_s = 0;
+  r.qp_status = qp::Status::not_set_up;
+
+  const bool valid = state.size() == nx && state.allFinite() &&
+                     reference.rows() == sys.output_dim() && reference.cols() == np &&
+                     reference.allFinite();
+  if (!valid) {  // apply the shifted plan, clipped: finite and inside the box
+    r.status = LpvStatus::invalid_input;
+    if (has_plan_ && shift_next_)
+      for (Index i = 0; i + 1 < np; ++i) plan_.col(i) = plan_.col(i + 1);
+    shift_next_ = has_plan_;
+    r.plan = plan_;
+    for (Index i = 0; i < np; ++i) clip_to_box(r.plan.col(i));
+    r.input = r.plan.col(0);
+    r.total_time_s = seconds_since(start);
+    return r;
+  }
+  x0_ = state;
+
+  // The initial scheduling: (28) at the first step, the shifted plan (30) re-simulated later.
+  auto t = Clock::now();
+  bool simulated = false;
+  if (has_plan_) {
+    if (shift_next_)
+      for (Index i = 0; i + 1 < np; ++i) plan_.col(i) = plan_.col(i + 1);
+    simulated = propagate_plan();
+  }
+  if (simulated) {
+    for (Index i = 0; i <= np; ++i) {
+      p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+      p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
+    }
+    for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
+  } else {
+    plan_.setZero();
+    for (Index i = 0; i <= np; ++i) {
+      p_mean_[std::size_t(i)] = x0_;
+      p_cov_[std::size_t(i)].setZero();
+    }
+    for (Index i = 0; i < np; ++i) {
+      trajectory_.input_mean[std::size_t(i)].setZero();
+      schedule_stage(i);
+    }
+  }
+  for (Index i = 0; i < np; ++i) clip_to_box(plan_.col(i));
+  best_plan_ = plan_;
+  r.simulation_time_s += seconds_since(t);
+
+  r.status = LpvStatus::max_iterations;
+  bool warm = false;
+  for (int l = 1; l <= settings_.max_iterations; ++l) {
+    // QP (27) at the frozen scheduling.
+    t = Clock::now();
+    build_qp(reference);
+    if (!qp_ready_) {
+      solver_->setup(qp_, settings_.qp);
+      qp_ready_ = true;
+    } else {
+      solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
+    }
+    const qp::Status qs = warm ? solver_->solve(solver_->solution().active) : solver_->solve();
+    r.qp_status = qs;
+    r.qp_time_s += seconds_since(t);
+    ++r.iterations;
+    if (qs != qp::Status::optimal) {
+      r.status = LpvStatus::qp_failed;
+      break;
+    }
+    warm = true;
+    const qp::StageSolution& sol = solver_->solution();
+    plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), sys.input_dim(), np);
+
+    // Simulate (12) with the QP's inputs, then update the scheduling.
+    t = Clock::now();
+    for (Index i = 0; i <= np; ++i) {
+      p_mean_old_[std::size_t(i)] = p_mean_[std::size_t(i)];
+      p_cov_old_[std::size_t(i)] = p_cov_[std::size_t(i)];
+    }
+    for (Index i = 0; i < np; ++i) p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
+    if (!propagate_plan()) {
+      r.status = LpvStatus::propagation_failed;
+      r.simulation_time_s += seconds_since(t);
+      break;
+    }
+    best_plan_ = plan_;
+    double prediction_gap = 0;  // max_i ‖μx(i) − μ̂x(i)‖², (32)
+    for (Index i = 0; i <= np; ++i)
+      prediction_gap = std::max(prediction_gap,
+                                (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
+    const bool accelerate = l <= settings_.acceleration_iterations &&
+                            prediction_gap >= settings_.acceleration_tolerance;
+    for (Index i = 0; i <= np; ++i) {
+      if (accelerate) p_mean_[std::size_t(i)] = sol.x.col(i);
+      else p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+      p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
+    }
+    if (accelerate)
+      for (Index i = 0; i < np; ++i) schedule_stage(i);
+    else
+      for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
+    const double diff = scheduling_difference();
+    r.scheduling_difference.push_back(diff);
+    r.accelerated.push_back(accelerate);
+    r.simulation_time_s += seconds_since(t);
+    if (diff < settings_.scheduling_tolerance) {
+      r.status = LpvStatus::converged;
+      break;
+    }
+  }
+
+  plan_ = best_plan_;
+  has_plan_ = true;
+  shift_next_ = true;
+  r.plan = best_plan_;
+  r.input = r.plan.col(0);
+  clip_to_box(r.input);
+  r.total_time_s = seconds_since(start);
+  return r;
+}
+
+}  // namespace gpmpc

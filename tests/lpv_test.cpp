@@ -1,0 +1,191 @@
+// Iterated LPV-MPC (Algorithm 1): the LTI case, fixed points, acceleration, failures, and the
+// cost gap to the Ipopt reference.
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nlp.hpp"
+#include "gpmpc/mpc/nmpc.hpp"
+#include "support/mpc_setups.hpp"
+
+namespace gpmpc {
+namespace {
+using namespace gpmpc::test;
+
+struct LinearCase {
+  MatrixXd a{(MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished()};
+  MatrixXd b{(MatrixXd(2, 1) << 0.005, 0.1).finished()};
+  Index np = 15;
+  GpSystem system{linear_dynamics(a, b)};
+  MpcProblem problem{system, np};
+  MatrixXd q{(MatrixXd(2, 2) << 10.0, 0.0, 0.0, 1.0).finished()};
+  MatrixXd r{MatrixXd::Constant(1, 1, 0.1)};
+  VectorXd x0{(VectorXd(2) << 1.0, -0.5).finished()};
+  MatrixXd reference{MatrixXd::Zero(2, 15)};
+
+  LinearCase() {
+    problem.set_weights(q, r);
+    for (Index i = 0; i < np; ++i) reference(0, i) = 0.5 * std::sin(0.3 * double(i));
+  }
+  // The unconstrained LTI-MPC solution from the batch form, built independently.
+  VectorXd lq_solution() const {
+    const LinearBatch batch(a, b, np);
+    MatrixXd qbar = MatrixXd::Zero(2 * np, 2 * np), rbar = MatrixXd::Zero(np, np);
+    for (Index i = 0; i < np; ++i) {
+      qbar.block(2 * i, 2 * i, 2, 2) = q;
+      rbar(i, i) = r(0, 0);
+    }
+    const VectorXd ref = Eigen::Map<const VectorXd>(reference.data(), 2 * np);
+    const MatrixXd h = batch.gamma.transpose() * qbar * batch.gamma + rbar;
+    return h.llt().solve(batch.gamma.transpose() * qbar * (ref - batch.phi * x0));
+  }
+};
+
+VectorXd flat(const MatrixXd& m) { return Eigen::Map<const VectorXd>(m.data(), m.size()); }
+
+TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {
+  LinearCase c;
+  LpvSettings settings;
+  settings.max_iterations = 10;
+  LpvMpc lpv(c.problem, settings);
+  const LpvResult& r = lpv.step(c.x0, c.reference);
+  EXPECT_EQ(r.status, LpvStatus::converged);
+  EXPECT_EQ(r.iterations, 2);  // the second QP is the first one again
+  ASSERT_EQ(r.scheduling_difference.size(), 2u);
+  EXPECT_GT(r.scheduling_difference[0], settings.scheduling_tolerance);
+  EXPECT_LT(r.scheduling_difference[1], 1e-12);
+  EXPECT_LT((flat(r.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
+  // With nloop = 1 (Remark 2) the single QP already gives the same plan.
+  settings.max_iterations = 1;
+  LpvMpc once(c.problem, settings);
+  const LpvResult& r1 = once.step(c.x0, c.reference);
+  EXPECT_EQ(r1.status, LpvStatus::max_iterations);
+  EXPECT_LT((flat(r1.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+TEST(LpvMpc, ActiveInputBoundsMatchTheIpoptReference) {
+  LinearCase c;
+  c.problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  LpvMpc lpv(c.problem);
+  const LpvResult& r = lpv.step(c.x0, c.reference);
+  ASSERT_EQ(r.status, LpvStatus::converged);
+  NmpcSettings tight;
+  tight.tolerance = 1e-10;
+  NmpcController nmpc(c.problem, tight);
+  const NmpcResult ref = nmpc.solve(c.x0, c.reference);
+  ASSERT_EQ(ref.status, NmpcStatus::success);
+  EXPECT_LT((r.plan - ref.plan).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LE(r.plan.cwiseAbs().maxCoeff(), 0.6 + 1e-12);
+}
+
+// The converged plan is a fixed point: the QP built at its own simulation gives it back.
+TEST(LpvMpc, ConvergedPlanIsAFixedPointOnANonlinearGpModel) {
+  for (MomentMethod method : {MomentMethod::exact, MomentMethod::taylor}) {
+    VanDerPolSetup setup(11, 10);
+    LpvSettings settings;
+    settings.method = method;
+    settings.scheduling_tolerance = 1e-10;
+    // LPV-EM contracts by ~0.1 per iteration here, LPV-Taylor (whose A carries the GP
+    // Jacobian) by only ~0.85: give it room to reach 1e-10.
+    settings.max_iterations = 300;
+    LpvMpc lpv(setup.problem, settings);
+    const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+    MatrixXd reference(2, 10);
+    for (Index i = 0; i < 10; ++i) reference.col(i) << 1.0, 0.0;
+    const LpvResult& r = lpv.step(x0, reference);
+    ASSERT_EQ(r.status, LpvStatus::converged)
+        << "method " << int(method) << ", last difference " << r.scheduling_difference.back()
+        << " after " << r.iterations;
+    const MatrixXd plan = r.plan;
+
+    settings.max_iterations = 1;
+    LpvMpc once(setup.problem, settings);
+    once.set_plan(plan);
+    const LpvResult& again = once.step(x0, reference);
+    ASSERT_EQ(again.qp_status, qp::Status::optimal);
+    EXPECT_LT((again.plan - plan).cwiseAbs().maxCoeff(), 1e-8);
+    EXPECT_LT(again.scheduling_difference[0], 1e-8);
+  }
+}
+
+TEST(LpvMpc, AccelerationDoesNotChangeTheConvergedPlan) {
+  VanDerPolSetup setup(12, 10);
+  const VectorXd x0 = (VectorXd(2) << -0.4, 0.6).finished();
+  MatrixXd reference(2, 10);
+  for (Index i = 0; i < 10; ++i) reference.col(i) << 0.8 * std::cos(0.2 * double(i)), 0.0;
+  LpvSettings plain;
+  plain.scheduling_tolerance = 1e-9;
+  plain.max_iterations = 60;
+  LpvSettings accelerated = plain;
+  accelerated.acceleration_iterations = 5;
+  accelerated.acceleration_tolerance = 1e-3;
+  LpvMpc a(setup.problem, plain), b(setup.problem, accelerated);
+  const LpvResult ra = a.step(x0, reference);
+  const LpvResult rb = b.step(x0, reference);
+  ASSERT_EQ(ra.status, LpvStatus::converged);
+  ASSERT_EQ(rb.status, LpvStatus::converged);
+  // Both stop within εp of the same fixed point; the plans agree to that order.
+  EXPECT_LT((ra.plan - rb.plan).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+TEST(LpvMpc, CostGapToNlEmIsRecorded) {
+  VanDerPolSetup setup(11, 10);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference(2, 10);
+  for (Index i = 0; i < 10; ++i) reference.col(i) << 1.0, 0.0;
+  LpvSettings settings;
+  settings.scheduling_tolerance = 1e-9;
+  settings.max_iterations = 60;
+  LpvMpc lpv(setup.problem, settings);
+  const LpvResult& r = lpv.step(x0, reference);
+  ASSERT_EQ(r.status, LpvStatus::converged);
+  NmpcController nmpc(setup.problem);
+  const NmpcResult nl = nmpc.solve(x0, reference);
+  ASSERT_EQ(nl.status, NmpcStatus::success);
+  GpMpcNlp nlp(setup.problem, MomentMethod::exact);
+  nlp.set_data(x0, reference);
+  double lpv_cost = 0;
+  ASSERT_EQ(nlp.evaluate(flat(r.plan), lpv_cost), PropagationStatus::success);
+  const double gap = (lpv_cost - nl.cost) / nl.cost;
+  RecordProperty("lpv_em_cost", std::to_string(lpv_cost));
+  RecordProperty("nl_em_cost", std::to_string(nl.cost));
+  RecordProperty("relative_gap", std::to_string(gap));
+  std::cout << "cost (20): LPV-EM " << lpv_cost << ", NL-EM " << nl.cost << ", relative gap "
+            << gap << "\n";
+  // The LPV fixed point need not be a KKT point of (22), but it is a good plan: well below
+  // the zero plan's cost.
+  double zero_cost = 0;
+  nlp.evaluate(VectorXd::Zero(10), zero_cost);
+  EXPECT_LT(lpv_cost, zero_cost);
+  EXPECT_TRUE(std::isfinite(gap));
+}
+
+TEST(LpvMpc, FailuresKeepTheInputFiniteAndInsideTheBox) {
+  LinearCase c;
+  c.problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  // A state box the tightened QP cannot meet from x0 = (1, −0.5) in one step: infeasible.
+  c.problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9);
+  LpvMpc lpv(c.problem);
+  const LpvResult& r = lpv.step(c.x0, c.reference);
+  EXPECT_EQ(r.status, LpvStatus::qp_failed);
+  EXPECT_EQ(r.qp_status, qp::Status::infeasible);
+  EXPECT_TRUE(r.input.allFinite());
+  EXPECT_LE(std::abs(r.input[0]), 0.6);
+
+  LinearCase d;
+  LpvMpc ok(d.problem);
+  ok.step(d.x0, d.reference);
+  VectorXd bad = d.x0;
+  bad[1] = std::nan("");
+  const LpvResult& rb = ok.step(bad, d.reference);
+  EXPECT_EQ(rb.status, LpvStatus::invalid_input);
+  EXPECT_TRUE(rb.input.allFinite());
+  MatrixXd bad_ref = d.reference;
+  bad_ref(0, 3) = std::nan("");
+  EXPECT_EQ(ok.step(d.x0, bad_ref).status, LpvStatus::invalid_input);
+  EXPECT_THROW(LpvMpc(d.problem, LpvSettings{MomentMethod::exact, 1e-3, 0, 0, 1e-3, {}}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace gpmpc
