@@ -63,13 +63,16 @@ pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
 add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
 target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
-set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON)
+set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON
+  INSTALL_RPATH "$ORIGIN")
 
 # ---------------------------------------------------------------------------------------------
 # The command-line tool.
 find_package(CLI11 REQUIRED)
 add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp)
-set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc)
+# Installed binaries find the installed libgpmpc next to them, wherever the prefix is.
+set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc
+  INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11::CLI11 gpmpc_warnings)
 
 # ---------------------------------------------------------------------------------------------

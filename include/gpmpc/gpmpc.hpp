@@ -17,3 +17,18 @@
 // moments/: z = g(w) at w ~ N(μ, Σ).
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/moments/moments.hpp"
+
+// model/: nominal dynamics, the GP-augmented system, mean–variance propagation (12).
+#include "gpmpc/model/gp_system.hpp"
+#include "gpmpc/model/nominal_dynamics.hpp"
+#include "gpmpc/model/propagation.hpp"
+
+// qp/: stage-structured QPs, condensing, the bundled active-set solvers, QP files.
+#include "gpmpc/qp/qp.hpp"
+
+// mpc/: the problem (20)–(21), the NMPC program (22), iterated LPV-MPC (Algorithm 1).
+// The Ipopt controller is in gpmpc/mpc/nmpc.hpp (library gpmpc::ipopt).
+#include "gpmpc/mpc/chance_constraints.hpp"
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nlp.hpp"
+#include "gpmpc/mpc/problem.hpp"
