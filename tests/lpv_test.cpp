@@ -7,6 +7,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
+#include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
 
 namespace gpmpc {
@@ -159,6 +160,36 @@ TEST(LpvMpc, CostGapToNlEmIsRecorded) {
   nlp.evaluate(VectorXd::Zero(10), zero_cost);
   EXPECT_LT(lpv_cost, zero_cost);
   EXPECT_TRUE(std::isfinite(gap));
+}
+
+// Linear f with a GP: A and B stay constant (LPV-EM), so after the first step every step only
+// re-condenses vectors and must not allocate.
+TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
+  std::mt19937_64 rng(4);
+  const MatrixXd a = (MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished();
+  const MatrixXd b = (MatrixXd(2, 1) << 0.005, 0.1).finished();
+  auto gp = std::make_shared<const GpModel>(random_gp_model(rng, 2, {25}));
+  MatrixXd s = MatrixXd::Zero(2, 3);
+  s(0, 1) = 1;
+  s(1, 2) = 1;
+  GpSystem system(linear_dynamics(a, b), gp, (MatrixXd(2, 1) << 0.0, 0.1).finished(), s);
+  system.set_feedback_gain((MatrixXd(1, 2) << 0.5, 0.8).finished());
+  MpcProblem problem(system, 20);
+  problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
+  problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)), 0.95);
+  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
+  LpvMpc lpv(problem);
+  MatrixXd reference = MatrixXd::Zero(2, 20);
+  reference.row(0).setConstant(0.5);
+  VectorXd x = (VectorXd(2) << -0.2, 0.1).finished();
+  lpv.step(x, reference);  // first step: the QP solver's setup allocates
+  for (int k = 0; k < 3; ++k) {
+    x[0] += 0.05;
+    LpvStatus status = LpvStatus::invalid_input;
+    const long n = allocations_during([&] { status = lpv.step(x, reference).status; });
+    EXPECT_EQ(status, LpvStatus::converged);
+    EXPECT_EQ(n, 0) << "step " << k;
+  }
 }
 
 TEST(LpvMpc, FailuresKeepTheInputFiniteAndInsideTheBox) {

@@ -6,6 +6,7 @@
 #include <random>
 
 #include "gpmpc/model/propagation.hpp"
+#include "support/allocation_counter.hpp"
 #include "support/random_models.hpp"
 
 namespace gpmpc {
@@ -138,6 +139,29 @@ TEST(Propagation, OneExactStepMatchesMonteCarlo) {
       const double se_c = std::sqrt((prod.array() - c).square().sum() / double(n - 1) / double(n));
       EXPECT_NEAR(cov(a, b), c, 5 * se_c) << "cov " << a << "," << b;
     }
+  }
+}
+
+TEST(Propagation, DoesNotAllocateAfterSetup) {
+  std::mt19937_64 rng(9);
+  NominalDynamics vdp(2, 1, [](const auto& x, const auto& u, auto& xn) {
+    xn[0] = x[0] + 0.02 * x[1];
+    xn[1] = x[1] + 0.02 * ((1.0 - x[0] * x[0]) * x[1] - x[0] + u[0]);
+  });
+  auto gp = std::make_shared<const GpModel>(random_gp_model(rng, 3, {20, 7}));
+  GpSystem system(vdp, gp, (MatrixXd(2, 2) << 0, 0.01, 0.02, 0.01).finished(),
+                  MatrixXd::Identity(3, 3));
+  system.set_feedback_gain((MatrixXd(1, 2) << 0.3, 0.5).finished());
+  Propagator propagator(system, 30);
+  Trajectory t = propagator.make_trajectory();
+  const VectorXd x0 = VectorXd::Constant(2, 0.2);
+  const MatrixXd inputs = MatrixXd::Constant(1, 30, 0.1);
+  for (MomentMethod method :
+       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+    PropagationStatus status = PropagationStatus::success;
+    const long n = allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
+    EXPECT_EQ(status, PropagationStatus::success);
+    EXPECT_EQ(n, 0) << "method " << int(method);
   }
 }
 

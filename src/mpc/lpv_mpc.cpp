@@ -172,7 +172,7 @@ bool LpvMpc::propagate_plan() {
 }
 
 // (23) + (25) + (26) at the current scheduling.
-void LpvMpc::build_qp(const MatrixXd& reference) {
+void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   const GpSystem& sys = problem_->system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
   const MatrixXd& k = sys.feedback_gain();

@@ -96,7 +96,7 @@ class LpvMpc {
   const LpvSettings& settings() const { return settings_; }
 
  private:
-  void build_qp(const MatrixXd& reference);
+  void build_qp(const Eigen::Ref<const MatrixXd>& reference);
   void schedule_stage(Index i);
   double scheduling_difference() const;
   bool propagate_plan();
