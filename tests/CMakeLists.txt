@@ -62,3 +62,8 @@ set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 600)
 gpmpc_add_test(qp_test)
 gpmpc_add_test(sim_test)
 target_link_libraries(sim_test PRIVATE gpmpc::ipopt)
+gpmpc_add_test(qp_sparse_test)
+
+# The bundled QP solvers against Ipopt on the same problems.
+gpmpc_add_test(qp_ipopt_test)
+target_link_libraries(qp_ipopt_test PRIVATE PkgConfig::IPOPT)
