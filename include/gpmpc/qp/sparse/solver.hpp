@@ -1,0 +1,683 @@
+/// \file
+/// Sparse dual active-set QP solver on the stage-structured form (qp/stage_qp.hpp): the dense
+/// solver's Goldfarb–Idnani/DAQP iteration (qp/dense/solver.hpp) with every product with H⁻¹
+/// replaced by a Riccati recursion on the stages, so nothing horizon-squared is ever formed.
+///
+/// With z = (u₀, x₁, u₁, …, x_N) and the dynamics as equalities, let P be the operator that maps
+/// a cost gradient g to the minimiser −P g of ½zᵀHz + gᵀz s.t. homogeneous dynamics: it is the
+/// condensed H⁻¹ in stage coordinates. The dual iteration needs
+///  - z_u, the minimiser without inequality constraints: one Riccati solve per update();
+///  - Gram entries aⱼᵀP aₖ between active constraints: when k enters, one Riccati solve with
+///    the gradient −aₖ (nonzero at one stage only) gives P aₖ, and its values at the q active
+///    constraints give the new column: O(Np·nx·(nx + nu) + q);
+///  - the constraint values at z(λ) (to find the most violated one): one Riccati solve with
+///    g = (q, r) + Σ yₖaₖ, O(Np·nx·(nx + nu) + m).
+/// The Riccati factorisation (P_i, K_i and the Cholesky factor of R̄_i = R + BᵀP_{i+1}B) costs
+/// O(Np·(nx + nu)³) and depends on (A, B, Q, R, S) only: update(Change::vectors) does not
+/// refactorise. An iteration is linear in Np (plus O(q²) for the LDLᵀ of the active Gram
+/// matrix), against O(q·(n + m)) and an (n + m)² Gram matrix with n = Np·nu for the dense one.
+///
+/// Why a Riccati-based dual method rather than CHOLMOD on the banded KKT: the stage blocks are
+/// small and dense (nx + nu ≈ 12), where a Riccati sweep beats a general sparse factorisation
+/// with its symbolic analysis and indirection; the dual method never changes the factorisation
+/// (constraints enter only through the small Gram matrix), so no factor updates/downdates are
+/// needed; and it keeps the iteration identical to the dense solver, so both take the same
+/// decisions on degenerate problems and exchange warm starts.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/sparse/model.hpp"
+#include "gpmpc/qp/sparse/results.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+#include "gpmpc/qp/stage_solver.hpp"
+
+namespace gpmpc::qp::sparse {
+
+/// Riccati-based dual active-set solver. setup() allocates and factorises; update() with
+/// vectors only and solve() do not allocate.
+class Solver {
+ public:
+  Solver() = default;
+  /// Same as setup(qp, settings).
+  explicit Solver(const StageQp& qp, const Settings& settings = {}) { setup(qp, settings); }
+
+  /// Validates and copies the problem, builds the constraint table, sizes every workspace and
+  /// computes the Riccati factorisation.
+  /// \throws std::invalid_argument for bad data (naming stage and field) or if the condensed
+  /// Hessian is not positive definite (a Riccati pivot R̄_i is not).
+  void setup(const StageQp& qp, const Settings& settings = {}) {
+    qp.validate();
+    settings_ = settings;
+    qp_ = qp;
+    map_.setup(qp_);
+    nx_ = qp.nx;
+    nu_ = qp.nu;
+    N_ = qp.horizon();
+    n_ = N_ * nu_;
+    nc_ = map_.size();
+    const std::size_t Ns = static_cast<std::size_t>(N_);
+    P_.assign(Ns + 1, MatrixXd::Zero(nx_, nx_));
+    K_.assign(Ns, MatrixXd::Zero(nu_, nx_));
+    Sbar_.assign(Ns, MatrixXd::Zero(nu_, nx_));
+    llt_.assign(Ns, Eigen::LLT<MatrixXd>(nu_));
+    BtP_.resize(nu_, nx_);
+    AtP_.resize(nx_, nx_);
+    Rbar_.resize(nu_, nu_);
+    Pt_.resize(nx_, nx_);
+    p_.resize(nx_);
+    pbar_.resize(nx_);
+    tu_.resize(nu_);
+    tx_.resize(nx_);
+    gx_.resize(nx_);
+    gu_.resize(nu_);
+    kk_.setZero(nu_, N_);
+    X_.setZero(nx_, N_ + 1);
+    U_.setZero(nu_, N_);
+    Xh_.setZero(nx_, N_ + 1);
+    Uh_.setZero(nu_, N_);
+    GX_.setZero(nx_, N_ + 1);
+    GU_.setZero(nu_, N_);
+    bl_.resize(nc_);
+    bu_.resize(nc_);
+    vu_.resize(nc_);
+    v_.resize(nc_);
+    side_.assign(static_cast<std::size_t>(nc_), Side::inactive);
+    ignored_.assign(static_cast<std::size_t>(nc_), 0);
+    const Index cap = n_ + 1;
+    act_.assign(static_cast<std::size_t>(cap), 0);
+    Lt_.setZero(cap, cap);
+    Gw_.setZero(cap, cap);
+    gcol_.setZero(cap);
+    D_.setZero(cap);
+    lam_.setZero(cap);
+    lam_star_.setZero(cap);
+    p_dir_.setZero(cap);
+    z_.setZero(cap);
+    lnew_.setZero(cap);
+    result_ = Result{};
+    result_.u.setZero(nu_, N_);
+    result_.x.setZero(nx_, N_ + 1);
+    result_.y_bounds.setZero(map_.bounds());
+    result_.y_rows.setZero(map_.rows());
+    result_.active.bounds.assign(static_cast<std::size_t>(map_.bounds()), Side::inactive);
+    result_.active.rows.assign(static_cast<std::size_t>(map_.rows()), Side::inactive);
+    is_set_up_ = true;
+    factorize();
+    refresh_vectors();
+  }
+
+  /// Takes new data of the structure of setup(). Change::vectors copies x₀, c, q, r and all
+  /// bounds and costs one Riccati solve, without allocating; Change::all also copies the
+  /// matrices and refactorises (O(Np·(nx + nu)³)).
+  /// \throws std::invalid_argument if the structure differs or the data are invalid.
+  void update(const StageQp& qp, Change what) {
+    if (!is_set_up_) throw std::logic_error("sparse::Solver::update before setup");
+    map_.check_structure(qp);
+    if (what == Change::all) {
+      qp.validate();
+      qp_ = qp;  // same sizes: Eigen assignments reuse the storage
+      factorize();
+    } else {
+      check_vectors(qp);
+      qp_.x0 = qp.x0;
+      for (Index i = 0; i < N_; ++i) {
+        const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+        Stage& t = qp_.stages[static_cast<std::size_t>(i)];
+        t.c = s.c;
+        t.q = s.q;
+        t.r = s.r;
+        t.lower = s.lower;
+        t.upper = s.upper;
+        t.u_lower = s.u_lower;
+        t.u_upper = s.u_upper;
+        t.x_lower = s.x_lower;
+        t.x_upper = s.x_upper;
+      }
+      qp_.terminal.q = qp.terminal.q;
+      qp_.terminal.lower = qp.terminal.lower;
+      qp_.terminal.upper = qp.terminal.upper;
+      qp_.terminal.x_lower = qp.terminal.x_lower;
+      qp_.terminal.x_upper = qp.terminal.x_upper;
+    }
+    refresh_vectors();
+  }
+
+  /// Cold solve from the empty active set. Does not allocate.
+  Status solve() { return run(nullptr); }
+
+  /// Warm solve from an active set in the shared indexing (e.g. the previous result's, or a
+  /// dense solver's). Does not allocate.
+  /// \throws std::invalid_argument if the active set's sizes are not Np·nu and m.
+  Status solve(const ActiveSet& warm) {
+    if (static_cast<Index>(warm.bounds.size()) != map_.bounds() ||
+        static_cast<Index>(warm.rows.size()) != map_.rows())
+      throw std::invalid_argument("sparse::Solver::solve: warm-start active set has wrong sizes");
+    return run(&warm);
+  }
+
+  /// Result of the last solve.
+  const Result& result() const { return result_; }
+  const Settings& settings() const { return settings_; }
+  /// Changes the settings without a new setup.
+  void set_settings(const Settings& s) { settings_ = s; }
+  /// The problem data of the last setup/update (a copy).
+  const StageQp& problem() const { return qp_; }
+  /// The constraint table (shared indexing).
+  const ConstraintMap& constraints() const { return map_; }
+
+ private:
+  const Stage& stage(Index i) const { return qp_.stages[static_cast<std::size_t>(i)]; }
+  double bound(Index k, Side s) const { return s == Side::upper ? bu_[k] : bl_[k]; }
+  static double sign(Side s) { return s == Side::upper ? 1.0 : -1.0; }
+
+  /// The vector data must have the sizes of setup and no NaN (bounds may be infinite).
+  void check_vectors(const StageQp& qp) const {
+    auto bad = [](const VectorXd& v, Index n, bool inf_ok) {
+      if (v.size() != n) return true;
+      for (Index k = 0; k < n; ++k)
+        if (std::isnan(v[k]) || (!inf_ok && std::isinf(v[k]))) return true;
+      return false;
+    };
+    bool wrong = bad(qp.x0, nx_, false) || bad(qp.terminal.q, nx_, false) ||
+                 bad(qp.terminal.lower, qp.terminal.D.rows(), true) ||
+                 bad(qp.terminal.upper, qp.terminal.D.rows(), true) ||
+                 bad(qp.terminal.x_lower, nx_, true) || bad(qp.terminal.x_upper, nx_, true);
+    for (Index i = 0; i < N_ && !wrong; ++i) {
+      const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+      const Index nc = s.D.rows();
+      wrong = bad(s.c, nx_, false) || bad(s.q, nx_, false) || bad(s.r, nu_, false) ||
+              bad(s.lower, nc, true) || bad(s.upper, nc, true) || bad(s.u_lower, nu_, true) ||
+              bad(s.u_upper, nu_, true) || bad(s.x_lower, nx_, true) || bad(s.x_upper, nx_, true);
+    }
+    if (wrong)
+      throw std::invalid_argument(
+          "sparse QP: update(vectors): a vector has the wrong size or a NaN (or an infinite x0, "
+          "c, q, r)");
+  }
+
+  /// Riccati factorisation (backward): P_N = Q_N; R̄ = R + BᵀPB, S̄ = S + BᵀPA, K = −R̄⁻¹S̄,
+  /// P_i = Q + AᵀPA + S̄ᵀK. R̄_i are the Schur complements of the condensed Hessian (its block
+  /// LDLᵀ from the last stage), so they are PD exactly when the condensed H is.
+  void factorize() {
+    P_[static_cast<std::size_t>(N_)] = qp_.terminal.Q;
+    for (Index i = N_ - 1; i >= 0; --i) {
+      const std::size_t is = static_cast<std::size_t>(i);
+      const Stage& s = stage(i);
+      const MatrixXd& Pn = P_[is + 1];
+      BtP_.noalias() = s.B.transpose() * Pn;
+      Rbar_ = s.R;
+      Rbar_.noalias() += BtP_ * s.B;
+      Sbar_[is].noalias() = BtP_ * s.A;
+      if (s.S.size() != 0) Sbar_[is] += s.S;
+      llt_[is].compute(Rbar_);
+      if (llt_[is].info() != Eigen::Success ||
+          !(llt_[is].matrixLLT().diagonal().minCoeff() >
+            1e-8 * std::sqrt(std::max(Rbar_.diagonal().maxCoeff(), 0.0))))
+        throw std::invalid_argument("sparse QP: stage " + std::to_string(i) +
+                                    ": R + BᵀPB is not positive definite (the condensed "
+                                    "Hessian is not)");
+      K_[is] = Sbar_[is];
+      llt_[is].solveInPlace(K_[is]);
+      K_[is] = -K_[is];
+      AtP_.noalias() = s.A.transpose() * Pn;
+      P_[is] = s.Q;
+      P_[is].noalias() += AtP_ * s.A;
+      P_[is].noalias() += Sbar_[is].transpose() * K_[is];
+      Pt_ = P_[is].transpose();
+      P_[is] = 0.5 * (P_[is] + Pt_);
+    }
+  }
+
+  /// Full Riccati solve with gradient (GX_, GU_), the affine terms c and x₀: (X_, U_) =
+  /// argmin ½zᵀHz + gᵀz s.t. x_{i+1} = A x + B u + c, x₀ given. O(Np·nx·(nx + nu)).
+  void solve_full() {
+    p_ = GX_.col(N_);
+    for (Index i = N_ - 1; i >= 0; --i) {
+      const std::size_t is = static_cast<std::size_t>(i);
+      const Stage& s = stage(i);
+      pbar_ = p_;
+      pbar_.noalias() += P_[is + 1] * s.c;
+      tu_ = GU_.col(i);
+      tu_.noalias() += s.B.transpose() * pbar_;
+      llt_[is].solveInPlace(tu_);
+      kk_.col(i) = -tu_;
+      p_ = GX_.col(i);
+      p_.noalias() += s.A.transpose() * pbar_;
+      p_.noalias() -= Sbar_[is].transpose() * tu_;
+    }
+    X_.col(0) = qp_.x0;
+    for (Index i = 0; i < N_; ++i) {
+      const Stage& s = stage(i);
+      U_.col(i) = kk_.col(i);
+      U_.col(i).noalias() += K_[static_cast<std::size_t>(i)] * X_.col(i);
+      X_.col(i + 1) = s.c;
+      X_.col(i + 1).noalias() += s.A * X_.col(i);
+      X_.col(i + 1).noalias() += s.B * U_.col(i);
+    }
+  }
+
+  /// (Xh_, Uh_) = P aₖ: the homogeneous solve (x₀ = 0, c = 0) with gradient −aₖ, which is
+  /// nonzero at one stage j only, so the backward sweep starts at j.
+  void solve_unit(Index k) {
+    const Index j = map_[k].stage;
+    map_.stage_gradient(qp_, k, -1.0, gx_, gu_);
+    Index start = N_ - 1;
+    if (j == N_) {
+      p_ = gx_;
+    } else {
+      const std::size_t js = static_cast<std::size_t>(j);
+      tu_ = gu_;
+      llt_[js].solveInPlace(tu_);
+      kk_.col(j) = -tu_;
+      p_ = gx_;
+      p_.noalias() -= Sbar_[js].transpose() * tu_;
+      start = j - 1;
+    }
+    for (Index i = start; i >= 0; --i) {
+      const std::size_t is = static_cast<std::size_t>(i);
+      const Stage& s = stage(i);
+      tu_.noalias() = s.B.transpose() * p_;
+      llt_[is].solveInPlace(tu_);
+      kk_.col(i) = -tu_;
+      pbar_ = p_;
+      p_.noalias() = s.A.transpose() * pbar_;
+      p_.noalias() -= Sbar_[is].transpose() * tu_;
+    }
+    Xh_.col(0).setZero();
+    for (Index i = 0; i < N_; ++i) {
+      const Stage& s = stage(i);
+      if (i <= j) Uh_.col(i) = kk_.col(i); else Uh_.col(i).setZero();
+      Uh_.col(i).noalias() += K_[static_cast<std::size_t>(i)] * Xh_.col(i);
+      Xh_.col(i + 1).noalias() = s.A * Xh_.col(i);
+      Xh_.col(i + 1).noalias() += s.B * Uh_.col(i);
+    }
+  }
+
+  /// Bounds, the unconstrained minimiser z_u and its constraint values vu_.
+  void refresh_vectors() {
+    map_.read_bounds(qp_, bl_, bu_);
+    inconsistent_bounds_ = (bl_.array() > bu_.array()).any();
+    gradient_from_multipliers(false);
+    solve_full();
+    for (Index k = 0; k < nc_; ++k) vu_[k] = map_.value(qp_, k, X_, U_);
+  }
+
+  /// GX_, GU_ = (q, r) (+ Σ yₖaₖ over the active set if with_active).
+  void gradient_from_multipliers(bool with_active) {
+    for (Index i = 0; i < N_; ++i) {
+      GX_.col(i) = stage(i).q;
+      GU_.col(i) = stage(i).r;
+    }
+    GX_.col(N_) = qp_.terminal.q;
+    if (!with_active) return;
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = act_[static_cast<std::size_t>(c)];
+      map_.add_gradient(qp_, k, sign(side_[static_cast<std::size_t>(k)]) * lam_[c], GX_, GU_);
+    }
+  }
+
+  /// New LDLᵀ row of constraint k at side s; appends it unless the pivot is (numerically) 0.
+  bool append(Index k, Side s) {
+    if (cached_ != k) {
+      solve_unit(k);
+      for (Index c = 0; c < q_; ++c)
+        gcol_[c] = map_.value(qp_, act_[static_cast<std::size_t>(c)], Xh_, Uh_);
+      gkk_ = map_.value(qp_, k, Xh_, Uh_);
+      cached_ = k;
+    }
+    const double sk = sign(s);
+    for (Index c = 0; c < q_; ++c)
+      z_[c] = sk * sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(c)])]) * gcol_[c];
+    double pivot = gkk_;
+    for (Index c = 0; c < q_; ++c) {
+      z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
+      lnew_[c] = z_[c] / D_[c];
+      pivot -= z_[c] * lnew_[c];
+    }
+    if (q_ >= n_ || !(pivot > settings_.singular_tolerance * gkk_)) return false;
+    Lt_.col(q_).head(q_) = lnew_.head(q_);
+    D_[q_] = pivot;
+    Gw_.col(q_).head(q_) = gcol_.head(q_);
+    Gw_.row(q_).head(q_) = gcol_.head(q_).transpose();
+    Gw_(q_, q_) = gkk_;
+    act_[static_cast<std::size_t>(q_)] = k;
+    side_[static_cast<std::size_t>(k)] = s;
+    ++q_;
+    cached_ = -1;
+    return true;
+  }
+
+  /// Removes the active constraint at position r; refactorises the rows after it.
+  void remove(Index r) {
+    side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(r)])] = Side::inactive;
+    for (Index c = r; c + 1 < q_; ++c) {
+      act_[static_cast<std::size_t>(c)] = act_[static_cast<std::size_t>(c + 1)];
+      lam_[c] = lam_[c + 1];
+      gcol_[c] = gcol_[c + 1];  // keeps a cached Gram column aligned
+      Gw_.col(c).head(q_) = Gw_.col(c + 1).head(q_);
+    }
+    for (Index c = r; c + 1 < q_; ++c) Gw_.row(c).head(q_ - 1) = Gw_.row(c + 1).head(q_ - 1);
+    --q_;
+    for (Index c = r; c < q_; ++c) {
+      const double sk = sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(c)])]);
+      double pivot = Gw_(c, c);
+      for (Index t = 0; t < c; ++t) {
+        z_[t] = sk * sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(t)])]) *
+                Gw_(t, c);
+        z_[t] -= Lt_.col(t).head(t).dot(z_.head(t));
+        Lt_(t, c) = z_[t] / D_[t];
+        pivot -= z_[t] * Lt_(t, c);
+      }
+      D_[c] = pivot;
+    }
+  }
+
+  void solve_multipliers() {
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = act_[static_cast<std::size_t>(c)];
+      const Side s = side_[static_cast<std::size_t>(k)];
+      z_[c] = sign(s) * (vu_[k] - bound(k, s));
+    }
+    ldl_solve(lam_star_);
+  }
+
+  void ldl_solve(VectorXd& out) {
+    for (Index c = 0; c < q_; ++c) z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
+    for (Index c = q_ - 1; c >= 0; --c) {
+      double t = z_[c] / D_[c];
+      for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * out[r];
+      out[c] = t;
+    }
+  }
+
+  /// (X_, U_) = z(λ) and, if wanted, the values of all constraints there.
+  void primal_from_multipliers(bool values) {
+    if (q_ == 0 && values) {
+      gradient_from_multipliers(false);
+      solve_full();
+      v_ = vu_;
+      return;
+    }
+    gradient_from_multipliers(true);
+    solve_full();
+    if (values)
+      for (Index k = 0; k < nc_; ++k) v_[k] = map_.value(qp_, k, X_, U_);
+  }
+
+  Index most_violated(Side& side) const {
+    Index best = -1;
+    double worst = 0.0;
+    for (Index k = 0; k < nc_; ++k) {
+      const std::size_t ks = static_cast<std::size_t>(k);
+      if (side_[ks] != Side::inactive || ignored_[ks]) continue;
+      const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
+      const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
+      if (up > settings_.primal_tolerance && up > worst) {
+        worst = up;
+        best = k;
+        side = Side::upper;
+      }
+      if (lo > settings_.primal_tolerance && lo > worst) {
+        worst = lo;
+        best = k;
+        side = Side::lower;
+      }
+    }
+    return best;
+  }
+
+  bool ignored_violated() const {
+    for (Index k = 0; k < nc_; ++k) {
+      if (!ignored_[static_cast<std::size_t>(k)]) continue;
+      const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
+      const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
+      if (std::max(up, lo) > 100.0 * settings_.primal_tolerance) return true;
+    }
+    return false;
+  }
+
+  /// The dual active-set iteration of dense::Solver::run, on the stage form.
+  Status run(const ActiveSet* warm) {
+    if (!is_set_up_) return result_.status = Status::not_set_up;
+    q_ = 0;
+    cached_ = -1;
+    std::fill(side_.begin(), side_.end(), Side::inactive);
+    std::fill(ignored_.begin(), ignored_.end(), 0);
+    int iterations = 0;
+    Index just_added = -1;
+    int resets = 0;
+    Status status = Status::optimal;
+    if (inconsistent_bounds_) {
+      status = Status::infeasible;
+    } else {
+      if (warm != nullptr) {
+        const Index nb = map_.bounds();
+        for (Index k = 0; k < nc_; ++k) {
+          const Side s = k < nb ? warm->bounds[static_cast<std::size_t>(k)]
+                                : warm->rows[static_cast<std::size_t>(k - nb)];
+          if (s == Side::inactive || !std::isfinite(bound(k, s)) || q_ >= n_) continue;
+          if (append(k, s)) lam_[q_ - 1] = 0.0;
+        }
+        cached_ = -1;
+      }
+      Index pending = -1;
+      Side pending_side = Side::inactive;
+      double pending_lam = 0.0;
+      for (;;) {
+        if (iterations >= settings_.max_iterations) {
+          status = Status::max_iterations;
+          break;
+        }
+        ++iterations;
+        const Index added_before = just_added;
+        just_added = -1;
+        if (pending < 0) {
+          solve_multipliers();
+          double lam_max = 0.0;
+          for (Index c = 0; c < q_; ++c) lam_max = std::max(lam_max, lam_star_[c]);
+          const double neg_tol = -settings_.dual_tolerance * (1.0 + lam_max);
+          Index blocking = -1;
+          double alpha = 1.0;
+          for (Index c = 0; c < q_; ++c) {
+            if (lam_star_[c] >= neg_tol) continue;
+            const double a = lam_[c] / (lam_[c] - lam_star_[c]);
+            if (blocking < 0 || a < alpha) {
+              alpha = a;
+              blocking = c;
+            }
+          }
+          if (blocking < 0) {
+            lam_.head(q_) = lam_star_.head(q_).cwiseMax(0.0);
+            primal_from_multipliers(true);
+            Side s = Side::inactive;
+            const Index k = most_violated(s);
+            if (k < 0) {
+              if (ignored_violated() && resets < 3) {
+                ++resets;
+                std::fill(ignored_.begin(), ignored_.end(), 0);
+                continue;
+              }
+              break;  // optimal
+            }
+            if (append(k, s)) {
+              lam_[q_ - 1] = 0.0;
+              just_added = k;
+            } else {
+              pending = k;
+              pending_side = s;
+              pending_lam = 0.0;
+            }
+          } else {
+            for (Index c = 0; c < q_; ++c) lam_[c] += alpha * (lam_star_[c] - lam_[c]);
+            if (act_[static_cast<std::size_t>(blocking)] == added_before && blocking == q_ - 1 &&
+                lam_[blocking] == 0.0)
+              ignored_[static_cast<std::size_t>(added_before)] = 1;
+            remove(blocking);
+          }
+        } else {
+          for (Index c = q_ - 1; c >= 0; --c) {
+            double t = -lnew_[c];
+            for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * p_dir_[r];
+            p_dir_[c] = t;
+          }
+          Index blocking = -1;
+          double alpha = 0.0;
+          for (Index c = 0; c < q_; ++c) {
+            if (!(p_dir_[c] < 0.0)) continue;
+            const double a = lam_[c] / -p_dir_[c];
+            if (blocking < 0 || a < alpha) {
+              alpha = a;
+              blocking = c;
+            }
+          }
+          if (blocking < 0) {
+            status = Status::infeasible;
+            break;
+          }
+          for (Index c = 0; c < q_; ++c) lam_[c] = std::max(0.0, lam_[c] + alpha * p_dir_[c]);
+          pending_lam += alpha;
+          remove(blocking);
+          if (append(pending, pending_side)) {
+            lam_[q_ - 1] = pending_lam;
+            pending = -1;
+          }
+        }
+      }
+    }
+    finish(status, iterations);
+    return status;
+  }
+
+  /// Fills the result; two steps of iterative refinement on the active equalities.
+  void finish(Status status, int iterations) {
+    Result& r = result_;
+    r.status = status;
+    r.iterations = iterations;
+    std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
+    std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
+    const Index nb = map_.bounds();
+    primal_from_multipliers(false);
+    for (int step = 0; step < 2 && q_ > 0; ++step) {
+      double worst = 0.0;
+      for (Index c = 0; c < q_; ++c) {
+        const Index k = act_[static_cast<std::size_t>(c)];
+        const Side s = side_[static_cast<std::size_t>(k)];
+        const double b = bound(k, s);
+        z_[c] = sign(s) * (map_.value(qp_, k, X_, U_) - b);
+        worst = std::max(worst, std::abs(z_[c]) / (1.0 + std::abs(b)));
+      }
+      if (!(worst > 1e-3 * settings_.primal_tolerance)) break;
+      ldl_solve(p_dir_);
+      lam_.head(q_) += p_dir_.head(q_);
+      primal_from_multipliers(false);
+    }
+    r.y_bounds.setZero();
+    r.y_rows.setZero();
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = act_[static_cast<std::size_t>(c)];
+      const Side s = side_[static_cast<std::size_t>(k)];
+      const double y = sign(s) * lam_[c];
+      if (k < nb) {
+        r.y_bounds[k] = y;
+        r.active.bounds[static_cast<std::size_t>(k)] = s;
+      } else {
+        r.y_rows[k - nb] = y;
+        r.active.rows[static_cast<std::size_t>(k - nb)] = s;
+      }
+    }
+    r.u = U_;
+    r.x = X_;
+    r.objective = objective();
+  }
+
+  /// Stage-wise cost at (X_, U_), without temporaries.
+  double objective() {
+    double J = 0.0;
+    for (Index i = 0; i < N_; ++i) {
+      const Stage& s = stage(i);
+      tx_.noalias() = s.Q * X_.col(i);
+      tu_.noalias() = s.R * U_.col(i);
+      J += 0.5 * X_.col(i).dot(tx_) + s.q.dot(X_.col(i)) + 0.5 * U_.col(i).dot(tu_) +
+           s.r.dot(U_.col(i));
+      if (s.S.size() != 0) {
+        tu_.noalias() = s.S * X_.col(i);
+        J += U_.col(i).dot(tu_);
+      }
+    }
+    tx_.noalias() = qp_.terminal.Q * X_.col(N_);
+    return J + 0.5 * X_.col(N_).dot(tx_) + qp_.terminal.q.dot(X_.col(N_));
+  }
+
+  Settings settings_;
+  StageQp qp_;
+  ConstraintMap map_;
+  Index nx_ = 0, nu_ = 0, N_ = 0, n_ = 0, nc_ = 0;
+  bool is_set_up_ = false;
+  bool inconsistent_bounds_ = false;
+  // Riccati factorisation, per stage.
+  std::vector<MatrixXd> P_, K_, Sbar_;
+  std::vector<Eigen::LLT<MatrixXd>> llt_;
+  MatrixXd BtP_, AtP_, Rbar_, Pt_;
+  VectorXd p_, pbar_, tu_, tx_, gx_, gu_;
+  MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
+  // Dual active-set state (as in dense::Solver), over nc_ = Np·nu + m constraints.
+  VectorXd bl_, bu_, vu_, v_;
+  std::vector<Side> side_;
+  std::vector<char> ignored_;
+  std::vector<Index> act_;
+  Index q_ = 0;
+  Index cached_ = -1;  ///< constraint whose Gram column is in gcol_/gkk_
+  double gkk_ = 0.0;
+  MatrixXd Lt_, Gw_;  ///< LDLᵀ factor (transposed) and Gram matrix of the active set
+  VectorXd gcol_, D_, lam_, lam_star_, p_dir_, z_, lnew_;
+  Result result_;
+};
+
+}  // namespace gpmpc::qp::sparse
+
+namespace gpmpc::qp {
+
+/// Sparse implementation of StageQpSolver: sparse::Solver (Riccati-based dual active set) on
+/// the stage form, no condensing. Change::vectors costs one Riccati solve and does not
+/// allocate; Change::all refactorises in O(Np·(nx + nu)³).
+class RiccatiSolver final : public StageQpSolver {
+ public:
+  void setup(const StageQp& qp, const Settings& settings = {}) override {
+    solver_.setup(qp, settings);
+    solution_ = StageSolution{};
+    solution_.u.setZero(qp.horizon() * qp.nu);
+    solution_.x.setZero(qp.nx, qp.horizon() + 1);
+    solution_.active = solver_.result().active;
+  }
+  void update(const StageQp& qp, Change what) override { solver_.update(qp, what); }
+  Status solve() override { return finish(solver_.solve()); }
+  Status solve(const ActiveSet& warm) override { return finish(solver_.solve(warm)); }
+  const StageSolution& solution() const override { return solution_; }
+
+  /// The sparse solver (its result carries the multipliers).
+  const sparse::Solver& sparse_solver() const { return solver_; }
+
+ private:
+  Status finish(Status status) {
+    const sparse::Result& r = solver_.result();
+    solution_.status = status;
+    solution_.iterations = r.iterations;
+    solution_.u = Eigen::Map<const VectorXd>(r.u.data(), r.u.size());
+    solution_.x = r.x;
+    solution_.objective = r.objective;
+    solution_.active = r.active;  // same sizes: no allocation
+    return status;
+  }
+
+  sparse::Solver solver_;
+  StageSolution solution_;
+};
+
+}  // namespace gpmpc::qp
