@@ -1,0 +1,30 @@
+/// \file
+/// Adapter: LpvMpc (Algorithm 1) as a closed-loop Controller (no Ipopt needed).
+#pragma once
+
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/sim/closed_loop.hpp"
+
+namespace gpmpc {
+
+/// The Controller that runs one LpvMpc::step per control step. `ok` is true when the step
+/// converged (29) or used its nloop QPs (the normal end with nloop = 1, Remark 2); after a QP
+/// or propagation failure LpvMpc still returns its best finite, in-box plan, which is applied
+/// with ok = false. Times are LpvMpc's own split: QP, simulation (12) and total.
+/// \param lpv kept by reference (must outlive the returned controller).
+inline Controller make_controller(LpvMpc& lpv) {
+  return [&lpv](Index, const VectorXd& x, const MatrixXd& reference) {
+    const LpvResult& r = lpv.step(x, reference);
+    ControllerOutput o;
+    o.input = r.input;
+    o.iterations = r.iterations;
+    o.qp_time_s = r.qp_time_s;
+    o.simulation_time_s = r.simulation_time_s;
+    o.total_time_s = r.total_time_s;
+    o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::max_iterations;
+    o.status = to_string(r.status);
+    return o;
+  };
+}
+
+}  // namespace gpmpc
