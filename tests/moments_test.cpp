@@ -436,6 +436,12 @@ TEST_P(MomentStatusTest, IndefiniteCovariance) {
   expect_rejected(VectorXd::Zero(3), -cov.cwiseAbs(), MomentStatus::covariance_not_psd);
 }
 
+TEST_P(MomentStatusTest, OverflowingInput) {
+  // Finite and PSD, but the moments overflow (e.g. Σw + Λ, or its square in the checks).
+  expect_rejected(VectorXd::Zero(3), 1.7e308 * MatrixXd::Identity(3, 3),
+                  MomentStatus::numerical_failure);
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, MomentStatusTest,
                          ::testing::Values(MomentMethod::mean_equivalent, MomentMethod::taylor,
                                            MomentMethod::exact));
