@@ -14,109 +14,9 @@
 #include <random>
 #include <unsupported/Eigen/AutoDiff>
 
+#include "support/allocation_counter.hpp"
 #include "support/random_models.hpp"
 
-// ---------------------------------------------------------------------------------------------
-// Allocation counter for the no-allocation test. Eigen allocates with std::malloc, the standard
-// library with operator new: count both. malloc is interposed through glibc's __libc_* entry
-// points except under AddressSanitizer, which owns malloc (there only operator new is counted).
-namespace {
-std::atomic<bool> g_count_allocations{false};
-std::atomic<long> g_allocations{0};
-void note_allocation() {
-  if (g_count_allocations.load(std::memory_order_relaxed)) ++g_allocations;
-}
-}  // namespace
-
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
-#define GPMPC_TEST_COUNTS_MALLOC 1
-extern "C" {
-void* __libc_malloc(std::size_t);
-void __libc_free(void*);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void* __libc_memalign(std::size_t, std::size_t);
-void* __libc_valloc(std::size_t);
-void* __libc_pvalloc(std::size_t);
-void* malloc(std::size_t n) noexcept {
-  note_allocation();
-  return __libc_malloc(n);
-}
-void free(void* p) noexcept { __libc_free(p); }
-void* calloc(std::size_t a, std::size_t b) noexcept {
-  note_allocation();
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, std::size_t n) noexcept {
-  note_allocation();
-  return __libc_realloc(p, n);
-}
-void* memalign(std::size_t a, std::size_t n) noexcept {
-  note_allocation();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(std::size_t a, std::size_t n) noexcept {
-  note_allocation();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** p, std::size_t a, std::size_t n) noexcept {
-  note_allocation();
-  void* r = __libc_memalign(a, n);
-  if (!r) return ENOMEM;
-  *p = r;
-  return 0;
-}
-void* valloc(std::size_t n) noexcept {
-  note_allocation();
-  return __libc_valloc(n);
-}
-void* pvalloc(std::size_t n) noexcept {
-  note_allocation();
-  return __libc_pvalloc(n);
-}
-}
-#else
-#define GPMPC_TEST_COUNTS_MALLOC 0
-#endif
-
-// GCC (-O2 and up) inlines these replacements and then flags free() on memory from operator
-// new as mismatched, though our operator new returns malloc'ed memory: a false positive.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  note_allocation();
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  note_allocation();
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
-  note_allocation();
-  return std::malloc(n ? n : 1);
-}
-void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
-  note_allocation();
-  return std::malloc(n ? n : 1);
-}
-void* operator new(std::size_t n, std::align_val_t a) {
-  note_allocation();
-  void* p = nullptr;
-  if (posix_memalign(&p, static_cast<std::size_t>(a), n ? n : 1) != 0) throw std::bad_alloc();
-  return p;
-}
-void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
 
 namespace gpmpc {
 namespace {
@@ -701,11 +601,9 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
   for (const MatrixXd* cov : std::initializer_list<const MatrixXd*>{&full, &feedback, &zero, &bad})
     for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
       ev.evaluate(m, mu, *cov, out);  // warm-up (lazily initialised statics such as cache sizes)
-      g_allocations = 0;
-      g_count_allocations = true;
-      const MomentStatus s = ev.evaluate(m, mu, *cov, out);
-      g_count_allocations = false;
-      EXPECT_EQ(g_allocations.load(), 0) << "method " << static_cast<int>(m);
+      MomentStatus s = MomentStatus::success;
+      const long n = test::allocations_during([&] { s = ev.evaluate(m, mu, *cov, out); });
+      EXPECT_EQ(n, 0) << "method " << static_cast<int>(m);
       EXPECT_EQ(s, cov == &bad ? MomentStatus::covariance_not_symmetric : MomentStatus::success);
     }
   // The PSD projection (Jacobi) does not allocate either: the low-noise twins need it.
@@ -723,26 +621,22 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
     const bool singular = std::abs(min_eigenvalue(t_out.cov)) <= 8.0 * 2 * kEps * t_out.cov.norm();
     if (!singular) continue;
     projected = true;
-    g_allocations = 0;
-    g_count_allocations = true;
-    twins.evaluate(MomentMethod::exact, m1, c1, t_out);
-    proj.project(copy);
-    g_count_allocations = false;
-    EXPECT_EQ(g_allocations.load(), 0) << "PSD projection";
+    const long n = test::allocations_during([&] {
+      twins.evaluate(MomentMethod::exact, m1, c1, t_out);
+      proj.project(copy);
+    });
+    EXPECT_EQ(n, 0) << "PSD projection";
   }
   EXPECT_TRUE(projected);
 
   // The counter itself works (a test that cannot fail proves nothing).
-  g_allocations = 0;
-  g_count_allocations = true;
-  {
+  const long n = test::allocations_during([] {
     MatrixXd eigen_heap(50, 50);
     eigen_heap.setZero();
     std::vector<int> std_heap(50);
     (void)std_heap;
-  }
-  g_count_allocations = false;
-  EXPECT_GE(g_allocations.load(), GPMPC_TEST_COUNTS_MALLOC ? 2 : 1);
+  });
+  EXPECT_GE(n, test::allocation_counter_sees_malloc() ? 2 : 1);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -29,34 +29,13 @@ void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int l
 #include "gpmpc/qp/qp_file.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
+#include "support/allocation_counter.hpp"
 #include "support/random_qp.hpp"
 
 void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int line) {
   std::fprintf(stderr, "eigen_assert failed: %s at %s:%d\n", what, file, line);
   std::abort();
 }
-
-// ---- global operator new counter: solve() must not allocate ---------------------------------
-// GCC 12 flags free() on memory from the replaced operator new although the replacement does
-// allocate with malloc (a known false positive once the operators are inlined).
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-namespace {
-std::atomic<long> g_news{0};
-}
-void* operator new(std::size_t size) {
-  ++g_news;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) {
-  ++g_news;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace gpmpc::qp {
 namespace {
@@ -67,12 +46,12 @@ using test::random_known_qp;
 /// Counts operator-new calls and forbids Eigen heap allocation while alive.
 class NoAllocationScope {
  public:
-  NoAllocationScope() : start_(g_news.load()) { Eigen::internal::set_is_malloc_allowed(false); }
+  NoAllocationScope() {
+    Eigen::internal::set_is_malloc_allowed(false);
+    test::start_counting_allocations();
+  }
   ~NoAllocationScope() { Eigen::internal::set_is_malloc_allowed(true); }
-  long count() const { return g_news.load() - start_; }
-
- private:
-  long start_;
+  long count() const { return test::stop_counting_allocations(); }
 };
 
 double inf_norm(const VectorXd& v) { return v.size() == 0 ? 0.0 : v.cwiseAbs().maxCoeff(); }
