@@ -1,0 +1,174 @@
+// Benchmarks of Algorithm 1 (LPV-EM) in closed loop: per control step the total time, the QP
+// time, the simulation (12) time and the iterations, on a QArm-sized and a Van der Pol-sized
+// problem. Each benchmark iteration is one control step; the state then moves on with the
+// nominal model, so the controller sees a real closed loop (shifted warm starts, (30)).
+// Run with --benchmark_repetitions=5 --benchmark_report_aggregates_only=true.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "support/mpc_setups.hpp"
+#include "support/random_models.hpp"
+
+namespace {
+
+using namespace gpmpc;
+
+/// Discrete LQR gain K (u = −Kx) by iterating the Riccati recursion to its fixed point.
+MatrixXd dlqr(const MatrixXd& a, const MatrixXd& b, const MatrixXd& q, const MatrixXd& r) {
+  MatrixXd p = q;
+  for (int it = 0; it < 100000; ++it) {
+    const MatrixXd k = (r + b.transpose() * p * b).ldlt().solve(b.transpose() * p * a);
+    const MatrixXd next = q + a.transpose() * p * (a - b * k);
+    const double change = (next - p).cwiseAbs().maxCoeff();
+    p = 0.5 * (next + next.transpose());
+    if (change < 1e-12 * std::max(1.0, p.cwiseAbs().maxCoeff())) return k;
+  }
+  throw std::runtime_error("dlqr: Riccati iteration did not converge");
+}
+
+/// QArm-sized problem: 4 joints as double integrators (exact ZOH, Ts = 0.1), x = (q, q̇),
+/// a random 3-output GP on w̃ = (q2, q3, q̇, u) entering the first three accelerations
+/// through Bd = B(:, 1:3), dictionaries 200/30/100; Q = 10·I4 on q, R = 0.01·I4,
+/// U = [−10, 10]⁴ with pu = 95.45 %, Np = 50; K = 0 or the paper's LQR gain.
+struct QarmProblem {
+  static constexpr double ts = 0.1;
+  MatrixXd a = MatrixXd::Identity(8, 8), b = MatrixXd::Zero(8, 4);
+  std::shared_ptr<const GpModel> gp;
+  GpSystem system;
+  MpcProblem problem;
+
+  explicit QarmProblem(bool lqr) : system(make(lqr)), problem(system, 50) {
+    problem.set_weights(10.0 * MatrixXd::Identity(4, 4), 0.01 * MatrixXd::Identity(4, 4));
+    problem.set_input_constraints(
+        Polytope::box(VectorXd::Constant(4, -10.0), VectorXd::Constant(4, 10.0)), 0.9545);
+  }
+  GpSystem make(bool lqr) {
+    for (Index j = 0; j < 4; ++j) {
+      a(j, 4 + j) = ts;
+      b(j, j) = 0.5 * ts * ts;
+      b(4 + j, j) = ts;
+    }
+    std::mt19937_64 rng(4242);
+    gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 10, {200, 30, 100}));
+    MatrixXd s = MatrixXd::Zero(10, 12);  // w = (q1..q4, q̇1..q̇4, u1..u4)
+    const Index picked[10] = {1, 2, 4, 5, 6, 7, 8, 9, 10, 11};
+    for (Index i = 0; i < 10; ++i) s(i, picked[i]) = 1.0;
+    GpSystem sys(test::linear_dynamics(a, b), gp, b.leftCols(3), s);
+    MatrixXd c = MatrixXd::Zero(4, 8);
+    c.leftCols(4).setIdentity();
+    sys.set_output_matrix(c);
+    // Σv = 1e-8·I: Σx(1) = Bd Σz Bdᵀ has rank 3 of 8, and the propagation's PSD check (an
+    // LDLT of Σx) rejects such singular covariances as "not PSD" (rounding gives a −1e-22
+    // eigenvalue); a tiny process noise keeps Σx definite without changing the timings.
+    sys.set_process_noise(1e-8 * MatrixXd::Identity(8, 8));
+    if (lqr) {
+      VectorXd qd(8);
+      qd << 1, 10, 100, 0.1, 1, 1, 1, 1;
+      sys.set_feedback_gain(dlqr(a, b, qd.asDiagonal(), MatrixXd::Identity(4, 4)));
+    }
+    return sys;
+  }
+  static void reference(Index k, Eigen::Ref<VectorXd> r) {
+    const double t = ts * double(k);
+    for (Index j = 0; j < 4; ++j) r[j] = 0.3 * std::sin(0.5 * t + double(j));
+  }
+};
+
+/// Van der Pol-sized problem (method.md §7): explicit Euler, Ts = 0.02, a random GP on x2
+/// with 20 points entering ẋ2, Q = 10⁴·I2, R = 0.1, K = 0, no constraints, Np = 50.
+struct VanDerPolProblem {
+  static constexpr double ts = 0.02;
+  std::shared_ptr<const GpModel> gp;
+  GpSystem system;
+  MpcProblem problem;
+
+  VanDerPolProblem() : system(make()), problem(system, 50) {
+    problem.set_weights(1e4 * MatrixXd::Identity(2, 2), MatrixXd::Constant(1, 1, 0.1));
+  }
+  GpSystem make() {
+    std::mt19937_64 rng(77);
+    gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 1, {20}));
+    NominalDynamics f(2, 1, [](const auto& x, const auto& u, auto& xn) {
+      xn[0] = x[0] + ts * x[1];
+      xn[1] = x[1] + ts * ((1.0 - x[0] * x[0]) * x[1] - x[0] + u[0]);
+    });
+    return GpSystem(f, gp, (MatrixXd(2, 1) << 0.0, ts).finished(),
+                    (MatrixXd(1, 3) << 0.0, 1.0, 0.0).finished());
+  }
+  static void reference(Index k, Eigen::Ref<VectorXd> r) {
+    const double t = ts * double(k);
+    r << std::sin(t), std::cos(t);
+  }
+};
+
+/// Runs state.iterations() closed-loop steps of LPV-EM from x0 and reports the per-step
+/// means: total, QP and simulation time, iterations, and the per-iteration QP/simulation time.
+template <typename P>
+void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings,
+                       VectorXd x) {
+  LpvMpc lpv(p.problem, settings);
+  const GpSystem& sys = p.system;
+  const Index np = p.problem.horizon(), ny = sys.output_dim();
+  MatrixXd window(ny, np);
+  VectorXd xn(sys.state_dim());
+  Index k = 0;
+  double total = 0, qp = 0, sim = 0;
+  long iterations = 0, steps = 0, failures = 0;
+  std::string first_failure;
+  for (auto _ : state) {
+    for (Index i = 0; i < np; ++i) P::reference(k + 1 + i, window.col(i));
+    const LpvResult& r = lpv.step(x, window);
+    if (r.status != LpvStatus::converged && r.status != LpvStatus::max_iterations &&
+        failures++ == 0)
+      first_failure = "step " + std::to_string(k) + ": " + to_string(r.status) + " (QP " +
+                      qp::to_string(r.qp_status) + ")";
+    total += r.total_time_s;
+    qp += r.qp_time_s;
+    sim += r.simulation_time_s;
+    iterations += r.iterations;
+    ++steps;
+    sys.nominal().evaluate(x, r.input, xn);  // the plant: the nominal model
+    x.swap(xn);
+    ++k;
+  }
+  if (failures > 0) {
+    const std::string message = std::to_string(failures) + " failed LPV-EM steps, first at " + first_failure;
+    state.SkipWithError(message.c_str());
+  }
+  const double n = double(steps);
+  state.counters["total_s"] = total / n;
+  state.counters["qp_s"] = qp / n;
+  state.counters["sim_s"] = sim / n;
+  state.counters["iterations"] = double(iterations) / n;
+  state.counters["qp_per_iteration_s"] = qp / double(iterations);
+  state.counters["sim_per_iteration_s"] = sim / double(iterations);
+}
+
+/// QArm, LPV-EM with the paper's settings (εp = 1e-3, nloop = 20, nacc = 10); arg: 1 = LQR K.
+void BM_QarmLpvEmStep(benchmark::State& state) {
+  QarmProblem p(state.range(0) != 0);
+  LpvSettings s;
+  s.max_iterations = 20;
+  s.acceleration_iterations = 10;
+  VectorXd x0 = VectorXd::Zero(8);
+  closed_loop_steps(state, p, s, x0);
+}
+BENCHMARK(BM_QarmLpvEmStep)->Arg(0)->Arg(1)->Iterations(30)->Unit(benchmark::kMillisecond);
+
+/// Van der Pol, LPV-EM with the paper's settings (εp = 1e-3, nloop = 10, nacc = 5).
+void BM_VanDerPolLpvEmStep(benchmark::State& state) {
+  VanDerPolProblem p;
+  LpvSettings s;
+  s.max_iterations = 10;
+  s.acceleration_iterations = 5;
+  closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
+}
+BENCHMARK(BM_VanDerPolLpvEmStep)->Iterations(200)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
