@@ -67,6 +67,10 @@ class Solver {
     K_.assign(Ns, MatrixXd::Zero(nu_, nx_));
     Sbar_.assign(Ns, MatrixXd::Zero(nu_, nx_));
     llt_.assign(Ns, Eigen::LLT<MatrixXd>(nu_));
+    Acl_.assign(Ns, MatrixXd::Zero(nx_, nx_));
+    Lb_.assign(Ns, MatrixXd::Zero(nu_, nx_));
+    Rinv_.assign(Ns, MatrixXd::Zero(nu_, nu_));
+    Pc_.setZero(nx_, N_);
     BtP_.resize(nu_, nx_);
     AtP_.resize(nx_, nx_);
     Rbar_.resize(nu_, nu_);
@@ -232,25 +236,31 @@ class Solver {
       P_[is].noalias() += Sbar_[is].transpose() * K_[is];
       Pt_ = P_[is].transpose();
       P_[is] = 0.5 * (P_[is] + Pt_);
+      // The solves use the closed loop A + BK, −R̄⁻¹Bᵀ and −R̄⁻¹: fewer products per stage.
+      Acl_[is] = s.A;
+      Acl_[is].noalias() += s.B * K_[is];
+      Lb_[is] = s.B.transpose();
+      llt_[is].solveInPlace(Lb_[is]);
+      Lb_[is] = -Lb_[is];
+      Rinv_[is].setIdentity();
+      llt_[is].solveInPlace(Rinv_[is]);
+      Rinv_[is] = -Rinv_[is];
     }
   }
 
   /// Full Riccati solve with gradient (GX_, GU_), the affine terms c and x₀: (X_, U_) =
   /// argmin ½zᵀHz + gᵀz s.t. x_{i+1} = A x + B u + c, x₀ given. O(Np·nx·(nx + nu)).
+  /// Backward: p̄ = p_{i+1} + P_{i+1}cᵢ, kᵢ = −R̄⁻¹(gu + Bᵀp̄), pᵢ = gx + (A + BK)ᵀp̄ + Kᵀgu.
   void solve_full() {
     p_ = GX_.col(N_);
     for (Index i = N_ - 1; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
-      const Stage& s = stage(i);
-      pbar_ = p_;
-      pbar_.noalias() += P_[is + 1] * s.c;
-      tu_ = GU_.col(i);
-      tu_.noalias() += s.B.transpose() * pbar_;
-      llt_[is].solveInPlace(tu_);
-      kk_.col(i) = -tu_;
+      pbar_ = p_ + Pc_.col(i);
+      kk_.col(i).noalias() = Rinv_[is] * GU_.col(i);
+      kk_.col(i).noalias() += Lb_[is] * pbar_;
       p_ = GX_.col(i);
-      p_.noalias() += s.A.transpose() * pbar_;
-      p_.noalias() -= Sbar_[is].transpose() * tu_;
+      p_.noalias() += Acl_[is].transpose() * pbar_;
+      p_.noalias() += K_[is].transpose() * GU_.col(i);
     }
     X_.col(0) = qp_.x0;
     for (Index i = 0; i < N_; ++i) {
@@ -273,22 +283,16 @@ class Solver {
       p_ = gx_;
     } else {
       const std::size_t js = static_cast<std::size_t>(j);
-      tu_ = gu_;
-      llt_[js].solveInPlace(tu_);
-      kk_.col(j) = -tu_;
+      kk_.col(j).noalias() = Rinv_[js] * gu_;
       p_ = gx_;
-      p_.noalias() -= Sbar_[js].transpose() * tu_;
+      p_.noalias() += K_[js].transpose() * gu_;
       start = j - 1;
     }
     for (Index i = start; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
-      const Stage& s = stage(i);
-      tu_.noalias() = s.B.transpose() * p_;
-      llt_[is].solveInPlace(tu_);
-      kk_.col(i) = -tu_;
+      kk_.col(i).noalias() = Lb_[is] * p_;
       pbar_ = p_;
-      p_.noalias() = s.A.transpose() * pbar_;
-      p_.noalias() -= Sbar_[is].transpose() * tu_;
+      p_.noalias() = Acl_[is].transpose() * pbar_;
     }
     Xh_.col(0).setZero();
     for (Index i = 0; i < N_; ++i) {
@@ -302,6 +306,8 @@ class Solver {
 
   /// Bounds, the unconstrained minimiser z_u and its constraint values vu_.
   void refresh_vectors() {
+    for (Index i = 0; i < N_; ++i)
+      Pc_.col(i).noalias() = P_[static_cast<std::size_t>(i + 1)] * stage(i).c;
     map_.read_bounds(qp_, bl_, bu_);
     inconsistent_bounds_ = (bl_.array() > bu_.array()).any();
     gradient_from_multipliers(false);
@@ -624,6 +630,8 @@ class Solver {
   // Riccati factorisation, per stage.
   std::vector<MatrixXd> P_, K_, Sbar_;
   std::vector<Eigen::LLT<MatrixXd>> llt_;
+  std::vector<MatrixXd> Acl_, Lb_, Rinv_;  ///< A + BK, −R̄⁻¹Bᵀ, −R̄⁻¹ per stage
+  MatrixXd Pc_;                            ///< nx × Np, P_{i+1}cᵢ (vector data)
   MatrixXd BtP_, AtP_, Rbar_, Pt_;
   VectorXd p_, pbar_, tu_, tx_, gx_, gu_;
   MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
