@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <random>
 
 #include "gpmpc/model/propagation.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
 
 namespace gpmpc {
@@ -193,6 +195,35 @@ TEST(Propagation, CovarianceStaysSymmetricPsdOnALongNonlinearHorizon) {
     // The variance grows: the GP noise enters every step.
     EXPECT_GT(t.state_cov[std::size_t(np)](1, 1), t.state_cov[1](1, 1));
   }
+}
+
+// QArm-like structure: the GP's 3 outputs enter 3 of 8 states, so Σx(1) = Bd Σz Bdᵀ has rank 3:
+// singular but valid, and must not be reported as indefinite.
+TEST(Propagation, AcceptsASingularCovariance) {
+  std::mt19937_64 rng(21);
+  const Index nx = 8, nu = 4;
+  MatrixXd a = MatrixXd::Identity(nx, nx), b = MatrixXd::Zero(nx, nu);
+  a.topRightCorner(4, 4) = 0.1 * MatrixXd::Identity(4, 4);
+  b.topRows(4) = 0.005 * MatrixXd::Identity(4, 4);
+  b.bottomRows(4) = 0.1 * MatrixXd::Identity(4, 4);
+  auto gp = std::make_shared<const GpModel>(random_gp_model(rng, 12, {30, 10, 20}));
+  MatrixXd bd = MatrixXd::Zero(nx, 3);
+  bd.block(4, 0, 3, 3) = 0.1 * MatrixXd::Identity(3, 3);
+  GpSystem system(linear_dynamics(a, b), gp, bd, MatrixXd::Identity(12, 12));
+  Propagator propagator(system, 5);
+  Trajectory t = propagator.make_trajectory();
+  for (MomentMethod method : {MomentMethod::taylor, MomentMethod::exact}) {
+    ASSERT_EQ(propagator.propagate(method, VectorXd::Zero(nx), MatrixXd::Ones(nu, 5), t),
+              PropagationStatus::success)
+        << to_string(t.status) << " at stage " << t.failed_stage;
+    EXPECT_LT(Eigen::FullPivLU<MatrixXd>(t.state_cov[1]).rank(), nx);
+  }
+  // A clearly indefinite initial covariance is still caught at the first step.
+  MatrixXd indefinite = MatrixXd::Identity(nx, nx);
+  indefinite(0, 0) = -1;
+  EXPECT_EQ(propagator.propagate(MomentMethod::exact, VectorXd::Zero(nx), indefinite,
+                                 MatrixXd::Ones(nu, 5), t),
+            PropagationStatus::covariance_not_psd);
 }
 
 TEST(NominalLinearization, AutomaticJacobianMatchesFiniteDifferences) {

@@ -162,6 +162,8 @@ class PropagatorTpl {
     } else {
       out.state_cov[0] = cov0;
       symmetrize(out.state_cov[0]);
+      if (!positive_semidefinite(out.state_cov[0]))
+        return fail(out, PropagationStatus::covariance_not_psd, 0, MomentStatus::success);
     }
     for (Index i = 0; i < horizon_; ++i) {
       const auto si = std::size_t(i);
@@ -215,12 +217,7 @@ class PropagatorTpl {
     cov_next += process_noise_;
     symmetrize(cov_next);
     if (!all_finite(mean_next) || !all_finite(cov_next)) return PropagationStatus::state_not_finite;
-    for (Index j = 0; j < cov_next.cols(); ++j)
-      for (Index i = 0; i < cov_next.rows(); ++i) cov_value_(i, j) = value_of(cov_next(i, j));
-    ldlt_.compute(cov_value_);
-    const double scale = std::max(1.0, cov_value_.cwiseAbs().maxCoeff());
-    if (ldlt_.info() != Eigen::Success || ldlt_.vectorD().minCoeff() < -1e-9 * scale)
-      return PropagationStatus::covariance_not_psd;
+    if (!positive_semidefinite(cov_next)) return PropagationStatus::covariance_not_psd;
     return PropagationStatus::success;
   }
 
@@ -231,6 +228,17 @@ class PropagatorTpl {
       for (Index i = 0; i < m.rows(); ++i)
         if (!std::isfinite(value_of(m(i, j)))) return false;
     return true;
+  }
+
+  // Pivoted LDLᵀ of the values: a semi-definite Σx (the common case: the GP enters only some
+  // states) leaves rounding-level pivots of either sign; only a clearly negative one is an
+  // error. (Eigen flags such pivots as a NumericalIssue, so info() is deliberately not used.)
+  bool positive_semidefinite(const Matrix& cov) {
+    for (Index j = 0; j < cov.cols(); ++j)
+      for (Index i = 0; i < cov.rows(); ++i) cov_value_(i, j) = value_of(cov(i, j));
+    ldlt_.compute(cov_value_);
+    const double scale = std::max(1.0, cov_value_.cwiseAbs().maxCoeff());
+    return ldlt_.vectorD().allFinite() && ldlt_.vectorD().minCoeff() >= -1e-9 * scale;
   }
 
   // (M + Mᵀ)/2 in place, without a temporary.
