@@ -66,7 +66,8 @@ class Solver {
     P_.assign(Ns + 1, MatrixXd::Zero(nx_, nx_));
     K_.assign(Ns, MatrixXd::Zero(nu_, nx_));
     Sbar_.assign(Ns, MatrixXd::Zero(nu_, nx_));
-    llt_.assign(Ns, Eigen::LLT<MatrixXd>(nu_));
+    // A computed prototype: LLT(size) leaves its info flag uninitialised, and copying it reads it.
+    llt_.assign(Ns, Eigen::LLT<MatrixXd>(MatrixXd::Identity(nu_, nu_)));
     Acl_.assign(Ns, MatrixXd::Zero(nx_, nx_));
     Lb_.assign(Ns, MatrixXd::Zero(nu_, nx_));
     Rinv_.assign(Ns, MatrixXd::Zero(nu_, nu_));
