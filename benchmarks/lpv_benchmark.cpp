@@ -63,10 +63,6 @@ struct QarmProblem {
     MatrixXd c = MatrixXd::Zero(4, 8);
     c.leftCols(4).setIdentity();
     sys.set_output_matrix(c);
-    // Σv = 1e-8·I: Σx(1) = Bd Σz Bdᵀ has rank 3 of 8, and the propagation's PSD check (an
-    // LDLT of Σx) rejects such singular covariances as "not PSD" (rounding gives a −1e-22
-    // eigenvalue); a tiny process noise keeps Σx definite without changing the timings.
-    sys.set_process_noise(1e-8 * MatrixXd::Identity(8, 8));
     if (lqr) {
       VectorXd qd(8);
       qd << 1, 10, 100, 0.1, 1, 1, 1, 1;

@@ -32,3 +32,9 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/problem.hpp"
+
+// sim/: zero-order-hold plants, the closed-loop runner and its metrics. The NMPC adapter is
+// in gpmpc/sim/nmpc_controller.hpp (library gpmpc::ipopt).
+#include "gpmpc/sim/closed_loop.hpp"
+#include "gpmpc/sim/lpv_controller.hpp"
+#include "gpmpc/sim/plant.hpp"
