@@ -106,7 +106,8 @@ class PropagatorTpl {
     tmp_x_w_.setZero(nx, nw);
     x_.setZero(nx);
     u_.setZero(nu);
-    ldlt_ = Eigen::LDLT<MatrixXd>(nx);
+    // Sizes the factorisation's storage (copying an LDLT(n) would read its unset info flag).
+    ldlt_.compute(MatrixXd::Identity(nx, nx));
     cov_value_.setZero(nx, nx);
   }
 
