@@ -2,36 +2,19 @@
 // problems. Run with --benchmark_repetitions=10 --benchmark_report_aggregates_only=true.
 #include <benchmark/benchmark.h>
 
-#include <random>
 #include <stdexcept>
 #include <vector>
 
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
-#include "support/random_qp.hpp"
+#include "qp_problems.hpp"
 
 namespace {
 
 using namespace gpmpc;
 using namespace gpmpc::qp;
-
-/// Variants of a QArm problem as LPV-EM produces them between iterations: same A, B, Q, R;
-/// perturbed affine terms c_i (the frozen GP mean) and tightened input bounds.
-std::vector<StageQp> qarm_variants(Index N, int count) {
-  std::mt19937_64 rng(2024);
-  const StageQp base = test::qarm_stage_qp(rng, N);
-  std::normal_distribution<double> n01(0.0, 1.0);
-  std::vector<StageQp> out(static_cast<std::size_t>(count), base);
-  for (StageQp& p : out) {
-    for (Stage& s : p.stages) {
-      for (Index k = 0; k < p.nx; ++k) s.c[k] = 2e-2 * n01(rng);
-      const double tighten = 0.3 * std::abs(n01(rng));
-      s.u_lower.setConstant(-10.0 + tighten);
-      s.u_upper.setConstant(10.0 - tighten);
-    }
-  }
-  return out;
-}
+using bench::qarm_variants;
+using bench::vanderpol_variants;
 
 /// Warm-started solve after a perturbation, the vector re-condensing counted in.
 void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
@@ -120,28 +103,7 @@ BENCHMARK(BM_QarmCondenseMatricesAndSetup)->Arg(50)->Unit(benchmark::kMicrosecon
 /// Van der Pol size (nx = 2, nu = 1, Np = 50) with A(p) changing every iteration: full
 /// re-condensing, solver setup and a warm-started solve.
 void BM_VanDerPolFullUpdateAndSolve(benchmark::State& state) {
-  std::mt19937_64 rng(7);
-  const Index nx = 2, nu = 1, N = state.range(0);
-  const double Ts = 0.02;
-  std::vector<StageQp> variants;
-  std::normal_distribution<double> n01(0.0, 1.0);
-  for (int v = 0; v < 16; ++v) {
-    StageQp p = StageQp::sized(nx, nu, N);
-    p.x0 << 2.0, 0.0;
-    for (Stage& s : p.stages) {
-      const double x1 = 2.0 + 0.5 * n01(rng), x2 = 0.5 * n01(rng);
-      // Euler-discretised Jacobian of ẋ1 = x2, ẋ2 = (1 − x1²)x2 − x1 + u along a schedule.
-      s.A << 1.0, Ts, Ts * (-2.0 * x1 * x2 - 1.0), 1.0 + Ts * (1.0 - x1 * x1);
-      s.B << 0.0, Ts;
-      s.c << 0.0, Ts * 0.01 * n01(rng);
-      s.Q = MatrixXd::Identity(nx, nx);
-      s.R = 0.1 * MatrixXd::Identity(nu, nu);
-      s.u_lower.setConstant(-3.0);
-      s.u_upper.setConstant(3.0);
-    }
-    p.terminal.Q = 10.0 * MatrixXd::Identity(nx, nx);
-    variants.push_back(p);
-  }
+  const std::vector<StageQp> variants = vanderpol_variants(state.range(0), 16);
   Condenser condenser;
   dense::Qp d;
   condenser.setup(variants[0], d);

@@ -76,6 +76,7 @@ class Solver {
     AtP_.resize(nx_, nx_);
     Rbar_.resize(nu_, nu_);
     Pt_.resize(nx_, nx_);
+    Linv_.resize(nu_, nu_);
     p_.resize(nx_);
     pbar_.resize(nx_);
     tu_.resize(nu_);
@@ -210,16 +211,21 @@ class Solver {
   /// Riccati factorisation (backward): P_N = Q_N; R̄ = R + BᵀPB, S̄ = S + BᵀPA, K = −R̄⁻¹S̄,
   /// P_i = Q + AᵀPA + S̄ᵀK. R̄_i are the Schur complements of the condensed Hessian (its block
   /// LDLᵀ from the last stage), so they are PD exactly when the condensed H is.
+  ///
+  /// The stage blocks are tiny (nx + nu ≲ 12): every product is coefficient-based (lazyProduct)
+  /// and R̄⁻¹ is formed once from its Cholesky factor, because the setup of Eigen's blocked
+  /// GEMM and triangular solves costs more than the arithmetic at these sizes (with A(p)
+  /// changing every LPV iteration this runs once per QP).
   void factorize() {
     P_[static_cast<std::size_t>(N_)] = qp_.terminal.Q;
     for (Index i = N_ - 1; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
       const Stage& s = stage(i);
       const MatrixXd& Pn = P_[is + 1];
-      BtP_.noalias() = s.B.transpose() * Pn;
+      BtP_.noalias() = s.B.transpose().lazyProduct(Pn);
       Rbar_ = s.R;
-      Rbar_.noalias() += BtP_ * s.B;
-      Sbar_[is].noalias() = BtP_ * s.A;
+      Rbar_.noalias() += BtP_.lazyProduct(s.B);
+      Sbar_[is].noalias() = BtP_.lazyProduct(s.A);
       if (s.S.size() != 0) Sbar_[is] += s.S;
       llt_[is].compute(Rbar_);
       if (llt_[is].info() != Eigen::Success ||
@@ -228,25 +234,34 @@ class Solver {
         throw std::invalid_argument("sparse QP: stage " + std::to_string(i) +
                                     ": R + BᵀPB is not positive definite (the condensed "
                                     "Hessian is not)");
-      K_[is] = Sbar_[is];
-      llt_[is].solveInPlace(K_[is]);
-      K_[is] = -K_[is];
-      AtP_.noalias() = s.A.transpose() * Pn;
+      // The solves use the closed loop A + BK, −R̄⁻¹Bᵀ and −R̄⁻¹: fewer products per stage.
+      negative_inverse(llt_[is].matrixLLT(), Rinv_[is]);
+      K_[is].noalias() = Rinv_[is].lazyProduct(Sbar_[is]);
+      AtP_.noalias() = s.A.transpose().lazyProduct(Pn);
       P_[is] = s.Q;
-      P_[is].noalias() += AtP_ * s.A;
-      P_[is].noalias() += Sbar_[is].transpose() * K_[is];
+      P_[is].noalias() += AtP_.lazyProduct(s.A);
+      P_[is].noalias() += Sbar_[is].transpose().lazyProduct(K_[is]);
       Pt_ = P_[is].transpose();
       P_[is] = 0.5 * (P_[is] + Pt_);
-      // The solves use the closed loop A + BK, −R̄⁻¹Bᵀ and −R̄⁻¹: fewer products per stage.
       Acl_[is] = s.A;
-      Acl_[is].noalias() += s.B * K_[is];
-      Lb_[is] = s.B.transpose();
-      llt_[is].solveInPlace(Lb_[is]);
-      Lb_[is] = -Lb_[is];
-      Rinv_[is].setIdentity();
-      llt_[is].solveInPlace(Rinv_[is]);
-      Rinv_[is] = -Rinv_[is];
+      Acl_[is].noalias() += s.B.lazyProduct(K_[is]);
+      Lb_[is].noalias() = Rinv_[is].lazyProduct(s.B.transpose());
     }
+  }
+
+  /// out = −R̄⁻¹ from the lower Cholesky factor L of R̄ (only its lower triangle is read):
+  /// Linv_ = L⁻¹ by forward substitution, R̄⁻¹ = L⁻ᵀL⁻¹. O(nu³), no allocation.
+  void negative_inverse(const MatrixXd& L, MatrixXd& out) {
+    Linv_.setZero();
+    for (Index j = 0; j < nu_; ++j) {
+      Linv_(j, j) = 1.0 / L(j, j);
+      for (Index r = j + 1; r < nu_; ++r) {
+        double t = 0.0;
+        for (Index k = j; k < r; ++k) t += L(r, k) * Linv_(k, j);
+        Linv_(r, j) = -t / L(r, r);
+      }
+    }
+    out.noalias() = -(Linv_.transpose().lazyProduct(Linv_));
   }
 
   /// Full Riccati solve with gradient (GX_, GU_), the affine terms c and x₀: (X_, U_) =
@@ -257,20 +272,20 @@ class Solver {
     for (Index i = N_ - 1; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
       pbar_ = p_ + Pc_.col(i);
-      kk_.col(i).noalias() = Rinv_[is] * GU_.col(i);
-      kk_.col(i).noalias() += Lb_[is] * pbar_;
+      kk_.col(i).noalias() = Rinv_[is].lazyProduct(GU_.col(i));
+      kk_.col(i).noalias() += Lb_[is].lazyProduct(pbar_);
       p_ = GX_.col(i);
-      p_.noalias() += Acl_[is].transpose() * pbar_;
-      p_.noalias() += K_[is].transpose() * GU_.col(i);
+      p_.noalias() += Acl_[is].transpose().lazyProduct(pbar_);
+      p_.noalias() += K_[is].transpose().lazyProduct(GU_.col(i));
     }
     X_.col(0) = qp_.x0;
     for (Index i = 0; i < N_; ++i) {
       const Stage& s = stage(i);
       U_.col(i) = kk_.col(i);
-      U_.col(i).noalias() += K_[static_cast<std::size_t>(i)] * X_.col(i);
+      U_.col(i).noalias() += K_[static_cast<std::size_t>(i)].lazyProduct(X_.col(i));
       X_.col(i + 1) = s.c;
-      X_.col(i + 1).noalias() += s.A * X_.col(i);
-      X_.col(i + 1).noalias() += s.B * U_.col(i);
+      X_.col(i + 1).noalias() += s.A.lazyProduct(X_.col(i));
+      X_.col(i + 1).noalias() += s.B.lazyProduct(U_.col(i));
     }
   }
 
@@ -284,31 +299,31 @@ class Solver {
       p_ = gx_;
     } else {
       const std::size_t js = static_cast<std::size_t>(j);
-      kk_.col(j).noalias() = Rinv_[js] * gu_;
+      kk_.col(j).noalias() = Rinv_[js].lazyProduct(gu_);
       p_ = gx_;
-      p_.noalias() += K_[js].transpose() * gu_;
+      p_.noalias() += K_[js].transpose().lazyProduct(gu_);
       start = j - 1;
     }
     for (Index i = start; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
-      kk_.col(i).noalias() = Lb_[is] * p_;
+      kk_.col(i).noalias() = Lb_[is].lazyProduct(p_);
       pbar_ = p_;
-      p_.noalias() = Acl_[is].transpose() * pbar_;
+      p_.noalias() = Acl_[is].transpose().lazyProduct(pbar_);
     }
     Xh_.col(0).setZero();
     for (Index i = 0; i < N_; ++i) {
       const Stage& s = stage(i);
       if (i <= j) Uh_.col(i) = kk_.col(i); else Uh_.col(i).setZero();
-      Uh_.col(i).noalias() += K_[static_cast<std::size_t>(i)] * Xh_.col(i);
-      Xh_.col(i + 1).noalias() = s.A * Xh_.col(i);
-      Xh_.col(i + 1).noalias() += s.B * Uh_.col(i);
+      Uh_.col(i).noalias() += K_[static_cast<std::size_t>(i)].lazyProduct(Xh_.col(i));
+      Xh_.col(i + 1).noalias() = s.A.lazyProduct(Xh_.col(i));
+      Xh_.col(i + 1).noalias() += s.B.lazyProduct(Uh_.col(i));
     }
   }
 
   /// Bounds, the unconstrained minimiser z_u and its constraint values vu_.
   void refresh_vectors() {
     for (Index i = 0; i < N_; ++i)
-      Pc_.col(i).noalias() = P_[static_cast<std::size_t>(i + 1)] * stage(i).c;
+      Pc_.col(i).noalias() = P_[static_cast<std::size_t>(i + 1)].lazyProduct(stage(i).c);
     map_.read_bounds(qp_, bl_, bu_);
     inconsistent_bounds_ = (bl_.array() > bu_.array()).any();
     gradient_from_multipliers(false);
@@ -609,16 +624,16 @@ class Solver {
     double J = 0.0;
     for (Index i = 0; i < N_; ++i) {
       const Stage& s = stage(i);
-      tx_.noalias() = s.Q * X_.col(i);
-      tu_.noalias() = s.R * U_.col(i);
+      tx_.noalias() = s.Q.lazyProduct(X_.col(i));
+      tu_.noalias() = s.R.lazyProduct(U_.col(i));
       J += 0.5 * X_.col(i).dot(tx_) + s.q.dot(X_.col(i)) + 0.5 * U_.col(i).dot(tu_) +
            s.r.dot(U_.col(i));
       if (s.S.size() != 0) {
-        tu_.noalias() = s.S * X_.col(i);
+        tu_.noalias() = s.S.lazyProduct(X_.col(i));
         J += U_.col(i).dot(tu_);
       }
     }
-    tx_.noalias() = qp_.terminal.Q * X_.col(N_);
+    tx_.noalias() = qp_.terminal.Q.lazyProduct(X_.col(N_));
     return J + 0.5 * X_.col(N_).dot(tx_) + qp_.terminal.q.dot(X_.col(N_));
   }
 
@@ -633,7 +648,7 @@ class Solver {
   std::vector<Eigen::LLT<MatrixXd>> llt_;
   std::vector<MatrixXd> Acl_, Lb_, Rinv_;  ///< A + BK, −R̄⁻¹Bᵀ, −R̄⁻¹ per stage
   MatrixXd Pc_;                            ///< nx × Np, P_{i+1}cᵢ (vector data)
-  MatrixXd BtP_, AtP_, Rbar_, Pt_;
+  MatrixXd BtP_, AtP_, Rbar_, Pt_, Linv_;
   VectorXd p_, pbar_, tu_, tx_, gx_, gu_;
   MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
   // Dual active-set state (as in dense::Solver), over nc_ = Np·nu + m constraints.
