@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/detail/dual_active_set.hpp"
 #include "gpmpc/qp/sparse/model.hpp"
 #include "gpmpc/qp/sparse/results.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
@@ -90,23 +91,8 @@ class Solver {
     Uh_.setZero(nu_, N_);
     GX_.setZero(nx_, N_ + 1);
     GU_.setZero(nu_, N_);
-    bl_.resize(nc_);
-    bu_.resize(nc_);
-    vu_.resize(nc_);
-    v_.resize(nc_);
-    side_.assign(static_cast<std::size_t>(nc_), Side::inactive);
-    ignored_.assign(static_cast<std::size_t>(nc_), 0);
-    const Index cap = n_ + 1;
-    act_.assign(static_cast<std::size_t>(cap), 0);
-    Lt_.setZero(cap, cap);
-    Gw_.setZero(cap, cap);
-    gcol_.setZero(cap);
-    D_.setZero(cap);
-    lam_.setZero(cap);
-    lam_star_.setZero(cap);
-    p_dir_.setZero(cap);
-    z_.setZero(cap);
-    lnew_.setZero(cap);
+    Gw_.setZero(n_ + 1, n_ + 1);
+    das_.resize(nc_, n_);
     result_ = Result{};
     result_.u.setZero(nu_, N_);
     result_.x.setZero(nx_, N_ + 1);
@@ -180,8 +166,6 @@ class Solver {
 
  private:
   const Stage& stage(Index i) const { return qp_.stages[static_cast<std::size_t>(i)]; }
-  double bound(Index k, Side s) const { return s == Side::upper ? bu_[k] : bl_[k]; }
-  static double sign(Side s) { return s == Side::upper ? 1.0 : -1.0; }
 
   /// The vector data must have the sizes of setup and no NaN (bounds may be infinite).
   void check_vectors(const StageQp& qp) const {
@@ -320,15 +304,14 @@ class Solver {
     }
   }
 
-  /// Bounds, the unconstrained minimiser z_u and its constraint values vu_.
+  /// Bounds, the unconstrained minimiser z_u and its constraint values.
   void refresh_vectors() {
     for (Index i = 0; i < N_; ++i)
       Pc_.col(i).noalias() = P_[static_cast<std::size_t>(i + 1)].lazyProduct(stage(i).c);
-    map_.read_bounds(qp_, bl_, bu_);
-    inconsistent_bounds_ = (bl_.array() > bu_.array()).any();
+    map_.read_bounds(qp_, das_.lower, das_.upper);
     gradient_from_multipliers(false);
     solve_full();
-    for (Index k = 0; k < nc_; ++k) vu_[k] = map_.value(qp_, k, X_, U_);
+    for (Index k = 0; k < nc_; ++k) das_.vu[k] = map_.value(qp_, k, X_, U_);
   }
 
   /// GX_, GU_ = (q, r) (+ Σ yₖaₖ over the active set if with_active).
@@ -339,279 +322,77 @@ class Solver {
     }
     GX_.col(N_) = qp_.terminal.q;
     if (!with_active) return;
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = act_[static_cast<std::size_t>(c)];
-      map_.add_gradient(qp_, k, sign(side_[static_cast<std::size_t>(k)]) * lam_[c], GX_, GU_);
-    }
+    for (Index c = 0; c < das_.size(); ++c)
+      map_.add_gradient(qp_, das_.active(c), das_.signed_multiplier(c), GX_, GU_);
   }
 
-  /// New LDLᵀ row of constraint k at side s; appends it unless the pivot is (numerically) 0.
-  bool append(Index k, Side s) {
-    if (cached_ != k) {
-      solve_unit(k);
-      for (Index c = 0; c < q_; ++c)
-        gcol_[c] = map_.value(qp_, act_[static_cast<std::size_t>(c)], Xh_, Uh_);
-      gkk_ = map_.value(qp_, k, Xh_, Uh_);
-      cached_ = k;
-    }
-    const double sk = sign(s);
-    for (Index c = 0; c < q_; ++c)
-      z_[c] = sk * sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(c)])]) * gcol_[c];
-    double pivot = gkk_;
-    for (Index c = 0; c < q_; ++c) {
-      z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
-      lnew_[c] = z_[c] / D_[c];
-      pivot -= z_[c] * lnew_[c];
-    }
-    if (q_ >= n_ || !(pivot > settings_.singular_tolerance * gkk_)) return false;
-    Lt_.col(q_).head(q_) = lnew_.head(q_);
-    D_[q_] = pivot;
-    Gw_.col(q_).head(q_) = gcol_.head(q_);
-    Gw_.row(q_).head(q_) = gcol_.head(q_).transpose();
-    Gw_(q_, q_) = gkk_;
-    act_[static_cast<std::size_t>(q_)] = k;
-    side_[static_cast<std::size_t>(k)] = s;
-    ++q_;
-    cached_ = -1;
-    return true;
-  }
+  friend class detail::DualActiveSet;  // calls the backend functions below
 
-  /// Removes the active constraint at position r; refactorises the rows after it.
-  void remove(Index r) {
-    side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(r)])] = Side::inactive;
-    for (Index c = r; c + 1 < q_; ++c) {
-      act_[static_cast<std::size_t>(c)] = act_[static_cast<std::size_t>(c + 1)];
-      lam_[c] = lam_[c + 1];
-      gcol_[c] = gcol_[c + 1];  // keeps a cached Gram column aligned
-      Gw_.col(c).head(q_) = Gw_.col(c + 1).head(q_);
-    }
-    for (Index c = r; c + 1 < q_; ++c) Gw_.row(c).head(q_ - 1) = Gw_.row(c + 1).head(q_ - 1);
-    --q_;
-    for (Index c = r; c < q_; ++c) {
-      const double sk = sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(c)])]);
-      double pivot = Gw_(c, c);
-      for (Index t = 0; t < c; ++t) {
-        z_[t] = sk * sign(side_[static_cast<std::size_t>(act_[static_cast<std::size_t>(t)])]) *
-                Gw_(t, c);
-        z_[t] -= Lt_.col(t).head(t).dot(z_.head(t));
-        Lt_(t, c) = z_[t] / D_[t];
-        pivot -= z_[t] * Lt_(t, c);
-      }
-      D_[c] = pivot;
-    }
+  // Backend of the dual iteration (qp/detail/dual_active_set.hpp). A Gram column is one
+  // homogeneous Riccati solve with the gradient −aₖ; the Gram matrix of the active set is kept
+  // (Gw_), since its entries cannot be re-read from a precomputed matrix as in the dense solver.
+  void gram_column(Index k, VectorXd& col, double& gkk) {
+    solve_unit(k);
+    for (Index c = 0; c < das_.size(); ++c) col[c] = map_.value(qp_, das_.active(c), Xh_, Uh_);
+    gkk = map_.value(qp_, k, Xh_, Uh_);
   }
-
-  void solve_multipliers() {
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = act_[static_cast<std::size_t>(c)];
-      const Side s = side_[static_cast<std::size_t>(k)];
-      z_[c] = sign(s) * (vu_[k] - bound(k, s));
-    }
-    ldl_solve(lam_star_);
+  double gram(Index t, Index c) const { return Gw_(t, c); }
+  void appended(Index q, const VectorXd& col, double gkk) {
+    Gw_.col(q).head(q) = col.head(q);
+    Gw_.row(q).head(q) = col.head(q).transpose();
+    Gw_(q, q) = gkk;
   }
-
-  void ldl_solve(VectorXd& out) {
-    for (Index c = 0; c < q_; ++c) z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
-    for (Index c = q_ - 1; c >= 0; --c) {
-      double t = z_[c] / D_[c];
-      for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * out[r];
-      out[c] = t;
-    }
+  void removed(Index r, Index q) {
+    for (Index c = r; c + 1 < q; ++c) Gw_.col(c).head(q) = Gw_.col(c + 1).head(q);
+    for (Index c = r; c + 1 < q; ++c) Gw_.row(c).head(q - 1) = Gw_.row(c + 1).head(q - 1);
   }
-
-  /// (X_, U_) = z(λ) and, if wanted, the values of all constraints there.
-  void primal_from_multipliers(bool values) {
-    if (q_ == 0 && values) {
+  /// v = the values of all constraints at z(λ): one Riccati solve (none at λ = 0).
+  void constraint_values(VectorXd& v) {
+    if (das_.size() == 0) {
       gradient_from_multipliers(false);
       solve_full();
-      v_ = vu_;
+      v = das_.vu;
       return;
     }
+    primal();
+    for (Index k = 0; k < nc_; ++k) v[k] = map_.value(qp_, k, X_, U_);
+  }
+  /// (X_, U_) = z(λ).
+  void primal() {
     gradient_from_multipliers(true);
     solve_full();
-    if (values)
-      for (Index k = 0; k < nc_; ++k) v_[k] = map_.value(qp_, k, X_, U_);
   }
+  double constraint_value(Index k) const { return map_.value(qp_, k, X_, U_); }
 
-  Index most_violated(Side& side) const {
-    Index best = -1;
-    double worst = 0.0;
-    for (Index k = 0; k < nc_; ++k) {
-      const std::size_t ks = static_cast<std::size_t>(k);
-      if (side_[ks] != Side::inactive || ignored_[ks]) continue;
-      const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
-      const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
-      if (up > settings_.primal_tolerance && up > worst) {
-        worst = up;
-        best = k;
-        side = Side::upper;
-      }
-      if (lo > settings_.primal_tolerance && lo > worst) {
-        worst = lo;
-        best = k;
-        side = Side::lower;
-      }
-    }
-    return best;
-  }
-
-  bool ignored_violated() const {
-    for (Index k = 0; k < nc_; ++k) {
-      if (!ignored_[static_cast<std::size_t>(k)]) continue;
-      const double up = (v_[k] - bu_[k]) / (1.0 + std::abs(bu_[k]));
-      const double lo = (bl_[k] - v_[k]) / (1.0 + std::abs(bl_[k]));
-      if (std::max(up, lo) > 100.0 * settings_.primal_tolerance) return true;
-    }
-    return false;
-  }
-
-  /// The dual active-set iteration of dense::Solver::run, on the stage form.
   Status run(const ActiveSet* warm) {
     if (!is_set_up_) return result_.status = Status::not_set_up;
-    q_ = 0;
-    cached_ = -1;
-    std::fill(side_.begin(), side_.end(), Side::inactive);
-    std::fill(ignored_.begin(), ignored_.end(), 0);
-    int iterations = 0;
-    Index just_added = -1;
-    int resets = 0;
-    Status status = Status::optimal;
-    if (inconsistent_bounds_) {
-      status = Status::infeasible;
-    } else {
-      if (warm != nullptr) {
-        const Index nb = map_.bounds();
-        for (Index k = 0; k < nc_; ++k) {
-          const Side s = k < nb ? warm->bounds[static_cast<std::size_t>(k)]
-                                : warm->rows[static_cast<std::size_t>(k - nb)];
-          if (s == Side::inactive || !std::isfinite(bound(k, s)) || q_ >= n_) continue;
-          if (append(k, s)) lam_[q_ - 1] = 0.0;
-        }
-        cached_ = -1;
-      }
-      Index pending = -1;
-      Side pending_side = Side::inactive;
-      double pending_lam = 0.0;
-      for (;;) {
-        if (iterations >= settings_.max_iterations) {
-          status = Status::max_iterations;
-          break;
-        }
-        ++iterations;
-        const Index added_before = just_added;
-        just_added = -1;
-        if (pending < 0) {
-          solve_multipliers();
-          double lam_max = 0.0;
-          for (Index c = 0; c < q_; ++c) lam_max = std::max(lam_max, lam_star_[c]);
-          const double neg_tol = -settings_.dual_tolerance * (1.0 + lam_max);
-          Index blocking = -1;
-          double alpha = 1.0;
-          for (Index c = 0; c < q_; ++c) {
-            if (lam_star_[c] >= neg_tol) continue;
-            const double a = lam_[c] / (lam_[c] - lam_star_[c]);
-            if (blocking < 0 || a < alpha) {
-              alpha = a;
-              blocking = c;
-            }
-          }
-          if (blocking < 0) {
-            lam_.head(q_) = lam_star_.head(q_).cwiseMax(0.0);
-            primal_from_multipliers(true);
-            Side s = Side::inactive;
-            const Index k = most_violated(s);
-            if (k < 0) {
-              if (ignored_violated() && resets < 3) {
-                ++resets;
-                std::fill(ignored_.begin(), ignored_.end(), 0);
-                continue;
-              }
-              break;  // optimal
-            }
-            if (append(k, s)) {
-              lam_[q_ - 1] = 0.0;
-              just_added = k;
-            } else {
-              pending = k;
-              pending_side = s;
-              pending_lam = 0.0;
-            }
-          } else {
-            for (Index c = 0; c < q_; ++c) lam_[c] += alpha * (lam_star_[c] - lam_[c]);
-            if (act_[static_cast<std::size_t>(blocking)] == added_before && blocking == q_ - 1 &&
-                lam_[blocking] == 0.0)
-              ignored_[static_cast<std::size_t>(added_before)] = 1;
-            remove(blocking);
-          }
-        } else {
-          for (Index c = q_ - 1; c >= 0; --c) {
-            double t = -lnew_[c];
-            for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * p_dir_[r];
-            p_dir_[c] = t;
-          }
-          Index blocking = -1;
-          double alpha = 0.0;
-          for (Index c = 0; c < q_; ++c) {
-            if (!(p_dir_[c] < 0.0)) continue;
-            const double a = lam_[c] / -p_dir_[c];
-            if (blocking < 0 || a < alpha) {
-              alpha = a;
-              blocking = c;
-            }
-          }
-          if (blocking < 0) {
-            status = Status::infeasible;
-            break;
-          }
-          for (Index c = 0; c < q_; ++c) lam_[c] = std::max(0.0, lam_[c] + alpha * p_dir_[c]);
-          pending_lam += alpha;
-          remove(blocking);
-          if (append(pending, pending_side)) {
-            lam_[q_ - 1] = pending_lam;
-            pending = -1;
-          }
-        }
-      }
-    }
-    finish(status, iterations);
+    const Status status = das_.run(*this, warm, settings_);
+    finish(status);
     return status;
   }
 
-  /// Fills the result; two steps of iterative refinement on the active equalities.
-  void finish(Status status, int iterations) {
+  /// Fills the result at z(λ) (already at hand when the iteration ended optimal), after the
+  /// refinement of the active equalities.
+  void finish(Status status) {
     Result& r = result_;
     r.status = status;
-    r.iterations = iterations;
+    r.iterations = das_.iterations();
     std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
     std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
     const Index nb = map_.bounds();
-    primal_from_multipliers(false);
-    for (int step = 0; step < 2 && q_ > 0; ++step) {
-      double worst = 0.0;
-      for (Index c = 0; c < q_; ++c) {
-        const Index k = act_[static_cast<std::size_t>(c)];
-        const Side s = side_[static_cast<std::size_t>(k)];
-        const double b = bound(k, s);
-        z_[c] = sign(s) * (map_.value(qp_, k, X_, U_) - b);
-        worst = std::max(worst, std::abs(z_[c]) / (1.0 + std::abs(b)));
-      }
-      if (!(worst > 1e-3 * settings_.primal_tolerance)) break;
-      ldl_solve(p_dir_);
-      lam_.head(q_) += p_dir_.head(q_);
-      primal_from_multipliers(false);
-    }
+    if (!das_.values_current()) primal();
+    das_.refine(*this, settings_);
     r.y_bounds.setZero();
     r.y_rows.setZero();
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = act_[static_cast<std::size_t>(c)];
-      const Side s = side_[static_cast<std::size_t>(k)];
-      const double y = sign(s) * lam_[c];
+    for (Index c = 0; c < das_.size(); ++c) {
+      const Index k = das_.active(c);
+      const double y = das_.signed_multiplier(c);
       if (k < nb) {
         r.y_bounds[k] = y;
-        r.active.bounds[static_cast<std::size_t>(k)] = s;
+        r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
       } else {
         r.y_rows[k - nb] = y;
-        r.active.rows[static_cast<std::size_t>(k - nb)] = s;
+        r.active.rows[static_cast<std::size_t>(k - nb)] = das_.side(k);
       }
     }
     r.u = U_;
@@ -642,7 +423,6 @@ class Solver {
   ConstraintMap map_;
   Index nx_ = 0, nu_ = 0, N_ = 0, n_ = 0, nc_ = 0;
   bool is_set_up_ = false;
-  bool inconsistent_bounds_ = false;
   // Riccati factorisation, per stage.
   std::vector<MatrixXd> P_, K_, Sbar_;
   std::vector<Eigen::LLT<MatrixXd>> llt_;
@@ -651,16 +431,9 @@ class Solver {
   MatrixXd BtP_, AtP_, Rbar_, Pt_, Linv_;
   VectorXd p_, pbar_, tu_, tx_, gx_, gu_;
   MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
-  // Dual active-set state (as in dense::Solver), over nc_ = Np·nu + m constraints.
-  VectorXd bl_, bu_, vu_, v_;
-  std::vector<Side> side_;
-  std::vector<char> ignored_;
-  std::vector<Index> act_;
-  Index q_ = 0;
-  Index cached_ = -1;  ///< constraint whose Gram column is in gcol_/gkk_
-  double gkk_ = 0.0;
-  MatrixXd Lt_, Gw_;  ///< LDLᵀ factor (transposed) and Gram matrix of the active set
-  VectorXd gcol_, D_, lam_, lam_star_, p_dir_, z_, lnew_;
+  // Dual active-set state, over nc_ = Np·nu + m constraints.
+  detail::DualActiveSet das_;
+  MatrixXd Gw_;  ///< Gram matrix of the active set, in factor order
   Result result_;
 };
 
