@@ -18,21 +18,24 @@ using namespace gpmpc::qp;
 using bench::qarm_variants;
 using bench::vanderpol_variants;
 
-/// update(Change::vectors) + warm-started solve from the previous active set.
+/// The timed loop of every benchmark here: update(what) with the next variant, then a solve,
+/// warm-started from the previous solve's active set or cold. Counters: mean iterations and
+/// mean size of the optimal active set.
 template <class SolverT>
-void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
-  const std::vector<StageQp> variants = qarm_variants(state.range(0), 16);
+void update_and_solve(benchmark::State& state, const std::vector<StageQp>& variants,
+                      Change what, bool warm) {
   SolverT solver;
   solver.setup(variants[0]);
-  if (solver.solve() != Status::optimal) throw std::runtime_error("QArm QP not solved");
+  if (solver.solve() != Status::optimal) throw std::runtime_error("benchmark QP not solved");
   ActiveSet previous = solver.solution().active;
   std::size_t v = 0;
   long iterations = 0, active = 0, solves = 0;
   for (auto _ : state) {
-    solver.update(variants[v], Change::vectors);
+    solver.update(variants[v], what);
     v = (v + 1) % variants.size();
-    if (solver.solve(previous) != Status::optimal) state.SkipWithError("not optimal");
-    previous = solver.solution().active;
+    const Status status = warm ? solver.solve(previous) : solver.solve();
+    if (status != Status::optimal) state.SkipWithError("not optimal");
+    previous = solver.solution().active;  // same sizes: no allocation
     iterations += solver.solution().iterations;
     active += previous.size();
     ++solves;
@@ -41,81 +44,46 @@ void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
   state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
   state.counters["active"] = static_cast<double>(active) / static_cast<double>(solves);
 }
-BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
 
-/// update(Change::vectors) + cold solve.
+/// QArm, update(Change::vectors) + warm-started solve: an LPV-EM iteration with constant A, B.
+template <class SolverT>
+void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
+  update_and_solve<SolverT>(state, qarm_variants(state.range(0), 16), Change::vectors, true);
+}
+
+/// QArm, update(Change::vectors) + cold solve.
 template <class SolverT>
 void BM_QarmColdUpdateAndSolve(benchmark::State& state) {
-  const std::vector<StageQp> variants = qarm_variants(state.range(0), 16);
-  SolverT solver;
-  solver.setup(variants[0]);
-  std::size_t v = 0;
-  long iterations = 0, solves = 0;
-  for (auto _ : state) {
-    solver.update(variants[v], Change::vectors);
-    v = (v + 1) % variants.size();
-    if (solver.solve() != Status::optimal) state.SkipWithError("not optimal");
-    iterations += solver.solution().iterations;
-    ++solves;
-    benchmark::DoNotOptimize(solver.solution().u.data());
-  }
-  state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
+  update_and_solve<SolverT>(state, qarm_variants(state.range(0), 16), Change::vectors, false);
 }
-BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
 
-/// update(Change::all) (re-condensing + Gram matrix, or Riccati refactorisation) + warm solve:
-/// what an LPV iteration costs when A(p), B(p) change.
+/// QArm, update(Change::all) (re-condensing + Gram matrix, or Riccati refactorisation) + warm
+/// solve: what an LPV iteration costs when A(p), B(p) change.
 template <class SolverT>
 void BM_QarmFullUpdateAndSolve(benchmark::State& state) {
-  const std::vector<StageQp> variants = qarm_variants(state.range(0), 16);
-  SolverT solver;
-  solver.setup(variants[0]);
-  if (solver.solve() != Status::optimal) throw std::runtime_error("QArm QP not solved");
-  ActiveSet previous = solver.solution().active;
-  std::size_t v = 0;
-  for (auto _ : state) {
-    solver.update(variants[v], Change::all);
-    v = (v + 1) % variants.size();
-    if (solver.solve(previous) != Status::optimal) state.SkipWithError("not optimal");
-    previous = solver.solution().active;
-    benchmark::DoNotOptimize(solver.solution().u.data());
-  }
+  update_and_solve<SolverT>(state, qarm_variants(state.range(0), 16), Change::all, true);
 }
-BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
-BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
 
 /// Van der Pol size (nx = 2, nu = 1) with A(p) changing every iteration: update(Change::all)
 /// + warm solve, the LPV iteration of a nonlinear plant (issue 4 target: ≤ 30 µs at Np = 50).
 template <class SolverT>
 void BM_VanDerPolFullUpdateAndSolve(benchmark::State& state) {
-  const std::vector<StageQp> variants = vanderpol_variants(state.range(0), 16);
-  SolverT solver;
-  solver.setup(variants[0]);
-  if (solver.solve() != Status::optimal) throw std::runtime_error("Van der Pol QP not solved");
-  ActiveSet previous = solver.solution().active;
-  std::size_t v = 0;
-  long iterations = 0, active = 0, solves = 0;
-  for (auto _ : state) {
-    solver.update(variants[v], Change::all);
-    v = (v + 1) % variants.size();
-    if (solver.solve(previous) != Status::optimal) state.SkipWithError("not optimal");
-    previous = solver.solution().active;
-    iterations += solver.solution().iterations;
-    active += previous.size();
-    ++solves;
-    benchmark::DoNotOptimize(solver.solution().u.data());
-  }
-  state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
-  state.counters["active"] = static_cast<double>(active) / static_cast<double>(solves);
+  update_and_solve<SolverT>(state, vanderpol_variants(state.range(0), 16), Change::all, true);
 }
+
+// Dense then sparse per benchmark, so the output reads as a side-by-side table.
+BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, CondensingSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, RiccatiSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, CondensingSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, RiccatiSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, CondensingSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, RiccatiSolver)
+    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_VanDerPolFullUpdateAndSolve, CondensingSolver)
     ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_VanDerPolFullUpdateAndSolve, RiccatiSolver)

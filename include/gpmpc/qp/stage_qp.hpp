@@ -148,7 +148,11 @@ struct StageQp {
       fail(at, std::string(name) + " is " + std::to_string(M.rows()) + "×" +
                    std::to_string(M.cols()) + ", expected " + std::to_string(rows) + "×" +
                    std::to_string(cols));
-    if (!M.allFinite()) fail(at, std::string(name) + " has a NaN or infinite entry");
+    // A plain loop: Eigen's allFinite() (x − x == x − x) is several times slower on the tiny
+    // stage blocks, and validate() runs on every update(Change::all).
+    for (Index k = 0; k < M.size(); ++k)
+      if (!std::isfinite(M.data()[k]))
+        fail(at, std::string(name) + " has a NaN or infinite entry");
   }
   static void vec(const std::string& at, const char* name, const VectorXd& v, Index size,
                   bool infinite_ok) {
