@@ -1,17 +1,8 @@
 // Tests of the qp/ layer: stage-structured problem, condensing, dense dual active-set solver,
 // QP files. Optimality is checked through the KKT conditions, independently of the solver.
 
-// Every Eigen heap allocation inside a guarded region must fail the test, in Release too:
-// EIGEN_RUNTIME_NO_MALLOC turns allocations into eigen_assert failures, and eigen_assert is
-// made active (and reporting) here. Must precede every Eigen include.
-#include <cstdio>
-#include <cstdlib>
-void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int line);
-#define EIGEN_RUNTIME_NO_MALLOC
-#define eigen_assert(x)                                                    \
-  do {                                                                     \
-    if (!(x)) ::gpmpc_qp_test_eigen_assert_failed(#x, __FILE__, __LINE__); \
-  } while (false)
+// Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 
 #include <gtest/gtest.h>
 
@@ -30,12 +21,8 @@ void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int l
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
-
-void gpmpc_qp_test_eigen_assert_failed(const char* what, const char* file, int line) {
-  std::fprintf(stderr, "eigen_assert failed: %s at %s:%d\n", what, file, line);
-  std::abort();
-}
 
 namespace gpmpc::qp {
 namespace {
@@ -54,39 +41,8 @@ class NoAllocationScope {
   long count() const { return test::stop_counting_allocations(); }
 };
 
-double inf_norm(const VectorXd& v) { return v.size() == 0 ? 0.0 : v.cwiseAbs().maxCoeff(); }
-
-/// KKT conditions of a dense QP at (x, y), relative tolerance tol:
-/// stationarity Hx + f + Aᵀy_rows + y_bounds = 0, primal feasibility, dual sign (y > 0 only at
-/// the upper side, y < 0 only at the lower side) and complementarity.
-::testing::AssertionResult kkt_holds(const dense::Qp& qp, const VectorXd& x,
-                                     const VectorXd& y_bounds, const VectorXd& y_rows,
-                                     double tol) {
-  std::ostringstream err;
-  const VectorXd Hx = qp.H * x, Aty = qp.A.transpose() * y_rows;
-  const VectorXd grad = Hx + qp.f + Aty + y_bounds;
-  const double scale =
-      1.0 + std::max({inf_norm(Hx), inf_norm(qp.f), inf_norm(Aty), inf_norm(y_bounds)});
-  if (inf_norm(grad) > tol * scale)
-    err << "stationarity residual " << inf_norm(grad) << " (scale " << scale << "); ";
-  const double yscale = 1.0 + std::max(inf_norm(y_bounds), inf_norm(y_rows));
-  auto check = [&](const char* what, Index i, double v, double lo, double up, double y) {
-    const double tl = tol * (1.0 + std::abs(lo)), tu = tol * (1.0 + std::abs(up));
-    if (v < lo - tl || v > up + tu)
-      err << what << " " << i << " infeasible: " << lo << " <= " << v << " <= " << up << "; ";
-    if (y > tol * yscale && !(std::abs(v - up) <= tu))
-      err << what << " " << i << " has y = " << y << " > 0 but is not at its upper bound (gap "
-          << up - v << "); ";
-    if (y < -tol * yscale && !(std::abs(v - lo) <= tl))
-      err << what << " " << i << " has y = " << y << " < 0 but is not at its lower bound (gap "
-          << v - lo << "); ";
-  };
-  const VectorXd Ax = qp.A * x;
-  for (Index i = 0; i < qp.n(); ++i) check("bound", i, x[i], qp.lb[i], qp.ub[i], y_bounds[i]);
-  for (Index i = 0; i < qp.m(); ++i) check("row", i, Ax[i], qp.lower[i], qp.upper[i], y_rows[i]);
-  if (err.str().empty()) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << err.str();
-}
+using test::inf_norm;
+using test::kkt_holds;
 
 ::testing::AssertionResult kkt_holds(const dense::Qp& qp, const dense::Result& r, double tol) {
   return kkt_holds(qp, r.x, r.y_bounds, r.y_rows, tol);
@@ -528,10 +484,7 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
   ActiveSet previous = solver.result().active;
   std::normal_distribution<double> n01(0.0, 1.0);
   for (int it = 0; it < 5; ++it) {
-    for (Stage& s : p.stages) {
-      for (Index k = 0; k < p.nx; ++k) s.c[k] = 1e-3 * n01(rng);
-      s.u_upper.setConstant(10.0 - 0.2 * std::abs(n01(rng)));
-    }
+    test::perturb_lpv_vectors(rng, n01, p, 1e-3, 0.2);
     {
       NoAllocationScope guard;
       condenser.update_vectors(p, d);
@@ -556,10 +509,7 @@ TEST(StageSolver, CondensingSolverThroughTheInterfaceWarmStartsWithoutAllocating
   ActiveSet previous = solver.solution().active;
   std::normal_distribution<double> n01(0.0, 1.0);
   for (int it = 0; it < 4; ++it) {
-    for (Stage& s : p.stages) {
-      for (Index k = 0; k < p.nx; ++k) s.c[k] = 1e-2 * n01(rng);
-      s.u_upper.setConstant(10.0 - 0.3 * std::abs(n01(rng)));
-    }
+    test::perturb_lpv_vectors(rng, n01, p, 1e-2, 0.3);
     {
       NoAllocationScope guard;
       solver.update(p, Change::vectors);

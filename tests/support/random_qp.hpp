@@ -204,4 +204,15 @@ inline qp::StageQp qarm_stage_qp(std::mt19937_64& rng, Index N = 50) {
   return p;
 }
 
+/// Changes a qarm_stage_qp() problem as one LPV-EM iteration does: every c_i drawn anew
+/// (c_scale·N(0, 1) per component, the frozen GP mean) and every input upper bound tightened to
+/// 10 − tighten·|N(0, 1)|. Draws from `n01` so that a caller's sequence continues unchanged.
+inline void perturb_lpv_vectors(std::mt19937_64& rng, std::normal_distribution<double>& n01,
+                                qp::StageQp& p, double c_scale, double tighten) {
+  for (qp::Stage& s : p.stages) {
+    for (Index k = 0; k < p.nx; ++k) s.c[k] = c_scale * n01(rng);
+    s.u_upper.setConstant(10.0 - tighten * std::abs(n01(rng)));
+  }
+}
+
 }  // namespace gpmpc::test
