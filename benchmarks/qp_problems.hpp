@@ -31,31 +31,13 @@ inline std::vector<qp::StageQp> qarm_variants(Index N, int count) {
   return out;
 }
 
-/// Variants of a Van der Pol problem (nx = 2, nu = 1, Ts = 0.02, |u| ≤ 3) whose A(p) changes
-/// every iteration: each stage's A is the Euler-discretised Jacobian of ẋ1 = x2,
-/// ẋ2 = (1 − x1²)x2 − x1 + u at a random scheduling point near x1 = 2.
+/// Variants of the Van der Pol problem of test::vanderpol_stage_qp (nx = 2, nu = 1): A(p)
+/// differs between all of them, as when the scheduling moves every LPV iteration.
 inline std::vector<qp::StageQp> vanderpol_variants(Index N, int count) {
   std::mt19937_64 rng(7);
-  const Index nx = 2, nu = 1;
-  const double Ts = 0.02;
   std::normal_distribution<double> n01(0.0, 1.0);
   std::vector<qp::StageQp> out;
-  for (int v = 0; v < count; ++v) {
-    qp::StageQp p = qp::StageQp::sized(nx, nu, N);
-    p.x0 << 2.0, 0.0;
-    for (qp::Stage& s : p.stages) {
-      const double x1 = 2.0 + 0.5 * n01(rng), x2 = 0.5 * n01(rng);
-      s.A << 1.0, Ts, Ts * (-2.0 * x1 * x2 - 1.0), 1.0 + Ts * (1.0 - x1 * x1);
-      s.B << 0.0, Ts;
-      s.c << 0.0, Ts * 0.01 * n01(rng);
-      s.Q = MatrixXd::Identity(nx, nx);
-      s.R = 0.1 * MatrixXd::Identity(nu, nu);
-      s.u_lower.setConstant(-3.0);
-      s.u_upper.setConstant(3.0);
-    }
-    p.terminal.Q = 10.0 * MatrixXd::Identity(nx, nx);
-    out.push_back(p);
-  }
+  for (int v = 0; v < count; ++v) out.push_back(test::vanderpol_stage_qp(rng, n01, N));
   return out;
 }
 

@@ -412,5 +412,32 @@ TEST(SparseSolver, QarmWarmStartedLoopDoesNotAllocateAndMatchesDense) {
   EXPECT_LE(inf_norm(fresh.solution().u - solver.solution().u), 1e-9);
 }
 
+// A(p) changing every LPV iteration (Van der Pol size): update(Change::all) refactorises in the
+// storage of setup, so the whole update + warm solve does not allocate either, and it solves
+// the new problem as a fresh setup does.
+TEST(SparseSolver, TimeVaryingDynamicsUpdateAllDoesNotAllocate) {
+  std::mt19937_64 rng(2027);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  RiccatiSolver solver;
+  solver.setup(test::vanderpol_stage_qp(rng, n01));
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  ActiveSet previous = solver.solution().active;
+  for (int it = 0; it < 4; ++it) {
+    const StageQp p = test::vanderpol_stage_qp(rng, n01);  // allocates: outside the guard
+    {
+      NoAllocationScope guard;
+      solver.update(p, Change::all);
+      ASSERT_EQ(solver.solve(previous), Status::optimal);
+      EXPECT_EQ(guard.count(), 0);
+    }
+    RiccatiSolver fresh;
+    fresh.setup(p);
+    ASSERT_EQ(fresh.solve(), Status::optimal);
+    const VectorXd& u = fresh.solution().u;
+    EXPECT_LE(inf_norm(solver.solution().u - u), 1e-9 * (1.0 + inf_norm(u)));
+    previous = solver.solution().active;
+  }
+}
+
 }  // namespace
 }  // namespace gpmpc::qp

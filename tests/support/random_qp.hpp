@@ -204,6 +204,30 @@ inline qp::StageQp qarm_stage_qp(std::mt19937_64& rng, Index N = 50) {
   return p;
 }
 
+/// Van der Pol-size problem as LPV-MPC builds it for ẋ1 = x2, ẋ2 = (1 − x1²)x2 − x1 + u
+/// (nx = 2, nu = 1, Ts = 0.02, x0 = (2, 0), |u| ≤ 3): every A_i is the Euler-discretised
+/// Jacobian at a random scheduling point near x1 = 2, so each call gives a new A(p). Draws
+/// from `n01` so that a caller's sequence continues unchanged.
+inline qp::StageQp vanderpol_stage_qp(std::mt19937_64& rng, std::normal_distribution<double>& n01,
+                                      Index N = 50) {
+  const Index nx = 2, nu = 1;
+  const double Ts = 0.02;
+  qp::StageQp p = qp::StageQp::sized(nx, nu, N);
+  p.x0 << 2.0, 0.0;
+  for (qp::Stage& s : p.stages) {
+    const double x1 = 2.0 + 0.5 * n01(rng), x2 = 0.5 * n01(rng);
+    s.A << 1.0, Ts, Ts * (-2.0 * x1 * x2 - 1.0), 1.0 + Ts * (1.0 - x1 * x1);
+    s.B << 0.0, Ts;
+    s.c << 0.0, Ts * 0.01 * n01(rng);
+    s.Q = MatrixXd::Identity(nx, nx);
+    s.R = 0.1 * MatrixXd::Identity(nu, nu);
+    s.u_lower.setConstant(-3.0);
+    s.u_upper.setConstant(3.0);
+  }
+  p.terminal.Q = 10.0 * MatrixXd::Identity(nx, nx);
+  return p;
+}
+
 /// Changes a qarm_stage_qp() problem as one LPV-EM iteration does: every c_i drawn anew
 /// (c_scale·N(0, 1) per component, the frozen GP mean) and every input upper bound tightened to
 /// 10 − tighten·|N(0, 1)|. Draws from `n01` so that a caller's sequence continues unchanged.
