@@ -14,35 +14,6 @@ namespace gpmpc {
 namespace {
 using namespace gpmpc::test;
 
-struct LinearCase {
-  MatrixXd a{(MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished()};
-  MatrixXd b{(MatrixXd(2, 1) << 0.005, 0.1).finished()};
-  Index np = 15;
-  GpSystem system{linear_dynamics(a, b)};
-  MpcProblem problem{system, np};
-  MatrixXd q{(MatrixXd(2, 2) << 10.0, 0.0, 0.0, 1.0).finished()};
-  MatrixXd r{MatrixXd::Constant(1, 1, 0.1)};
-  VectorXd x0{(VectorXd(2) << 1.0, -0.5).finished()};
-  MatrixXd reference{MatrixXd::Zero(2, 15)};
-
-  LinearCase() {
-    problem.set_weights(q, r);
-    for (Index i = 0; i < np; ++i) reference(0, i) = 0.5 * std::sin(0.3 * double(i));
-  }
-  // The unconstrained LTI-MPC solution from the batch form, built independently.
-  VectorXd lq_solution() const {
-    const LinearBatch batch(a, b, np);
-    MatrixXd qbar = MatrixXd::Zero(2 * np, 2 * np), rbar = MatrixXd::Zero(np, np);
-    for (Index i = 0; i < np; ++i) {
-      qbar.block(2 * i, 2 * i, 2, 2) = q;
-      rbar(i, i) = r(0, 0);
-    }
-    const VectorXd ref = Eigen::Map<const VectorXd>(reference.data(), 2 * np);
-    const MatrixXd h = batch.gamma.transpose() * qbar * batch.gamma + rbar;
-    return h.llt().solve(batch.gamma.transpose() * qbar * (ref - batch.phi * x0));
-  }
-};
-
 VectorXd flat(const MatrixXd& m) { return Eigen::Map<const VectorXd>(m.data(), m.size()); }
 
 TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {

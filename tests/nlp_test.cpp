@@ -4,6 +4,8 @@
 
 #include <random>
 
+#include <Eigen/Eigenvalues>
+
 #include "gpmpc/mpc/nlp.hpp"
 #include "support/mpc_setups.hpp"
 
@@ -54,6 +56,42 @@ TEST_P(NlpDerivatives, GradientAndJacobianMatchCentralDifferences) {
 INSTANTIATE_TEST_SUITE_P(Methods, NlpDerivatives,
                          ::testing::Values(MomentMethod::taylor, MomentMethod::exact,
                                            MomentMethod::mean_equivalent));
+
+
+TEST(NlpGaussNewton, IsTheExactHessianOfALinearTrackingProblem) {
+  // Without GP the mean dynamics are linear in U and the cost (20) is quadratic, so the
+  // Gauss–Newton Hessian must equal the Hessian of the condensed QP built from the batch form.
+  LinearCase c;
+  GpMpcNlp nlp(c.problem, MomentMethod::exact);
+  nlp.set_data(c.x0, c.reference);
+  std::mt19937_64 rng(5);
+  const VectorXd u = random_vector(rng, c.np, 1.0);
+  double cost = 0;
+  VectorXd grad;
+  ASSERT_EQ(nlp.evaluate(u, cost, &grad), PropagationStatus::success);
+  MatrixXd gn, h;
+  VectorXd lin;
+  nlp.gauss_newton_hessian(gn);
+  c.condensed(h, lin);
+  EXPECT_LT((gn - h).cwiseAbs().maxCoeff(), 1e-10 * h.cwiseAbs().maxCoeff());
+  EXPECT_LT((grad - (h * u - lin)).cwiseAbs().maxCoeff(), 1e-9 * lin.cwiseAbs().maxCoeff());
+}
+
+TEST(NlpGaussNewton, IsSymmetricPositiveDefiniteOnTheGpProblem) {
+  VanDerPolSetup setup(11, 8);
+  GpMpcNlp nlp(setup.problem, MomentMethod::exact);
+  nlp.set_data((VectorXd(2) << 0.5, -0.3).finished(), MatrixXd::Ones(2, 8));
+  std::mt19937_64 rng(6);
+  double cost = 0;
+  VectorXd grad;
+  ASSERT_EQ(nlp.evaluate(random_vector(rng, 8, 1.0), cost, &grad), PropagationStatus::success);
+  MatrixXd gn;
+  nlp.gauss_newton_hessian(gn);
+  EXPECT_LT((gn - gn.transpose()).cwiseAbs().maxCoeff(), 1e-12 * gn.cwiseAbs().maxCoeff());
+  // ≥ 2R: the input term alone contributes 2R on the diagonal blocks.
+  const double r = setup.problem.input_weight()(0, 0);
+  EXPECT_GE(Eigen::SelfAdjointEigenSolver<MatrixXd>(gn).eigenvalues().minCoeff(), 2 * r * (1 - 1e-12));
+}
 
 }  // namespace
 }  // namespace gpmpc

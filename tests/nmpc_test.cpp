@@ -12,35 +12,6 @@ namespace gpmpc {
 namespace {
 using namespace gpmpc::test;
 
-struct LinearCase {
-  MatrixXd a{(MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished()};
-  MatrixXd b{(MatrixXd(2, 1) << 0.005, 0.1).finished()};
-  Index np = 15;
-  GpSystem system{linear_dynamics(a, b)};
-  MpcProblem problem{system, np};
-  MatrixXd q{(MatrixXd(2, 2) << 10.0, 0.0, 0.0, 1.0).finished()};
-  MatrixXd r{MatrixXd::Constant(1, 1, 0.1)};
-  VectorXd x0{(VectorXd(2) << 1.0, -0.5).finished()};
-  MatrixXd reference{MatrixXd::Zero(2, 15)};
-
-  LinearCase() {
-    problem.set_weights(q, r);
-    for (Index i = 0; i < np; ++i) reference(0, i) = 0.5 * std::sin(0.3 * double(i));
-  }
-  // The condensed QP ½UᵀHU − bᵀU (up to a constant) of the cost (20), built independently.
-  void condensed(MatrixXd& h, VectorXd& lin) const {
-    const LinearBatch batch(a, b, np);
-    MatrixXd qbar = MatrixXd::Zero(2 * np, 2 * np), rbar = MatrixXd::Zero(np, np);
-    for (Index i = 0; i < np; ++i) {
-      qbar.block(2 * i, 2 * i, 2, 2) = q;
-      rbar.block(i, i, 1, 1) = r;
-    }
-    const VectorXd ref = Eigen::Map<const VectorXd>(reference.data(), 2 * np);
-    h = 2 * (batch.gamma.transpose() * qbar * batch.gamma + rbar);
-    lin = 2 * batch.gamma.transpose() * qbar * (ref - batch.phi * x0);
-  }
-};
-
 NmpcSettings tight() {
   NmpcSettings s;
   s.tolerance = 1e-10;
@@ -61,6 +32,19 @@ TEST(Nmpc, LinearSystemWithoutGpGivesTheLqSolution) {
   EXPECT_LT((u - lq).cwiseAbs().maxCoeff(), 1e-6);
   EXPECT_DOUBLE_EQ(result.input[0], result.plan(0, 0));
   EXPECT_GT(result.iterations, 0);
+}
+
+TEST(Nmpc, GaussNewtonSolvesTheLinearProblemInAFewIterations) {
+  // The Gauss–Newton Hessian is exact here (nlp_test): Ipopt's Newton steps on a QP.
+  LinearCase c;
+  NmpcSettings settings = tight();
+  settings.hessian = NmpcHessian::gauss_newton;
+  NmpcController nmpc(c.problem, settings);
+  const NmpcResult result = nmpc.solve(c.x0, c.reference);
+  ASSERT_EQ(result.status, NmpcStatus::success) << result.solver_message;
+  const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
+  EXPECT_LT((u - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LE(result.iterations, 3);
 }
 
 TEST(Nmpc, ActiveInputBoundsSatisfyTheKktConditions) {

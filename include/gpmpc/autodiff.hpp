@@ -26,9 +26,16 @@ using Jet = Eigen::AutoDiffScalar<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kM
 /// (of the nominal model) must itself be differentiated, as in the NMPC reference.
 using AutoDiff2 = Eigen::AutoDiffScalar<VectorX<AutoDiff>>;
 
+/// Second-order scalar with inline storage: a Jet whose entries are Jets. It differentiates
+/// the nominal model's Jacobian when the propagation itself runs in Jet (the NMPC's stage
+/// derivatives when a stage has at most kMaxJetVariables variables), without allocating.
+using Jet2 =
+    Eigen::AutoDiffScalar<Eigen::Matrix<Jet, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
+
 /// The scalar in which the Jacobian of f is taken when the propagation runs in `Scalar`.
 template <typename Scalar> struct JacobianScalar;
 template <> struct JacobianScalar<double> { using type = Jet; };
+template <> struct JacobianScalar<Jet> { using type = Jet2; };
 template <> struct JacobianScalar<AutoDiff> { using type = AutoDiff2; };
 
 /// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)

@@ -33,7 +33,8 @@ constexpr double kIpoptInfinity = 1e19;  // Ipopt's default nlp_upper_bound_inf
 /// g and ∂g at the same x in turn) and cached until x changes.
 class IpoptProgram : public Ipopt::TNLP {
  public:
-  IpoptProgram(GpMpcNlp& nlp, const VectorXd& start) : nlp_(nlp), start_(start) {
+  IpoptProgram(GpMpcNlp& nlp, const VectorXd& start, NmpcHessian hessian)
+      : nlp_(nlp), start_(start), hessian_(hessian) {
     upper_ = nlp.constraint_upper_bounds();
     for (Index r = 0; r < upper_.size(); ++r)
       if (!(upper_[r] < kIpoptInfinity)) upper_[r] = kIpoptInfinity;
@@ -44,7 +45,8 @@ class IpoptProgram : public Ipopt::TNLP {
     n = Ipopt::Index(nlp_.num_variables());
     m = Ipopt::Index(nlp_.num_constraints());
     nnz_jac_g = n * m;  // dense: stage i's rows depend on all earlier inputs
-    nnz_h_lag = 0;      // L-BFGS
+    // Gauss–Newton: the dense lower triangle; L-BFGS: none.
+    nnz_h_lag = hessian_ == NmpcHessian::gauss_newton ? n * (n + 1) / 2 : 0;
     index_style = C_STYLE;
     return true;
   }
@@ -70,7 +72,7 @@ class IpoptProgram : public Ipopt::TNLP {
   }
   bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x,
                    Ipopt::Number* grad) override {
-    if (!update(n, x, new_x)) return false;
+    if (!update(n, x, new_x, /*derivatives=*/true)) return false;
     Eigen::Map<VectorXd>(grad, n) = gradient_;
     return true;
   }
@@ -89,10 +91,30 @@ class IpoptProgram : public Ipopt::TNLP {
         for (Ipopt::Index c = 0; c < n; ++c, ++e) rows[e] = r, cols[e] = c;
       return true;
     }
-    if (!update(n, x, new_x)) return false;
+    if (!update(n, x, new_x, /*derivatives=*/true)) return false;
     Ipopt::Index e = 0;
     for (Ipopt::Index r = 0; r < m; ++r)
       for (Ipopt::Index c = 0; c < n; ++c, ++e) values[e] = jacobian_(r, c);
+    return true;
+  }
+
+  // obj_factor · H_GN: the constraints' curvature is left out, like the model's (the
+  // multipliers λ are not used).
+  bool eval_h(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number obj_factor,
+              Ipopt::Index, const Ipopt::Number*, bool, Ipopt::Index, Ipopt::Index* rows,
+              Ipopt::Index* cols, Ipopt::Number* values) override {
+    if (hessian_ != NmpcHessian::gauss_newton) return false;
+    if (!values) {
+      Ipopt::Index e = 0;
+      for (Ipopt::Index r = 0; r < n; ++r)
+        for (Ipopt::Index c = 0; c <= r; ++c, ++e) rows[e] = r, cols[e] = c;
+      return true;
+    }
+    if (!update(n, x, new_x, /*derivatives=*/true)) return false;
+    nlp_.gauss_newton_hessian(hessian_matrix_);
+    Ipopt::Index e = 0;
+    for (Ipopt::Index r = 0; r < n; ++r)
+      for (Ipopt::Index c = 0; c <= r; ++c, ++e) values[e] = obj_factor * hessian_matrix_(r, c);
     return true;
   }
 
@@ -110,21 +132,32 @@ class IpoptProgram : public Ipopt::TNLP {
   Ipopt::SolverReturn solver_return_ = Ipopt::INTERNAL_ERROR;
 
  private:
-  bool update(Ipopt::Index n, const Ipopt::Number* x, bool new_x) {
+  // Values (f, g) at a point are computed on the first request, derivatives (∇f, ∂g, and
+  // with them the sensitivities the Hessian uses) only when Ipopt asks for them: a trial
+  // point the line search rejects costs one propagation, not the AD sweep.
+  bool update(Ipopt::Index n, const Ipopt::Number* x, bool new_x, bool derivatives = false) {
     const Eigen::Map<const VectorXd> u(x, n);
-    if (!new_x && valid_ && u == point_) return true;
-    point_ = u;
-    valid_ = nlp_.evaluate(u, cost_, &gradient_, &g_, &jacobian_) == PropagationStatus::success &&
-             std::isfinite(cost_) && gradient_.allFinite() && g_.allFinite() &&
-             jacobian_.allFinite();
+    if (new_x || point_.size() != n || u != point_) {
+      point_ = u;
+      has_values_ = has_derivatives_ = false;
+    }
+    if (has_derivatives_ || (has_values_ && !derivatives)) return valid_;
+    valid_ = derivatives ? nlp_.evaluate(u, cost_, &gradient_, &g_, &jacobian_) ==
+                                   PropagationStatus::success &&
+                               gradient_.allFinite() && jacobian_.allFinite()
+                         : nlp_.evaluate(u, cost_, nullptr, &g_) == PropagationStatus::success;
+    valid_ = valid_ && std::isfinite(cost_) && g_.allFinite();
+    has_values_ = true;
+    has_derivatives_ = derivatives;
     return valid_;  // false: Ipopt treats it as an evaluation error and backtracks
   }
 
   GpMpcNlp& nlp_;
   VectorXd start_, upper_, point_, gradient_, g_;
-  MatrixXd jacobian_;
+  NmpcHessian hessian_;
+  MatrixXd jacobian_, hessian_matrix_;
   double cost_ = 0;
-  bool valid_ = false;
+  bool valid_ = false, has_values_ = false, has_derivatives_ = false;
 };
 
 NmpcStatus status_of(Ipopt::ApplicationReturnStatus s) {
@@ -192,7 +225,10 @@ struct NmpcController::Impl {
   }
 
   void configure() {
-    app->Options()->SetStringValue("hessian_approximation", "limited-memory");
+    app->Options()->SetStringValue("hessian_approximation",
+                                   settings.hessian == NmpcHessian::gauss_newton
+                                       ? "exact"
+                                       : "limited-memory");
     app->Options()->SetStringValue("sb", "yes");  // no banner
     app->Options()->SetIntegerValue("max_iter", settings.max_iterations);
     app->Options()->SetIntegerValue("print_level", settings.print_level);
@@ -276,7 +312,7 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
   }
 
   const VectorXd start_point = Eigen::Map<const VectorXd>(s.plan.data(), s.plan.size());
-  Ipopt::SmartPtr<IpoptProgram> program = new IpoptProgram(s.nlp, start_point);
+  Ipopt::SmartPtr<IpoptProgram> program = new IpoptProgram(s.nlp, start_point, s.settings.hessian);
   const Ipopt::ApplicationReturnStatus ipopt_status = s.app->OptimizeTNLP(program);
   result.status = status_of(ipopt_status);
   result.solver_message = name_of(ipopt_status);

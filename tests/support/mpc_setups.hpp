@@ -1,10 +1,13 @@
 /// \file
 /// Small GP-MPC problems shared by the NMPC and LPV tests: a Van der Pol oscillator whose GP
-/// sees (x2, u), and a discrete double-integrator-like linear system without GP.
+/// sees (x2, u), and a discrete double-integrator-like linear system without GP (with its
+/// independently built LQ solution).
 #pragma once
 
 #include <memory>
 #include <random>
+
+#include <Eigen/Cholesky>
 
 #include "gpmpc/mpc/problem.hpp"
 #include "support/random_models.hpp"
@@ -77,6 +80,44 @@ struct LinearBatch {
         gamma.block(i * nx, j * nu, nx, nu) = aij * b;
       }
     }
+  }
+};
+
+/// A double integrator-like linear system without GP, its tracking problem over Np = 15, and
+/// the condensed QP of its cost built independently of the propagation (the LQ solution).
+struct LinearCase {
+  MatrixXd a{(MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished()};
+  MatrixXd b{(MatrixXd(2, 1) << 0.005, 0.1).finished()};
+  Index np = 15;
+  GpSystem system{linear_dynamics(a, b)};
+  MpcProblem problem{system, np};
+  MatrixXd q{(MatrixXd(2, 2) << 10.0, 0.0, 0.0, 1.0).finished()};
+  MatrixXd r{MatrixXd::Constant(1, 1, 0.1)};
+  VectorXd x0{(VectorXd(2) << 1.0, -0.5).finished()};
+  MatrixXd reference{MatrixXd::Zero(2, 15)};
+
+  LinearCase() {
+    problem.set_weights(q, r);
+    for (Index i = 0; i < np; ++i) reference(0, i) = 0.5 * std::sin(0.3 * double(i));
+  }
+  /// The cost (20) as ½UᵀHU − linᵀU + const, from the batch form.
+  void condensed(MatrixXd& h, VectorXd& lin) const {
+    const LinearBatch batch(a, b, np);
+    MatrixXd qbar = MatrixXd::Zero(2 * np, 2 * np), rbar = MatrixXd::Zero(np, np);
+    for (Index i = 0; i < np; ++i) {
+      qbar.block(2 * i, 2 * i, 2, 2) = q;
+      rbar.block(i, i, 1, 1) = r;
+    }
+    const VectorXd ref = Eigen::Map<const VectorXd>(reference.data(), 2 * np);
+    h = 2 * (batch.gamma.transpose() * qbar * batch.gamma + rbar);
+    lin = 2 * batch.gamma.transpose() * qbar * (ref - batch.phi * x0);
+  }
+  /// The unconstrained LTI-MPC solution U* = H⁻¹ lin.
+  VectorXd lq_solution() const {
+    MatrixXd h;
+    VectorXd lin;
+    condensed(h, lin);
+    return h.llt().solve(lin);
   }
 };
 

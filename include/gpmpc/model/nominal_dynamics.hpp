@@ -23,7 +23,7 @@ namespace gpmpc {
 ///   NominalDynamics dynamics(2, 1, f);
 /// \endcode
 /// `x_next` arrives sized nx. f is instantiated for `double`, `Jet` (real-time Jacobians),
-/// `AutoDiff` and `AutoDiff2` (the NMPC reference's derivatives); it must not resize its
+/// `Jet2`, `AutoDiff` and `AutoDiff2` (the NMPC reference's derivatives); it must not resize its
 /// arguments, and allocates nothing unless it builds temporaries itself. Its Jacobian
 /// [∂f/∂x  ∂f/∂u] comes from forward-mode AD with inline-stored derivatives (no allocation),
 /// unless an analytic Jacobian is supplied with set_jacobian().
@@ -49,6 +49,7 @@ class NominalDynamics {
                                   std::to_string(kMaxJetVariables));
     f_double_ = f;
     f_jet_ = f;
+    f_jet2_ = f;
     f_autodiff_ = f;
     f_autodiff2_ = std::move(f);
   }
@@ -60,12 +61,13 @@ class NominalDynamics {
   Index state_dim() const { return nx_; }  ///< nx
   Index input_dim() const { return nu_; }  ///< nu
 
-  /// x_next = f(x, u) in any supported scalar (double, Jet, AutoDiff, AutoDiff2).
+  /// x_next = f(x, u) in any supported scalar (double, Jet, Jet2, AutoDiff, AutoDiff2).
   template <typename Scalar>
   void evaluate(const VectorX<Scalar>& x, const VectorX<Scalar>& u,
                 VectorX<Scalar>& x_next) const {
     if constexpr (std::is_same_v<Scalar, double>) f_double_(x, u, x_next);
     else if constexpr (std::is_same_v<Scalar, Jet>) f_jet_(x, u, x_next);
+    else if constexpr (std::is_same_v<Scalar, Jet2>) f_jet2_(x, u, x_next);
     else if constexpr (std::is_same_v<Scalar, AutoDiff>) f_autodiff_(x, u, x_next);
     else if constexpr (std::is_same_v<Scalar, AutoDiff2>) f_autodiff2_(x, u, x_next);
     else static_assert(sizeof(Scalar) == 0, "NominalDynamics: unsupported scalar type");
@@ -76,14 +78,15 @@ class NominalDynamics {
   Index nx_ = 0, nu_ = 0;
   Function<double> f_double_;
   Function<Jet> f_jet_;
+  Function<Jet2> f_jet2_;
   Function<AutoDiff> f_autodiff_;
   Function<AutoDiff2> f_autodiff2_;
   JacobianFunction jacobian_;
 };
 
 /// The workspace that evaluates f and its Jacobian at a point without allocating (for
-/// Scalar = double; with Scalar = AutoDiff the Jacobian is differentiated too, through
-/// AutoDiff2, and the analytic Jacobian, a double function, is not used).
+/// Scalar = double; with Scalar = Jet or AutoDiff the Jacobian is differentiated too, through
+/// Jet2 or AutoDiff2, and the analytic Jacobian, a double function, is not used).
 template <typename Scalar>
 class NominalLinearizationTpl {
  public:

@@ -3,6 +3,7 @@
 /// derivatives through the same templated propagation the fast path runs.
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "gpmpc/autodiff.hpp"
@@ -10,37 +11,55 @@
 
 namespace gpmpc {
 
+/// The one-stage AD propagator of GpMpcNlp and its scratch, for one AD scalar type.
+template <typename AD>
+struct StageDifferentiator {
+  explicit StageDifferentiator(const GpSystem& system)
+      : propagator(system, 1),
+        stage(propagator.make_stage()),
+        mean(system.state_dim()),
+        input(system.input_dim()),
+        mean_next(system.state_dim()),
+        cov(system.state_dim(), system.state_dim()),
+        cov_next(system.state_dim(), system.state_dim()) {}
+  PropagatorTpl<AD> propagator;
+  StageLinearizationTpl<AD> stage;
+  VectorX<AD> mean, input, mean_next;
+  MatrixX<AD> cov, cov_next;
+};
+
 /// NMPC (22) by single shooting: variables U = (μu(0), …, μu(Np−1)) ∈ R^{Np·nu}; cost (20);
 /// constraints g(U) ≤ g_upper with one row per polytope row and stage:
 ///   state rows, stage i = 1..Np:    Sᵀ_j μx(i) + φx sqrt(Sᵀ_j Σx(i) S_j)       ≤ s_j,
 ///   input rows, stage i = 0..Np−1:  Sᵀ_j μu(i) + φu sqrt(Sᵀ_j K Σx(i) Kᵀ S_j)  ≤ s_j  (21).
 ///
 /// Derivatives: every stage map (μx, Σx, μu) → (μx+, Σx+) of (12) is differentiated by
-/// forward-mode AD through PropagatorTpl<AutoDiff> (the nominal model's Jacobian through
-/// AutoDiff2), and the stage Jacobians are chained by forward sensitivities along the horizon.
-/// Σx enters as its lower triangle, column by column ("vech"), each entry standing for itself
-/// and its mirror image.
+/// forward-mode AD through PropagatorTpl<Jet> (inline derivative storage, no allocation per
+/// operation) when a stage has at most kMaxJetVariables of them, through
+/// PropagatorTpl<AutoDiff> otherwise; the stage Jacobians are chained by forward sensitivities
+/// along the horizon. Σx enters as its lower triangle, column by column ("vech"), each entry
+/// standing for itself and its mirror image.
 class GpMpcNlp {
  public:
   /// \param problem kept by reference (must outlive the NLP).
   GpMpcNlp(const MpcProblem& problem, MomentMethod method)
       : problem_(&problem),
         method_(method),
-        propagator_(problem.system(), problem.horizon()),
-        ad_propagator_(problem.system(), 1) {
+        propagator_(problem.system(), problem.horizon()) {
     const GpSystem& sys = problem.system();
     nx_ = sys.state_dim();
     nu_ = sys.input_dim();
     np_ = problem.horizon();
     nsig_ = nx_ * (nx_ + 1) / 2;
     ns_ = nx_ + nsig_;
+    if (ns_ + nu_ <= kMaxJetVariables) jet_.emplace(sys);
+    else autodiff_.emplace(sys);
     trajectory_ = propagator_.make_trajectory();
     inputs_.setZero(nu_, np_);
     x0_.setZero(nx_);
     reference_.setZero(sys.output_dim(), np_);
     state_rows_ = problem.state_constraints() ? problem.state_constraints()->rows() : 0;
     input_rows_ = problem.input_constraints() ? problem.input_constraints()->rows() : 0;
-    stage_ad_ = ad_propagator_.make_stage();
     sensitivity_.assign(std::size_t(np_ + 1), MatrixXd::Zero(ns_, num_variables()));
     stage_jacobian_.setZero(ns_, ns_ + nu_);
   }
@@ -104,6 +123,25 @@ class GpMpcNlp {
   /// The propagated trajectory of the last evaluate().
   const Trajectory& trajectory() const { return trajectory_; }
 
+  /// The Gauss–Newton Hessian of the cost (20) at the point of the last evaluate() that
+  /// computed derivatives: H = 2 Σ_{i=1..Np} P_iᵀ CᵀQC P_i + 2 blkdiag(R, …, R), with
+  /// P_i = ∂μx(i)/∂U. It keeps the curvature of the tracking and input terms and drops the
+  /// second derivatives of the model and of the trace terms, so it is positive definite
+  /// (R ≻ 0) and exact when the mean dynamics are linear in U. `h` is resized to Np·nu square.
+  void gauss_newton_hessian(MatrixXd& h) const {
+    const MatrixXd& c = problem_->system().output_matrix();
+    const MatrixXd w = 2.0 * c.transpose() * problem_->state_weight() * c;  // nx × nx
+    h.setZero(num_variables(), num_variables());
+    MatrixXd wp(nx_, num_variables());
+    for (Index i = 1; i <= np_; ++i) {
+      const auto p = sensitivity_[std::size_t(i)].topRows(nx_);
+      wp.noalias() = w * p;
+      h.noalias() += p.transpose() * wp;
+    }
+    for (Index i = 0; i < np_; ++i)
+      h.block(i * nu_, i * nu_, nu_, nu_) += 2.0 * problem_->input_weight();
+  }
+
  private:
   Index vech_index(Index a, Index b) const {  // a ≥ b: column-major lower triangle
     return b * nx_ - b * (b - 1) / 2 + (a - b);
@@ -111,27 +149,28 @@ class GpMpcNlp {
 
   // Forward sensitivities P_i = ∂(μx(i), vech Σx(i))/∂U: P_0 = 0,
   // P_{i+1} = J_s(i) P_i + J_u(i) E_i, with J(i) the AD Jacobian of stage i.
-  PropagationStatus sensitivities() {
+  PropagationStatus sensitivities() { return jet_ ? sensitivities(*jet_) : sensitivities(*autodiff_); }
+
+  template <typename AD>
+  PropagationStatus sensitivities(StageDifferentiator<AD>& d) {
     const Index nv = ns_ + nu_;
-    VectorX<AutoDiff> mean(nx_), input(nu_), mean_next(nx_);
-    MatrixX<AutoDiff> cov(nx_, nx_), cov_next(nx_, nx_);
     sensitivity_[0].setZero();
     for (Index i = 0; i < np_; ++i) {
       const auto si = std::size_t(i);
       const VectorXd& mx = trajectory_.state_mean[si];
       const MatrixXd& sx = trajectory_.state_cov[si];
-      for (Index k = 0; k < nx_; ++k) mean[k] = AutoDiff(mx[k], nv, k);
+      for (Index k = 0; k < nx_; ++k) d.mean[k] = AD(mx[k], nv, k);
       for (Index b = 0; b < nx_; ++b)
         for (Index a = b; a < nx_; ++a)
-          cov(a, b) = cov(b, a) = AutoDiff(sx(a, b), nv, nx_ + vech_index(a, b));
-      for (Index k = 0; k < nu_; ++k) input[k] = AutoDiff(inputs_(k, i), nv, ns_ + k);
-      const PropagationStatus s =
-          ad_propagator_.step(method_, mean, cov, input, stage_ad_, mean_next, cov_next);
+          d.cov(a, b) = d.cov(b, a) = AD(sx(a, b), nv, nx_ + vech_index(a, b));
+      for (Index k = 0; k < nu_; ++k) d.input[k] = AD(inputs_(k, i), nv, ns_ + k);
+      const PropagationStatus s = d.propagator.step(method_, d.mean, d.cov, d.input, d.stage,
+                                                    d.mean_next, d.cov_next);
       if (s != PropagationStatus::success) return s;
-      for (Index k = 0; k < nx_; ++k) stage_jacobian_.row(k) = gradient_of(mean_next[k], nv);
+      for (Index k = 0; k < nx_; ++k) gradient_of(d.mean_next[k], stage_jacobian_.row(k));
       for (Index b = 0; b < nx_; ++b)
         for (Index a = b; a < nx_; ++a)
-          stage_jacobian_.row(nx_ + vech_index(a, b)) = gradient_of(cov_next(a, b), nv);
+          gradient_of(d.cov_next(a, b), stage_jacobian_.row(nx_ + vech_index(a, b)));
       MatrixXd& next = sensitivity_[si + 1];
       next.noalias() = stage_jacobian_.leftCols(ns_) * sensitivity_[si];
       next.middleCols(i * nu_, nu_) += stage_jacobian_.rightCols(nu_);
@@ -139,9 +178,11 @@ class GpMpcNlp {
     return PropagationStatus::success;
   }
 
-  static Eigen::RowVectorXd gradient_of(const AutoDiff& v, Index n) {
-    if (v.derivatives().size() == 0) return Eigen::RowVectorXd::Zero(n);
-    return v.derivatives().transpose();
+  // A constant (no derivatives) has an empty derivative vector: its gradient is zero.
+  template <typename AD, typename Row>
+  static void gradient_of(const AD& v, Row&& row) {
+    if (v.derivatives().size() == 0) row.setZero();
+    else row = v.derivatives().transpose();
   }
 
   // ∂/∂vech(Σ) of Tr(M Σ) for symmetric M: M_aa on the diagonal, 2 M_ab off it.
@@ -238,12 +279,12 @@ class GpMpcNlp {
   const MpcProblem* problem_;
   MomentMethod method_;
   Propagator propagator_;
-  PropagatorTpl<AutoDiff> ad_propagator_;
   Index nx_ = 0, nu_ = 0, np_ = 0, nsig_ = 0, ns_ = 0, state_rows_ = 0, input_rows_ = 0;
   Trajectory trajectory_;
   MatrixXd inputs_, reference_;
   VectorXd x0_;
-  StageLinearizationTpl<AutoDiff> stage_ad_;
+  std::optional<StageDifferentiator<Jet>> jet_;            // stages with ≤ 32 variables
+  std::optional<StageDifferentiator<AutoDiff>> autodiff_;  // larger stages
   std::vector<MatrixXd> sensitivity_;
   MatrixXd stage_jacobian_;
 };

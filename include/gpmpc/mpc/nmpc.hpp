@@ -10,6 +10,20 @@
 
 namespace gpmpc {
 
+/// How Ipopt gets the Hessian of the Lagrangian.
+enum class NmpcHessian {
+  /// Ipopt's limited-memory quasi-Newton approximation (BFGS from the gradients): learns the
+  /// curvature of everything, the trace terms and the constraints included. The default.
+  limited_memory,
+  /// GpMpcNlp::gauss_newton_hessian(): the curvature of the tracking and input terms through
+  /// the sensitivities, none of the model's, the trace terms' or the constraints'. Positive
+  /// definite. The better choice when the cost is a tracking least-squares problem (no trace
+  /// terms, no active nonlinear constraints): on the Van der Pol example (Q = 10⁴ I) it needs
+  /// about 7 Ipopt iterations where L-BFGS stops at 200. With trace terms or active tightened
+  /// constraints it converges only linearly (Ipopt may then end at its acceptable level).
+  gauss_newton,
+};
+
 /// Options of NmpcController. Anything else Ipopt understands goes through the option maps
 /// (they are applied last, so they override the fields).
 struct NmpcSettings {
@@ -18,8 +32,7 @@ struct NmpcSettings {
   double tolerance = 1e-8;          ///< Ipopt's `tol`.
   double max_cpu_time_s = 1e6;      ///< Ipopt's `max_cpu_time`.
   int print_level = 0;              ///< Ipopt's `print_level` (0: silent).
-  /// The Hessian of the Lagrangian is approximated by L-BFGS (Ipopt's limited-memory
-  /// quasi-Newton); an exact Hessian is not provided.
+  NmpcHessian hessian = NmpcHessian::limited_memory;  ///< No exact Hessian is provided.
   std::map<std::string, std::string> string_options;
   std::map<std::string, int> integer_options;
   std::map<std::string, double> numeric_options;
