@@ -1,1 +1,12 @@
-# examples are added by later issues
+# The examples: each is a program a user runs (the README's first command runs Van der Pol),
+# a library with its setup so that a shortened closed loop runs in ctest, and a full run
+# labelled `heavy` (outside the default test presets).
+if(GPMPC_BUILD_TESTS)
+  find_package(GTest REQUIRED)  # imported targets are directory-scoped: tests/ has its own
+  include(GoogleTest)
+endif()
+add_subdirectory(common)
+add_subdirectory(vanderpol)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/qarm/CMakeLists.txt)  # lands with issue 6
+  add_subdirectory(qarm)
+endif()

@@ -17,6 +17,7 @@ packages=(
   libopenblas-dev        # LAPACK for the O(N^3) factorisations of training
   python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
   gawk                   # data generation in the quickstart script
+  liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
 )
 
 missing=()

@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Plots of the Van der Pol example, like the paper's Fig. 6-8.
+
+usage: plot.py RESULTS_DIR
+
+Reads friction.csv, training.csv and <controller>.csv (written by the `vanderpol` program)
+from RESULTS_DIR and writes there:
+  friction.png     the true friction, the GP mean with its 95 % band, the training samples (Fig. 6)
+  tracking.png     position, velocity and input of every controller vs the reference (Fig. 7)
+  phase.png        the phase plot of the controlled oscillator and the free limit cycles (Fig. 8)
+"""
+import csv
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")  # no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+
+CONTROLLERS = ["LPV-EM", "NL-EM", "NL-Taylor", "LPV-Taylor"]
+Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
+
+
+def read(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {key: [float(r[key]) for r in rows] for key in rows[0]} if rows else {}
+
+
+def friction_plot(d):
+    grid, samples = read(os.path.join(d, "friction.csv")), read(os.path.join(d, "training.csv"))
+    v, mean = grid["velocity"], grid["gp_mean"]
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    lo = [m - Z95 * s for m, s in zip(mean, grid["gp_std"])]
+    hi = [m + Z95 * s for m, s in zip(mean, grid["gp_std"])]
+    ax.fill_between(v, lo, hi, color="tab:blue", alpha=0.25, label="GP 95 % band (latent)")
+    ax.plot(v, mean, color="tab:blue", label="GP mean")
+    ax.plot(v, grid["friction"], "k", lw=1.5, label="true friction $g_d(x_2)$")
+    ax.plot(samples["velocity"], samples["target"], "k.", ms=8, label="training samples")
+    ax.set_xlabel("velocity $x_2$")
+    ax.set_ylabel("friction")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(d, "friction.png"), dpi=150)
+
+
+def tracking_plot(d, runs):
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    first = next(iter(runs.values()))
+    axes[0].plot(first["t"], first["r1"], "r--", lw=1.5, label="reference")
+    axes[1].plot(first["t"], first["r2"], "r--", lw=1.5, label="reference")
+    for name, log in runs.items():
+        axes[0].plot(log["t"], log["x1"], lw=1, label=name)
+        axes[1].plot(log["t"], log["x2"], lw=1, label=name)
+        axes[2].step(log["t"], log["u1"], where="post", lw=1, label=name)
+    for ax, label in zip(axes, ["position $x_1$", "velocity $x_2$", "input $u$"]):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[2].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(os.path.join(d, "tracking.png"), dpi=150)
+
+
+def limit_cycle(with_friction, friction):
+    """The free oscillator (u = 0) from (0.5, 0) by RK4, 30 s; the last 10 s are the cycle."""
+    def f(x):
+        g = friction(x[1]) if with_friction else 0.0
+        return (x[1], (1 - x[0] ** 2) * x[1] - x[0] + g)
+    x, h, path = (0.5, 0.0), 0.005, []
+    for k in range(6000):
+        k1 = f(x)
+        k2 = f((x[0] + h / 2 * k1[0], x[1] + h / 2 * k1[1]))
+        k3 = f((x[0] + h / 2 * k2[0], x[1] + h / 2 * k2[1]))
+        k4 = f((x[0] + h * k3[0], x[1] + h * k3[1]))
+        x = (x[0] + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+             x[1] + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+        if k >= 4000:
+            path.append(x)
+    return [p[0] for p in path], [p[1] for p in path]
+
+
+def phase_plot(d, runs):
+    grid = read(os.path.join(d, "friction.csv"))
+    # The true friction, interpolated from the grid the program wrote (same formula as C++).
+    v_grid, g_grid = grid["velocity"], grid["friction"]
+
+    def friction(v):
+        if v <= v_grid[0] or v >= v_grid[-1]:
+            i = 0 if v <= v_grid[0] else len(v_grid) - 2
+        else:
+            i = min(int((v - v_grid[0]) / (v_grid[1] - v_grid[0])), len(v_grid) - 2)
+        a = (v - v_grid[i]) / (v_grid[i + 1] - v_grid[i])
+        return (1 - a) * g_grid[i] + a * g_grid[i + 1]
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    x1, x2 = limit_cycle(False, friction)
+    ax.plot(x1, x2, color="tab:blue", lw=1, label="limit cycle, no friction")
+    x1, x2 = limit_cycle(True, friction)
+    ax.plot(x1, x2, color="tab:red", lw=1, label="limit cycle with friction")
+    first = next(iter(runs.values()))
+    ax.plot(first["r1"], first["r2"], "k--", lw=1, label="reference")
+    for name, log in runs.items():
+        ax.plot(log["x1"], log["x2"], ":", lw=1.5, label=name)
+    ax.set_xlabel("position $x_1$")
+    ax.set_ylabel("velocity $x_2$")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(d, "phase.png"), dpi=150)
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    d = sys.argv[1]
+    runs = {n: read(os.path.join(d, n + ".csv")) for n in CONTROLLERS
+            if os.path.exists(os.path.join(d, n + ".csv"))}
+    friction_plot(d)
+    if runs:
+        tracking_plot(d, runs)
+        phase_plot(d, runs)
+
+
+if __name__ == "__main__":
+    main()

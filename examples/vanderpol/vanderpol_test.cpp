@@ -1,0 +1,89 @@
+// The Van der Pol example: the friction model, the data, and a shortened closed loop in which
+// LPV-EM and NL-EM both track the reference and agree.
+#include <gtest/gtest.h>
+
+#include <memory>
+
+#include "vanderpol/vanderpol.hpp"
+
+namespace gpmpc::examples::vanderpol {
+namespace {
+
+TEST(VanDerPolExample, FrictionOpposesMotionAndIsOdd) {
+  for (double v : {0.01, 0.1, 0.4, 1.0, 3.0}) {
+    EXPECT_LT(friction(v), 0.0) << v;
+    EXPECT_DOUBLE_EQ(friction(-v), -friction(v)) << v;
+  }
+  EXPECT_EQ(friction(0.0), 0.0);
+  // The Stribeck dip: beyond break-away the friction weakens before viscosity takes over.
+  EXPECT_GT(std::abs(friction(0.25)), std::abs(friction(1.0)));
+  EXPECT_GT(std::abs(friction(3.0)), std::abs(friction(1.0)));
+}
+
+TEST(VanDerPolExample, TrainingDataIsSeededAndNoisy) {
+  const TrainingData a = make_training_data(400, 0.36, 7), b = make_training_data(400, 0.36, 7);
+  EXPECT_EQ(a.velocity, b.velocity);
+  EXPECT_EQ(a.target, b.target);
+  // The residuals are N(0, 0.36): their sample variance lies within 5 standard errors
+  // (sd of a sample variance = σ²·sqrt(2/(n−1))).
+  double ss = 0;
+  for (Index j = 0; j < a.velocity.size(); ++j) {
+    const double e = a.target[j] - friction(a.velocity[j]);
+    ss += e * e;
+  }
+  const double variance = ss / 400.0, se = 0.36 * std::sqrt(2.0 / 399.0);
+  EXPECT_NEAR(variance, 0.36, 5 * se);
+  EXPECT_LE(a.velocity.cwiseAbs().maxCoeff(), 3.0 + 5 * 0.3);
+}
+
+TEST(VanDerPolExample, ReferenceVelocityIsThePositionDerivative) {
+  for (double t : {0.0, 1.3, 4.2, 6.9}) {
+    const double h = 1e-6;
+    const double fd = (reference_at(t + h)[0] - reference_at(t - h)[0]) / (2 * h);
+    EXPECT_NEAR(reference_at(t)[1], fd, 1e-7) << t;
+  }
+  EXPECT_LT((reference_at(7.0) - reference_at(0.0)).cwiseAbs().maxCoeff(), 1e-12);
+}
+
+// A shortened closed loop (100 steps = 2 s, through the fastest part of the reference) with
+// the example's own GP, problem and controller settings. One test, so that the two loops run
+// once (ctest runs every test case in its own process).
+TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
+  Settings settings;
+  settings.steps = 100;
+  const TrainingData data =
+      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
+  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
+                                      settings.sampling_period);
+  const MpcProblem problem = make_problem(system, settings);
+  const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
+  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+
+  for (const ControllerRun* run : {&lpv, &nl}) {
+    SCOPED_TRACE(run->name);
+    const ClosedLoopMetrics& m = run->result.metrics;
+    EXPECT_TRUE(run->result.log.completed);
+    EXPECT_EQ(m.steps, settings.steps);
+    EXPECT_EQ(m.controller_failures, 0);
+    // Tracking. Left alone, the oscillator leaves the reference by more than 1 within these
+    // 2 s (the friction alone decelerates it by ≈ 2 at the reference's speed). Controlled, the
+    // error comes from the GP's friction error e (≈ 0.5 at worst where the data are sparse),
+    // which acts as an unmodelled force: its effect on the position over the closed-loop
+    // response time τ (≈ 0.2 s for Q/R = 10⁵) is ≈ e·τ²/2 = 0.01; 0.1 leaves a factor of ten.
+    EXPECT_LT(m.tracking_error_max, 0.1);
+  }
+  // Agreement. With the trace terms out of the cost (the example's default) both minimise the
+  // same cost over the same model, so they differ only by where they stop: LPV-EM when the
+  // scheduling moves by less than εp = 1e-3, Ipopt at its tolerance. A scheduling change of
+  // εp moves the plan by O(εp) relative to its size: 1 % on the tracking error and 1 % of the
+  // input range are ten times that, and the measured differences are below 0.1 %.
+  const double e_lpv = lpv.result.metrics.tracking_error_max;
+  const double e_nl = nl.result.metrics.tracking_error_max;
+  EXPECT_LT(std::abs(e_lpv - e_nl), 0.01 * e_nl);
+  const double input_range = nl.result.log.inputs.maxCoeff() - nl.result.log.inputs.minCoeff();
+  EXPECT_LT((lpv.result.log.inputs - nl.result.log.inputs).cwiseAbs().maxCoeff(),
+            0.01 * input_range);
+}
+
+}  // namespace
+}  // namespace gpmpc::examples::vanderpol
