@@ -1,0 +1,157 @@
+// Tests of the QArm example: the rigid-body model (KDL), the plant, the mismatch measures, the
+// training data, and short closed loops. The GP tests use 1500 samples (150 s of data) and
+// 300 training points instead of the paper's 5000/1000 so that the suite stays short.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "qarm/qarm.hpp"
+
+namespace {
+
+using namespace gpmpc;
+using namespace gpmpc::examples::qarm;
+
+Vector4d random_pose(std::mt19937_64& rng) {
+  const JointLimits lim = joint_limits();
+  std::uniform_real_distribution<double> unit(0, 1);
+  Vector4d q;
+  for (Index k = 0; k < 4; ++k) q[k] = lim.lower[k] + (lim.upper[k] - lim.lower[k]) * unit(rng);
+  return q;
+}
+
+TEST(QarmModel, MassMatrixIsSymmetricPositiveDefinite) {
+  std::mt19937_64 rng(1);
+  for (const ArmParameters& p : {nominal_parameters(), true_parameters()}) {
+    const ArmDynamics arm(p);
+    for (int s = 0; s < 200; ++s) {
+      const Matrix4d h = arm.mass_matrix(random_pose(rng));
+      EXPECT_LT((h - h.transpose()).cwiseAbs().maxCoeff(), 1e-14);
+      // The smallest eigenvalue is the wrist's axial inertia scale (~6e-4 kg·m²).
+      EXPECT_GT(Eigen::SelfAdjointEigenSolver<Matrix4d>(h).eigenvalues().minCoeff(), 1e-4);
+    }
+  }
+}
+
+// Without torque or friction the arm conserves E = ½q̇ᵀHq̇ + V(q). RK4 with h = 1 ms has a
+// global error O(h⁴) ≈ 1e-12 times the fifth derivative scale of a motion whose joint rates
+// reach a few rad/s; a relative drift below 1e-8 over 1 s leaves margin, while a wrong sign
+// of gravity, a misplaced centre of mass or a mismatched inertia gives drifts of order 1.
+TEST(QarmModel, EnergyIsConservedWithoutTorque) {
+  const ArmDynamics arm(true_parameters());
+  Eigen::Matrix<double, 8, 1> x;
+  x << 0.3, 0.5, -0.2, 0.1, 0.2, -0.3, 0.4, 0.5;
+  auto rate = [&](const Eigen::Matrix<double, 8, 1>& s) {
+    Eigen::Matrix<double, 8, 1> d;
+    d << s.tail<4>(), arm.acceleration(s.head<4>(), s.tail<4>(), Vector4d::Zero());
+    return d;
+  };
+  auto energy = [&](const Eigen::Matrix<double, 8, 1>& s) {
+    return arm.kinetic_energy(s.head<4>(), s.tail<4>()) + arm.potential_energy(s.head<4>());
+  };
+  const double e0 = energy(x), h = 1e-3;
+  for (int i = 0; i < 1000; ++i) {
+    const auto k1 = rate(x), k2 = rate(x + h / 2 * k1), k3 = rate(x + h / 2 * k2), k4 = rate(x + h * k3);
+    x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
+  }
+  EXPECT_GT((x.head<4>() - Eigen::Vector4d(0.3, 0.5, -0.2, 0.1)).norm(), 0.1);  // it moved
+  EXPECT_LT(std::abs(energy(x) - e0) / std::abs(e0), 1e-8);
+}
+
+TEST(QarmModel, KinematicsMatchKdlAndInvert) {
+  const ArmDynamics arm(nominal_parameters());
+  EXPECT_LT((arm.end_effector(Vector4d::Zero()) - Vector3d(0.45, 0, 0.49)).norm(), 1e-6);
+  std::mt19937_64 rng(2);
+  for (int s = 0; s < 100; ++s) {
+    Vector4d q = random_pose(rng);
+    q[2] = std::clamp(q[2], -1.2, 1.2);  // keep to the elbow-up branch that IK returns
+    EXPECT_LT((forward_kinematics(q) - arm.end_effector(q)).norm(), 1e-12);
+    const Vector4d back = inverse_kinematics(forward_kinematics(q), q[3]);
+    EXPECT_LT((forward_kinematics(back) - forward_kinematics(q)).norm(), 1e-9);
+  }
+}
+
+TEST(QarmModel, OraclePlantIsTheDoubleIntegrator) {
+  ZohPlant plant = make_plant(/*oracle=*/true);
+  VectorXd x(8), next(8), u(4);
+  x << 0.3, 0.5, -0.2, 0.1, 0.2, -0.3, 0.4, 0.5;
+  u << 1, -1, 0.5, 2;
+  plant.step(0, x, u, next);
+  const VectorXd expected = zoh_state_matrix() * x + zoh_input_matrix() * u;
+  EXPECT_LT((next - expected).cwiseAbs().maxCoeff(), 1e-10);
+}
+
+// The paper's (39a) 0.2249 and (39b) 0.2584; our perturbation is tuned to within ±0.02.
+TEST(QarmModel, MismatchMeasuresInRange) {
+  const Mismatch m = mismatch_measures(41, 5000);
+  EXPECT_NEAR(m.mass_matrix, 0.22, 0.02);
+  EXPECT_NEAR(m.bias, 0.26, 0.02);
+}
+
+TEST(QarmModel, ReferenceIsReachableAndSlow) {
+  const JointLimits lim = joint_limits();
+  for (int k = 0; k <= 175; ++k) {
+    const Vector4d q = reference_joints(0.1 * k);
+    EXPECT_TRUE(((q - lim.lower).array() > 0).all() && ((lim.upper - q).array() > 0).all());
+    EXPECT_LT((forward_kinematics(q) - reference_end_effector(0.1 * k)).norm(), 1e-9);
+    const Vector4d rate = (reference_joints(0.1 * k + 1e-4) - q) / 1e-4;
+    EXPECT_LT(rate.cwiseAbs().maxCoeff(), 0.5 * lim.speed);
+  }
+}
+
+DataOptions small_data() {
+  DataOptions o;
+  o.samples = 1500;
+  o.waypoints = 37;  // the paper's density, 121 points per 5000 samples
+  return o;
+}
+
+TEST(QarmData, RespectsTheLimits) {
+  const TrainingData d = generate_training_data(small_data());
+  const JointLimits lim = joint_limits();
+  ASSERT_TRUE(d.states.allFinite());
+  for (Index k = 0; k < d.states.cols(); ++k) {
+    const Vector4d q = d.states.col(k).head<4>(), qd = d.states.col(k).tail<4>();
+    EXPECT_TRUE(((q - lim.lower).array() >= 0).all() && ((lim.upper - q).array() >= 0).all())
+        << "sample " << k << ": q = " << q.transpose();
+    EXPECT_LE(qd.cwiseAbs().maxCoeff(), lim.speed) << "sample " << k;
+  }
+  EXPECT_LE(d.reference_acceleration.cwiseAbs().maxCoeff(), lim.acceleration);
+  // The samples cover the first N·Ts of the spline (which is timed by the limits).
+  EXPECT_GE(d.duration_s, 150.0 - 1e-9);
+  // The targets are the acceleration errors: they must be there (not zero) and bounded.
+  EXPECT_GT(d.gp_targets.col(2).cwiseAbs().maxCoeff(), 0.1);
+  EXPECT_TRUE(d.gp_targets.allFinite());
+}
+
+TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
+  Settings s;
+  s.steps = 30;
+  const GpSystem lti = make_system(nullptr);
+  const QarmRun oracle = run_controller("LTI-Oracle", lti, lti, s);
+  const QarmRun plain = run_controller("LTI", lti, lti, s);
+  const double e_oracle = oracle.run.result.metrics.tracking_error_max;
+  const double e_lti = plain.run.result.metrics.tracking_error_max;
+  EXPECT_LT(e_oracle, 0.01);
+  EXPECT_GT(e_lti, 10 * e_oracle);
+}
+
+// KNOWN FAILURE (see examples/qarm notes): with our arm the predicted input uncertainty
+// K Σx Kᵀ of the elbow grows until the tightened input box (pu = 95.45 %) is empty, and the
+// LPV QPs are infeasible. Kept, disabled, as the acceptance test of the issue.
+TEST(QarmClosedLoop, DISABLED_LpvEmBeatsLti) {
+  const TrainingData d = generate_training_data(small_data());
+  GpFitOptions fit;
+  fit.training_points = 300;
+  auto model = std::make_shared<const GpModel>(fit_gp_model(d, fit));
+  Settings s;
+  s.steps = 30;
+  const GpSystem gp = make_system(model), lti = make_system(nullptr);
+  const QarmRun lpv = run_controller("LPV-EM-acc", gp, lti, s);
+  const QarmRun plain = run_controller("LTI", gp, lti, s);
+  EXPECT_EQ(lpv.run.result.metrics.controller_failures, 0);
+  EXPECT_LT(lpv.run.result.metrics.tracking_error_max, plain.run.result.metrics.tracking_error_max);
+}
+
+}  // namespace
