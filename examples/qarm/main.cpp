@@ -158,11 +158,10 @@ void write_training_csv(const fs::path& path, const qarm::TrainingData& d) {
   }
 }
 
-int run(const fs::path& out, Index steps, const std::vector<std::string>& controllers, bool plots,
-        const qarm::DataOptions& data_options, const qarm::GpFitOptions& fit_options) {
+int run(const fs::path& out, qarm::Settings settings, const std::vector<std::string>& controllers,
+        bool plots, const qarm::DataOptions& data_options, const qarm::GpFitOptions& fit_options) {
   fs::create_directories(out);
-  qarm::Settings settings;
-  settings.steps = steps;
+  const Index steps = settings.steps;
 
   const qarm::Mismatch mismatch = qarm::mismatch_measures();
   std::cout << "model mismatch over the joint limits: (39a) max |H - Ho|F/|H|F = "
@@ -196,6 +195,7 @@ int run(const fs::path& out, Index steps, const std::vector<std::string>& contro
   summary.figures["horizon"] = double(settings.horizon);
   summary.figures["steps"] = double(steps);
   summary.figures["k0"] = double(settings.k0);
+  summary.figures["input_probability"] = settings.input_probability;
   summary.figures["mismatch_mass_matrix"] = mismatch.mass_matrix;
   summary.figures["mismatch_bias"] = mismatch.bias;
   summary.figures["training_samples"] = double(data.inputs.cols());
@@ -251,7 +251,8 @@ int run(const fs::path& out, Index steps, const std::vector<std::string>& contro
 int main(int argc, char** argv) {
   CLI::App app{"GP-MPC of a Quanser QArm under computed-torque control (the paper's 5.1)"};
   std::string out = "qarm-results";
-  Index steps = 175;
+  qarm::Settings settings;
+  Index& steps = settings.steps;
   std::string controllers = "LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc";
   bool no_plots = false;
   qarm::DataOptions data;
@@ -270,6 +271,10 @@ int main(int argc, char** argv) {
                  "subset of the samples for the hyperparameters")
       ->check(CLI::Range(Index(50), Index(100000)))
       ->capture_default_str();
+  app.add_option("--input-probability", settings.input_probability,
+                 "pu of the tightened input constraints (paper 0.9545)")
+      ->check(CLI::Range(0.01, 0.9999))
+      ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   CLI11_PARSE(app, argc, argv);
   try {
@@ -281,7 +286,7 @@ int main(int argc, char** argv) {
     if (names.empty()) throw std::invalid_argument("--controllers is empty");
     // Keep the paper's density of waypoints (121 for 5000 samples) for other N.
     data.waypoints = 1 + (data.samples * 120) / 5000;
-    return run(out, steps, names, !no_plots, data, fit);
+    return run(out, settings, names, !no_plots, data, fit);
   } catch (const std::exception& e) {
     std::cerr << "qarm: " << e.what() << '\n';
     return 2;
