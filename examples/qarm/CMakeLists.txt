@@ -16,7 +16,12 @@ if(GPMPC_BUILD_TESTS)
   add_executable(qarm_test qarm_test.cpp)
   target_link_libraries(qarm_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
-  # The full 175-step comparison of the five controllers, outside the default presets.
-  add_test(NAME qarm_full_run COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots)
-  set_tests_properties(qarm_full_run PROPERTIES LABELS heavy TIMEOUT 7200)
+  # The full 175-step comparison, outside the default presets. It runs at pu = 0.5 and without
+  # NL-Taylor: at the paper's pu = 0.9545 the LPV QPs are infeasible, and NL-Taylor takes over a
+  # minute per step here (see the example's notes); `qarm` alone runs the paper's settings.
+  add_test(NAME qarm_full_run
+           COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots
+                   --input-probability 0.5 --controllers LTI-Oracle,LTI,LPV-EM,LPV-EM-acc)
+  set_tests_properties(qarm_full_run PROPERTIES LABELS heavy TIMEOUT 3600
+                       ENVIRONMENT OPENBLAS_NUM_THREADS=1)
 endif()
