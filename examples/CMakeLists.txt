@@ -5,6 +5,12 @@ if(GPMPC_BUILD_TESTS)
   find_package(GTest REQUIRED)  # imported targets are directory-scoped: tests/ has its own
   include(GoogleTest)
 endif()
+# The plotting scripts use Debian's python3-matplotlib, which belongs to the system python3
+# (/usr/bin), not to whatever python3 comes first on PATH (pyenv, conda).
+find_program(GPMPC_PLOT_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT GPMPC_PLOT_PYTHON)
+  find_program(GPMPC_PLOT_PYTHON NAMES python3)
+endif()
 add_subdirectory(common)
 add_subdirectory(vanderpol)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/qarm/CMakeLists.txt)  # lands with issue 6

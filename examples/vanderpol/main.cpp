@@ -99,7 +99,8 @@ int run(const fs::path& out, vanderpol::Settings settings,
             << (out / "friction.gp.json").string() << '\n';
 
   if (plots) {
-    const std::string command = "python3 '" GPMPC_VANDERPOL_PLOT_SCRIPT "' '" + out.string() + "'";
+    const std::string command =
+        "'" GPMPC_PLOT_PYTHON "' '" GPMPC_VANDERPOL_PLOT_SCRIPT "' '" + out.string() + "'";
     if (std::system(command.c_str()) == 0)
       std::cout << "plots: " << (out / "*.png").string() << '\n';
     else
@@ -114,14 +115,14 @@ int main(int argc, char** argv) {
   CLI::App app{"GP-MPC of a Van der Pol oscillator with unknown friction (the paper's 5.2)"};
   std::string out = "vanderpol-results";
   Index steps = 700;
-  std::string controllers = "LPV-EM,NL-EM,NL-Taylor,LPV-Taylor";
+  std::string controllers = "LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14";
   bool no_plots = false, variance_cost = false;
   app.add_option("-o,--out", out, "output folder (created)")->capture_default_str();
   app.add_option("-n,--steps", steps, "closed-loop steps of 0.02 s")
       ->check(CLI::Range(Index(1), Index(100000)))
       ->capture_default_str();
   app.add_option("-c,--controllers", controllers,
-                 "comma-separated subset of LPV-EM,NL-EM,NL-Taylor,LPV-Taylor")
+                 "comma-separated subset of LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14")
       ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   app.add_flag("--variance-cost", variance_cost,

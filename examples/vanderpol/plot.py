@@ -7,10 +7,10 @@ Reads friction.csv, training.csv and <controller>.csv (written by the `vanderpol
 from RESULTS_DIR and writes there:
   friction.png     the true friction, the GP mean with its 95 % band, the training samples (Fig. 6)
   tracking.png     position, velocity and input of every controller vs the reference (Fig. 7)
-  phase.png        the phase plot of the controlled oscillator and the free limit cycles (Fig. 8)
+  phase.png        the phase plot of the controlled oscillator and of the free one (Fig. 8)
 """
 import csv
-import math
+import json
 import os
 import sys
 
@@ -19,7 +19,6 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
-CONTROLLERS = ["LPV-EM", "NL-EM", "NL-Taylor", "LPV-Taylor"]
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
 
@@ -98,9 +97,9 @@ def phase_plot(d, runs):
 
     fig, ax = plt.subplots(figsize=(6, 5))
     x1, x2 = limit_cycle(False, friction)
-    ax.plot(x1, x2, color="tab:blue", lw=1, label="limit cycle, no friction")
+    ax.plot(x1, x2, color="tab:blue", lw=1, label="free, no friction: the limit cycle")
     x1, x2 = limit_cycle(True, friction)
-    ax.plot(x1, x2, color="tab:red", lw=1, label="limit cycle with friction")
+    ax.plot(x1, x2, color="tab:red", lw=1, label="free, with friction (from (0.5, 0))")
     first = next(iter(runs.values()))
     ax.plot(first["r1"], first["r2"], "k--", lw=1, label="reference")
     for name, log in runs.items():
@@ -117,8 +116,10 @@ def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
     d = sys.argv[1]
-    runs = {n: read(os.path.join(d, n + ".csv")) for n in CONTROLLERS
-            if os.path.exists(os.path.join(d, n + ".csv"))}
+    # The controllers of the last run (older CSVs in the folder are not plotted).
+    with open(os.path.join(d, "summary.json")) as f:
+        names = [c["name"] for c in json.load(f)["controllers"]]
+    runs = {n: read(os.path.join(d, n + ".csv")) for n in names}
     friction_plot(d)
     if runs:
         tracking_plot(d, runs)

@@ -86,7 +86,8 @@ MpcProblem make_problem(const GpSystem& system, const Settings& settings) {
 }
 
 const std::vector<std::string>& controller_names() {
-  static const std::vector<std::string> names = {"LPV-EM", "NL-EM", "NL-Taylor", "LPV-Taylor"};
+  static const std::vector<std::string> names = {"LPV-EM", "NL-EM", "NL-Taylor", "LPV-Taylor",
+                                                 "LPV-EM-14"};
   return names;
 }
 
@@ -121,12 +122,15 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
                              const Settings& settings, const ProgressCallback& progress) {
   ControllerRun run;
   run.name = name;
-  if (name == "LPV-EM" || name == "LPV-Taylor") {
+  if (name == "LPV-EM" || name == "LPV-Taylor" || name == "LPV-EM-14") {
+    LpvSettings lpv_options =
+        lpv_settings(settings, name == "LPV-Taylor" ? MomentMethod::taylor : MomentMethod::exact);
+    // LPV-EM puts the exact mean's gradient into A(p) (Newton on the mean dynamics, 2–3 QPs);
+    // LPV-EM-14 is the paper's embedding (14), A = ∂f/∂w, kept as a row for comparison.
+    lpv_options.em_mean_gradient = name == "LPV-EM";
     // A(p) changes at every iteration (f is nonlinear): the Riccati solver takes a full
     // update in O(Np) where the condensing solver re-condenses and refactorises.
-    LpvMpc lpv(problem,
-               lpv_settings(settings, name == "LPV-EM" ? MomentMethod::exact : MomentMethod::taylor),
-               std::make_unique<qp::RiccatiSolver>());
+    LpvMpc lpv(problem, lpv_options, std::make_unique<qp::RiccatiSolver>());
     run.result = run_loop(make_controller(lpv), settings, progress);
   } else if (name == "NL-EM" || name == "NL-Taylor") {
     NmpcSettings nl;
@@ -138,7 +142,7 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
     run.result = run_loop(make_controller(nmpc), settings, progress);
   } else {
     throw std::invalid_argument("unknown controller '" + name +
-                                "' (choose from LPV-EM, NL-EM, NL-Taylor, LPV-Taylor)");
+                                "' (choose from LPV-EM, NL-EM, NL-Taylor, LPV-Taylor, LPV-EM-14)");
   }
   return run;
 }

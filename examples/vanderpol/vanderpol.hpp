@@ -78,7 +78,9 @@ GpSystem make_system(std::shared_ptr<const GpModel> gp, double ts);
 MpcProblem make_problem(const GpSystem& system, const Settings& settings);
 
 /// The controllers this example compares, in the order they are run and reported.
-const std::vector<std::string>& controller_names();  // LPV-EM, NL-EM, NL-Taylor, LPV-Taylor
+/// LPV-EM (Algorithm 1 with the exact mean's gradient in A(p)), NL-EM, NL-Taylor, LPV-Taylor,
+/// LPV-EM-14 (Algorithm 1 with the paper's embedding (14)).
+const std::vector<std::string>& controller_names();
 
 /// Runs controller `name` (one of controller_names()) in closed loop on the plant.
 /// \throws std::invalid_argument on an unknown name.

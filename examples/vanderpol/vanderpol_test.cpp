@@ -2,8 +2,12 @@
 // LPV-EM and NL-EM both track the reference and agree.
 #include <gtest/gtest.h>
 
+#include <iostream>
 #include <memory>
 
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
 #include "vanderpol/vanderpol.hpp"
 
 namespace gpmpc::examples::vanderpol {
@@ -43,6 +47,59 @@ TEST(VanDerPolExample, ReferenceVelocityIsThePositionDerivative) {
     EXPECT_NEAR(reference_at(t)[1], fd, 1e-7) << t;
   }
   EXPECT_LT((reference_at(7.0) - reference_at(0.0)).cwiseAbs().maxCoeff(), 1e-12);
+}
+
+TEST(VanDerPolExample, LpvEmWithTheMeanGradientConvergesToTheNlEmSolution) {
+  // With ∂μEM/∂μw in A(p), a fixed point of Algorithm 1 is stationary for (22) without trace
+  // terms except for one term: the dependence of μEM on Σx, which moves with U. NL-EM
+  // (variance cost off, the example's default) has that term too. One step from x(0) = r(0),
+  // both solved tightly: the plans differ only through that O(Σx) term. The paper's
+  // embedding (14) also freezes the GP's dependence on μx and stops measurably farther away.
+  Settings settings;
+  const TrainingData data =
+      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
+  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
+                                      settings.sampling_period);
+  const MpcProblem problem = make_problem(system, settings);
+  MatrixXd reference(2, settings.horizon);
+  for (Index i = 0; i < settings.horizon; ++i)
+    reference.col(i) = reference_at(settings.sampling_period * double(i + 1));
+  const VectorXd x0 = reference_at(0.0);
+
+  LpvSettings lpv_settings;
+  lpv_settings.scheduling_tolerance = 1e-10;
+  lpv_settings.max_iterations = 50;
+  lpv_settings.em_mean_gradient = true;
+  LpvMpc lpv(problem, lpv_settings, std::make_unique<qp::RiccatiSolver>());
+  const LpvResult newton = lpv.step(x0, reference);
+  ASSERT_EQ(newton.status, LpvStatus::converged);
+  lpv_settings.em_mean_gradient = false;
+  LpvMpc lpv14(problem, lpv_settings, std::make_unique<qp::RiccatiSolver>());
+  const LpvResult plain = lpv14.step(x0, reference);
+  ASSERT_EQ(plain.status, LpvStatus::converged);
+
+  NmpcSettings nl;
+  nl.hessian = NmpcHessian::gauss_newton;
+  nl.tolerance = 1e-10;
+  NmpcController nmpc(problem, nl);
+  const NmpcResult ref = nmpc.solve(x0, reference);
+  ASSERT_EQ(ref.status, NmpcStatus::success) << ref.solver_message;
+
+  const double scale = ref.plan.cwiseAbs().maxCoeff();
+  const double newton_gap = (newton.plan - ref.plan).cwiseAbs().maxCoeff() / scale;
+  const double plain_gap = (plain.plan - ref.plan).cwiseAbs().maxCoeff() / scale;
+  // Measured 1.9e-5 (with (14): 8.3e-4). The solvers' own errors (Ipopt's tol 1e-10, εp =
+  // 1e-10) are far smaller; what remains is the Σx term, which vanishes with Σx (≤ 1e-2 along
+  // this horizon, checked). 1e-4 keeps a margin of five over the measurement.
+  double sigma_max = 0;
+  for (const MatrixXd& cov : lpv.prediction().state_cov)
+    sigma_max = std::max(sigma_max, cov.maxCoeff());
+  EXPECT_LT(sigma_max, 1e-2);
+  EXPECT_LT(newton_gap, 1e-4);
+  EXPECT_GT(plain_gap, 10 * newton_gap);  // the two fixed points differ measurably
+  std::cout << "relative plan gap to NL-EM: with the mean gradient " << newton_gap
+            << " (" << newton.iterations << " QPs), with (14) " << plain_gap << " ("
+            << plain.iterations << " QPs); max Σx entry " << sigma_max << "\n";
 }
 
 // A shortened closed loop (100 steps = 2 s, through the fastest part of the reference) with

@@ -176,7 +176,10 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   const GpSystem& sys = problem_->system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
   const MatrixXd& k = sys.feedback_gain();
-  const bool taylor = settings_.method == MomentMethod::taylor && sys.has_gp();
+  // ∂μGP/∂w (Taylor, (13)) or ∂μEM/∂w (EM with em_mean_gradient) joins A; both are Gᵀ S.
+  const bool gp_gradient =
+      sys.has_gp() && (settings_.method == MomentMethod::taylor ||
+                       (settings_.method == MomentMethod::exact && settings_.em_mean_gradient));
   qp_.x0 = x0_;
   matrices_changed_ = false;
   for (Index i = 0; i < np; ++i) {
@@ -184,7 +187,7 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
     const StageLinearization& st = p_stage_[si];
     qp::Stage& s = qp_.stages[si];
     a_full_ = st.jacobian;
-    if (taylor) {  // ∂μGP/∂w = Gᵀ S: the GP's own Jacobian joins A (13)
+    if (gp_gradient) {
       gp_jacobian_.noalias() = st.gp.cross_gain.transpose() * sys.gp_input_selection();
       a_full_.noalias() += sys.gp_output_matrix() * gp_jacobian_;
     }

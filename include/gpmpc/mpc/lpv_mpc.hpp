@@ -20,6 +20,17 @@ struct LpvSettings {
   int max_iterations = 10;             ///< [nloop] QPs per control step; 1 is Remark 2's mode.
   int acceleration_iterations = 0;     ///< [nacc] early iterations that may schedule on μ̂x (31).
   double acceleration_tolerance = 1e-3;  ///< [εacc] accelerate while max_i ‖μx − μ̂x‖² ≥ εacc (32).
+  /// LPV-EM only: add the gradient of the exact mean, ∂μEM/∂μw = Gᵀ S, to A(p). By Stein's
+  /// lemma the cross gain G of Cov(w̃, z) = Σw̃ G is exactly ∂μEM/∂μw̃, so it costs nothing.
+  /// The QP then carries the first-order model of the mean dynamics in μ, and a fixed point is
+  /// a stationary point of (22) without trace terms up to the dependence of μEM and of (26) on
+  /// Σx (frozen at the scheduling); the paper's (14) also freezes the GP's dependence on μ
+  /// (Van der Pol: plan 2e-5 vs 8e-4 away from NL-EM's). The iteration is Newton's method on the
+  /// mean dynamics: on the Van der Pol example 2–3 QPs per step instead of 5–6, but without a
+  /// line search it can oscillate where the GP mean bends strongly within one step's change.
+  /// Off: the paper's (14), A = ∂f/∂w (then A stays constant for linear f, and the QP update
+  /// only touches vectors).
+  bool em_mean_gradient = false;
   qp::Settings qp;                     ///< Settings of the QP solver.
 };
 
