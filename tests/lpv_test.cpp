@@ -186,7 +186,9 @@ TEST(LpvMpc, FailuresKeepTheInputFiniteAndInsideTheBox) {
   MatrixXd bad_ref = d.reference;
   bad_ref(0, 3) = std::nan("");
   EXPECT_EQ(ok.step(d.x0, bad_ref).status, LpvStatus::invalid_input);
-  EXPECT_THROW(LpvMpc(d.problem, LpvSettings{MomentMethod::exact, 1e-3, 0, 0, 1e-3, {}}), std::invalid_argument);
+  LpvSettings no_iterations;
+  no_iterations.max_iterations = 0;
+  EXPECT_THROW(LpvMpc(d.problem, no_iterations), std::invalid_argument);
 }
 
 }  // namespace

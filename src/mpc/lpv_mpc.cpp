@@ -15,29 +15,6 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// The single nonzero column of row j, or −1 if the row is not axis-aligned.
-Index axis_of(const MatrixXd& normals, Index j) {
-  Index axis = -1;
-  for (Index c = 0; c < normals.cols(); ++c)
-    if (normals(j, c) != 0) {
-      if (axis >= 0) return -1;
-      axis = c;
-    }
-  return axis;
-}
-
-// Sᵀ Σ S for a row S of `normals`, written out to allocate nothing.
-double row_variance(const MatrixXd& normals, Index j, const MatrixXd& cov) {
-  double v = 0;
-  for (Index b = 0; b < cov.cols(); ++b) {
-    if (normals(j, b) == 0) continue;
-    double s = 0;
-    for (Index a = 0; a < cov.rows(); ++a) s += normals(j, a) * cov(a, b);
-    v += s * normals(j, b);
-  }
-  return std::max(0.0, v);
-}
-
 // The constraint rows of one chance constraint, split into box rows (one variable) and general
 // rows, with their tightened bounds at a covariance (21).
 struct RowSplit {
@@ -46,7 +23,8 @@ struct RowSplit {
     box.clear();
     general.clear();
     if (!c) return;
-    for (Index j = 0; j < c->rows(); ++j) (axis_of(c->polytope().normals, j) >= 0 ? box : general).push_back(j);
+    for (Index j = 0; j < c->rows(); ++j)
+      (c->polytope().axis_of_row(j) >= 0 ? box : general).push_back(j);
   }
 };
 
@@ -81,19 +59,16 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   a_full_.setZero(nx, nx + nu);
 
   // The input box implied by axis-aligned input rows bounds every applied input.
-  input_box_lower_ = VectorXd::Constant(nu, -kInf);
-  input_box_upper_ = VectorXd::Constant(nu, kInf);
   RowSplit rows;
   const ChanceConstraint* in = problem.input_constraints() ? &*problem.input_constraints() : nullptr;
   const ChanceConstraint* st = problem.state_constraints() ? &*problem.state_constraints() : nullptr;
-  rows.split(in);
-  for (Index j : rows.box) {
-    const auto& poly = in->polytope();
-    const Index k = axis_of(poly.normals, j);
-    const double bound = poly.bounds[j] / poly.normals(j, k);
-    if (poly.normals(j, k) > 0) input_box_upper_[k] = std::min(input_box_upper_[k], bound);
-    else input_box_lower_[k] = std::max(input_box_lower_[k], bound);
+  if (in) {
+    in->polytope().implied_box(input_box_lower_, input_box_upper_);
+  } else {
+    input_box_lower_ = VectorXd::Constant(nu, -kInf);
+    input_box_upper_ = VectorXd::Constant(nu, kInf);
   }
+  rows.split(in);
   input_rows_general_ = rows.general;
   rows.split(st);
   state_rows_general_ = rows.general;
@@ -217,8 +192,8 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       s.u_lower.setConstant(-kInf);
       s.u_upper.setConstant(kInf);
       for (Index j = 0; j < poly.rows(); ++j) {
-        const double t = poly.bounds[j] - in->factor() * std::sqrt(row_variance(poly.normals, j, input_cov_));
-        const Index axis = axis_of(poly.normals, j);
+        const double t = in->tightened_bound(j, input_cov_);
+        const Index axis = poly.axis_of_row(j);
         if (axis >= 0) {
           const double a = poly.normals(j, axis);
           if (a > 0) s.u_upper[axis] = std::min(s.u_upper[axis], t / a);
@@ -227,7 +202,7 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       }
       for (Index r = 0; r < n_in; ++r) {
         const Index j = input_rows_general_[std::size_t(r)];
-        s.upper[r] = poly.bounds[j] - in->factor() * std::sqrt(row_variance(poly.normals, j, input_cov_));
+        s.upper[r] = in->tightened_bound(j, input_cov_);
       }
     }
     if (i > 0 && stc) {
@@ -237,9 +212,9 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       xl.setConstant(-kInf);
       xu.setConstant(kInf);
       for (Index j = 0; j < poly.rows(); ++j) {
-        const Index axis = axis_of(poly.normals, j);
+        const Index axis = poly.axis_of_row(j);
         if (axis < 0) continue;
-        const double t = poly.bounds[j] - stc->factor() * std::sqrt(row_variance(poly.normals, j, sigma));
+        const double t = stc->tightened_bound(j, sigma);
         const double a = poly.normals(j, axis);
         if (a > 0) xu[axis] = std::min(xu[axis], t / a);
         else xl[axis] = std::max(xl[axis], t / a);
@@ -248,7 +223,7 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       const Index offset = i < np ? n_in : 0;
       for (std::size_t r = 0; r < state_rows_general_.size(); ++r) {
         const Index j = state_rows_general_[r];
-        upper[offset + Index(r)] = poly.bounds[j] - stc->factor() * std::sqrt(row_variance(poly.normals, j, sigma));
+        upper[offset + Index(r)] = stc->tightened_bound(j, sigma);
       }
     }
   }

@@ -206,20 +206,12 @@ struct NmpcController::Impl {
     nu = sys.input_dim();
     np = p.horizon();
     plan.setZero(nu, np);
-    input_lower = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
-    input_upper = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
-    // The box implied by the input polytope's axis-aligned rows (±e_k) bounds the fallback.
+    // The box implied by the input polytope's axis-aligned rows bounds the fallback.
     if (p.input_constraints()) {
-      const Polytope& poly = p.input_constraints()->polytope();
-      for (Index j = 0; j < poly.rows(); ++j) {
-        Index nonzero = 0, k = -1;
-        for (Index c = 0; c < nu; ++c)
-          if (poly.normals(j, c) != 0) ++nonzero, k = c;
-        if (nonzero != 1) continue;
-        const double bound = poly.bounds[j] / poly.normals(j, k);
-        if (poly.normals(j, k) > 0) input_upper[k] = std::min(input_upper[k], bound);
-        else input_lower[k] = std::max(input_lower[k], bound);
-      }
+      p.input_constraints()->polytope().implied_box(input_lower, input_upper);
+    } else {
+      input_lower = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
+      input_upper = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
     }
     configure();
   }

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <boost/math/distributions/normal.hpp>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -18,6 +19,20 @@ inline double normal_quantile(double p) {
   if (!(p > 0 && p < 1))
     throw std::invalid_argument("normal_quantile: p must lie in (0, 1), got " + std::to_string(p));
   return boost::math::quantile(boost::math::normal_distribution<double>(), p);
+}
+
+/// sᵀ Σ s for a row vector s, clamped at 0 against rounding. Written out so that nothing is
+/// allocated; zero entries of s (most of a polytope row's) are skipped.
+template <typename Row, typename Cov>
+double quadratic_form(const Row& s, const Cov& cov) {
+  double v = 0;
+  for (Index b = 0; b < s.size(); ++b) {
+    if (s[b] == 0) continue;
+    double column = 0;
+    for (Index a = 0; a < s.size(); ++a) column += s[a] * cov(a, b);
+    v += column * s[b];
+  }
+  return std::max(0.0, v);
 }
 
 /// The polytope { v : Sᵀ_j v ≤ s_j, j = 1..n } stored as rows: normals (n × dim), bounds (n).
@@ -51,6 +66,31 @@ struct Polytope {
       p.bounds[2 * k + 1] = -lower[k];
     }
     return p;
+  }
+
+  /// The one coordinate row j bounds (its single nonzero column), or −1 if it bounds several.
+  Index axis_of_row(Index j) const {
+    Index axis = -1;
+    for (Index c = 0; c < dim(); ++c)
+      if (normals(j, c) != 0) {
+        if (axis >= 0) return -1;
+        axis = c;
+      }
+    return axis;
+  }
+
+  /// The box implied by the axis-aligned rows alone (a superset of the polytope): lower ≤ v ≤
+  /// upper, ±∞ where no such row bounds that side. `lower` and `upper` are resized to dim().
+  void implied_box(VectorXd& lower, VectorXd& upper) const {
+    lower.setConstant(dim(), -std::numeric_limits<double>::infinity());
+    upper.setConstant(dim(), std::numeric_limits<double>::infinity());
+    for (Index j = 0; j < rows(); ++j) {
+      const Index k = axis_of_row(j);
+      if (k < 0) continue;
+      const double bound = bounds[j] / normals(j, k);
+      if (normals(j, k) > 0) upper[k] = std::min(upper[k], bound);
+      else lower[k] = std::max(lower[k], bound);
+    }
   }
 
   /// \throws std::invalid_argument naming `what` if the polytope is malformed for `dim`.
@@ -93,20 +133,16 @@ class ChanceConstraint {
   /// Φ⁻¹(1 − (1 − p)/n).
   double factor() const { return factor_; }
 
-  /// The tightened bounds s_j − factor · sqrt(Sᵀ_j Σ S_j) into `out` (size n). No allocation.
+  /// The tightened bound of row j, s_j − factor · sqrt(Sᵀ_j Σ S_j). No allocation.
+  template <typename Cov>
+  double tightened_bound(Index j, const Cov& cov) const {
+    return polytope_.bounds[j] - factor_ * std::sqrt(quadratic_form(polytope_.normals.row(j), cov));
+  }
+
+  /// Every tightened bound into `out` (size n). No allocation.
   template <typename Derived>
   void tightened_bounds(const Eigen::MatrixBase<Derived>& cov, Eigen::Ref<VectorXd> out) const {
-    const MatrixXd& n = polytope_.normals;
-    for (Index j = 0; j < rows(); ++j) {
-      double var = 0;  // Sᵀ_j Σ S_j, written out so that nothing is allocated
-      for (Index b = 0; b < n.cols(); ++b) {
-        if (n(j, b) == 0) continue;
-        double row_b = 0;
-        for (Index a = 0; a < n.cols(); ++a) row_b += n(j, a) * cov(a, b);
-        var += row_b * n(j, b);
-      }
-      out[j] = polytope_.bounds[j] - factor_ * std::sqrt(std::max(0.0, var));
-    }
+    for (Index j = 0; j < rows(); ++j) out[j] = tightened_bound(j, cov);
   }
 
  private:

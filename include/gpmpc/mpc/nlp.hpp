@@ -221,7 +221,7 @@ class GpMpcNlp {
   // One tightened row h = Sᵀμ + φ sqrt(Tᵀ Σ T) and, if asked, ∂h/∂(μ-part, vech Σ).
   double tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t, const MatrixXd& sigma,
                        double factor, Eigen::RowVectorXd* dsig) const {
-    const double var = std::max(0.0, t.dot(sigma * t.transpose()));
+    const double var = quadratic_form(t, sigma);
     const double sd = std::sqrt(var);
     if (dsig) {
       dsig->setZero(nsig_);
