@@ -10,18 +10,19 @@ target_link_libraries(gpmpc_qarm PUBLIC gpmpc_example_common gpmpc::ipopt
 
 add_executable(qarm main.cpp)
 target_link_libraries(qarm PRIVATE gpmpc_qarm CLI11::CLI11 gpmpc_warnings)
-target_compile_definitions(qarm PRIVATE GPMPC_QARM_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py")
+target_compile_definitions(qarm PRIVATE GPMPC_QARM_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py"
+                                         GPMPC_PLOT_PYTHON="${GPMPC_PLOT_PYTHON}")
 
 if(GPMPC_BUILD_TESTS)
   add_executable(qarm_test qarm_test.cpp)
   target_link_libraries(qarm_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
-  # The full 175-step comparison, outside the default presets. It runs at pu = 0.5 and without
-  # NL-Taylor: at the paper's pu = 0.9545 the LPV QPs are infeasible, and NL-Taylor takes over a
-  # minute per step here (see the example's notes); `qarm` alone runs the paper's settings.
+  # The full 175-step comparison at the paper's settings, outside the default presets, without
+  # NL-Taylor: its stage derivatives (48 variables) run in allocating AD and take over a
+  # minute per step here (see docs/results.md); `qarm` alone runs all five controllers.
   add_test(NAME qarm_full_run
            COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots
-                   --input-probability 0.5 --controllers LTI-Oracle,LTI,LPV-EM,LPV-EM-acc)
+                   --controllers LTI-Oracle,LTI,LPV-EM,LPV-EM-acc)
   set_tests_properties(qarm_full_run PROPERTIES LABELS heavy TIMEOUT 3600
                        ENVIRONMENT OPENBLAS_NUM_THREADS=1)
 endif()

@@ -237,7 +237,8 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
             << ", model: " << (out / "qarm.gp.json").string() << '\n';
 
   if (plots) {
-    const std::string command = "python3 '" GPMPC_QARM_PLOT_SCRIPT "' '" + out.string() + "'";
+    const std::string command =
+        "'" GPMPC_PLOT_PYTHON "' '" GPMPC_QARM_PLOT_SCRIPT "' '" + out.string() + "'";
     if (std::system(command.c_str()) == 0)
       std::cout << "plots: " << (out / "*.png").string() << '\n';
     else
@@ -271,12 +272,16 @@ int main(int argc, char** argv) {
                  "subset of the samples for the hyperparameters")
       ->check(CLI::Range(Index(50), Index(100000)))
       ->capture_default_str();
+  bool embedding_14 = false;
+  app.add_flag("--embedding-14", embedding_14,
+               "LPV-EM with the paper's embedding (14), A = df/dw, instead of the mean gradient");
   app.add_option("--input-probability", settings.input_probability,
                  "pu of the tightened input constraints (paper 0.9545)")
       ->check(CLI::Range(0.01, 0.9999))
       ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   CLI11_PARSE(app, argc, argv);
+  settings.em_mean_gradient = !embedding_14;
   try {
     const auto names = split(controllers);
     const auto& known = qarm::controller_names();

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "gpmpc/gp/fit.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 
 namespace gpmpc::examples::qarm {
@@ -542,6 +543,7 @@ LpvSettings lpv_settings(const Settings& s, bool accelerated, bool single_qp) {
   l.max_iterations = single_qp ? 1 : s.max_iterations;
   l.acceleration_iterations = accelerated ? s.acceleration_iterations : 0;
   l.acceleration_tolerance = s.acceleration_tolerance;
+  l.em_mean_gradient = !single_qp && s.em_mean_gradient;
   return l;
 }
 
@@ -591,7 +593,11 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
     out.run.result = run_closed_loop(plant, controller, reference, x0, loop);
     return out;
   }
-  LpvMpc lpv(problem, lpv_settings(s, name == "LPV-EM-acc", lti));
+  const LpvSettings lpv_options = lpv_settings(s, name == "LPV-EM-acc", lti);
+  // With the mean gradient A(p) changes at every iteration: the Riccati solver updates in
+  // O(Np) where the condensing solver re-condenses (1.9 ms against 0.12 ms, docs/qp.md).
+  LpvMpc lpv(problem, lpv_options,
+             lpv_options.em_mean_gradient ? std::make_unique<qp::RiccatiSolver>() : nullptr);
   const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
     const LpvResult& result = lpv.step(x, r);
     ControllerOutput o;

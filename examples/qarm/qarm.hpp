@@ -201,6 +201,9 @@ struct Settings {
   int max_iterations = 20;                        ///< nloop
   int acceleration_iterations = 10;               ///< nacc (the accelerated variant)
   double acceleration_tolerance = 1e-3;           ///< εacc
+  /// LPV-EM with ∂μEM/∂μw in A(p) (LpvSettings::em_mean_gradient; Newton-like, ≈ 5 QPs per
+  /// cycle instead of 13–18); false: the paper's embedding (14).
+  bool em_mean_gradient = true;
   int nmpc_max_iterations = 100;                  ///< Ipopt iterations per step (NL-Taylor)
 };
 
