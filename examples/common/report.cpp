@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <iostream>
 #include <fstream>
 #include <iomanip>
 #include <limits>
@@ -138,6 +140,14 @@ ProgressCallback progress_line(std::string name, Index steps) {
                  terminal && !last ? "" : "\n");
     std::fflush(stderr);
   };
+}
+
+void run_plot_script(const std::string& script, const std::string& out_dir) {
+  const std::string command = "'" GPMPC_PLOT_PYTHON "' '" + script + "' '" + out_dir + "'";
+  if (std::system(command.c_str()) == 0)
+    std::cout << "plots: " << out_dir << "/*.png\n";
+  else
+    std::cerr << "plotting failed (needs python3-matplotlib): " << command << '\n';
 }
 
 }  // namespace gpmpc::examples

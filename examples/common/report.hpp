@@ -52,4 +52,8 @@ void write_summary_json(const std::string& path, const Summary& summary);
 /// otherwise printed at every quarter of the run (so logs stay short).
 ProgressCallback progress_line(std::string name, Index steps);
 
+/// Runs an example's plotting script on its output folder with the Python that has Debian's
+/// matplotlib (chosen by CMake), and says where the plots are or why there are none.
+void run_plot_script(const std::string& script, const std::string& out_dir);
+
 }  // namespace gpmpc::examples

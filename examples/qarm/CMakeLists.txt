@@ -10,8 +10,7 @@ target_link_libraries(gpmpc_qarm PUBLIC gpmpc_example_common gpmpc::ipopt
 
 add_executable(qarm main.cpp)
 target_link_libraries(qarm PRIVATE gpmpc_qarm CLI11::CLI11 gpmpc_warnings)
-target_compile_definitions(qarm PRIVATE GPMPC_QARM_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py"
-                                         GPMPC_PLOT_PYTHON="${GPMPC_PLOT_PYTHON}")
+target_compile_definitions(qarm PRIVATE GPMPC_QARM_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py")
 
 if(GPMPC_BUILD_TESTS)
   add_executable(qarm_test qarm_test.cpp)

@@ -236,14 +236,7 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
             << "\ntrajectories: " << (out / "<controller>.csv").string()
             << ", model: " << (out / "qarm.gp.json").string() << '\n';
 
-  if (plots) {
-    const std::string command =
-        "'" GPMPC_PLOT_PYTHON "' '" GPMPC_QARM_PLOT_SCRIPT "' '" + out.string() + "'";
-    if (std::system(command.c_str()) == 0)
-      std::cout << "plots: " << (out / "*.png").string() << '\n';
-    else
-      std::cerr << "plotting failed (needs python3-matplotlib): " << command << '\n';
-  }
+  if (plots) run_plot_script(GPMPC_QARM_PLOT_SCRIPT, out.string());
   return 0;
 }
 

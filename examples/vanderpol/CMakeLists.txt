@@ -8,8 +8,7 @@ target_link_libraries(gpmpc_vanderpol PUBLIC gpmpc_example_common gpmpc::ipopt
 add_executable(vanderpol main.cpp)
 target_link_libraries(vanderpol PRIVATE gpmpc_vanderpol CLI11::CLI11 gpmpc_warnings)
 target_compile_definitions(vanderpol PRIVATE
-  GPMPC_VANDERPOL_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py"
-  GPMPC_PLOT_PYTHON="${GPMPC_PLOT_PYTHON}")
+  GPMPC_VANDERPOL_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot.py")
 
 if(GPMPC_BUILD_TESTS)
   add_executable(vanderpol_test vanderpol_test.cpp)

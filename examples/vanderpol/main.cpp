@@ -98,14 +98,7 @@ int run(const fs::path& out, vanderpol::Settings settings,
             << (out / "<controller>.csv").string() << ", model: "
             << (out / "friction.gp.json").string() << '\n';
 
-  if (plots) {
-    const std::string command =
-        "'" GPMPC_PLOT_PYTHON "' '" GPMPC_VANDERPOL_PLOT_SCRIPT "' '" + out.string() + "'";
-    if (std::system(command.c_str()) == 0)
-      std::cout << "plots: " << (out / "*.png").string() << '\n';
-    else
-      std::cerr << "plotting failed (needs python3-matplotlib): " << command << '\n';
-  }
+  if (plots) run_plot_script(GPMPC_VANDERPOL_PLOT_SCRIPT, out.string());
   return 0;
 }
 
