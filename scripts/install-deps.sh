@@ -18,6 +18,7 @@ packages=(
   python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
   gawk                   # data generation in the quickstart script
   liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
+  clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes of the fuzz preset (fuzz/)
 )
 
 missing=()

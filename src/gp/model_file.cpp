@@ -123,6 +123,9 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   hyper.signal_std = finite_number(field(j, "signal_std", dot), dot + "signal_std");
   if (!(hyper.signal_std > 0))
     fail(dot + "signal_std", "must be > 0, got " + describe(hyper.signal_std));
+  // The kernel scales by σg²: beyond 1.3e154 that overflows and the posterior is NaN.
+  if (!std::isfinite(hyper.signal_variance()))
+    fail(dot + "signal_std", "its square overflows a double, got " + describe(hyper.signal_std));
 
   const json& ell = array(field(j, "lengthscales", dot), dot + "lengthscales");
   expect_size(ell, d_expected, dot + "lengthscales", "input_dim");
@@ -137,6 +140,8 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   hyper.noise_std = finite_number(field(j, "noise_std", dot), dot + "noise_std");
   if (!(hyper.noise_std >= 0))
     fail(dot + "noise_std", "must be >= 0, got " + describe(hyper.noise_std));
+  if (!std::isfinite(hyper.signal_variance() + hyper.noise_variance()))
+    fail(dot + "noise_std", "signal_std^2 + noise_std^2 overflows a double, got " + describe(hyper.noise_std));
 
   const json& inputs = array(field(j, "inputs", dot), dot + "inputs");
   const json& targets = array(field(j, "targets", dot), dot + "targets");
@@ -156,13 +161,21 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
     z[static_cast<Index>(t)] =
         finite_number(targets[t], dot + "targets[" + std::to_string(t) + "]");
 
+  GpOutput out;
   try {
-    return GpOutput(std::move(hyper), std::move(x), std::move(z));
+    out = GpOutput(std::move(hyper), std::move(x), std::move(z));
   } catch (const std::invalid_argument& e) {
     // Everything checkable field by field was checked above; what remains is a property of
     // the output as a whole (a Gram matrix that is not positive definite).
     fail(prefix, e.what());
   }
+  // Finite data can still give a factorisation that is not (β = K⁻¹Z overflowing for huge
+  // targets over a nearly singular K): such a model would predict NaN, so it is refused.
+  if (!out.cholesky_lower().allFinite() || !out.beta().allFinite() ||
+      !out.gram_inverse().allFinite())
+    fail(prefix, "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
+                 "finite in double precision; rescale the targets or increase noise_std");
+  return out;
 }
 
 // Builds the document tree through nlohmann's SAX interface so that a parse failure can be

@@ -73,6 +73,27 @@ class Reader {
       lines_.emplace_back(number, line);
     }
     last_line_ = number;
+    // bytes_after_[k]: the characters of lines k, k+1, … (bounds what a declared size can hold).
+    bytes_after_.assign(lines_.size() + 1, 0);
+    for (std::size_t k = lines_.size(); k-- > 0;)
+      bytes_after_[k] = bytes_after_[k + 1] + lines_[k].second.size() + 1;
+  }
+
+  /// Fails unless the rest of the file can hold `rows` lines of `cols` numbers each (a number
+  /// and its separator take at least two characters): a declared size is checked against the
+  /// text before anything of that size is allocated, so a corrupt size is a parse error, never
+  /// an attempt to allocate petabytes.
+  void expect_room(Index rows, Index cols, const std::string& header) const {
+    if (rows <= 0 || cols <= 0) return;
+    const auto lines_left = static_cast<Index>(lines_.size() - pos_);
+    const auto room = static_cast<Index>(bytes_after_[pos_] / 2);
+    if (rows > lines_left || cols > room || rows > room / cols)
+      fail(line_, "'" + header + "' declares more numbers than the rest of the file holds");
+  }
+  /// Fails unless at least `count` more lines follow (each stage of a horizon needs some).
+  void expect_lines(Index count, const std::string& what) const {
+    if (count > static_cast<Index>(lines_.size() - pos_))
+      fail(line_, what + " " + std::to_string(count) + " is more than the rest of the file holds");
   }
 
   /// Next line split in tokens; throws "expected <what>, found end of file" at the end.
@@ -118,6 +139,7 @@ class Reader {
     Index s = -1;
     if (t.size() != 2 || t[0] != name || !to_index(t[1], s) || s != size)
       fail(line_, "expected '" + header + "', found '" + join(t) + "'");
+    expect_room(1, size, header);
     VectorXd v(size);
     if (size > 0) numbers(name, v.data(), size, 1);
     return v;
@@ -134,6 +156,7 @@ class Reader {
     if (t.size() != 3 || t[0] != name || !to_index(t[1], r) || !to_index(t[2], c) || r < 0 ||
         (rows >= 0 && r != rows) || c != cols)
       fail(line_, "expected '" + header + "', found '" + join(t) + "'");
+    expect_room(r, c, join(t));
     MatrixXd M(r, c);
     if (c > 0)
       for (Index i = 0; i < r; ++i) numbers(name + " row " + std::to_string(i), &M(i, 0), c, r);
@@ -196,6 +219,7 @@ class Reader {
   }
 
   std::vector<std::pair<int, std::string>> lines_;
+  std::vector<std::size_t> bytes_after_;
   std::size_t pos_ = 0;
   int line_ = 0, last_line_ = 0;
 };
@@ -308,11 +332,12 @@ inline StageQp stage_qp_from_text(const std::string& text) {
   qp.nx = r.integer("nx");
   qp.nu = r.integer("nu");
   const Index N = r.integer("horizon");
+  r.expect_lines(N, "horizon");
   const Index nx = qp.nx, nu = qp.nu;
   qp.x0 = r.vector("x0", nx);
-  qp.stages.resize(static_cast<std::size_t>(N));
+  // Grown stage by stage: memory follows the text read, whatever the declared horizon.
   for (Index i = 0; i < N; ++i) {
-    Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    Stage& s = qp.stages.emplace_back();
     const Index index = r.integer("stage");
     if (index != i)
       file_detail::Reader::fail(r.line(), "expected 'stage " + std::to_string(i) + "', found 'stage " +
