@@ -65,6 +65,10 @@ target_link_libraries(qp_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(sim_test)
 target_link_libraries(sim_test PRIVATE gpmpc::ipopt)
 gpmpc_add_test(qp_sparse_test)
+gpmpc_add_test(qp_file_test)
+# The whole real-time path (moments, propagation, warm QP solves, LPV steps) without allocation.
+gpmpc_add_test(realtime_allocation_test)
+target_link_libraries(realtime_allocation_test PRIVATE gpmpc_allocation_counter)
 
 # The bundled QP solvers against Ipopt on the same problems.
 gpmpc_add_test(qp_ipopt_test)

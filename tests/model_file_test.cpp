@@ -377,6 +377,27 @@ TEST(ModelFile, OverflowingLiteralsAreNotFinite) {
       << message_of(text);
 }
 
+// Fuzz findings (fuzz/regressions/model_file/): finite numbers whose model is not. Both files
+// loaded and predicted NaN before the reader checked the factorisation.
+TEST(ModelFile, FuzzFindingsOverflowingModelsAreRefused) {
+  const auto one_output = [](const std::string& signal, const std::string& noise,
+                             const std::string& inputs, const std::string& targets) {
+    return "{\"format\": \"gpmpc.gp/1\", \"input_dim\": 1, \"outputs\": [{\"kernel\": "
+           "\"se_ard\", \"signal_std\": " + signal + ", \"lengthscales\": [1], \"noise_std\": " +
+           noise + ", \"inputs\": " + inputs + ", \"targets\": " + targets + "}]}";
+  };
+  // signal-std-square-overflows.json: σg = 1e200 is finite, σg² is not.
+  EXPECT_EQ(message_of(one_output("1e200", "0.1", "[[0], [0.5]]", "[1, 2]")),
+            "outputs[0].signal_std: its square overflows a double, got 1e+200");
+  EXPECT_NO_THROW(from_json(one_output("1e150", "0.1", "[[0], [0.5]]", "[1, 2]")));
+  EXPECT_EQ(message_of(one_output("1", "1e160", "[[0], [0.5]]", "[1, 2]")),
+            "outputs[0].noise_std: signal_std^2 + noise_std^2 overflows a double, got 1e+160");
+  // beta-overflows.json: targets ±1e300 over a K with condition number ~1e8: β = K⁻¹Z = ±inf.
+  const std::string beta = message_of(one_output("1", "1e-8", "[[0], [1e-4]]", "[1e300, -1e300]"));
+  EXPECT_EQ(beta.rfind("outputs[0]: the factorisation of the Gram matrix K", 0), 0u) << beta;
+  EXPECT_NO_THROW(from_json(one_output("1", "1e-8", "[[0], [1e-4]]", "[1, -1]")));
+}
+
 TEST(ModelFile, InvalidJsonSaysWhere) {
   // The stray second comma is byte 42 (1-based), column 17 of line 2.
   const std::string text = "{\"format\": \"gpmpc.gp/1\",\n \"input_dim\": 3,,\n}";
