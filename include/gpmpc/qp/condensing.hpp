@@ -89,7 +89,7 @@ class Condenser {
   }
 
   /// Re-condenses everything (H, A, then the vectors) for data with the structure of setup();
-  /// use it when A, B, Q, R, S, D or E changed.
+  /// use it when A, B, Q, R, S, D or E changed. Does not allocate.
   /// \throws std::invalid_argument if the structure differs from setup().
   void update_matrices(const StageQp& qp, dense::Qp& out) {
     check_structure(qp);
@@ -122,8 +122,11 @@ class Condenser {
       }
     }
     // Symmetrise exactly: the two triangles were computed by the same products, but R or S
-    // need not be bitwise symmetric in user data.
-    out.H = (0.5 * (out.H + out.H.transpose())).eval();
+    // need not be bitwise symmetric in user data. In place (no temporary): the same values as
+    // ½(H + Hᵀ), since a + b = b + a exactly.
+    for (Index c = 0; c < out.H.cols(); ++c)
+      for (Index r = c; r < out.H.rows(); ++r)
+        out.H(r, c) = out.H(c, r) = 0.5 * (out.H(r, c) + out.H(c, r));
     // A: polytopic rows D_i x_i + E_i u_i and state-bound rows.
     out.A.setZero();
     for (Index i = 0; i <= N; ++i) {

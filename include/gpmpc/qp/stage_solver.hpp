@@ -51,7 +51,7 @@ class StageQpSolver {
 
 /// Dense implementation: condense, then the dual active-set solver. Change::vectors costs the
 /// vector re-condensing and one Cholesky solve; Change::all re-condenses H and A and
-/// refactorises (allocates in the solver setup).
+/// refactorises in the storage of setup(). Neither allocates.
 class CondensingSolver final : public StageQpSolver {
  public:
   void setup(const StageQp& qp, const Settings& settings = {}) override {
@@ -65,7 +65,7 @@ class CondensingSolver final : public StageQpSolver {
   void update(const StageQp& qp, Change what) override {
     if (what == Change::all) {
       condenser_.update_matrices(qp, dense_);
-      solver_.setup(dense_, solver_.settings());
+      solver_.update_matrices(dense_);
     } else {
       condenser_.update_vectors(qp, dense_);
       solver_.update_vectors(dense_);

@@ -34,7 +34,8 @@
 
 namespace gpmpc::qp::dense {
 
-/// Dense dual active-set solver. setup() allocates and factorises; solve() does not allocate.
+/// Dense dual active-set solver. setup() allocates and factorises; update_matrices(),
+/// update_vectors() and solve() do not allocate.
 ///
 /// Constraint indices inside the solver: k ∈ [0, n) is the bound on x_k, k ∈ [n, n + m) the
 /// general row k − n.
@@ -55,20 +56,10 @@ class Solver {
     const Index nc = n_ + m_;
     H_ = qp.H;
     A_ = qp.A;
-    llt_.compute(H_);
-    // A pivot below 1e-8·sqrt(max Hᵢᵢ) means cond(H) ≳ 1e16: the solve would be noise.
-    if (llt_.info() != Eigen::Success ||
-        (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
-                     1e-8 * std::sqrt(H_.diagonal().maxCoeff()))))
-      throw std::invalid_argument("dense QP: H is not positive definite");
-    // G = Ā H⁻¹ Āᵀ = WᵀW with W = L⁻¹ Āᵀ; the rank update keeps G exactly symmetric.
-    MatrixXd W(n_, nc);
-    W.leftCols(n_).setIdentity();
-    W.rightCols(m_) = A_.transpose();
-    llt_.matrixL().solveInPlace(W);
-    G_.setZero(nc, nc);
-    G_.selfadjointView<Eigen::Lower>().rankUpdate(W.transpose());
-    G_.triangularView<Eigen::StrictlyUpper>() = G_.transpose();
+    W_.resize(n_, nc);
+    G_.resize(nc, nc);
+    is_set_up_ = false;  // until H is known to be positive definite
+    factorize();
 
     f_.resize(n_);
     xu_.resize(n_);
@@ -80,6 +71,24 @@ class Solver {
     result_.y_rows.setZero(m_);
     result_.active.bounds.assign(static_cast<std::size_t>(n_), Side::inactive);
     result_.active.rows.assign(static_cast<std::size_t>(m_), Side::inactive);
+    is_set_up_ = true;
+    update_vectors(qp);
+  }
+
+  /// Takes new H and A (and the vectors) of the sizes given to setup() and refactorises in
+  /// the storage of setup(): for A(p) and B(p) that change every LPV iteration. Does not
+  /// allocate. The warm-start active set of the last solve stays usable.
+  /// \throws std::invalid_argument for sizes that differ from setup, NaN, or H not positive
+  ///         definite (the solver is then not set up until the next setup()).
+  void update_matrices(const Qp& qp) {
+    if (!is_set_up_) throw std::logic_error("dense::Solver::update_matrices before setup");
+    if (qp.n() != n_ || qp.m() != m_)
+      throw std::invalid_argument("dense::Solver::update_matrices: sizes differ from setup");
+    qp.validate();
+    H_ = qp.H;
+    A_ = qp.A;
+    is_set_up_ = false;
+    factorize();
     is_set_up_ = true;
     update_vectors(qp);
   }
@@ -139,6 +148,23 @@ class Solver {
   double gram(Index t, Index c) const { return G_(das_.active(t), das_.active(c)); }
   void appended(Index, const VectorXd&, double) const {}
   void removed(Index, Index) const {}
+
+  /// Cholesky factor of H_ and the Gram matrix G = Ā H⁻¹ Āᵀ of A_, in storage sized by setup().
+  void factorize() {
+    llt_.compute(H_);
+    // A pivot below 1e-8·sqrt(max Hᵢᵢ) means cond(H) ≳ 1e16: the solve would be noise.
+    if (llt_.info() != Eigen::Success ||
+        (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
+                     1e-8 * std::sqrt(H_.diagonal().maxCoeff()))))
+      throw std::invalid_argument("dense QP: H is not positive definite");
+    // G = Ā H⁻¹ Āᵀ = WᵀW with W = L⁻¹ Āᵀ; the rank update keeps G exactly symmetric.
+    W_.leftCols(n_).setIdentity();
+    W_.rightCols(m_) = A_.transpose();
+    llt_.matrixL().solveInPlace(W_);
+    G_.setZero();
+    G_.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose());
+    G_.triangularView<Eigen::StrictlyUpper>() = G_.transpose();
+  }
 
   /// v = Ā x(λ) for the current λ, O(q·(n + m)): a combination of Gram columns.
   void constraint_values(VectorXd& v) const {
@@ -200,6 +226,7 @@ class Solver {
   MatrixXd H_, A_;
   Eigen::LLT<MatrixXd> llt_;
   MatrixXd G_;       ///< (n+m)², Gram matrix Ā H⁻¹ Āᵀ.
+  MatrixXd W_;       ///< n × (n+m), L⁻¹ Āᵀ (workspace of factorize()).
   VectorXd f_;       ///< n
   double constant_ = 0.0;
   VectorXd xu_;      ///< n, unconstrained minimiser −H⁻¹ f.
