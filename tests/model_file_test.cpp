@@ -383,8 +383,9 @@ TEST(ModelFile, FuzzFindingsOverflowingModelsAreRefused) {
   const auto one_output = [](const std::string& signal, const std::string& noise,
                              const std::string& inputs, const std::string& targets) {
     return "{\"format\": \"gpmpc.gp/1\", \"input_dim\": 1, \"outputs\": [{\"kernel\": "
-           "\"se_ard\", \"signal_std\": " + signal + ", \"lengthscales\": [1], \"noise_std\": " +
-           noise + ", \"inputs\": " + inputs + ", \"targets\": " + targets + "}]}";
+           "\"se_ard\", \"signal_std\": " +
+           signal + ", \"lengthscales\": [1], \"noise_std\": " + noise + ", \"inputs\": " + inputs +
+           ", \"targets\": " + targets + "}]}";
   };
   // signal-std-square-overflows.json: σg = 1e200 is finite, σg² is not.
   EXPECT_EQ(message_of(one_output("1e200", "0.1", "[[0], [0.5]]", "[1, 2]")),

@@ -2,12 +2,12 @@
 // (declared sizes up to 10^15 used to be allocated before the values were read) and every
 // truncation of a valid file, all rejected with std::invalid_argument and the line number.
 // The round trips of valid files are in qp_test.cpp.
+#include "gpmpc/qp/qp_file.hpp"
+
 #include <gtest/gtest.h>
 
 #include <stdexcept>
 #include <string>
-
-#include "gpmpc/qp/qp_file.hpp"
 
 namespace gpmpc::qp {
 namespace {
@@ -27,22 +27,26 @@ const auto read_stage = [](const std::string& t) { return stage_qp_from_text(t);
 
 TEST(QpFileReader, FuzzFindingsHugeDeclaredSizesAreParseErrors) {
   // huge-horizon.qp: 10^15 stages were allocated at once (ASan: allocation-size-too-big).
-  EXPECT_EQ(message_of(read_stage, "gpmpc.qp/1 stage\nnx 2\nnu 1\nhorizon 999999999999999\n"
-                                   "x0 2\n0 0\n"),
+  EXPECT_EQ(message_of(read_stage,
+                       "gpmpc.qp/1 stage\nnx 2\nnu 1\nhorizon 999999999999999\n"
+                       "x0 2\n0 0\n"),
             "qp file line 4: horizon 999999999999999 is more than the rest of the file holds");
   // huge-matrix.qp: H of 10^16 entries allocated before its rows were read.
-  EXPECT_EQ(message_of(read_dense, "gpmpc.qp/1 dense\nn 99999999\nm 0\nconstant 0\n"
-                                   "H 99999999 99999999\n1 2\n"),
+  EXPECT_EQ(message_of(read_dense,
+                       "gpmpc.qp/1 dense\nn 99999999\nm 0\nconstant 0\n"
+                       "H 99999999 99999999\n1 2\n"),
             "qp file line 5: 'H 99999999 99999999' declares more numbers than the rest of the "
             "file holds");
   // huge-vector.qp: a vector of 10^12 entries allocated before its line was read.
-  EXPECT_EQ(message_of(read_stage, "gpmpc.qp/1 stage\nnx 999999999999\nnu 0\nhorizon 0\n"
-                                   "x0 999999999999\n1\n"),
+  EXPECT_EQ(message_of(read_stage,
+                       "gpmpc.qp/1 stage\nnx 999999999999\nnu 0\nhorizon 0\n"
+                       "x0 999999999999\n1\n"),
             "qp file line 5: 'x0 999999999999' declares more numbers than the rest of the file "
             "holds");
   // Sizes whose product overflows Index are refused as well, not multiplied.
-  EXPECT_NE(message_of(read_dense, "gpmpc.qp/1 dense\nn 999999999999999\nm 0\nconstant 0\n"
-                                   "H 999999999999999 999999999999999\n1\n")
+  EXPECT_NE(message_of(read_dense,
+                       "gpmpc.qp/1 dense\nn 999999999999999\nm 0\nconstant 0\n"
+                       "H 999999999999999 999999999999999\n1\n")
                 .find("declares more numbers"),
             std::string::npos);
 }

@@ -13,20 +13,19 @@
 //    and under ASan alike (support/eigen_no_malloc.hpp).
 // The sanity tests at the top show that both detectors fire.
 
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
-
 #include <gtest/gtest.h>
 
 #include <memory>
 #include <random>
 #include <vector>
 
-#include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/model/propagation.hpp"
+#include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
 #include "support/random_qp.hpp"
@@ -264,10 +263,10 @@ TEST(RealTimeAllocation, LpvIterationLinearModelDenseSolver) {
   system.set_feedback_gain((MatrixXd(1, 2) << 0.5, 0.8).finished());
   MpcProblem problem(system, 20);
   problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
-  problem.set_input_constraints(
-      Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)), 0.95);
-  problem.set_state_constraints(
-      Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
+  problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)),
+                                0.95);
+  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)),
+                                0.9);
   MatrixXd reference = MatrixXd::Zero(2, 20);
   reference.row(0).setConstant(0.5);
   for (int max_iterations : {1, 10}) {  // one LPV iteration per step, and a full step
@@ -302,22 +301,21 @@ void expect_lpv_without_allocation(const LpvCase& c) {
     LpvMpc lpv(setup.problem, settings, std::move(solver));
     EXPECT_EQ(lpv_steps(lpv, (VectorXd(2) << 0.5, -0.3).finished(), reference, 3),
               std::vector<long>(3, 0))
-        << "method " << static_cast<int>(c.method) << ", em_mean_gradient "
-        << c.em_mean_gradient << ", " << (c.sparse ? "sparse" : "dense") << ", max_iterations "
-        << max_iterations;
+        << "method " << static_cast<int>(c.method) << ", em_mean_gradient " << c.em_mean_gradient
+        << ", " << (c.sparse ? "sparse" : "dense") << ", max_iterations " << max_iterations;
   }
 }
 
 TEST(RealTimeAllocation, LpvIterationNonlinearModelSparseSolver) {
-  for (const LpvCase& c : {LpvCase{MomentMethod::exact, true, true},
-                           LpvCase{MomentMethod::exact, false, true},
-                           LpvCase{MomentMethod::taylor, false, true}})
+  for (const LpvCase& c :
+       {LpvCase{MomentMethod::exact, true, true}, LpvCase{MomentMethod::exact, false, true},
+        LpvCase{MomentMethod::taylor, false, true}})
     expect_lpv_without_allocation(c);
 }
 
 TEST(RealTimeAllocation, LpvIterationNonlinearModelDenseSolver) {
-  for (const LpvCase& c : {LpvCase{MomentMethod::exact, true, false},
-                           LpvCase{MomentMethod::taylor, false, false}})
+  for (const LpvCase& c :
+       {LpvCase{MomentMethod::exact, true, false}, LpvCase{MomentMethod::taylor, false, false}})
     expect_lpv_without_allocation(c);
 }
 

@@ -141,7 +141,8 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   if (!(hyper.noise_std >= 0))
     fail(dot + "noise_std", "must be >= 0, got " + describe(hyper.noise_std));
   if (!std::isfinite(hyper.signal_variance() + hyper.noise_variance()))
-    fail(dot + "noise_std", "signal_std^2 + noise_std^2 overflows a double, got " + describe(hyper.noise_std));
+    fail(dot + "noise_std",
+         "signal_std^2 + noise_std^2 overflows a double, got " + describe(hyper.noise_std));
 
   const json& inputs = array(field(j, "inputs", dot), dot + "inputs");
   const json& targets = array(field(j, "targets", dot), dot + "targets");
@@ -173,8 +174,9 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   // targets over a nearly singular K): such a model would predict NaN, so it is refused.
   if (!out.cholesky_lower().allFinite() || !out.beta().allFinite() ||
       !out.gram_inverse().allFinite())
-    fail(prefix, "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
-                 "finite in double precision; rescale the targets or increase noise_std");
+    fail(prefix,
+         "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
+         "finite in double precision; rescale the targets or increase noise_std");
   return out;
 }
 
