@@ -1,5 +1,6 @@
-// Moments of a QArm-sized GP at an uncertain input (method.md §3): 3 outputs, D = 10,
-// dictionaries of 200/30/100 points (Sec. 5.1.3), a random full-rank Σw.
+// Moments of a GP at an uncertain input (method.md §3), at the examples' sizes: QArm-sized,
+// 3 outputs, D = 10, dictionaries of 200/30/100 points (Sec. 5.1.3), a random full-rank Σw;
+// Van der Pol-sized, 1 output, D = 1, 30 points (Sec. 5.2), as in every stage of LPV-EM.
 // Run: moments_benchmark --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
@@ -12,16 +13,16 @@ namespace {
 
 using namespace gpmpc;
 
-struct QarmSizedProblem {
+struct Problem {
   GpModel model;
   VectorXd mean;
   MatrixXd cov;
 };
 
-const QarmSizedProblem& problem() {
-  static const QarmSizedProblem p = [] {
+const Problem& qarm_sized() {
+  static const Problem p = [] {
     std::mt19937_64 rng(2023);
-    QarmSizedProblem q;
+    Problem q;
     q.model = test::random_gp_model(rng, 10, {200, 30, 100});
     q.mean = test::random_vector(rng, 10, 1.0);
     q.cov = test::random_covariance(rng, 10, 10, 0.3);  // full rank, std ~ 0.3 per input
@@ -30,8 +31,19 @@ const QarmSizedProblem& problem() {
   return p;
 }
 
-void run(benchmark::State& state, MomentMethod method) {
-  const QarmSizedProblem& p = problem();
+const Problem& vanderpol_sized() {
+  static const Problem p = [] {
+    std::mt19937_64 rng(2024);
+    Problem q;
+    q.model = test::random_gp_model(rng, 1, {30});
+    q.mean = test::random_vector(rng, 1, 1.0);
+    q.cov = test::random_covariance(rng, 1, 1, 0.1);
+    return q;
+  }();
+  return p;
+}
+
+void run(benchmark::State& state, const Problem& p, MomentMethod method) {
   MomentEvaluator ev(p.model);
   Moments out = ev.make_result();
   for (auto _ : state) {
@@ -45,14 +57,21 @@ void run(benchmark::State& state, MomentMethod method) {
 }
 
 /// Exact moments, eq. (10a)–(10h).
-void BM_ExactMoments(benchmark::State& state) { run(state, MomentMethod::exact); }
+void BM_ExactMoments(benchmark::State& state) { run(state, qarm_sized(), MomentMethod::exact); }
 /// First-order Taylor moments, eq. (9).
-void BM_TaylorMoments(benchmark::State& state) { run(state, MomentMethod::taylor); }
+void BM_TaylorMoments(benchmark::State& state) { run(state, qarm_sized(), MomentMethod::taylor); }
 /// Mean equivalence: posterior mean and variance at μw.
-void BM_MeanEquivalentMoments(benchmark::State& state) { run(state, MomentMethod::mean_equivalent); }
+void BM_MeanEquivalentMoments(benchmark::State& state) {
+  run(state, qarm_sized(), MomentMethod::mean_equivalent);
+}
+/// Exact moments of the Van der Pol-sized GP.
+void BM_ExactMomentsVanderpolSized(benchmark::State& state) {
+  run(state, vanderpol_sized(), MomentMethod::exact);
+}
 
 BENCHMARK(BM_ExactMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_TaylorMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MeanEquivalentMoments)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ExactMomentsVanderpolSized)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

@@ -8,11 +8,14 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <limits>
 #include <new>
 #include <random>
 #include <unsupported/Eigen/AutoDiff>
+#include <utility>
+#include <vector>
 
 #include "support/allocation_counter.hpp"
 #include "support/random_models.hpp"
@@ -637,6 +640,89 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
     (void)std_heap;
   });
   EXPECT_GE(n, test::allocation_counter_sees_malloc() ? 2 : 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Two implementations of (10f,g) must agree: for D ≤ 4 the double evaluator lays the Qij
+// exponents out flat (in runs of at most 4096 entries: the 100-point output's triangle, 5050
+// entries, takes two), while an AD evaluator always takes the GEMM-panel path. Same
+// formulas, different summation order and exp: rounding only. Each Q entry ≤ σi²σj² carries
+// a relative error of ≲ ε·|exponent| (≲ 30ε here) + the exp's few ε, so the sums (10b,c)
+// differ by at most ~100ε · σi²σj² · Σ|weights| (weights Ki⁻¹ − βiβiᵀ or βiβjᵀ), the mean
+// (10a) by ~100ε · σi² · Σ|βi|.
+TEST(ExactMoments, SmallDimensionPathMatchesThePanelPath) {
+  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  for (const Index dim : {1, 2, 4}) {
+    std::mt19937_64 rng(90 + static_cast<unsigned>(dim));
+    const GpModel model = random_gp_model(rng, dim, {100, 30, 1});
+    const GpModelTpl<AD> model_ad = model.cast<AD>();
+    const VectorXd mu = random_vector(rng, dim, 1.0);
+    const MatrixXd cov = random_covariance(rng, dim, dim, 0.4);
+    MomentEvaluator ev(model);
+    MomentEvaluatorTpl<AD> ev_ad(model_ad);
+    const Moments value = evaluate_or_fail(ev, MomentMethod::exact, mu, cov);
+    MomentsTpl<AD> r = ev_ad.make_result();
+    ASSERT_EQ(ev_ad.evaluate(MomentMethod::exact, mu.cast<AD>(), cov.cast<AD>(), r),
+              MomentStatus::success);
+    auto sigma2 = [&](Index i) { return model.output(i).hyperparameters().signal_variance(); };
+    auto beta_l1 = [&](Index i) { return model.output(i).beta().lpNorm<1>(); };
+    for (Index i = 0; i < 3; ++i) {
+      const double tol_mean = 100 * kEps * sigma2(i) * beta_l1(i);
+      EXPECT_NEAR(r.mean[i].value(), value.mean[i], tol_mean) << "D " << dim;
+      for (Index d = 0; d < dim; ++d)
+        EXPECT_NEAR(r.cross_cov(d, i).value(), value.cross_cov(d, i), tol_mean * cov.norm());
+      for (Index j = 0; j < 3; ++j) {
+        const auto& o = model.output(i);
+        const double weights =
+            i == j ? (o.gram_inverse() - o.beta() * o.beta().transpose()).lpNorm<1>()
+                   : beta_l1(i) * beta_l1(j);
+        EXPECT_NEAR(r.cov(i, j).value(), value.cov(i, j), 100 * kEps * sigma2(i) * sigma2(j) * weights)
+            << "D " << dim << " cov " << i << j;
+      }
+    }
+  }
+}
+
+// The SIMD exponentials of (10f) against std::exp: relative error ≤ 4ε over the clamped range
+// (the kernels claim 2.2ε), every tail length, and the clamp itself. Both x86 kernels are
+// checked where the CPU runs them, whichever one exp_of_sum_inplace picks.
+TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> arg(detail::kExpLowest, detail::kExpHighest);
+  std::uniform_real_distribution<double> small(-5.0, 5.0);
+  using Kernel = void (*)(double*, const double*, double, Index);
+  std::vector<std::pair<const char*, Kernel>> kernels = {
+      {"dispatch", &detail::exp_of_sum_inplace}};
+#if GPMPC_X86_EXP
+  kernels.push_back({"sse2", &detail::exp_of_sum_sse2<true>});
+  if (detail::cpu_has_avx2_fma()) kernels.push_back({"avx2", &detail::exp_of_sum_avx2<true>});
+#endif
+  for (const auto& [name, kernel] : kernels) {
+    for (Index n = 0; n <= 67; ++n) {
+      std::vector<double> e(static_cast<std::size_t>(n)), row(e.size()), x(e.size());
+      for (std::size_t i = 0; i < e.size(); ++i) {
+        const bool wide = i % 3 == 0;  // a third over the whole range, the rest near 0
+        row[i] = small(rng);
+        const double total = wide ? arg(rng) : small(rng);
+        e[i] = total - row[i] - 0.25;  // so that e + row + c = total (up to rounding)
+        x[i] = e[i] + row[i] + 0.25;
+      }
+      kernel(e.data(), row.data(), 0.25, n);
+      for (std::size_t i = 0; i < e.size(); ++i)
+        ASSERT_NEAR(e[i], std::exp(x[i]), 4 * kEps * std::exp(x[i])) << name << " n " << n;
+    }
+    double clamped[4] = {-1e4, 1e4, -709.5, 0.0};
+    const double zero[4] = {0, 0, 0, 0};
+    kernel(clamped, zero, 0.0, 4);
+    EXPECT_NEAR(clamped[0], std::exp(detail::kExpLowest), 4 * kEps * std::exp(detail::kExpLowest))
+        << name;
+    EXPECT_TRUE(std::isfinite(clamped[1])) << name;
+    EXPECT_GT(clamped[2], 0.0) << name;
+    EXPECT_EQ(clamped[3], 1.0) << name;
+  }
+  double shifted[5] = {0, 1, 2, 3, 4};
+  detail::exp_shifted_inplace(shifted, -1.0, 5);
+  for (int i = 0; i < 5; ++i) EXPECT_NEAR(shifted[i], std::exp(i - 1.0), 4 * kEps * std::exp(i - 1.0));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -102,6 +102,10 @@ class MomentEvaluatorTpl {
       od.log_signal_variance = log(od.signal_variance);
       od.noise_variance = o.hyperparameters().noise_variance();
       od.inputs_t = o.inputs().transpose();
+      if (fused_small_dim()) {
+        od.inputs_n = o.inputs();
+        od.zeta_n.resize(o.size(), dim_);
+      }
       // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
       od.w = o.gram_inverse() - o.beta() * o.beta().transpose();
       od.zeta_t.resize(dim_, o.size());
@@ -120,6 +124,7 @@ class MomentEvaluatorTpl {
         p.s_i = a.inv_lambda.cwiseQuotient(p.d);
         p.s_j = b.inv_lambda.cwiseQuotient(p.d);
         p.log_signal = log(a.signal_variance * b.signal_variance);
+        if (fused_small_dim()) p.weights = fused_weights(p);
         pairs_.push_back(std::move(p));
       }
 
@@ -137,6 +142,7 @@ class MomentEvaluatorTpl {
     u_.setZero(n_max);
     q_.setZero(n_max);
     panel_.setZero(n_max, panel_width);
+    if (fused_small_dim()) flat_.setZero(std::max(n_max, fused_run_max));
     var_work_.setZero(n_max);
     variance_.setZero(nz_);
     jt_.setZero(dim_, nz_);
@@ -210,12 +216,15 @@ class MomentEvaluatorTpl {
     Matrix inputs_t;  // D × N dictionary, one point per column (contiguous for GEMM)
     Matrix w;         // Wi = Ki⁻¹ − βiβiᵀ, N × N
     Matrix zeta_t;    // workspace: ζτ = xτ − μw, D × N
+    Matrix inputs_n;  // N × D dictionary, one coordinate per column (fused small-D path only)
+    Matrix zeta_n;    // workspace: ζᵀ, N × D (fused small-D path only)
   };
   struct PairData {
     Index i = 0, j = 0;  // i ≤ j
     Vector d;            // Λij^{1/2} = (Λi⁻¹ + Λj⁻¹)^{1/2}
     Vector s_i, s_j;     // Λi⁻¹Λij^{-1/2}, Λj⁻¹Λij^{-1/2}
     Scalar log_signal;   // log(σg,i² σg,j²)
+    Vector weights;      // fused small-D path only: see fused_weights()
   };
 
   [[noreturn]] void throw_size(const Eigen::Ref<const VectorX<Scalar>>& mean,
@@ -304,6 +313,10 @@ class MomentEvaluatorTpl {
       const Index n = od.inputs_t.cols();
       od.zeta_t = od.inputs_t;
       od.zeta_t.colwise() -= mean;
+      if (fused_small_dim()) {
+        od.zeta_n = od.inputs_n;
+        od.zeta_n.rowwise() -= mean.transpose();
+      }
       if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
         out.mean[i] = Scalar(0);
         out.cross_cov.col(i).setZero();
@@ -324,7 +337,12 @@ class MomentEvaluatorTpl {
       llt_.matrixL().solveInPlace(y);
       log_det *= Scalar(0.5);
       const Scalar log_c = od.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
-      q_.head(n) = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
+      if constexpr (std::is_same_v<Scalar, double>) {
+        q_.head(n) = -0.5 * y.colwise().squaredNorm().transpose();
+        detail::exp_shifted_inplace(q_.data(), log_c, n);
+      } else {
+        q_.head(n) = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
+      }
       const auto& beta = model_->output(i).beta();
       q_.head(n).array() *= beta.array();  // now βτ qτ
       out.mean[i] = q_.head(n).sum();
@@ -388,7 +406,7 @@ class MomentEvaluatorTpl {
         for (Index r = 0; r < dim_; ++r) p_dd_(r, c) = s[r] * g(r, c) * s[c];
       p_dd_.diagonal() -= od.inv_lambda;
       auto pz = dn_a_.leftCols(n);
-      pz.noalias() = p_dd_ * od.zeta_t;
+      multiply(pz, p_dd_, od.zeta_t);
       term = Scalar(0.5) * (od.zeta_t.array() * pz.array()).colwise().sum().transpose();
     };
     half_quadratic(p.s_i, a, col_.head(ni));
@@ -397,8 +415,12 @@ class MomentEvaluatorTpl {
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) h_dd_(r, c) = p.s_i[r] * g(r, c) * p.s_j[c];
     auto hz = dn_b_.leftCols(nj);
-    hz.noalias() = h_dd_ * b.zeta_t;
+    multiply(hz, h_dd_, b.zeta_t);
 
+    if (fused_small_dim()) {
+      fused_pair_reduction(p, a, hz, result);
+      return true;
+    }
     if (p.i == p.j) {
       // Qii is symmetric: for each column panel build only the rows from the panel's first
       // column down. (10b) needs sum(Qii ∘ Wi) with Wi symmetric too: entries below the
@@ -407,7 +429,7 @@ class MomentEvaluatorTpl {
       for (Index c0 = 0; c0 < ni; c0 += panel_width) {
         const Index nc = std::min(panel_width, ni - c0), nr = ni - c0;
         auto e = panel_.topLeftCorner(nr, nc);
-        e.noalias() = a.zeta_t.middleCols(c0, nr).transpose() * hz.middleCols(c0, nc);
+        multiply(e, a.zeta_t.middleCols(c0, nr).transpose(), hz.middleCols(c0, nc));
         if constexpr (std::is_same_v<Scalar, double>) {
           // Column k of the panel is column c = c0 + k of Qii: exponentiate rows c.. only.
           for (Index k = 0; k < nc; ++k) {
@@ -438,7 +460,7 @@ class MomentEvaluatorTpl {
       for (Index c0 = 0; c0 < nj; c0 += panel_width) {
         const Index nc = std::min(panel_width, nj - c0);
         auto e = panel_.topLeftCorner(ni, nc);
-        e.noalias() = a.zeta_t.transpose() * hz.middleCols(c0, nc);
+        multiply(e, a.zeta_t.transpose(), hz.middleCols(c0, nc));
         if constexpr (std::is_same_v<Scalar, double>) {
           for (Index k = 0; k < nc; ++k)
             detail::exp_of_sum_inplace(e.col(k).data(), row_.data(), col_[c0 + k], ni);
@@ -453,6 +475,73 @@ class MomentEvaluatorTpl {
       result = beta_i.dot(u);
     }
     return true;
+  }
+
+  // The Van der Pol-sized case (D ≤ fused_dim_max, double): with so short an inner dimension
+  // a GEMM panel costs more than the exponentials, and the columns of Qii's lower triangle
+  // are too short to keep a SIMD exp busy (~35 cycles of latency each). So the exponents of
+  // (10f) are laid out flat — Qii's lower triangle column by column, or Qij whole, the cross
+  // term ζτᵀHijζτ' as D axpys over contiguous ζ columns — exponentiated in long runs, and
+  // reduced by one dot product with the pair's constant weights, stored in the same order.
+  static constexpr Index fused_dim_max = 4;
+  static constexpr Index fused_run_max = 4096;
+  bool fused_small_dim() const { return std::is_same_v<Scalar, double> && dim_ <= fused_dim_max; }
+
+  // The weights of the flat layout: 2Wi below the diagonal and Wi on it (sum(Qii ∘ Wi)), or
+  // βiβjᵀ column by column (βiᵀQijβj).
+  Vector fused_weights(const PairData& p) const {
+    const auto& beta_i = model_->output(p.i).beta();
+    const auto& beta_j = model_->output(p.j).beta();
+    const Index ni = beta_i.size(), nj = beta_j.size();
+    if (p.i != p.j) {
+      Vector weights(ni * nj);
+      for (Index c = 0; c < nj; ++c) weights.segment(c * ni, ni) = beta_j[c] * beta_i;
+      return weights;
+    }
+    const auto& w = outputs_[static_cast<std::size_t>(p.i)].w;
+    Vector weights(ni * (ni + 1) / 2);
+    for (Index c = 0, k = 0; c < ni; ++c)
+      for (Index r = c; r < ni; ++r, ++k) weights[k] = r == c ? w(c, c) : 2 * w(r, c);
+    return weights;
+  }
+
+  template <typename Hz>
+  void fused_pair_reduction(const PairData& p, const OutputData& a, const Hz& hz, Scalar& result) {
+    const Index ni = a.zeta_n.rows(), nj = hz.cols();
+    Index filled = 0, reduced = 0;  // entries waiting in flat_; entries already reduced
+    auto flush = [&] {
+      if constexpr (std::is_same_v<Scalar, double>)
+        detail::exp_shifted_inplace(flat_.data(), 0.0, filled);
+      result += flat_.head(filled).dot(p.weights.segment(reduced, filled));
+      reduced += filled;
+      filled = 0;
+    };
+    for (Index c = 0; c < nj; ++c) {
+      const Index first = p.i == p.j ? c : 0, len = ni - first;
+      if (filled + len > flat_.size()) flush();
+      // Plain loops: a column can be a few entries, where Eigen's per-expression set-up
+      // (alignment peeling, size dispatch) costs more than the adds themselves.
+      Scalar* __restrict run = flat_.data() + filled;
+      const Scalar* __restrict row = row_.data() + first;
+      const Scalar col = col_[c];
+      for (Index r = 0; r < len; ++r) run[r] = row[r] + col;
+      for (Index d = 0; d < dim_; ++d) {
+        const Scalar h = hz(d, c);
+        const Scalar* __restrict zeta = a.zeta_n.col(d).data() + first;
+        for (Index r = 0; r < len; ++r) run[r] += h * zeta[r];
+      }
+      filled += len;
+    }
+    flush();
+  }
+
+  // dst = lhs · rhs. With a short inner dimension (small D) Eigen's GEMM spends more time
+  // packing and dispatching than computing: the coefficient-based product is faster there.
+  template <typename Dst, typename Lhs, typename Rhs>
+  static void multiply(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
+    constexpr Index lazy_inner_max = 4;
+    if (lhs.cols() <= lazy_inner_max) dst.noalias() = lhs.lazyProduct(rhs);
+    else dst.noalias() = lhs * rhs;
   }
 
   // Σz symmetric PSD (rounding can break both in (10b,c) and in JΣwJᵀ), then the noise option.
@@ -508,6 +597,7 @@ class MomentEvaluatorTpl {
   Matrix dn_a_, dn_b_;                // D × max N
   Vector row_, col_, u_, q_;          // max N
   Matrix panel_;                      // max N × panel_width
+  Vector flat_;                       // fused small-D path: exponents, then Q entries
   Vector var_work_;                   // max N
   Vector variance_;                   // nz
   Matrix jt_, sj_;                    // D × nz: Jᵀ and ΣwJᵀ

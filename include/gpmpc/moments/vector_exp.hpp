@@ -1,40 +1,52 @@
 /// \file
 /// The vectorised exponential of the exact-moment kernel, eq. (10f): the hottest loop of the
-/// exact moments (one exp per entry of every Qi,j, ~55 000 per QArm-sized evaluation).
+/// exact moments (one exp per entry of every Qi,j, ~55 000 per QArm-sized evaluation, ~500
+/// per Van der Pol-sized one, where the call count matters as much as the throughput).
 #pragma once
 
 #include <Eigen/Core>
 #include <cmath>
 
-#if defined(__SSE2__) && !defined(__AVX__)
-#include <emmintrin.h>
-#define GPMPC_SSE2_EXP 1
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
+#include <immintrin.h>
+#define GPMPC_X86_EXP 1
 #else
-#define GPMPC_SSE2_EXP 0
+#define GPMPC_X86_EXP 0
 #endif
 
 #include "gpmpc/fwd.hpp"
 
 namespace gpmpc::detail {
 
-#if GPMPC_SSE2_EXP
-/// exp of two doubles with SSE2 only (the x86-64 baseline): Cody–Waite reduction
-/// x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the 1.5·2⁵² trick so that 2^k is built with
-/// 64-bit integer adds and shifts (SSE2 has no double → int64 conversion, which is why
-/// Eigen's generic pexp is slow here), and the degree-12 Taylor polynomial of e^r evaluated
-/// by Estrin's scheme (short dependency chains). Relative error ≤ 2.2 ε on [−708, 709].
-/// Inputs are clamped to that range (below: e^−708 ≈ 3e−308 instead of a subnormal or 0);
-/// NaN is not propagated. The callers pass finite exponents bounded above by log(σi²σj²).
+/// The range the kernels clamp their arguments to: e^−708 ≈ 3e−308 instead of a subnormal or
+/// 0 below, and no overflow above. NaN is not propagated: callers pass finite exponents
+/// bounded above by log(σi²σj²).
+inline constexpr double kExpLowest = -708.0;
+inline constexpr double kExpHighest = 709.0;
+
+#if GPMPC_X86_EXP
+// Both kernels use Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
+// 1.5·2⁵² trick so that 2^k is built with 64-bit integer adds and shifts (SSE2 has no
+// double → int64 conversion, which is why Eigen's generic pexp is slow there), and the
+// degree-12 Taylor polynomial of e^r by Estrin's scheme (short dependency chains). Relative
+// error ≤ 2.2 ε on [kExpLowest, kExpHighest]; tests/moments_test.cpp checks both.
+inline constexpr double kExpMagic = 6755399441055744.0;  // 1.5 · 2⁵²
+inline constexpr long long kExpBias = 1023 - 0x4338000000000000LL;  // bits(magic) → 2^k
+inline constexpr double kLog2e = 1.4426950408889634074;
+inline constexpr double kLn2High = 6.93147180369123816490e-01;
+inline constexpr double kLn2Low = 1.90821492927058770002e-10;
+
+/// exp of two doubles with SSE2 only (the x86-64 baseline).
 inline __m128d exp_sse2(__m128d x) {
-  const __m128d magic = _mm_set1_pd(6755399441055744.0);  // 1.5 · 2⁵²
-  const __m128d xc = _mm_min_pd(_mm_max_pd(x, _mm_set1_pd(-708.0)), _mm_set1_pd(709.0));
-  const __m128d t = _mm_add_pd(_mm_mul_pd(xc, _mm_set1_pd(1.4426950408889634074)), magic);
+  const __m128d magic = _mm_set1_pd(kExpMagic);
+  const __m128d xc = _mm_min_pd(_mm_max_pd(x, _mm_set1_pd(kExpLowest)), _mm_set1_pd(kExpHighest));
+  const __m128d t = _mm_add_pd(_mm_mul_pd(xc, _mm_set1_pd(kLog2e)), magic);
   const __m128d k = _mm_sub_pd(t, magic);  // round(x / ln2), exactly
   // bits(t) − bits(magic) = k; 2^k has the biased exponent k + 1023.
-  const __m128i two_k = _mm_slli_epi64(
-      _mm_add_epi64(_mm_castpd_si128(t), _mm_set1_epi64x(1023 - 0x4338000000000000LL)), 52);
-  __m128d r = _mm_sub_pd(xc, _mm_mul_pd(k, _mm_set1_pd(6.93147180369123816490e-01)));
-  r = _mm_sub_pd(r, _mm_mul_pd(k, _mm_set1_pd(1.90821492927058770002e-10)));
+  const __m128i two_k =
+      _mm_slli_epi64(_mm_add_epi64(_mm_castpd_si128(t), _mm_set1_epi64x(kExpBias)), 52);
+  __m128d r = _mm_sub_pd(xc, _mm_mul_pd(k, _mm_set1_pd(kLn2High)));
+  r = _mm_sub_pd(r, _mm_mul_pd(k, _mm_set1_pd(kLn2Low)));
   const __m128d r2 = _mm_mul_pd(r, r), r4 = _mm_mul_pd(r2, r2), r8 = _mm_mul_pd(r4, r4);
   auto ma = [](__m128d a, __m128d b, __m128d c) { return _mm_add_pd(_mm_mul_pd(a, b), c); };
   auto c = [](double v) { return _mm_set1_pd(v); };
@@ -51,30 +63,136 @@ inline __m128d exp_sse2(__m128d x) {
   const __m128d p0_7 = ma(r4, p4_7, p0_3);
   return _mm_mul_pd(ma(r8, p8_12, p0_7), _mm_castsi128_pd(two_k));
 }
-#endif
 
-/// e[i] ← exp(e[i] + row[i] + c) for 0 ≤ i < n: one fused pass (the row and column terms of
-/// (10f) are added inside the exponent, so nothing overflows). Does not allocate.
-/// With the x86-64 baseline (SSE2, no AVX) an SSE2 kernel, else Eigen's vectorised exp
-/// (AVX2/AVX-512 builds, where it is fast) on contiguous data.
-inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) {
-#if GPMPC_SSE2_EXP
+/// e[i] ← exp(e[i] + row[i] + c) (without row[i] if !WithRow), SSE2. The last n mod 2
+/// entries go through a padded lane pair rather than libm.
+template <bool WithRow>
+inline void exp_of_sum_sse2(double* e, const double* row, double c, Index n) {
   const __m128d cc = _mm_set1_pd(c);
+  auto arg = [&](Index i) {
+    // (e + row) + c, in this order everywhere (also in the tails).
+    if constexpr (WithRow) return _mm_add_pd(_mm_add_pd(_mm_loadu_pd(e + i), _mm_loadu_pd(row + i)), cc);
+    else return _mm_add_pd(_mm_loadu_pd(e + i), cc);
+  };
   Index i = 0;
   for (; i + 4 <= n; i += 4) {  // two independent vectors per iteration for ILP
-    const __m128d a = exp_sse2(_mm_add_pd(_mm_add_pd(_mm_loadu_pd(e + i), _mm_loadu_pd(row + i)), cc));
-    const __m128d b =
-        exp_sse2(_mm_add_pd(_mm_add_pd(_mm_loadu_pd(e + i + 2), _mm_loadu_pd(row + i + 2)), cc));
+    const __m128d a = exp_sse2(arg(i)), b = exp_sse2(arg(i + 2));
     _mm_storeu_pd(e + i, a);
     _mm_storeu_pd(e + i + 2, b);
   }
-  for (; i < n; ++i) {
-    const double x = e[i] + row[i] + c;
-    e[i] = std::exp(x < -708.0 ? -708.0 : x);  // the same clamp as the vector lanes
+  for (; i + 2 <= n; i += 2) _mm_storeu_pd(e + i, exp_sse2(arg(i)));
+  if (i < n) e[i] = _mm_cvtsd_f64(exp_sse2(_mm_set1_pd(e[i] + (WithRow ? row[i] : 0.0) + c)));
+}
+
+// The AVX2 + FMA kernels are compiled for those extensions whatever the build's -march and
+// only called when the CPU has them (exp_of_sum_inplace asks once). They pass __m256d only
+// between themselves, so GCC's note that such a signature's ABI differs without AVX is moot.
+#if !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+#define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
+
+/// exp of four doubles with AVX2 and FMA: the same algorithm on twice the lanes, with fused
+/// multiply–adds.
+GPMPC_AVX2_FMA inline __m256d exp_avx2(__m256d x) {
+  const __m256d magic = _mm256_set1_pd(kExpMagic);
+  const __m256d xc =
+      _mm256_min_pd(_mm256_max_pd(x, _mm256_set1_pd(kExpLowest)), _mm256_set1_pd(kExpHighest));
+  const __m256d t = _mm256_fmadd_pd(xc, _mm256_set1_pd(kLog2e), magic);
+  const __m256d k = _mm256_sub_pd(t, magic);
+  const __m256i two_k = _mm256_slli_epi64(
+      _mm256_add_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(kExpBias)), 52);
+  __m256d r = _mm256_fnmadd_pd(k, _mm256_set1_pd(kLn2High), xc);
+  r = _mm256_fnmadd_pd(k, _mm256_set1_pd(kLn2Low), r);
+  const __m256d r2 = _mm256_mul_pd(r, r), r4 = _mm256_mul_pd(r2, r2),
+                r8 = _mm256_mul_pd(r4, r4);
+  const __m256d p01 = _mm256_add_pd(r, _mm256_set1_pd(1.0));
+  const __m256d p23 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 6), _mm256_set1_pd(1.0 / 2));
+  const __m256d p45 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 120), _mm256_set1_pd(1.0 / 24));
+  const __m256d p67 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 5040), _mm256_set1_pd(1.0 / 720));
+  const __m256d p89 =
+      _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 362880), _mm256_set1_pd(1.0 / 40320));
+  const __m256d p1011 =
+      _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 39916800), _mm256_set1_pd(1.0 / 3628800));
+  const __m256d p0_3 = _mm256_fmadd_pd(r2, p23, p01);
+  const __m256d p4_7 = _mm256_fmadd_pd(r2, p67, p45);
+  const __m256d p8_11 = _mm256_fmadd_pd(r2, p1011, p89);
+  const __m256d p8_12 = _mm256_fmadd_pd(r4, _mm256_set1_pd(1.0 / 479001600), p8_11);
+  const __m256d p0_7 = _mm256_fmadd_pd(r4, p4_7, p0_3);
+  return _mm256_mul_pd(_mm256_fmadd_pd(r8, p8_12, p0_7), _mm256_castsi256_pd(two_k));
+}
+
+/// exp(e[i..i+3] + row[i..i+3] + c), AVX2.
+template <bool WithRow>
+GPMPC_AVX2_FMA inline __m256d exp_of_sum_avx2_at(const double* e, const double* row, __m256d c,
+                                                 Index i) {
+  const __m256d x = _mm256_loadu_pd(e + i);
+  if constexpr (WithRow) return exp_avx2(_mm256_add_pd(_mm256_add_pd(x, _mm256_loadu_pd(row + i)), c));
+  else return exp_avx2(_mm256_add_pd(x, c));
+}
+
+/// e[i] ← exp(e[i] + row[i] + c) (without row[i] if !WithRow), AVX2 + FMA; the tail through
+/// one padded vector.
+template <bool WithRow>
+GPMPC_AVX2_FMA inline void exp_of_sum_avx2(double* e, const double* row, double c, Index n) {
+  const __m256d cc = _mm256_set1_pd(c);
+  Index i = 0;
+  for (; i + 8 <= n; i += 8) {  // two independent vectors per iteration for ILP
+    const __m256d a = exp_of_sum_avx2_at<WithRow>(e, row, cc, i);
+    const __m256d b = exp_of_sum_avx2_at<WithRow>(e, row, cc, i + 4);
+    _mm256_storeu_pd(e + i, a);
+    _mm256_storeu_pd(e + i + 4, b);
   }
+  for (; i + 4 <= n; i += 4) _mm256_storeu_pd(e + i, exp_of_sum_avx2_at<WithRow>(e, row, cc, i));
+  if (i < n) {
+    alignas(32) double x[4] = {0, 0, 0, 0};
+    for (Index k = 0; k < n - i; ++k) x[k] = e[i + k] + (WithRow ? row[i + k] : 0.0) + c;
+    _mm256_store_pd(x, exp_avx2(_mm256_load_pd(x)));
+    for (Index k = 0; k < n - i; ++k) e[i + k] = x[k];
+  }
+}
+
+#undef GPMPC_AVX2_FMA
+#if !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+/// Whether this CPU (and OS) runs AVX2 and FMA, asked once.
+inline bool cpu_has_avx2_fma() {
+#if defined(__AVX2__) && defined(__FMA__)
+  return true;
+#else
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+#endif
+}
+#endif  // GPMPC_X86_EXP
+
+/// e[i] ← exp(e[i] + row[i] + c) for 0 ≤ i < n: one fused pass (the row and column terms of
+/// (10f) are added inside the exponent, so nothing overflows), arguments clamped to
+/// [kExpLowest, kExpHighest]. Does not allocate. On x86-64 the AVX2 + FMA kernel when the CPU
+/// has it, else the SSE2 one, whatever the build's -march (the library ships for the
+/// baseline); elsewhere Eigen's vectorised exp.
+inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) {
+#if GPMPC_X86_EXP
+  if (cpu_has_avx2_fma()) exp_of_sum_avx2<true>(e, row, c, n);
+  else exp_of_sum_sse2<true>(e, row, c, n);
 #else
   Eigen::Map<Eigen::ArrayXd> m(e, n);
-  m = (m + Eigen::Map<const Eigen::ArrayXd>(row, n) + c).exp();
+  m = (m + Eigen::Map<const Eigen::ArrayXd>(row, n) + c).max(kExpLowest).min(kExpHighest).exp();
+#endif
+}
+
+/// e[i] ← exp(e[i] + c) for 0 ≤ i < n, with the same kernels and clamp as
+/// exp_of_sum_inplace.
+inline void exp_shifted_inplace(double* e, double c, Index n) {
+#if GPMPC_X86_EXP
+  if (cpu_has_avx2_fma()) exp_of_sum_avx2<false>(e, nullptr, c, n);
+  else exp_of_sum_sse2<false>(e, nullptr, c, n);
+#else
+  Eigen::Map<Eigen::ArrayXd> m(e, n);
+  m = (m + c).max(kExpLowest).min(kExpHighest).exp();
 #endif
 }
 
