@@ -13,6 +13,10 @@
 //    and under ASan alike (support/eigen_no_malloc.hpp).
 // The sanity tests at the top show that both detectors fire.
 
+// clang-format off
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
+// clang-format on
+
 #include <gtest/gtest.h>
 
 #include <memory>
@@ -25,7 +29,6 @@
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
 #include "support/random_qp.hpp"
