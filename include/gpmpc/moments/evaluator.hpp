@@ -72,6 +72,9 @@ class MomentEvaluatorTpl {
   /// Columns of Qi,j built, exponentiated and reduced at a time, eq. (10f): Qi,j is never
   /// stored whole, so the working set (N × 32 doubles) stays in L1/L2 cache.
   static constexpr Index panel_width = 32;
+  /// Input dimensions up to which plain loops replace Eigen products and (for double) the
+  /// flat small-D layout of (10f) replaces the GEMM panels.
+  static constexpr Index small_dim_max = 4;
 
   /// Keeps a reference to `model` (it must outlive the evaluator) and sizes every workspace.
   /// \param model  nz ≥ 1 outputs on a D-dimensional input; dictionaries may differ in size
@@ -407,7 +410,15 @@ class MomentEvaluatorTpl {
       p_dd_.diagonal() -= od.inv_lambda;
       auto pz = dn_a_.leftCols(n);
       multiply(pz, p_dd_, od.zeta_t);
-      term = Scalar(0.5) * (od.zeta_t.array() * pz.array()).colwise().sum().transpose();
+      if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
+        for (Index t = 0; t < n; ++t) {
+          Scalar sum = od.zeta_t(0, t) * pz(0, t);
+          for (Index d = 1; d < dim_; ++d) sum += od.zeta_t(d, t) * pz(d, t);
+          term[t] = Scalar(0.5) * sum;
+        }
+      } else {
+        term = Scalar(0.5) * (od.zeta_t.array() * pz.array()).colwise().sum().transpose();
+      }
     };
     half_quadratic(p.s_i, a, col_.head(ni));
     row_.head(ni) = col_.head(ni).array() + log_c;
@@ -477,15 +488,14 @@ class MomentEvaluatorTpl {
     return true;
   }
 
-  // The Van der Pol-sized case (D ≤ fused_dim_max, double): with so short an inner dimension
+  // The Van der Pol-sized case (D ≤ small_dim_max, double): with so short an inner dimension
   // a GEMM panel costs more than the exponentials, and the columns of Qii's lower triangle
   // are too short to keep a SIMD exp busy (~35 cycles of latency each). So the exponents of
   // (10f) are laid out flat — Qii's lower triangle column by column, or Qij whole, the cross
   // term ζτᵀHijζτ' as D axpys over contiguous ζ columns — exponentiated in long runs, and
   // reduced by one dot product with the pair's constant weights, stored in the same order.
-  static constexpr Index fused_dim_max = 4;
   static constexpr Index fused_run_max = 4096;
-  bool fused_small_dim() const { return std::is_same_v<Scalar, double> && dim_ <= fused_dim_max; }
+  bool fused_small_dim() const { return std::is_same_v<Scalar, double> && dim_ <= small_dim_max; }
 
   // The weights of the flat layout: 2Wi below the diagonal and Wi on it (sum(Qii ∘ Wi)), or
   // βiβjᵀ column by column (βiᵀQijβj).
@@ -535,13 +545,21 @@ class MomentEvaluatorTpl {
     flush();
   }
 
-  // dst = lhs · rhs. With a short inner dimension (small D) Eigen's GEMM spends more time
-  // packing and dispatching than computing: the coefficient-based product is faster there.
+  // dst = lhs · rhs. With a short inner dimension (small D) Eigen's GEMM, and even its lazy
+  // coefficient-wise product, spend more time dispatching than computing: plain loops there.
   template <typename Dst, typename Lhs, typename Rhs>
   static void multiply(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
-    constexpr Index lazy_inner_max = 4;
-    if (lhs.cols() <= lazy_inner_max) dst.noalias() = lhs.lazyProduct(rhs);
-    else dst.noalias() = lhs * rhs;
+    const Index inner = lhs.cols();
+    if (inner > small_dim_max) {
+      dst.noalias() = lhs * rhs;
+      return;
+    }
+    for (Index c = 0; c < rhs.cols(); ++c)
+      for (Index r = 0; r < lhs.rows(); ++r) {
+        Scalar sum = lhs(r, 0) * rhs(0, c);
+        for (Index k = 1; k < inner; ++k) sum += lhs(r, k) * rhs(k, c);
+        dst(r, c) = sum;
+      }
   }
 
   // Σz symmetric PSD (rounding can break both in (10b,c) and in JΣwJᵀ), then the noise option.
