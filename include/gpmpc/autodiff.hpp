@@ -11,32 +11,41 @@
 
 namespace gpmpc {
 
-/// A scalar carrying its value and a dynamic-size gradient (allocates; for tests and setup).
+/// A scalar carrying its value and a dynamic-size gradient (allocates; for tests and setup,
+/// and for NMPC stages wider than kMaxWideJetVariables).
 using AutoDiff = Eigen::AutoDiffScalar<VectorXd>;
+
+/// A scalar with a gradient of at most N entries stored inline: arithmetic on it never
+/// allocates, and copies move only the entries in use. N bounds the stack size of every
+/// temporary (8N + 16 bytes), so pick the smallest capacity that fits.
+template <int N>
+using JetN = Eigen::AutoDiffScalar<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, N, 1>>;
 
 /// Largest number of variables a Jet differentiates with respect to: the state–input vector
 /// w = (x, u) of a stage, nx + nu ≤ 32.
 inline constexpr int kMaxJetVariables = 32;
 
-/// A scalar with a gradient of at most kMaxJetVariables entries stored inline: arithmetic on
-/// Jets never allocates, so Jacobians of the nominal model are real-time safe.
-using Jet = Eigen::AutoDiffScalar<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
+/// The Jet of the nominal model's Jacobian (nx + nu ≤ kMaxJetVariables) and of the NMPC stages
+/// with at most kMaxJetVariables variables: real-time safe.
+using Jet = JetN<kMaxJetVariables>;
 
-/// Second-order scalar: a Jet-like scalar whose entries are AutoDiff. Used where a Jacobian
-/// (of the nominal model) must itself be differentiated, as in the NMPC reference.
-using AutoDiff2 = Eigen::AutoDiffScalar<VectorX<AutoDiff>>;
+/// Largest number of variables a WideJet holds: an NMPC stage (μx, vech Σx, μu) has
+/// nx + nx(nx+1)/2 + nu of them, 48 for the QArm (nx = 8, nu = 4).
+inline constexpr int kMaxWideJetVariables = 64;
 
-/// Second-order scalar with inline storage: a Jet whose entries are Jets. It differentiates
-/// the nominal model's Jacobian when the propagation itself runs in Jet (the NMPC's stage
-/// derivatives when a stage has at most kMaxJetVariables variables), without allocating.
+/// The Jet of the NMPC stages with kMaxJetVariables < nvars ≤ kMaxWideJetVariables.
+using WideJet = JetN<kMaxWideJetVariables>;
+
+/// Second-order scalar with inline storage: a Jet whose entries are Jets. It gives the nominal
+/// model's value, Jacobian and second derivatives in w = (x, u) in one pass, without
+/// allocating (NominalLinearizationTpl for automatic-differentiation scalars).
 using Jet2 =
     Eigen::AutoDiffScalar<Eigen::Matrix<Jet, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
 
-/// The scalar in which the Jacobian of f is taken when the propagation runs in `Scalar`.
-template <typename Scalar> struct JacobianScalar;
-template <> struct JacobianScalar<double> { using type = Jet; };
-template <> struct JacobianScalar<Jet> { using type = Jet2; };
-template <> struct JacobianScalar<AutoDiff> { using type = AutoDiff2; };
+/// Whether S is one of Eigen's AutoDiffScalar types.
+template <typename S> struct is_autodiff : std::false_type {};
+template <typename D> struct is_autodiff<Eigen::AutoDiffScalar<D>> : std::true_type {};
+template <typename S> inline constexpr bool is_autodiff_v = is_autodiff<S>::value;
 
 /// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)
 /// for automatic-differentiation scalars.
