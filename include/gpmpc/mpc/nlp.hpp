@@ -3,7 +3,8 @@
 /// derivatives through the same templated propagation the fast path runs.
 #pragma once
 
-#include <optional>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 #include "gpmpc/autodiff.hpp"
@@ -34,26 +35,34 @@ struct StageDifferentiator {
 ///   input rows, stage i = 0..Np−1:  Sᵀ_j μu(i) + φu sqrt(Sᵀ_j K Σx(i) Kᵀ S_j)  ≤ s_j  (21).
 ///
 /// Derivatives: every stage map (μx, Σx, μu) → (μx+, Σx+) of (12) is differentiated by
-/// forward-mode AD through PropagatorTpl<Jet> (inline derivative storage, no allocation per
-/// operation) when a stage has at most kMaxJetVariables of them, through
-/// PropagatorTpl<AutoDiff> otherwise; the stage Jacobians are chained by forward sensitivities
-/// along the horizon. Σx enters as its lower triangle, column by column ("vech"), each entry
-/// standing for itself and its mirror image.
+/// forward-mode AD through the same PropagatorTpl, in two column blocks: the mean block
+/// (μx, μu), nx + nu ≤ kMaxJetVariables variables, in Jet, and the covariance block vech Σx,
+/// nx(nx+1)/2 variables, in the smallest AD scalar that holds them: Jet, WideJet
+/// (≤ kMaxWideJetVariables; both store derivatives inline and do not allocate per operation)
+/// or the allocating AutoDiff. Forward mode costs the seeded directions times the operations
+/// that depend on them, and the GP at μw̃ (its mean, gradient and variance, O(N²) per output)
+/// depends on the mean block only: seeded separately, the covariance block passes it as
+/// constants. (One pass over all nx + nx(nx+1)/2 + nu variables, 48 for the QArm, carried 48
+/// derivatives through every N × N operation.) The stage Jacobians are chained by forward
+/// sensitivities along the horizon. Σx enters as its lower triangle, column by column
+/// ("vech"), each entry standing for itself and its mirror image.
 class GpMpcNlp {
  public:
   /// \param problem kept by reference (must outlive the NLP).
   GpMpcNlp(const MpcProblem& problem, MomentMethod method)
       : problem_(&problem),
         method_(method),
-        propagator_(problem.system(), problem.horizon()) {
+        propagator_(problem.system(), problem.horizon()),
+        mean_block_(problem.system()) {
     const GpSystem& sys = problem.system();
     nx_ = sys.state_dim();
     nu_ = sys.input_dim();
     np_ = problem.horizon();
     nsig_ = nx_ * (nx_ + 1) / 2;
     ns_ = nx_ + nsig_;
-    if (ns_ + nu_ <= kMaxJetVariables) jet_.emplace(sys);
-    else autodiff_.emplace(sys);
+    if (nsig_ <= kMaxJetVariables) cov_block_.emplace<StageDifferentiator<Jet>>(sys);
+    else if (nsig_ <= kMaxWideJetVariables) cov_block_.emplace<StageDifferentiator<WideJet>>(sys);
+    else cov_block_.emplace<StageDifferentiator<AutoDiff>>(sys);
     trajectory_ = propagator_.make_trajectory();
     inputs_.setZero(nu_, np_);
     x0_.setZero(nx_);
@@ -65,6 +74,21 @@ class GpMpcNlp {
   }
 
   Index num_variables() const { return np_ * nu_; }
+  /// The variables of one stage map, nx + nx(nx+1)/2 + nu.
+  Index stage_variables() const { return ns_ + nu_; }
+  /// The inline derivative capacity of the covariance block's AD scalar (see the class
+  /// comment): kMaxJetVariables, kMaxWideJetVariables, or 0 for the allocating AutoDiff.
+  int covariance_block_capacity() const {
+    return std::visit(
+        [](const auto& d) -> int {
+          using D = std::decay_t<decltype(d)>;
+          if constexpr (std::is_same_v<D, StageDifferentiator<Jet>>) return kMaxJetVariables;
+          else if constexpr (std::is_same_v<D, StageDifferentiator<WideJet>>)
+            return kMaxWideJetVariables;
+          else return 0;
+        },
+        cov_block_);
+  }
   Index num_constraints() const { return np_ * (state_rows_ + input_rows_); }
   MomentMethod method() const { return method_; }
   const MpcProblem& problem() const { return *problem_; }
@@ -149,28 +173,20 @@ class GpMpcNlp {
 
   // Forward sensitivities P_i = ∂(μx(i), vech Σx(i))/∂U: P_0 = 0,
   // P_{i+1} = J_s(i) P_i + J_u(i) E_i, with J(i) the AD Jacobian of stage i.
-  PropagationStatus sensitivities() { return jet_ ? sensitivities(*jet_) : sensitivities(*autodiff_); }
-
-  template <typename AD>
-  PropagationStatus sensitivities(StageDifferentiator<AD>& d) {
-    const Index nv = ns_ + nu_;
+  PropagationStatus sensitivities() {
     sensitivity_[0].setZero();
     for (Index i = 0; i < np_; ++i) {
-      const auto si = std::size_t(i);
-      const VectorXd& mx = trajectory_.state_mean[si];
-      const MatrixXd& sx = trajectory_.state_cov[si];
-      for (Index k = 0; k < nx_; ++k) d.mean[k] = AD(mx[k], nv, k);
-      for (Index b = 0; b < nx_; ++b)
-        for (Index a = b; a < nx_; ++a)
-          d.cov(a, b) = d.cov(b, a) = AD(sx(a, b), nv, nx_ + vech_index(a, b));
-      for (Index k = 0; k < nu_; ++k) d.input[k] = AD(inputs_(k, i), nv, ns_ + k);
-      const PropagationStatus s = d.propagator.step(method_, d.mean, d.cov, d.input, d.stage,
-                                                    d.mean_next, d.cov_next);
+      PropagationStatus s = stage_block(mean_block_, i, /*mean_block=*/true);
       if (s != PropagationStatus::success) return s;
-      for (Index k = 0; k < nx_; ++k) gradient_of(d.mean_next[k], stage_jacobian_.row(k));
-      for (Index b = 0; b < nx_; ++b)
-        for (Index a = b; a < nx_; ++a)
-          gradient_of(d.cov_next(a, b), stage_jacobian_.row(nx_ + vech_index(a, b)));
+      s = std::visit(
+          [this, i](auto& d) {
+            if constexpr (std::is_same_v<std::decay_t<decltype(d)>, std::monostate>)
+              return PropagationStatus::success;  // unreachable: the constructor picks one
+            else return stage_block(d, i, /*mean_block=*/false);
+          },
+          cov_block_);
+      if (s != PropagationStatus::success) return s;
+      const auto si = std::size_t(i);
       MatrixXd& next = sensitivity_[si + 1];
       next.noalias() = stage_jacobian_.leftCols(ns_) * sensitivity_[si];
       next.middleCols(i * nu_, nu_) += stage_jacobian_.rightCols(nu_);
@@ -178,11 +194,45 @@ class GpMpcNlp {
     return PropagationStatus::success;
   }
 
-  // A constant (no derivatives) has an empty derivative vector: its gradient is zero.
-  template <typename AD, typename Row>
-  static void gradient_of(const AD& v, Row&& row) {
-    if (v.derivatives().size() == 0) row.setZero();
-    else row = v.derivatives().transpose();
+  // The columns of stage i's Jacobian (columns: μx, vech Σx, μu) of one block: the block's
+  // variables are seeded as AD variables, the others enter as constants (no derivatives).
+  template <typename AD>
+  PropagationStatus stage_block(StageDifferentiator<AD>& d, Index i, bool mean_block) {
+    const auto si = std::size_t(i);
+    const VectorXd& mx = trajectory_.state_mean[si];
+    const MatrixXd& sx = trajectory_.state_cov[si];
+    const Index nv = mean_block ? nx_ + nu_ : nsig_;  // derivative k: μx_k, μu_(k−nx) | vech_k
+    for (Index k = 0; k < nx_; ++k) d.mean[k] = mean_block ? AD(mx[k], nv, k) : AD(mx[k]);
+    for (Index b = 0; b < nx_; ++b)
+      for (Index a = b; a < nx_; ++a)
+        d.cov(a, b) = d.cov(b, a) =
+            mean_block ? AD(sx(a, b)) : AD(sx(a, b), nv, vech_index(a, b));
+    for (Index k = 0; k < nu_; ++k)
+      d.input[k] = mean_block ? AD(inputs_(k, i), nv, nx_ + k) : AD(inputs_(k, i));
+    const PropagationStatus s =
+        d.propagator.step(method_, d.mean, d.cov, d.input, d.stage, d.mean_next, d.cov_next);
+    if (s != PropagationStatus::success) return s;
+    for (Index k = 0; k < nx_; ++k) block_gradient(d.mean_next[k], k, mean_block);
+    for (Index b = 0; b < nx_; ++b)
+      for (Index a = b; a < nx_; ++a)
+        block_gradient(d.cov_next(a, b), nx_ + vech_index(a, b), mean_block);
+    return PropagationStatus::success;
+  }
+
+  // The block's part of row `row` of the stage Jacobian from the derivatives of v. A constant
+  // (an output independent of the block) has an empty derivative vector: zeros.
+  template <typename AD>
+  void block_gradient(const AD& v, Index row, bool mean_block) {
+    const auto& dv = v.derivatives();
+    const bool constant = dv.size() == 0;
+    auto jac = stage_jacobian_.row(row);
+    if (mean_block) {
+      if (constant) jac.head(nx_).setZero(), jac.tail(nu_).setZero();
+      else jac.head(nx_) = dv.head(nx_).transpose(), jac.tail(nu_) = dv.tail(nu_).transpose();
+    } else {
+      if (constant) jac.segment(nx_, nsig_).setZero();
+      else jac.segment(nx_, nsig_) = dv.transpose();
+    }
   }
 
   // ∂/∂vech(Σ) of Tr(M Σ) for symmetric M: M_aa on the diagonal, 2 M_ab off it.
@@ -283,8 +333,10 @@ class GpMpcNlp {
   Trajectory trajectory_;
   MatrixXd inputs_, reference_;
   VectorXd x0_;
-  std::optional<StageDifferentiator<Jet>> jet_;            // stages with ≤ 32 variables
-  std::optional<StageDifferentiator<AutoDiff>> autodiff_;  // larger stages
+  StageDifferentiator<Jet> mean_block_;  // (μx, μu): nx + nu ≤ kMaxJetVariables
+  std::variant<std::monostate, StageDifferentiator<Jet>, StageDifferentiator<WideJet>,
+               StageDifferentiator<AutoDiff>>
+      cov_block_;  // vech Σx: the smallest AD scalar that holds nx(nx+1)/2 variables
   std::vector<MatrixXd> sensitivity_;
   MatrixXd stage_jacobian_;
 };
