@@ -17,8 +17,8 @@ if(GPMPC_BUILD_TESTS)
   target_link_libraries(qarm_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
   # The full 175-step comparison at the paper's settings, outside the default presets, without
-  # NL-Taylor: its stage derivatives (48 variables) run in allocating AD and take over a
-  # minute per step here (see docs/results.md); `qarm` alone runs all five controllers.
+  # NL-Taylor: Ipopt needs 140-200 iterations per step of 0.14-0.3 s each here (30-90 s per
+  # step, see docs/results.md); `qarm` alone runs all five controllers.
   add_test(NAME qarm_full_run
            COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots
                    --controllers LTI-Oracle,LTI,LPV-EM,LPV-EM-acc)
