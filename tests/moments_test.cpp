@@ -10,9 +10,11 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <functional>
 #include <limits>
 #include <new>
 #include <random>
+#include <string>
 #include <unsupported/Eigen/AutoDiff>
 #include <utility>
 #include <vector>
@@ -452,6 +454,123 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
       EXPECT_GT(singular, 10) << "the PSD projection was not exercised";
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numerical edge cases (issue 7 §4). Models: duplicated training inputs, noise 1e-8, very long
+// and very short lengthscales, a one-point dictionary; input covariances with eigenvalues
+// spread from 1e-14 to 1e2, exactly singular, and zero. Every method must either succeed with
+// finite, exactly symmetric, PSD moments (eigenvalues ≥ −8·nz·ε·‖Σz‖∞, the rounding of the
+// projection) and a finite cross-covariance, or return a non-success status with the result
+// zeroed. A model whose Gram matrix cannot be factorised is refused at construction, with a
+// message naming the problem (std::invalid_argument), which is also acceptable.
+struct EdgeModel {
+  const char* name;
+  std::function<GpModel(std::mt19937_64&)> make;
+};
+
+GpOutput edge_output(std::mt19937_64& rng, Index dim, Index n, double lengthscale,
+                     double noise_std, bool duplicate) {
+  RowMatrixX<double> inputs(duplicate ? 2 * n : n, dim);
+  for (Index t = 0; t < n; ++t) {
+    inputs.row(t) = random_vector(rng, dim, 1.5).transpose();
+    if (duplicate) inputs.row(n + t) = inputs.row(t);
+  }
+  VectorXd targets = (inputs.col(0).array() * 2).sin().matrix() + 0.1 * random_vector(rng, inputs.rows(), 1.0);
+  SeArdHyperparameters h;
+  h.signal_std = 1.2;
+  h.lengthscales = VectorXd::Constant(dim, lengthscale);
+  h.noise_std = noise_std;
+  return GpOutput(h, std::move(inputs), std::move(targets));
+}
+
+std::vector<EdgeModel> edge_models() {
+  auto three = [](double ell, double noise, bool dup, Index n) {
+    return [=](std::mt19937_64& rng) {
+      return GpModel({edge_output(rng, 3, n, ell, noise, dup), edge_output(rng, 3, n / 2 + 1, ell, noise, dup),
+                      edge_output(rng, 3, 1, ell, noise, false)});
+    };
+  };
+  return {{"duplicated inputs", three(1.0, 0.1, true, 12)},
+          {"noise 1e-8", three(0.3, 1e-8, false, 12)},
+          {"lengthscales 1e6", three(1e6, 0.1, false, 12)},
+          {"lengthscales 1e-6", three(1e-6, 0.1, false, 12)},
+          {"one-point dictionary", three(1.0, 0.1, false, 1)},
+          {"small D, duplicated, noise 1e-4", [](std::mt19937_64& rng) {
+             return GpModel({edge_output(rng, 1, 20, 0.5, 1e-4, true), edge_output(rng, 1, 3, 0.5, 1e-4, false)});
+           }}};
+}
+
+std::vector<MatrixXd> edge_covariances(std::mt19937_64& rng, Index dim) {
+  const MatrixXd rot = Eigen::HouseholderQR<MatrixXd>(test::random_normal_matrix(rng, dim, dim)).householderQ();
+  std::vector<MatrixXd> covs;
+  VectorXd spread(dim);  // log-spaced from 1e-14 to 1e2
+  for (Index d = 0; d < dim; ++d) spread[d] = std::pow(10.0, -14.0 + 16.0 * d / std::max<Index>(1, dim - 1));
+  covs.push_back(rot * spread.asDiagonal() * rot.transpose());
+  covs.push_back(1e-14 * MatrixXd::Identity(dim, dim));
+  covs.push_back(1e2 * MatrixXd::Identity(dim, dim));
+  const VectorXd v = random_vector(rng, dim, 1.0);
+  covs.push_back(v * v.transpose());  // exactly rank one
+  covs.push_back(MatrixXd::Zero(dim, dim));
+  for (MatrixXd& c : covs) c = (0.5 * (c + c.transpose())).eval();
+  return covs;
+}
+
+TEST(MomentEvaluator, EdgeCaseModelsAndCovariancesGiveFinitePsdMomentsOrAStatus) {
+  std::mt19937_64 rng(2026);
+  int successes = 0, refused_models = 0, statuses = 0;
+  for (const EdgeModel& em : edge_models()) {
+    GpModel model;
+    try {
+      model = em.make(rng);
+    } catch (const std::invalid_argument& e) {
+      ++refused_models;
+      EXPECT_NE(std::string(e.what()).find("Gram"), std::string::npos) << em.name << ": " << e.what();
+      continue;
+    }
+    const Index dim = model.input_dim(), nz = model.output_dim();
+    MomentEvaluator ev(model);
+    Moments out = ev.make_result();
+    for (const MatrixXd& cov : edge_covariances(rng, dim)) {
+      for (const double mean_scale : {0.0, 1.0, 1e3}) {
+        const VectorXd mu = random_vector(rng, dim, 1.0) * mean_scale;
+        for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+          const MomentStatus st = ev.evaluate(m, mu, cov, out);
+          const std::string where = std::string(em.name) + ", method " + std::to_string(static_cast<int>(m));
+          if (st != MomentStatus::success) {
+            ++statuses;
+            EXPECT_TRUE(out.mean.isZero(0) && out.cov.isZero(0) && out.cross_cov.isZero(0)) << where;
+            continue;
+          }
+          ++successes;
+          ASSERT_TRUE(out.mean.allFinite() && out.cov.allFinite() && out.cross_cov.allFinite() &&
+                      out.cross_gain.allFinite())
+              << where;
+          EXPECT_EQ(out.cov, out.cov.transpose()) << where;
+          const double norm = out.cov.cwiseAbs().rowwise().sum().maxCoeff();
+          EXPECT_GE(min_eigenvalue(out.cov), -8.0 * static_cast<double>(nz) * kEps * norm) << where;
+          // No blow-up from ill conditioning: the posterior mean is bounded by B = σ²Σ|β|
+          // everywhere, so |E[g]| ≤ B and Var[g] ≤ σ² + B² (exact, mean equivalence); its
+          // gradient by B e^{−½}/ℓmin, so Taylor's variance ≤ σ² + (B e^{−½}/ℓmin)² λmax(Σw).
+          const double cov_norm = cov.operatorNorm();
+          for (Index i = 0; i < nz; ++i) {
+            const auto& o = model.output(i);
+            const double s2 = o.hyperparameters().signal_variance();
+            const double b = s2 * o.beta().lpNorm<1>() * (1 + 1e-9);
+            const double slope = b * std::exp(-0.5) / o.hyperparameters().lengthscales.minCoeff();
+            const double var_max =
+                m == MomentMethod::taylor ? s2 + slope * slope * cov_norm : s2 + b * b;
+            EXPECT_LE(std::abs(out.mean[i]), b) << where;
+            EXPECT_LE(out.cov(i, i), var_max * (1 + 1e-9)) << where;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GT(successes, 200);  // the cases are mostly well defined: most must succeed
+  RecordProperty("successes", successes);
+  RecordProperty("statuses", statuses);
+  RecordProperty("refused_models", refused_models);
 }
 
 // PsdProjector against Eigen's eigen-decomposition: V·max(Λ, 0)·Vᵀ for indefinite input, the
