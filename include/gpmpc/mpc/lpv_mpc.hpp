@@ -77,8 +77,8 @@ struct LpvResult {
 /// simulates (12) with its inputs, updates p and stops on (29). The first step starts from
 /// (28), p(i) = (x(0), 0, 0); later steps from the shifted plan (30) re-simulated at x(k).
 ///
-/// Setup sizes everything; step() does not allocate (with the default dense solver, whose
-/// matrix update allocates only when A or B changed: nonlinear f or LPV-Taylor).
+/// Setup sizes everything; step() does not allocate, with either QP solver and whether or
+/// not A(p) changes between iterations (tests/realtime_allocation_test.cpp).
 class LpvMpc {
  public:
   /// \param problem kept by reference (must outlive the controller).
