@@ -72,7 +72,10 @@ GpModel awkward_model() {
   za[0] = 1.0 / 3.0;
   za[1] = -0.0;
   za[2] = 1e-300;
-  za[3] = std::numeric_limits<double>::max();
+  // The largest double as an input (its kernel values underflow to 0, harmlessly); as a
+  // target it would make β = K⁻¹Z overflow, which the loader refuses.
+  xa(4, 1) = std::numeric_limits<double>::max();
+  za[3] = 1e300;
   za[4] = -std::numeric_limits<double>::min();
   outs.emplace_back(a.hyperparameters(), xa, za);
 
@@ -130,7 +133,8 @@ TEST(ModelFile, EveryDoubleSurvivesBitwise) {
   EXPECT_TRUE(same_bits(loaded.output(0).inputs()(1, 1), -0.0));
   EXPECT_TRUE(
       same_bits(loaded.output(0).inputs()(3, 0), std::numeric_limits<double>::denorm_min()));
-  EXPECT_TRUE(same_bits(loaded.output(0).targets()[3], std::numeric_limits<double>::max()));
+  EXPECT_TRUE(same_bits(loaded.output(0).targets()[3], 1e300));
+  EXPECT_TRUE(same_bits(loaded.output(0).inputs()(4, 1), std::numeric_limits<double>::max()));
 }
 
 TEST(ModelFile, ReloadedModelPredictsBitwiseEqual) {

@@ -137,10 +137,11 @@ TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
   EXPECT_GT(e_lti, 10 * e_oracle);
 }
 
-// At the paper's pu = 95.45 % the tightened input box of our arm is empty within the horizon
-// (the elbow's predicted K Σx Kᵀ reaches a std of ~5 rad/s², see the notes), and every LPV
-// QP after the first is infeasible. At pu = 0.5 (tightening 1.53σ instead of 2.53σ) LPV-EM
-// runs; this test checks that mode, the paper's setting is the commented-out expectation.
+// At the paper's pu = 95.45 % with this test's quicker fit (hyperparameters on 500 points)
+// the tightened input box is empty within the horizon and every step falls back (30 of 30,
+// measured 2026-12-13, with the exact mean's gradient in A(p)); the full example, fitted on
+// 1000 points, runs at 95.45 % with 1 fallback in 175 steps. At pu = 0.5 (tightening 1.53σ
+// instead of 2.53σ) LPV-EM runs here, and this test checks that mode.
 TEST(QarmClosedLoop, LpvEmBeatsLtiAtLowerInputProbability) {
   const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
   GpFitOptions fit;
