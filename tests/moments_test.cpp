@@ -904,6 +904,68 @@ TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
   }
 }
 
+// First-order AD scalars take the posterior at μw from double with chained derivatives
+// (∇μ, ∇²μ, ∇σ²: see MomentEvaluatorTpl). Independent reference: the same Taylor moments (9)
+// with the posterior run on AD scalars through the double GP's own templated methods
+// (GpOutput::mean_and_gradient, ::variance), at a QArm-like size (D = 10, 12 derivative
+// directions, Σw carrying derivatives too). Both are exact to rounding: values and
+// derivatives agree to 1e-10 relative (each sums ≤ 60 terms of size ≲ σg²|β|/ℓ²).
+TEST(MomentEvaluator, ChainedPosteriorMatchesAutoDiffThroughTheGp) {
+  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  std::mt19937_64 rng(83);
+  const Index dim = 10, ns = 12;
+  const GpModel model = random_gp_model(rng, dim, {60, 15, 40});
+  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  const MatrixXd cov = random_covariance(rng, dim, 4, 0.3);
+  const MatrixXd mu_dot = MatrixXd::Random(dim, ns);  // Eigen's Random: fixed sequence
+  const MatrixXd cov_dot = random_covariance(rng, dim, 3, 0.2);
+  VectorX<AD> mu_ad(dim);
+  MatrixX<AD> cov_ad(dim, dim);
+  for (Index d = 0; d < dim; ++d) mu_ad[d] = AD(mu[d], VectorXd(mu_dot.row(d).transpose()));
+  for (Index c = 0; c < dim; ++c)
+    for (Index r = 0; r < dim; ++r) {
+      cov_ad(r, c) = AD(cov(r, c), VectorXd::Zero(ns));
+      cov_ad(r, c).derivatives()[ns - 1] = cov_dot(r, c);  // one direction moves Σw as well
+    }
+  MomentEvaluatorTpl<AD> ev_ad(model_ad);
+  auto close = [](const AD& got, const AD& want, const std::string& what) {
+    EXPECT_NEAR(got.value(), want.value(), 1e-10 * (1 + std::abs(want.value()))) << what;
+    // An empty derivative vector is a constant: zeros.
+    auto der = [&](const AD& x, Index k) { return x.derivatives().size() ? x.derivatives()[k] : 0.0; };
+    const double scale = want.derivatives().size() ? want.derivatives().cwiseAbs().maxCoeff() : 0;
+    for (Index k = 0; k < ns; ++k)
+      EXPECT_NEAR(der(got, k), der(want, k), 1e-10 * (1 + scale)) << what << " direction " << k;
+  };
+  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor}) {
+    MomentsTpl<AD> r = ev_ad.make_result();
+    ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
+    MatrixX<AD> jt(dim, 3);
+    VectorX<AD> variance(3), mean(3);
+    for (Index i = 0; i < 3; ++i) {
+      VectorX<AD> grad(dim);
+      mean[i] = model.output(i).mean_and_gradient(mu_ad, grad);
+      jt.col(i) = grad;
+      variance[i] = model.output(i).variance(mu_ad, Noise::exclude);
+    }
+    const bool taylor = m == MomentMethod::taylor;
+    const std::string name = taylor ? "taylor " : "mean-equivalent ";
+    for (Index i = 0; i < 3; ++i) {
+      close(r.mean[i], mean[i], name + "mean " + std::to_string(i));
+      for (Index j = 0; j < 3; ++j) {
+        AD want = i == j ? variance[i] : AD(0.0, VectorXd::Zero(ns));
+        if (taylor) want += (jt.col(i).transpose() * cov_ad * jt.col(j)).value();
+        close(r.cov(i, j), want, name + "cov " + std::to_string(i) + std::to_string(j));
+      }
+      if (!taylor) continue;
+      for (Index d = 0; d < dim; ++d) {
+        close(r.cross_gain(d, i), jt(d, i), name + "gain " + std::to_string(d));
+        close(r.cross_cov(d, i), (cov_ad.row(d) * jt.col(i)).value(), name + "cross");
+      }
+    }
+  }
+}
+
 // At Σw = 0 the derivatives w.r.t. Σw must be those of (10), not of the posterior shortcut:
 // ∂μz/∂Σw = ½∇²μ ≠ 0. Σw = t·E with E PSD, one-sided second-order differences in t ≥ 0
 // (f'(0) ≈ (−3f(0) + 4f(h) − f(2h))/2h, error O(h²) ≈ 1e-8, rounding ε/h ≈ 1e-12).

@@ -44,6 +44,14 @@ bool is_exactly_zero(const S& s) {
   }
 }
 
+/// Whether S is a first-order automatic-differentiation scalar: not arithmetic, with double
+/// derivatives (Eigen::AutoDiffScalar<Vector of double>), as opposed to a nested one.
+template <typename S, typename = void>
+struct is_first_order_ad : std::false_type {};
+template <typename S>
+struct is_first_order_ad<S, std::void_t<typename S::DerType>>
+    : std::is_same<typename S::DerType::Scalar, double> {};
+
 }  // namespace detail
 
 /// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) (and the gain G with
@@ -60,7 +68,13 @@ bool is_exactly_zero(const S& s) {
 /// With `Scalar` an automatic-differentiation type (Eigen::AutoDiffScalar, built from
 /// `model.cast<AD>()`), the same formulas are evaluated so μz, Σz, Σwz can be differentiated
 /// w.r.t. μw and Σw; the input checks then look at the values only, and the eigenvalue
-/// clipping of Σz (non-smooth, and a rounding safeguard only) is skipped.
+/// clipping of Σz (non-smooth, and a rounding safeguard only) is skipped. For a first-order
+/// AD scalar the posterior at μw that mean equivalence and Taylor need (μ, ∂μ/∂w, σ²) is not
+/// run on AD scalars: it is evaluated in double together with its derivatives in w — ∇μ, ∇²μ
+/// (J = ∇μᵀ enters Σz and G) and ∇σ² — and chained into the scalar's derivatives,
+///   μ̇ = ∇μᵀ μ̇w,   J̇ = ∇²μ μ̇w,   (σ²)˙ = ∇σ²ᵀ μ̇w,
+/// which are the same first derivatives for O(N² + ND²) double operations per output instead
+/// of O(N²) operations on AD scalars (each carrying every derivative: 12 for a QArm stage).
 template <typename Scalar>
 class MomentEvaluatorTpl {
  public:
@@ -112,6 +126,26 @@ class MomentEvaluatorTpl {
       // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
       od.w = o.gram_inverse() - o.beta() * o.beta().transpose();
       od.zeta_t.resize(dim_, o.size());
+      if constexpr (chains_posterior) {
+        auto values = [](const auto& m) {
+          return m.unaryExpr([](const Scalar& x) { return detail::scalar_value(x); }).eval();
+        };
+        od.value_inputs = values(o.inputs());
+        od.value_chol = values(o.cholesky_lower());
+        od.value_beta = values(o.beta());
+        od.value_inv_lambda = values(od.inv_lambda);
+        od.value_signal_variance = detail::scalar_value(od.signal_variance);
+      }
+    }
+    if constexpr (chains_posterior) {
+      expansion_.gradient.setZero(dim_);
+      expansion_.variance_gradient.setZero(dim_);
+      expansion_.hessian.setZero(dim_, dim_);
+      chain_a_.setZero(n_max, dim_);
+      chain_b_.setZero(n_max, dim_);
+      chain_k_.setZero(n_max);
+      chain_v_.setZero(n_max);
+      mean_value_.setZero(dim_);
     }
     for (Index i = 0; i < nz_; ++i)
       for (Index j = i; j < nz_; ++j) {
@@ -208,6 +242,7 @@ class MomentEvaluatorTpl {
 
  private:
   static constexpr bool is_arithmetic = std::is_arithmetic_v<Scalar>;
+  static constexpr bool chains_posterior = detail::is_first_order_ad<Scalar>::value;
 
   struct OutputData {
     Vector lambda;          // Λi = diag(ℓi²)
@@ -221,6 +256,17 @@ class MomentEvaluatorTpl {
     Matrix zeta_t;    // workspace: ζτ = xτ − μw, D × N
     Matrix inputs_n;  // N × D dictionary, one coordinate per column (fused small-D path only)
     Matrix zeta_n;    // workspace: ζᵀ, N × D (fused small-D path only)
+    // Chained posterior (first-order AD only): the values of the dictionary (N × D), β, the
+    // Cholesky factor of K, Λ⁻¹ and σg².
+    MatrixXd value_inputs, value_chol;
+    VectorXd value_beta, value_inv_lambda;
+    double value_signal_variance = 0;
+  };
+  // The posterior of one output at a point with its derivatives in the point (chained path).
+  struct PosteriorExpansion {
+    double mean = 0, variance = 0;
+    VectorXd gradient, variance_gradient;  // ∇μ, ∇σ² (D)
+    MatrixXd hessian;                      // ∇²μ (D × D)
   };
   struct PairData {
     Index i = 0, j = 0;  // i ≤ j
@@ -281,6 +327,12 @@ class MomentEvaluatorTpl {
   // Mean equivalence: μz = μGP(μw), Σz = diag σ²GP(μw), Σwz = 0, G = 0.
   void posterior(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
     for (Index i = 0; i < nz_; ++i) {
+      if constexpr (chains_posterior) {
+        expand_posterior(i, mean, /*with_hessian=*/false);
+        out.mean[i] = chained(expansion_.mean, expansion_.gradient, mean);
+        variance_[i] = chained(expansion_.variance, expansion_.variance_gradient, mean);
+        continue;
+      }
       const auto& o = model_->output(i);
       out.mean[i] = o.mean(mean);
       variance_[i] = o.variance(mean, Noise::exclude, var_work_.head(o.size()));
@@ -295,6 +347,14 @@ class MomentEvaluatorTpl {
   // moments at Σw = 0: the posterior, with G = Jᵀ the limit of (10d)'s gain.
   void taylor(const Eigen::Ref<const VectorX<Scalar>>& mean, Result& out) {
     for (Index i = 0; i < nz_; ++i) {
+      if constexpr (chains_posterior) {
+        expand_posterior(i, mean, /*with_hessian=*/true);
+        out.mean[i] = chained(expansion_.mean, expansion_.gradient, mean);
+        for (Index d = 0; d < dim_; ++d)
+          jt_(d, i) = chained(expansion_.gradient[d], expansion_.hessian.row(d), mean);
+        variance_[i] = chained(expansion_.variance, expansion_.variance_gradient, mean);
+        continue;
+      }
       const auto& o = model_->output(i);
       out.mean[i] = o.mean_and_gradient(mean, jt_.col(i));
       variance_[i] = o.variance(mean, Noise::exclude, var_work_.head(o.size()));
@@ -305,6 +365,66 @@ class MomentEvaluatorTpl {
     out.cross_gain = jt_;
     out.cov.noalias() = jt_.transpose().lazyProduct(sj_);
     out.cov.diagonal() += variance_;
+  }
+
+  // The posterior of output i at the value w of μw, in double (chained path, class comment):
+  // with aτ = Λ⁻¹(xτ − w), kτ = σg² exp(−½ (xτ − w)ᵀΛ⁻¹(xτ − w)) and cτ = βτkτ,
+  //   μ = Σ cτ,  ∇μ = Σ cτ aτ,  ∇²μ = Σ cτ aτaτᵀ − (Σ cτ) Λ⁻¹,
+  //   σ² = σg² − ‖L⁻¹k‖²,  ∇σ² = −2 Σ (K⁻¹k)τ kτ aτ   (K = LLᵀ).
+  // A variance clamped at 0 against rounding has no gradient.
+  void expand_posterior(Index i, const Eigen::Ref<const VectorX<Scalar>>& mean, bool with_hessian) {
+    const auto& od = outputs_[static_cast<std::size_t>(i)];
+    const Index n = od.value_inputs.rows();
+    PosteriorExpansion& e = expansion_;
+    for (Index d = 0; d < dim_; ++d) mean_value_[d] = detail::scalar_value(mean[d]);
+    auto a = chain_a_.topRows(n);
+    auto k = chain_k_.head(n);
+    for (Index d = 0; d < dim_; ++d)
+      a.col(d) = (od.value_inputs.col(d).array() - mean_value_[d]) * od.value_inv_lambda[d];
+    for (Index t = 0; t < n; ++t) {
+      double sq = 0;
+      for (Index d = 0; d < dim_; ++d) sq += a(t, d) * (od.value_inputs(t, d) - mean_value_[d]);
+      k[t] = od.value_signal_variance * std::exp(-0.5 * sq);
+    }
+    auto c = chain_v_.head(n);
+    c = od.value_beta.cwiseProduct(k);
+    e.mean = c.sum();
+    e.gradient.noalias() = a.transpose() * c;
+    if (with_hessian) {
+      auto ca = chain_b_.topRows(n);
+      ca = c.asDiagonal() * a;
+      e.hessian.noalias() = a.transpose() * ca;
+      e.hessian.diagonal() -= e.mean * od.value_inv_lambda;
+    }
+    auto v = chain_v_.head(n);  // c is no longer needed
+    v = k;
+    od.value_chol.template triangularView<Eigen::Lower>().solveInPlace(v);
+    e.variance = od.value_signal_variance - v.squaredNorm();
+    if (e.variance <= 0) {
+      e.variance = 0;
+      e.variance_gradient.setZero();
+      return;
+    }
+    od.value_chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
+    v.array() *= k.array();
+    e.variance_gradient.noalias() = -2.0 * (a.transpose() * v);
+  }
+
+  // The AD scalar with value `value` and derivatives Σd gradient[d] · (derivatives of w[d]).
+  // Entries of w without derivatives (constants) contribute nothing; if none has any, the
+  // result is a constant too.
+  template <typename Gradient>
+  static Scalar chained(double value, const Gradient& gradient,
+                        const Eigen::Ref<const VectorX<Scalar>>& w) {
+    Index ns = 0;
+    for (Index d = 0; d < w.size(); ++d) ns = std::max(ns, Index(w[d].derivatives().size()));
+    Scalar out(value);
+    if (ns == 0) return out;
+    out.derivatives().setZero(ns);
+    for (Index d = 0; d < w.size(); ++d)
+      if (w[d].derivatives().size() == ns && gradient[d] != 0)
+        out.derivatives() += gradient[d] * w[d].derivatives();
+    return out;
   }
 
   // Eq. (10a)–(10h) for Σw ≠ 0.
@@ -619,6 +739,11 @@ class MomentEvaluatorTpl {
   Vector var_work_;                   // max N
   Vector variance_;                   // nz
   Matrix jt_, sj_;                    // D × nz: Jᵀ and ΣwJᵀ
+  // Chained posterior (first-order AD only): see expand_posterior().
+  PosteriorExpansion expansion_;
+  MatrixXd chain_a_, chain_b_;  // max N × D: aτ, cτaτ
+  VectorXd chain_k_, chain_v_;  // max N: k, then c or L⁻¹k, K⁻¹k
+  VectorXd mean_value_;         // D
 };
 
 }  // namespace gpmpc
