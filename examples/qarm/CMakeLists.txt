@@ -16,6 +16,11 @@ if(GPMPC_BUILD_TESTS)
   add_executable(qarm_test qarm_test.cpp)
   target_link_libraries(qarm_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  # Fault injection in a shortened closed loop (issue 7 §3, docs/reliability.md).
+  add_executable(qarm_fault_test qarm_fault_test.cpp)
+  target_link_libraries(qarm_fault_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
+  gtest_discover_tests(qarm_fault_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                       ENVIRONMENT OPENBLAS_NUM_THREADS=1)
   # The full 175-step comparison at the paper's settings, outside the default presets, without
   # NL-Taylor: Ipopt needs 140-200 iterations per step of 0.14-0.3 s each here (30-90 s per
   # step, see docs/results.md); `qarm` alone runs all five controllers.

@@ -1,0 +1,150 @@
+// Fault injection in the QArm closed loop (issue 7 §3): the example's data, GPs (the quick
+// fit of qarm_test: hyperparameters on 500 points), problem and LPV-EM-acc controller,
+// shortened, with faults injected at seeded random steps. Every step must apply a finite input
+// inside the input box U = [−10, 10]⁴, report its status, and the loop must recover within
+// kRecoveryWindow steps of the end of each fault. The counts are printed (docs/reliability.md).
+#include <gtest/gtest.h>
+
+#include <iostream>
+#include <memory>
+
+#include "common/fault_injection.hpp"
+#include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
+#include "qarm/qarm.hpp"
+
+namespace {
+
+using namespace gpmpc;
+using namespace gpmpc::examples::qarm;
+using gpmpc::examples::fault::Fault;
+using gpmpc::examples::fault::Kind;
+namespace fault = gpmpc::examples::fault;
+
+constexpr std::uint32_t kSeed = 7;
+// Recovered: ok again and the joint tracking error ‖r − q‖∞ below kErrorBound within
+// kRecoveryWindow steps (2 s, a quarter of a lap) after the fault. Ts = 0.1 s here: a fault of
+// two or three steps (0.2-0.3 s) drives the arm, at |u| ≤ 10 rad/s², up to 0.75 rad off the
+// path (a reference jump) and the tracking transient back takes about a second (measured:
+// the counts print the worst case).
+constexpr double kErrorBound = 0.05;  // rad, about 3°, twice the fault-free loop's (checked)
+constexpr Index kRecoveryWindow = 20;
+constexpr Index kGap = kRecoveryWindow;  // clean steps after each fault
+constexpr Index kFirstFault = 20;     // after the initial transient (k0 of the example)
+
+// The example's LPV-EM-acc (qarm.cpp: Algorithm 1, exact moments, acceleration, the exact
+// mean's gradient in A(p)).
+LpvSettings lpv_em_acc(const Settings& s) {
+  LpvSettings l;
+  l.method = MomentMethod::exact;
+  l.scheduling_tolerance = s.scheduling_tolerance;
+  l.max_iterations = s.max_iterations;
+  l.acceleration_iterations = s.acceleration_iterations;
+  l.acceleration_tolerance = s.acceleration_tolerance;
+  l.em_mean_gradient = s.em_mean_gradient;
+  return l;
+}
+
+ClosedLoopResult run(const Settings& s, const GpSystem& system, const Controller& c) {
+  ZohPlant plant = make_plant();
+  ClosedLoopSettings loop;
+  loop.steps = s.steps;
+  loop.horizon = s.horizon;
+  loop.k0 = s.k0;
+  loop.output_matrix = system.output_matrix();
+  return run_closed_loop(
+      plant, c,
+      [](Index k, Eigen::Ref<VectorXd> r) { r = reference_joints(double(k) * kSamplingPeriod); },
+      initial_state(), loop);
+}
+
+TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
+  const TrainingData data = generate_training_data();
+  GpFitOptions fit;
+  fit.training_points = 500;  // qarm_test's quick fit
+  const auto gp = std::make_shared<const GpModel>(fit_gp_model(data, fit));
+  const auto poisoned = std::make_shared<const GpModel>(fault::scaled_model(*gp, 2e154));
+  {  // the overflowing model is accepted, but its moments fail where the fitted ones succeed
+    MomentEvaluator bad(*poisoned), good(*gp);
+    Moments m = bad.make_result(), g = good.make_result();
+    const VectorXd mean = data.gp_inputs.row(0).transpose();
+    const MatrixXd cov = 1e-4 * MatrixXd::Identity(kGpInputs, kGpInputs);
+    EXPECT_EQ(bad.evaluate(MomentMethod::exact, mean, cov, m), MomentStatus::numerical_failure);
+    EXPECT_EQ(good.evaluate(MomentMethod::exact, mean, cov, g), MomentStatus::success);
+  }
+  Settings s;
+  s.steps = 500;  // 50 s, 5.7 laps of the path (the example: 175 steps)
+  // qarm_test: at pu = 95.45 % the quick fit's tightened box is empty within the horizon and
+  // every step falls back; at pu = 0.5 LPV-EM runs without fallback.
+  s.input_probability = 0.5;
+  const GpSystem system = make_system(gp), poisoned_system = make_system(poisoned);
+  MpcProblem problem = make_problem(system, s);
+  const MpcProblem poisoned_problem = make_problem(poisoned_system, s);
+  const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
+                 upper = VectorXd::Constant(kJoints, s.input_bound);
+  const LpvSettings base = lpv_em_acc(s);
+  LpvSettings limited = base;
+  limited.qp.max_iterations = 0;
+
+  // Fault-free first: the error bound of "recovered" is the fault-free loop's, with margin.
+  double clean_error = 0;
+  {
+    std::vector<fault::StepAudit> audit;
+    LpvMpc clean(problem, base, std::make_unique<qp::RiccatiSolver>());
+    const ClosedLoopResult r = run(s, system,
+                                   fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) {
+                                     return fault::output_of(clean.step(x, w));
+                                   }, lower, upper, audit));
+    const fault::Counts n = fault::count(r.log, audit, {}, lower, upper, system.output_matrix(),
+                                         0, kRecoveryWindow, fault::must_fail);
+    EXPECT_TRUE(n.completed);
+    EXPECT_EQ(n.fallbacks, 0);
+    EXPECT_EQ(n.nan_inputs + n.bound_violations + n.crashes, 0);
+    clean_error = r.metrics.tracking_error_max;
+    std::cout << "fault-free LPV-EM-acc: tracking error max (k >= " << s.k0 << ") " << clean_error
+              << ", max |u| " << r.log.inputs.cwiseAbs().maxCoeff() << "\n";
+  }
+  const double error_bound = kErrorBound;
+  EXPECT_LT(2 * clean_error, error_bound);
+
+  std::vector<Kind> kinds;
+  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
+                 Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
+    kinds.insert(kinds.end(), 3, k);
+  const std::vector<Fault> faults =
+      fault::random_schedule(kSeed, kFirstFault, s.steps, kinds, 3, kGap);
+  LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc poisoned_lpv(poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
+  // The jump: every joint to 3 rad, beyond the shoulder's and elbow's limits (the data stay
+  // within 0.75 of them).
+  fault::LpvFaultController faulty{main, qp_limited, poisoned_lpv, problem,
+                                   s.input_bound, s.input_probability, 3.0, faults};
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r =
+      run(s, system, fault::audited(std::ref(faulty), lower, upper, audit));
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, lower, upper, system.output_matrix(),
+                                       error_bound, kRecoveryWindow, fault::must_fail, &recovery);
+  fault::print(std::cout, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7", n);
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    const Fault& f = faults[i];
+    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
+    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
+    std::cout << "errors after:";
+    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
+      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, system.output_matrix(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
+    std::cout << " recovered after " << recovery[i] << "\n";
+  }
+  EXPECT_TRUE(n.completed);
+  EXPECT_EQ(n.steps, s.steps);
+  EXPECT_EQ(n.nan_inputs, 0);
+  EXPECT_EQ(n.bound_violations, 0);
+  EXPECT_EQ(n.applied_bound_violations, 0);
+  EXPECT_EQ(n.crashes, 0);
+  EXPECT_EQ(n.faults_not_reported, 0);
+  EXPECT_EQ(n.not_recovered, 0);
+  EXPECT_EQ(faulty.tightened_violations, 0);
+}
+
+}  // namespace

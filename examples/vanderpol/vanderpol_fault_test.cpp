@@ -1,0 +1,252 @@
+// Fault injection in the Van der Pol closed loop (issue 7 §3): the example's GP, problem and
+// controllers, shortened, with faults injected at seeded random steps. Every step must apply a
+// finite input inside the input box, report its status, and the loop must recover within
+// kRecoveryWindow steps of the end of each fault. The counts are printed (docs/reliability.md).
+#include <gtest/gtest.h>
+
+#include <iostream>
+#include <memory>
+
+#include "common/fault_injection.hpp"
+#include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
+#include "vanderpol/vanderpol.hpp"
+
+namespace gpmpc::examples::vanderpol {
+namespace {
+
+using fault::Fault;
+using fault::Kind;
+using fault::must_fail;
+using fault::output_of;
+
+constexpr std::uint32_t kSeed = 7;
+// The example has no input constraints; the fault test bounds |u| ≤ kInputBound, above the
+// largest input of the fault-free loop (checked below), so that the box is the fallback's box
+// and can be tightened.
+constexpr double kInputBound = 20;
+// Recovered: ok again and the tracking error ‖r − x‖∞ below kErrorBound within
+// kRecoveryWindow steps (0.1 s) after the fault. kErrorBound is the bound of the fault-free
+// short loop in vanderpol_test (0.1, ten times the GP-error estimate there).
+constexpr double kErrorBound = 0.1;
+constexpr Index kRecoveryWindow = 5;
+constexpr Index kGap = 10;  // clean steps after each fault
+
+struct VdpSetup {
+  Settings settings;
+  std::shared_ptr<const GpModel> gp, poisoned;
+  GpSystem system, poisoned_system;
+  MpcProblem problem, poisoned_problem;
+  Polytope box;
+
+  static Settings shortened() {
+    Settings s;  // the example's (Np = 50); the loops are shortened instead
+    return s;
+  }
+  VdpSetup()
+      : settings(shortened()),
+        gp(std::make_shared<const GpModel>(fit_friction_model(make_training_data(
+            settings.training_points, settings.noise_variance, settings.seed)))),
+        poisoned(std::make_shared<const GpModel>(fault::scaled_model(*gp, 2e154))),
+        system(make_system(gp, settings.sampling_period)),
+        poisoned_system(make_system(poisoned, settings.sampling_period)),
+        problem(make_problem(system, settings)),
+        poisoned_problem(make_problem(poisoned_system, settings)),
+        box(Polytope::box(VectorXd::Constant(1, -kInputBound), VectorXd::Constant(1, kInputBound))) {
+    problem.set_input_constraints(box, 0.5);
+    poisoned_problem.set_input_constraints(box, 0.5);
+  }
+  VectorXd lower() const { return VectorXd::Constant(1, -kInputBound); }
+  VectorXd upper() const { return VectorXd::Constant(1, kInputBound); }
+};
+
+ClosedLoopResult run(const VdpSetup& s, const Controller& c, Index steps) {
+  ZohPlant plant = make_plant(s.settings.sampling_period);
+  ClosedLoopSettings loop;
+  loop.steps = steps;
+  loop.horizon = s.settings.horizon;
+  const double ts = s.settings.sampling_period;
+  return run_closed_loop(
+      plant, c, [ts](Index k, Eigen::Ref<VectorXd> r) { r = reference_at(ts * double(k)); },
+      reference_at(0.0), loop);
+}
+
+// The example's LPV-EM settings (vanderpol.cpp: Algorithm 1 with the exact mean's gradient).
+LpvSettings lpv_em(const Settings& s) {
+  LpvSettings l;
+  l.method = MomentMethod::exact;
+  l.scheduling_tolerance = s.scheduling_tolerance;
+  l.max_iterations = s.max_iterations;
+  l.acceleration_iterations = s.acceleration_iterations;
+  l.acceleration_tolerance = s.acceleration_tolerance;
+  l.em_mean_gradient = true;
+  return l;
+}
+
+ControllerOutput output_of(const NmpcResult& r) {
+  ControllerOutput o;
+  o.input = r.input;
+  o.iterations = r.iterations;
+  o.total_time_s = r.solve_time_s;
+  o.ok = r.status == NmpcStatus::success || r.status == NmpcStatus::acceptable;
+  o.status = std::string(to_string(r.status)) + " (" + r.solver_message + ")";
+  return o;
+}
+
+void expect_clean(const fault::Counts& n, Index steps) {
+  EXPECT_TRUE(n.completed);
+  EXPECT_EQ(n.steps, steps);
+  EXPECT_EQ(n.nan_inputs, 0);
+  EXPECT_EQ(n.bound_violations, 0);
+  EXPECT_EQ(n.applied_bound_violations, 0);
+  EXPECT_EQ(n.crashes, 0);
+  EXPECT_EQ(n.faults_not_reported, 0);
+  EXPECT_EQ(n.not_recovered, 0);
+}
+
+// The GP of gp_failure: accepted by the constructor, not finite, its moments fail.
+TEST(VanDerPolFaults, OverflowingGpIsAcceptedButItsMomentsFail) {
+  const VdpSetup s;
+  const GpOutput& o = s.poisoned->output(0);
+  EXPECT_FALSE(o.beta().allFinite() && o.gram_inverse().allFinite());
+  MomentEvaluator bad(*s.poisoned), good(*s.gp);
+  Moments m = bad.make_result(), g = good.make_result();
+  for (double c : {0.0, 1e-4, 1.0}) {
+    const VectorXd mean = VectorXd::Constant(1, 0.5);
+    const MatrixXd cov = MatrixXd::Constant(1, 1, c);
+    EXPECT_EQ(bad.evaluate(MomentMethod::exact, mean, cov, m), MomentStatus::numerical_failure);
+    EXPECT_EQ(good.evaluate(MomentMethod::exact, mean, cov, g), MomentStatus::success);
+  }
+}
+
+// FINDING (not fixed: src/mpc/lpv_mpc.cpp and include/gpmpc/qp/ are outside this test's
+// files). A valid GP whose outputs are of order 1e150 (signal std 1e150, finite factorisation,
+// moments succeed) makes LpvMpc::step throw std::invalid_argument out of the sparse QP's
+// update ("R + BᵀPB is not positive definite") instead of returning LpvStatus::qp_failed with
+// its fallback plan. In a closed loop run_closed_loop catches it and holds the last input, so
+// nothing unsafe is applied, but step() breaks its contract (a status, never a throw).
+TEST(VanDerPolFaults, DISABLED_HugeGpOutputsMakeLpvStepThrow) {
+  const VdpSetup s;
+  const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
+  const GpSystem system = make_system(huge, s.settings.sampling_period);
+  const MpcProblem problem = make_problem(system, s.settings);
+  LpvMpc lpv(problem, lpv_em(s.settings), std::make_unique<qp::RiccatiSolver>());
+  MatrixXd window(2, s.settings.horizon);
+  for (Index i = 0; i < window.cols(); ++i)
+    window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
+  LpvStatus status = LpvStatus::converged;
+  EXPECT_NO_THROW(status = lpv.step(reference_at(0.0), window).status);
+  EXPECT_NE(status, LpvStatus::converged);
+}
+
+// LPV-EM (the example's first controller): QP iteration limit, NaN/Inf states, failing GP
+// moments, reference jumps and an input bound tightened to infeasibility.
+TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
+  VdpSetup s;
+  const Index steps = 300;  // 6 s
+  const LpvSettings base = lpv_em(s.settings);
+  LpvSettings limited = base;
+  limited.qp.max_iterations = 0;
+  // One controller per configuration; the step's plan is handed over when the loop switches
+  // (set_plan of the shifted plan), which is what a single controller would start from.
+  LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc poisoned(s.poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
+
+  // Fault-free first: the reference loop has no fallback and stays inside the box.
+  {
+    std::vector<fault::StepAudit> audit;
+    LpvMpc clean(s.problem, base, std::make_unique<qp::RiccatiSolver>());
+    const ClosedLoopResult r = run(
+        s,
+        fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) { return output_of(clean.step(x, w)); },
+                       s.lower(), s.upper(), audit),
+        steps);
+    const fault::Counts n = fault::count(r.log, audit, {}, s.lower(), s.upper(), MatrixXd(),
+                                         kErrorBound, kRecoveryWindow, must_fail);
+    expect_clean(n, steps);
+    EXPECT_EQ(n.fallbacks, 0);
+    EXPECT_LT(r.metrics.tracking_error_max, kErrorBound);
+    EXPECT_LT(r.log.inputs.cwiseAbs().maxCoeff(), kInputBound);
+    std::cout << "fault-free LPV-EM: max |u| " << r.log.inputs.cwiseAbs().maxCoeff()
+              << ", tracking error max " << r.metrics.tracking_error_max << "\n";
+  }
+
+  std::vector<Kind> kinds;
+  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
+                 Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
+    kinds.insert(kinds.end(), 3, k);
+  const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
+
+  // Far outside the trained region: the data cover |v| ≤ 3, the loop |x1| ≤ 2.
+  fault::LpvFaultController faulty{main, qp_limited, poisoned, s.problem, kInputBound, 0.5, 50.0, faults};
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r =
+      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
+                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
+  fault::print(std::cout, "Van der Pol, LPV-EM, Np = 50, seed 7", n);
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    const Fault& f = faults[i];
+    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
+    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
+    std::cout << "errors after:";
+    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
+      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, MatrixXd(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
+    std::cout << " recovered after " << recovery[i] << " (error at end "
+              << fault::tracking_error(r.log, MatrixXd(), std::min(f.end(), n.steps - 1)) << ")\n";
+  }
+  expect_clean(n, steps);
+  EXPECT_EQ(faulty.tightened_violations, 0);
+}
+
+
+// NL-EM (Ipopt, the example's second controller): Ipopt stopped after one iteration, and
+// NaN/Inf states. Ipopt steps are slow: a shorter loop with few faults.
+TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
+  const VdpSetup s;
+  const Index steps = 80;
+  NmpcSettings nl;  // as the example's NL-EM (vanderpol.cpp): Gauss–Newton without trace terms
+  nl.method = MomentMethod::exact;
+  nl.hessian = NmpcHessian::gauss_newton;
+  NmpcSettings one = nl;
+  one.max_iterations = 1;
+  NmpcController main(s.problem, nl), stopped(s.problem, one);
+
+  std::vector<Kind> kinds = {Kind::ipopt_failure, Kind::ipopt_failure, Kind::ipopt_failure,
+                             Kind::nan_state, Kind::inf_state};
+  const std::vector<Fault> faults = fault::random_schedule(kSeed, 10, steps, kinds, 2, kGap);
+  NmpcController* previous = &main;
+  MatrixXd last_plan;
+  const Controller faulty = [&](Index k, const VectorXd& x, const MatrixXd& w) {
+    const Fault* f = fault::active_fault(faults, k);
+    NmpcController* c = f && f->kind == Kind::ipopt_failure ? &stopped : &main;
+    if (c != previous && last_plan.size()) c->set_initial_plan(fault::shifted(last_plan));
+    const NmpcResult r = c->solve(fault::measured(f, k, x), w);
+    previous = c;
+    last_plan = r.plan;
+    return output_of(r);
+  };
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r = run(s, fault::audited(faulty, s.lower(), s.upper(), audit), steps);
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
+                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
+  fault::print(std::cout, "Van der Pol, NL-EM (Ipopt), Np = 50, seed 7", n);
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    const Fault& f = faults[i];
+    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
+    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
+    std::cout << "errors after:";
+    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
+      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, MatrixXd(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
+    std::cout << " recovered after " << recovery[i] << "\n";
+  }
+  expect_clean(n, steps);
+}
+
+}  // namespace
+}  // namespace gpmpc::examples::vanderpol
