@@ -141,6 +141,25 @@ TEST(VanDerPolFaults, DISABLED_HugeGpOutputsMakeLpvStepThrow) {
   EXPECT_NE(status, LpvStatus::converged);
 }
 
+// FINDING (not fixed, same place): a finite but absurd measured state, x = (1e200, 1e200),
+// passes LpvMpc's finiteness check; (1 − x1²)x2 in the Euler model overflows, the propagation
+// fails, and the linearisation of the fallback scheduling (28) at x(0) carries ±inf into A, so
+// LpvMpc::step throws std::invalid_argument ("stage QP: stage 0: A has a NaN or infinite
+// entry") instead of returning a status (propagation_failed or invalid_input) with its
+// shifted, clipped plan. Found by the huge_state fault of the loop below (3 of 3 injections
+// threw; run_closed_loop held the last input); the kind is left out of that loop until fixed.
+TEST(VanDerPolFaults, DISABLED_HugeFiniteStateMakesLpvStepThrow) {
+  const VdpSetup s;
+  LpvMpc lpv(s.problem, lpv_em(s.settings), std::make_unique<qp::RiccatiSolver>());
+  MatrixXd window(2, s.settings.horizon);
+  for (Index i = 0; i < window.cols(); ++i)
+    window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
+  ASSERT_EQ(lpv.step(reference_at(0.0), window).status, LpvStatus::converged);
+  LpvStatus status = LpvStatus::converged;
+  EXPECT_NO_THROW(status = lpv.step(VectorXd::Constant(2, 1e200), window).status);
+  EXPECT_NE(status, LpvStatus::converged);
+}
+
 // LPV-EM (the example's first controller): QP iteration limit, NaN/Inf states, failing GP
 // moments, reference jumps and an input bound tightened to infeasibility.
 TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
