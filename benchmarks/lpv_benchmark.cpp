@@ -2,6 +2,9 @@
 // time, the simulation (12) time and the iterations, on a QArm-sized and a Van der Pol-sized
 // problem. Each benchmark iteration is one control step; the state then moves on with the
 // nominal model, so the controller sees a real closed loop (shifted warm starts, (30)).
+// Beside them, the reference solver's unit of work on the same QArm-sized problem: one
+// evaluation of the NMPC program (22) (cost, constraints, and their exact derivatives), what
+// Ipopt asks for at every iteration.
 // Run with --benchmark_repetitions=5 --benchmark_report_aggregates_only=true.
 #include <benchmark/benchmark.h>
 
@@ -12,6 +15,7 @@
 #include <string>
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nlp.hpp"
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
 
@@ -166,5 +170,36 @@ void BM_VanDerPolLpvEmStep(benchmark::State& state) {
   closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
 }
 BENCHMARK(BM_VanDerPolLpvEmStep)->Iterations(200)->Unit(benchmark::kMicrosecond);
+
+/// QArm (LQR K), the NMPC program (22) at a fixed plan: Arg(0) the propagation (12) and the
+/// cost and constraints only, Arg(1) with the gradient and the constraint Jacobian; Arg(1)'s
+/// second argument: 0 = Taylor (NL-Taylor), 1 = exact moments (NL-EM).
+void BM_QarmNlpEvaluate(benchmark::State& state) {
+  QarmProblem p(true);
+  const MomentMethod method = state.range(1) ? MomentMethod::exact : MomentMethod::taylor;
+  GpMpcNlp nlp(p.problem, method);
+  MatrixXd window(4, 50);
+  for (Index i = 0; i < 50; ++i) QarmProblem::reference(i + 1, window.col(i));
+  nlp.set_data(VectorXd::Zero(8), window);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  VectorXd plan(nlp.num_variables());
+  for (Index k = 0; k < plan.size(); ++k) plan[k] = u(rng);
+  VectorXd gradient(nlp.num_variables()), g(nlp.num_constraints());
+  MatrixXd jacobian(nlp.num_constraints(), nlp.num_variables());
+  const bool derivatives = state.range(0) != 0;
+  double cost = 0;
+  for (auto _ : state) {
+    const PropagationStatus s = derivatives ? nlp.evaluate(plan, cost, &gradient, &g, &jacobian)
+                                            : nlp.evaluate(plan, cost, nullptr, &g);
+    if (s != PropagationStatus::success) {
+      state.SkipWithError(to_string(s));
+      break;
+    }
+    benchmark::DoNotOptimize(cost);
+  }
+}
+BENCHMARK(BM_QarmNlpEvaluate)->Args({0, 0})->Args({1, 0})->Args({1, 1})
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace

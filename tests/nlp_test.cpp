@@ -54,7 +54,9 @@ TEST_P(NlpDerivatives, GradientAndJacobianMatchCentralDifferences) {
   VanDerPolSetup setup(11, np);
   GpMpcNlp nlp(setup.problem, GetParam());
   ASSERT_EQ(nlp.stage_variables(), 2 + 3 + 1);
-  ASSERT_EQ(nlp.covariance_block_capacity(), kMaxJetVariables);
+  ASSERT_EQ(nlp.covariance_derivatives(), GetParam() == MomentMethod::exact
+                                              ? CovarianceDerivatives::jet
+                                              : CovarianceDerivatives::closed_form);
   MatrixXd reference(2, np);
   for (Index i = 0; i < np; ++i) reference.col(i) << std::sin(0.4 * double(i)), 0.3;
   nlp.set_data((VectorXd(2) << 0.5, -0.3).finished(), reference);
@@ -135,14 +137,18 @@ void PrintTo(const WideCase& c, std::ostream* os) {
 
 class NlpWideStageDerivatives : public ::testing::TestWithParam<WideCase> {};
 
-// nx = 8: 8 + 36 + 2 = 46 variables, vech Σx in WideJet (as the QArm's 8 + 36 + 4);
-// nx = 11: 11 + 66 + 2 = 79, vech Σx in AutoDiff.
+// nx = 8: 8 + 36 + 2 = 46 variables, vech Σx in WideJet for exact moments (as the QArm's
+// 8 + 36 + 4); nx = 11: 11 + 66 + 2 = 79, vech Σx in AutoDiff. Taylor: vech Σx in closed form.
 TEST_P(NlpWideStageDerivatives, GradientAndJacobianMatchCentralDifferences) {
   const Index nx = GetParam().nx, np = 4;
   WideSetup setup(nx, 21, np);
   GpMpcNlp nlp(setup.problem, GetParam().method);
   ASSERT_GT(nlp.stage_variables(), kMaxJetVariables);
-  ASSERT_EQ(nlp.covariance_block_capacity(), nx == 8 ? kMaxWideJetVariables : 0);
+  const CovarianceDerivatives expected =
+      GetParam().method != MomentMethod::exact ? CovarianceDerivatives::closed_form
+      : nx == 8                                ? CovarianceDerivatives::wide_jet
+                                               : CovarianceDerivatives::autodiff;
+  ASSERT_EQ(nlp.covariance_derivatives(), expected);
   std::mt19937_64 rng(8);
   MatrixXd reference(nx, np);
   for (Index i = 0; i < np; ++i) reference.col(i) = random_vector(rng, nx, 1.0);
@@ -155,7 +161,7 @@ TEST_P(NlpWideStageDerivatives, GradientAndJacobianMatchCentralDifferences) {
 INSTANTIATE_TEST_SUITE_P(
     Stages, NlpWideStageDerivatives,
     ::testing::Values(WideCase{8, MomentMethod::taylor}, WideCase{8, MomentMethod::exact},
-                      WideCase{11, MomentMethod::taylor}),
+                      WideCase{11, MomentMethod::taylor}, WideCase{11, MomentMethod::exact}),
     [](const ::testing::TestParamInfo<WideCase>& info) {
       return "nx" + std::to_string(info.param.nx) + "_" +
              (info.param.method == MomentMethod::taylor ? "taylor" : "exact");

@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 #include <optional>
+#include <type_traits>
 #include <vector>
 
 #include "gpmpc/model/gp_system.hpp"
@@ -191,29 +192,29 @@ class PropagatorTpl {
     linearization_.linearize(x_, u_, stage.nominal, af);
 
     // Σw = T Σx Tᵀ, T = [I; −K] (18).
-    tmp_w_x_.noalias() = transform_ * cov;
-    cov_w_.noalias() = tmp_w_x_ * transform_.transpose();
+    multiply(tmp_w_x_, transform_, cov);
+    multiply(cov_w_, tmp_w_x_, transform_.transpose());
 
     mean_next = stage.nominal;
-    tmp_x_w_.noalias() = af * cov_w_;
-    cov_next.noalias() = tmp_x_w_ * af.transpose();
+    multiply(tmp_x_w_, af, cov_w_);
+    multiply(cov_next, tmp_x_w_, af.transpose());
 
     if (evaluator_) {
-      gp_mean_.noalias() = selection_ * w_mean_;
-      cov_ws_t_.noalias() = cov_w_ * selection_.transpose();  // Σw Sᵀ (nw × D)
-      gp_cov_.noalias() = selection_ * cov_ws_t_;
+      multiply(gp_mean_, selection_, w_mean_);
+      multiply(cov_ws_t_, cov_w_, selection_.transpose());  // Σw Sᵀ (nw × D)
+      multiply(gp_cov_, selection_, cov_ws_t_);
       symmetrize(gp_cov_);
       MomentsTpl<Scalar>& m = stage.gp;
       const MomentStatus ms = evaluator_->evaluate(method, gp_mean_, gp_cov_, m);
       if (moment_status) *moment_status = ms;
       if (ms != MomentStatus::success) return PropagationStatus::moments_failed;
-      mean_next.noalias() += bd_ * m.mean;
-      cov_wz_.noalias() = cov_ws_t_ * m.cross_gain;  // Cov(w, z) = Σw Sᵀ G
-      af_cov_wz_.noalias() = af * cov_wz_;
-      bd_t_.noalias() = m.cov * bd_.transpose();
-      cov_next.noalias() += af_cov_wz_ * bd_.transpose();
-      cov_next.noalias() += bd_ * af_cov_wz_.transpose();
-      cov_next.noalias() += bd_ * bd_t_;
+      multiply_add(mean_next, bd_, m.mean);
+      multiply(cov_wz_, cov_ws_t_, m.cross_gain);  // Cov(w, z) = Σw Sᵀ G
+      multiply(af_cov_wz_, af, cov_wz_);
+      multiply(bd_t_, m.cov, bd_.transpose());
+      multiply_add(cov_next, af_cov_wz_, bd_.transpose());
+      multiply_add(cov_next, bd_, af_cov_wz_.transpose());
+      multiply_add(cov_next, bd_, bd_t_);
     }
     cov_next += process_noise_;
     symmetrize(cov_next);
@@ -229,6 +230,21 @@ class PropagatorTpl {
       for (Index i = 0; i < m.rows(); ++i)
         if (!std::isfinite(value_of(m(i, j)))) return false;
     return true;
+  }
+
+  // dst = lhs · rhs and dst += lhs · rhs. For double, Eigen's products (no allocation at these
+  // sizes once the destinations are sized). For AD scalars, coefficient-based products: the
+  // GEMM kernel would pack both operands into heap blocks of AD scalars (528 bytes each for
+  // a WideJet) at every call, which cost more than the arithmetic.
+  template <typename Dst, typename Lhs, typename Rhs>
+  static void multiply(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
+    if constexpr (std::is_same_v<Scalar, double>) dst.noalias() = lhs * rhs;
+    else dst.noalias() = lhs.lazyProduct(rhs);
+  }
+  template <typename Dst, typename Lhs, typename Rhs>
+  static void multiply_add(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
+    if constexpr (std::is_same_v<Scalar, double>) dst.noalias() += lhs * rhs;
+    else dst.noalias() += lhs.lazyProduct(rhs);
   }
 
   // Pivoted LDLᵀ of the values: a semi-definite Σx (the common case: the GP enters only some

@@ -43,9 +43,21 @@ struct StageDifferentiator {
 /// that depend on them, and the GP at μw̃ (its mean, gradient and variance, O(N²) per output)
 /// depends on the mean block only: seeded separately, the covariance block passes it as
 /// constants. (One pass over all nx + nx(nx+1)/2 + nu variables, 48 for the QArm, carried 48
-/// derivatives through every N × N operation.) The stage Jacobians are chained by forward
+/// derivatives through every N × N operation.) For mean equivalence and Taylor the stage is
+/// linear in Σx at fixed (μx, μu) — μx+ does not depend on Σx, and
+/// Σx+ = M Σx Mᵀ + Bd diag(σ²) Bdᵀ + Σv with M = (Af + Bd Gᵀ S) T, T = [I; −K], G = Jᵀ (0 for
+/// mean equivalence) — so the covariance block is taken in closed form from the propagated
+/// trajectory, without AD. The stage Jacobians are chained by forward
 /// sensitivities along the horizon. Σx enters as its lower triangle, column by column
 /// ("vech"), each entry standing for itself and its mirror image.
+/// How GpMpcNlp differentiates a stage with respect to vech Σx (see the class comment).
+enum class CovarianceDerivatives {
+  closed_form,  ///< Mean equivalence, Taylor: the stage is linear in Σx.
+  jet,          ///< Exact moments, nx(nx+1)/2 ≤ kMaxJetVariables.
+  wide_jet,     ///< Exact moments, nx(nx+1)/2 ≤ kMaxWideJetVariables.
+  autodiff,     ///< Exact moments, larger: the allocating AutoDiff.
+};
+
 class GpMpcNlp {
  public:
   /// \param problem kept by reference (must outlive the NLP).
@@ -60,9 +72,21 @@ class GpMpcNlp {
     np_ = problem.horizon();
     nsig_ = nx_ * (nx_ + 1) / 2;
     ns_ = nx_ + nsig_;
-    if (nsig_ <= kMaxJetVariables) cov_block_.emplace<StageDifferentiator<Jet>>(sys);
-    else if (nsig_ <= kMaxWideJetVariables) cov_block_.emplace<StageDifferentiator<WideJet>>(sys);
-    else cov_block_.emplace<StageDifferentiator<AutoDiff>>(sys);
+    if (method != MomentMethod::exact) {
+      // closed form: cov_block_ stays empty
+      const Index nw = nx_ + nu_;
+      transform_.setZero(nw, nx_);
+      transform_.topRows(nx_).setIdentity();
+      transform_.bottomRows(nu_) = -sys.feedback_gain();
+      covariance_map_.setZero(nx_, nx_);
+      map_w_.setZero(nx_, nw);
+    } else if (nsig_ <= kMaxJetVariables) {
+      cov_block_.emplace<StageDifferentiator<Jet>>(sys);
+    } else if (nsig_ <= kMaxWideJetVariables) {
+      cov_block_.emplace<StageDifferentiator<WideJet>>(sys);
+    } else {
+      cov_block_.emplace<StageDifferentiator<AutoDiff>>(sys);
+    }
     trajectory_ = propagator_.make_trajectory();
     inputs_.setZero(nu_, np_);
     x0_.setZero(nx_);
@@ -76,16 +100,18 @@ class GpMpcNlp {
   Index num_variables() const { return np_ * nu_; }
   /// The variables of one stage map, nx + nx(nx+1)/2 + nu.
   Index stage_variables() const { return ns_ + nu_; }
-  /// The inline derivative capacity of the covariance block's AD scalar (see the class
-  /// comment): kMaxJetVariables, kMaxWideJetVariables, or 0 for the allocating AutoDiff.
-  int covariance_block_capacity() const {
+  /// How the stage derivatives with respect to vech Σx are computed (see the class comment).
+  CovarianceDerivatives covariance_derivatives() const {
     return std::visit(
-        [](const auto& d) -> int {
+        [](const auto& d) {
           using D = std::decay_t<decltype(d)>;
-          if constexpr (std::is_same_v<D, StageDifferentiator<Jet>>) return kMaxJetVariables;
+          if constexpr (std::is_same_v<D, StageDifferentiator<Jet>>)
+            return CovarianceDerivatives::jet;
           else if constexpr (std::is_same_v<D, StageDifferentiator<WideJet>>)
-            return kMaxWideJetVariables;
-          else return 0;
+            return CovarianceDerivatives::wide_jet;
+          else if constexpr (std::is_same_v<D, StageDifferentiator<AutoDiff>>)
+            return CovarianceDerivatives::autodiff;
+          else return CovarianceDerivatives::closed_form;
         },
         cov_block_);
   }
@@ -181,7 +207,7 @@ class GpMpcNlp {
       s = std::visit(
           [this, i](auto& d) {
             if constexpr (std::is_same_v<std::decay_t<decltype(d)>, std::monostate>)
-              return PropagationStatus::success;  // unreachable: the constructor picks one
+              return linear_covariance_block(i);
             else return stage_block(d, i, /*mean_block=*/false);
           },
           cov_block_);
@@ -216,6 +242,30 @@ class GpMpcNlp {
     for (Index b = 0; b < nx_; ++b)
       for (Index a = b; a < nx_; ++a)
         block_gradient(d.cov_next(a, b), nx_ + vech_index(a, b), mean_block);
+    return PropagationStatus::success;
+  }
+
+  // The vech Σx columns of stage i's Jacobian for a stage linear in Σx (class comment):
+  // ∂μx+/∂Σx = 0 and, with each vech entry (c, d) standing for Σcd and Σdc,
+  // ∂Σ+ab/∂Σcd = Mac Mbd + Mad Mbc (c ≠ d), Mac Mbc (c = d).
+  PropagationStatus linear_covariance_block(Index i) {
+    const StageLinearization& st = trajectory_.stage[std::size_t(i)];
+    const GpSystem& sys = problem_->system();
+    map_w_ = st.jacobian;  // Af
+    if (sys.has_gp() && method_ == MomentMethod::taylor)
+      map_w_.noalias() += sys.gp_output_matrix() * (st.gp.cross_gain.transpose() *
+                                                    sys.gp_input_selection());
+    covariance_map_.noalias() = map_w_ * transform_;  // M
+    const MatrixXd& m = covariance_map_;
+    stage_jacobian_.topRows(nx_).middleCols(nx_, nsig_).setZero();
+    for (Index b = 0; b < nx_; ++b)
+      for (Index a = b; a < nx_; ++a) {
+        auto row = stage_jacobian_.row(nx_ + vech_index(a, b)).segment(nx_, nsig_);
+        for (Index d = 0; d < nx_; ++d)
+          for (Index c = d; c < nx_; ++c)
+            row[vech_index(c, d)] =
+                c == d ? m(a, c) * m(b, c) : m(a, c) * m(b, d) + m(a, d) * m(b, c);
+      }
     return PropagationStatus::success;
   }
 
@@ -336,7 +386,8 @@ class GpMpcNlp {
   StageDifferentiator<Jet> mean_block_;  // (μx, μu): nx + nu ≤ kMaxJetVariables
   std::variant<std::monostate, StageDifferentiator<Jet>, StageDifferentiator<WideJet>,
                StageDifferentiator<AutoDiff>>
-      cov_block_;  // vech Σx: the smallest AD scalar that holds nx(nx+1)/2 variables
+      cov_block_;  // vech Σx, exact moments: the smallest AD scalar for nx(nx+1)/2 variables
+  MatrixXd transform_, map_w_, covariance_map_;  // closed form: T, Af + Bd Gᵀ S, M
   std::vector<MatrixXd> sensitivity_;
   MatrixXd stage_jacobian_;
 };
