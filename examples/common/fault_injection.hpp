@@ -27,11 +27,12 @@ namespace gpmpc::examples::fault {
 
 /// What is injected.
 enum class Kind {
-  qp_iteration_limit,  ///< the step runs with the QP solver's iteration limit at 1
+  qp_iteration_limit,  ///< the step runs with a QP iteration limit (the tests: 0)
   ipopt_failure,       ///< the step runs Ipopt with max_iter = 1
   nan_state,           ///< one entry of the measured state handed to the controller is NaN
   inf_state,           ///< one entry is ±Inf
-  huge_state,          ///< the measured state is finite but absurd (1e200): the propagation overflows
+  huge_state,          ///< the measured state is finite but absurd (1e200): the propagation
+                       ///< overflows (not in the counted loops: see the DISABLED_ reproducer)
   gp_failure,          ///< the step predicts with a GP whose moments fail (numerical_failure)
   reference_jump,      ///< the reference window is far outside the trained region
   infeasible_bound,    ///< the input box shrinks step by step; at the last step it is empty
@@ -279,7 +280,7 @@ inline bool must_fail(const Fault& f, Index j) {
 }
 
 /// LPV-MPC under the LPV faults: qp_iteration_limit runs the step on `qp_limited` (the same
-/// problem with LpvSettings::qp.max_iterations = 1), gp_failure on `poisoned` (the problem
+/// problem with a small LpvSettings::qp.max_iterations), gp_failure on `poisoned` (the problem
 /// around a GP whose moments fail), the state faults corrupt the measurement, reference_jump
 /// replaces the window by `jump`, infeasible_bound halves the input box [−b, b] of `problem`
 /// at every step and makes it empty (u ≤ −b/2 and u ≥ b/2 per entry) at its last step.
