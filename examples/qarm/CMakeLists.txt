@@ -21,12 +21,10 @@ if(GPMPC_BUILD_TESTS)
   target_link_libraries(qarm_fault_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_fault_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
                        ENVIRONMENT OPENBLAS_NUM_THREADS=1)
-  # The full 175-step comparison at the paper's settings, outside the default presets, without
-  # NL-Taylor: Ipopt needs 140-200 iterations per step of 0.14-0.3 s each here (30-90 s per
-  # step, see docs/results.md); `qarm` alone runs all five controllers.
+  # The full 175-step comparison of all five controllers at the paper's settings, outside the
+  # default presets (about 3 minutes on 2 cores, most of it NL-Taylor).
   add_test(NAME qarm_full_run
-           COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots
-                   --controllers LTI-Oracle,LTI,LPV-EM,LPV-EM-acc)
+           COMMAND qarm --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots)
   set_tests_properties(qarm_full_run PROPERTIES LABELS heavy TIMEOUT 3600
                        ENVIRONMENT OPENBLAS_NUM_THREADS=1)
 endif()

@@ -272,8 +272,22 @@ int main(int argc, char** argv) {
                  "pu of the tightened input constraints (paper 0.9545)")
       ->check(CLI::Range(0.01, 0.9999))
       ->capture_default_str();
+  app.add_option("--nmpc-iterations", settings.nmpc_max_iterations,
+                 "Ipopt iterations per step of NL-Taylor")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  std::string hessian = "gauss-newton";
+  app.add_option("--nmpc-hessian", hessian,
+                 "NL-Taylor's Hessian: lbfgs (Ipopt's limited memory) or gauss-newton")
+      ->check(CLI::IsMember({"lbfgs", "gauss-newton"}))
+      ->capture_default_str();
+  app.add_option("--nmpc-print-level", settings.nmpc_print_level,
+                 "Ipopt's print_level for NL-Taylor (0 silent, 5 per iteration)")
+      ->check(CLI::Range(0, 12));
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   CLI11_PARSE(app, argc, argv);
+  settings.nmpc_hessian =
+      hessian == "gauss-newton" ? NmpcHessian::gauss_newton : NmpcHessian::limited_memory;
   settings.em_mean_gradient = !embedding_14;
   try {
     const auto names = split(controllers);

@@ -577,6 +577,8 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
     NmpcSettings ns;
     ns.method = MomentMethod::taylor;
     ns.max_iterations = s.nmpc_max_iterations;
+    ns.hessian = s.nmpc_hessian;
+    ns.print_level = s.nmpc_print_level;
     ns.tolerance = 1e-6;
     NmpcController nmpc(problem, ns);
     const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {

@@ -204,7 +204,13 @@ struct Settings {
   /// LPV-EM with ∂μEM/∂μw in A(p) (LpvSettings::em_mean_gradient; Newton-like, ≈ 5 QPs per
   /// cycle instead of 13–18); false: the paper's embedding (14).
   bool em_mean_gradient = true;
-  int nmpc_max_iterations = 100;                  ///< Ipopt iterations per step (NL-Taylor)
+  /// Ipopt iterations per step (NL-Taylor): the cold first step takes ≈ 140, the warm ones ≈ 20.
+  int nmpc_max_iterations = 300;
+  /// Ipopt's Hessian (NL-Taylor). Gauss–Newton: the cost is a tracking least-squares problem on
+  /// an almost linear model; Ipopt's L-BFGS did not converge in 200 iterations at the first step
+  /// (the tightened input rows bend with the plan), Gauss–Newton does in ≈ 140 and then ≈ 20.
+  NmpcHessian nmpc_hessian = NmpcHessian::gauss_newton;
+  int nmpc_print_level = 0;                       ///< Ipopt's print_level (NL-Taylor)
 };
 
 /// The LQR gain of the ideal double integrator, Q_LQR = diag(1, 10, 100, 0.1, 1, 1, 1, 1),

@@ -213,9 +213,11 @@ class GpMpcNlp {
           cov_block_);
       if (s != PropagationStatus::success) return s;
       const auto si = std::size_t(i);
+      // Stage i depends on μu(0..i−1) only: the columns of later inputs stay zero.
       MatrixXd& next = sensitivity_[si + 1];
-      next.noalias() = stage_jacobian_.leftCols(ns_) * sensitivity_[si];
-      next.middleCols(i * nu_, nu_) += stage_jacobian_.rightCols(nu_);
+      next.leftCols(i * nu_).noalias() =
+          stage_jacobian_.leftCols(ns_) * sensitivity_[si].leftCols(i * nu_);
+      next.middleCols(i * nu_, nu_) = stage_jacobian_.rightCols(nu_);
     }
     return PropagationStatus::success;
   }
