@@ -121,13 +121,11 @@ TEST(VanDerPolFaults, OverflowingGpIsAcceptedButItsMomentsFail) {
   }
 }
 
-// FINDING (not fixed: src/mpc/lpv_mpc.cpp and include/gpmpc/qp/ are outside this test's
-// files). A valid GP whose outputs are of order 1e150 (signal std 1e150, finite factorisation,
-// moments succeed) makes LpvMpc::step throw std::invalid_argument out of the sparse QP's
-// update ("R + BᵀPB is not positive definite") instead of returning LpvStatus::qp_failed with
-// its fallback plan. In a closed loop run_closed_loop catches it and holds the last input, so
-// nothing unsafe is applied, but step() breaks its contract (a status, never a throw).
-TEST(VanDerPolFaults, DISABLED_HugeGpOutputsMakeLpvStepThrow) {
+// Found by fault injection (fixed in LpvMpc::step): a valid GP whose outputs are of order
+// 1e150 (signal std 1e150, finite factorisation, moments succeed) made step() throw out of the
+// sparse QP's update ("R + BᵀPB is not positive definite"). It must return a status with a
+// finite, in-box fallback input instead.
+TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   const VdpSetup s;
   const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
   const GpSystem system = make_system(huge, s.settings.sampling_period);
@@ -137,18 +135,23 @@ TEST(VanDerPolFaults, DISABLED_HugeGpOutputsMakeLpvStepThrow) {
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
   LpvStatus status = LpvStatus::converged;
-  EXPECT_NO_THROW(status = lpv.step(reference_at(0.0), window).status);
-  EXPECT_NE(status, LpvStatus::converged);
+  VectorXd input;
+  EXPECT_NO_THROW({
+    const LpvResult& r = lpv.step(reference_at(0.0), window);
+    status = r.status;
+    input = r.input;
+  });
+  EXPECT_EQ(status, LpvStatus::qp_failed);
+  ASSERT_EQ(input.size(), 1);
+  EXPECT_TRUE(input.allFinite());
 }
 
-// FINDING (not fixed, same place): a finite but absurd measured state, x = (1e200, 1e200),
-// passes LpvMpc's finiteness check; (1 − x1²)x2 in the Euler model overflows, the propagation
-// fails, and the linearisation of the fallback scheduling (28) at x(0) carries ±inf into A, so
-// LpvMpc::step throws std::invalid_argument ("stage QP: stage 0: A has a NaN or infinite
-// entry") instead of returning a status (propagation_failed or invalid_input) with its
-// shifted, clipped plan. Found by the huge_state fault of the loop below (3 of 3 injections
-// threw; run_closed_loop held the last input); the kind is left out of that loop until fixed.
-TEST(VanDerPolFaults, DISABLED_HugeFiniteStateMakesLpvStepThrow) {
+// Found by fault injection (fixed in LpvMpc::step): a finite but absurd measured state,
+// x = (1e200, 1e200), passes the finiteness check; (1 − x1²)x2 in the Euler model overflows and
+// the linearisation of the fallback scheduling (28) at x(0) carried ±inf into A, so step()
+// threw ("stage QP: stage 0: A has a NaN or infinite entry"). It must report
+// propagation_failed and apply its shifted plan (finite).
+TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
   const VdpSetup s;
   LpvMpc lpv(s.problem, lpv_em(s.settings), std::make_unique<qp::RiccatiSolver>());
   MatrixXd window(2, s.settings.horizon);
@@ -156,8 +159,17 @@ TEST(VanDerPolFaults, DISABLED_HugeFiniteStateMakesLpvStepThrow) {
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
   ASSERT_EQ(lpv.step(reference_at(0.0), window).status, LpvStatus::converged);
   LpvStatus status = LpvStatus::converged;
-  EXPECT_NO_THROW(status = lpv.step(VectorXd::Constant(2, 1e200), window).status);
-  EXPECT_NE(status, LpvStatus::converged);
+  VectorXd input;
+  EXPECT_NO_THROW({
+    const LpvResult& r = lpv.step(VectorXd::Constant(2, 1e200), window);
+    status = r.status;
+    input = r.input;
+  });
+  EXPECT_EQ(status, LpvStatus::propagation_failed);
+  ASSERT_EQ(input.size(), 1);
+  EXPECT_TRUE(input.allFinite());
+  // and it recovers at the next normal state
+  EXPECT_EQ(lpv.step(reference_at(0.0), window).status, LpvStatus::converged);
 }
 
 // LPV-EM (the example's first controller): QP iteration limit, NaN/Inf states, failing GP

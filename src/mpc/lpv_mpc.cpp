@@ -147,7 +147,7 @@ bool LpvMpc::propagate_plan() {
 }
 
 // (23) + (25) + (26) at the current scheduling.
-void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
+bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   const GpSystem& sys = problem_->system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
   const MatrixXd& k = sys.feedback_gain();
@@ -227,6 +227,14 @@ void LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       }
     }
   }
+  // A scheduling far outside the model's scale (e.g. a finite but absurd measured state) can
+  // overflow the linearisation: such a QP is not handed to the solver (which would reject it).
+  for (Index i = 0; i < np; ++i) {
+    const qp::Stage& s = qp_.stages[std::size_t(i)];
+    if (!s.A.allFinite() || !s.B.allFinite() || !s.c.allFinite() || !s.q.allFinite())
+      return false;
+  }
+  return qp_.terminal.q.allFinite();
 }
 
 const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
@@ -291,12 +299,28 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
     t = Clock::now();
-    build_qp(reference);
-    if (!qp_ready_) {
-      solver_->setup(qp_, settings_.qp);
-      qp_ready_ = true;
-    } else {
-      solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
+    if (!build_qp(reference)) {
+      r.status = LpvStatus::propagation_failed;
+      r.qp_time_s += seconds_since(t);
+      break;
+    }
+    // The solvers reject a QP whose Hessian is not positive definite (a Riccati pivot
+    // R + BᵀPB, or the condensed H, lost definiteness: model values far outside their scale).
+    // That is a failed step, not a programming error: report it, and set the solver up afresh
+    // at the next QP (its factorisation was left half updated).
+    try {
+      if (!qp_ready_) {
+        solver_->setup(qp_, settings_.qp);
+        qp_ready_ = true;
+      } else {
+        solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
+      }
+    } catch (const std::invalid_argument&) {
+      qp_ready_ = false;
+      r.status = LpvStatus::qp_failed;
+      r.qp_time_s += seconds_since(t);
+      ++r.iterations;
+      break;
     }
     const qp::Status qs = warm ? solver_->solve(solver_->solution().active) : solver_->solve();
     r.qp_status = qs;

@@ -38,8 +38,9 @@ struct LpvSettings {
 enum class LpvStatus {
   converged,           ///< The scheduling converged (29).
   max_iterations,      ///< nloop QPs without convergence: the last plan is applied.
-  qp_failed,           ///< A QP failed: the best plan so far is applied (see qp_status).
-  propagation_failed,  ///< The mean–variance model failed: the best plan so far is applied.
+  qp_failed,           ///< A QP failed or was rejected: the best plan so far is applied (see qp_status).
+  propagation_failed,  ///< The mean–variance model failed (or its linearisation overflowed):
+                       ///< the best plan so far is applied.
   invalid_input,       ///< NaN/Inf or wrong size in the state or the reference.
 };
 
@@ -57,7 +58,9 @@ inline const char* to_string(LpvStatus s) {
 /// One control step's outcome. `input` is always finite and inside the input box.
 struct LpvResult {
   LpvStatus status = LpvStatus::invalid_input;
-  qp::Status qp_status = qp::Status::not_set_up;  ///< Of the last QP solved.
+  /// Of the last QP solved; not_set_up if the solver rejected the QP before solving it
+  /// (status qp_failed: its Hessian was not positive definite).
+  qp::Status qp_status = qp::Status::not_set_up;
   VectorXd input;                     ///< u(k) = μu(0).
   MatrixXd plan;                      ///< μu(0..Np−1), nu × Np.
   int iterations = 0;                 ///< QPs solved in this step.
@@ -107,7 +110,8 @@ class LpvMpc {
   const LpvSettings& settings() const { return settings_; }
 
  private:
-  void build_qp(const Eigen::Ref<const MatrixXd>& reference);
+  // False if the linearisation at the scheduling is not finite (the QP is not built).
+  bool build_qp(const Eigen::Ref<const MatrixXd>& reference);
   void schedule_stage(Index i);
   double scheduling_difference() const;
   bool propagate_plan();
