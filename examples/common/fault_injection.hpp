@@ -22,6 +22,7 @@
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
+#include "gpmpc/sim/lpv_controller.hpp"
 
 namespace gpmpc::examples::fault {
 
@@ -239,22 +240,6 @@ inline MatrixXd shifted(const MatrixXd& plan) {
 }
 
 
-/// A controller's LpvResult as a ControllerOutput (as sim/lpv_controller.hpp, with the QP's
-/// status in the text after a QP failure).
-inline ControllerOutput output_of(const LpvResult& r) {
-  ControllerOutput o;
-  o.input = r.input;
-  o.iterations = r.iterations;
-  o.qp_time_s = r.qp_time_s;
-  o.simulation_time_s = r.simulation_time_s;
-  o.total_time_s = r.total_time_s;
-  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::max_iterations;
-  o.status = to_string(r.status);
-  if (r.status == LpvStatus::qp_failed)
-    o.status += std::string(" (QP ") + qp::to_string(r.qp_status) + ")";
-  return o;
-}
-
 /// The measured state as a faulty sensor hands it over at step k (nan_state, inf_state,
 /// huge_state; otherwise x itself).
 inline VectorXd measured(const Fault* f, Index k, const VectorXd& x) {
@@ -334,7 +319,7 @@ struct LpvFaultController {
     const LpvResult& r = c->step(measured(f, k, x), window);
     previous_ = c;
     last_plan_ = r.plan;
-    ControllerOutput o = output_of(r);
+    ControllerOutput o = controller_output(r);
     if (o.ok && tightened > 0 && o.input.cwiseAbs().maxCoeff() > tightened * (1 + 1e-9))
       ++tightened_violations;
     return o;

@@ -14,6 +14,8 @@
 #include "gpmpc/gp/fit.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
+#include "gpmpc/sim/lpv_controller.hpp"
+#include "gpmpc/sim/nmpc_controller.hpp"
 
 namespace gpmpc::examples::qarm {
 
@@ -583,12 +585,7 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
     NmpcController nmpc(problem, ns);
     const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
       const NmpcResult result = nmpc.solve(x, r);
-      ControllerOutput o;
-      o.input = result.input;
-      o.iterations = result.iterations;
-      o.total_time_s = result.solve_time_s;
-      o.ok = result.status == NmpcStatus::success || result.status == NmpcStatus::acceptable;
-      o.status = to_string(result.status);
+      const ControllerOutput o = controller_output(result);
       if (k == 0) out.first_prediction = predict(system, MomentMethod::taylor, x, result.plan);
       return o;
     };
@@ -602,16 +599,7 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
              lpv_options.em_mean_gradient ? std::make_unique<qp::RiccatiSolver>() : nullptr);
   const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
     const LpvResult& result = lpv.step(x, r);
-    ControllerOutput o;
-    o.input = result.input;
-    o.iterations = result.iterations;
-    o.qp_time_s = result.qp_time_s;
-    o.simulation_time_s = result.simulation_time_s;
-    o.total_time_s = result.total_time_s;
-    o.ok = result.status == LpvStatus::converged || result.status == LpvStatus::max_iterations;
-    o.status = to_string(result.status);
-    if (result.status == LpvStatus::qp_failed)
-      o.status += std::string(" (QP ") + qp::to_string(result.qp_status) + ")";
+    const ControllerOutput o = controller_output(result);
     out.scheduling.difference.push_back(result.scheduling_difference);
     out.scheduling.accelerated.push_back(result.accelerated);
     if (k == 0 && !lti) out.first_prediction = predict(system, MomentMethod::exact, x, result.plan);

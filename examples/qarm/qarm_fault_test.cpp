@@ -93,7 +93,7 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
     LpvMpc clean(problem, base, std::make_unique<qp::RiccatiSolver>());
     const ClosedLoopResult r = run(s, system,
                                    fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) {
-                                     return fault::output_of(clean.step(x, w));
+                                     return controller_output(clean.step(x, w));
                                    }, lower, upper, audit));
     const fault::Counts n = fault::count(r.log, audit, {}, lower, upper, system.output_matrix(),
                                          0, kRecoveryWindow, fault::must_fail);

@@ -11,6 +11,7 @@
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/sim/nmpc_controller.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "vanderpol/vanderpol.hpp"
 
@@ -20,7 +21,6 @@ namespace {
 using fault::Fault;
 using fault::Kind;
 using fault::must_fail;
-using fault::output_of;
 
 constexpr std::uint32_t kSeed = 7;
 // The example has no input constraints; the fault test bounds |u| ≤ kInputBound, above the
@@ -83,16 +83,6 @@ LpvSettings lpv_em(const Settings& s) {
   l.acceleration_tolerance = s.acceleration_tolerance;
   l.em_mean_gradient = true;
   return l;
-}
-
-ControllerOutput output_of(const NmpcResult& r) {
-  ControllerOutput o;
-  o.input = r.input;
-  o.iterations = r.iterations;
-  o.total_time_s = r.solve_time_s;
-  o.ok = r.status == NmpcStatus::success || r.status == NmpcStatus::acceptable;
-  o.status = std::string(to_string(r.status)) + " (" + r.solver_message + ")";
-  return o;
 }
 
 void expect_clean(const fault::Counts& n, Index steps) {
@@ -192,7 +182,7 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
     LpvMpc clean(s.problem, base, std::make_unique<qp::RiccatiSolver>());
     const ClosedLoopResult r = run(
         s,
-        fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) { return output_of(clean.step(x, w)); },
+        fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) { return controller_output(clean.step(x, w)); },
                        s.lower(), s.upper(), audit),
         steps);
     const fault::Counts n = fault::count(r.log, audit, {}, s.lower(), s.upper(), MatrixXd(),
@@ -259,7 +249,7 @@ TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
     const NmpcResult r = c->solve(fault::measured(f, k, x), w);
     previous = c;
     last_plan = r.plan;
-    return output_of(r);
+    return controller_output(r);
   };
   std::vector<fault::StepAudit> audit;
   const ClosedLoopResult r = run(s, fault::audited(faulty, s.lower(), s.upper(), audit), steps);

@@ -2,28 +2,37 @@
 /// Adapter: LpvMpc (Algorithm 1) as a closed-loop Controller (no Ipopt needed).
 #pragma once
 
+#include <string>
+
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 
 namespace gpmpc {
 
-/// The Controller that runs one LpvMpc::step per control step. `ok` is true when the step
-/// converged (29) or used its nloop QPs (the normal end with nloop = 1, Remark 2); after a QP
-/// or propagation failure LpvMpc still returns its best finite, in-box plan, which is applied
-/// with ok = false. Times are LpvMpc's own split: QP, simulation (12) and total.
+/// One LpvMpc::step's result as a ControllerOutput. `ok` is true when the step converged (29)
+/// or used its nloop QPs (the normal end with nloop = 1, Remark 2); after a QP or propagation
+/// failure LpvMpc still returns its best finite, in-box plan, which is applied with ok = false.
+/// The status text is LpvStatus's, with the QP's own status after a QP failure. Times are
+/// LpvMpc's own split: QP, simulation (12) and total.
+inline ControllerOutput controller_output(const LpvResult& r) {
+  ControllerOutput o;
+  o.input = r.input;
+  o.iterations = r.iterations;
+  o.qp_time_s = r.qp_time_s;
+  o.simulation_time_s = r.simulation_time_s;
+  o.total_time_s = r.total_time_s;
+  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::max_iterations;
+  o.status = to_string(r.status);
+  if (r.status == LpvStatus::qp_failed)
+    o.status += std::string(" (QP ") + qp::to_string(r.qp_status) + ")";
+  return o;
+}
+
+/// The Controller that runs one LpvMpc::step per control step (see controller_output()).
 /// \param lpv kept by reference (must outlive the returned controller).
 inline Controller make_controller(LpvMpc& lpv) {
   return [&lpv](Index, const VectorXd& x, const MatrixXd& reference) {
-    const LpvResult& r = lpv.step(x, reference);
-    ControllerOutput o;
-    o.input = r.input;
-    o.iterations = r.iterations;
-    o.qp_time_s = r.qp_time_s;
-    o.simulation_time_s = r.simulation_time_s;
-    o.total_time_s = r.total_time_s;
-    o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::max_iterations;
-    o.status = to_string(r.status);
-    return o;
+    return controller_output(lpv.step(x, reference));
   };
 }
 
