@@ -232,6 +232,26 @@ inline void print(std::ostream& os, const std::string& title, const Counts& n) {
   os << "recovery steps max         " << n.recovery_max << " (ok and tracking error under the bound)\n";
 }
 
+/// One line per fault: its steps' status texts, the tracking errors from its start to 10 steps
+/// after its end ('|' marks the end, '!' a step with ok == false), and the recovery steps.
+/// \param output_matrix C of the tracking error (empty: C = I).
+inline void print_faults(std::ostream& os, const ClosedLoopLog& log,
+                         const std::vector<Fault>& faults, const std::vector<Index>& recovery,
+                         const MatrixXd& output_matrix) {
+  const Index steps = log.steps();
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    const Fault& f = faults[i];
+    os << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
+    for (Index k = f.start; k < std::min(steps, f.end()); ++k)
+      os << "[" << log.status[std::size_t(k)] << "] ";
+    os << "errors after:";
+    for (Index k = f.start; k < std::min(steps, f.end() + 10); ++k)
+      os << " " << (k == f.end() ? "| " : "") << tracking_error(log, output_matrix, k)
+         << (log.ok[std::size_t(k)] ? "" : "!");
+    os << " recovered after " << recovery[i] << "\n";
+  }
+}
+
 /// The plan shifted by one step (30), the last column repeated.
 inline MatrixXd shifted(const MatrixXd& plan) {
   MatrixXd s = plan;

@@ -538,6 +538,8 @@ Prediction predict(const GpSystem& system, MomentMethod method, const VectorXd& 
   return p;
 }
 
+}  // namespace
+
 LpvSettings lpv_settings(const Settings& s, bool accelerated, bool single_qp) {
   LpvSettings l;
   l.method = MomentMethod::exact;
@@ -548,8 +550,6 @@ LpvSettings lpv_settings(const Settings& s, bool accelerated, bool single_qp) {
   l.em_mean_gradient = !single_qp && s.em_mean_gradient;
   return l;
 }
-
-}  // namespace
 
 QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
                        const GpSystem& lti_system, const Settings& s,

@@ -213,6 +213,10 @@ struct Settings {
   int nmpc_print_level = 0;                       ///< Ipopt's print_level (NL-Taylor)
 };
 
+/// Algorithm 1's settings: LPV-EM (accelerated: LPV-EM-acc); single_qp: one QP per step with
+/// the embedding (14) (the LTI controllers).
+LpvSettings lpv_settings(const Settings& settings, bool accelerated, bool single_qp);
+
 /// The LQR gain of the ideal double integrator, Q_LQR = diag(1, 10, 100, 0.1, 1, 1, 1, 1),
 /// R_LQR = I4 (the ancillary feedback K of (18)).
 Eigen::MatrixXd ancillary_gain();

@@ -32,19 +32,6 @@ constexpr Index kRecoveryWindow = 20;
 constexpr Index kGap = kRecoveryWindow;  // clean steps after each fault
 constexpr Index kFirstFault = 20;     // after the initial transient (k0 of the example)
 
-// The example's LPV-EM-acc (qarm.cpp: Algorithm 1, exact moments, acceleration, the exact
-// mean's gradient in A(p)).
-LpvSettings lpv_em_acc(const Settings& s) {
-  LpvSettings l;
-  l.method = MomentMethod::exact;
-  l.scheduling_tolerance = s.scheduling_tolerance;
-  l.max_iterations = s.max_iterations;
-  l.acceleration_iterations = s.acceleration_iterations;
-  l.acceleration_tolerance = s.acceleration_tolerance;
-  l.em_mean_gradient = s.em_mean_gradient;
-  return l;
-}
-
 ClosedLoopResult run(const Settings& s, const GpSystem& system, const Controller& c) {
   ZohPlant plant = make_plant();
   ClosedLoopSettings loop;
@@ -82,7 +69,7 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const MpcProblem poisoned_problem = make_problem(poisoned_system, s);
   const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
                  upper = VectorXd::Constant(kJoints, s.input_bound);
-  const LpvSettings base = lpv_em_acc(s);
+  const LpvSettings base = lpv_settings(s, /*accelerated=*/true, /*single_qp=*/false);
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
 
@@ -127,15 +114,7 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const fault::Counts n = fault::count(r.log, audit, faults, lower, upper, system.output_matrix(),
                                        error_bound, kRecoveryWindow, fault::must_fail, &recovery);
   fault::print(std::cout, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7", n);
-  for (std::size_t i = 0; i < faults.size(); ++i) {
-    const Fault& f = faults[i];
-    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
-    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
-    std::cout << "errors after:";
-    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
-      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, system.output_matrix(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
-    std::cout << " recovered after " << recovery[i] << "\n";
-  }
+  fault::print_faults(std::cout, r.log, faults, recovery, system.output_matrix());
   EXPECT_TRUE(n.completed);
   EXPECT_EQ(n.steps, s.steps);
   EXPECT_EQ(n.nan_inputs, 0);

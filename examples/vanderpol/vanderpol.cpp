@@ -93,16 +93,6 @@ const std::vector<std::string>& controller_names() {
 
 namespace {
 
-LpvSettings lpv_settings(const Settings& s, MomentMethod method) {
-  LpvSettings l;
-  l.method = method;
-  l.scheduling_tolerance = s.scheduling_tolerance;
-  l.max_iterations = s.max_iterations;
-  l.acceleration_iterations = s.acceleration_iterations;
-  l.acceleration_tolerance = s.acceleration_tolerance;
-  return l;
-}
-
 ClosedLoopResult run_loop(const Controller& controller, const Settings& s,
                           const ProgressCallback& progress) {
   ZohPlant plant = make_plant(s.sampling_period);
@@ -118,16 +108,25 @@ ClosedLoopResult run_loop(const Controller& controller, const Settings& s,
 
 }  // namespace
 
+LpvSettings lpv_settings(const Settings& s, const std::string& name) {
+  LpvSettings l;
+  l.method = name == "LPV-Taylor" ? MomentMethod::taylor : MomentMethod::exact;
+  l.scheduling_tolerance = s.scheduling_tolerance;
+  l.max_iterations = s.max_iterations;
+  l.acceleration_iterations = s.acceleration_iterations;
+  l.acceleration_tolerance = s.acceleration_tolerance;
+  // LPV-EM puts the exact mean's gradient into A(p) (Newton on the mean dynamics, 2–3 QPs);
+  // LPV-EM-14 is the paper's embedding (14), A = ∂f/∂w, kept as a row for comparison.
+  l.em_mean_gradient = name == "LPV-EM";
+  return l;
+}
+
 ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
                              const Settings& settings, const ProgressCallback& progress) {
   ControllerRun run;
   run.name = name;
   if (name == "LPV-EM" || name == "LPV-Taylor" || name == "LPV-EM-14") {
-    LpvSettings lpv_options =
-        lpv_settings(settings, name == "LPV-Taylor" ? MomentMethod::taylor : MomentMethod::exact);
-    // LPV-EM puts the exact mean's gradient into A(p) (Newton on the mean dynamics, 2–3 QPs);
-    // LPV-EM-14 is the paper's embedding (14), A = ∂f/∂w, kept as a row for comparison.
-    lpv_options.em_mean_gradient = name == "LPV-EM";
+    const LpvSettings lpv_options = lpv_settings(settings, name);
     // A(p) changes at every iteration (f is nonlinear): the Riccati solver takes a full
     // update in O(Np) where the condensing solver re-condenses and refactorises.
     LpvMpc lpv(problem, lpv_options, std::make_unique<qp::RiccatiSolver>());

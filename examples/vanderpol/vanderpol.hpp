@@ -23,6 +23,7 @@
 
 #include "common/report.hpp"
 #include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/problem.hpp"
 #include "gpmpc/sim/plant.hpp"
 
@@ -76,6 +77,9 @@ GpSystem make_system(std::shared_ptr<const GpModel> gp, double ts);
 
 /// The GP-MPC problem of §5.2: Q = q I2, R, K = 0, no constraints, trace terms as set.
 MpcProblem make_problem(const GpSystem& system, const Settings& settings);
+
+/// Algorithm 1's settings of the LPV controller `name` ("LPV-EM", "LPV-Taylor", "LPV-EM-14").
+LpvSettings lpv_settings(const Settings& settings, const std::string& name);
 
 /// The controllers this example compares, in the order they are run and reported.
 /// LPV-EM (Algorithm 1 with the exact mean's gradient in A(p)), NL-EM, NL-Taylor, LPV-Taylor,

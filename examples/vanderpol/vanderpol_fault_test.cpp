@@ -73,18 +73,6 @@ ClosedLoopResult run(const VdpSetup& s, const Controller& c, Index steps) {
       reference_at(0.0), loop);
 }
 
-// The example's LPV-EM settings (vanderpol.cpp: Algorithm 1 with the exact mean's gradient).
-LpvSettings lpv_em(const Settings& s) {
-  LpvSettings l;
-  l.method = MomentMethod::exact;
-  l.scheduling_tolerance = s.scheduling_tolerance;
-  l.max_iterations = s.max_iterations;
-  l.acceleration_iterations = s.acceleration_iterations;
-  l.acceleration_tolerance = s.acceleration_tolerance;
-  l.em_mean_gradient = true;
-  return l;
-}
-
 void expect_clean(const fault::Counts& n, Index steps) {
   EXPECT_TRUE(n.completed);
   EXPECT_EQ(n.steps, steps);
@@ -120,7 +108,7 @@ TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
   const GpSystem system = make_system(huge, s.settings.sampling_period);
   const MpcProblem problem = make_problem(system, s.settings);
-  LpvMpc lpv(problem, lpv_em(s.settings), std::make_unique<qp::RiccatiSolver>());
+  LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"), std::make_unique<qp::RiccatiSolver>());
   MatrixXd window(2, s.settings.horizon);
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
@@ -143,7 +131,7 @@ TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
 // propagation_failed and apply its shifted plan (finite).
 TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
   const VdpSetup s;
-  LpvMpc lpv(s.problem, lpv_em(s.settings), std::make_unique<qp::RiccatiSolver>());
+  LpvMpc lpv(s.problem, lpv_settings(s.settings, "LPV-EM"), std::make_unique<qp::RiccatiSolver>());
   MatrixXd window(2, s.settings.horizon);
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
@@ -167,7 +155,7 @@ TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
 TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
   VdpSetup s;
   const Index steps = 300;  // 6 s
-  const LpvSettings base = lpv_em(s.settings);
+  const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
   // One controller per configuration; the step's plan is handed over when the loop switches
@@ -210,16 +198,7 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
   const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
                                        kErrorBound, kRecoveryWindow, must_fail, &recovery);
   fault::print(std::cout, "Van der Pol, LPV-EM, Np = 50, seed 7", n);
-  for (std::size_t i = 0; i < faults.size(); ++i) {
-    const Fault& f = faults[i];
-    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
-    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
-    std::cout << "errors after:";
-    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
-      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, MatrixXd(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
-    std::cout << " recovered after " << recovery[i] << " (error at end "
-              << fault::tracking_error(r.log, MatrixXd(), std::min(f.end(), n.steps - 1)) << ")\n";
-  }
+  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
   expect_clean(n, steps);
   EXPECT_EQ(faulty.tightened_violations, 0);
 }
@@ -257,15 +236,7 @@ TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
   const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
                                        kErrorBound, kRecoveryWindow, must_fail, &recovery);
   fault::print(std::cout, "Van der Pol, NL-EM (Ipopt), Np = 50, seed 7", n);
-  for (std::size_t i = 0; i < faults.size(); ++i) {
-    const Fault& f = faults[i];
-    std::cout << "  step " << f.start << " +" << f.length << " " << to_string(f.kind) << ": ";
-    for (Index k = f.start; k < f.end(); ++k) std::cout << "[" << r.log.status[std::size_t(k)] << "] ";
-    std::cout << "errors after:";
-    for (Index k = f.start; k < std::min(n.steps, f.end() + 10); ++k)
-      std::cout << " " << (k == f.end() ? "| " : "") << fault::tracking_error(r.log, MatrixXd(), k) << (r.log.ok[std::size_t(k)] ? "" : "!");
-    std::cout << " recovered after " << recovery[i] << "\n";
-  }
+  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
   expect_clean(n, steps);
 }
 
