@@ -26,13 +26,15 @@ find_package(LAPACK REQUIRED)
 option(BUILD_SHARED_LIBS "Build libgpmpc as a shared library" ON)
 
 # ---------------------------------------------------------------------------------------------
-# The library: templates in include/, training and file I/O compiled in src/.
+# The library: templates in include/; training, file I/O, LPV-MPC and the NLP derivatives (its
+# AD instantiations, compiled once) in src/.
 add_library(gpmpc
   src/gp/training.cpp
   src/gp/dictionary.cpp
   src/gp/fit.cpp
   src/gp/model_file.cpp
   src/mpc/lpv_mpc.cpp
+  src/mpc/nlp.cpp
 )
 add_library(gpmpc::gpmpc ALIAS gpmpc)
 target_compile_features(gpmpc PUBLIC cxx_std_17)
