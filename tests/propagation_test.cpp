@@ -226,6 +226,59 @@ TEST(Propagation, AcceptsASingularCovariance) {
             PropagationStatus::covariance_not_psd);
 }
 
+// GpSystem's moment fault hook (fault injection): moments corrupted at one stage are caught
+// there by the propagation's own checks; an idle hook changes nothing and allocates nothing.
+struct MomentCorruption {
+  enum class Kind { none, indefinite, nan_mean } kind = Kind::none;
+  Index at_call = 0, calls = 0;
+  static void hook(Moments& m, void* self) {
+    auto& c = *static_cast<MomentCorruption*>(self);
+    if (c.calls++ != c.at_call) return;
+    if (c.kind == Kind::indefinite) m.cov.diagonal().array() = -1e3;  // Σx+ gets −10 I
+    if (c.kind == Kind::nan_mean) m.mean[0] = std::nan("");
+  }
+};
+
+TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
+  std::mt19937_64 rng(5);
+  const Index nx = 8, nu = 4, np = 6;
+  MatrixXd a = MatrixXd::Identity(nx, nx), b = MatrixXd::Zero(nx, nu);
+  a.topRightCorner(4, 4) = 0.1 * MatrixXd::Identity(4, 4);
+  b.bottomRows(4) = 0.1 * MatrixXd::Identity(4, 4);
+  auto gp = std::make_shared<const GpModel>(random_gp_model(rng, 12, {15, 10, 12}));
+  MatrixXd bd = MatrixXd::Zero(nx, 3);
+  bd.block(4, 0, 3, 3) = 0.1 * MatrixXd::Identity(3, 3);
+  GpSystem plain(linear_dynamics(a, b), gp, bd, MatrixXd::Identity(12, 12));
+  GpSystem hooked = plain;
+  MomentCorruption corruption;
+  hooked.set_moment_fault_hook(&MomentCorruption::hook, &corruption);
+  Propagator reference(plain, np), propagator(hooked, np);
+  Trajectory expected = reference.make_trajectory(), t = propagator.make_trajectory();
+  const VectorXd x0 = VectorXd::Constant(nx, 0.1);
+  const MatrixXd inputs = MatrixXd::Ones(nu, np);
+  for (MomentMethod method :
+       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+    ASSERT_EQ(reference.propagate(method, x0, inputs, expected), PropagationStatus::success);
+    corruption = {};  // idle
+    PropagationStatus status = PropagationStatus::success;
+    const long n = allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
+    EXPECT_EQ(status, PropagationStatus::success);
+    EXPECT_EQ(n, 0);
+    EXPECT_EQ(corruption.calls, np);  // once per stage
+    for (Index i = 0; i <= np; ++i) {
+      EXPECT_EQ(t.state_mean[std::size_t(i)], expected.state_mean[std::size_t(i)]);
+      EXPECT_EQ(t.state_cov[std::size_t(i)], expected.state_cov[std::size_t(i)]);
+    }
+    corruption = {MomentCorruption::Kind::indefinite, 3};
+    EXPECT_EQ(propagator.propagate(method, x0, inputs, t), PropagationStatus::covariance_not_psd)
+        << "method " << int(method);
+    EXPECT_EQ(t.failed_stage, 3);
+    corruption = {MomentCorruption::Kind::nan_mean, 2};
+    EXPECT_EQ(propagator.propagate(method, x0, inputs, t), PropagationStatus::state_not_finite);
+    EXPECT_EQ(t.failed_stage, 2);
+  }
+}
+
 TEST(NominalLinearization, AutomaticJacobianMatchesFiniteDifferences) {
   NominalDynamics f(3, 2, [](const auto& x, const auto& u, auto& xn) {
     using std::sin;

@@ -35,10 +35,11 @@ enum class Kind {
   huge_state,          ///< the measured state is finite but absurd (1e200): the propagation
                        ///< overflows (not in the counted loops: see the DISABLED_ reproducer)
   gp_failure,          ///< the step predicts with a GP whose moments fail (numerical_failure)
+  gp_not_psd,          ///< the GP moments of every stage come back indefinite (IndefiniteMoments)
   reference_jump,      ///< the reference window is far outside the trained region
   infeasible_bound,    ///< the input box shrinks step by step; at the last step it is empty
 };
-constexpr int kKinds = 8;
+constexpr int kKinds = 9;
 
 inline const char* to_string(Kind k) {
   switch (k) {
@@ -48,6 +49,7 @@ inline const char* to_string(Kind k) {
     case Kind::inf_state: return "Inf in measured state";
     case Kind::huge_state: return "state 1e200 (finite)";
     case Kind::gp_failure: return "GP moments fail";
+    case Kind::gp_not_psd: return "GP moments not PSD";
     case Kind::reference_jump: return "reference jump";
     case Kind::infeasible_bound: return "input bound tightened to infeasible";
   }
@@ -284,6 +286,18 @@ inline bool must_fail(const Fault& f, Index j) {
   }
 }
 
+/// The moment fault of gp_not_psd, installed with GpSystem::set_moment_fault_hook(hook, this):
+/// while `active`, the GP moments Σz of every stage become −(Σz + I), finite but with
+/// negative variances, so the propagated Σx+ is indefinite.
+struct IndefiniteMoments {
+  bool active = false;
+  static void hook(Moments& m, void* self) {
+    if (!static_cast<const IndefiniteMoments*>(self)->active) return;
+    m.cov = -m.cov;
+    m.cov.diagonal().array() -= 1.0;
+  }
+};
+
 /// LPV-MPC under the LPV faults: qp_iteration_limit runs the step on `qp_limited` (the same
 /// problem with a small LpvSettings::qp.max_iterations), gp_failure on `poisoned` (the problem
 /// around a GP whose moments fail), the state faults corrupt the measurement, reference_jump
@@ -291,7 +305,8 @@ inline bool must_fail(const Fault& f, Index j) {
 /// at every step and makes it empty (u ≤ −b/2 and u ≥ b/2 per entry) at its last step.
 /// When the loop switches controllers the last plan, shifted, is handed over (set_plan): what
 /// one controller would have started from. `problem` must be the one `main` and `qp_limited`
-/// were built on, with the box input constraints [−bound, bound] at `probability`.
+/// were built on, with the box input constraints [−bound, bound] at `probability`;
+/// gp_not_psd switches `indefinite_moments`, installed on that problem's system.
 struct LpvFaultController {
   LpvFaultController(LpvMpc& main_, LpvMpc& qp_limited_, LpvMpc& poisoned_, MpcProblem& problem_,
                      double bound_, double probability_, double jump_,
@@ -306,6 +321,9 @@ struct LpvFaultController {
   double bound, probability, jump;
   const std::vector<Fault>& faults;
   Index tightened_violations = 0;  ///< ok steps whose input left a tightened box
+  /// The hook gp_not_psd switches (installed on the main controller's system); needed only
+  /// when that kind is scheduled.
+  IndefiniteMoments* indefinite_moments = nullptr;
 
   ControllerOutput operator()(Index k, const VectorXd& x, const MatrixXd& w) {
     const Fault* f = active_fault(faults, k);
@@ -314,6 +332,10 @@ struct LpvFaultController {
     double tightened = bound;
     if (f && f->kind == Kind::qp_iteration_limit) c = &qp_limited;
     if (f && f->kind == Kind::gp_failure) c = &poisoned;
+    const bool indefinite = f && f->kind == Kind::gp_not_psd;
+    if (indefinite && !indefinite_moments)
+      throw std::logic_error("LpvFaultController: gp_not_psd scheduled without its hook");
+    if (indefinite_moments) indefinite_moments->active = indefinite;
     if (f && f->kind == Kind::infeasible_bound) {
       const Index j = k - f->start;
       tightened = bound * std::pow(0.5, double(j + 1));

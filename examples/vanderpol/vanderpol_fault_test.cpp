@@ -204,6 +204,36 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
 }
 
 
+// LPV-EM with GP moments that come back indefinite (GpSystem's fault hook on the example's own
+// system: Σz → −(Σz + I) at every stage of the faulty steps). A loop of its own, so that the
+// seeded schedule of the loop above stays as it is.
+TEST(VanDerPolFaults, LpvEmSurvivesIndefiniteGpMoments) {
+  VdpSetup s;
+  const Index steps = 150;
+  fault::IndefiniteMoments indefinite;
+  s.system.set_moment_fault_hook(&fault::IndefiniteMoments::hook, &indefinite);
+  const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
+  LpvSettings limited = base;
+  limited.qp.max_iterations = 0;
+  LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
+  LpvMpc poisoned(s.poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
+  const std::vector<Kind> kinds(4, Kind::gp_not_psd);
+  const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
+  fault::LpvFaultController faulty{main, qp_limited, poisoned, s.problem, kInputBound, 0.5, 50.0, faults};
+  faulty.indefinite_moments = &indefinite;
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r =
+      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
+                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
+  fault::print(std::cout, "Van der Pol, LPV-EM, indefinite GP moments, seed 7", n);
+  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
+  expect_clean(n, steps);
+  EXPECT_EQ(n.fault_steps[std::size_t(Kind::gp_not_psd)], n.fallbacks_on_fault_steps);
+}
+
 // NL-EM (Ipopt, the example's second controller): Ipopt stopped after one iteration, and
 // NaN/Inf states. Ipopt steps are slow: a shorter loop with few faults.
 TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {

@@ -9,6 +9,7 @@
 #include <string>
 #include <utility>
 
+#include "gpmpc/fwd.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/model/nominal_dynamics.hpp"
 
@@ -83,6 +84,25 @@ class GpSystem {
     return *this;
   }
 
+  /// Fault injection, for testing what the propagation and the controllers do when the GP
+  /// misbehaves (docs/reliability.md); not for production use. `hook(moments, context)` is
+  /// called on the GP moments of every stage that a double-precision propagation evaluated
+  /// successfully, before they are used, and may overwrite them (e.g. make Σz indefinite):
+  /// what the evaluator guarantees (finite, symmetric PSD Σz) then no longer holds, and what
+  /// comes back is the propagation's own check. A plain function pointer with a context, so
+  /// the propagation stays allocation-free; null (the default) switches it off. The AD
+  /// propagations (NMPC derivatives) do not call it.
+  using MomentFaultHook = void (*)(Moments& moments, void* context);
+  GpSystem& set_moment_fault_hook(MomentFaultHook hook, void* context = nullptr) {
+    moment_fault_hook_ = hook;
+    moment_fault_context_ = context;
+    return *this;
+  }
+  /// Runs the fault hook on `moments`, if one is set.
+  void inject_moment_fault(Moments& moments) const {
+    if (moment_fault_hook_) moment_fault_hook_(moments, moment_fault_context_);
+  }
+
   const NominalDynamics& nominal() const { return nominal_; }
   bool has_gp() const { return static_cast<bool>(gp_); }
   const GpModel& gp() const { return *gp_; }  ///< Precondition: has_gp().
@@ -119,6 +139,8 @@ class GpSystem {
   MatrixXd gp_output_matrix_, gp_input_selection_, output_matrix_, feedback_gain_,
       process_noise_;
   Noise gp_noise_ = Noise::exclude;
+  MomentFaultHook moment_fault_hook_ = nullptr;
+  void* moment_fault_context_ = nullptr;
 };
 
 }  // namespace gpmpc
