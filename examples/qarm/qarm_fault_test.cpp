@@ -64,7 +64,10 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   // qarm_test: at pu = 95.45 % the quick fit's tightened box is empty within the horizon and
   // every step falls back; at pu = 0.5 LPV-EM runs without fallback.
   s.input_probability = 0.5;
-  const GpSystem system = make_system(gp), poisoned_system = make_system(poisoned);
+  GpSystem system = make_system(gp);
+  const GpSystem poisoned_system = make_system(poisoned);
+  fault::IndefiniteMoments indefinite;  // gp_not_psd, the second loop's only fault
+  system.set_moment_fault_hook(&fault::IndefiniteMoments::hook, &indefinite);
   MpcProblem problem = make_problem(system, s);
   const MpcProblem poisoned_problem = make_problem(poisoned_system, s);
   const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
@@ -124,6 +127,30 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   EXPECT_EQ(n.faults_not_reported, 0);
   EXPECT_EQ(n.not_recovered, 0);
   EXPECT_EQ(faulty.tightened_violations, 0);
+
+  // GP moments that come back indefinite, in a loop of its own (the schedule above stays).
+  Settings short_run = s;
+  short_run.steps = 150;
+  const std::vector<Fault> indefinite_faults = fault::random_schedule(
+      kSeed, kFirstFault, short_run.steps, std::vector<Kind>(3, Kind::gp_not_psd), 3, kGap);
+  LpvMpc main2(problem, base, std::make_unique<qp::RiccatiSolver>());
+  fault::LpvFaultController faulty2{main2, qp_limited, poisoned_lpv, problem, s.input_bound,
+                                    s.input_probability, 3.0, indefinite_faults};
+  faulty2.indefinite_moments = &indefinite;
+  std::vector<fault::StepAudit> audit2;
+  const ClosedLoopResult r2 =
+      run(short_run, system, fault::audited(std::ref(faulty2), lower, upper, audit2));
+  std::vector<Index> recovery2;
+  const fault::Counts n2 =
+      fault::count(r2.log, audit2, indefinite_faults, lower, upper, system.output_matrix(),
+                   error_bound, kRecoveryWindow, fault::must_fail, &recovery2);
+  fault::print(std::cout, "QArm, LPV-EM-acc, indefinite GP moments, seed 7", n2);
+  fault::print_faults(std::cout, r2.log, indefinite_faults, recovery2, system.output_matrix());
+  EXPECT_TRUE(n2.completed);
+  EXPECT_EQ(n2.nan_inputs + n2.bound_violations + n2.applied_bound_violations + n2.crashes, 0);
+  EXPECT_EQ(n2.faults_not_reported, 0);
+  EXPECT_EQ(n2.not_recovered, 0);
+  EXPECT_EQ(n2.fault_steps[std::size_t(Kind::gp_not_psd)], n2.fallbacks_on_fault_steps);
 }
 
 }  // namespace
