@@ -166,6 +166,14 @@ TEST(GpOutput, RejectsInvalidSetupWithNamedProblem) {
   repeated << 1, 2, 1, 2;
   EXPECT_NE(message(noiseless, repeated, VectorXd::Ones(2)).find("positive definite"),
             std::string::npos);
+  // Finite values whose squares or whose factorisation overflow.
+  SeArdHyperparameters huge_sg = ok, huge_noise = ok;
+  huge_sg.signal_std = 2e154;
+  huge_noise.noise_std = 2e154;
+  EXPECT_NE(message(huge_sg, x, y).find("overflows"), std::string::npos);
+  EXPECT_NE(message(huge_noise, x, y).find("overflows"), std::string::npos);
+  EXPECT_NE(message(ok, x, VectorXd::Constant(5, 1e308)).find("not finite"), std::string::npos);
+  EXPECT_EQ(message(ok, x, VectorXd::Constant(5, 1e300)), "no exception");
 }
 
 TEST(GpModel, OutputsMustShareTheInputDimension) {

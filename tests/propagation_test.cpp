@@ -229,13 +229,14 @@ TEST(Propagation, AcceptsASingularCovariance) {
 // GpSystem's moment fault hook (fault injection): moments corrupted at one stage are caught
 // there by the propagation's own checks; an idle hook changes nothing and allocates nothing.
 struct MomentCorruption {
-  enum class Kind { none, indefinite, nan_mean } kind = Kind::none;
+  enum class Kind { none, indefinite, nan_mean, fail } kind = Kind::none;
   Index at_call = 0, calls = 0;
-  static void hook(Moments& m, void* self) {
+  static bool hook(Moments& m, void* self) {
     auto& c = *static_cast<MomentCorruption*>(self);
-    if (c.calls++ != c.at_call) return;
+    if (c.calls++ != c.at_call) return true;
     if (c.kind == Kind::indefinite) m.cov.diagonal().array() = -1e3;  // Σx+ gets −10 I
     if (c.kind == Kind::nan_mean) m.mean[0] = std::nan("");
+    return c.kind != Kind::fail;
   }
 };
 
@@ -276,6 +277,10 @@ TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
     corruption = {MomentCorruption::Kind::nan_mean, 2};
     EXPECT_EQ(propagator.propagate(method, x0, inputs, t), PropagationStatus::state_not_finite);
     EXPECT_EQ(t.failed_stage, 2);
+    corruption = {MomentCorruption::Kind::fail, 4};
+    EXPECT_EQ(propagator.propagate(method, x0, inputs, t), PropagationStatus::moments_failed);
+    EXPECT_EQ(t.failed_stage, 4);
+    EXPECT_EQ(t.moment_status, MomentStatus::numerical_failure);
   }
 }
 

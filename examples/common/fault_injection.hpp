@@ -34,8 +34,8 @@ enum class Kind {
   inf_state,           ///< one entry is ±Inf
   huge_state,          ///< the measured state is finite but absurd (1e200): the propagation
                        ///< overflows (not in the counted loops: see the DISABLED_ reproducer)
-  gp_failure,          ///< the step predicts with a GP whose moments fail (numerical_failure)
-  gp_not_psd,          ///< the GP moments of every stage come back indefinite (IndefiniteMoments)
+  gp_failure,          ///< the GP moments of every stage fail (numerical_failure; MomentFault)
+  gp_not_psd,          ///< the GP moments of every stage come back indefinite (MomentFault)
   reference_jump,      ///< the reference window is far outside the trained region
   infeasible_bound,    ///< the input box shrinks step by step; at the last step it is empty
 };
@@ -286,44 +286,46 @@ inline bool must_fail(const Fault& f, Index j) {
   }
 }
 
-/// The moment fault of gp_not_psd, installed with GpSystem::set_moment_fault_hook(hook, this):
-/// while `active`, the GP moments Σz of every stage become −(Σz + I), finite but with
-/// negative variances, so the propagated Σx+ is indefinite.
-struct IndefiniteMoments {
-  bool active = false;
-  static void hook(Moments& m, void* self) {
-    if (!static_cast<const IndefiniteMoments*>(self)->active) return;
-    m.cov = -m.cov;
-    m.cov.diagonal().array() -= 1.0;
+/// The GP faults, through GpSystem::set_moment_fault_hook(&MomentFault::hook, &fault) on the
+/// controller's system: while `active` is gp_failure the moments of every stage fail (as an
+/// evaluator's numerical_failure); while it is gp_not_psd they come back with Σz replaced by
+/// −(Σz + I), finite but with negative variances, so that the propagated Σx+ is indefinite.
+struct MomentFault {
+  const Kind* active = nullptr;  ///< null: no GP fault
+  static bool hook(Moments& m, void* self) {
+    const Kind* k = static_cast<const MomentFault*>(self)->active;
+    if (!k) return true;
+    if (*k == Kind::gp_not_psd) {
+      m.cov = -m.cov;
+      m.cov.diagonal().array() -= 1.0;
+    }
+    return *k != Kind::gp_failure;
   }
 };
 
 /// LPV-MPC under the LPV faults: qp_iteration_limit runs the step on `qp_limited` (the same
-/// problem with a small LpvSettings::qp.max_iterations), gp_failure on `poisoned` (the problem
-/// around a GP whose moments fail), the state faults corrupt the measurement, reference_jump
-/// replaces the window by `jump`, infeasible_bound halves the input box [−b, b] of `problem`
-/// at every step and makes it empty (u ≤ −b/2 and u ≥ b/2 per entry) at its last step.
-/// When the loop switches controllers the last plan, shifted, is handed over (set_plan): what
-/// one controller would have started from. `problem` must be the one `main` and `qp_limited`
-/// were built on, with the box input constraints [−bound, bound] at `probability`;
-/// gp_not_psd switches `indefinite_moments`, installed on that problem's system.
+/// problem with a small LpvSettings::qp.max_iterations), gp_failure and gp_not_psd switch
+/// `moment_fault` (installed on the problem's system), the state faults corrupt the
+/// measurement, reference_jump replaces the window by `jump`, infeasible_bound halves the
+/// input box [−b, b] of `problem` at every step and makes it empty (u ≤ −b/2 and u ≥ b/2 per
+/// entry) at its last step. When the loop switches controllers the last plan, shifted, is
+/// handed over (set_plan): what one controller would have started from. `problem` must be the
+/// one `main` and `qp_limited` were built on, with the box input constraints [−bound, bound]
+/// at `probability`.
 struct LpvFaultController {
-  LpvFaultController(LpvMpc& main_, LpvMpc& qp_limited_, LpvMpc& poisoned_, MpcProblem& problem_,
-                     double bound_, double probability_, double jump_,
-                     const std::vector<Fault>& faults_)
-      : main(main_), qp_limited(qp_limited_), poisoned(poisoned_), problem(problem_),
-        bound(bound_), probability(probability_), jump(jump_), faults(faults_) {}
+  LpvFaultController(LpvMpc& main_, LpvMpc& qp_limited_, MpcProblem& problem_, double bound_,
+                     double probability_, double jump_, const std::vector<Fault>& faults_,
+                     MomentFault* moment_fault_ = nullptr)
+      : main(main_), qp_limited(qp_limited_), problem(problem_), bound(bound_),
+        probability(probability_), jump(jump_), faults(faults_), moment_fault(moment_fault_) {}
 
   LpvMpc& main;
   LpvMpc& qp_limited;
-  LpvMpc& poisoned;
   MpcProblem& problem;
   double bound, probability, jump;
   const std::vector<Fault>& faults;
+  MomentFault* moment_fault;       ///< needed when gp_failure or gp_not_psd is scheduled
   Index tightened_violations = 0;  ///< ok steps whose input left a tightened box
-  /// The hook gp_not_psd switches (installed on the main controller's system); needed only
-  /// when that kind is scheduled.
-  IndefiniteMoments* indefinite_moments = nullptr;
 
   ControllerOutput operator()(Index k, const VectorXd& x, const MatrixXd& w) {
     const Fault* f = active_fault(faults, k);
@@ -331,11 +333,10 @@ struct LpvFaultController {
     LpvMpc* c = &main;
     double tightened = bound;
     if (f && f->kind == Kind::qp_iteration_limit) c = &qp_limited;
-    if (f && f->kind == Kind::gp_failure) c = &poisoned;
-    const bool indefinite = f && f->kind == Kind::gp_not_psd;
-    if (indefinite && !indefinite_moments)
-      throw std::logic_error("LpvFaultController: gp_not_psd scheduled without its hook");
-    if (indefinite_moments) indefinite_moments->active = indefinite;
+    const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
+    if (gp_fault && !moment_fault)
+      throw std::logic_error("LpvFaultController: a GP fault is scheduled without MomentFault");
+    if (moment_fault) moment_fault->active = gp_fault ? &f->kind : nullptr;
     if (f && f->kind == Kind::infeasible_bound) {
       const Index j = k - f->start;
       tightened = bound * std::pow(0.5, double(j + 1));
@@ -374,11 +375,9 @@ struct LpvFaultController {
 };
 
 /// The model with every output's signal std, noise std and targets scaled by the factor that
-/// makes its signal std `signal_std`. At 2e154 the prior variance σg² overflows to +inf: the
-/// GpOutput constructor accepts it (the model-file loader refuses such a model), its
-/// factorisation is not finite, and its moments come back numerical_failure at every input.
-/// At 1e150 the model is valid (finite factorisation) and its moments succeed, with outputs
-/// of order 1e150.
+/// makes its signal std `signal_std`. At 1e150 the model is valid (finite factorisation) and
+/// its moments succeed, with outputs of order 1e150; from about 1.4e154 on σg² overflows and
+/// the GpOutput constructor refuses it.
 template <typename Model>
 Model scaled_model(const Model& m, double signal_std) {
   std::vector<typename Model::Output> outputs;

@@ -9,7 +9,6 @@
 #include <memory>
 
 #include "common/fault_injection.hpp"
-#include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "qarm/qarm.hpp"
 
@@ -50,26 +49,15 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   GpFitOptions fit;
   fit.training_points = 500;  // qarm_test's quick fit
   const auto gp = std::make_shared<const GpModel>(fit_gp_model(data, fit));
-  const auto poisoned = std::make_shared<const GpModel>(fault::scaled_model(*gp, 2e154));
-  {  // the overflowing model is accepted, but its moments fail where the fitted ones succeed
-    MomentEvaluator bad(*poisoned), good(*gp);
-    Moments m = bad.make_result(), g = good.make_result();
-    const VectorXd mean = data.gp_inputs.row(0).transpose();
-    const MatrixXd cov = 1e-4 * MatrixXd::Identity(kGpInputs, kGpInputs);
-    EXPECT_EQ(bad.evaluate(MomentMethod::exact, mean, cov, m), MomentStatus::numerical_failure);
-    EXPECT_EQ(good.evaluate(MomentMethod::exact, mean, cov, g), MomentStatus::success);
-  }
   Settings s;
   s.steps = 500;  // 50 s, 5.7 laps of the path (the example: 175 steps)
   // qarm_test: at pu = 95.45 % the quick fit's tightened box is empty within the horizon and
   // every step falls back; at pu = 0.5 LPV-EM runs without fallback.
   s.input_probability = 0.5;
   GpSystem system = make_system(gp);
-  const GpSystem poisoned_system = make_system(poisoned);
-  fault::IndefiniteMoments indefinite;  // gp_not_psd, the second loop's only fault
-  system.set_moment_fault_hook(&fault::IndefiniteMoments::hook, &indefinite);
+  fault::MomentFault moment_fault;  // gp_failure, gp_not_psd
+  system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
   MpcProblem problem = make_problem(system, s);
-  const MpcProblem poisoned_problem = make_problem(poisoned_system, s);
   const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
                  upper = VectorXd::Constant(kJoints, s.input_bound);
   const LpvSettings base = lpv_settings(s, /*accelerated=*/true, /*single_qp=*/false);
@@ -105,11 +93,10 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
       fault::random_schedule(kSeed, kFirstFault, s.steps, kinds, 3, kGap);
   LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
   LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
-  LpvMpc poisoned_lpv(poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
   // The jump: every joint to 3 rad, beyond the shoulder's and elbow's limits (the data stay
   // within 0.75 of them).
-  fault::LpvFaultController faulty{main, qp_limited, poisoned_lpv, problem,
-                                   s.input_bound, s.input_probability, 3.0, faults};
+  fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
+                                  s.input_probability, 3.0, faults, &moment_fault);
   std::vector<fault::StepAudit> audit;
   const ClosedLoopResult r =
       run(s, system, fault::audited(std::ref(faulty), lower, upper, audit));
@@ -134,9 +121,8 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const std::vector<Fault> indefinite_faults = fault::random_schedule(
       kSeed, kFirstFault, short_run.steps, std::vector<Kind>(3, Kind::gp_not_psd), 3, kGap);
   LpvMpc main2(problem, base, std::make_unique<qp::RiccatiSolver>());
-  fault::LpvFaultController faulty2{main2, qp_limited, poisoned_lpv, problem, s.input_bound,
-                                    s.input_probability, 3.0, indefinite_faults};
-  faulty2.indefinite_moments = &indefinite;
+  fault::LpvFaultController faulty2(main2, qp_limited, problem, s.input_bound,
+                                   s.input_probability, 3.0, indefinite_faults, &moment_fault);
   std::vector<fault::StepAudit> audit2;
   const ClosedLoopResult r2 =
       run(short_run, system, fault::audited(std::ref(faulty2), lower, upper, audit2));

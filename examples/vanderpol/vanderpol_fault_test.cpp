@@ -6,9 +6,10 @@
 
 #include <iostream>
 #include <memory>
+#include <stdexcept>
+#include <string>
 
 #include "common/fault_injection.hpp"
-#include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/sim/nmpc_controller.hpp"
@@ -36,9 +37,9 @@ constexpr Index kGap = 10;  // clean steps after each fault
 
 struct VdpSetup {
   Settings settings;
-  std::shared_ptr<const GpModel> gp, poisoned;
-  GpSystem system, poisoned_system;
-  MpcProblem problem, poisoned_problem;
+  std::shared_ptr<const GpModel> gp;
+  GpSystem system;
+  MpcProblem problem;
   Polytope box;
 
   static Settings shortened() {
@@ -49,14 +50,10 @@ struct VdpSetup {
       : settings(shortened()),
         gp(std::make_shared<const GpModel>(fit_friction_model(make_training_data(
             settings.training_points, settings.noise_variance, settings.seed)))),
-        poisoned(std::make_shared<const GpModel>(fault::scaled_model(*gp, 2e154))),
         system(make_system(gp, settings.sampling_period)),
-        poisoned_system(make_system(poisoned, settings.sampling_period)),
         problem(make_problem(system, settings)),
-        poisoned_problem(make_problem(poisoned_system, settings)),
         box(Polytope::box(VectorXd::Constant(1, -kInputBound), VectorXd::Constant(1, kInputBound))) {
     problem.set_input_constraints(box, 0.5);
-    poisoned_problem.set_input_constraints(box, 0.5);
   }
   VectorXd lower() const { return VectorXd::Constant(1, -kInputBound); }
   VectorXd upper() const { return VectorXd::Constant(1, kInputBound); }
@@ -84,19 +81,18 @@ void expect_clean(const fault::Counts& n, Index steps) {
   EXPECT_EQ(n.not_recovered, 0);
 }
 
-// The GP of gp_failure: accepted by the constructor, not finite, its moments fail.
-TEST(VanDerPolFaults, OverflowingGpIsAcceptedButItsMomentsFail) {
+// The model the earlier gp_failure fault was made of (signal std 2e154: σg² overflows) was
+// accepted by the GpOutput constructor, its factorisation not finite; it is refused now, with
+// a message that names the problem. (gp_failure goes through GpSystem's moment fault hook.)
+TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
   const VdpSetup s;
-  const GpOutput& o = s.poisoned->output(0);
-  EXPECT_FALSE(o.beta().allFinite() && o.gram_inverse().allFinite());
-  MomentEvaluator bad(*s.poisoned), good(*s.gp);
-  Moments m = bad.make_result(), g = good.make_result();
-  for (double c : {0.0, 1e-4, 1.0}) {
-    const VectorXd mean = VectorXd::Constant(1, 0.5);
-    const MatrixXd cov = MatrixXd::Constant(1, 1, c);
-    EXPECT_EQ(bad.evaluate(MomentMethod::exact, mean, cov, m), MomentStatus::numerical_failure);
-    EXPECT_EQ(good.evaluate(MomentMethod::exact, mean, cov, g), MomentStatus::success);
+  try {
+    (void)fault::scaled_model(*s.gp, 2e154);
+    ADD_FAILURE() << "a GP whose signal variance overflows was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("overflows"), std::string::npos) << e.what();
   }
+  EXPECT_NO_THROW((void)fault::scaled_model(*s.gp, 1e150));
 }
 
 // Found by fault injection (fixed in LpvMpc::step): a valid GP whose outputs are of order
@@ -162,7 +158,8 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
   // (set_plan of the shifted plan), which is what a single controller would start from.
   LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
   LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
-  LpvMpc poisoned(s.poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
+  fault::MomentFault moment_fault;
+  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
 
   // Fault-free first: the reference loop has no fallback and stays inside the box.
   {
@@ -190,7 +187,8 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
 
   // Far outside the trained region: the data cover |v| ≤ 3, the loop |x1| ≤ 2.
-  fault::LpvFaultController faulty{main, qp_limited, poisoned, s.problem, kInputBound, 0.5, 50.0, faults};
+  fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
+                                  &moment_fault);
   std::vector<fault::StepAudit> audit;
   const ClosedLoopResult r =
       run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
@@ -210,18 +208,17 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
 TEST(VanDerPolFaults, LpvEmSurvivesIndefiniteGpMoments) {
   VdpSetup s;
   const Index steps = 150;
-  fault::IndefiniteMoments indefinite;
-  s.system.set_moment_fault_hook(&fault::IndefiniteMoments::hook, &indefinite);
+  fault::MomentFault moment_fault;
+  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
   const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
   LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
   LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
-  LpvMpc poisoned(s.poisoned_problem, base, std::make_unique<qp::RiccatiSolver>());
   const std::vector<Kind> kinds(4, Kind::gp_not_psd);
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
-  fault::LpvFaultController faulty{main, qp_limited, poisoned, s.problem, kInputBound, 0.5, 50.0, faults};
-  faulty.indefinite_moments = &indefinite;
+  fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
+                                  &moment_fault);
   std::vector<fault::StepAudit> audit;
   const ClosedLoopResult r =
       run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
@@ -234,26 +231,27 @@ TEST(VanDerPolFaults, LpvEmSurvivesIndefiniteGpMoments) {
   EXPECT_EQ(n.fault_steps[std::size_t(Kind::gp_not_psd)], n.fallbacks_on_fault_steps);
 }
 
-// NL-EM (Ipopt, the example's second controller): Ipopt stopped after one iteration, and
-// NaN/Inf states. Ipopt steps are slow: a shorter loop with few faults.
-TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
-  const VdpSetup s;
-  const Index steps = 80;
+// NL-EM (Ipopt, the example's second controller) in a loop of `steps` under `kinds`: Ipopt
+// stopped after one iteration, NaN/Inf states, GP moment faults (the system's hook).
+void expect_nl_em_survives(VdpSetup& s, Index steps, std::vector<Kind> kinds,
+                           const std::string& title) {
   NmpcSettings nl;  // as the example's NL-EM (vanderpol.cpp): Gauss–Newton without trace terms
   nl.method = MomentMethod::exact;
   nl.hessian = NmpcHessian::gauss_newton;
   NmpcSettings one = nl;
   one.max_iterations = 1;
   NmpcController main(s.problem, nl), stopped(s.problem, one);
+  fault::MomentFault moment_fault;
+  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
 
-  std::vector<Kind> kinds = {Kind::ipopt_failure, Kind::ipopt_failure, Kind::ipopt_failure,
-                             Kind::nan_state, Kind::inf_state};
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 10, steps, kinds, 2, kGap);
   NmpcController* previous = &main;
   MatrixXd last_plan;
   const Controller faulty = [&](Index k, const VectorXd& x, const MatrixXd& w) {
     const Fault* f = fault::active_fault(faults, k);
     NmpcController* c = f && f->kind == Kind::ipopt_failure ? &stopped : &main;
+    const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
+    moment_fault.active = gp_fault ? &f->kind : nullptr;
     if (c != previous && last_plan.size()) c->set_initial_plan(fault::shifted(last_plan));
     const NmpcResult r = c->solve(fault::measured(f, k, x), w);
     previous = c;
@@ -265,9 +263,26 @@ TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
   std::vector<Index> recovery;
   const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
                                        kErrorBound, kRecoveryWindow, must_fail, &recovery);
-  fault::print(std::cout, "Van der Pol, NL-EM (Ipopt), Np = 50, seed 7", n);
+  fault::print(std::cout, title, n);
   fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
   expect_clean(n, steps);
+  s.system.set_moment_fault_hook(nullptr);
+}
+
+// Ipopt steps are slow: shorter loops with few faults.
+TEST(VanDerPolFaults, NlEmFallsBackWithinBoundsAndRecovers) {
+  VdpSetup s;
+  expect_nl_em_survives(s, 80,
+                        {Kind::ipopt_failure, Kind::ipopt_failure, Kind::ipopt_failure,
+                         Kind::nan_state, Kind::inf_state},
+                        "Van der Pol, NL-EM (Ipopt), Np = 50, seed 7");
+}
+
+TEST(VanDerPolFaults, NlEmSurvivesGpMomentFaults) {
+  VdpSetup s;
+  expect_nl_em_survives(s, 60,
+                        {Kind::gp_failure, Kind::gp_failure, Kind::gp_not_psd, Kind::gp_not_psd},
+                        "Van der Pol, NL-EM (Ipopt), GP moment faults, seed 7");
 }
 
 }  // namespace

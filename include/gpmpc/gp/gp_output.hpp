@@ -7,6 +7,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include "gpmpc/gp/se_ard_kernel.hpp"
@@ -161,6 +162,12 @@ class GpOutputTpl {
     beta_ = llt.solve(targets_);
     gram_inverse_ = llt.solve(Matrix::Identity(n, n));
     gram_inverse_ = (Scalar(0.5) * (gram_inverse_ + gram_inverse_.transpose())).eval();
+    // A cast (AD) copy inherits the finiteness of the double model it was made from.
+    if constexpr (std::is_floating_point_v<Scalar>)
+      if (!chol_lower_.allFinite() || !beta_.allFinite() || !gram_inverse_.allFinite())
+        throw std::invalid_argument(
+            "the factorisation of the Gram matrix K is not finite (targets or variances too "
+            "large?); rescale the data");
   }
 
   Hyperparameters hyper_;

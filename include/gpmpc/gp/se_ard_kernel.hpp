@@ -31,6 +31,10 @@ struct SeArdHyperparametersTpl {
       throw std::invalid_argument(prefix + "signal_std must be finite and > 0");
     if (!(isfinite(value(noise_std)) && value(noise_std) >= 0))
       throw std::invalid_argument(prefix + "noise_std must be finite and >= 0");
+    if (!isfinite(value(signal_std) * value(signal_std)) ||
+        !isfinite(value(noise_std) * value(noise_std)))
+      throw std::invalid_argument(prefix + "signal_std or noise_std is so large that its "
+                                  "square (the variance) overflows");
     if (lengthscales.size() == 0) throw std::invalid_argument(prefix + "lengthscales is empty");
     for (Index d = 0; d < lengthscales.size(); ++d)
       if (!(isfinite(value(lengthscales[d])) && value(lengthscales[d]) > 0))

@@ -87,20 +87,21 @@ class GpSystem {
   /// Fault injection, for testing what the propagation and the controllers do when the GP
   /// misbehaves (docs/reliability.md); not for production use. `hook(moments, context)` is
   /// called on the GP moments of every stage that a double-precision propagation evaluated
-  /// successfully, before they are used, and may overwrite them (e.g. make Σz indefinite):
+  /// successfully, before they are used. It may overwrite them (e.g. make Σz indefinite):
   /// what the evaluator guarantees (finite, symmetric PSD Σz) then no longer holds, and what
-  /// comes back is the propagation's own check. A plain function pointer with a context, so
-  /// the propagation stays allocation-free; null (the default) switches it off. The AD
-  /// propagations (NMPC derivatives) do not call it.
-  using MomentFaultHook = void (*)(Moments& moments, void* context);
+  /// comes back is the propagation's own check. Or it may fail them (return false): the stage
+  /// then fails as if the evaluator had (moments_failed, numerical_failure). A plain function
+  /// pointer with a context, so the propagation stays allocation-free; null (the default)
+  /// switches it off. The AD propagations (NMPC derivatives) do not call it.
+  using MomentFaultHook = bool (*)(Moments& moments, void* context);
   GpSystem& set_moment_fault_hook(MomentFaultHook hook, void* context = nullptr) {
     moment_fault_hook_ = hook;
     moment_fault_context_ = context;
     return *this;
   }
-  /// Runs the fault hook on `moments`, if one is set.
-  void inject_moment_fault(Moments& moments) const {
-    if (moment_fault_hook_) moment_fault_hook_(moments, moment_fault_context_);
+  /// Runs the fault hook on `moments`, if one is set; false: the hook failed them.
+  bool inject_moment_fault(Moments& moments) const {
+    return !moment_fault_hook_ || moment_fault_hook_(moments, moment_fault_context_);
   }
 
   const NominalDynamics& nominal() const { return nominal_; }

@@ -208,7 +208,12 @@ class PropagatorTpl {
       const MomentStatus ms = evaluator_->evaluate(method, gp_mean_, gp_cov_, m);
       if (moment_status) *moment_status = ms;
       if (ms != MomentStatus::success) return PropagationStatus::moments_failed;
-      if constexpr (std::is_same_v<Scalar, double>) system_->inject_moment_fault(m);
+      if constexpr (std::is_same_v<Scalar, double>) {
+        if (!system_->inject_moment_fault(m)) {
+          if (moment_status) *moment_status = MomentStatus::numerical_failure;
+          return PropagationStatus::moments_failed;
+        }
+      }
       multiply_add(mean_next, bd_, m.mean);
       multiply(cov_wz_, cov_ws_t_, m.cross_gain);  // Cov(w, z) = Σw Sᵀ G
       multiply(af_cov_wz_, af, cov_wz_);
