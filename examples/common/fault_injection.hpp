@@ -33,7 +33,7 @@ enum class Kind {
   nan_state,           ///< one entry of the measured state handed to the controller is NaN
   inf_state,           ///< one entry is ±Inf
   huge_state,          ///< the measured state is finite but absurd (1e200): the propagation
-                       ///< overflows (not in the counted loops: see the DISABLED_ reproducer)
+                       ///< overflows (Van der Pol; a loop of its own)
   gp_failure,          ///< the GP moments of every stage fail (numerical_failure; MomentFault)
   gp_not_psd,          ///< the GP moments of every stage come back indefinite (MomentFault)
   reference_jump,      ///< the reference window is far outside the trained region

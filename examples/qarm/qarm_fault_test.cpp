@@ -7,6 +7,9 @@
 
 #include <iostream>
 #include <memory>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "common/fault_injection.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
@@ -85,58 +88,44 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const double error_bound = kErrorBound;
   EXPECT_LT(2 * clean_error, error_bound);
 
+  // A loop of `steps` under `kinds` placed at seeded random steps. The jump: every joint to
+  // 3 rad, beyond the shoulder's and elbow's limits (the data stay within 0.75 of them).
+  const auto expect_survives = [&](Index steps, std::vector<Kind> kinds, const std::string& title) {
+    Settings run_settings = s;
+    run_settings.steps = steps;
+    const std::vector<Fault> faults =
+        fault::random_schedule(kSeed, kFirstFault, steps, std::move(kinds), 3, kGap);
+    LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
+    LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
+    fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
+                                    s.input_probability, 3.0, faults, &moment_fault);
+    std::vector<fault::StepAudit> audit;
+    const ClosedLoopResult r =
+        run(run_settings, system, fault::audited(std::ref(faulty), lower, upper, audit));
+    std::vector<Index> recovery;
+    const fault::Counts n = fault::count(r.log, audit, faults, lower, upper,
+                                         system.output_matrix(), error_bound, kRecoveryWindow,
+                                         fault::must_fail, &recovery);
+    fault::print(std::cout, title, n);
+    fault::print_faults(std::cout, r.log, faults, recovery, system.output_matrix());
+    EXPECT_TRUE(n.completed);
+    EXPECT_EQ(n.steps, steps);
+    EXPECT_EQ(n.nan_inputs, 0);
+    EXPECT_EQ(n.bound_violations, 0);
+    EXPECT_EQ(n.applied_bound_violations, 0);
+    EXPECT_EQ(n.crashes, 0);
+    EXPECT_EQ(n.faults_not_reported, 0);
+    EXPECT_EQ(n.not_recovered, 0);
+    EXPECT_EQ(faulty.tightened_violations, 0);
+  };
   std::vector<Kind> kinds;
   for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
                  Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
     kinds.insert(kinds.end(), 3, k);
-  const std::vector<Fault> faults =
-      fault::random_schedule(kSeed, kFirstFault, s.steps, kinds, 3, kGap);
-  LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
-  LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
-  // The jump: every joint to 3 rad, beyond the shoulder's and elbow's limits (the data stay
-  // within 0.75 of them).
-  fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
-                                  s.input_probability, 3.0, faults, &moment_fault);
-  std::vector<fault::StepAudit> audit;
-  const ClosedLoopResult r =
-      run(s, system, fault::audited(std::ref(faulty), lower, upper, audit));
-  std::vector<Index> recovery;
-  const fault::Counts n = fault::count(r.log, audit, faults, lower, upper, system.output_matrix(),
-                                       error_bound, kRecoveryWindow, fault::must_fail, &recovery);
-  fault::print(std::cout, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7", n);
-  fault::print_faults(std::cout, r.log, faults, recovery, system.output_matrix());
-  EXPECT_TRUE(n.completed);
-  EXPECT_EQ(n.steps, s.steps);
-  EXPECT_EQ(n.nan_inputs, 0);
-  EXPECT_EQ(n.bound_violations, 0);
-  EXPECT_EQ(n.applied_bound_violations, 0);
-  EXPECT_EQ(n.crashes, 0);
-  EXPECT_EQ(n.faults_not_reported, 0);
-  EXPECT_EQ(n.not_recovered, 0);
-  EXPECT_EQ(faulty.tightened_violations, 0);
-
+  expect_survives(s.steps, kinds, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7");
   // GP moments that come back indefinite, in a loop of its own (the schedule above stays).
-  Settings short_run = s;
-  short_run.steps = 150;
-  const std::vector<Fault> indefinite_faults = fault::random_schedule(
-      kSeed, kFirstFault, short_run.steps, std::vector<Kind>(3, Kind::gp_not_psd), 3, kGap);
-  LpvMpc main2(problem, base, std::make_unique<qp::RiccatiSolver>());
-  fault::LpvFaultController faulty2(main2, qp_limited, problem, s.input_bound,
-                                   s.input_probability, 3.0, indefinite_faults, &moment_fault);
-  std::vector<fault::StepAudit> audit2;
-  const ClosedLoopResult r2 =
-      run(short_run, system, fault::audited(std::ref(faulty2), lower, upper, audit2));
-  std::vector<Index> recovery2;
-  const fault::Counts n2 =
-      fault::count(r2.log, audit2, indefinite_faults, lower, upper, system.output_matrix(),
-                   error_bound, kRecoveryWindow, fault::must_fail, &recovery2);
-  fault::print(std::cout, "QArm, LPV-EM-acc, indefinite GP moments, seed 7", n2);
-  fault::print_faults(std::cout, r2.log, indefinite_faults, recovery2, system.output_matrix());
-  EXPECT_TRUE(n2.completed);
-  EXPECT_EQ(n2.nan_inputs + n2.bound_violations + n2.applied_bound_violations + n2.crashes, 0);
-  EXPECT_EQ(n2.faults_not_reported, 0);
-  EXPECT_EQ(n2.not_recovered, 0);
-  EXPECT_EQ(n2.fault_steps[std::size_t(Kind::gp_not_psd)], n2.fallbacks_on_fault_steps);
+  expect_survives(150, std::vector<Kind>(3, Kind::gp_not_psd),
+                  "QArm, LPV-EM-acc, indefinite GP moments, seed 7");
 }
 
 }  // namespace

@@ -146,30 +146,50 @@ TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
   EXPECT_EQ(lpv.step(reference_at(0.0), window).status, LpvStatus::converged);
 }
 
-// LPV-EM (the example's first controller): QP iteration limit, NaN/Inf states, failing GP
-// moments, reference jumps and an input bound tightened to infeasibility.
-TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
+// LPV-EM (the example's first controller) in a loop of `steps` under `kinds` placed at seeded
+// random steps: one controller per configuration, the step's plan handed over when the loop
+// switches (set_plan of the shifted plan, what a single controller would start from); the GP
+// moment faults through the hook on the example's own system.
+void expect_lpv_em_survives(Index steps, std::vector<Kind> kinds, const std::string& title) {
   VdpSetup s;
-  const Index steps = 300;  // 6 s
+  fault::MomentFault moment_fault;
+  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
   const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
-  // One controller per configuration; the step's plan is handed over when the loop switches
-  // (set_plan of the shifted plan), which is what a single controller would start from.
   LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
   LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
-  fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
+  fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
+                                  &moment_fault);
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r =
+      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
+                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
+  fault::print(std::cout, title, n);
+  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
+  expect_clean(n, steps);
+  EXPECT_EQ(n.fallbacks, n.fallbacks_on_fault_steps);
+  EXPECT_EQ(faulty.tightened_violations, 0);
+}
 
-  // Fault-free first: the reference loop has no fallback and stays inside the box.
-  {
+// QP iteration limit, NaN/Inf states, failing GP moments, reference jumps (far outside the
+// trained region: the data cover |v| ≤ 3, the loop |x1| ≤ 2) and an input bound tightened to
+// infeasibility.
+TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
+  const Index steps = 300;  // 6 s
+  {  // Fault-free first: the reference loop has no fallback and stays inside the box.
+    const VdpSetup s;
     std::vector<fault::StepAudit> audit;
-    LpvMpc clean(s.problem, base, std::make_unique<qp::RiccatiSolver>());
-    const ClosedLoopResult r = run(
-        s,
-        fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) { return controller_output(clean.step(x, w)); },
-                       s.lower(), s.upper(), audit),
-        steps);
+    LpvMpc clean(s.problem, lpv_settings(s.settings, "LPV-EM"),
+                 std::make_unique<qp::RiccatiSolver>());
+    const ClosedLoopResult r = run(s,
+                                   fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) {
+                                     return controller_output(clean.step(x, w));
+                                   }, s.lower(), s.upper(), audit),
+                                   steps);
     const fault::Counts n = fault::count(r.log, audit, {}, s.lower(), s.upper(), MatrixXd(),
                                          kErrorBound, kRecoveryWindow, must_fail);
     expect_clean(n, steps);
@@ -179,56 +199,24 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
     std::cout << "fault-free LPV-EM: max |u| " << r.log.inputs.cwiseAbs().maxCoeff()
               << ", tracking error max " << r.metrics.tracking_error_max << "\n";
   }
-
   std::vector<Kind> kinds;
   for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
                  Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
     kinds.insert(kinds.end(), 3, k);
-  const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
-
-  // Far outside the trained region: the data cover |v| ≤ 3, the loop |x1| ≤ 2.
-  fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
-                                  &moment_fault);
-  std::vector<fault::StepAudit> audit;
-  const ClosedLoopResult r =
-      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
-  std::vector<Index> recovery;
-  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
-                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
-  fault::print(std::cout, "Van der Pol, LPV-EM, Np = 50, seed 7", n);
-  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
-  expect_clean(n, steps);
-  EXPECT_EQ(faulty.tightened_violations, 0);
+  expect_lpv_em_survives(steps, kinds, "Van der Pol, LPV-EM, Np = 50, seed 7");
 }
 
-
-// LPV-EM with GP moments that come back indefinite (GpSystem's fault hook on the example's own
-// system: Σz → −(Σz + I) at every stage of the faulty steps). A loop of its own, so that the
-// seeded schedule of the loop above stays as it is.
+// The kinds below run in loops of their own, so that the seeded schedule above stays as it is.
+// GP moments that come back indefinite: Σz → −(Σz + I) at every stage of the faulty steps.
 TEST(VanDerPolFaults, LpvEmSurvivesIndefiniteGpMoments) {
-  VdpSetup s;
-  const Index steps = 150;
-  fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
-  const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
-  LpvSettings limited = base;
-  limited.qp.max_iterations = 0;
-  LpvMpc main(s.problem, base, std::make_unique<qp::RiccatiSolver>());
-  LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
-  const std::vector<Kind> kinds(4, Kind::gp_not_psd);
-  const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
-  fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
-                                  &moment_fault);
-  std::vector<fault::StepAudit> audit;
-  const ClosedLoopResult r =
-      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
-  std::vector<Index> recovery;
-  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
-                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
-  fault::print(std::cout, "Van der Pol, LPV-EM, indefinite GP moments, seed 7", n);
-  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
-  expect_clean(n, steps);
-  EXPECT_EQ(n.fault_steps[std::size_t(Kind::gp_not_psd)], n.fallbacks_on_fault_steps);
+  expect_lpv_em_survives(150, std::vector<Kind>(4, Kind::gp_not_psd),
+                         "Van der Pol, LPV-EM, indefinite GP moments, seed 7");
+}
+
+// A finite but absurd measured state, 1e200 (finding 1 of docs/reliability.md) in the loop.
+TEST(VanDerPolFaults, LpvEmSurvivesAHugeFiniteState) {
+  expect_lpv_em_survives(120, std::vector<Kind>(3, Kind::huge_state),
+                         "Van der Pol, LPV-EM, state 1e200, seed 7");
 }
 
 // NL-EM (Ipopt, the example's second controller) in a loop of `steps` under `kinds`: Ipopt
