@@ -23,6 +23,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
+#include "gpmpc/sim/nmpc_controller.hpp"
 
 namespace gpmpc::examples::fault {
 
@@ -303,6 +304,15 @@ struct MomentFault {
   }
 };
 
+/// Switches `moment_fault` on for a GP fault (gp_failure, gp_not_psd), off otherwise.
+/// \throws std::logic_error if a GP fault is active and there is no MomentFault.
+inline void switch_moment_fault(MomentFault* moment_fault, const Fault* f) {
+  const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
+  if (gp_fault && !moment_fault)
+    throw std::logic_error("a GP fault is scheduled without a MomentFault hook");
+  if (moment_fault) moment_fault->active = gp_fault ? &f->kind : nullptr;
+}
+
 /// LPV-MPC under the LPV faults: qp_iteration_limit runs the step on `qp_limited` (the same
 /// problem with a small LpvSettings::qp.max_iterations), gp_failure and gp_not_psd switch
 /// `moment_fault` (installed on the problem's system), the state faults corrupt the
@@ -333,10 +343,7 @@ struct LpvFaultController {
     LpvMpc* c = &main;
     double tightened = bound;
     if (f && f->kind == Kind::qp_iteration_limit) c = &qp_limited;
-    const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
-    if (gp_fault && !moment_fault)
-      throw std::logic_error("LpvFaultController: a GP fault is scheduled without MomentFault");
-    if (moment_fault) moment_fault->active = gp_fault ? &f->kind : nullptr;
+    switch_moment_fault(moment_fault, f);
     if (f && f->kind == Kind::infeasible_bound) {
       const Index j = k - f->start;
       tightened = bound * std::pow(0.5, double(j + 1));
@@ -372,6 +379,36 @@ struct LpvFaultController {
   LpvMpc* previous_ = &main;
   MatrixXd last_plan_;
   bool box_changed_ = false;
+};
+
+/// NMPC (Ipopt) under the NMPC faults: ipopt_failure runs the step on `stopped` (the same
+/// problem, NmpcSettings::max_iterations = 1), gp_failure and gp_not_psd switch
+/// `moment_fault` (installed on the problem's system), the state faults corrupt the
+/// measurement. On a switch the last plan, shifted, is handed over (set_initial_plan).
+class NmpcFaultController {
+ public:
+  NmpcFaultController(NmpcController& main, NmpcController& stopped,
+                      const std::vector<Fault>& faults, MomentFault* moment_fault = nullptr)
+      : main_(main), stopped_(stopped), faults_(faults), moment_fault_(moment_fault) {}
+
+  ControllerOutput operator()(Index k, const VectorXd& x, const MatrixXd& w) {
+    const Fault* f = active_fault(faults_, k);
+    NmpcController* c = f && f->kind == Kind::ipopt_failure ? &stopped_ : &main_;
+    switch_moment_fault(moment_fault_, f);
+    if (c != previous_ && last_plan_.size()) c->set_initial_plan(shifted(last_plan_));
+    const NmpcResult r = c->solve(measured(f, k, x), w);
+    previous_ = c;
+    last_plan_ = r.plan;
+    return controller_output(r);
+  }
+
+ private:
+  NmpcController& main_;
+  NmpcController& stopped_;
+  const std::vector<Fault>& faults_;
+  MomentFault* moment_fault_;
+  NmpcController* previous_ = &main_;
+  MatrixXd last_plan_;
 };
 
 /// The model with every output's signal std, noise std and targets scaled by the factor that

@@ -551,6 +551,16 @@ LpvSettings lpv_settings(const Settings& s, bool accelerated, bool single_qp) {
   return l;
 }
 
+NmpcSettings nmpc_settings(const Settings& s) {
+  NmpcSettings n;
+  n.method = MomentMethod::taylor;
+  n.max_iterations = s.nmpc_max_iterations;
+  n.hessian = s.nmpc_hessian;
+  n.print_level = s.nmpc_print_level;
+  n.tolerance = 1e-6;
+  return n;
+}
+
 QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
                        const GpSystem& lti_system, const Settings& s,
                        const ProgressCallback& progress) {
@@ -576,13 +586,7 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
   out.run.name = name;
   const VectorXd x0 = initial_state();
   if (name == "NL-Taylor") {
-    NmpcSettings ns;
-    ns.method = MomentMethod::taylor;
-    ns.max_iterations = s.nmpc_max_iterations;
-    ns.hessian = s.nmpc_hessian;
-    ns.print_level = s.nmpc_print_level;
-    ns.tolerance = 1e-6;
-    NmpcController nmpc(problem, ns);
+    NmpcController nmpc(problem, nmpc_settings(s));
     const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
       const NmpcResult result = nmpc.solve(x, r);
       const ControllerOutput o = controller_output(result);

@@ -217,6 +217,10 @@ struct Settings {
 /// the embedding (14) (the LTI controllers).
 LpvSettings lpv_settings(const Settings& settings, bool accelerated, bool single_qp);
 
+/// NL-Taylor's settings: Ipopt on (22) with Taylor moments, the Hessian, iteration limit and
+/// print level of `settings`, tolerance 1e-6.
+NmpcSettings nmpc_settings(const Settings& settings);
+
 /// The LQR gain of the ideal double integrator, Q_LQR = diag(1, 10, 100, 0.1, 1, 1, 1, 1),
 /// R_LQR = I4 (the ancillary feedback K of (18)).
 Eigen::MatrixXd ancillary_gain();

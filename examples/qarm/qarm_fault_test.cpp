@@ -1,5 +1,5 @@
 // Fault injection in the QArm closed loop (issue 7 §3): the example's data, GPs (the quick
-// fit of qarm_test: hyperparameters on 500 points), problem and LPV-EM-acc controller,
+// fit of qarm_test: hyperparameters on 500 points), problem, LPV-EM-acc and NL-Taylor,
 // shortened, with faults injected at seeded random steps. Every step must apply a finite input
 // inside the input box U = [−10, 10]⁴, report its status, and the loop must recover within
 // kRecoveryWindow steps of the end of each fault. The counts are printed (docs/reliability.md).
@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "common/fault_expectations.hpp"
 #include "common/fault_injection.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "qarm/qarm.hpp"
@@ -88,44 +89,56 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const double error_bound = kErrorBound;
   EXPECT_LT(2 * clean_error, error_bound);
 
-  // A loop of `steps` under `kinds` placed at seeded random steps. The jump: every joint to
-  // 3 rad, beyond the shoulder's and elbow's limits (the data stay within 0.75 of them).
-  const auto expect_survives = [&](Index steps, std::vector<Kind> kinds, const std::string& title) {
+  // `controller` in a loop of `steps` under `faults`: the counts, printed and checked.
+  const auto expect_survives = [&](Index steps, const std::vector<Fault>& faults,
+                                   const Controller& controller, const std::string& title) {
     Settings run_settings = s;
     run_settings.steps = steps;
-    const std::vector<Fault> faults =
-        fault::random_schedule(kSeed, kFirstFault, steps, std::move(kinds), 3, kGap);
-    LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
-    LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
-    fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
-                                    s.input_probability, 3.0, faults, &moment_fault);
     std::vector<fault::StepAudit> audit;
     const ClosedLoopResult r =
-        run(run_settings, system, fault::audited(std::ref(faulty), lower, upper, audit));
+        run(run_settings, system, fault::audited(controller, lower, upper, audit));
     std::vector<Index> recovery;
     const fault::Counts n = fault::count(r.log, audit, faults, lower, upper,
                                          system.output_matrix(), error_bound, kRecoveryWindow,
                                          fault::must_fail, &recovery);
     fault::print(std::cout, title, n);
     fault::print_faults(std::cout, r.log, faults, recovery, system.output_matrix());
-    EXPECT_TRUE(n.completed);
-    EXPECT_EQ(n.steps, steps);
-    EXPECT_EQ(n.nan_inputs, 0);
-    EXPECT_EQ(n.bound_violations, 0);
-    EXPECT_EQ(n.applied_bound_violations, 0);
-    EXPECT_EQ(n.crashes, 0);
-    EXPECT_EQ(n.faults_not_reported, 0);
-    EXPECT_EQ(n.not_recovered, 0);
+    fault::expect_clean(n, steps);
+  };
+  // LPV-EM-acc under `kinds` placed at seeded random steps. The jump: every joint to 3 rad,
+  // beyond the shoulder's and elbow's limits (the data stay within 0.75 of them).
+  const auto expect_lpv_survives = [&](Index steps, std::vector<Kind> kinds,
+                                       const std::string& title) {
+    const std::vector<Fault> faults =
+        fault::random_schedule(kSeed, kFirstFault, steps, std::move(kinds), 3, kGap);
+    LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
+    LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
+    fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
+                                    s.input_probability, 3.0, faults, &moment_fault);
+    expect_survives(steps, faults, std::ref(faulty), title);
     EXPECT_EQ(faulty.tightened_violations, 0);
   };
   std::vector<Kind> kinds;
   for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
                  Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
     kinds.insert(kinds.end(), 3, k);
-  expect_survives(s.steps, kinds, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7");
-  // GP moments that come back indefinite, in a loop of its own (the schedule above stays).
-  expect_survives(150, std::vector<Kind>(3, Kind::gp_not_psd),
-                  "QArm, LPV-EM-acc, indefinite GP moments, seed 7");
+  expect_lpv_survives(s.steps, kinds, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7");
+  // The kinds below run in loops of their own, so that the schedule above stays as it is.
+  expect_lpv_survives(150, std::vector<Kind>(3, Kind::gp_not_psd),
+                      "QArm, LPV-EM-acc, indefinite GP moments, seed 7");
+
+  // NL-Taylor (Ipopt, the example's settings; about 0.5 s per step): Ipopt stopped after one
+  // iteration, failing and indefinite GP moments, a NaN state.
+  const NmpcSettings nl = nmpc_settings(s);
+  NmpcSettings one = nl;
+  one.max_iterations = 1;
+  NmpcController main(problem, nl), stopped(problem, one);
+  const Index nmpc_steps = 100;
+  const std::vector<Fault> faults = fault::random_schedule(
+      kSeed, kFirstFault, nmpc_steps,
+      {Kind::ipopt_failure, Kind::gp_failure, Kind::gp_not_psd}, 2, kGap);
+  fault::NmpcFaultController faulty(main, stopped, faults, &moment_fault);
+  expect_survives(nmpc_steps, faults, std::ref(faulty), "QArm, NL-Taylor (Ipopt), seed 7");
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "common/fault_expectations.hpp"
 #include "common/fault_injection.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
@@ -21,6 +22,7 @@ namespace {
 
 using fault::Fault;
 using fault::Kind;
+using fault::expect_clean;
 using fault::must_fail;
 
 constexpr std::uint32_t kSeed = 7;
@@ -70,15 +72,18 @@ ClosedLoopResult run(const VdpSetup& s, const Controller& c, Index steps) {
       reference_at(0.0), loop);
 }
 
-void expect_clean(const fault::Counts& n, Index steps) {
-  EXPECT_TRUE(n.completed);
-  EXPECT_EQ(n.steps, steps);
-  EXPECT_EQ(n.nan_inputs, 0);
-  EXPECT_EQ(n.bound_violations, 0);
-  EXPECT_EQ(n.applied_bound_violations, 0);
-  EXPECT_EQ(n.crashes, 0);
-  EXPECT_EQ(n.faults_not_reported, 0);
-  EXPECT_EQ(n.not_recovered, 0);
+// `controller` in a loop of `steps` under `faults`: the counts, printed and checked.
+void expect_survives(const VdpSetup& s, Index steps, const std::vector<Fault>& faults,
+                     const Controller& controller, const std::string& title) {
+  std::vector<fault::StepAudit> audit;
+  const ClosedLoopResult r = run(s, fault::audited(controller, s.lower(), s.upper(), audit), steps);
+  std::vector<Index> recovery;
+  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
+                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
+  fault::print(std::cout, title, n);
+  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
+  expect_clean(n, steps);
+  EXPECT_EQ(n.fallbacks, n.fallbacks_on_fault_steps);
 }
 
 // The model the earlier gp_failure fault was made of (signal std 2e154: σg² overflows) was
@@ -162,16 +167,7 @@ void expect_lpv_em_survives(Index steps, std::vector<Kind> kinds, const std::str
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
   fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
                                   &moment_fault);
-  std::vector<fault::StepAudit> audit;
-  const ClosedLoopResult r =
-      run(s, fault::audited(std::ref(faulty), s.lower(), s.upper(), audit), steps);
-  std::vector<Index> recovery;
-  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
-                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
-  fault::print(std::cout, title, n);
-  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
-  expect_clean(n, steps);
-  EXPECT_EQ(n.fallbacks, n.fallbacks_on_fault_steps);
+  expect_survives(s, steps, faults, std::ref(faulty), title);
   EXPECT_EQ(faulty.tightened_violations, 0);
 }
 
@@ -233,27 +229,8 @@ void expect_nl_em_survives(VdpSetup& s, Index steps, std::vector<Kind> kinds,
   s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
 
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 10, steps, kinds, 2, kGap);
-  NmpcController* previous = &main;
-  MatrixXd last_plan;
-  const Controller faulty = [&](Index k, const VectorXd& x, const MatrixXd& w) {
-    const Fault* f = fault::active_fault(faults, k);
-    NmpcController* c = f && f->kind == Kind::ipopt_failure ? &stopped : &main;
-    const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
-    moment_fault.active = gp_fault ? &f->kind : nullptr;
-    if (c != previous && last_plan.size()) c->set_initial_plan(fault::shifted(last_plan));
-    const NmpcResult r = c->solve(fault::measured(f, k, x), w);
-    previous = c;
-    last_plan = r.plan;
-    return controller_output(r);
-  };
-  std::vector<fault::StepAudit> audit;
-  const ClosedLoopResult r = run(s, fault::audited(faulty, s.lower(), s.upper(), audit), steps);
-  std::vector<Index> recovery;
-  const fault::Counts n = fault::count(r.log, audit, faults, s.lower(), s.upper(), MatrixXd(),
-                                       kErrorBound, kRecoveryWindow, must_fail, &recovery);
-  fault::print(std::cout, title, n);
-  fault::print_faults(std::cout, r.log, faults, recovery, MatrixXd());
-  expect_clean(n, steps);
+  fault::NmpcFaultController faulty(main, stopped, faults, &moment_fault);
+  expect_survives(s, steps, faults, std::ref(faulty), title);
   s.system.set_moment_fault_hook(nullptr);
 }
 
