@@ -37,10 +37,12 @@ struct GpMpcNlp::StageDerivatives {
   explicit StageDerivatives(const GpSystem& system) : mean_block(system) {}
   StageDifferentiator<Jet> mean_block;  // (μx, μu): nx + nu ≤ kMaxJetVariables
   // vech Σx, exact moments: the smallest AD scalar for nx(nx+1)/2 variables; closed form
-  // (mean equivalence, Taylor): none.
+  // (mean equivalence, Taylor): none. The alternatives are in CovarianceDerivatives' order.
   std::variant<std::monostate, StageDifferentiator<Jet>, StageDifferentiator<WideJet>,
                StageDifferentiator<AutoDiff>>
       cov_block;
+  static_assert(std::variant_size_v<decltype(cov_block)> ==
+                std::size_t(CovarianceDerivatives::autodiff) + 1);
 };
 
 GpMpcNlp::GpMpcNlp(const MpcProblem& problem, MomentMethod method)
@@ -56,7 +58,6 @@ GpMpcNlp::GpMpcNlp(const MpcProblem& problem, MomentMethod method)
   ns_ = nx_ + nsig_;
   auto& cov_block = stage_derivatives_->cov_block;
   if (method != MomentMethod::exact) {
-    covariance_derivatives_ = CovarianceDerivatives::closed_form;
     const Index nw = nx_ + nu_;
     transform_.setZero(nw, nx_);
     transform_.topRows(nx_).setIdentity();
@@ -64,13 +65,10 @@ GpMpcNlp::GpMpcNlp(const MpcProblem& problem, MomentMethod method)
     covariance_map_.setZero(nx_, nx_);
     map_w_.setZero(nx_, nw);
   } else if (nsig_ <= kMaxJetVariables) {
-    covariance_derivatives_ = CovarianceDerivatives::jet;
     cov_block.emplace<StageDifferentiator<Jet>>(sys);
   } else if (nsig_ <= kMaxWideJetVariables) {
-    covariance_derivatives_ = CovarianceDerivatives::wide_jet;
     cov_block.emplace<StageDifferentiator<WideJet>>(sys);
   } else {
-    covariance_derivatives_ = CovarianceDerivatives::autodiff;
     cov_block.emplace<StageDifferentiator<AutoDiff>>(sys);
   }
   trajectory_ = propagator_.make_trajectory();
@@ -86,6 +84,10 @@ GpMpcNlp::GpMpcNlp(const MpcProblem& problem, MomentMethod method)
 GpMpcNlp::~GpMpcNlp() = default;
 GpMpcNlp::GpMpcNlp(GpMpcNlp&&) noexcept = default;
 GpMpcNlp& GpMpcNlp::operator=(GpMpcNlp&&) noexcept = default;
+
+CovarianceDerivatives GpMpcNlp::covariance_derivatives() const {
+  return CovarianceDerivatives(stage_derivatives_->cov_block.index());
+}
 
 void GpMpcNlp::set_data(const Eigen::Ref<const VectorXd>& x0,
                         const Eigen::Ref<const MatrixXd>& reference) {

@@ -53,7 +53,7 @@ class GpMpcNlp {
   /// The variables of one stage map, nx + nx(nx+1)/2 + nu.
   Index stage_variables() const { return ns_ + nu_; }
   /// How the stage derivatives with respect to vech Σx are computed (see the class comment).
-  CovarianceDerivatives covariance_derivatives() const { return covariance_derivatives_; }
+  CovarianceDerivatives covariance_derivatives() const;
   Index num_constraints() const { return np_ * (state_rows_ + input_rows_); }
   MomentMethod method() const { return method_; }
   const MpcProblem& problem() const { return *problem_; }
@@ -107,7 +107,6 @@ class GpMpcNlp {
 
   const MpcProblem* problem_;
   MomentMethod method_;
-  CovarianceDerivatives covariance_derivatives_ = CovarianceDerivatives::closed_form;
   Propagator propagator_;
   Index nx_ = 0, nu_ = 0, np_ = 0, nsig_ = 0, ns_ = 0, state_rows_ = 0, input_rows_ = 0;
   Trajectory trajectory_;
