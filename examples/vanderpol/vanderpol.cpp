@@ -121,6 +121,15 @@ LpvSettings lpv_settings(const Settings& s, const std::string& name) {
   return l;
 }
 
+NmpcSettings nmpc_settings(const Settings& s, const std::string& name) {
+  NmpcSettings nl;
+  nl.method = name == "NL-EM" ? MomentMethod::exact : MomentMethod::taylor;
+  // Without trace terms and constraints the cost is a least-squares tracking cost, where the
+  // Gauss–Newton Hessian converges in a few iterations and L-BFGS crawls (Q = 10⁴ I).
+  if (!s.variance_cost) nl.hessian = NmpcHessian::gauss_newton;
+  return nl;
+}
+
 ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
                              const Settings& settings, const ProgressCallback& progress) {
   ControllerRun run;
@@ -132,12 +141,7 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
     LpvMpc lpv(problem, lpv_options, std::make_unique<qp::RiccatiSolver>());
     run.result = run_loop(make_controller(lpv), settings, progress);
   } else if (name == "NL-EM" || name == "NL-Taylor") {
-    NmpcSettings nl;
-    nl.method = name == "NL-EM" ? MomentMethod::exact : MomentMethod::taylor;
-    // Without trace terms and constraints the cost is a least-squares tracking cost, where the
-    // Gauss–Newton Hessian converges in a few iterations and L-BFGS crawls (Q = 10⁴ I).
-    if (!settings.variance_cost) nl.hessian = NmpcHessian::gauss_newton;
-    NmpcController nmpc(problem, nl);
+    NmpcController nmpc(problem, nmpc_settings(settings, name));
     run.result = run_loop(make_controller(nmpc), settings, progress);
   } else {
     throw std::invalid_argument("unknown controller '" + name +

@@ -24,6 +24,7 @@
 #include "common/report.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/mpc/problem.hpp"
 #include "gpmpc/sim/plant.hpp"
 
@@ -80,6 +81,9 @@ MpcProblem make_problem(const GpSystem& system, const Settings& settings);
 
 /// Algorithm 1's settings of the LPV controller `name` ("LPV-EM", "LPV-Taylor", "LPV-EM-14").
 LpvSettings lpv_settings(const Settings& settings, const std::string& name);
+
+/// Ipopt's settings of the NMPC controller `name` ("NL-EM", "NL-Taylor").
+NmpcSettings nmpc_settings(const Settings& settings, const std::string& name);
 
 /// The controllers this example compares, in the order they are run and reported.
 /// LPV-EM (Algorithm 1 with the exact mean's gradient in A(p)), NL-EM, NL-Taylor, LPV-Taylor,

@@ -219,9 +219,7 @@ TEST(VanDerPolFaults, LpvEmSurvivesAHugeFiniteState) {
 // stopped after one iteration, NaN/Inf states, GP moment faults (the system's hook).
 void expect_nl_em_survives(VdpSetup& s, Index steps, std::vector<Kind> kinds,
                            const std::string& title) {
-  NmpcSettings nl;  // as the example's NL-EM (vanderpol.cpp): Gauss–Newton without trace terms
-  nl.method = MomentMethod::exact;
-  nl.hessian = NmpcHessian::gauss_newton;
+  const NmpcSettings nl = nmpc_settings(s.settings, "NL-EM");
   NmpcSettings one = nl;
   one.max_iterations = 1;
   NmpcController main(s.problem, nl), stopped(s.problem, one);
