@@ -110,8 +110,7 @@ struct VanDerPolProblem {
 /// Runs state.iterations() closed-loop steps of LPV-EM from x0 and reports the per-step
 /// means: total, QP and simulation time, iterations, and the per-iteration QP/simulation time.
 template <typename P>
-void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings,
-                       VectorXd x) {
+void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings, VectorXd x) {
   LpvMpc lpv(p.problem, settings);
   const GpSystem& sys = p.system;
   const Index np = p.problem.horizon(), ny = sys.output_dim();
@@ -138,7 +137,8 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
     ++k;
   }
   if (failures > 0) {
-    const std::string message = std::to_string(failures) + " failed LPV-EM steps, first at " + first_failure;
+    const std::string message =
+        std::to_string(failures) + " failed LPV-EM steps, first at " + first_failure;
     state.SkipWithError(message.c_str());
   }
   const double n = double(steps);
@@ -199,7 +199,10 @@ void BM_QarmNlpEvaluate(benchmark::State& state) {
     benchmark::DoNotOptimize(cost);
   }
 }
-BENCHMARK(BM_QarmNlpEvaluate)->Args({0, 0})->Args({1, 0})->Args({1, 1})
+BENCHMARK(BM_QarmNlpEvaluate)
+    ->Args({0, 0})
+    ->Args({1, 0})
+    ->Args({1, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -22,8 +22,8 @@ using bench::vanderpol_variants;
 /// warm-started from the previous solve's active set or cold. Counters: mean iterations and
 /// mean size of the optimal active set.
 template <class SolverT>
-void update_and_solve(benchmark::State& state, const std::vector<StageQp>& variants,
-                      Change what, bool warm) {
+void update_and_solve(benchmark::State& state, const std::vector<StageQp>& variants, Change what,
+                      bool warm) {
   SolverT solver;
   solver.setup(variants[0]);
   if (solver.solve() != Status::optimal) throw std::runtime_error("benchmark QP not solved");
@@ -73,20 +73,36 @@ void BM_VanDerPolFullUpdateAndSolve(benchmark::State& state) {
 
 // Dense then sparse per benchmark, so the output reads as a side-by-side table.
 BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_QarmWarmStartedUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_QarmColdUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_VanDerPolFullUpdateAndSolve, CondensingSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_VanDerPolFullUpdateAndSolve, RiccatiSolver)
-    ->Arg(50)->Arg(200)->Unit(benchmark::kMicrosecond);
+    ->Arg(50)
+    ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

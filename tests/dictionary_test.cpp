@@ -1,10 +1,10 @@
 // Sparse dictionary by greedy maximum posterior variance (§5.1.3).
+#include "gpmpc/gp/dictionary.hpp"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <random>
-
-#include "gpmpc/gp/dictionary.hpp"
 
 namespace gpmpc {
 namespace {

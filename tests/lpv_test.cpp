@@ -38,7 +38,8 @@ TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {
 
 TEST(LpvMpc, ActiveInputBoundsMatchTheIpoptReference) {
   LinearCase c;
-  c.problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  c.problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
   LpvMpc lpv(c.problem);
   const LpvResult& r = lpv.step(c.x0, c.reference);
   ASSERT_EQ(r.status, LpvStatus::converged);
@@ -123,8 +124,8 @@ TEST(LpvMpc, CostGapToNlEmIsRecorded) {
   RecordProperty("lpv_em_cost", std::to_string(lpv_cost));
   RecordProperty("nl_em_cost", std::to_string(nl.cost));
   RecordProperty("relative_gap", std::to_string(gap));
-  std::cout << "cost (20): LPV-EM " << lpv_cost << ", NL-EM " << nl.cost << ", relative gap "
-            << gap << "\n";
+  std::cout << "cost (20): LPV-EM " << lpv_cost << ", NL-EM " << nl.cost << ", relative gap " << gap
+            << "\n";
   // The LPV fixed point need not be a KKT point of (22), but it is a good plan: well below
   // the zero plan's cost.
   double zero_cost = 0;
@@ -147,8 +148,10 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
   system.set_feedback_gain((MatrixXd(1, 2) << 0.5, 0.8).finished());
   MpcProblem problem(system, 20);
   problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
-  problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)), 0.95);
-  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
+  problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)),
+                                0.95);
+  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)),
+                                0.9);
   LpvMpc lpv(problem);
   MatrixXd reference = MatrixXd::Zero(2, 20);
   reference.row(0).setConstant(0.5);
@@ -165,9 +168,11 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
 
 TEST(LpvMpc, FailuresKeepTheInputFiniteAndInsideTheBox) {
   LinearCase c;
-  c.problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  c.problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
   // A state box the tightened QP cannot meet from x0 = (1, −0.5) in one step: infeasible.
-  c.problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9);
+  c.problem.set_state_constraints(
+      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9);
   LpvMpc lpv(c.problem);
   const LpvResult& r = lpv.step(c.x0, c.reference);
   EXPECT_EQ(r.status, LpvStatus::qp_failed);

@@ -1,7 +1,5 @@
 // Tests of MomentEvaluator (method.md §3, eq. (9)–(10)) against independent references:
 // Monte Carlo sampling of w and of the GP posterior, finite differences, closed-form limits.
-#include "gpmpc/moments/evaluator.hpp"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
@@ -19,9 +17,9 @@
 #include <utility>
 #include <vector>
 
+#include "gpmpc/moments/evaluator.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/random_models.hpp"
-
 
 namespace gpmpc {
 namespace {
@@ -76,9 +74,9 @@ Samples sample_moments(const GpModel& model, const VectorXd& mu, const MatrixXd&
       VectorXd var = VectorXd::Constant(nb, h.signal_variance());
       if (o.size() > 0) {
         const VectorXd inv_ell = h.lengthscales.cwiseInverse();
-        const MatrixXd ws = inv_ell.asDiagonal() * w;                            // D × nb
-        const MatrixXd xs = inv_ell.asDiagonal() * o.inputs().transpose();       // D × N
-        MatrixXd k = -2.0 * xs.transpose() * ws;                                  // N × nb
+        const MatrixXd ws = inv_ell.asDiagonal() * w;                       // D × nb
+        const MatrixXd xs = inv_ell.asDiagonal() * o.inputs().transpose();  // D × N
+        MatrixXd k = -2.0 * xs.transpose() * ws;                            // N × nb
         k.colwise() += xs.colwise().squaredNorm().transpose();
         k.rowwise() += ws.colwise().squaredNorm();
         k = (h.signal_variance() * (-0.5 * k.array()).exp()).matrix();
@@ -88,7 +86,8 @@ Samples sample_moments(const GpModel& model, const VectorXd& mu, const MatrixXd&
         var = var.cwiseMax(0.0);
       }
       if (noise == Noise::include) var.array() += h.noise_variance();
-      s.z.col(i).segment(b0, nb) = mean.array() + var.array().sqrt() * xi.row(i).transpose().array();
+      s.z.col(i).segment(b0, nb) =
+          mean.array() + var.array().sqrt() * xi.row(i).transpose().array();
     }
   }
   return s;
@@ -108,8 +107,8 @@ int count_monte_carlo_mismatches(const Samples& s, const Moments& m, bool report
     if (std::abs(estimate - value) <= 5 * se) return;
     ++bad;
     if (report)
-      ADD_FAILURE() << what << "(" << r << "," << c << "): evaluator " << value
-                    << ", Monte Carlo " << estimate << " ± " << se << " (5σ = " << 5 * se << ")";
+      ADD_FAILURE() << what << "(" << r << "," << c << "): evaluator " << value << ", Monte Carlo "
+                    << estimate << " ± " << se << " (5σ = " << 5 * se << ")";
   };
   for (Index i = 0; i < nz; ++i) {
     const double sd = std::sqrt(zc.col(i).squaredNorm() / (n - 1));
@@ -170,12 +169,12 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         MonteCarloCase{"D1_one_output", 1, {15}, 1, 0.6, Noise::exclude, 11, true},
         MonteCarloCase{"D3_two_outputs", 3, {25, 8}, 3, 0.4, Noise::exclude, 12, true},
-        MonteCarloCase{"D3_feedback_with_prior_output", 3, {20, 0, 6}, 2, 0.4, Noise::include, 13,
-                       false},
-        MonteCarloCase{"D10_three_outputs_feedback", 10, {40, 12, 25}, 6, 0.3, Noise::include, 14,
-                       false},
-        MonteCarloCase{"D10_three_outputs_full_rank", 10, {30, 5, 18}, 10, 0.3, Noise::exclude,
-                       15, false}),
+        MonteCarloCase{
+            "D3_feedback_with_prior_output", 3, {20, 0, 6}, 2, 0.4, Noise::include, 13, false},
+        MonteCarloCase{
+            "D10_three_outputs_feedback", 10, {40, 12, 25}, 6, 0.3, Noise::include, 14, false},
+        MonteCarloCase{
+            "D10_three_outputs_full_rank", 10, {30, 5, 18}, 10, 0.3, Noise::exclude, 15, false}),
     [](const ::testing::TestParamInfo<MonteCarloCase>& info) { return info.param.name; });
 
 // ---------------------------------------------------------------------------------------------
@@ -238,7 +237,8 @@ TEST(TaylorMoments, JacobianMatchesFiniteDifferences) {
     jt_fd.row(d) = ((mu_up - mu_down) / (2 * h)).transpose();
   }
   MomentEvaluator ev(model);
-  const Moments identity = evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
+  const Moments identity =
+      evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
   EXPECT_EIGEN_NEAR(identity.cross_cov, jt_fd, 1e-8);
 
   const MatrixXd cov = random_feedback_covariance(rng, 3, 2, 0.4);
@@ -377,9 +377,9 @@ TEST(MomentEvaluator, WrongSizesThrowNamingTheSizes) {
   }
   EXPECT_THROW(ev.evaluate(MomentMethod::taylor, VectorXd::Zero(3), MatrixXd::Identity(3, 2), out),
                std::invalid_argument);
-  EXPECT_THROW(ev.evaluate(MomentMethod::mean_equivalent, VectorXd::Zero(3),
-                           MatrixXd::Identity(4, 4), out),
-               std::invalid_argument);
+  EXPECT_THROW(
+      ev.evaluate(MomentMethod::mean_equivalent, VectorXd::Zero(3), MatrixXd::Identity(4, 4), out),
+      std::invalid_argument);
   EXPECT_THROW(MomentEvaluator{GpModel{}}, std::invalid_argument);
 }
 
@@ -388,8 +388,9 @@ TEST(MomentEvaluator, ResizesAForeignResult) {
   const GpModel model = random_gp_model(rng, 3, {8, 3});
   MomentEvaluator ev(model);
   Moments out;  // empty
-  ASSERT_EQ(ev.evaluate(MomentMethod::exact, VectorXd::Zero(3), 0.1 * MatrixXd::Identity(3, 3), out),
-            MomentStatus::success);
+  ASSERT_EQ(
+      ev.evaluate(MomentMethod::exact, VectorXd::Zero(3), 0.1 * MatrixXd::Identity(3, 3), out),
+      MomentStatus::success);
   EXPECT_EQ(out.mean.size(), 2);
   EXPECT_EQ(out.cov.rows(), 2);
   EXPECT_EQ(out.cross_cov.rows(), 3);
@@ -438,7 +439,8 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
                                ? random_feedback_covariance(rng, dim / 2, dim - dim / 2, scale)
                                : random_covariance(rng, dim, rank_dist(rng), scale);
       const VectorXd mu = random_vector(rng, dim, 1.5);
-      for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+      for (MomentMethod m :
+           {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
         ASSERT_EQ(ev.evaluate(m, mu, cov, out), MomentStatus::success);
         ASSERT_TRUE(out.cov.allFinite());
         EXPECT_EQ(out.cov, out.cov.transpose());
@@ -446,7 +448,8 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
         // After a projection, V·max(Λ, 0)·Vᵀ is PSD up to the rounding of that one product.
         const double norm = out.cov.cwiseAbs().rowwise().sum().maxCoeff();
         const double lmin = min_eigenvalue(out.cov);
-        EXPECT_GE(lmin, -8.0 * 3 * kEps * norm) << "trial " << trial << " method " << static_cast<int>(m);
+        EXPECT_GE(lmin, -8.0 * 3 * kEps * norm)
+            << "trial " << trial << " method " << static_cast<int>(m);
         if (m == MomentMethod::exact && std::abs(lmin) <= 8.0 * 3 * kEps * norm) ++singular;
       }
     }
@@ -469,14 +472,15 @@ struct EdgeModel {
   std::function<GpModel(std::mt19937_64&)> make;
 };
 
-GpOutput edge_output(std::mt19937_64& rng, Index dim, Index n, double lengthscale,
-                     double noise_std, bool duplicate) {
+GpOutput edge_output(std::mt19937_64& rng, Index dim, Index n, double lengthscale, double noise_std,
+                     bool duplicate) {
   RowMatrixX<double> inputs(duplicate ? 2 * n : n, dim);
   for (Index t = 0; t < n; ++t) {
     inputs.row(t) = random_vector(rng, dim, 1.5).transpose();
     if (duplicate) inputs.row(n + t) = inputs.row(t);
   }
-  VectorXd targets = (inputs.col(0).array() * 2).sin().matrix() + 0.1 * random_vector(rng, inputs.rows(), 1.0);
+  VectorXd targets =
+      (inputs.col(0).array() * 2).sin().matrix() + 0.1 * random_vector(rng, inputs.rows(), 1.0);
   SeArdHyperparameters h;
   h.signal_std = 1.2;
   h.lengthscales = VectorXd::Constant(dim, lengthscale);
@@ -487,7 +491,8 @@ GpOutput edge_output(std::mt19937_64& rng, Index dim, Index n, double lengthscal
 std::vector<EdgeModel> edge_models() {
   auto three = [](double ell, double noise, bool dup, Index n) {
     return [=](std::mt19937_64& rng) {
-      return GpModel({edge_output(rng, 3, n, ell, noise, dup), edge_output(rng, 3, n / 2 + 1, ell, noise, dup),
+      return GpModel({edge_output(rng, 3, n, ell, noise, dup),
+                      edge_output(rng, 3, n / 2 + 1, ell, noise, dup),
                       edge_output(rng, 3, 1, ell, noise, false)});
     };
   };
@@ -497,15 +502,18 @@ std::vector<EdgeModel> edge_models() {
           {"lengthscales 1e-6", three(1e-6, 0.1, false, 12)},
           {"one-point dictionary", three(1.0, 0.1, false, 1)},
           {"small D, duplicated, noise 1e-4", [](std::mt19937_64& rng) {
-             return GpModel({edge_output(rng, 1, 20, 0.5, 1e-4, true), edge_output(rng, 1, 3, 0.5, 1e-4, false)});
+             return GpModel({edge_output(rng, 1, 20, 0.5, 1e-4, true),
+                             edge_output(rng, 1, 3, 0.5, 1e-4, false)});
            }}};
 }
 
 std::vector<MatrixXd> edge_covariances(std::mt19937_64& rng, Index dim) {
-  const MatrixXd rot = Eigen::HouseholderQR<MatrixXd>(test::random_normal_matrix(rng, dim, dim)).householderQ();
+  const MatrixXd rot =
+      Eigen::HouseholderQR<MatrixXd>(test::random_normal_matrix(rng, dim, dim)).householderQ();
   std::vector<MatrixXd> covs;
   VectorXd spread(dim);  // log-spaced from 1e-14 to 1e2
-  for (Index d = 0; d < dim; ++d) spread[d] = std::pow(10.0, -14.0 + 16.0 * d / std::max<Index>(1, dim - 1));
+  for (Index d = 0; d < dim; ++d)
+    spread[d] = std::pow(10.0, -14.0 + 16.0 * d / std::max<Index>(1, dim - 1));
   covs.push_back(rot * spread.asDiagonal() * rot.transpose());
   covs.push_back(1e-14 * MatrixXd::Identity(dim, dim));
   covs.push_back(1e2 * MatrixXd::Identity(dim, dim));
@@ -525,7 +533,8 @@ TEST(MomentEvaluator, EdgeCaseModelsAndCovariancesGiveFinitePsdMomentsOrAStatus)
       model = em.make(rng);
     } catch (const std::invalid_argument& e) {
       ++refused_models;
-      EXPECT_NE(std::string(e.what()).find("Gram"), std::string::npos) << em.name << ": " << e.what();
+      EXPECT_NE(std::string(e.what()).find("Gram"), std::string::npos)
+          << em.name << ": " << e.what();
       continue;
     }
     const Index dim = model.input_dim(), nz = model.output_dim();
@@ -534,12 +543,15 @@ TEST(MomentEvaluator, EdgeCaseModelsAndCovariancesGiveFinitePsdMomentsOrAStatus)
     for (const MatrixXd& cov : edge_covariances(rng, dim)) {
       for (const double mean_scale : {0.0, 1.0, 1e3}) {
         const VectorXd mu = random_vector(rng, dim, 1.0) * mean_scale;
-        for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+        for (MomentMethod m :
+             {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
           const MomentStatus st = ev.evaluate(m, mu, cov, out);
-          const std::string where = std::string(em.name) + ", method " + std::to_string(static_cast<int>(m));
+          const std::string where =
+              std::string(em.name) + ", method " + std::to_string(static_cast<int>(m));
           if (st != MomentStatus::success) {
             ++statuses;
-            EXPECT_TRUE(out.mean.isZero(0) && out.cov.isZero(0) && out.cross_cov.isZero(0)) << where;
+            EXPECT_TRUE(out.mean.isZero(0) && out.cov.isZero(0) && out.cross_cov.isZero(0))
+                << where;
             continue;
           }
           ++successes;
@@ -584,8 +596,8 @@ TEST(PsdProjector, MatchesEigenDecompositionReference) {
       a = (0.5 * (a + a.transpose())).eval();
       if (trial % 5 == 0) a = random_covariance(rng, n, n - 1, 1.0);  // singular PSD
       const Eigen::SelfAdjointEigenSolver<MatrixXd> es(a);
-      const MatrixXd expected =
-          es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
+      const MatrixXd expected = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() *
+                                es.eigenvectors().transpose();
       const bool indefinite = es.eigenvalues()[0] < -1e-12;
       MatrixXd b = a;
       const bool changed = proj.project(b);
@@ -611,9 +623,11 @@ TEST(MomentEvaluator, NoiseIncludeAddsNoiseVarianceToTheDiagonal) {
   const GpModel model = random_gp_model(rng, 3, {20, 0, 9});
   MomentEvaluator without(model, Noise::exclude), with(model, Noise::include);
   const VectorXd mu = random_vector(rng, 3, 1.0);
-  for (const MatrixXd& cov : {random_covariance(rng, 3, 3, 0.4), random_feedback_covariance(rng, 2, 1, 0.4),
-                              MatrixXd(MatrixXd::Zero(3, 3))})
-    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+  for (const MatrixXd& cov :
+       {random_covariance(rng, 3, 3, 0.4), random_feedback_covariance(rng, 2, 1, 0.4),
+        MatrixXd(MatrixXd::Zero(3, 3))})
+    for (MomentMethod m :
+         {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
       const Moments a = evaluate_or_fail(without, m, mu, cov);
       const Moments b = evaluate_or_fail(with, m, mu, cov);
       EXPECT_EQ(a.mean, b.mean);
@@ -637,7 +651,8 @@ TEST(MomentEvaluator, EmptyDictionaryIsThePrior) {
   MomentEvaluator ev(model);
   const VectorXd mu = random_vector(rng, 3, 1.0);
   const MatrixXd cov = random_covariance(rng, 3, 3, 0.5);
-  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+  for (MomentMethod m :
+       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
     const Moments r = evaluate_or_fail(ev, m, mu, cov);
     for (Index i : {0, 2}) {
       EXPECT_EQ(r.mean[i], 0.0);
@@ -681,10 +696,11 @@ TEST(MomentEvaluator, CrossGainReproducesCrossCovariance) {
   const GpModel model = random_gp_model(rng, dim, {18, 0, 7});
   MomentEvaluator ev(model);
   const VectorXd mu = random_vector(rng, dim, 1.0);
-  for (const MatrixXd& cov : {random_covariance(rng, dim, dim, 0.5),
-                              random_feedback_covariance(rng, 2, 2, 0.5),
-                              random_covariance(rng, dim, 1, 0.5)})
-    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+  for (const MatrixXd& cov :
+       {random_covariance(rng, dim, dim, 0.5), random_feedback_covariance(rng, 2, 2, 0.5),
+        random_covariance(rng, dim, 1, 0.5)})
+    for (MomentMethod m :
+         {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
       const Moments r = evaluate_or_fail(ev, m, mu, cov);
       EXPECT_EIGEN_NEAR(r.cross_cov, cov * r.cross_gain,
                         1e-14 * (1 + cov.norm() * r.cross_gain.norm()));
@@ -692,7 +708,8 @@ TEST(MomentEvaluator, CrossGainReproducesCrossCovariance) {
         EXPECT_TRUE(r.cross_gain.isZero(0));
       }
     }
-  const Moments taylor = evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
+  const Moments taylor =
+      evaluate_or_fail(ev, MomentMethod::taylor, mu, MatrixXd::Identity(dim, dim));
   const MatrixXd jt = taylor.cross_cov;  // = Jᵀ (Σw = I), itself checked against FD above
   EXPECT_EIGEN_NEAR(taylor.cross_gain, jt, 1e-15);
   const Moments at_zero = evaluate_or_fail(ev, MomentMethod::exact, mu, MatrixXd::Zero(dim, dim));
@@ -721,7 +738,8 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
   MatrixXd bad = full;
   bad(0, 1) += 1.0;
   for (const MatrixXd* cov : std::initializer_list<const MatrixXd*>{&full, &feedback, &zero, &bad})
-    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+    for (MomentMethod m :
+         {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
       ev.evaluate(m, mu, *cov, out);  // warm-up (lazily initialised statics such as cache sizes)
       MomentStatus s = MomentStatus::success;
       const long n = test::allocations_during([&] { s = ev.evaluate(m, mu, *cov, out); });
@@ -795,7 +813,8 @@ TEST(ExactMoments, SmallDimensionPathMatchesThePanelPath) {
         const double weights =
             i == j ? (o.gram_inverse() - o.beta() * o.beta().transpose()).lpNorm<1>()
                    : beta_l1(i) * beta_l1(j);
-        EXPECT_NEAR(r.cov(i, j).value(), value.cov(i, j), 100 * kEps * sigma2(i) * sigma2(j) * weights)
+        EXPECT_NEAR(r.cov(i, j).value(), value.cov(i, j),
+                    100 * kEps * sigma2(i) * sigma2(j) * weights)
             << "D " << dim << " cov " << i << j;
       }
     }
@@ -810,8 +829,7 @@ TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
   std::uniform_real_distribution<double> arg(detail::kExpLowest, detail::kExpHighest);
   std::uniform_real_distribution<double> small(-5.0, 5.0);
   using Kernel = void (*)(double*, const double*, double, Index);
-  std::vector<std::pair<const char*, Kernel>> kernels = {
-      {"dispatch", &detail::exp_of_sum_inplace}};
+  std::vector<std::pair<const char*, Kernel>> kernels = {{"dispatch", &detail::exp_of_sum_inplace}};
 #if GPMPC_X86_EXP
   kernels.push_back({"sse2", &detail::exp_of_sum_sse2<true>});
   if (detail::cpu_has_avx2_fma()) kernels.push_back({"avx2", &detail::exp_of_sum_avx2<true>});
@@ -841,7 +859,8 @@ TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
   }
   double shifted[5] = {0, 1, 2, 3, 4};
   detail::exp_shifted_inplace(shifted, -1.0, 5);
-  for (int i = 0; i < 5; ++i) EXPECT_NEAR(shifted[i], std::exp(i - 1.0), 4 * kEps * std::exp(i - 1.0));
+  for (int i = 0; i < 5; ++i)
+    EXPECT_NEAR(shifted[i], std::exp(i - 1.0), 4 * kEps * std::exp(i - 1.0));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -868,7 +887,8 @@ TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
 
   MomentEvaluator ev(model, Noise::include);
   MomentEvaluatorTpl<AD> ev_ad(model_ad, Noise::include);
-  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+  for (MomentMethod m :
+       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
     MomentsTpl<AD> r = ev_ad.make_result();
     ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
     const Moments value = evaluate_or_fail(ev, m, mu, cov);
@@ -932,7 +952,9 @@ TEST(MomentEvaluator, ChainedPosteriorMatchesAutoDiffThroughTheGp) {
   auto close = [](const AD& got, const AD& want, const std::string& what) {
     EXPECT_NEAR(got.value(), want.value(), 1e-10 * (1 + std::abs(want.value()))) << what;
     // An empty derivative vector is a constant: zeros.
-    auto der = [&](const AD& x, Index k) { return x.derivatives().size() ? x.derivatives()[k] : 0.0; };
+    auto der = [&](const AD& x, Index k) {
+      return x.derivatives().size() ? x.derivatives()[k] : 0.0;
+    };
     const double scale = want.derivatives().size() ? want.derivatives().cwiseAbs().maxCoeff() : 0;
     for (Index k = 0; k < ns; ++k)
       EXPECT_NEAR(der(got, k), der(want, k), 1e-10 * (1 + scale)) << what << " direction " << k;
@@ -996,8 +1018,8 @@ TEST(MomentEvaluator, AutoDiffDerivativeAtZeroCovarianceIsThatOfExactMoments) {
     EXPECT_NEAR(der(r.mean[i]), fd_mean, 1e-6);
     EXPECT_GT(std::abs(fd_mean), 1e-3);  // the shortcut would give 0
     for (Index j = 0; j < 2; ++j)
-      EXPECT_NEAR(der(r.cov(i, j)),
-                  (-3 * f0.cov(i, j) + 4 * f1.cov(i, j) - f2.cov(i, j)) / (2 * h), 1e-6);
+      EXPECT_NEAR(der(r.cov(i, j)), (-3 * f0.cov(i, j) + 4 * f1.cov(i, j) - f2.cov(i, j)) / (2 * h),
+                  1e-6);
   }
 }
 

@@ -1,16 +1,16 @@
 // The NMPC program (22): exact first derivatives (AD + forward sensitivities) against central
 // finite differences, for Taylor and exact moments, on stages that take each AD scalar (Jet,
 // WideJet, AutoDiff).
+#include "gpmpc/mpc/nlp.hpp"
+
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <memory>
 #include <ostream>
 #include <random>
 #include <string>
 
-#include <Eigen/Eigenvalues>
-
-#include "gpmpc/mpc/nlp.hpp"
 #include "support/mpc_setups.hpp"
 
 namespace gpmpc {
@@ -82,7 +82,9 @@ struct WideSetup {
   MpcProblem problem;
 
   WideSetup(Index states, std::uint64_t seed, Index horizon)
-      : nx(states), gp(make_gp(seed)), system(make_system(states, gp, seed)),
+      : nx(states),
+        gp(make_gp(seed)),
+        system(make_system(states, gp, seed)),
         problem(system, horizon) {
     problem.set_weights(MatrixXd::Identity(nx, nx) * 5.0, MatrixXd::Identity(nu, nu) * 0.1);
     MatrixXd sx = MatrixXd::Zero(2, nx);
@@ -144,10 +146,10 @@ TEST_P(NlpWideStageDerivatives, GradientAndJacobianMatchCentralDifferences) {
   WideSetup setup(nx, 21, np);
   GpMpcNlp nlp(setup.problem, GetParam().method);
   ASSERT_GT(nlp.stage_variables(), kMaxJetVariables);
-  const CovarianceDerivatives expected =
-      GetParam().method != MomentMethod::exact ? CovarianceDerivatives::closed_form
-      : nx == 8                                ? CovarianceDerivatives::wide_jet
-                                               : CovarianceDerivatives::autodiff;
+  const CovarianceDerivatives expected = GetParam().method != MomentMethod::exact
+                                             ? CovarianceDerivatives::closed_form
+                                         : nx == 8 ? CovarianceDerivatives::wide_jet
+                                                   : CovarianceDerivatives::autodiff;
   ASSERT_EQ(nlp.covariance_derivatives(), expected);
   std::mt19937_64 rng(8);
   MatrixXd reference(nx, np);
@@ -158,15 +160,15 @@ TEST_P(NlpWideStageDerivatives, GradientAndJacobianMatchCentralDifferences) {
   EXPECT_GT(nlp.trajectory().state_cov.back().trace(), 1e-4);
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Stages, NlpWideStageDerivatives,
-    ::testing::Values(WideCase{8, MomentMethod::taylor}, WideCase{8, MomentMethod::exact},
-                      WideCase{11, MomentMethod::taylor}, WideCase{11, MomentMethod::exact}),
-    [](const ::testing::TestParamInfo<WideCase>& info) {
-      return "nx" + std::to_string(info.param.nx) + "_" +
-             (info.param.method == MomentMethod::taylor ? "taylor" : "exact");
-    });
-
+INSTANTIATE_TEST_SUITE_P(Stages, NlpWideStageDerivatives,
+                         ::testing::Values(WideCase{8, MomentMethod::taylor},
+                                           WideCase{8, MomentMethod::exact},
+                                           WideCase{11, MomentMethod::taylor},
+                                           WideCase{11, MomentMethod::exact}),
+                         [](const ::testing::TestParamInfo<WideCase>& info) {
+                           return "nx" + std::to_string(info.param.nx) + "_" +
+                                  (info.param.method == MomentMethod::taylor ? "taylor" : "exact");
+                         });
 
 TEST(NlpGaussNewton, IsTheExactHessianOfALinearTrackingProblem) {
   // Without GP the mean dynamics are linear in U and the cost (20) is quadratic, so the
@@ -200,7 +202,8 @@ TEST(NlpGaussNewton, IsSymmetricPositiveDefiniteOnTheGpProblem) {
   EXPECT_LT((gn - gn.transpose()).cwiseAbs().maxCoeff(), 1e-12 * gn.cwiseAbs().maxCoeff());
   // ≥ 2R: the input term alone contributes 2R on the diagonal blocks.
   const double r = setup.problem.input_weight()(0, 0);
-  EXPECT_GE(Eigen::SelfAdjointEigenSolver<MatrixXd>(gn).eigenvalues().minCoeff(), 2 * r * (1 - 1e-12));
+  EXPECT_GE(Eigen::SelfAdjointEigenSolver<MatrixXd>(gn).eigenvalues().minCoeff(),
+            2 * r * (1 - 1e-12));
 }
 
 }  // namespace

@@ -1,11 +1,12 @@
 // The Ipopt NMPC reference (22): the LQ solution, KKT conditions with active bounds, the GP
 // problem, warm start, and safe fallbacks on failure or bad input.
+#include "gpmpc/mpc/nmpc.hpp"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 
 #include "gpmpc/mpc/nlp.hpp"
-#include "gpmpc/mpc/nmpc.hpp"
 #include "support/mpc_setups.hpp"
 
 namespace gpmpc {

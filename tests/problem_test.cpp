@@ -1,11 +1,11 @@
 // The GP-MPC problem: Φ⁻¹, chance-constraint tightening (21) against Monte Carlo, cost (20),
 // and setup errors.
+#include "gpmpc/mpc/problem.hpp"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 #include <random>
-
-#include "gpmpc/mpc/problem.hpp"
 
 namespace gpmpc {
 namespace {
@@ -42,9 +42,10 @@ TEST(ChanceConstraint, TightenedPolytopeHoldsWithTheRequestedProbability) {
   VectorXd tightened(4);
   c.tightened_bounds(sigma, tightened);
   for (Index j = 0; j < 4; ++j)
-    EXPECT_NEAR(tightened[j],
-                1.0 - c.factor() * std::sqrt(normals.row(j).dot(sigma * normals.row(j).transpose())),
-                1e-14);
+    EXPECT_NEAR(
+        tightened[j],
+        1.0 - c.factor() * std::sqrt(normals.row(j).dot(sigma * normals.row(j).transpose())),
+        1e-14);
   // μ with Sᵀ_j μ ≤ tightened_j for all rows (the mean of the tightened set's corner region).
   VectorXd mu(3);
   mu << tightened[0], tightened[1], 0.0;
@@ -123,30 +124,31 @@ TEST(MpcProblem, BadSetupIsReportedClearly) {
     }
     return std::string("no exception");
   };
-  EXPECT_NE(message([&] { problem.set_weights(MatrixXd::Identity(2, 2), MatrixXd::Zero(1, 1)); })
-                .find("R is not positive definite"),
+  EXPECT_NE(message([&] {
+              problem.set_weights(MatrixXd::Identity(2, 2), MatrixXd::Zero(1, 1));
+            }).find("R is not positive definite"),
             std::string::npos);
   EXPECT_NE(message([&] {
               problem.set_weights(-MatrixXd::Identity(2, 2), MatrixXd::Identity(1, 1));
             }).find("Q is not positive semi-definite"),
             std::string::npos);
   EXPECT_NE(message([&] {
-              problem.set_weights((MatrixXd(2, 2) << 1, 2, 0, 1).finished(), MatrixXd::Identity(1, 1));
+              problem.set_weights((MatrixXd(2, 2) << 1, 2, 0, 1).finished(),
+                                  MatrixXd::Identity(1, 1));
             }).find("Q is not symmetric"),
             std::string::npos);
-  EXPECT_NE(message([&] { Polytope::box(VectorXd::Constant(1, 2.0), VectorXd::Constant(1, 1.0)); })
-                .find("infeasible"),
+  EXPECT_NE(message([&] {
+              Polytope::box(VectorXd::Constant(1, 2.0), VectorXd::Constant(1, 1.0));
+            }).find("infeasible"),
             std::string::npos);
   EXPECT_NE(message([&] {
-              problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1.0),
-                                                          VectorXd::Constant(1, 1.0)),
-                                            1.0);
+              problem.set_input_constraints(
+                  Polytope::box(VectorXd::Constant(1, -1.0), VectorXd::Constant(1, 1.0)), 1.0);
             }).find("probability"),
             std::string::npos);
   EXPECT_NE(message([&] {
-              problem.set_state_constraints(Polytope::box(VectorXd::Constant(1, -1.0),
-                                                          VectorXd::Constant(1, 1.0)),
-                                            0.9);
+              problem.set_state_constraints(
+                  Polytope::box(VectorXd::Constant(1, -1.0), VectorXd::Constant(1, 1.0)), 0.9);
             }).find("state constraints: normals have 1 columns, expected 2"),
             std::string::npos);
   MatrixXd reference = MatrixXd::Zero(2, 5);

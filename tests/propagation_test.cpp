@@ -1,12 +1,13 @@
 // Mean–variance propagation (12): Monte Carlo, the textbook linear recursion, AD Jacobians,
 // statuses and setup errors.
+#include "gpmpc/model/propagation.hpp"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <random>
 
-#include "gpmpc/model/propagation.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
@@ -19,15 +20,16 @@ using namespace gpmpc::test;
 struct LinearModel {
   MatrixXd a, b;
   NominalDynamics dynamics() const {
-    return NominalDynamics(a.rows(), b.cols(), [a = a, b = b](const auto& x, const auto& u, auto& xn) {
-      using S = typename std::decay_t<decltype(x)>::Scalar;
-      for (Index r = 0; r < a.rows(); ++r) {
-        S v(0);
-        for (Index c = 0; c < a.cols(); ++c) v += a(r, c) * x[c];
-        for (Index c = 0; c < b.cols(); ++c) v += b(r, c) * u[c];
-        xn[r] = v;
-      }
-    });
+    return NominalDynamics(a.rows(), b.cols(),
+                           [a = a, b = b](const auto& x, const auto& u, auto& xn) {
+                             using S = typename std::decay_t<decltype(x)>::Scalar;
+                             for (Index r = 0; r < a.rows(); ++r) {
+                               S v(0);
+                               for (Index c = 0; c < a.cols(); ++c) v += a(r, c) * x[c];
+                               for (Index c = 0; c < b.cols(); ++c) v += b(r, c) * u[c];
+                               xn[r] = v;
+                             }
+                           });
   }
 };
 
@@ -62,11 +64,14 @@ TEST(Propagation, LinearModelWithZeroDataGpIsTheTextbookRecursion) {
   x0 << 0.5, -0.2;
   MatrixXd inputs(1, np);
   for (Index i = 0; i < np; ++i) inputs(0, i) = std::sin(0.3 * double(i));
-  for (MomentMethod method : {MomentMethod::mean_equivalent, MomentMethod::taylor,
-                              MomentMethod::exact}) {
+  for (MomentMethod method :
+       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
     ASSERT_EQ(propagator.propagate(method, x0, inputs, t), PropagationStatus::success);
     const MatrixXd acl = lin.a - lin.b * k;
-    const MatrixXd sigma_v = extra + VectorXd((VectorXd(2) << 0.09 + 0.01, 0.04 + 0.0025).finished()).asDiagonal().toDenseMatrix();
+    const MatrixXd sigma_v =
+        extra + VectorXd((VectorXd(2) << 0.09 + 0.01, 0.04 + 0.0025).finished())
+                    .asDiagonal()
+                    .toDenseMatrix();
     VectorXd mu = x0;
     MatrixXd sigma = MatrixXd::Zero(2, 2);
     for (Index i = 0; i < np; ++i) {
@@ -124,9 +129,9 @@ TEST(Propagation, OneExactStepMatchesMonteCarlo) {
     const VectorXd wt = s * w;
     VectorXd z(2);
     for (Index o = 0; o < 2; ++o)
-      z[o] = gp->output(o).mean(wt) +
-             std::sqrt(gp->output(o).variance(wt, Noise::exclude, work.head(gp->output(o).size()))) *
-                 normal(rng);
+      z[o] = gp->output(o).mean(wt) + std::sqrt(gp->output(o).variance(
+                                          wt, Noise::exclude, work.head(gp->output(o).size()))) *
+                                          normal(rng);
     samples.col(m) = lin.a * x + lin.b * u + bd * z;
   }
   const VectorXd sample_mean = samples.rowwise().mean();
@@ -161,7 +166,8 @@ TEST(Propagation, DoesNotAllocateAfterSetup) {
   for (MomentMethod method :
        {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
     PropagationStatus status = PropagationStatus::success;
-    const long n = allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
+    const long n =
+        allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
     EXPECT_EQ(status, PropagationStatus::success);
     EXPECT_EQ(n, 0) << "method " << int(method);
   }
@@ -262,7 +268,8 @@ TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
     ASSERT_EQ(reference.propagate(method, x0, inputs, expected), PropagationStatus::success);
     corruption = {};  // idle
     PropagationStatus status = PropagationStatus::success;
-    const long n = allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
+    const long n =
+        allocations_during([&] { status = propagator.propagate(method, x0, inputs, t); });
     EXPECT_EQ(status, PropagationStatus::success);
     EXPECT_EQ(n, 0);
     EXPECT_EQ(corruption.calls, np);  // once per stage
@@ -301,8 +308,10 @@ TEST(NominalLinearization, AutomaticJacobianMatchesFiniteDifferences) {
   const double h = 1e-6;
   for (Index c = 0; c < 5; ++c) {
     VectorXd xp = x, xm = x, up = u, um = u, fp(3), fm(3);
-    if (c < 3) xp[c] += h, xm[c] -= h;
-    else up[c - 3] += h, um[c - 3] -= h;
+    if (c < 3)
+      xp[c] += h, xm[c] -= h;
+    else
+      up[c - 3] += h, um[c - 3] -= h;
     f.evaluate(xp, up, fp);
     f.evaluate(xm, um, fm);
     EXPECT_LT((jac.col(c) - (fp - fm) / (2 * h)).norm(), 1e-8) << "column " << c;
@@ -330,8 +339,9 @@ TEST(Propagation, ReportsNonFiniteInputsAndRejectsWrongSizes) {
             PropagationStatus::input_not_finite);
   EXPECT_THROW(propagator.propagate(MomentMethod::exact, x0, MatrixXd::Zero(1, 3), t),
                std::invalid_argument);
-  EXPECT_THROW(propagator.propagate(MomentMethod::exact, VectorXd::Zero(3), MatrixXd::Zero(1, 4), t),
-               std::invalid_argument);
+  EXPECT_THROW(
+      propagator.propagate(MomentMethod::exact, VectorXd::Zero(3), MatrixXd::Zero(1, 4), t),
+      std::invalid_argument);
 }
 
 TEST(GpSystem, SetupErrorsNameTheMismatch) {
@@ -346,17 +356,21 @@ TEST(GpSystem, SetupErrorsNameTheMismatch) {
     }
     return std::string("no exception");
   };
-  EXPECT_NE(message([&] { GpSystem(lin.dynamics(), gp, MatrixXd::Zero(3, 1), MatrixXd::Zero(2, 3)); })
-                .find("Bd must be 2 x 1"),
+  EXPECT_NE(message([&] {
+              GpSystem(lin.dynamics(), gp, MatrixXd::Zero(3, 1), MatrixXd::Zero(2, 3));
+            }).find("Bd must be 2 x 1"),
             std::string::npos);
-  EXPECT_NE(message([&] { GpSystem(lin.dynamics(), gp, MatrixXd::Zero(2, 1), MatrixXd::Zero(2, 2)); })
-                .find("S (GP input selection) must be 2 x 3"),
+  EXPECT_NE(message([&] {
+              GpSystem(lin.dynamics(), gp, MatrixXd::Zero(2, 1), MatrixXd::Zero(2, 2));
+            }).find("S (GP input selection) must be 2 x 3"),
             std::string::npos);
   GpSystem system(lin.dynamics());
-  EXPECT_NE(message([&] { system.set_feedback_gain(MatrixXd::Zero(2, 2)); }).find("K (feedback gain)"),
-            std::string::npos);
-  EXPECT_NE(message([&] { system.set_process_noise(-MatrixXd::Identity(2, 2)); })
-                .find("not positive semi-definite"),
+  EXPECT_NE(
+      message([&] { system.set_feedback_gain(MatrixXd::Zero(2, 2)); }).find("K (feedback gain)"),
+      std::string::npos);
+  EXPECT_NE(message([&] {
+              system.set_process_noise(-MatrixXd::Identity(2, 2));
+            }).find("not positive semi-definite"),
             std::string::npos);
   EXPECT_NE(message([&] { system.set_output_matrix(MatrixXd::Zero(1, 3)); }).find("C must be"),
             std::string::npos);

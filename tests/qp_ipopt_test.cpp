@@ -4,7 +4,6 @@
 
 #include <IpIpoptApplication.hpp>
 #include <IpTNLP.hpp>
-
 #include <random>
 
 #include "gpmpc/qp/qp.hpp"
@@ -17,8 +16,8 @@ namespace {
 class QpProgram : public Ipopt::TNLP {
  public:
   explicit QpProgram(const qp::dense::Qp& qp) : qp_(qp) {}
-  bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac,
-                    Ipopt::Index& nnz_h, IndexStyleEnum& style) override {
+  bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac, Ipopt::Index& nnz_h,
+                    IndexStyleEnum& style) override {
     n = Ipopt::Index(qp_.n());
     m = Ipopt::Index(qp_.m());
     nnz_jac = n * m;
@@ -57,8 +56,10 @@ class QpProgram : public Ipopt::TNLP {
     Ipopt::Index e = 0;
     for (Ipopt::Index r = 0; r < m; ++r)
       for (Ipopt::Index c = 0; c < n; ++c, ++e) {
-        if (values) values[e] = qp_.A(r, c);
-        else rows[e] = r, cols[e] = c;
+        if (values)
+          values[e] = qp_.A(r, c);
+        else
+          rows[e] = r, cols[e] = c;
       }
     return true;
   }
@@ -68,8 +69,10 @@ class QpProgram : public Ipopt::TNLP {
     Ipopt::Index e = 0;
     for (Ipopt::Index r = 0; r < n; ++r)
       for (Ipopt::Index c = 0; c <= r; ++c, ++e) {
-        if (values) values[e] = sigma * qp_.H(r, c);
-        else rows[e] = r, cols[e] = c;
+        if (values)
+          values[e] = sigma * qp_.H(r, c);
+        else
+          rows[e] = r, cols[e] = c;
       }
     return true;
   }

@@ -4,8 +4,6 @@
 // limit, no allocation.
 
 // Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
-
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -20,6 +18,7 @@
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -60,8 +59,7 @@ using test::inf_norm;
 using test::kkt_holds;
 
 /// KKT of the sparse solution on the condensed problem built by the (independent) Condenser.
-::testing::AssertionResult sparse_kkt_holds(const StageQp& p, const sparse::Result& r,
-                                            double tol) {
+::testing::AssertionResult sparse_kkt_holds(const StageQp& p, const sparse::Result& r, double tol) {
   Condenser condenser;
   dense::Qp d;
   condenser.setup(p, d);
@@ -96,7 +94,10 @@ void make_weakly_active(StageQp& p, const MatrixXd& X, const MatrixXd& U, int ev
   auto at = [&](double v, double& lo, double& up) {
     if (std::abs(v - lo) < 1e-6 || std::abs(v - up) < 1e-6) return;  // active already
     if (++count % every != 0) return;
-    if (count % (2 * every) == 0) up = v; else lo = v;
+    if (count % (2 * every) == 0)
+      up = v;
+    else
+      lo = v;
   };
   for (Index i = 0; i < p.horizon(); ++i) {
     Stage& s = p.stages[static_cast<std::size_t>(i)];
@@ -171,7 +172,8 @@ INSTANTIATE_TEST_SUITE_P(
         SparseCase{3, 1, 4, stage_options(1, true, true, 0.3), false, false, "tiny"},
         SparseCase{4, 2, 10, stage_options(2, true, true, 0.3), false, false, "small"},
         SparseCase{6, 3, 30, stage_options(3, true, true, 0.3), false, false, "medium"},
-        SparseCase{4, 2, 20, stage_options(0, false, false, 0.3), false, false, "input bounds only"},
+        SparseCase{4, 2, 20, stage_options(0, false, false, 0.3), false, false,
+                   "input bounds only"},
         SparseCase{4, 2, 20, stage_options(2, false, true, 0.02), false, false, "many active"},
         SparseCase{5, 2, 20, stage_options(3, true, true, 0.3), true, false, "duplicated rows"},
         SparseCase{5, 2, 20, stage_options(2, true, true, 0.3), false, true, "weakly active"},

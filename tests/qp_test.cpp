@@ -2,10 +2,9 @@
 // QP files. Optimality is checked through the KKT conditions, independently of the solver.
 
 // Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
-
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <atomic>
 #include <cmath>
 #include <new>
@@ -13,14 +12,13 @@
 #include <sstream>
 #include <string>
 
-#include <Eigen/Eigenvalues>
-
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
 #include "gpmpc/qp/qp_file.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -168,7 +166,8 @@ TEST(DenseSolver, IllConditionedDegenerateProblemsDoNotCycle) {
   // zero-multiplier constraint once made the solver add and drop it until the iteration limit.
   for (const std::uint64_t seed : {34u, 65u, 115u}) {
     std::mt19937_64 rng(seed * 31 + 5);
-    const Index n = 5 + static_cast<Index>((seed * 7) % 120), m = static_cast<Index>((seed * 13) % 150);
+    const Index n = 5 + static_cast<Index>((seed * 7) % 120),
+                m = static_cast<Index>((seed * 13) % 150);
     KnownQpOptions o;
     o.h_shift = 1e-4;
     const test::KnownQp k = random_known_qp(rng, n, m, o);
@@ -197,8 +196,8 @@ TEST(DenseSolver, RowAgainstBoundsIsInfeasible) {
   qp.H = test::random_spd(rng, 5, 0.1);
   qp.f = test::qp_normal_matrix(rng, 5, 1);
   qp.A.setOnes();
-  qp.upper[0] = -1.0;      // Σx ≤ −1
-  qp.lb.setZero();         // x ≥ 0
+  qp.upper[0] = -1.0;  // Σx ≤ −1
+  qp.lb.setZero();     // x ≥ 0
   dense::Solver solver(qp);
   EXPECT_EQ(solver.solve(), Status::infeasible);
   EXPECT_TRUE(solver.result().x.allFinite());
@@ -497,7 +496,6 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
   }
 }
 
-
 TEST(StageSolver, CondensingSolverThroughTheInterfaceWarmStartsWithoutAllocating) {
   std::mt19937_64 rng(141);
   StageQp p = test::qarm_stage_qp(rng);
@@ -624,15 +622,17 @@ TEST(QpFile, MalformedFilesThrowWithLineAndExpectation) {
                      "line 1: expected 'gpmpc.qp/1 dense'", false);
   expect_parse_error(replaced(good, "H 2 2", "H 2 3"), "line 6: expected 'H 2 2', found 'H 2 3'",
                      false);
-  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0"), "line 10: expected 2 numbers (f), found 1",
-                     false);
-  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0 x1"), "line 10: expected a number (f), found 'x1'",
-                     false);
+  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0"),
+                     "line 10: expected 2 numbers (f), found 1", false);
+  expect_parse_error(replaced(good, "f 2\n0 0", "f 2\n0 x1"),
+                     "line 10: expected a number (f), found 'x1'", false);
   expect_parse_error(replaced(good, "m 1", "m -1"), "line 4: expected 'm <non-negative integer>'",
                      false);
   expect_parse_error(good + "H 1 1\n", "expected end of file after 'end'", false);
-  expect_parse_error(good.substr(0, good.find("\nlb ") + 1), "expected 'lb 2', found end of file", false);
-  expect_parse_error(to_text(StageQp::sized(1, 1, 1)), "line 1: expected 'gpmpc.qp/1 dense'", false);
+  expect_parse_error(good.substr(0, good.find("\nlb ") + 1), "expected 'lb 2', found end of file",
+                     false);
+  expect_parse_error(to_text(StageQp::sized(1, 1, 1)), "line 1: expected 'gpmpc.qp/1 dense'",
+                     false);
   // Comments and blank lines are allowed anywhere; numbers keep their line numbers.
   EXPECT_NO_THROW(dense_qp_from_text(replaced(good, "f 2\n", "\n# the linear cost\nf 2\n")));
   expect_parse_error(replaced(replaced(good, "f 2\n", "\n# c\nf 2\n"), "f 2\n0 0", "f 2\n0"),

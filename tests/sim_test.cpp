@@ -26,12 +26,13 @@ const MatrixXd kA = (MatrixXd(2, 2) << 0.0, 1.0, -2.0, -0.3).finished();
 const MatrixXd kB = (MatrixXd(2, 1) << 0.0, 1.0).finished();
 
 ZohPlant linear_plant(const MatrixXd& a, const MatrixXd& b, double ts, int substeps) {
-  return ZohPlant(a.rows(), b.cols(),
-                  [a, b](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
-                    xdot.noalias() = a * x;
-                    xdot.noalias() += b * u;
-                  },
-                  ts, substeps);
+  return ZohPlant(
+      a.rows(), b.cols(),
+      [a, b](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
+        xdot.noalias() = a * x;
+        xdot.noalias() += b * u;
+      },
+      ts, substeps);
 }
 
 // Exact ZOH discretisation: exp([A B; 0 0]·Ts) = [Ad Bd; 0 I].
@@ -97,9 +98,9 @@ TEST(ZohPlant, Rk4IsTheFourthOrderTaylorPolynomialPerSubstep) {
 TEST(ZohPlant, PassesTheTimeOfEachStage) {
   // ẋ = 3t²: RK4 reduces to Simpson's rule, exact for cubics, so x(t0+Ts) − x(t0) is
   // (t0+Ts)³ − t0³ to rounding — only if every stage gets its own time.
-  ZohPlant plant(1, 0, [](double t, const VectorXd&, const VectorXd&, VectorXd& xdot) {
-    xdot[0] = 3 * t * t;
-  }, 0.4, 1);
+  ZohPlant plant(
+      1, 0, [](double t, const VectorXd&, const VectorXd&, VectorXd& xdot) { xdot[0] = 3 * t * t; },
+      0.4, 1);
   VectorXd x;
   plant.step(1.0, VectorXd::Zero(1), VectorXd(0), x);
   EXPECT_NEAR(x[0], std::pow(1.4, 3) - 1.0, 1e-14);
@@ -129,10 +130,13 @@ struct DoubleIntegrator {
   MatrixXd r{MatrixXd::Constant(1, 1, 0.1)};
   DoubleIntegrator() { problem.set_weights(q, r); }
   ZohPlant plant() const {
-    return ZohPlant(2, 1, [](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
-      xdot[0] = x[1];
-      xdot[1] = u[0];
-    }, ts, 4);
+    return ZohPlant(
+        2, 1,
+        [](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
+          xdot[0] = x[1];
+          xdot[1] = u[0];
+        },
+        ts, 4);
   }
 };
 
@@ -208,7 +212,8 @@ TEST(ClosedLoop, MetricsOfAHandMadeTrajectory) {
   log.sampling_period = 0.5;
   log.time = (VectorXd(4) << 0.0, 0.5, 1.0, 1.5).finished();
   log.states = (MatrixXd(2, 4) << 0.0, 0.5, 0.9, 1.2,  //
-                5.0, 5.0, 5.0, 5.0).finished();
+                5.0, 5.0, 5.0, 5.0)
+                   .finished();
   log.inputs = MatrixXd::Zero(1, 4);
   log.references = (MatrixXd(1, 4) << 3.0, 1.0, 1.0, 1.0).finished();
   log.iterations = {1, 4, 2, 5};
@@ -274,8 +279,8 @@ TEST(ClosedLoop, CsvRoundTripsBitForBit) {
     ASSERT_EQ(c.size(), 11u) << line;
     auto num = [&](std::size_t i) { return std::strtod(c[i].c_str(), nullptr); };
     EXPECT_EQ(std::stol(c[0]), k);
-    const double expected[] = {log.time[k],          log.states(0, k),     log.states(1, k),
-                               log.inputs(0, k),     log.references(0, k), log.references(1, k)};
+    const double expected[] = {log.time[k],      log.states(0, k),     log.states(1, k),
+                               log.inputs(0, k), log.references(0, k), log.references(1, k)};
     for (std::size_t i = 0; i < 6; ++i)
       EXPECT_TRUE(same_bits(num(i + 1), expected[i])) << "row " << k << " column " << i + 1;
     EXPECT_EQ(std::stoi(c[7]), log.iterations[std::size_t(k)]);
@@ -290,11 +295,14 @@ TEST(ClosedLoop, CsvRoundTripsBitForBit) {
 
 TEST(ClosedLoop, NonFiniteControllerOutputIsNeverApplied) {
   int plant_calls_with_nan = 0;
-  ZohPlant plant(2, 1, [&](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
-    if (!u.allFinite()) ++plant_calls_with_nan;
-    xdot[0] = x[1];
-    xdot[1] = u[0];
-  }, 0.1, 2);
+  ZohPlant plant(
+      2, 1,
+      [&](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
+        if (!u.allFinite()) ++plant_calls_with_nan;
+        xdot[0] = x[1];
+        xdot[1] = u[0];
+      },
+      0.1, 2);
   ClosedLoopSettings s;
   s.steps = 8;
   s.horizon = 2;
@@ -304,11 +312,16 @@ TEST(ClosedLoop, NonFiniteControllerOutputIsNeverApplied) {
     ControllerOutput o;
     o.iterations = 1;
     o.status = "test";
-    if (k == 0 || k == 3) o.input = VectorXd::Constant(1, nan);
-    else if (k == 4) o.input = VectorXd::Constant(1, std::numeric_limits<double>::infinity());
-    else if (k == 5) o.input = VectorXd::Zero(2);  // wrong size
-    else if (k == 6) throw std::runtime_error("solver crashed");
-    else o.input = VectorXd::Constant(1, double(k));
+    if (k == 0 || k == 3)
+      o.input = VectorXd::Constant(1, nan);
+    else if (k == 4)
+      o.input = VectorXd::Constant(1, std::numeric_limits<double>::infinity());
+    else if (k == 5)
+      o.input = VectorXd::Zero(2);  // wrong size
+    else if (k == 6)
+      throw std::runtime_error("solver crashed");
+    else
+      o.input = VectorXd::Constant(1, double(k));
     return o;
   };
   auto reference = [](Index, Eigen::Ref<VectorXd> r) { r.setZero(); };

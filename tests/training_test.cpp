@@ -1,11 +1,11 @@
 // Marginal likelihood (4), its gradient, and training on data drawn from a known GP.
+#include "gpmpc/gp/training.hpp"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Dense>
 #include <random>
-
-#include "gpmpc/gp/training.hpp"
 
 namespace gpmpc {
 namespace {
@@ -17,10 +17,11 @@ MatrixXd se_gram(const RowMatrixX<double>& x, const SeArdHyperparameters& h) {
   MatrixXd k(n, n);
   for (Index i = 0; i < n; ++i)
     for (Index j = 0; j < n; ++j)
-      k(i, j) = h.signal_variance() *
-                std::exp(-0.5 * ((x.row(i) - x.row(j)).array() / h.lengthscales.transpose().array())
-                                    .square()
-                                    .sum());
+      k(i, j) =
+          h.signal_variance() *
+          std::exp(
+              -0.5 *
+              ((x.row(i) - x.row(j)).array() / h.lengthscales.transpose().array()).square().sum());
   return k;
 }
 
@@ -108,7 +109,8 @@ MatrixXd fisher_information(const RowMatrixX<double>& x, const SeArdHyperparamet
   for (const auto& m : dk) a.push_back(kinv * m);
   MatrixXd info(d + 2, d + 2);
   for (Index i = 0; i < d + 2; ++i)
-    for (Index j = 0; j < d + 2; ++j) info(i, j) = 0.5 * (a[i].cwiseProduct(a[j].transpose())).sum();
+    for (Index j = 0; j < d + 2; ++j)
+      info(i, j) = 0.5 * (a[i].cwiseProduct(a[j].transpose())).sum();
   return info;
 }
 
@@ -159,8 +161,7 @@ TEST(Training, RejectsBadData) {
   VectorXd y_nan = y;
   y_nan[3] = std::nan("");
   EXPECT_THROW(train_hyperparameters(x, y_nan), std::invalid_argument);
-  EXPECT_THROW(train_hyperparameters(RowMatrixX<double>(0, 2), VectorXd(0)),
-               std::invalid_argument);
+  EXPECT_THROW(train_hyperparameters(RowMatrixX<double>(0, 2), VectorXd(0)), std::invalid_argument);
   TrainingOptions bad;
   bad.min_noise_ratio = 0;
   EXPECT_THROW(train_hyperparameters(x, y, bad), std::invalid_argument);

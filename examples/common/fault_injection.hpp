@@ -44,15 +44,24 @@ constexpr int kKinds = 9;
 
 inline const char* to_string(Kind k) {
   switch (k) {
-    case Kind::qp_iteration_limit: return "QP iteration limit";
-    case Kind::ipopt_failure: return "Ipopt failure (max_iter 1)";
-    case Kind::nan_state: return "NaN in measured state";
-    case Kind::inf_state: return "Inf in measured state";
-    case Kind::huge_state: return "state 1e200 (finite)";
-    case Kind::gp_failure: return "GP moments fail";
-    case Kind::gp_not_psd: return "GP moments not PSD";
-    case Kind::reference_jump: return "reference jump";
-    case Kind::infeasible_bound: return "input bound tightened to infeasible";
+    case Kind::qp_iteration_limit:
+      return "QP iteration limit";
+    case Kind::ipopt_failure:
+      return "Ipopt failure (max_iter 1)";
+    case Kind::nan_state:
+      return "NaN in measured state";
+    case Kind::inf_state:
+      return "Inf in measured state";
+    case Kind::huge_state:
+      return "state 1e200 (finite)";
+    case Kind::gp_failure:
+      return "GP moments fail";
+    case Kind::gp_not_psd:
+      return "GP moments not PSD";
+    case Kind::reference_jump:
+      return "reference jump";
+    case Kind::infeasible_bound:
+      return "input bound tightened to infeasible";
   }
   return "unknown";
 }
@@ -105,9 +114,9 @@ inline const Fault* active_fault(const std::vector<Fault>& faults, Index k) {
 /// The controller's own output at one step, as it left the controller (before the runner's
 /// rejection of non-finite inputs).
 struct StepAudit {
-  bool finite = true;      ///< every entry of the input finite and of the right size
-  bool in_bounds = true;   ///< lower ≤ u ≤ upper entrywise (no tolerance)
-  bool threw = false;      ///< the controller threw
+  bool finite = true;     ///< every entry of the input finite and of the right size
+  bool in_bounds = true;  ///< lower ≤ u ≤ upper entrywise (no tolerance)
+  bool threw = false;     ///< the controller threw
   bool ok = true;
   std::string status;
 };
@@ -115,8 +124,8 @@ struct StepAudit {
 /// Wraps a controller: records the audit of every step. `lower`, `upper`: the input box.
 inline Controller audited(Controller inner, VectorXd lower, VectorXd upper,
                           std::vector<StepAudit>& audit) {
-  return [inner = std::move(inner), lower = std::move(lower), upper = std::move(upper),
-          &audit](Index k, const VectorXd& x, const MatrixXd& r) {
+  return [inner = std::move(inner), lower = std::move(lower), upper = std::move(upper), &audit](
+             Index k, const VectorXd& x, const MatrixXd& r) {
     StepAudit a;
     ControllerOutput o;
     try {
@@ -142,16 +151,16 @@ inline Controller audited(Controller inner, VectorXd lower, VectorXd upper,
 struct Counts {
   Index steps = 0;
   std::array<Index, kKinds> faults{}, fault_steps{};
-  Index fallbacks = 0;              ///< steps with ok == false
+  Index fallbacks = 0;  ///< steps with ok == false
   Index fallbacks_on_fault_steps = 0;
-  Index nan_inputs = 0;             ///< controller outputs with a NaN/Inf (must be 0)
-  Index bound_violations = 0;       ///< controller outputs outside the input box (must be 0)
+  Index nan_inputs = 0;                ///< controller outputs with a NaN/Inf (must be 0)
+  Index bound_violations = 0;          ///< controller outputs outside the input box (must be 0)
   Index applied_bound_violations = 0;  ///< applied inputs outside the box (must be 0)
-  Index crashes = 0;                ///< the controller threw (must be 0)
-  Index faults_not_reported = 0;    ///< a fault step that must fail reported ok (must be 0)
-  Index not_recovered = 0;          ///< faults after which the loop did not recover (must be 0)
-  Index recovery_max = 0;           ///< max over faults of the steps to recover (ok and error)
-  Index status_recovery_max = 0;    ///< max over faults of the steps until ok again
+  Index crashes = 0;                   ///< the controller threw (must be 0)
+  Index faults_not_reported = 0;       ///< a fault step that must fail reported ok (must be 0)
+  Index not_recovered = 0;             ///< faults after which the loop did not recover (must be 0)
+  Index recovery_max = 0;              ///< max over faults of the steps to recover (ok and error)
+  Index status_recovery_max = 0;       ///< max over faults of the steps until ok again
   bool completed = true;
 };
 
@@ -227,12 +236,13 @@ inline void print(std::ostream& os, const std::string& title, const Counts& n) {
      << " on fault steps)\n";
   os << "fault steps not reported   " << n.faults_not_reported << "\n";
   os << "NaN/Inf inputs             " << n.nan_inputs << "\n";
-  os << "bound violations           " << n.bound_violations << " (applied: "
-     << n.applied_bound_violations << ")\n";
+  os << "bound violations           " << n.bound_violations
+     << " (applied: " << n.applied_bound_violations << ")\n";
   os << "crashes (throws)           " << n.crashes << "\n";
   os << "not recovered              " << n.not_recovered << "\n";
   os << "steps until ok again, max  " << n.status_recovery_max << "\n";
-  os << "recovery steps max         " << n.recovery_max << " (ok and tracking error under the bound)\n";
+  os << "recovery steps max         " << n.recovery_max
+     << " (ok and tracking error under the bound)\n";
 }
 
 /// One line per fault: its steps' status texts, the tracking errors from its start to 10 steps
@@ -262,7 +272,6 @@ inline MatrixXd shifted(const MatrixXd& plan) {
   return s;
 }
 
-
 /// The measured state as a faulty sensor hands it over at step k (nan_state, inf_state,
 /// huge_state; otherwise x itself).
 inline VectorXd measured(const Fault* f, Index k, const VectorXd& x) {
@@ -281,9 +290,12 @@ inline VectorXd measured(const Fault* f, Index k, const VectorXd& x) {
 /// infeasible_bound (only its last step, the empty box, must fail).
 inline bool must_fail(const Fault& f, Index j) {
   switch (f.kind) {
-    case Kind::reference_jump: return false;
-    case Kind::infeasible_bound: return j == f.length - 1;
-    default: return true;
+    case Kind::reference_jump:
+      return false;
+    case Kind::infeasible_bound:
+      return j == f.length - 1;
+    default:
+      return true;
   }
 }
 
@@ -326,8 +338,14 @@ struct LpvFaultController {
   LpvFaultController(LpvMpc& main_, LpvMpc& qp_limited_, MpcProblem& problem_, double bound_,
                      double probability_, double jump_, const std::vector<Fault>& faults_,
                      MomentFault* moment_fault_ = nullptr)
-      : main(main_), qp_limited(qp_limited_), problem(problem_), bound(bound_),
-        probability(probability_), jump(jump_), faults(faults_), moment_fault(moment_fault_) {}
+      : main(main_),
+        qp_limited(qp_limited_),
+        problem(problem_),
+        bound(bound_),
+        probability(probability_),
+        jump(jump_),
+        faults(faults_),
+        moment_fault(moment_fault_) {}
 
   LpvMpc& main;
   LpvMpc& qp_limited;
@@ -360,7 +378,8 @@ struct LpvFaultController {
       box_changed_ = true;
     } else if (box_changed_) {
       problem.set_input_constraints(
-          Polytope::box(VectorXd::Constant(nu, -bound), VectorXd::Constant(nu, bound)), probability);
+          Polytope::box(VectorXd::Constant(nu, -bound), VectorXd::Constant(nu, bound)),
+          probability);
       box_changed_ = false;
     }
     if (c != previous_ && last_plan_.size()) c->set_plan(shifted(last_plan_));

@@ -5,14 +5,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <iostream>
 #include <fstream>
 #include <iomanip>
+#include <iostream>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
-
-#include <nlohmann/json.hpp>
 
 namespace gpmpc::examples {
 
@@ -43,7 +42,12 @@ std::string milliseconds(double seconds) {
   // Three significant digits at any scale: 0.0412, 0.512, 41.2, 1120.
   std::ostringstream s;
   const double ms = 1e3 * seconds;
-  s << std::fixed << std::setprecision(ms < 0.1 ? 4 : ms < 1 ? 3 : ms < 10 ? 2 : ms < 100 ? 1 : 0)
+  s << std::fixed
+    << std::setprecision(ms < 0.1   ? 4
+                         : ms < 1   ? 3
+                         : ms < 10  ? 2
+                         : ms < 100 ? 1
+                                    : 0)
     << ms;
   return s.str();
 }
@@ -55,8 +59,8 @@ nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : 
 
 void print_summary_table(std::ostream& os, const Summary& summary) {
   const std::vector<std::string> head = {"controller", "max |r-Cx|", "vs " + summary.baseline,
-                                         "iterations", "ms/input", "max ms", "QP ms",
-                                         "sim ms", "fallbacks"};
+                                         "iterations", "ms/input",   "max ms",
+                                         "QP ms",      "sim ms",     "fallbacks"};
   std::vector<std::vector<std::string>> rows;
   for (const auto& run : summary.runs) {
     const ClosedLoopMetrics& m = run.result.metrics;

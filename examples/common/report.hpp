@@ -14,16 +14,16 @@ namespace gpmpc::examples {
 
 /// One controller's closed-loop run.
 struct ControllerRun {
-  std::string name;                 ///< e.g. "LPV-EM"
-  ClosedLoopResult result;          ///< log and metrics (sim/closed_loop.hpp)
-  double offline_time_s = 0;        ///< model construction before the loop (data, training)
+  std::string name;                     ///< e.g. "LPV-EM"
+  ClosedLoopResult result;              ///< log and metrics (sim/closed_loop.hpp)
+  double offline_time_s = 0;            ///< model construction before the loop (data, training)
   std::map<std::string, double> extra;  ///< further figures, written to the JSON as they are
 };
 
 /// A comparison: the runs of one example, and which run the others are compared with.
 struct Summary {
-  std::string example;              ///< "vanderpol", "qarm"
-  std::string baseline;             ///< name of the run the relative differences refer to
+  std::string example;   ///< "vanderpol", "qarm"
+  std::string baseline;  ///< name of the run the relative differences refer to
   std::vector<ControllerRun> runs;
   std::map<std::string, double> figures;  ///< example-wide figures (e.g. model mismatch)
 

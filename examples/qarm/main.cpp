@@ -2,6 +2,7 @@
 // three GPs, runs LTI-Oracle, LTI, NL-Taylor, LPV-EM and LPV-EM accelerated in the same closed
 // loop, prints Table 1 beside the paper's numbers, and writes summary.json, CSV trajectories,
 // the model file and the plots into the output folder.
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -11,8 +12,6 @@
 #include <iostream>
 #include <map>
 #include <sstream>
-
-#include <CLI/CLI.hpp>
 
 #include "gpmpc/gp/model_file.hpp"
 #include "qarm/qarm.hpp"
@@ -54,11 +53,15 @@ const std::map<std::string, PaperColumn>& paper_table() {
 std::string cell(double ours, double paper) {
   std::ostringstream s;
   s << std::setprecision(3);
-  if (std::isnan(ours)) s << "-";
-  else s << ours;
+  if (std::isnan(ours))
+    s << "-";
+  else
+    s << ours;
   s << " (";
-  if (std::isnan(paper)) s << "-";
-  else s << paper;
+  if (std::isnan(paper))
+    s << "-";
+  else
+    s << paper;
   s << ")";
   return s.str();
 }
@@ -78,31 +81,42 @@ void print_table1(std::ostream& os, const std::vector<qarm::QarmRun>& runs) {
     os << '\n';
   };
   auto is_lpv = [](const qarm::QarmRun& r) { return r.run.name.rfind("LPV", 0) == 0; };
-  row("1. tracking error (after k0)", [](const qarm::QarmRun& r) { return r.run.result.metrics.tracking_error_max; },
+  row(
+      "1. tracking error (after k0)",
+      [](const qarm::QarmRun& r) { return r.run.result.metrics.tracking_error_max; },
       [](const PaperColumn& p) { return p.error; });
-  row("2. offline model construction s", [](const qarm::QarmRun& r) { return r.run.offline_time_s; },
+  row(
+      "2. offline model construction s",
+      [](const qarm::QarmRun& r) { return r.run.offline_time_s; },
       [](const PaperColumn& p) { return p.offline; });
-  row("3. mean solver time / iteration s",
+  row(
+      "3. mean solver time / iteration s",
       [&](const qarm::QarmRun& r) {
         const auto& m = r.run.result.metrics;
         if (r.run.name == "NL-Taylor") return m.cycle_time_mean_s;
         return is_lpv(r) ? m.qp_time_mean_s / m.iterations_mean : na;
       },
       [](const PaperColumn& p) { return p.solver; });
-  row("4. mean simulation / iteration s",
+  row(
+      "4. mean simulation / iteration s",
       [&](const qarm::QarmRun& r) {
         const auto& m = r.run.result.metrics;
         return is_lpv(r) ? m.simulation_time_mean_s / m.iterations_mean : na;
       },
       [](const PaperColumn& p) { return p.simulation; });
-  row("5. mean iterations / cycle",
+  row(
+      "5. mean iterations / cycle",
       [&](const qarm::QarmRun& r) {
         return r.run.name == "NL-Taylor" || is_lpv(r) ? r.run.result.metrics.iterations_mean : na;
       },
       [](const PaperColumn& p) { return p.iterations; });
-  row("6. mean control cycle s", [](const qarm::QarmRun& r) { return r.run.result.metrics.cycle_time_mean_s; },
+  row(
+      "6. mean control cycle s",
+      [](const qarm::QarmRun& r) { return r.run.result.metrics.cycle_time_mean_s; },
       [](const PaperColumn& p) { return p.cycle; });
-  row("   max control cycle s", [](const qarm::QarmRun& r) { return r.run.result.metrics.cycle_time_max_s; },
+  row(
+      "   max control cycle s",
+      [](const qarm::QarmRun& r) { return r.run.result.metrics.cycle_time_max_s; },
       [](const PaperColumn&) { return std::numeric_limits<double>::quiet_NaN(); });
   os << "(NL-Taylor's iterations are Ipopt's; the paper counts one NLP per cycle. LPV iterations"
         " are QPs of Algorithm 1.)\n";
@@ -165,8 +179,8 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
 
   const qarm::Mismatch mismatch = qarm::mismatch_measures();
   std::cout << "model mismatch over the joint limits: (39a) max |H - Ho|F/|H|F = "
-            << mismatch.mass_matrix << " (paper 0.2249), (39b) max |h - ho|/|h| = "
-            << mismatch.bias << " (paper 0.2584)\n";
+            << mismatch.mass_matrix << " (paper 0.2249), (39b) max |h - ho|/|h| = " << mismatch.bias
+            << " (paper 0.2584)\n";
 
   // Offline: data on the true arm and the three GPs.
   auto start = std::chrono::steady_clock::now();
@@ -204,8 +218,8 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   summary.figures["offline_data_s"] = data_s;
   summary.figures["offline_fit_s"] = fit_s;
   for (const auto& name : controllers) {
-    qarm::QarmRun r = qarm::run_controller(name, gp_system, lti_system, settings,
-                                           progress_line(name, steps));
+    qarm::QarmRun r =
+        qarm::run_controller(name, gp_system, lti_system, settings, progress_line(name, steps));
     // The LTI controllers need no data: their offline time is building the problem (≈ 0).
     r.run.offline_time_s = name.rfind("LTI", 0) == 0 ? 0.0 : offline_s;
     write_csv((out / (name + ".csv")).string(), r.run.result.log);
@@ -225,11 +239,12 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   const ControllerRun* acc = summary.find("LPV-EM-acc");
   const ControllerRun* nl = summary.find("NL-Taylor");
   if (acc && nl)
-    std::cout << "LPV-EM accelerated is " << nl->result.metrics.cycle_time_mean_s /
-                                                 acc->result.metrics.cycle_time_mean_s
+    std::cout << "LPV-EM accelerated is "
+              << nl->result.metrics.cycle_time_mean_s / acc->result.metrics.cycle_time_mean_s
               << "x faster than NL-Taylor per input (target >= 10x; paper 1.2x).\n";
   if (acc)
-    std::cout << "LPV-EM accelerated mean control cycle " << 1e3 * acc->result.metrics.cycle_time_mean_s
+    std::cout << "LPV-EM accelerated mean control cycle "
+              << 1e3 * acc->result.metrics.cycle_time_mean_s
               << " ms (target <= 100 ms, real time at Ts = 0.1 s).\n";
   write_summary_json((out / "summary.json").string(), summary);
   std::cout << "\nsummary: " << (out / "summary.json").string()

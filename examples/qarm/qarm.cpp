@@ -1,13 +1,12 @@
 // The QArm example's model, data, GPs, problem and controllers (see qarm.hpp).
 #include "qarm/qarm.hpp"
 
-#include <kdl/chain.hpp>
-#include <kdl/chaindynparam.hpp>
-#include <kdl/chainfksolverpos_recursive.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <kdl/chain.hpp>
+#include <kdl/chaindynparam.hpp>
+#include <kdl/chainfksolverpos_recursive.hpp>
 #include <random>
 #include <stdexcept>
 
@@ -104,8 +103,9 @@ ArmParameters scaled_parameters(const std::array<double, 4>& mass, const std::ar
   return p;
 }
 
-
-ArmParameters nominal_parameters() { return scaled_parameters({1, 1, 1, 1}, {1, 1, 1, 1}, {1, 1, 1, 1}, 0); }
+ArmParameters nominal_parameters() {
+  return scaled_parameters({1, 1, 1, 1}, {1, 1, 1, 1}, {1, 1, 1, 1}, 0);
+}
 
 ArmParameters true_parameters() {
   // Chosen so that (39a) ≈ 0.22 and (39b) ≈ 0.26 as in the paper: inertias perturbed more
@@ -196,14 +196,15 @@ Vector4d inverse_kinematics(const Vector3d& position, double wrist) {
   const double r = std::hypot(position.x(), position.y());
   const double z = position.z() - kBaseHeight;
   // |shoulder → end effector|² = L2² + L3² + 2 L2 L3 sin(a − b), a − b = β − φ3.
-  const double c = (r * r + z * z - kUpperArm * kUpperArm - kForearm * kForearm) /
-                   (2 * kUpperArm * kForearm);
+  const double c =
+      (r * r + z * z - kUpperArm * kUpperArm - kForearm * kForearm) / (2 * kUpperArm * kForearm);
   if (!(std::abs(c) <= 1)) throw std::domain_error("inverse_kinematics: point out of reach");
   const double delta = std::asin(c);  // the elbow-up branch (φ3 near 0 at the home pose)
   // Both links written as L (sin θ, cos θ): the target's angle from the vertical minus the
   // angle of the arm's shape at a = 0.
   const double target = std::atan2(r, z);
-  const double shape = std::atan2(kForearm * std::cos(delta), kUpperArm + kForearm * std::sin(delta));
+  const double shape =
+      std::atan2(kForearm * std::cos(delta), kUpperArm + kForearm * std::sin(delta));
   const double a = target - shape;
   return Vector4d(std::atan2(position.y(), position.x()), a - kBeta, kBeta - delta, wrist);
 }
@@ -217,7 +218,7 @@ ComputedTorqueArm::ComputedTorqueArm(const ArmParameters& assumed, const ArmPara
 Vector4d ComputedTorqueArm::acceleration(const Vector4d& q, const Vector4d& qdot,
                                          const Vector4d& u) const {
   const Vector4d torque = assumed_.mass_matrix(q) * u + assumed_.bias(q, qdot);  // (35)
-  return actual_.acceleration(q, qdot, torque);                                 // (34)
+  return actual_.acceleration(q, qdot, torque);                                  // (34)
 }
 
 ZohPlant make_plant(bool oracle, int substeps) {
@@ -294,9 +295,11 @@ struct JointSpline {
     const double h = knot[i] - knot[i - 1], s = (t - knot[i - 1]) / h;
     const Vector4d &p0 = points[i - 1], &p1 = points[i], m0 = h * slope[i - 1], m1 = h * slope[i];
     const double s2 = s * s, s3 = s2 * s;
-    q = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1;
+    q = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 +
+        (s3 - s2) * m1;
     qd = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 +
-          (3 * s2 - 2 * s) * m1) / h;
+          (3 * s2 - 2 * s) * m1) /
+         h;
     qdd = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / (h * h);
   }
   // Knot slopes: zero at the ends and where the neighbouring secants differ in sign, else
@@ -343,8 +346,9 @@ JointSpline random_spline(const DataOptions& o, double duration) {
   // until it fills the requested duration: stretching by c divides q̇ by c and q̈ by c².
   spline.knot.push_back(0);
   for (std::size_t i = 1; i < spline.points.size(); ++i)
-    spline.knot.push_back(spline.knot.back() +
-                          std::max(0.2, (spline.points[i] - spline.points[i - 1]).cwiseAbs().maxCoeff()));
+    spline.knot.push_back(
+        spline.knot.back() +
+        std::max(0.2, (spline.points[i] - spline.points[i - 1]).cwiseAbs().maxCoeff()));
   spline.solve();
   double speed, acceleration;
   spline.peaks(speed, acceleration);
@@ -484,9 +488,9 @@ MpcProblem make_problem(const GpSystem& system, const Settings& s) {
   MpcProblem problem(system, s.horizon);
   problem.set_weights(s.state_weight * Eigen::MatrixXd::Identity(4, 4),
                       s.input_weight * Eigen::MatrixXd::Identity(4, 4));
-  problem.set_input_constraints(Polytope::box(VectorXd::Constant(4, -s.input_bound),
-                                              VectorXd::Constant(4, s.input_bound)),
-                                s.input_probability);
+  problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(4, -s.input_bound), VectorXd::Constant(4, s.input_bound)),
+      s.input_probability);
   return problem;
 }
 
@@ -530,10 +534,8 @@ Prediction predict(const GpSystem& system, MomentMethod method, const VectorXd& 
     p.state_mean.col(i) = t.state_mean[std::size_t(i)];
     p.state_std.col(i) = t.state_cov[std::size_t(i)].diagonal().cwiseMax(0).cwiseSqrt();
     if (i < np)
-      p.input_std.col(i) = (k * t.state_cov[std::size_t(i)] * k.transpose())
-                               .diagonal()
-                               .cwiseMax(0)
-                               .cwiseSqrt();
+      p.input_std.col(i) =
+          (k * t.state_cov[std::size_t(i)] * k.transpose()).diagonal().cwiseMax(0).cwiseSqrt();
   }
   return p;
 }

@@ -66,15 +66,15 @@ constexpr Index kGpInputs = 10;  ///< w̃ = (q2, q3, q̇, u)
 struct JointLimits {
   Vector4d lower, upper;  ///< rad: base ±170°, shoulder ±85°, elbow −95°…+75°, wrist ±160°
   double speed;           ///< |q̇| ≤ π/2 rad/s
-  double acceleration;    ///< |q̈| ≤ π/3 rad/s²
+  double acceleration;  ///< |q̈| ≤ π/3 rad/s²
 };
 JointLimits joint_limits();
 
 /// One link's inertial data, in the link's DH frame (the KDL segment's tip frame).
 struct LinkInertia {
-  double mass = 0;           ///< kg
-  Vector3d centre_of_mass;   ///< m
-  Vector3d inertia;          ///< principal moments about the centre of mass (kg·m²)
+  double mass = 0;          ///< kg
+  Vector3d centre_of_mass;  ///< m
+  Vector3d inertia;         ///< principal moments about the centre of mass (kg·m²)
 };
 
 /// The inertial parameters of the arm (the DH geometry is fixed).
@@ -97,13 +97,13 @@ class ArmDynamics {
   ArmDynamics(ArmDynamics&&) noexcept;
   ArmDynamics& operator=(ArmDynamics&&) noexcept;
 
-  Matrix4d mass_matrix(const Vector4d& q) const;                     ///< H(q)
-  Vector4d bias(const Vector4d& q, const Vector4d& qdot) const;      ///< h = Coriolis + gravity
-  Vector4d gravity(const Vector4d& q) const;                         ///< g(q)
+  Matrix4d mass_matrix(const Vector4d& q) const;                 ///< H(q)
+  Vector4d bias(const Vector4d& q, const Vector4d& qdot) const;  ///< h = Coriolis + gravity
+  Vector4d gravity(const Vector4d& q) const;                     ///< g(q)
   Vector4d acceleration(const Vector4d& q, const Vector4d& qdot, const Vector4d& torque) const;
   double kinetic_energy(const Vector4d& q, const Vector4d& qdot) const;  ///< ½ q̇ᵀHq̇
   double potential_energy(const Vector4d& q) const;  ///< Σ m g z of links and payload
-  Vector3d end_effector(const Vector4d& q) const;   ///< world position of the DH frame 4
+  Vector3d end_effector(const Vector4d& q) const;    ///< world position of the DH frame 4
 
  private:
   struct Impl;
@@ -149,8 +149,8 @@ Eigen::MatrixXd zoh_input_matrix();  ///< Γ (8 × 4)
 
 /// How the training data are generated (the paper's §5.1.2).
 struct DataOptions {
-  Index waypoints = 121;      ///< random joint-space points of the spline
-  Index samples = 5000;       ///< N, recorded at Ts
+  Index waypoints = 121;  ///< random joint-space points of the spline
+  Index samples = 5000;   ///< N, recorded at Ts
   std::uint64_t seed = 2023;
   /// Waypoints, speed and acceleration of the spline use this share of the limits; the rest
   /// is room for the tracking error (~0.2 rad) of the PD-corrected computed torque.
@@ -162,18 +162,18 @@ struct DataOptions {
 struct TrainingData {
   Eigen::MatrixXd states, inputs, reference;  ///< x (8 × N+1), u (4 × N), q_ref (4 × N+1)
   Eigen::MatrixXd reference_acceleration;     ///< q̈_ref at the samples (4 × N)
-  RowMatrixX<double> gp_inputs;  ///< w̃ (N × 10)
-  Eigen::MatrixXd gp_targets;    ///< z̃ = Γg†(x+ − Φx − Γu) (N × 3)
-  double duration_s = 0;         ///< of the spline
+  RowMatrixX<double> gp_inputs;               ///< w̃ (N × 10)
+  Eigen::MatrixXd gp_targets;                 ///< z̃ = Γg†(x+ − Φx − Γu) (N × 3)
+  double duration_s = 0;                      ///< of the spline
 };
-/// A monotone cubic Hermite spline (C¹, no overshoot) through `waypoints` random points inside the position limits
-/// (× limit_margin), its knots spaced by the largest joint step and then stretched in time
-/// until speed and acceleration are within limit_margin of the limits and the spline fills at
-/// least N·Ts (the first N samples are recorded); tracked on the true
-/// plant (36) by computed torque at the measured state with the reference's acceleration fed
-/// forward and a PD correction, u = q̈r + Kp(qr − q) + Kd(q̇r − q̇). (The paper feeds the
-/// torque along the reference forward; on our arm that open loop lets the elbow fall: the
-/// gravity stiffness of the forearm exceeds what a PD scaled by H(qr) can hold.)
+/// A monotone cubic Hermite spline (C¹, no overshoot) through `waypoints` random points inside the
+/// position limits (× limit_margin), its knots spaced by the largest joint step and then stretched
+/// in time until speed and acceleration are within limit_margin of the limits and the spline fills
+/// at least N·Ts (the first N samples are recorded); tracked on the true plant (36) by computed
+/// torque at the measured state with the reference's acceleration fed forward and a PD correction,
+/// u = q̈r + Kp(qr − q) + Kd(q̇r − q̇). (The paper feeds the torque along the reference forward; on
+/// our arm that open loop lets the elbow fall: the gravity stiffness of the forearm exceeds what a
+/// PD scaled by H(qr) can hold.)
 TrainingData generate_training_data(const DataOptions& options = {});
 
 /// Hyperparameter and dictionary options of the three GPs.
@@ -191,9 +191,9 @@ GpModel fit_gp_model(const TrainingData& data, const GpFitOptions& options = {})
 
 /// Everything the controllers share (the paper's §5.1.4 defaults).
 struct Settings {
-  Index horizon = 50;   ///< Np
-  Index steps = 175;    ///< 17.5 s
-  Index k0 = 20;        ///< tracking error measured from here
+  Index horizon = 50;                             ///< Np
+  Index steps = 175;                              ///< 17.5 s
+  Index k0 = 20;                                  ///< tracking error measured from here
   double state_weight = 10, input_weight = 0.01;  ///< Q = 10 I4, R = 0.01 I4
   double input_bound = 10;                        ///< U = [−10, 10]⁴
   double input_probability = 0.9545;              ///< pu
@@ -210,7 +210,7 @@ struct Settings {
   /// an almost linear model; Ipopt's L-BFGS did not converge in 200 iterations at the first step
   /// (the tightened input rows bend with the plan), Gauss–Newton does in ≈ 140 and then ≈ 20.
   NmpcHessian nmpc_hessian = NmpcHessian::gauss_newton;
-  int nmpc_print_level = 0;                       ///< Ipopt's print_level (NL-Taylor)
+  int nmpc_print_level = 0;  ///< Ipopt's print_level (NL-Taylor)
 };
 
 /// Algorithm 1's settings: LPV-EM (accelerated: LPV-EM-acc); single_qp: one QP per step with
@@ -259,8 +259,8 @@ struct Prediction {
 /// One controller's closed loop with its extra records.
 struct QarmRun {
   ControllerRun run;
-  SchedulingTrace scheduling;  ///< LPV controllers only
-  Prediction first_prediction; ///< GP controllers only
+  SchedulingTrace scheduling;   ///< LPV controllers only
+  Prediction first_prediction;  ///< GP controllers only
 };
 
 /// Runs controller `name` on the plant (the oracle plant for LTI-Oracle). `gp_system` is the

@@ -33,7 +33,7 @@ constexpr std::uint32_t kSeed = 7;
 constexpr double kErrorBound = 0.05;  // rad, about 3°, twice the fault-free loop's (checked)
 constexpr Index kRecoveryWindow = 20;
 constexpr Index kGap = kRecoveryWindow;  // clean steps after each fault
-constexpr Index kFirstFault = 20;     // after the initial transient (k0 of the example)
+constexpr Index kFirstFault = 20;        // after the initial transient (k0 of the example)
 
 ClosedLoopResult run(const Settings& s, const GpSystem& system, const Controller& c) {
   ZohPlant plant = make_plant();
@@ -73,12 +73,13 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   {
     std::vector<fault::StepAudit> audit;
     LpvMpc clean(problem, base, std::make_unique<qp::RiccatiSolver>());
-    const ClosedLoopResult r = run(s, system,
-                                   fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) {
-                                     return controller_output(clean.step(x, w));
-                                   }, lower, upper, audit));
-    const fault::Counts n = fault::count(r.log, audit, {}, lower, upper, system.output_matrix(),
-                                         0, kRecoveryWindow, fault::must_fail);
+    const ClosedLoopResult r =
+        run(s, system,
+            fault::audited([&](Index, const VectorXd& x,
+                               const MatrixXd& w) { return controller_output(clean.step(x, w)); },
+                           lower, upper, audit));
+    const fault::Counts n = fault::count(r.log, audit, {}, lower, upper, system.output_matrix(), 0,
+                                         kRecoveryWindow, fault::must_fail);
     EXPECT_TRUE(n.completed);
     EXPECT_EQ(n.fallbacks, 0);
     EXPECT_EQ(n.nan_inputs + n.bound_violations + n.crashes, 0);
@@ -98,9 +99,8 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
     const ClosedLoopResult r =
         run(run_settings, system, fault::audited(controller, lower, upper, audit));
     std::vector<Index> recovery;
-    const fault::Counts n = fault::count(r.log, audit, faults, lower, upper,
-                                         system.output_matrix(), error_bound, kRecoveryWindow,
-                                         fault::must_fail, &recovery);
+    const fault::Counts n = fault::count(r.log, audit, faults, lower, upper, system.output_matrix(),
+                                         error_bound, kRecoveryWindow, fault::must_fail, &recovery);
     fault::print(std::cout, title, n);
     fault::print_faults(std::cout, r.log, faults, recovery, system.output_matrix());
     fault::expect_clean(n, steps);
@@ -113,14 +113,14 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
         fault::random_schedule(kSeed, kFirstFault, steps, std::move(kinds), 3, kGap);
     LpvMpc main(problem, base, std::make_unique<qp::RiccatiSolver>());
     LpvMpc qp_limited(problem, limited, std::make_unique<qp::RiccatiSolver>());
-    fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound,
-                                    s.input_probability, 3.0, faults, &moment_fault);
+    fault::LpvFaultController faulty(main, qp_limited, problem, s.input_bound, s.input_probability,
+                                     3.0, faults, &moment_fault);
     expect_survives(steps, faults, std::ref(faulty), title);
     EXPECT_EQ(faulty.tightened_violations, 0);
   };
   std::vector<Kind> kinds;
-  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
-                 Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
+  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state, Kind::gp_failure,
+                 Kind::reference_jump, Kind::infeasible_bound})
     kinds.insert(kinds.end(), 3, k);
   expect_lpv_survives(s.steps, kinds, "QArm, LPV-EM-acc, pu = 0.5, Np = 50, seed 7");
   // The kinds below run in loops of their own, so that the schedule above stays as it is.
@@ -134,9 +134,9 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   one.max_iterations = 1;
   NmpcController main(problem, nl), stopped(problem, one);
   const Index nmpc_steps = 100;
-  const std::vector<Fault> faults = fault::random_schedule(
-      kSeed, kFirstFault, nmpc_steps,
-      {Kind::ipopt_failure, Kind::gp_failure, Kind::gp_not_psd}, 2, kGap);
+  const std::vector<Fault> faults =
+      fault::random_schedule(kSeed, kFirstFault, nmpc_steps,
+                             {Kind::ipopt_failure, Kind::gp_failure, Kind::gp_not_psd}, 2, kGap);
   fault::NmpcFaultController faulty(main, stopped, faults, &moment_fault);
   expect_survives(nmpc_steps, faults, std::ref(faulty), "QArm, NL-Taylor (Ipopt), seed 7");
 }

@@ -1,12 +1,12 @@
 // Tests of the QArm example: the rigid-body model (KDL), the plant, the mismatch measures, the
 // training data, and short closed loops. The data test uses 1500 samples instead of 5000; the
 // LPV test fits its hyperparameters on 500 points instead of 1000 so that the suite stays short.
+#include "qarm/qarm.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
-
-#include "qarm/qarm.hpp"
 
 namespace {
 
@@ -52,7 +52,8 @@ TEST(QarmModel, EnergyIsConservedWithoutTorque) {
   };
   const double e0 = energy(x), h = 1e-3;
   for (int i = 0; i < 1000; ++i) {
-    const auto k1 = rate(x), k2 = rate(x + h / 2 * k1), k3 = rate(x + h / 2 * k2), k4 = rate(x + h * k3);
+    const auto k1 = rate(x), k2 = rate(x + h / 2 * k1), k3 = rate(x + h / 2 * k2),
+               k4 = rate(x + h * k3);
     x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
   }
   EXPECT_GT((x.head<4>() - Eigen::Vector4d(0.3, 0.5, -0.2, 0.1)).norm(), 0.1);  // it moved

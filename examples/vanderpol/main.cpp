@@ -1,13 +1,12 @@
 // The Van der Pol example (the paper's §5.2): fits the friction GP, runs LPV-EM, NL-EM,
 // NL-Taylor and LPV-Taylor in the same closed loop, prints the comparison, and writes
 // summary.json, CSV trajectories, the model file and the plots into the output folder.
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
-
-#include <CLI/CLI.hpp>
 
 #include "gpmpc/gp/model_file.hpp"
 #include "vanderpol/vanderpol.hpp"
@@ -53,16 +52,17 @@ int run(const fs::path& out, vanderpol::Settings settings,
 
   // Offline: data and the friction GP.
   const auto start = std::chrono::steady_clock::now();
-  const auto data = vanderpol::make_training_data(settings.training_points,
-                                                  settings.noise_variance, settings.seed);
+  const auto data = vanderpol::make_training_data(settings.training_points, settings.noise_variance,
+                                                  settings.seed);
   auto model = std::make_shared<const GpModel>(vanderpol::fit_friction_model(data));
   const double offline_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   save_model(*model, (out / "friction.gp.json").string());
   write_friction_csv(out, *model, data);
   const auto& hyper = model->output(0).hyperparameters();
-  std::cout << "friction GP: " << data.velocity.size() << " samples, sigma_g = "
-            << std::sqrt(hyper.signal_variance()) << ", lengthscale = " << hyper.lengthscales[0]
+  std::cout << "friction GP: " << data.velocity.size()
+            << " samples, sigma_g = " << std::sqrt(hyper.signal_variance())
+            << ", lengthscale = " << hyper.lengthscales[0]
             << ", sigma_v = " << std::sqrt(hyper.noise_variance())
             << " (true noise std 0.6), fitted in " << 1e3 * offline_s << " ms\n";
 
@@ -78,8 +78,8 @@ int run(const fs::path& out, vanderpol::Settings settings,
   summary.figures["training_points"] = double(data.velocity.size());
   summary.figures["variance_cost"] = settings.variance_cost ? 1.0 : 0.0;
   for (const auto& name : controllers) {
-    ControllerRun run = vanderpol::run_controller(name, problem, settings,
-                                                  progress_line(name, steps));
+    ControllerRun run =
+        vanderpol::run_controller(name, problem, settings, progress_line(name, steps));
     run.offline_time_s = offline_s;
     write_csv((out / (name + ".csv")).string(), run.result.log);
     summary.runs.push_back(std::move(run));
@@ -90,13 +90,13 @@ int run(const fs::path& out, vanderpol::Settings settings,
             << (settings.variance_cost ? "in" : "not in") << " the cost (times per input)\n";
   print_summary_table(std::cout, summary);
   if (const ControllerRun* lpv = summary.find("LPV-EM"), *nl = summary.find("NL-EM"); lpv && nl)
-    std::cout << "LPV-EM is " << nl->result.metrics.cycle_time_mean_s /
-                                     lpv->result.metrics.cycle_time_mean_s
+    std::cout << "LPV-EM is "
+              << nl->result.metrics.cycle_time_mean_s / lpv->result.metrics.cycle_time_mean_s
               << "x faster than NL-EM per input.\n";
   write_summary_json((out / "summary.json").string(), summary);
-  std::cout << "\nsummary: " << (out / "summary.json").string() << "\ntrajectories: "
-            << (out / "<controller>.csv").string() << ", model: "
-            << (out / "friction.gp.json").string() << '\n';
+  std::cout << "\nsummary: " << (out / "summary.json").string()
+            << "\ntrajectories: " << (out / "<controller>.csv").string()
+            << ", model: " << (out / "friction.gp.json").string() << '\n';
 
   if (plots) run_plot_script(GPMPC_VANDERPOL_PLOT_SCRIPT, out.string());
   return 0;

@@ -50,7 +50,7 @@ TrainingData make_training_data(Index points, double noise_variance, std::uint64
 
 GpModel fit_friction_model(const TrainingData& data) {
   FitOptions options;
-  options.training.restarts = 4;   // a 3-parameter likelihood on ~20 points: restarts are cheap
+  options.training.restarts = 4;  // a 3-parameter likelihood on ~20 points: restarts are cheap
   options.dictionary.variance_threshold = 0;  // keep every training point
   const RowMatrixX<double> inputs = data.velocity;
   return fit_model(inputs, data.target, options);

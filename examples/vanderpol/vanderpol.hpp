@@ -52,14 +52,14 @@ Eigen::Vector2d reference_at(double t);
 
 /// Everything the example fixes (the paper's §5.2, defaults as there).
 struct Settings {
-  double sampling_period = 0.02;   ///< Ts
-  Index horizon = 50;              ///< Np
-  Index steps = 700;               ///< closed-loop steps (14 s)
+  double sampling_period = 0.02;  ///< Ts
+  Index horizon = 50;             ///< Np
+  Index steps = 700;              ///< closed-loop steps (14 s)
   Index training_points = 30;
-  double noise_variance = 0.36;    ///< of the friction samples
+  double noise_variance = 0.36;  ///< of the friction samples
   std::uint64_t seed = 46;
-  double state_weight = 1e4;       ///< Q = q I2
-  double input_weight = 0.1;       ///< R
+  double state_weight = 1e4;  ///< Q = q I2
+  double input_weight = 0.1;  ///< R
   /// Whether the cost has the trace terms of (20). The LPV QP (25) freezes Σx at the scheduling,
   /// so LPV-EM converges to a stationary point of the cost without them; off (the default),
   /// every controller minimises that same cost and NL-EM vs LPV-EM compares the solvers. On,

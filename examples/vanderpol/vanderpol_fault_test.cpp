@@ -13,16 +13,16 @@
 #include "common/fault_injection.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/sim/nmpc_controller.hpp"
 #include "vanderpol/vanderpol.hpp"
 
 namespace gpmpc::examples::vanderpol {
 namespace {
 
+using fault::expect_clean;
 using fault::Fault;
 using fault::Kind;
-using fault::expect_clean;
 using fault::must_fail;
 
 constexpr std::uint32_t kSeed = 7;
@@ -50,11 +50,12 @@ struct VdpSetup {
   }
   VdpSetup()
       : settings(shortened()),
-        gp(std::make_shared<const GpModel>(fit_friction_model(make_training_data(
-            settings.training_points, settings.noise_variance, settings.seed)))),
+        gp(std::make_shared<const GpModel>(fit_friction_model(
+            make_training_data(settings.training_points, settings.noise_variance, settings.seed)))),
         system(make_system(gp, settings.sampling_period)),
         problem(make_problem(system, settings)),
-        box(Polytope::box(VectorXd::Constant(1, -kInputBound), VectorXd::Constant(1, kInputBound))) {
+        box(Polytope::box(VectorXd::Constant(1, -kInputBound),
+                          VectorXd::Constant(1, kInputBound))) {
     problem.set_input_constraints(box, 0.5);
   }
   VectorXd lower() const { return VectorXd::Constant(1, -kInputBound); }
@@ -166,7 +167,7 @@ void expect_lpv_em_survives(Index steps, std::vector<Kind> kinds, const std::str
   LpvMpc qp_limited(s.problem, limited, std::make_unique<qp::RiccatiSolver>());
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 20, steps, kinds, 3, kGap);
   fault::LpvFaultController faulty(main, qp_limited, s.problem, kInputBound, 0.5, 50.0, faults,
-                                  &moment_fault);
+                                   &moment_fault);
   expect_survives(s, steps, faults, std::ref(faulty), title);
   EXPECT_EQ(faulty.tightened_violations, 0);
 }
@@ -181,11 +182,12 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
     std::vector<fault::StepAudit> audit;
     LpvMpc clean(s.problem, lpv_settings(s.settings, "LPV-EM"),
                  std::make_unique<qp::RiccatiSolver>());
-    const ClosedLoopResult r = run(s,
-                                   fault::audited([&](Index, const VectorXd& x, const MatrixXd& w) {
-                                     return controller_output(clean.step(x, w));
-                                   }, s.lower(), s.upper(), audit),
-                                   steps);
+    const ClosedLoopResult r =
+        run(s,
+            fault::audited([&](Index, const VectorXd& x,
+                               const MatrixXd& w) { return controller_output(clean.step(x, w)); },
+                           s.lower(), s.upper(), audit),
+            steps);
     const fault::Counts n = fault::count(r.log, audit, {}, s.lower(), s.upper(), MatrixXd(),
                                          kErrorBound, kRecoveryWindow, must_fail);
     expect_clean(n, steps);
@@ -196,8 +198,8 @@ TEST(VanDerPolFaults, LpvEmFallsBackWithinBoundsAndRecovers) {
               << ", tracking error max " << r.metrics.tracking_error_max << "\n";
   }
   std::vector<Kind> kinds;
-  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state,
-                 Kind::gp_failure, Kind::reference_jump, Kind::infeasible_bound})
+  for (Kind k : {Kind::qp_iteration_limit, Kind::nan_state, Kind::inf_state, Kind::gp_failure,
+                 Kind::reference_jump, Kind::infeasible_bound})
     kinds.insert(kinds.end(), 3, k);
   expect_lpv_em_survives(steps, kinds, "Van der Pol, LPV-EM, Np = 50, seed 7");
 }

@@ -1,5 +1,7 @@
 // The Van der Pol example: the friction model, the data, and a shortened closed loop in which
 // LPV-EM and NL-EM both track the reference and agree.
+#include "vanderpol/vanderpol.hpp"
+
 #include <gtest/gtest.h>
 
 #include <iostream>
@@ -8,7 +10,6 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
-#include "vanderpol/vanderpol.hpp"
 
 namespace gpmpc::examples::vanderpol {
 namespace {
@@ -97,9 +98,9 @@ TEST(VanDerPolExample, LpvEmWithTheMeanGradientConvergesToTheNlEmSolution) {
   EXPECT_LT(sigma_max, 1e-2);
   EXPECT_LT(newton_gap, 1e-4);
   EXPECT_GT(plain_gap, 10 * newton_gap);  // the two fixed points differ measurably
-  std::cout << "relative plan gap to NL-EM: with the mean gradient " << newton_gap
-            << " (" << newton.iterations << " QPs), with (14) " << plain_gap << " ("
-            << plain.iterations << " QPs); max Σx entry " << sigma_max << "\n";
+  std::cout << "relative plan gap to NL-EM: with the mean gradient " << newton_gap << " ("
+            << newton.iterations << " QPs), with (14) " << plain_gap << " (" << plain.iterations
+            << " QPs); max Σx entry " << sigma_max << "\n";
 }
 
 // A shortened closed loop (100 steps = 2 s, through the fastest part of the reference) with

@@ -39,20 +39,24 @@ using WideJet = JetN<kMaxWideJetVariables>;
 /// Second-order scalar with inline storage: a Jet whose entries are Jets. It gives the nominal
 /// model's value, Jacobian and second derivatives in w = (x, u) in one pass, without
 /// allocating (NominalLinearizationTpl for automatic-differentiation scalars).
-using Jet2 =
-    Eigen::AutoDiffScalar<Eigen::Matrix<Jet, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
+using Jet2 = Eigen::AutoDiffScalar<Eigen::Matrix<Jet, Eigen::Dynamic, 1, 0, kMaxJetVariables, 1>>;
 
 /// Whether S is one of Eigen's AutoDiffScalar types.
-template <typename S> struct is_autodiff : std::false_type {};
-template <typename D> struct is_autodiff<Eigen::AutoDiffScalar<D>> : std::true_type {};
-template <typename S> inline constexpr bool is_autodiff_v = is_autodiff<S>::value;
+template <typename S>
+struct is_autodiff : std::false_type {};
+template <typename D>
+struct is_autodiff<Eigen::AutoDiffScalar<D>> : std::true_type {};
+template <typename S>
+inline constexpr bool is_autodiff_v = is_autodiff<S>::value;
 
 /// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)
 /// for automatic-differentiation scalars.
 template <typename S>
 double value_of(const S& s) {
-  if constexpr (std::is_arithmetic_v<S>) return static_cast<double>(s);
-  else return value_of(s.value());
+  if constexpr (std::is_arithmetic_v<S>)
+    return static_cast<double>(s);
+  else
+    return value_of(s.value());
 }
 
 /// x as AutoDiff variables: entry k gets the unit derivative e_(offset+k) of size `total`.

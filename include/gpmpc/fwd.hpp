@@ -25,11 +25,16 @@ using MatrixXd = MatrixX<double>;
 /// it never changes a mean or an input–output covariance.
 enum class Noise { exclude, include };
 
-template <typename Scalar> struct SeArdHyperparametersTpl;
-template <typename Scalar> class GpOutputTpl;
-template <typename Scalar> class GpModelTpl;
-template <typename Scalar> struct MomentsTpl;
-template <typename Scalar> class MomentEvaluatorTpl;
+template <typename Scalar>
+struct SeArdHyperparametersTpl;
+template <typename Scalar>
+class GpOutputTpl;
+template <typename Scalar>
+class GpModelTpl;
+template <typename Scalar>
+struct MomentsTpl;
+template <typename Scalar>
+class MomentEvaluatorTpl;
 
 using SeArdHyperparameters = SeArdHyperparametersTpl<double>;
 using GpOutput = GpOutputTpl<double>;

@@ -60,8 +60,10 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
 
   // The input box implied by axis-aligned input rows bounds every applied input.
   RowSplit rows;
-  const ChanceConstraint* in = problem.input_constraints() ? &*problem.input_constraints() : nullptr;
-  const ChanceConstraint* st = problem.state_constraints() ? &*problem.state_constraints() : nullptr;
+  const ChanceConstraint* in =
+      problem.input_constraints() ? &*problem.input_constraints() : nullptr;
+  const ChanceConstraint* st =
+      problem.state_constraints() ? &*problem.state_constraints() : nullptr;
   if (in) {
     in->polytope().implied_box(input_box_lower_, input_box_upper_);
   } else {
@@ -127,8 +129,8 @@ void LpvMpc::clip_to_box(Eigen::Ref<VectorXd> u) const {
 void LpvMpc::schedule_stage(Index i) {
   const auto si = std::size_t(i);
   VectorXd& input = trajectory_.input_mean[si];  // μu(i) of the scheduling = the plan's
-  propagator_.step(settings_.method, p_mean_[si], p_cov_[si], input, p_stage_[si],
-                   scratch_mean_, scratch_cov_);
+  propagator_.step(settings_.method, p_mean_[si], p_cov_[si], input, p_stage_[si], scratch_mean_,
+                   scratch_cov_);
 }
 
 double LpvMpc::scheduling_difference() const {
@@ -178,8 +180,10 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   qp_.terminal.q.noalias() = cost_gain_ * reference.col(np - 1);
 
   // Tightened constraints (26) with Σx from the scheduling.
-  const ChanceConstraint* in = problem_->input_constraints() ? &*problem_->input_constraints() : nullptr;
-  const ChanceConstraint* stc = problem_->state_constraints() ? &*problem_->state_constraints() : nullptr;
+  const ChanceConstraint* in =
+      problem_->input_constraints() ? &*problem_->input_constraints() : nullptr;
+  const ChanceConstraint* stc =
+      problem_->state_constraints() ? &*problem_->state_constraints() : nullptr;
   const Index n_in = Index(input_rows_general_.size());
   for (Index i = 0; i <= np; ++i) {
     const auto si = std::size_t(i);
@@ -196,8 +200,10 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
         const Index axis = poly.axis_of_row(j);
         if (axis >= 0) {
           const double a = poly.normals(j, axis);
-          if (a > 0) s.u_upper[axis] = std::min(s.u_upper[axis], t / a);
-          else s.u_lower[axis] = std::max(s.u_lower[axis], t / a);
+          if (a > 0)
+            s.u_upper[axis] = std::min(s.u_upper[axis], t / a);
+          else
+            s.u_lower[axis] = std::max(s.u_lower[axis], t / a);
         }
       }
       for (Index r = 0; r < n_in; ++r) {
@@ -216,8 +222,10 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
         if (axis < 0) continue;
         const double t = stc->tightened_bound(j, sigma);
         const double a = poly.normals(j, axis);
-        if (a > 0) xu[axis] = std::min(xu[axis], t / a);
-        else xl[axis] = std::max(xl[axis], t / a);
+        if (a > 0)
+          xu[axis] = std::min(xu[axis], t / a);
+        else
+          xl[axis] = std::max(xl[axis], t / a);
       }
       VectorXd& upper = i < np ? qp_.stages[si].upper : qp_.terminal.upper;
       const Index offset = i < np ? n_in : 0;
@@ -231,8 +239,7 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   // overflow the linearisation: such a QP is not handed to the solver (which would reject it).
   for (Index i = 0; i < np; ++i) {
     const qp::Stage& s = qp_.stages[std::size_t(i)];
-    if (!s.A.allFinite() || !s.B.allFinite() || !s.c.allFinite() || !s.q.allFinite())
-      return false;
+    if (!s.A.allFinite() || !s.B.allFinite() || !s.c.allFinite() || !s.q.allFinite()) return false;
   }
   return qp_.terminal.q.allFinite();
 }
@@ -340,7 +347,8 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       p_mean_old_[std::size_t(i)] = p_mean_[std::size_t(i)];
       p_cov_old_[std::size_t(i)] = p_cov_[std::size_t(i)];
     }
-    for (Index i = 0; i < np; ++i) p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
+    for (Index i = 0; i < np; ++i)
+      p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
     if (!propagate_plan()) {
       r.status = LpvStatus::propagation_failed;
       r.simulation_time_s += seconds_since(t);
@@ -349,13 +357,15 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     best_plan_ = plan_;
     double prediction_gap = 0;  // max_i ‖μx(i) − μ̂x(i)‖², (32)
     for (Index i = 0; i <= np; ++i)
-      prediction_gap = std::max(prediction_gap,
-                                (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
+      prediction_gap = std::max(
+          prediction_gap, (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
     const bool accelerate = l <= settings_.acceleration_iterations &&
                             prediction_gap >= settings_.acceleration_tolerance;
     for (Index i = 0; i <= np; ++i) {
-      if (accelerate) p_mean_[std::size_t(i)] = sol.x.col(i);
-      else p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+      if (accelerate)
+        p_mean_[std::size_t(i)] = sol.x.col(i);
+      else
+        p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
       p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
     }
     if (accelerate)

@@ -156,7 +156,8 @@ PropagationStatus GpMpcNlp::sensitivities() {
         [this, i](auto& d) {
           if constexpr (std::is_same_v<std::decay_t<decltype(d)>, std::monostate>)
             return linear_covariance_block(i);
-          else return stage_block(d, i, /*mean_block=*/false);
+          else
+            return stage_block(d, i, /*mean_block=*/false);
         },
         stage_derivatives_->cov_block);
     if (s != PropagationStatus::success) return s;
@@ -227,11 +228,15 @@ void GpMpcNlp::block_gradient(const AD& v, Index row, bool mean_block) {
   const bool constant = dv.size() == 0;
   auto jac = stage_jacobian_.row(row);
   if (mean_block) {
-    if (constant) jac.head(nx_).setZero(), jac.tail(nu_).setZero();
-    else jac.head(nx_) = dv.head(nx_).transpose(), jac.tail(nu_) = dv.tail(nu_).transpose();
+    if (constant)
+      jac.head(nx_).setZero(), jac.tail(nu_).setZero();
+    else
+      jac.head(nx_) = dv.head(nx_).transpose(), jac.tail(nu_) = dv.tail(nu_).transpose();
   } else {
-    if (constant) jac.segment(nx_, nsig_).setZero();
-    else jac.segment(nx_, nsig_) = dv.transpose();
+    if (constant)
+      jac.segment(nx_, nsig_).setZero();
+    else
+      jac.segment(nx_, nsig_) = dv.transpose();
   }
 }
 
@@ -257,8 +262,10 @@ void GpMpcNlp::cost_gradient(VectorXd& grad) const {
   for (Index i = 1; i <= np_; ++i) {  // ‖r(i) − Cμx(i)‖²_Q + Tr(QCΣx(i)Cᵀ)
     const VectorXd e = reference_.col(i - 1) - c * trajectory_.state_mean[std::size_t(i)];
     ds.head(nx_) = -2.0 * (c.transpose() * (q * e)).transpose();
-    if (traces) ds.tail(nsig_) = dsig_x;
-    else ds.tail(nsig_).setZero();
+    if (traces)
+      ds.tail(nsig_) = dsig_x;
+    else
+      ds.tail(nsig_).setZero();
     grad.noalias() += (ds * sensitivity_[std::size_t(i)]).transpose();
   }
   for (Index i = 0; i < np_; ++i) {  // ‖μu(i)‖²_R + Tr(RKΣx(i)Kᵀ)
@@ -269,9 +276,8 @@ void GpMpcNlp::cost_gradient(VectorXd& grad) const {
 }
 
 // One tightened row h = Sᵀμ + φ sqrt(Tᵀ Σ T) and, if asked, ∂h/∂(μ-part, vech Σ).
-double GpMpcNlp::tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t,
-                               const MatrixXd& sigma, double factor,
-                               Eigen::RowVectorXd* dsig) const {
+double GpMpcNlp::tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t, const MatrixXd& sigma,
+                               double factor, Eigen::RowVectorXd* dsig) const {
   const double var = quadratic_form(t, sigma);
   const double sd = std::sqrt(var);
   if (dsig) {
@@ -281,8 +287,7 @@ double GpMpcNlp::tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t,
     if (sd > 1e-150)
       for (Index b = 0; b < nx_; ++b)
         for (Index a = b; a < nx_; ++a)
-          (*dsig)[vech_index(a, b)] =
-              factor / (2 * sd) * (a == b ? t[a] * t[a] : 2 * t[a] * t[b]);
+          (*dsig)[vech_index(a, b)] = factor / (2 * sd) * (a == b ? t[a] * t[a] : 2 * t[a] * t[b]);
   }
   return factor * sd;
 }
@@ -299,13 +304,13 @@ void GpMpcNlp::constraints(VectorXd* g, MatrixXd* jac) const {
       const auto si = std::size_t(i + 1);
       for (Index j = 0; j < state_rows_; ++j, ++row) {
         const auto s = c.polytope().normals.row(j);
-        const double h = s.dot(trajectory_.state_mean[si]) +
-                         tightened_row(s, trajectory_.state_cov[si], c.factor(),
-                                       jac ? &dsig : nullptr);
+        const double h =
+            s.dot(trajectory_.state_mean[si]) +
+            tightened_row(s, trajectory_.state_cov[si], c.factor(), jac ? &dsig : nullptr);
         if (g) (*g)[row] = h;
         if (jac)
-          jac->row(row) = s * sensitivity_[si].topRows(nx_) +
-                          dsig * sensitivity_[si].bottomRows(nsig_);
+          jac->row(row) =
+              s * sensitivity_[si].topRows(nx_) + dsig * sensitivity_[si].bottomRows(nsig_);
       }
     }
     if (input_rows_) {
@@ -314,9 +319,8 @@ void GpMpcNlp::constraints(VectorXd* g, MatrixXd* jac) const {
       for (Index j = 0; j < input_rows_; ++j, ++row) {
         const auto s = c.polytope().normals.row(j);
         const Eigen::RowVectorXd t = s * k;  // Sᵀ_j K
-        const double h = s.dot(inputs_.col(i)) +
-                         tightened_row(t, trajectory_.state_cov[si], c.factor(),
-                                       jac ? &dsig : nullptr);
+        const double h = s.dot(inputs_.col(i)) + tightened_row(t, trajectory_.state_cov[si],
+                                                               c.factor(), jac ? &dsig : nullptr);
         if (g) (*g)[row] = h;
         if (jac) {
           jac->row(row) = dsig * sensitivity_[si].bottomRows(nsig_);

@@ -1,26 +1,30 @@
 // The Ipopt adapter of the NMPC reference: GpMpcNlp behind Ipopt's TNLP interface.
-#include "gpmpc/mpc/nmpc.hpp"
-
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
-
 #include <chrono>
 #include <cmath>
 #include <limits>
 
 #include "gpmpc/mpc/nlp.hpp"
+#include "gpmpc/mpc/nmpc.hpp"
 
 namespace gpmpc {
 
 const char* to_string(NmpcStatus status) {
   switch (status) {
-    case NmpcStatus::success: return "success";
-    case NmpcStatus::acceptable: return "acceptable";
-    case NmpcStatus::max_iterations: return "max_iterations";
-    case NmpcStatus::infeasible: return "infeasible";
-    case NmpcStatus::solver_failed: return "solver_failed";
-    case NmpcStatus::invalid_input: return "invalid_input";
+    case NmpcStatus::success:
+      return "success";
+    case NmpcStatus::acceptable:
+      return "acceptable";
+    case NmpcStatus::max_iterations:
+      return "max_iterations";
+    case NmpcStatus::infeasible:
+      return "infeasible";
+    case NmpcStatus::solver_failed:
+      return "solver_failed";
+    case NmpcStatus::invalid_input:
+      return "invalid_input";
   }
   return "unknown";
 }
@@ -82,9 +86,8 @@ class IpoptProgram : public Ipopt::TNLP {
     Eigen::Map<VectorXd>(g, m) = g_;
     return true;
   }
-  bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m,
-                  Ipopt::Index, Ipopt::Index* rows, Ipopt::Index* cols,
-                  Ipopt::Number* values) override {
+  bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Index,
+                  Ipopt::Index* rows, Ipopt::Index* cols, Ipopt::Number* values) override {
     if (!values) {
       Ipopt::Index e = 0;
       for (Ipopt::Index r = 0; r < m; ++r)
@@ -162,36 +165,60 @@ class IpoptProgram : public Ipopt::TNLP {
 
 NmpcStatus status_of(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
-    case Ipopt::Solve_Succeeded: return NmpcStatus::success;
-    case Ipopt::Solved_To_Acceptable_Level: return NmpcStatus::acceptable;
+    case Ipopt::Solve_Succeeded:
+      return NmpcStatus::success;
+    case Ipopt::Solved_To_Acceptable_Level:
+      return NmpcStatus::acceptable;
     case Ipopt::Maximum_Iterations_Exceeded:
-    case Ipopt::Maximum_CpuTime_Exceeded: return NmpcStatus::max_iterations;
-    case Ipopt::Infeasible_Problem_Detected: return NmpcStatus::infeasible;
-    default: return NmpcStatus::solver_failed;
+    case Ipopt::Maximum_CpuTime_Exceeded:
+      return NmpcStatus::max_iterations;
+    case Ipopt::Infeasible_Problem_Detected:
+      return NmpcStatus::infeasible;
+    default:
+      return NmpcStatus::solver_failed;
   }
 }
 
 const char* name_of(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
-    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
-    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
-    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
-    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
-    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
-    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
-    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
-    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
-    case Ipopt::Restoration_Failed: return "Restoration_Failed";
-    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
-    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
-    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
-    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
-    case Ipopt::Invalid_Option: return "Invalid_Option";
-    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
-    case Ipopt::Unrecoverable_Exception: return "Unrecoverable_Exception";
-    case Ipopt::NonIpopt_Exception_Thrown: return "NonIpopt_Exception_Thrown";
-    case Ipopt::Insufficient_Memory: return "Insufficient_Memory";
-    case Ipopt::Internal_Error: return "Internal_Error";
+    case Ipopt::Solve_Succeeded:
+      return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level:
+      return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected:
+      return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small:
+      return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates:
+      return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop:
+      return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found:
+      return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded:
+      return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed:
+      return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation:
+      return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded:
+      return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom:
+      return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition:
+      return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option:
+      return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected:
+      return "Invalid_Number_Detected";
+    case Ipopt::Unrecoverable_Exception:
+      return "Unrecoverable_Exception";
+    case Ipopt::NonIpopt_Exception_Thrown:
+      return "NonIpopt_Exception_Thrown";
+    case Ipopt::Insufficient_Memory:
+      return "Insufficient_Memory";
+    case Ipopt::Internal_Error:
+      return "Internal_Error";
   }
   return "unknown Ipopt status";
 }
@@ -200,7 +227,9 @@ const char* name_of(Ipopt::ApplicationReturnStatus s) {
 
 struct NmpcController::Impl {
   Impl(const MpcProblem& p, NmpcSettings s)
-      : problem(p), settings(std::move(s)), nlp(p, settings.method),
+      : problem(p),
+        settings(std::move(s)),
+        nlp(p, settings.method),
         app(IpoptApplicationFactory()) {
     const GpSystem& sys = p.system();
     nu = sys.input_dim();
@@ -217,10 +246,9 @@ struct NmpcController::Impl {
   }
 
   void configure() {
-    app->Options()->SetStringValue("hessian_approximation",
-                                   settings.hessian == NmpcHessian::gauss_newton
-                                       ? "exact"
-                                       : "limited-memory");
+    app->Options()->SetStringValue(
+        "hessian_approximation",
+        settings.hessian == NmpcHessian::gauss_newton ? "exact" : "limited-memory");
     app->Options()->SetStringValue("sb", "yes");  // no banner
     app->Options()->SetIntegerValue("max_iter", settings.max_iterations);
     app->Options()->SetIntegerValue("print_level", settings.print_level);
@@ -311,7 +339,8 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
   Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = s.app->Statistics();
   if (IsValid(stats)) result.iterations = stats->IterationCount();
 
-  const bool solved = result.status == NmpcStatus::success || result.status == NmpcStatus::acceptable;
+  const bool solved =
+      result.status == NmpcStatus::success || result.status == NmpcStatus::acceptable;
   if (solved && program->solution_.allFinite()) {
     s.plan = Eigen::Map<const MatrixXd>(program->solution_.data(), s.nu, s.np);
     result.plan = s.plan;

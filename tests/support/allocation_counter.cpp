@@ -19,8 +19,6 @@ void note_allocation() {
 }
 }  // namespace
 
-
-
 #if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
 #define GPMPC_TEST_COUNTS_MALLOC 1
 extern "C" {

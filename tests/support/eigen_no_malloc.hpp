@@ -20,7 +20,7 @@ namespace gpmpc::test {
 }  // namespace gpmpc::test
 
 #define EIGEN_RUNTIME_NO_MALLOC
-#define eigen_assert(x)                                                  \
-  do {                                                                   \
+#define eigen_assert(x)                                                   \
+  do {                                                                    \
     if (!(x)) ::gpmpc::test::eigen_assert_failed(#x, __FILE__, __LINE__); \
   } while (false)

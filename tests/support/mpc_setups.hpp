@@ -4,10 +4,9 @@
 /// independently built LQ solution).
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <memory>
 #include <random>
-
-#include <Eigen/Cholesky>
 
 #include "gpmpc/mpc/problem.hpp"
 #include "support/random_models.hpp"

@@ -106,8 +106,7 @@ inline MatrixXd random_covariance(std::mt19937_64& rng, Index n, Index rank, dou
 
 /// Σw = [Σx, −ΣxKᵀ; −KΣx, KΣxKᵀ] of the feedback input policy u = μu − K(x − μx), eq. (18):
 /// rank nx at most, so singular whenever nu > 0 (the common case in the MPC).
-inline MatrixXd random_feedback_covariance(std::mt19937_64& rng, Index nx, Index nu,
-                                           double scale) {
+inline MatrixXd random_feedback_covariance(std::mt19937_64& rng, Index nx, Index nu, double scale) {
   const MatrixXd sx = random_covariance(rng, nx, nx, scale);
   const MatrixXd k = random_normal_matrix(rng, nu, nx) * 0.5;
   MatrixXd s(nx + nu, nx + nu);
@@ -127,8 +126,7 @@ std::string eigen_mismatch(const Eigen::MatrixBase<A>& a_expr, const Eigen::Matr
   const typename B::PlainObject b = b_expr;
   std::ostringstream os;
   if (a.rows() != b.rows() || a.cols() != b.cols()) {
-    os << "sizes differ: " << a.rows() << "x" << a.cols() << " vs " << b.rows() << "x"
-       << b.cols();
+    os << "sizes differ: " << a.rows() << "x" << a.cols() << " vs " << b.rows() << "x" << b.cols();
     return os.str();
   }
   double worst = -1;
@@ -158,15 +156,15 @@ std::string eigen_mismatch(const Eigen::MatrixBase<A>& a_expr, const Eigen::Matr
 
 /// EXPECT that two Eigen matrices/vectors have equal sizes and agree entrywise within `tol`
 /// (absolute). Needs <gtest/gtest.h> where it is used.
-#define EXPECT_EIGEN_NEAR(a, b, tol)                                            \
-  do {                                                                          \
+#define EXPECT_EIGEN_NEAR(a, b, tol)                                              \
+  do {                                                                            \
     const std::string gpmpc_mismatch_ = ::gpmpc::test::eigen_mismatch(a, b, tol); \
     EXPECT_TRUE(gpmpc_mismatch_.empty()) << #a " vs " #b ": " << gpmpc_mismatch_; \
   } while (0)
 
 /// ASSERT version of EXPECT_EIGEN_NEAR.
-#define ASSERT_EIGEN_NEAR(a, b, tol)                                            \
-  do {                                                                          \
+#define ASSERT_EIGEN_NEAR(a, b, tol)                                              \
+  do {                                                                            \
     const std::string gpmpc_mismatch_ = ::gpmpc::test::eigen_mismatch(a, b, tol); \
     ASSERT_TRUE(gpmpc_mismatch_.empty()) << #a " vs " #b ": " << gpmpc_mismatch_; \
   } while (0)

@@ -86,7 +86,10 @@ inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
       return;
     }
     if (r < (c += o.p_weak)) {
-      if (u01(rng) < 0.5) up = v; else lo = v;
+      if (u01(rng) < 0.5)
+        up = v;
+      else
+        lo = v;
       return;
     }
     if (r < (c += o.p_equality)) {

@@ -54,12 +54,12 @@ class GpOutputTpl {
     factorize();
   }
 
-  Index size() const { return inputs_.rows(); }          ///< N, the dictionary size.
+  Index size() const { return inputs_.rows(); }           ///< N, the dictionary size.
   Index input_dim() const { return hyper_.input_dim(); }  ///< D.
   const Hyperparameters& hyperparameters() const { return hyper_; }
-  const RowMatrix& inputs() const { return inputs_; }     ///< N × D dictionary points.
-  const Vector& targets() const { return targets_; }      ///< N targets.
-  const Vector& beta() const { return beta_; }            ///< β = K⁻¹Z.
+  const RowMatrix& inputs() const { return inputs_; }           ///< N × D dictionary points.
+  const Vector& targets() const { return targets_; }            ///< N targets.
+  const Vector& beta() const { return beta_; }                  ///< β = K⁻¹Z.
   const Matrix& cholesky_lower() const { return chol_lower_; }  ///< L with K = LLᵀ.
   const Matrix& gram_inverse() const { return gram_inverse_; }  ///< K⁻¹ (used by (10b)).
 
@@ -137,7 +137,8 @@ class GpOutputTpl {
   }
 
  private:
-  template <typename> friend class GpOutputTpl;
+  template <typename>
+  friend class GpOutputTpl;
 
   template <typename Derived>
   void check_input(const Eigen::MatrixBase<Derived>& w) const {

@@ -14,9 +14,9 @@ namespace gpmpc {
 /// κ(w, w') = σg² exp(−½ (w − w')ᵀ Λ⁻¹ (w − w')) + δ(w, w') σv², with Λ = diag(ℓ²).
 template <typename Scalar>
 struct SeArdHyperparametersTpl {
-  Scalar signal_std{1};        ///< σg > 0: prior standard deviation of the latent function.
+  Scalar signal_std{1};          ///< σg > 0: prior standard deviation of the latent function.
   VectorX<Scalar> lengthscales;  ///< ℓ ∈ R^D, every entry > 0, in the units of the input.
-  Scalar noise_std{0};         ///< σv ≥ 0: standard deviation of the noise on the targets.
+  Scalar noise_std{0};           ///< σv ≥ 0: standard deviation of the noise on the targets.
 
   Index input_dim() const { return lengthscales.size(); }
   Scalar signal_variance() const { return signal_std * signal_std; }
@@ -33,7 +33,8 @@ struct SeArdHyperparametersTpl {
       throw std::invalid_argument(prefix + "noise_std must be finite and >= 0");
     if (!isfinite(value(signal_std) * value(signal_std)) ||
         !isfinite(value(noise_std) * value(noise_std)))
-      throw std::invalid_argument(prefix + "signal_std or noise_std is so large that its "
+      throw std::invalid_argument(prefix +
+                                  "signal_std or noise_std is so large that its "
                                   "square (the variance) overflows");
     if (lengthscales.size() == 0) throw std::invalid_argument(prefix + "lengthscales is empty");
     for (Index d = 0; d < lengthscales.size(); ++d)
@@ -51,8 +52,10 @@ struct SeArdHyperparametersTpl {
   // The double value behind a Scalar (identity for double; .value() for AD scalars).
   template <typename S>
   static double value(const S& s) {
-    if constexpr (std::is_arithmetic_v<S>) return static_cast<double>(s);
-    else return value(s.value());
+    if constexpr (std::is_arithmetic_v<S>)
+      return static_cast<double>(s);
+    else
+      return value(s.value());
   }
 };
 

@@ -21,11 +21,11 @@ double log_marginal_likelihood(const Eigen::Ref<const RowMatrixX<double>>& input
 /// Options of train_hyperparameters(). The defaults suit standardised data of a few thousand
 /// points; the noise floor keeps K = K_se + σv²I safely positive definite.
 struct TrainingOptions {
-  int max_iterations = 200;        ///< L-BFGS-B iterations per start.
-  int restarts = 0;                ///< Extra random starts around the default start.
-  std::uint64_t seed = 1;          ///< Seed for the restarts and the data subset.
-  Index max_points = 2000;         ///< Subset of data: at most this many points (random, seeded).
-  double min_noise_ratio = 1e-3;   ///< Floor σv ≥ min_noise_ratio · std(y).
+  int max_iterations = 200;          ///< L-BFGS-B iterations per start.
+  int restarts = 0;                  ///< Extra random starts around the default start.
+  std::uint64_t seed = 1;            ///< Seed for the restarts and the data subset.
+  Index max_points = 2000;           ///< Subset of data: at most this many points (random, seeded).
+  double min_noise_ratio = 1e-3;     ///< Floor σv ≥ min_noise_ratio · std(y).
   double gradient_tolerance = 1e-5;  ///< Stop when ‖projected ∇ log p‖∞ ≤ tol · N.
 };
 

@@ -115,9 +115,9 @@ class GpSystem {
   const MatrixXd& process_noise() const { return process_noise_; }            ///< Σv
   Noise gp_noise() const { return gp_noise_; }
 
-  Index state_dim() const { return nominal_.state_dim(); }           ///< nx
-  Index input_dim() const { return nominal_.input_dim(); }           ///< nu
-  Index output_dim() const { return output_matrix_.rows(); }         ///< ny
+  Index state_dim() const { return nominal_.state_dim(); }             ///< nx
+  Index input_dim() const { return nominal_.input_dim(); }             ///< nu
+  Index output_dim() const { return output_matrix_.rows(); }           ///< ny
   Index gp_output_dim() const { return gp_ ? gp_->output_dim() : 0; }  ///< nz
   Index gp_input_dim() const { return gp_ ? gp_->input_dim() : 0; }    ///< D
 
@@ -137,8 +137,7 @@ class GpSystem {
 
   NominalDynamics nominal_;
   std::shared_ptr<const GpModel> gp_;
-  MatrixXd gp_output_matrix_, gp_input_selection_, output_matrix_, feedback_gain_,
-      process_noise_;
+  MatrixXd gp_output_matrix_, gp_input_selection_, output_matrix_, feedback_gain_, process_noise_;
   Noise gp_noise_ = Noise::exclude;
   MomentFaultHook moment_fault_hook_ = nullptr;
   void* moment_fault_context_ = nullptr;

@@ -33,11 +33,10 @@ namespace gpmpc {
 class NominalDynamics {
  public:
   template <typename Scalar>
-  using Function = std::function<void(const VectorX<Scalar>&, const VectorX<Scalar>&,
-                                      VectorX<Scalar>&)>;
+  using Function =
+      std::function<void(const VectorX<Scalar>&, const VectorX<Scalar>&, VectorX<Scalar>&)>;
   /// Analytic Jacobian: (x, u, jacobian) with jacobian nx × (nx + nu), arriving sized.
-  using JacobianFunction =
-      std::function<void(const VectorXd&, const VectorXd&, MatrixXd&)>;
+  using JacobianFunction = std::function<void(const VectorXd&, const VectorXd&, MatrixXd&)>;
 
   NominalDynamics() = default;
 
@@ -47,9 +46,9 @@ class NominalDynamics {
     if (nx < 1) throw std::invalid_argument("NominalDynamics: state dimension must be >= 1");
     if (nu < 0) throw std::invalid_argument("NominalDynamics: input dimension must be >= 0");
     if (nx + nu > kMaxJetVariables)
-      throw std::invalid_argument("NominalDynamics: nx + nu = " + std::to_string(nx + nu) +
-                                  " exceeds kMaxJetVariables = " +
-                                  std::to_string(kMaxJetVariables));
+      throw std::invalid_argument(
+          "NominalDynamics: nx + nu = " + std::to_string(nx + nu) +
+          " exceeds kMaxJetVariables = " + std::to_string(kMaxJetVariables));
     f_double_ = f;
     f_jet_ = f;
     f_jet2_ = std::move(f);
@@ -64,16 +63,20 @@ class NominalDynamics {
 
   /// x_next = f(x, u) in any supported scalar (double, Jet, Jet2).
   template <typename Scalar>
-  void evaluate(const VectorX<Scalar>& x, const VectorX<Scalar>& u,
-                VectorX<Scalar>& x_next) const {
-    if constexpr (std::is_same_v<Scalar, double>) f_double_(x, u, x_next);
-    else if constexpr (std::is_same_v<Scalar, Jet>) f_jet_(x, u, x_next);
-    else if constexpr (std::is_same_v<Scalar, Jet2>) f_jet2_(x, u, x_next);
-    else static_assert(sizeof(Scalar) == 0, "NominalDynamics: unsupported scalar type");
+  void evaluate(const VectorX<Scalar>& x, const VectorX<Scalar>& u, VectorX<Scalar>& x_next) const {
+    if constexpr (std::is_same_v<Scalar, double>)
+      f_double_(x, u, x_next);
+    else if constexpr (std::is_same_v<Scalar, Jet>)
+      f_jet_(x, u, x_next);
+    else if constexpr (std::is_same_v<Scalar, Jet2>)
+      f_jet2_(x, u, x_next);
+    else
+      static_assert(sizeof(Scalar) == 0, "NominalDynamics: unsupported scalar type");
   }
 
  private:
-  template <typename> friend class NominalLinearizationTpl;
+  template <typename>
+  friend class NominalLinearizationTpl;
   Index nx_ = 0, nu_ = 0;
   Function<double> f_double_;
   Function<Jet> f_jet_;

@@ -15,19 +15,24 @@ namespace gpmpc {
 /// Outcome of a propagation.
 enum class PropagationStatus {
   success,
-  input_not_finite,     ///< x(0), Σ0 or an input holds NaN or Inf.
-  moments_failed,       ///< The GP moments were rejected at `failed_stage` (see moment_status).
-  state_not_finite,     ///< A propagated mean or covariance overflowed.
-  covariance_not_psd,   ///< Σx(i+1) came out indefinite beyond rounding at `failed_stage`.
+  input_not_finite,    ///< x(0), Σ0 or an input holds NaN or Inf.
+  moments_failed,      ///< The GP moments were rejected at `failed_stage` (see moment_status).
+  state_not_finite,    ///< A propagated mean or covariance overflowed.
+  covariance_not_psd,  ///< Σx(i+1) came out indefinite beyond rounding at `failed_stage`.
 };
 
 inline const char* to_string(PropagationStatus s) {
   switch (s) {
-    case PropagationStatus::success: return "success";
-    case PropagationStatus::input_not_finite: return "initial state or input is not finite";
-    case PropagationStatus::moments_failed: return "GP moments failed";
-    case PropagationStatus::state_not_finite: return "propagated state is not finite";
-    case PropagationStatus::covariance_not_psd: return "propagated covariance is not PSD";
+    case PropagationStatus::success:
+      return "success";
+    case PropagationStatus::input_not_finite:
+      return "initial state or input is not finite";
+    case PropagationStatus::moments_failed:
+      return "GP moments failed";
+    case PropagationStatus::state_not_finite:
+      return "propagated state is not finite";
+    case PropagationStatus::covariance_not_psd:
+      return "propagated covariance is not PSD";
   }
   return "unknown status";
 }
@@ -45,9 +50,9 @@ struct StageLinearizationTpl {
 /// u(i) = μu(i) − K(x(i) − μx(i)). Sized once by PropagatorTpl::make_trajectory().
 template <typename Scalar>
 struct TrajectoryTpl {
-  std::vector<VectorX<Scalar>> state_mean;  ///< μx(i), i = 0..Np (nx each).
-  std::vector<MatrixX<Scalar>> state_cov;   ///< Σx(i), i = 0..Np (nx × nx each).
-  std::vector<VectorX<Scalar>> input_mean;  ///< μu(i), i = 0..Np−1 (nu each).
+  std::vector<VectorX<Scalar>> state_mean;           ///< μx(i), i = 0..Np (nx each).
+  std::vector<MatrixX<Scalar>> state_cov;            ///< Σx(i), i = 0..Np (nx × nx each).
+  std::vector<VectorX<Scalar>> input_mean;           ///< μu(i), i = 0..Np−1 (nu each).
   std::vector<StageLinearizationTpl<Scalar>> stage;  ///< i = 0..Np−1.
   Index horizon() const { return static_cast<Index>(input_mean.size()); }  ///< Np
   PropagationStatus status = PropagationStatus::success;
@@ -148,8 +153,7 @@ class PropagatorTpl {
                               const Eigen::Ref<const Matrix>& inputs, Trajectory& out) {
     const Index nx = system_->state_dim(), nu = system_->input_dim();
     if (x0.size() != nx || inputs.rows() != nu || inputs.cols() != horizon_ ||
-        (cov0.size() != 0 && (cov0.rows() != nx || cov0.cols() != nx)) ||
-        out.horizon() != horizon_)
+        (cov0.size() != 0 && (cov0.rows() != nx || cov0.cols() != nx)) || out.horizon() != horizon_)
       throw std::invalid_argument(
           "Propagator::propagate: x0 must have " + std::to_string(nx) + " entries, inputs be " +
           std::to_string(nu) + " x " + std::to_string(horizon_) +
@@ -244,13 +248,17 @@ class PropagatorTpl {
   // a WideJet) at every call, which cost more than the arithmetic.
   template <typename Dst, typename Lhs, typename Rhs>
   static void multiply(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
-    if constexpr (std::is_same_v<Scalar, double>) dst.noalias() = lhs * rhs;
-    else dst.noalias() = lhs.lazyProduct(rhs);
+    if constexpr (std::is_same_v<Scalar, double>)
+      dst.noalias() = lhs * rhs;
+    else
+      dst.noalias() = lhs.lazyProduct(rhs);
   }
   template <typename Dst, typename Lhs, typename Rhs>
   static void multiply_add(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
-    if constexpr (std::is_same_v<Scalar, double>) dst.noalias() += lhs * rhs;
-    else dst.noalias() += lhs.lazyProduct(rhs);
+    if constexpr (std::is_same_v<Scalar, double>)
+      dst.noalias() += lhs * rhs;
+    else
+      dst.noalias() += lhs.lazyProduct(rhs);
   }
 
   // Pivoted LDLᵀ of the values: a semi-definite Σx (the common case: the GP enters only some
@@ -285,7 +293,7 @@ class PropagatorTpl {
   const GpSystem* system_;
   Index horizon_;
   NominalLinearizationTpl<Scalar> linearization_;
-  std::optional<GpModelTpl<Scalar>> gp_cast_;  // the GP in Scalar (AD only)
+  std::optional<GpModelTpl<Scalar>> gp_cast_;            // the GP in Scalar (AD only)
   std::optional<MomentEvaluatorTpl<Scalar>> evaluator_;  // empty without a GP
   Matrix selection_, bd_, transform_, process_noise_;
   Vector w_mean_, gp_mean_, x_, u_;

@@ -27,8 +27,10 @@ namespace detail {
 /// for automatic-differentiation scalars such as Eigen::AutoDiffScalar.
 template <typename S>
 double scalar_value(const S& s) {
-  if constexpr (std::is_arithmetic_v<S>) return static_cast<double>(s);
-  else return scalar_value(s.value());
+  if constexpr (std::is_arithmetic_v<S>)
+    return static_cast<double>(s);
+  else
+    return scalar_value(s.value());
 }
 
 /// Whether a scalar is exactly zero, value and (for AD scalars, recursively) every derivative.
@@ -154,8 +156,8 @@ class MomentEvaluatorTpl {
         p.j = j;
         const auto& a = outputs_[static_cast<std::size_t>(i)];
         const auto& b = outputs_[static_cast<std::size_t>(j)];
-        using std::sqrt;
         using std::log;
+        using std::sqrt;
         p.d.resize(dim_);
         for (Index d = 0; d < dim_; ++d) p.d[d] = sqrt(a.inv_lambda[d] + b.inv_lambda[d]);
         p.s_i = a.inv_lambda.cwiseQuotient(p.d);
@@ -207,13 +209,19 @@ class MomentEvaluatorTpl {
     MomentStatus status = check_input(mean, cov);
     if (status == MomentStatus::success) {
       switch (method) {
-        case MomentMethod::mean_equivalent: posterior(mean, out); break;
-        case MomentMethod::taylor: taylor(mean, out); break;
+        case MomentMethod::mean_equivalent:
+          posterior(mean, out);
+          break;
+        case MomentMethod::taylor:
+          taylor(mean, out);
+          break;
         case MomentMethod::exact:
           // Σw = 0 reduces (10) to the posterior at μw (method.md §3): take it exactly. Taylor
           // at Σw = 0 is that posterior, with the gain G = Jᵀ that is (10d)'s limit.
-          if (sigma_is_zero_) taylor(mean, out);
-          else status = exact(mean, out);
+          if (sigma_is_zero_)
+            taylor(mean, out);
+          else
+            status = exact(mean, out);
           break;
       }
     }
@@ -278,10 +286,10 @@ class MomentEvaluatorTpl {
 
   [[noreturn]] void throw_size(const Eigen::Ref<const VectorX<Scalar>>& mean,
                                const Eigen::Ref<const MatrixX<Scalar>>& cov) const {
-    throw std::invalid_argument(
-        "MomentEvaluator::evaluate: the model has input dimension " + std::to_string(dim_) +
-        " but the mean has size " + std::to_string(mean.size()) + " and the covariance is " +
-        std::to_string(cov.rows()) + "x" + std::to_string(cov.cols()));
+    throw std::invalid_argument("MomentEvaluator::evaluate: the model has input dimension " +
+                                std::to_string(dim_) + " but the mean has size " +
+                                std::to_string(mean.size()) + " and the covariance is " +
+                                std::to_string(cov.rows()) + "x" + std::to_string(cov.cols()));
   }
 
   // Finite, symmetric within 1e-9 (relative), PSD within −1e-9·max(1, ‖Σw‖₂). Leaves the
@@ -576,8 +584,7 @@ class MomentEvaluatorTpl {
                   .exp()
                   .matrix();
           Scalar all = (e.array() * w.block(c0, c0, nr, nc).array()).sum();
-          const Scalar diag_block =
-              (e.topRows(nc).array() * w.block(c0, c0, nc, nc).array()).sum();
+          const Scalar diag_block = (e.topRows(nc).array() * w.block(c0, c0, nc, nc).array()).sum();
           all *= Scalar(2);
           all -= diag_block;
           result += all;
@@ -685,7 +692,8 @@ class MomentEvaluatorTpl {
   // Σz symmetric PSD (rounding can break both in (10b,c) and in JΣwJᵀ), then the noise option.
   MomentStatus finish(Result& out, bool full_cov) {
     for (Index c = 0; c < nz_; ++c)
-      for (Index r = 0; r < c; ++r) out.cov(r, c) = out.cov(c, r) = sum_half(out.cov(r, c), out.cov(c, r));
+      for (Index r = 0; r < c; ++r)
+        out.cov(r, c) = out.cov(c, r) = sum_half(out.cov(r, c), out.cov(c, r));
     if constexpr (std::is_same_v<Scalar, double>) {
       if (full_cov && nz_ > 1) psd_.project(out.cov);
     }
@@ -724,12 +732,12 @@ class MomentEvaluatorTpl {
   std::vector<PairData> pairs_;
 
   // Workspaces, sized at construction.
-  Matrix sigma_;                // symmetrised Σw
-  MatrixXd sigma_value_;        // its values, for the PSD check
-  bool sigma_is_zero_ = false;  // Σw = 0 exactly
+  Matrix sigma_;                                       // symmetrised Σw
+  MatrixXd sigma_value_;                               // its values, for the PSD check
+  bool sigma_is_zero_ = false;                         // Σw = 0 exactly
   Eigen::SelfAdjointEigenSolver<MatrixXd> input_eig_;  // eigenvalues only: no allocation
   Eigen::LLT<Matrix> llt_;
-  PsdProjector psd_;                                    // nz × nz
+  PsdProjector psd_;                  // nz × nz
   Matrix m_dd_, c_dd_, h_dd_, p_dd_;  // D × D
   Vector v_d_;                        // D
   Matrix dn_a_, dn_b_;                // D × max N

@@ -20,21 +20,26 @@ enum class MomentStatus {
   success,                   ///< The result holds the moments.
   input_not_finite,          ///< μw or Σw holds NaN or Inf.
   covariance_not_symmetric,  ///< max|Σw − Σwᵀ| > 1e-9 · max|Σw| (entrywise).
-  covariance_not_psd,        ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖₂), or it is
-                             ///< so far from PSD at this model's lengthscales that Σw + Λi or
-                             ///< Σw(Λi⁻¹ + Λj⁻¹) + I is not positive definite.
-  numerical_failure,         ///< Finite, valid input whose moments overflowed (e.g. entries
-                             ///< near 1e150 or beyond); the result is zeroed.
+  covariance_not_psd,  ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖₂), or it is
+                       ///< so far from PSD at this model's lengthscales that Σw + Λi or
+                       ///< Σw(Λi⁻¹ + Λj⁻¹) + I is not positive definite.
+  numerical_failure,   ///< Finite, valid input whose moments overflowed (e.g. entries
+                       ///< near 1e150 or beyond); the result is zeroed.
 };
 
 /// Human-readable name of a status.
 inline const char* to_string(MomentStatus s) {
   switch (s) {
-    case MomentStatus::success: return "success";
-    case MomentStatus::input_not_finite: return "input mean or covariance is not finite";
-    case MomentStatus::covariance_not_symmetric: return "input covariance is not symmetric";
-    case MomentStatus::covariance_not_psd: return "input covariance is not positive semi-definite";
-    case MomentStatus::numerical_failure: return "moments overflowed (input far outside the model's scale)";
+    case MomentStatus::success:
+      return "success";
+    case MomentStatus::input_not_finite:
+      return "input mean or covariance is not finite";
+    case MomentStatus::covariance_not_symmetric:
+      return "input covariance is not symmetric";
+    case MomentStatus::covariance_not_psd:
+      return "input covariance is not positive semi-definite";
+    case MomentStatus::numerical_failure:
+      return "moments overflowed (input far outside the model's scale)";
   }
   return "unknown status";
 }

@@ -33,7 +33,8 @@ class PsdProjector {
     vectors_.setIdentity();
     // Off-diagonal entries below ε·max|diag| are rounding noise (the rotations keep the
     // Frobenius norm); Jacobi converges quadratically, so the sweep cap is only a guard.
-    const double tol = std::numeric_limits<double>::epsilon() * work_.diagonal().cwiseAbs().maxCoeff();
+    const double tol =
+        std::numeric_limits<double>::epsilon() * work_.diagonal().cwiseAbs().maxCoeff();
     for (int sweep = 0; sweep < 30; ++sweep) {
       bool rotated = false;
       for (Index q = 1; q < n; ++q)

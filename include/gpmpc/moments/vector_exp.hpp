@@ -30,7 +30,7 @@ inline constexpr double kExpHighest = 709.0;
 // double → int64 conversion, which is why Eigen's generic pexp is slow there), and the
 // degree-12 Taylor polynomial of e^r by Estrin's scheme (short dependency chains). Relative
 // error ≤ 2.2 ε on [kExpLowest, kExpHighest]; tests/moments_test.cpp checks both.
-inline constexpr double kExpMagic = 6755399441055744.0;  // 1.5 · 2⁵²
+inline constexpr double kExpMagic = 6755399441055744.0;             // 1.5 · 2⁵²
 inline constexpr long long kExpBias = 1023 - 0x4338000000000000LL;  // bits(magic) → 2^k
 inline constexpr double kLog2e = 1.4426950408889634074;
 inline constexpr double kLn2High = 6.93147180369123816490e-01;
@@ -71,8 +71,10 @@ inline void exp_of_sum_sse2(double* e, const double* row, double c, Index n) {
   const __m128d cc = _mm_set1_pd(c);
   auto arg = [&](Index i) {
     // (e + row) + c, in this order everywhere (also in the tails).
-    if constexpr (WithRow) return _mm_add_pd(_mm_add_pd(_mm_loadu_pd(e + i), _mm_loadu_pd(row + i)), cc);
-    else return _mm_add_pd(_mm_loadu_pd(e + i), cc);
+    if constexpr (WithRow)
+      return _mm_add_pd(_mm_add_pd(_mm_loadu_pd(e + i), _mm_loadu_pd(row + i)), cc);
+    else
+      return _mm_add_pd(_mm_loadu_pd(e + i), cc);
   };
   Index i = 0;
   for (; i + 4 <= n; i += 4) {  // two independent vectors per iteration for ILP
@@ -101,18 +103,16 @@ GPMPC_AVX2_FMA inline __m256d exp_avx2(__m256d x) {
       _mm256_min_pd(_mm256_max_pd(x, _mm256_set1_pd(kExpLowest)), _mm256_set1_pd(kExpHighest));
   const __m256d t = _mm256_fmadd_pd(xc, _mm256_set1_pd(kLog2e), magic);
   const __m256d k = _mm256_sub_pd(t, magic);
-  const __m256i two_k = _mm256_slli_epi64(
-      _mm256_add_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(kExpBias)), 52);
+  const __m256i two_k =
+      _mm256_slli_epi64(_mm256_add_epi64(_mm256_castpd_si256(t), _mm256_set1_epi64x(kExpBias)), 52);
   __m256d r = _mm256_fnmadd_pd(k, _mm256_set1_pd(kLn2High), xc);
   r = _mm256_fnmadd_pd(k, _mm256_set1_pd(kLn2Low), r);
-  const __m256d r2 = _mm256_mul_pd(r, r), r4 = _mm256_mul_pd(r2, r2),
-                r8 = _mm256_mul_pd(r4, r4);
+  const __m256d r2 = _mm256_mul_pd(r, r), r4 = _mm256_mul_pd(r2, r2), r8 = _mm256_mul_pd(r4, r4);
   const __m256d p01 = _mm256_add_pd(r, _mm256_set1_pd(1.0));
   const __m256d p23 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 6), _mm256_set1_pd(1.0 / 2));
   const __m256d p45 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 120), _mm256_set1_pd(1.0 / 24));
   const __m256d p67 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 5040), _mm256_set1_pd(1.0 / 720));
-  const __m256d p89 =
-      _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 362880), _mm256_set1_pd(1.0 / 40320));
+  const __m256d p89 = _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 362880), _mm256_set1_pd(1.0 / 40320));
   const __m256d p1011 =
       _mm256_fmadd_pd(r, _mm256_set1_pd(1.0 / 39916800), _mm256_set1_pd(1.0 / 3628800));
   const __m256d p0_3 = _mm256_fmadd_pd(r2, p23, p01);
@@ -128,8 +128,10 @@ template <bool WithRow>
 GPMPC_AVX2_FMA inline __m256d exp_of_sum_avx2_at(const double* e, const double* row, __m256d c,
                                                  Index i) {
   const __m256d x = _mm256_loadu_pd(e + i);
-  if constexpr (WithRow) return exp_avx2(_mm256_add_pd(_mm256_add_pd(x, _mm256_loadu_pd(row + i)), c));
-  else return exp_avx2(_mm256_add_pd(x, c));
+  if constexpr (WithRow)
+    return exp_avx2(_mm256_add_pd(_mm256_add_pd(x, _mm256_loadu_pd(row + i)), c));
+  else
+    return exp_avx2(_mm256_add_pd(x, c));
 }
 
 /// e[i] ← exp(e[i] + row[i] + c) (without row[i] if !WithRow), AVX2 + FMA; the tail through
@@ -176,8 +178,10 @@ inline bool cpu_has_avx2_fma() {
 /// baseline); elsewhere Eigen's vectorised exp.
 inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) {
 #if GPMPC_X86_EXP
-  if (cpu_has_avx2_fma()) exp_of_sum_avx2<true>(e, row, c, n);
-  else exp_of_sum_sse2<true>(e, row, c, n);
+  if (cpu_has_avx2_fma())
+    exp_of_sum_avx2<true>(e, row, c, n);
+  else
+    exp_of_sum_sse2<true>(e, row, c, n);
 #else
   Eigen::Map<Eigen::ArrayXd> m(e, n);
   m = (m + Eigen::Map<const Eigen::ArrayXd>(row, n) + c).max(kExpLowest).min(kExpHighest).exp();
@@ -188,8 +192,10 @@ inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) 
 /// exp_of_sum_inplace.
 inline void exp_shifted_inplace(double* e, double c, Index n) {
 #if GPMPC_X86_EXP
-  if (cpu_has_avx2_fma()) exp_of_sum_avx2<false>(e, nullptr, c, n);
-  else exp_of_sum_sse2<false>(e, nullptr, c, n);
+  if (cpu_has_avx2_fma())
+    exp_of_sum_avx2<false>(e, nullptr, c, n);
+  else
+    exp_of_sum_sse2<false>(e, nullptr, c, n);
 #else
   Eigen::Map<Eigen::ArrayXd> m(e, n);
   m = (m + c).max(kExpLowest).min(kExpHighest).exp();

@@ -2,8 +2,8 @@
 /// Polytopic constraints and their chance-constraint tightening, eq. (16) → (21).
 #pragma once
 
-#include <boost/math/distributions/normal.hpp>
 #include <algorithm>
+#include <boost/math/distributions/normal.hpp>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -57,9 +57,9 @@ struct Polytope {
       if (std::isnan(lower[k]) || std::isnan(upper[k]))
         throw std::invalid_argument("box: bound " + std::to_string(k) + " is NaN");
       if (lower[k] > upper[k])
-        throw std::invalid_argument("box: lower[" + std::to_string(k) + "] = " +
-                                    std::to_string(lower[k]) + " > upper[" + std::to_string(k) +
-                                    "] = " + std::to_string(upper[k]) + " (infeasible)");
+        throw std::invalid_argument(
+            "box: lower[" + std::to_string(k) + "] = " + std::to_string(lower[k]) + " > upper[" +
+            std::to_string(k) + "] = " + std::to_string(upper[k]) + " (infeasible)");
       p.normals(2 * k, k) = 1;
       p.bounds[2 * k] = upper[k];
       p.normals(2 * k + 1, k) = -1;
@@ -88,8 +88,10 @@ struct Polytope {
       const Index k = axis_of_row(j);
       if (k < 0) continue;
       const double bound = bounds[j] / normals(j, k);
-      if (normals(j, k) > 0) upper[k] = std::min(upper[k], bound);
-      else lower[k] = std::max(lower[k], bound);
+      if (normals(j, k) > 0)
+        upper[k] = std::min(upper[k], bound);
+      else
+        lower[k] = std::max(lower[k], bound);
     }
   }
 

@@ -18,7 +18,7 @@ struct LpvSettings {
   MomentMethod method = MomentMethod::exact;  ///< LPV-EM (exact) or LPV-Taylor.
   double scheduling_tolerance = 1e-3;  ///< [εp] stop when max_i ‖p_new(i) − p(i)‖∞ < εp (29).
   int max_iterations = 10;             ///< [nloop] QPs per control step; 1 is Remark 2's mode.
-  int acceleration_iterations = 0;     ///< [nacc] early iterations that may schedule on μ̂x (31).
+  int acceleration_iterations = 0;  ///< [nacc] early iterations that may schedule on μ̂x (31).
   double acceleration_tolerance = 1e-3;  ///< [εacc] accelerate while max_i ‖μx − μ̂x‖² ≥ εacc (32).
   /// LPV-EM only: add the gradient of the exact mean, ∂μEM/∂μw = Gᵀ S, to A(p). By Stein's
   /// lemma the cross gain G of Cov(w̃, z) = Σw̃ G is exactly ∂μEM/∂μw̃, so it costs nothing.
@@ -31,14 +31,14 @@ struct LpvSettings {
   /// Off: the paper's (14), A = ∂f/∂w (then A stays constant for linear f, and the QP update
   /// only touches vectors).
   bool em_mean_gradient = false;
-  qp::Settings qp;                     ///< Settings of the QP solver.
+  qp::Settings qp;  ///< Settings of the QP solver.
 };
 
 /// How a control step of Algorithm 1 ended.
 enum class LpvStatus {
-  converged,           ///< The scheduling converged (29).
-  max_iterations,      ///< nloop QPs without convergence: the last plan is applied.
-  qp_failed,           ///< A QP failed or was rejected: the best plan so far is applied (see qp_status).
+  converged,       ///< The scheduling converged (29).
+  max_iterations,  ///< nloop QPs without convergence: the last plan is applied.
+  qp_failed,  ///< A QP failed or was rejected: the best plan so far is applied (see qp_status).
   propagation_failed,  ///< The mean–variance model failed (or its linearisation overflowed):
                        ///< the best plan so far is applied.
   invalid_input,       ///< NaN/Inf or wrong size in the state or the reference.
@@ -46,11 +46,16 @@ enum class LpvStatus {
 
 inline const char* to_string(LpvStatus s) {
   switch (s) {
-    case LpvStatus::converged: return "converged";
-    case LpvStatus::max_iterations: return "max_iterations";
-    case LpvStatus::qp_failed: return "qp_failed";
-    case LpvStatus::propagation_failed: return "propagation_failed";
-    case LpvStatus::invalid_input: return "invalid_input";
+    case LpvStatus::converged:
+      return "converged";
+    case LpvStatus::max_iterations:
+      return "max_iterations";
+    case LpvStatus::qp_failed:
+      return "qp_failed";
+    case LpvStatus::propagation_failed:
+      return "propagation_failed";
+    case LpvStatus::invalid_input:
+      return "invalid_input";
   }
   return "unknown";
 }
@@ -61,13 +66,13 @@ struct LpvResult {
   /// Of the last QP solved; not_set_up if the solver rejected the QP before solving it
   /// (status qp_failed: its Hessian was not positive definite).
   qp::Status qp_status = qp::Status::not_set_up;
-  VectorXd input;                     ///< u(k) = μu(0).
-  MatrixXd plan;                      ///< μu(0..Np−1), nu × Np.
-  int iterations = 0;                 ///< QPs solved in this step.
+  VectorXd input;                             ///< u(k) = μu(0).
+  MatrixXd plan;                              ///< μu(0..Np−1), nu × Np.
+  int iterations = 0;                         ///< QPs solved in this step.
   std::vector<double> scheduling_difference;  ///< max_i ‖p_new(i) − p(i)‖∞ of each iteration.
-  std::vector<bool> accelerated;      ///< Whether iteration l scheduled on the QP's μ̂x.
-  double qp_time_s = 0;               ///< Building, updating and solving the QPs.
-  double simulation_time_s = 0;       ///< Propagating (12) and evaluating the scheduling.
+  std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
+  double qp_time_s = 0;                       ///< Building, updating and solving the QPs.
+  double simulation_time_s = 0;               ///< Propagating (12) and evaluating the scheduling.
   double total_time_s = 0;
 };
 

@@ -29,9 +29,9 @@ enum class NmpcHessian {
 struct NmpcSettings {
   MomentMethod method = MomentMethod::exact;  ///< exact → NL-EM, taylor → NL-Taylor.
   int max_iterations = 200;
-  double tolerance = 1e-8;          ///< Ipopt's `tol`.
-  double max_cpu_time_s = 1e6;      ///< Ipopt's `max_cpu_time`.
-  int print_level = 0;              ///< Ipopt's `print_level` (0: silent).
+  double tolerance = 1e-8;                            ///< Ipopt's `tol`.
+  double max_cpu_time_s = 1e6;                        ///< Ipopt's `max_cpu_time`.
+  int print_level = 0;                                ///< Ipopt's `print_level` (0: silent).
   NmpcHessian hessian = NmpcHessian::limited_memory;  ///< No exact Hessian is provided.
   std::map<std::string, std::string> string_options;
   std::map<std::string, int> integer_options;

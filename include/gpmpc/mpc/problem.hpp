@@ -53,8 +53,8 @@ class MpcProblem {
 
   const GpSystem& system() const { return *system_; }
   Index horizon() const { return horizon_; }
-  const MatrixXd& state_weight() const { return q_; }   ///< Q
-  const MatrixXd& input_weight() const { return r_; }   ///< R
+  const MatrixXd& state_weight() const { return q_; }  ///< Q
+  const MatrixXd& input_weight() const { return r_; }  ///< R
   bool variance_cost() const { return variance_cost_; }
   const std::optional<ChanceConstraint>& state_constraints() const { return state_; }
   const std::optional<ChanceConstraint>& input_constraints() const { return input_; }
@@ -92,19 +92,18 @@ class MpcProblem {
   static void check_weight(const std::string& name, const MatrixXd& w, Index n, bool definite) {
     if (w.rows() != n || w.cols() != n)
       throw std::invalid_argument(name + " must be " + std::to_string(n) + " x " +
-                                  std::to_string(n) + ", got " + std::to_string(w.rows()) +
-                                  " x " + std::to_string(w.cols()));
+                                  std::to_string(n) + ", got " + std::to_string(w.rows()) + " x " +
+                                  std::to_string(w.cols()));
     if (!w.allFinite()) throw std::invalid_argument(name + " contains NaN or Inf");
     if ((w - w.transpose()).cwiseAbs().maxCoeff() > 1e-12 * std::max(1.0, w.cwiseAbs().maxCoeff()))
       throw std::invalid_argument(name + " is not symmetric");
-    const double min_eig = Eigen::SelfAdjointEigenSolver<MatrixXd>(w, Eigen::EigenvaluesOnly)
-                               .eigenvalues()
-                               .minCoeff();
+    const double min_eig =
+        Eigen::SelfAdjointEigenSolver<MatrixXd>(w, Eigen::EigenvaluesOnly).eigenvalues().minCoeff();
     const double tol = 1e-12 * std::max(1.0, w.cwiseAbs().maxCoeff());
     if (definite ? !(min_eig > tol) : min_eig < -tol)
-      throw std::invalid_argument(name + (definite ? " is not positive definite"
-                                                   : " is not positive semi-definite") +
-                                  " (smallest eigenvalue " + std::to_string(min_eig) + ")");
+      throw std::invalid_argument(
+          name + (definite ? " is not positive definite" : " is not positive semi-definite") +
+          " (smallest eigenvalue " + std::to_string(min_eig) + ")");
   }
 
   const GpSystem* system_;

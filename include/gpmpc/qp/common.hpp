@@ -24,10 +24,14 @@ enum class Status {
 /// Human-readable name of a status, for logs and test messages.
 inline const char* to_string(Status s) {
   switch (s) {
-    case Status::optimal: return "optimal";
-    case Status::infeasible: return "infeasible";
-    case Status::max_iterations: return "max_iterations";
-    case Status::not_set_up: return "not_set_up";
+    case Status::optimal:
+      return "optimal";
+    case Status::infeasible:
+      return "infeasible";
+    case Status::max_iterations:
+      return "max_iterations";
+    case Status::not_set_up:
+      return "not_set_up";
   }
   return "unknown";
 }

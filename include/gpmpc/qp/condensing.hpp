@@ -134,8 +134,7 @@ class Condenser {
       if (nc == 0) continue;
       const Index r0 = row_offset_[static_cast<std::size_t>(i)];
       const MatrixXd& D = i == N ? qp.terminal.D : stage(qp, i).D;
-      for (Index j = 0; j < i; ++j)
-        out.A.block(r0, j * nu, nc, nu).noalias() = D * gamma(i, j);
+      for (Index j = 0; j < i; ++j) out.A.block(r0, j * nu, nc, nu).noalias() = D * gamma(i, j);
       if (i < N) out.A.block(r0, i * nu, nc, nu) = stage(qp, i).E;
     }
     for (std::size_t t = 0; t < xrow_stage_.size(); ++t) {
@@ -195,8 +194,8 @@ class Condenser {
       const VectorXd& xl = i == N ? qp.terminal.x_lower : stage(qp, i).x_lower;
       const VectorXd& xu = i == N ? qp.terminal.x_upper : stage(qp, i).x_upper;
       for (Index k = 0; k < nx; ++k) {
-        const bool has_row = t_check < xrow_stage_.size() && xrow_stage_[t_check] == i &&
-                             xrow_comp_[t_check] == k;
+        const bool has_row =
+            t_check < xrow_stage_.size() && xrow_stage_[t_check] == i && xrow_comp_[t_check] == k;
         if (has_row) {
           ++t_check;
         } else if (std::isfinite(xl[k]) || std::isfinite(xu[k])) {
@@ -220,7 +219,9 @@ class Condenser {
   /// Free response x̄ (nx × (Np+1)) of the last update_vectors(): the states at U = 0.
   const MatrixXd& free_response() const { return Xbar_; }
   /// Γ_{k,j} (nx×nu, k > j), the effect of u_j on x_k.
-  Eigen::Block<const MatrixXd> gamma(Index k, Index j) const { return Gamma_.block((k - 1) * nx_, j * nu_, nx_, nu_); }
+  Eigen::Block<const MatrixXd> gamma(Index k, Index j) const {
+    return Gamma_.block((k - 1) * nx_, j * nu_, nx_, nu_);
+  }
   /// Number of condensed state-bound rows; the t-th constrains component
   /// state_bound_component(t) of x at stage state_bound_stage(t), in row state_bound_row(t).
   std::size_t state_bound_count() const { return xrow_stage_.size(); }
@@ -241,8 +242,9 @@ class Condenser {
     for (Index i = 0; i <= N_; ++i) {
       const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
       if (nc != nc_[static_cast<std::size_t>(i)])
-        throw std::invalid_argument("condensing: the number of polytopic rows of a stage "
-                                    "differs from setup");
+        throw std::invalid_argument(
+            "condensing: the number of polytopic rows of a stage "
+            "differs from setup");
     }
   }
 

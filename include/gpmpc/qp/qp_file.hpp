@@ -98,8 +98,7 @@ class Reader {
 
   /// Next line split in tokens; throws "expected <what>, found end of file" at the end.
   std::vector<std::string> next(const std::string& what) {
-    if (pos_ >= lines_.size())
-      fail(last_line_, "expected " + what + ", found end of file");
+    if (pos_ >= lines_.size()) fail(last_line_, "expected " + what + ", found end of file");
     line_ = lines_[pos_].first;
     std::istringstream in(lines_[pos_++].second);
     std::vector<std::string> tokens;
@@ -111,7 +110,8 @@ class Reader {
   /// Reads "keyword" and returns nothing else on the line.
   void keyword(const std::string& word) {
     const auto t = next("'" + word + "'");
-    if (t.size() != 1 || t[0] != word) fail(line_, "expected '" + word + "', found '" + join(t) + "'");
+    if (t.size() != 1 || t[0] != word)
+      fail(line_, "expected '" + word + "', found '" + join(t) + "'");
   }
 
   /// Reads "name <integer>" (a size or index).
@@ -148,9 +148,9 @@ class Reader {
   /// Reads "name <rows> <cols>" and the rows; rows < 0 accepts any row count (a per-stage
   /// constraint count), cols must match.
   MatrixXd matrix(const std::string& name, Index rows, Index cols) {
-    const std::string header =
-        name + " " + (rows < 0 ? std::string("<rows>") : std::to_string(rows)) + " " +
-        std::to_string(cols);
+    const std::string header = name + " " +
+                               (rows < 0 ? std::string("<rows>") : std::to_string(rows)) + " " +
+                               std::to_string(cols);
     const auto t = next("'" + header + "'");
     Index r = -1, c = -1;
     if (t.size() != 3 || t[0] != name || !to_index(t[1], r) || !to_index(t[2], c) || r < 0 ||
@@ -178,7 +178,8 @@ class Reader {
   void end() {
     keyword("end");
     if (pos_ < lines_.size())
-      fail(lines_[pos_].first, "expected end of file after 'end', found '" + lines_[pos_].second + "'");
+      fail(lines_[pos_].first,
+           "expected end of file after 'end', found '" + lines_[pos_].second + "'");
   }
 
   [[noreturn]] static void fail(int line, const std::string& what) {
@@ -195,7 +196,8 @@ class Reader {
                       std::to_string(t.size()));
     for (Index k = 0; k < count; ++k)
       if (!to_double(t[static_cast<std::size_t>(k)], out[k * stride]))
-        fail(line_, "expected a number (" + what + "), found '" + t[static_cast<std::size_t>(k)] + "'");
+        fail(line_,
+             "expected a number (" + what + "), found '" + t[static_cast<std::size_t>(k)] + "'");
   }
   static bool to_double(const std::string& s, double& v) {
     const char* begin = s.c_str();
@@ -228,7 +230,8 @@ inline void read_header(Reader& r, const char* kind) {
   const auto t = r.next("'gpmpc.qp/1 " + std::string(kind) + "'");
   if (t.size() != 2 || t[0] != "gpmpc.qp/1" || t[1] != kind)
     Reader::fail(r.line(), "expected 'gpmpc.qp/1 " + std::string(kind) + "', found '" +
-                               (t.empty() ? std::string() : t[0]) + (t.size() > 1 ? " " + t[1] : "") + "'");
+                               (t.empty() ? std::string() : t[0]) +
+                               (t.size() > 1 ? " " + t[1] : "") + "'");
 }
 
 inline std::string read_file(const std::string& path) {
@@ -281,7 +284,10 @@ inline std::string to_text(const StageQp& qp) {
     put_vector(out, "c", s.c);
     put_matrix(out, "Q", s.Q);
     put_matrix(out, "R", s.R);
-    if (s.S.size() == 0) out += "S 0 0\n"; else put_matrix(out, "S", s.S);  // 0×0: no cross term
+    if (s.S.size() == 0)
+      out += "S 0 0\n";
+    else
+      put_matrix(out, "S", s.S);  // 0×0: no cross term
     put_vector(out, "q", s.q);
     put_vector(out, "r", s.r);
     put_matrix(out, "D", s.D);
@@ -340,8 +346,8 @@ inline StageQp stage_qp_from_text(const std::string& text) {
     Stage& s = qp.stages.emplace_back();
     const Index index = r.integer("stage");
     if (index != i)
-      file_detail::Reader::fail(r.line(), "expected 'stage " + std::to_string(i) + "', found 'stage " +
-                                              std::to_string(index) + "'");
+      file_detail::Reader::fail(r.line(), "expected 'stage " + std::to_string(i) +
+                                              "', found 'stage " + std::to_string(index) + "'");
     s.A = r.matrix("A", nx, nx);
     s.B = r.matrix("B", nx, nu);
     s.c = r.vector("c", nx);

@@ -19,22 +19,22 @@ namespace gpmpc::qp {
 
 /// Data of stage i (nx states, nu inputs, nc_i polytopic rows; nc_i may differ per stage).
 struct Stage {
-  MatrixXd A;         ///< nx×nx, dynamics x_{i+1} = A xᵢ + B uᵢ + c.
-  MatrixXd B;         ///< nx×nu.
-  VectorXd c;         ///< nx, affine term (the LPV c(p(i)) of eq. (23)).
-  MatrixXd Q;         ///< nx×nx, symmetric PSD state weight (Q₀ only adds a constant).
-  MatrixXd R;         ///< nu×nu, symmetric PD input weight.
-  MatrixXd S;         ///< nu×nx cross weight (cost term uᵀS x), or 0×0 for none.
-  VectorXd q;         ///< nx, linear state cost.
-  VectorXd r;         ///< nu, linear input cost.
-  MatrixXd D;         ///< nc×nx, polytopic rows on the state.
-  MatrixXd E;         ///< nc×nu, polytopic rows on the input.
-  VectorXd lower;     ///< nc, lower ≤ D x + E u (−∞ allowed).
-  VectorXd upper;     ///< nc, D x + E u ≤ upper (+∞ allowed).
-  VectorXd u_lower;   ///< nu, input box (±∞ allowed).
-  VectorXd u_upper;   ///< nu.
-  VectorXd x_lower;   ///< nx, state box; must be all −∞ at stage 0 (x₀ is given).
-  VectorXd x_upper;   ///< nx; must be all +∞ at stage 0.
+  MatrixXd A;        ///< nx×nx, dynamics x_{i+1} = A xᵢ + B uᵢ + c.
+  MatrixXd B;        ///< nx×nu.
+  VectorXd c;        ///< nx, affine term (the LPV c(p(i)) of eq. (23)).
+  MatrixXd Q;        ///< nx×nx, symmetric PSD state weight (Q₀ only adds a constant).
+  MatrixXd R;        ///< nu×nu, symmetric PD input weight.
+  MatrixXd S;        ///< nu×nx cross weight (cost term uᵀS x), or 0×0 for none.
+  VectorXd q;        ///< nx, linear state cost.
+  VectorXd r;        ///< nu, linear input cost.
+  MatrixXd D;        ///< nc×nx, polytopic rows on the state.
+  MatrixXd E;        ///< nc×nu, polytopic rows on the input.
+  VectorXd lower;    ///< nc, lower ≤ D x + E u (−∞ allowed).
+  VectorXd upper;    ///< nc, D x + E u ≤ upper (+∞ allowed).
+  VectorXd u_lower;  ///< nu, input box (±∞ allowed).
+  VectorXd u_upper;  ///< nu.
+  VectorXd x_lower;  ///< nx, state box; must be all −∞ at stage 0 (x₀ is given).
+  VectorXd x_upper;  ///< nx; must be all +∞ at stage 0.
 };
 
 /// Terminal data on x_N.
@@ -53,10 +53,10 @@ struct TerminalStage {
 /// Infeasibility: lower > upper in any field is not a setup error; it makes the condensed
 /// problem infeasible and the solver returns Status::infeasible.
 struct StageQp {
-  Index nx = 0;                ///< state dimension.
-  Index nu = 0;                ///< input dimension.
-  VectorXd x0;                 ///< nx, the given initial state.
-  std::vector<Stage> stages;   ///< Np stages.
+  Index nx = 0;               ///< state dimension.
+  Index nu = 0;               ///< input dimension.
+  VectorXd x0;                ///< nx, the given initial state.
+  std::vector<Stage> stages;  ///< Np stages.
   TerminalStage terminal;
 
   Index horizon() const { return static_cast<Index>(stages.size()); }
@@ -151,8 +151,7 @@ struct StageQp {
     // A plain loop: Eigen's allFinite() (x − x == x − x) is several times slower on the tiny
     // stage blocks, and validate() runs on every update(Change::all).
     for (Index k = 0; k < M.size(); ++k)
-      if (!std::isfinite(M.data()[k]))
-        fail(at, std::string(name) + " has a NaN or infinite entry");
+      if (!std::isfinite(M.data()[k])) fail(at, std::string(name) + " has a NaN or infinite entry");
   }
   static void vec(const std::string& at, const char* name, const VectorXd& v, Index size,
                   bool infinite_ok) {

@@ -28,8 +28,8 @@ struct ControllerOutput {
   double simulation_time_s = 0;  ///< Time spent propagating the model (12) (0 if none).
   /// The controller's own cycle time; if ≤ 0 the runner uses its wall-clock time of the call.
   double total_time_s = 0;
-  bool ok = true;       ///< False if the controller fell back (its input is still applied if finite).
-  std::string status;   ///< Free text for logs, e.g. "converged".
+  bool ok = true;  ///< False if the controller fell back (its input is still applied if finite).
+  std::string status;  ///< Free text for logs, e.g. "converged".
 };
 
 /// A controller: (k, x(k), reference window r(k+1..k+Np) as ny × Np) → ControllerOutput.
@@ -46,32 +46,32 @@ using ProgressCallback = std::function<void(Index steps_done, double mean_time_p
 
 /// Options of run_closed_loop().
 struct ClosedLoopSettings {
-  Index steps = 0;        ///< Control steps N (inputs u(0..N−1) applied).
-  Index horizon = 1;      ///< Np: width of the reference window handed to the controller.
-  MatrixXd output_matrix; ///< C (ny × nx) of the tracking error r − Cx; empty means C = I.
-  Index k0 = 0;           ///< The tracking error is measured over k ≥ k0 (transient excluded).
+  Index steps = 0;         ///< Control steps N (inputs u(0..N−1) applied).
+  Index horizon = 1;       ///< Np: width of the reference window handed to the controller.
+  MatrixXd output_matrix;  ///< C (ny × nx) of the tracking error r − Cx; empty means C = I.
+  Index k0 = 0;            ///< The tracking error is measured over k ≥ k0 (transient excluded).
   /// Input held when the controller's first output is rejected (before any input was applied);
   /// empty means zero.
   VectorXd initial_input;
-  ProgressCallback progress;    ///< Optional.
+  ProgressCallback progress;     ///< Optional.
   Index progress_interval = 10;  ///< Steps between progress calls (≥ 1).
 };
 
 /// Trajectories of a closed-loop run: column k of each matrix is step k = 0..N−1, taken at
 /// t(k) = k·Ts: the measured state x(k), the applied input u(k) and the reference r(k).
 struct ClosedLoopLog {
-  double sampling_period = 0;     ///< Ts
-  VectorXd time;                  ///< t(k) = k·Ts
-  MatrixXd states;                ///< x(k), nx × N
-  MatrixXd inputs;                ///< applied u(k), nu × N (always finite)
-  MatrixXd references;            ///< r(k), ny × N
-  VectorXd final_state;           ///< x(N), after the last input
-  std::vector<int> iterations;    ///< per step
+  double sampling_period = 0;   ///< Ts
+  VectorXd time;                ///< t(k) = k·Ts
+  MatrixXd states;              ///< x(k), nx × N
+  MatrixXd inputs;              ///< applied u(k), nu × N (always finite)
+  MatrixXd references;          ///< r(k), ny × N
+  VectorXd final_state;         ///< x(N), after the last input
+  std::vector<int> iterations;  ///< per step
   std::vector<double> qp_time_s, simulation_time_s, total_time_s;  ///< per step
-  std::vector<bool> ok;           ///< the controller reported success and its input was applied
-  std::vector<bool> rejected;     ///< the controller's input was not finite (or threw): held
+  std::vector<bool> ok;             ///< the controller reported success and its input was applied
+  std::vector<bool> rejected;       ///< the controller's input was not finite (or threw): held
   std::vector<std::string> status;  ///< the controller's status text (or why it was rejected)
-  bool completed = true;          ///< false if the plant state became non-finite (run stopped)
+  bool completed = true;            ///< false if the plant state became non-finite (run stopped)
 
   Index steps() const { return time.size(); }
 };
@@ -154,20 +154,21 @@ inline ClosedLoopResult run_closed_loop(ZohPlant& plant, const Controller& contr
                                         const Eigen::Ref<const VectorXd>& x0,
                                         const ClosedLoopSettings& settings) {
   const Index nx = plant.state_dim(), nu = plant.input_dim(), n = settings.steps;
-  const MatrixXd c = settings.output_matrix.size() == 0 ? MatrixXd::Identity(nx, nx)
-                                                        : settings.output_matrix;
+  const MatrixXd c =
+      settings.output_matrix.size() == 0 ? MatrixXd::Identity(nx, nx) : settings.output_matrix;
   const Index ny = c.rows();
   if (!controller) throw std::invalid_argument("run_closed_loop: controller is empty");
   if (!reference) throw std::invalid_argument("run_closed_loop: reference generator is empty");
   if (c.cols() != nx)
-    throw std::invalid_argument("run_closed_loop: output matrix must have " +
-                                std::to_string(nx) + " columns");
+    throw std::invalid_argument("run_closed_loop: output matrix must have " + std::to_string(nx) +
+                                " columns");
   if (x0.size() != nx || !x0.allFinite())
     throw std::invalid_argument("run_closed_loop: x0 must be finite with " + std::to_string(nx) +
                                 " entries");
   if (n < 0 || settings.horizon < 1 || settings.progress_interval < 1)
-    throw std::invalid_argument("run_closed_loop: steps >= 0, horizon >= 1 and "
-                                "progress_interval >= 1 required");
+    throw std::invalid_argument(
+        "run_closed_loop: steps >= 0, horizon >= 1 and "
+        "progress_interval >= 1 required");
   if (settings.initial_input.size() != 0 &&
       (settings.initial_input.size() != nu || !settings.initial_input.allFinite()))
     throw std::invalid_argument("run_closed_loop: initial_input must be finite with " +
@@ -188,8 +189,8 @@ inline ClosedLoopResult run_closed_loop(ZohPlant& plant, const Controller& contr
   log.status.reserve(std::size_t(n));
 
   VectorXd x = x0, x_next(nx), r_now(ny);
-  VectorXd held = settings.initial_input.size() ? VectorXd(settings.initial_input)
-                                                : VectorXd::Zero(nu);
+  VectorXd held =
+      settings.initial_input.size() ? VectorXd(settings.initial_input) : VectorXd::Zero(nu);
   // r(k+1..k+Np) at step k; shifting the previous window left keeps one generator call per
   // step (a generator may be expensive, e.g. an interpolated trajectory file).
   MatrixXd window(ny, settings.horizon);

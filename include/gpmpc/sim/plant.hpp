@@ -58,8 +58,8 @@ class ZohPlant {
     u_.resize(nu);
   }
 
-  Index state_dim() const { return nx_; }  ///< nx
-  Index input_dim() const { return nu_; }  ///< nu
+  Index state_dim() const { return nx_; }         ///< nx
+  Index input_dim() const { return nu_; }         ///< nu
   double sampling_period() const { return ts_; }  ///< Ts
   int substeps() const { return substeps_; }
 

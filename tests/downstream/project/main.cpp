@@ -1,7 +1,6 @@
 // Uses the installed gpmpc: builds a GP, predicts, and computes exact moments.
-#include <gpmpc/gpmpc.hpp>
-
 #include <cmath>
+#include <gpmpc/gpmpc.hpp>
 #include <iostream>
 
 int main() {
@@ -13,7 +12,8 @@ int main() {
     x(i, 0) = -2.0 + 4.0 * double(i) / double(n - 1);
     y[i] = std::sin(x(i, 0));
   }
-  const GpModel model({GpOutput(SeArdHyperparameters{1.0, VectorXd::Constant(1, 0.8), 0.05}, x, y)});
+  const GpModel model(
+      {GpOutput(SeArdHyperparameters{1.0, VectorXd::Constant(1, 0.8), 0.05}, x, y)});
 
   const VectorXd w = VectorXd::Constant(1, 0.3);
   const double mean = model.output(0).mean(w);

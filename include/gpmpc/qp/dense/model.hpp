@@ -15,14 +15,15 @@ namespace gpmpc::qp::dense {
 /// Dense QP with n variables and m general two-sided rows. Infinite bounds (±qp::infinity)
 /// mean "no bound"; lower == upper makes an equality row.
 struct Qp {
-  MatrixXd H;            ///< n×n, symmetric positive definite (the solver factorises it).
-  VectorXd f;            ///< n, linear cost.
-  MatrixXd A;            ///< m×n, general constraint rows.
-  VectorXd lower;        ///< m, lower bounds of A x (−∞ allowed).
-  VectorXd upper;        ///< m, upper bounds of A x (+∞ allowed).
-  VectorXd lb;           ///< n, lower bounds of x (−∞ allowed).
-  VectorXd ub;           ///< n, upper bounds of x (+∞ allowed).
-  double constant = 0.0; ///< Objective offset (condensing puts the cost of the free response here).
+  MatrixXd H;      ///< n×n, symmetric positive definite (the solver factorises it).
+  VectorXd f;      ///< n, linear cost.
+  MatrixXd A;      ///< m×n, general constraint rows.
+  VectorXd lower;  ///< m, lower bounds of A x (−∞ allowed).
+  VectorXd upper;  ///< m, upper bounds of A x (+∞ allowed).
+  VectorXd lb;     ///< n, lower bounds of x (−∞ allowed).
+  VectorXd ub;     ///< n, upper bounds of x (+∞ allowed).
+  double constant =
+      0.0;  ///< Objective offset (condensing puts the cost of the free response here).
 
   Index n() const { return H.rows(); }
   Index m() const { return A.rows(); }
@@ -45,7 +46,8 @@ struct Qp {
   void validate_matrices() const {
     const Index n_ = n();
     if (H.cols() != n_) fail("H", "is " + dims(H) + ", expected square");
-    if (A.cols() != n_ && A.rows() > 0) fail("A", "is " + dims(A) + ", expected m×" + std::to_string(n_));
+    if (A.cols() != n_ && A.rows() > 0)
+      fail("A", "is " + dims(A) + ", expected m×" + std::to_string(n_));
     if (!H.allFinite()) fail("H", "has a NaN or infinite entry");
     if (!A.allFinite()) fail("A", "has a NaN or infinite entry");
     const double scale = 1.0 + H.cwiseAbs().maxCoeff();
@@ -86,7 +88,8 @@ struct Qp {
   }
   static void check_size(const char* field, const VectorXd& v, Index expected) {
     if (v.size() != expected)
-      fail(field, "has size " + std::to_string(v.size()) + ", expected " + std::to_string(expected));
+      fail(field,
+           "has size " + std::to_string(v.size()) + ", expected " + std::to_string(expected));
   }
   static void check_no_nan(const char* field, const VectorXd& v) {
     for (Index k = 0; k < v.size(); ++k)

@@ -153,9 +153,8 @@ class Solver {
   void factorize() {
     llt_.compute(H_);
     // A pivot below 1e-8·sqrt(max Hᵢᵢ) means cond(H) ≳ 1e16: the solve would be noise.
-    if (llt_.info() != Eigen::Success ||
-        (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
-                     1e-8 * std::sqrt(H_.diagonal().maxCoeff()))))
+    if (llt_.info() != Eigen::Success || (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
+                                                      1e-8 * std::sqrt(H_.diagonal().maxCoeff()))))
       throw std::invalid_argument("dense QP: H is not positive definite");
     // G = Ā H⁻¹ Āᵀ = WᵀW with W = L⁻¹ Āᵀ; the rank update keeps G exactly symmetric.
     W_.leftCols(n_).setIdentity();
@@ -181,7 +180,10 @@ class Solver {
     for (Index c = 0; c < das_.size(); ++c) {
       const Index k = das_.active(c);
       const double y = das_.signed_multiplier(c);
-      if (k < n_) r.y_bounds[k] = y; else r.y_rows[k - n_] = y;
+      if (k < n_)
+        r.y_bounds[k] = y;
+      else
+        r.y_rows[k - n_] = y;
     }
     rhs_ = f_ + r.y_bounds;
     rhs_.noalias() += A_.transpose() * r.y_rows;
@@ -211,8 +213,10 @@ class Solver {
     std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
     for (Index c = 0; c < das_.size(); ++c) {
       const Index k = das_.active(c);
-      if (k < n_) r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
-      else r.active.rows[static_cast<std::size_t>(k - n_)] = das_.side(k);
+      if (k < n_)
+        r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
+      else
+        r.active.rows[static_cast<std::size_t>(k - n_)] = das_.side(k);
     }
     primal();
     das_.refine(*this, settings_);
@@ -225,12 +229,12 @@ class Solver {
   bool is_set_up_ = false;
   MatrixXd H_, A_;
   Eigen::LLT<MatrixXd> llt_;
-  MatrixXd G_;       ///< (n+m)², Gram matrix Ā H⁻¹ Āᵀ.
-  MatrixXd W_;       ///< n × (n+m), L⁻¹ Āᵀ (workspace of factorize()).
-  VectorXd f_;       ///< n
+  MatrixXd G_;  ///< (n+m)², Gram matrix Ā H⁻¹ Āᵀ.
+  MatrixXd W_;  ///< n × (n+m), L⁻¹ Āᵀ (workspace of factorize()).
+  VectorXd f_;  ///< n
   double constant_ = 0.0;
-  VectorXd xu_;      ///< n, unconstrained minimiser −H⁻¹ f.
-  VectorXd rhs_;     ///< n, f + Āᵀy of the last primal().
+  VectorXd xu_;                ///< n, unconstrained minimiser −H⁻¹ f.
+  VectorXd rhs_;               ///< n, f + Āᵀy of the last primal().
   detail::DualActiveSet das_;  ///< bounds of all n + m constraints, active set, iteration
   Result result_;
 };

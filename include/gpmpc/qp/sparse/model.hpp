@@ -53,7 +53,8 @@ class ConstraintMap {
       const VectorXd& xl = x_lower(qp, i);
       const VectorXd& xu = x_upper(qp, i);
       for (Index c = 0; c < nx_; ++c)
-        if (std::isfinite(xl[c]) || std::isfinite(xu[c])) list_.push_back({Kind::state_bound, i, c});
+        if (std::isfinite(xl[c]) || std::isfinite(xu[c]))
+          list_.push_back({Kind::state_bound, i, c});
     }
   }
 
@@ -121,8 +122,10 @@ class ConstraintMap {
   double value(const StageQp& qp, Index k, const MatrixXd& X, const MatrixXd& U) const {
     const Constraint& c = (*this)[k];
     switch (c.kind) {
-      case Kind::input_bound: return U(c.index, c.stage);
-      case Kind::state_bound: return X(c.index, c.stage);
+      case Kind::input_bound:
+        return U(c.index, c.stage);
+      case Kind::state_bound:
+        return X(c.index, c.stage);
       case Kind::polytope:
         if (c.stage == N_) return qp.terminal.D.row(c.index).dot(X.col(N_));
         return stage(qp, c.stage).D.row(c.index).dot(X.col(c.stage)) +
@@ -135,8 +138,12 @@ class ConstraintMap {
   void add_gradient(const StageQp& qp, Index k, double y, MatrixXd& GX, MatrixXd& GU) const {
     const Constraint& c = (*this)[k];
     switch (c.kind) {
-      case Kind::input_bound: GU(c.index, c.stage) += y; break;
-      case Kind::state_bound: GX(c.index, c.stage) += y; break;
+      case Kind::input_bound:
+        GU(c.index, c.stage) += y;
+        break;
+      case Kind::state_bound:
+        GX(c.index, c.stage) += y;
+        break;
       case Kind::polytope:
         if (c.stage == N_) {
           GX.col(N_) += y * qp.terminal.D.row(c.index).transpose();
@@ -155,8 +162,12 @@ class ConstraintMap {
     gx.setZero();
     gu.setZero();
     switch (c.kind) {
-      case Kind::input_bound: gu[c.index] = y; break;
-      case Kind::state_bound: gx[c.index] = y; break;
+      case Kind::input_bound:
+        gu[c.index] = y;
+        break;
+      case Kind::state_bound:
+        gx[c.index] = y;
+        break;
       case Kind::polytope:
         if (c.stage == N_) {
           gx = y * qp.terminal.D.row(c.index).transpose();

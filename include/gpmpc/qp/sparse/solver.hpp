@@ -297,7 +297,10 @@ class Solver {
     Xh_.col(0).setZero();
     for (Index i = 0; i < N_; ++i) {
       const Stage& s = stage(i);
-      if (i <= j) Uh_.col(i) = kk_.col(i); else Uh_.col(i).setZero();
+      if (i <= j)
+        Uh_.col(i) = kk_.col(i);
+      else
+        Uh_.col(i).setZero();
       Uh_.col(i).noalias() += K_[static_cast<std::size_t>(i)].lazyProduct(Xh_.col(i));
       Xh_.col(i + 1).noalias() = s.A.lazyProduct(Xh_.col(i));
       Xh_.col(i + 1).noalias() += s.B.lazyProduct(Uh_.col(i));
