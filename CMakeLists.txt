@@ -35,6 +35,7 @@ add_library(gpmpc
   src/gp/model_file.cpp
   src/mpc/lpv_mpc.cpp
   src/mpc/nlp.cpp
+  src/sim/closed_loop.cpp
 )
 add_library(gpmpc::gpmpc ALIAS gpmpc)
 target_compile_features(gpmpc PUBLIC cxx_std_17)

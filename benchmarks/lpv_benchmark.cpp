@@ -15,6 +15,7 @@
 #include <string>
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
@@ -22,19 +23,6 @@
 namespace {
 
 using namespace gpmpc;
-
-/// Discrete LQR gain K (u = −Kx) by iterating the Riccati recursion to its fixed point.
-MatrixXd dlqr(const MatrixXd& a, const MatrixXd& b, const MatrixXd& q, const MatrixXd& r) {
-  MatrixXd p = q;
-  for (int it = 0; it < 100000; ++it) {
-    const MatrixXd k = (r + b.transpose() * p * b).ldlt().solve(b.transpose() * p * a);
-    const MatrixXd next = q + a.transpose() * p * (a - b * k);
-    const double change = (next - p).cwiseAbs().maxCoeff();
-    p = 0.5 * (next + next.transpose());
-    if (change < 1e-12 * std::max(1.0, p.cwiseAbs().maxCoeff())) return k;
-  }
-  throw std::runtime_error("dlqr: Riccati iteration did not converge");
-}
 
 /// QArm-sized problem: 4 joints as double integrators (exact ZOH, Ts = 0.1), x = (q, q̇),
 /// a random 3-output GP on w̃ = (q2, q3, q̇, u) entering the first three accelerations
@@ -70,7 +58,7 @@ struct QarmProblem {
     if (lqr) {
       VectorXd qd(8);
       qd << 1, 10, 100, 0.1, 1, 1, 1, 1;
-      sys.set_feedback_gain(dlqr(a, b, qd.asDiagonal(), MatrixXd::Identity(4, 4)));
+      sys.set_feedback_gain(dlqr(a, b, qd.asDiagonal(), MatrixXd::Identity(4, 4)).gain);
     }
     return sys;
   }

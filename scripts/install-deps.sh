@@ -19,6 +19,7 @@ packages=(
   gawk                   # data generation in the quickstart script
   liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
   clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes of the fuzz preset (fuzz/)
+  clang-format-14        # the formatting check of the C++ sources (ctest test clang_format)
 )
 
 missing=()

@@ -37,6 +37,9 @@ target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE GPMPC_CLI_PATH="$<TARGET_FILE:gpmpc_cli>")
 add_dependencies(cli_test gpmpc_cli)
 
+# The C++ sources are formatted with clang-format-14 and the tree's .clang-format.
+add_test(NAME clang_format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+
 # Every public header compiles on its own.
 file(GLOB_RECURSE GPMPC_PUBLIC_HEADERS RELATIVE ${PROJECT_SOURCE_DIR}/include
      CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/gpmpc/*.hpp)
@@ -66,6 +69,9 @@ gpmpc_add_test(sim_test)
 target_link_libraries(sim_test PRIVATE gpmpc::ipopt)
 gpmpc_add_test(qp_sparse_test)
 gpmpc_add_test(qp_file_test)
+gpmpc_add_test(residual_data_test)
+target_link_libraries(residual_data_test PRIVATE gpmpc_allocation_counter)
+gpmpc_add_test(lqr_test)
 # The whole real-time path (moments, propagation, warm QP solves, LPV steps) without allocation.
 gpmpc_add_test(realtime_allocation_test)
 target_link_libraries(realtime_allocation_test PRIVATE gpmpc_allocation_counter)

@@ -7,6 +7,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
 
@@ -50,6 +51,37 @@ TEST(LpvMpc, ActiveInputBoundsMatchTheIpoptReference) {
   ASSERT_EQ(ref.status, NmpcStatus::success);
   EXPECT_LT((r.plan - ref.plan).cwiseAbs().maxCoeff(), 1e-6);
   EXPECT_LE(r.plan.cwiseAbs().maxCoeff(), 0.6 + 1e-12);
+}
+
+// The default QP solver follows the dynamics: Riccati where A(p) changes with the
+// scheduling, condensing where only vectors do; both give the same plan.
+TEST(LpvMpc, DefaultQpSolverIsRiccatiExactlyWhenTheDynamicsChangeWithTheScheduling) {
+  auto is_riccati = [](const LpvMpc& lpv) {
+    return dynamic_cast<const qp::RiccatiSolver*>(&lpv.solver()) != nullptr;
+  };
+  LinearCase linear;
+  LpvSettings plain;  // the paper's (14): A = ∂f/∂w, constant for a linear f
+  EXPECT_FALSE(scheduling_changes_dynamics(linear.problem, plain));
+  EXPECT_FALSE(is_riccati(LpvMpc(linear.problem, plain)));
+
+  VanDerPolSetup vdp(11, 10);  // f nonlinear (Van der Pol Euler step)
+  EXPECT_TRUE(scheduling_changes_dynamics(vdp.problem, plain));
+  LpvMpc automatic(vdp.problem, plain);
+  EXPECT_TRUE(is_riccati(automatic));
+  LpvMpc dense(vdp.problem, plain, std::make_unique<qp::CondensingSolver>());  // overridden
+  EXPECT_FALSE(is_riccati(dense));
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference = MatrixXd::Zero(2, 10);
+  for (Index i = 0; i < 10; ++i) reference(0, i) = 0.4 * std::sin(0.5 * double(i));
+  const LpvResult& a = automatic.step(x0, reference);
+  const LpvResult& b = dense.step(x0, reference);
+  ASSERT_EQ(a.status, LpvStatus::converged);
+  ASSERT_EQ(b.status, LpvStatus::converged);
+  EXPECT_LT((a.plan - b.plan).cwiseAbs().maxCoeff(), 1e-8);
+
+  LpvSettings taylor;
+  taylor.method = MomentMethod::taylor;  // the GP gradient enters A, but there is no GP here
+  EXPECT_FALSE(scheduling_changes_dynamics(linear.problem, taylor));
 }
 
 // The converged plan is a fixed point: the QP built at its own simulation gives it back.

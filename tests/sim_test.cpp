@@ -140,6 +140,53 @@ struct DoubleIntegrator {
   }
 };
 
+TEST(ClosedLoop, HorizonAndOutputMatrixComeFromTheController) {
+  DoubleIntegrator d;
+  LpvMpc lpv(d.problem);
+  const Controller controller = make_controller(lpv);
+  EXPECT_EQ(controller.horizon(), d.np);
+  EXPECT_EQ(controller.output_matrix(), d.problem.system().output_matrix());
+  ZohPlant plant = d.plant();
+  ClosedLoopSettings s;  // neither horizon nor C given
+  s.steps = 5;
+  auto reference = [](Index, Eigen::Ref<VectorXd> r) { r << 1.0, 0.0; };
+  const ClosedLoopResult res = run_closed_loop(plant, controller, reference, VectorXd::Zero(2), s);
+  ASSERT_EQ(res.log.steps(), 5);
+  for (Index k = 0; k < 5; ++k) EXPECT_TRUE(res.log.ok[std::size_t(k)]) << res.log.status[0];
+}
+
+TEST(ClosedLoop, UnknownOrMismatchedHorizonAndOutputMatrixAreSetupErrors) {
+  DoubleIntegrator d;
+  LpvMpc lpv(d.problem);
+  ZohPlant plant = d.plant();
+  auto reference = [](Index, Eigen::Ref<VectorXd> r) { r << 1.0, 0.0; };
+  auto message = [&](const Controller& c, const ClosedLoopSettings& s) {
+    try {
+      run_closed_loop(plant, c, reference, VectorXd::Zero(2), s);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no exception");
+  };
+  ClosedLoopSettings s;
+  s.steps = 3;
+  const Controller plain = [](Index, const VectorXd&, const MatrixXd&) {
+    ControllerOutput o;
+    o.input = VectorXd::Zero(1);
+    return o;
+  };
+  EXPECT_NE(message(plain, s).find("the horizon is unknown"), std::string::npos);
+  s.horizon = d.np + 1;
+  EXPECT_NE(message(make_controller(lpv), s).find("but the controller's horizon is"),
+            std::string::npos);
+  s.horizon = d.np;
+  s.output_matrix = 2 * MatrixXd::Identity(2, 2);
+  EXPECT_NE(message(make_controller(lpv), s).find("differs from the controller's C"),
+            std::string::npos);
+  s.output_matrix = d.problem.system().output_matrix();  // the same C, given twice: fine
+  EXPECT_EQ(message(make_controller(lpv), s), "no exception");
+}
+
 TEST(ClosedLoop, LpvMpcOnADoubleIntegratorMatchesTheLtiMpcLawAndTracks) {
   DoubleIntegrator d;
   LpvMpc lpv(d.problem);

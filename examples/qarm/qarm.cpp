@@ -11,7 +11,7 @@
 #include <stdexcept>
 
 #include "gpmpc/gp/fit.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
 #include "gpmpc/sim/nmpc_controller.hpp"
@@ -429,20 +429,6 @@ GpModel fit_gp_model(const TrainingData& data, const GpFitOptions& options) {
 
 namespace {
 
-// Discrete LQR gain (u = −Kx) by iterating the Riccati recursion to its fixed point.
-Eigen::MatrixXd dlqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& q,
-                     const Eigen::MatrixXd& r) {
-  Eigen::MatrixXd p = q;
-  for (int it = 0; it < 100000; ++it) {
-    const Eigen::MatrixXd k = (r + b.transpose() * p * b).ldlt().solve(b.transpose() * p * a);
-    const Eigen::MatrixXd next = q + a.transpose() * p * (a - b * k);
-    const double change = (next - p).cwiseAbs().maxCoeff();
-    p = 0.5 * (next + next.transpose());
-    if (change < 1e-12 * std::max(1.0, p.cwiseAbs().maxCoeff())) return k;
-  }
-  throw std::runtime_error("dlqr: Riccati iteration did not converge");
-}
-
 NominalDynamics double_integrators() {
   const Eigen::MatrixXd a = zoh_state_matrix(), b = zoh_input_matrix();
   return NominalDynamics(kStates, kJoints, [a, b](const auto& x, const auto& u, auto& xn) {
@@ -464,7 +450,8 @@ Eigen::MatrixXd ancillary_gain() {
   Eigen::VectorXd q(8);
   q << 1, 10, 100, 0.1, 1, 1, 1, 1;
   return dlqr(zoh_state_matrix(), zoh_input_matrix(), q.asDiagonal(),
-              Eigen::MatrixXd::Identity(4, 4));
+              Eigen::MatrixXd::Identity(4, 4))
+      .gain;
 }
 
 GpSystem make_system(std::shared_ptr<const GpModel> gp) {
@@ -599,10 +586,8 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
     return out;
   }
   const LpvSettings lpv_options = lpv_settings(s, name == "LPV-EM-acc", lti);
-  // With the mean gradient A(p) changes at every iteration: the Riccati solver updates in
-  // O(Np) where the condensing solver re-condenses (1.9 ms against 0.12 ms, docs/qp.md).
-  LpvMpc lpv(problem, lpv_options,
-             lpv_options.em_mean_gradient ? std::make_unique<qp::RiccatiSolver>() : nullptr);
+  // The default QP solver: Riccati where the mean gradient makes A(p) change, else condensing.
+  LpvMpc lpv(problem, lpv_options);
   const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
     const LpvResult& result = lpv.step(x, r);
     const ControllerOutput o = controller_output(result);

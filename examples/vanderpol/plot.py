@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Plots of the Van der Pol example, like the paper's Fig. 6-8.
 
-usage: plot.py RESULTS_DIR
+usage: plot.py RESULTS_DIR [IMG_DIR]
+
+With IMG_DIR, small copies of the plots go there as vanderpol-<plot>.png (docs/img/ of the
+repository holds the README's).
 
 Reads friction.csv, training.csv and <controller>.csv (written by the `vanderpol` program)
 from RESULTS_DIR and writes there:
@@ -20,6 +23,13 @@ matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
+IMG_DIR = None  # where small copies of the plots go, if anywhere
+
+
+def save(fig, d, name):
+    fig.savefig(os.path.join(d, name + ".png"), dpi=150)
+    if IMG_DIR:
+        fig.savefig(os.path.join(IMG_DIR, "%s-%s.png" % ("vanderpol", name)), dpi=60)
 
 
 def read(path):
@@ -43,7 +53,7 @@ def friction_plot(d):
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(d, "friction.png"), dpi=150)
+    save(fig, d, "friction")
 
 
 def tracking_plot(d, runs):
@@ -61,7 +71,7 @@ def tracking_plot(d, runs):
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[2].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(os.path.join(d, "tracking.png"), dpi=150)
+    save(fig, d, "tracking")
 
 
 def limit_cycle(with_friction, friction):
@@ -109,12 +119,14 @@ def phase_plot(d, runs):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(d, "phase.png"), dpi=150)
+    save(fig, d, "phase")
 
 
 def main():
-    if len(sys.argv) != 2:
+    global IMG_DIR
+    if len(sys.argv) not in (2, 3):
         sys.exit(__doc__)
+    IMG_DIR = sys.argv[2] if len(sys.argv) == 3 else None
     d = sys.argv[1]
     # The controllers of the last run (older CSVs in the folder are not plotted).
     with open(os.path.join(d, "summary.json")) as f:

@@ -7,7 +7,6 @@
 #include "gpmpc/gp/fit.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
 #include "gpmpc/sim/nmpc_controller.hpp"
 
@@ -136,9 +135,9 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
   run.name = name;
   if (name == "LPV-EM" || name == "LPV-Taylor" || name == "LPV-EM-14") {
     const LpvSettings lpv_options = lpv_settings(settings, name);
-    // A(p) changes at every iteration (f is nonlinear): the Riccati solver takes a full
-    // update in O(Np) where the condensing solver re-condenses and refactorises.
-    LpvMpc lpv(problem, lpv_options, std::make_unique<qp::RiccatiSolver>());
+    // f is nonlinear, so A(p) changes at every iteration: the default QP solver is then the
+    // Riccati recursion (default_qp_solver()).
+    LpvMpc lpv(problem, lpv_options);
     run.result = run_loop(make_controller(lpv), settings, progress);
   } else if (name == "NL-EM" || name == "NL-Taylor") {
     NmpcController nmpc(problem, nmpc_settings(settings, name));

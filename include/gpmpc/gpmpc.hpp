@@ -22,6 +22,7 @@
 #include "gpmpc/model/gp_system.hpp"
 #include "gpmpc/model/nominal_dynamics.hpp"
 #include "gpmpc/model/propagation.hpp"
+#include "gpmpc/model/residual_data.hpp"
 
 // qp/: stage-structured QPs, condensing, the bundled active-set solvers, QP files.
 #include "gpmpc/qp/qp.hpp"
@@ -30,6 +31,7 @@
 // The Ipopt controller is in gpmpc/mpc/nmpc.hpp (library gpmpc::ipopt).
 #include "gpmpc/mpc/chance_constraints.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/problem.hpp"
 

@@ -5,6 +5,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "gpmpc/qp/sparse/solver.hpp"
+
 namespace gpmpc {
 namespace {
 
@@ -28,13 +30,50 @@ struct RowSplit {
   }
 };
 
+// Whether f's Jacobian [∂f/∂x ∂f/∂u] is the same at a few probe points spread over a few
+// orders of magnitude (f affine). A non-finite Jacobian counts as "not affine".
+bool nominal_is_affine(const NominalDynamics& f) {
+  const Index nx = f.state_dim(), nu = f.input_dim();
+  NominalLinearizationTpl<double> linearization(f);
+  VectorXd x(nx), u(nu), value(nx);
+  MatrixXd reference(nx, nx + nu), jacobian(nx, nx + nu);
+  constexpr double kScales[] = {0.0, 0.3, 1.0, 7.0};
+  for (int p = 0; p < 4; ++p) {
+    for (Index k = 0; k < nx + nu; ++k) {
+      const double v = kScales[p] * std::sin(1.0 + 2.7 * double(p) + 1.3 * double(k));
+      (k < nx ? x[k] : u[k - nx]) = v;
+    }
+    linearization.linearize(x, u, value, p == 0 ? reference : jacobian);
+    if (!(p == 0 ? reference : jacobian).allFinite()) return false;
+    if (p > 0 && (jacobian - reference).cwiseAbs().maxCoeff() >
+                     1e-12 * std::max(1.0, reference.cwiseAbs().maxCoeff()))
+      return false;
+  }
+  return true;
+}
+
 }  // namespace
+
+bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& settings) {
+  const GpSystem& sys = problem.system();
+  const bool gp_gradient_in_a =
+      settings.method == MomentMethod::taylor ||
+      (settings.method == MomentMethod::exact && settings.em_mean_gradient);
+  if (sys.has_gp() && gp_gradient_in_a) return true;
+  return !nominal_is_affine(sys.nominal());
+}
+
+std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
+                                                     const LpvSettings& settings) {
+  if (scheduling_changes_dynamics(problem, settings)) return std::make_unique<qp::RiccatiSolver>();
+  return std::make_unique<qp::CondensingSolver>();
+}
 
 LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
                std::unique_ptr<qp::StageQpSolver> solver)
     : problem_(&problem),
       settings_(std::move(settings)),
-      solver_(solver ? std::move(solver) : std::make_unique<qp::CondensingSolver>()),
+      solver_(solver ? std::move(solver) : default_qp_solver(problem, settings_)),
       propagator_(problem.system(), problem.horizon()) {
   if (settings_.max_iterations < 1)
     throw std::invalid_argument("LPV-MPC: max_iterations (nloop) must be >= 1");

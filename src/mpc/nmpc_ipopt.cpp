@@ -309,6 +309,8 @@ void NmpcController::reset() {
   impl_->shift_next = false;
 }
 
+const MpcProblem& NmpcController::problem() const { return impl_->problem; }
+
 NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
                                  const Eigen::Ref<const MatrixXd>& reference) {
   Impl& s = *impl_;

@@ -15,7 +15,7 @@
 
 namespace gpmpc {
 
-/// Everything the mean–variance propagation needs to know about the plant (method.md §1, §4):
+/// Everything the mean–variance propagation needs to know about the plant (docs/method.md §1, §4):
 /// the nominal model f, the learned term g (nz GP outputs on w̃ = S·w ∈ R^D) entering through
 /// Bd (nx × nz), the output matrix C (ny × nx), the ancillary feedback u = μu − K(x − μx)
 /// (K: nu × nx, eq. (18)), the noise option of the GP moments and an additive process-noise

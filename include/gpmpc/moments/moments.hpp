@@ -1,6 +1,6 @@
 /// \file
 /// Moments of z = g(w) at an uncertain input w ~ N(μw, Σw): the result type, the methods and
-/// the status every evaluation returns (method.md §3, eq. (9)–(10)).
+/// the status every evaluation returns (docs/method.md §3, eq. (9)–(10)).
 #pragma once
 
 #include "gpmpc/fwd.hpp"

@@ -76,6 +76,19 @@ struct LpvResult {
   double total_time_s = 0;
 };
 
+/// Whether A(p) and B(p) of (23) change with the scheduling: when the nominal model f is not
+/// affine (its Jacobian differs between probe points), or when the GP's gradient enters them
+/// (LPV-Taylor, or LPV-EM with em_mean_gradient, on a system with a GP).
+bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& settings);
+
+/// The QP solver that suits Algorithm 1 on `problem`: the Riccati recursion on the stage form
+/// (qp::RiccatiSolver) when the dynamics change with the scheduling, since it takes new A, B in
+/// O(Np) where condensing costs O(Np²)–O(Np³); condensing + the dense dual active set
+/// (qp::CondensingSolver) otherwise, where only vectors change between iterations. Both solve
+/// the same QP; the choice is about speed (docs/qp.md).
+std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
+                                                     const LpvSettings& settings);
+
 /// Algorithm 1. With the scheduling p(i) = (μx(i), μu(i), Σx(i)) frozen, the mean dynamics
 /// are affine, μx(i+1) = A(p(i)) [μx(i); μu(i)] + c(p(i)) (23), with
 ///   LPV-EM (14):     A = ∂f/∂w,                c = f(p) − A·(μx, μu) + Bd μEM(p),
@@ -90,7 +103,7 @@ struct LpvResult {
 class LpvMpc {
  public:
   /// \param problem kept by reference (must outlive the controller).
-  /// \param solver  the QP solver (default: condensing + dense dual active set).
+  /// \param solver  the QP solver; null: default_qp_solver(problem, settings).
   explicit LpvMpc(const MpcProblem& problem, LpvSettings settings = {},
                   std::unique_ptr<qp::StageQpSolver> solver = nullptr);
 
@@ -113,6 +126,9 @@ class LpvMpc {
   /// The QP of the last iteration (e.g. to write it with qp/qp_file.hpp and replay it).
   const qp::StageQp& last_qp() const { return qp_; }
   const LpvSettings& settings() const { return settings_; }
+  const MpcProblem& problem() const { return *problem_; }
+  /// The QP solver in use (the one passed in, or the default).
+  const qp::StageQpSolver& solver() const { return *solver_; }
 
  private:
   // False if the linearisation at the scheduling is not finite (the QP is not built).

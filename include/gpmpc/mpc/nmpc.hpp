@@ -82,6 +82,8 @@ class NmpcController {
   void set_initial_plan(const Eigen::Ref<const MatrixXd>& plan);
   /// Forgets the previous plan (the next start is zero, clipped to the input box).
   void reset();
+  /// The problem this controller solves.
+  const MpcProblem& problem() const;
 
  private:
   struct Impl;

@@ -11,7 +11,7 @@
 
 namespace gpmpc {
 
-/// Weights, constraints and options of the GP-MPC problem over a horizon Np (method.md §5):
+/// Weights, constraints and options of the GP-MPC problem over a horizon Np (docs/method.md §5):
 ///   J = Σ_{i=1..Np} ‖r(i) − Cμx(i)‖²_Q + Σ_{i=0..Np−1} ‖μu(i)‖²_R
 ///     + Σ_{i=1..Np} Tr(Q C Σx(i) Cᵀ) + Σ_{i=0..Np−1} Tr(R K Σx(i) Kᵀ)          (20)
 /// (the trace terms switchable), subject to the polytopic chance constraints on x(i),

@@ -28,12 +28,15 @@ inline ControllerOutput controller_output(const LpvResult& r) {
   return o;
 }
 
-/// The Controller that runs one LpvMpc::step per control step (see controller_output()).
+/// The Controller that runs one LpvMpc::step per control step (see controller_output()),
+/// with the problem's horizon and output matrix C.
 /// \param lpv kept by reference (must outlive the returned controller).
 inline Controller make_controller(LpvMpc& lpv) {
-  return [&lpv](Index, const VectorXd& x, const MatrixXd& reference) {
-    return controller_output(lpv.step(x, reference));
-  };
+  return Controller(
+      [&lpv](Index, const VectorXd& x, const MatrixXd& reference) {
+        return controller_output(lpv.step(x, reference));
+      },
+      lpv.problem().horizon(), lpv.problem().system().output_matrix());
 }
 
 }  // namespace gpmpc

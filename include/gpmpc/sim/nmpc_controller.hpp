@@ -27,12 +27,14 @@ inline ControllerOutput controller_output(const NmpcResult& r) {
 }
 
 /// The Controller that runs one NmpcController::solve per control step (see
-/// controller_output()).
+/// controller_output()), with the problem's horizon and output matrix C.
 /// \param nmpc kept by reference (must outlive the returned controller).
 inline Controller make_controller(NmpcController& nmpc) {
-  return [&nmpc](Index, const VectorXd& x, const MatrixXd& reference) {
-    return controller_output(nmpc.solve(x, reference));
-  };
+  return Controller(
+      [&nmpc](Index, const VectorXd& x, const MatrixXd& reference) {
+        return controller_output(nmpc.solve(x, reference));
+      },
+      nmpc.problem().horizon(), nmpc.problem().system().output_matrix());
 }
 
 }  // namespace gpmpc

@@ -1,0 +1,93 @@
+// The pendulum example: the learned friction, `gpmpc fit` on the example's training data giving
+// the example's model, and a shortened closed loop in which LPV-EM tracks like NL-EM.
+#include "pendulum/pendulum.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "gpmpc/gp/model_file.hpp"
+
+namespace gpmpc::examples::pendulum {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string read_file(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+struct Fitted {
+  fs::path dir = fs::temp_directory_path() / "gpmpc_pendulum_test";
+  Settings settings;
+  GpModel model;
+  Fitted() {
+    fs::create_directories(dir);
+    write_excitation_log(settings, (dir / "log.csv").string());
+    model =
+        fit_friction_model(settings, (dir / "log.csv").string(), (dir / "training.csv").string());
+  }
+};
+
+const Fitted& fitted() {
+  static const Fitted f;
+  return f;
+}
+
+TEST(PendulumExample, TheGpLearnsTheFrictionFromTheLog) {
+  const GpModel& model = fitted().model;
+  ASSERT_EQ(model.output_dim(), 1);
+  EXPECT_LE(model.output(0).size(), fitted().settings.max_dictionary);
+  // g = −τf/(m l²) up to the midpoint rule's O(Ts²) error and the averaging of τf over one
+  // period (|Δω| ≤ Ts·|θ̈| ≈ 0.5 rad/s, where tanh(ω/0.1) bends): away from the bend the mean
+  // is within 0.1 N·m of the truth, well inside the friction's range of ±1.5 N·m.
+  VectorXd w(1);
+  for (double v = -2.0; v <= 2.0; v += 0.1) {
+    if (std::abs(v) < 0.4) continue;
+    w[0] = v;
+    EXPECT_NEAR(model.output(0).mean(w), -friction_torque(v), 0.1) << "omega = " << v;
+  }
+}
+
+TEST(PendulumExample, GpmpcFitOnTheTrainingDataGivesTheSameModel) {
+  const fs::path dir = fitted().dir;
+  save_model(fitted().model, (dir / "example.gp.json").string());
+  const std::string command = std::string(GPMPC_CLI_PATH) + " fit --data " +
+                              (dir / "training.csv").string() +
+                              " --inputs omega --outputs z --max-dictionary " +
+                              std::to_string(fitted().settings.max_dictionary) + " -o " +
+                              (dir / "cli.gp.json").string() + " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  EXPECT_EQ(read_file(dir / "cli.gp.json"), read_file(dir / "example.gp.json"));
+}
+
+TEST(PendulumExample, ShortLoopLpvEmTracksLikeNlEmWithinTheSpeedLimit) {
+  Settings settings = fitted().settings;
+  settings.steps = 60;  // 3 s: the first half period of the reference and its turn
+  const auto model = std::make_shared<const GpModel>(fitted().model);
+  const GpSystem system = make_system(model, settings);
+  const MpcProblem problem = make_problem(system, settings);
+  const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
+  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+  for (const ControllerRun* run : {&lpv, &nl}) {
+    const ClosedLoopMetrics& m = run->result.metrics;
+    EXPECT_EQ(m.controller_failures, 0) << run->name;
+    EXPECT_EQ(m.steps, 60) << run->name;
+    EXPECT_LE(run->result.log.states.row(1).cwiseAbs().maxCoeff(), 2.5) << run->name;
+    EXPECT_LE(run->result.log.inputs.cwiseAbs().maxCoeff(), 8.0) << run->name;
+  }
+  const double e_lpv = lpv.result.metrics.tracking_error_max;
+  const double e_nl = nl.result.metrics.tracking_error_max;
+  EXPECT_LT(e_nl, 0.2);  // from rest at θ = 0 onto a reference that starts at 0
+  EXPECT_LE(e_lpv, 1.1 * e_nl);
+}
+
+}  // namespace
+}  // namespace gpmpc::examples::pendulum
