@@ -1,4 +1,5 @@
-// Hyperparameter training: log marginal likelihood (4), its analytic gradient, L-BFGS-B.
+// Hyperparameter training: log marginal likelihood (4), its analytic gradient, L-BFGS-B, on
+// data whose repeated input rows are merged, with the refusals and floors of docs/fitting.md.
 //
 // The O(N³) work (Cholesky factor and inverse of K) goes to LAPACK (OpenBLAS): it is an order
 // of magnitude faster than Eigen's portable kernels at N = 2000, which is what keeps training
@@ -9,11 +10,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <numeric>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 extern "C" {
@@ -53,12 +57,147 @@ double standard_deviation(const Eigen::Ref<const VectorXd>& v) {
   return std::sqrt((v.array() - v.mean()).square().sum() / double(v.size() - 1));
 }
 
+/// Spread, root mean square and largest magnitude of a column, computed on the column divided
+/// by its largest magnitude so that neither squares of 1e300 nor of 1e-300 leave the doubles.
+struct ColumnScale {
+  double spread = 0, rms = 0, max_abs = 0;
+  bool constant() const { return spread <= kConstantTolerance * max_abs; }
+};
+ColumnScale column_scale(const Eigen::Ref<const VectorXd>& v) {
+  ColumnScale c;
+  c.max_abs = v.size() ? v.cwiseAbs().maxCoeff() : 0.0;
+  if (!(c.max_abs > 0)) return c;
+  const VectorXd u = v / c.max_abs;
+  c.spread = c.max_abs * standard_deviation(u);
+  c.rms = c.max_abs * std::sqrt(u.squaredNorm() / double(u.size()));
+  return c;
+}
+
+std::string number(double x) {
+  std::ostringstream s;
+  s << std::setprecision(6) << x;
+  return s.str();
+}
+
+bool in_supported_range(double spread) {
+  return spread >= kSmallestSpread && spread <= kLargestSpread;
+}
+std::string supported_range() {
+  return "the supported [" + number(kSmallestSpread) + ", " + number(kLargestSpread) + "]";
+}
+
+void check_options(const TrainingOptions& o) {
+  if (o.max_points < 2) throw std::invalid_argument("max_points must be >= 2");
+  if (o.max_iterations < 1) throw std::invalid_argument("max_iterations must be >= 1");
+  if (o.restarts < 0) throw std::invalid_argument("restarts must be >= 0");
+  if (o.min_points < 2) throw std::invalid_argument("min_points must be >= 2");
+  if (!(o.min_noise_ratio > 0 && o.min_noise_ratio < 10))
+    throw std::invalid_argument("min_noise_ratio must be in (0, 10)");
+  if (!(o.min_signal_ratio > 0 && o.min_signal_ratio <= 1))
+    throw std::invalid_argument("min_signal_ratio must be in (0, 1]");
+  if (!(o.min_signal_std == 0 || in_supported_range(o.min_signal_std)))
+    throw std::invalid_argument("min_signal_std must be 0 or in " + supported_range());
+  if (!(o.min_lengthscale_ratio > 0 && o.max_lengthscale_ratio >= o.min_lengthscale_ratio &&
+        std::isfinite(o.max_lengthscale_ratio) && o.max_lengthscale_ratio <= 1e6))
+    throw std::invalid_argument(
+        "the lengthscale ratios must satisfy 0 < min_lengthscale_ratio <= max_lengthscale_ratio "
+        "<= 1e6");
+}
+
+/// Refuses too few distinct points and inputs that are constant or out of range; returns the
+/// spread of every input over the distinct points.
+VectorXd checked_input_spreads(const MergedData& data, const TrainingOptions& options) {
+  const Index m = data.inputs.rows();
+  if (m < options.min_points)
+    throw std::invalid_argument(
+        "only " + std::to_string(m) + " distinct input point" + (m == 1 ? "" : "s") + " in " +
+        std::to_string(data.rows) + (data.rows == 1 ? " row" : " rows") +
+        (data.duplicates() > 0 ? " (" + std::to_string(data.duplicates()) + " repeated rows merged)"
+                               : std::string()) +
+        "; at least " + std::to_string(options.min_points) + " are needed to fit a GP");
+  VectorXd spreads(data.inputs.cols());
+  for (Index k = 0; k < data.inputs.cols(); ++k) {
+    const ColumnScale c = column_scale(data.inputs.col(k));
+    if (c.constant())
+      throw TrainingDataError(TrainingDataError::Role::input, k,
+                              "is constant (every row holds " + number(data.inputs(0, k)) +
+                                  "): its lengthscale cannot be learned from these data; leave "
+                                  "the column out or log data in which it varies");
+    if (!in_supported_range(c.spread))
+      throw TrainingDataError(TrainingDataError::Role::input, k,
+                              "has a spread (standard deviation) of " + number(c.spread) +
+                                  ", outside " + supported_range() + "; rescale the column");
+    spreads[k] = c.spread;
+  }
+  return spreads;
+}
+
+/// The training subset: distinct points with their counts and the scatter of their rows.
+struct Subset {
+  RowMatrixX<double> x;
+  VectorXd y, noise_weights;  // mean targets; 1/count, the factor of σv² on K's diagonal
+  double scatter = 0, log_count_sum = 0;
+  Index rows = 0;  // rows the points stand for
+};
+
+/// Spread of the targets over the rows a subset stands for (its points' means, counts and
+/// scatter pooled); with one row per point, the sample standard deviation of y.
+double row_spread(const Subset& s) {
+  if (s.rows == s.y.size()) return standard_deviation(s.y);
+  if (s.rows < 2) return 0;
+  const VectorXd counts = s.noise_weights.cwiseInverse();
+  const double mean = counts.dot(s.y) / double(s.rows);
+  const double between = counts.dot((s.y.array() - mean).square().matrix());
+  return std::sqrt((between + s.scatter) / double(s.rows - 1));
+}
+
+/// The scale s of the targets (docs/fitting.md): their spread over the subset's rows (over all
+/// rows if the subset's is degenerate), their root mean square if they are constant, raised to
+/// min_signal_std. Refuses a scale that is zero or out of range.
+double target_scale(const Eigen::Ref<const VectorXd>& targets, const Subset& subset,
+                    const TrainingOptions& options) {
+  const ColumnScale all = column_scale(targets);
+  const double data_scale = all.constant() ? all.rms : all.spread;
+  if (data_scale == 0 && options.min_signal_std == 0)
+    throw TrainingDataError(TrainingDataError::Role::target, 0,
+                            "is zero in every row: the size of its variation cannot be learned; "
+                            "give a floor for the signal_std (TrainingOptions::min_signal_std)");
+  if (data_scale > kLargestSpread ||
+      (data_scale > 0 && data_scale < kSmallestSpread && options.min_signal_std == 0))
+    throw TrainingDataError(TrainingDataError::Role::target, 0,
+                            "has a scale (standard deviation, or root mean square if constant) "
+                            "of " +
+                                number(data_scale) + ", outside " + supported_range() +
+                                "; rescale the column");
+  double scale = data_scale;
+  if (!all.constant()) {
+    scale = row_spread(subset);
+    if (!(scale > kConstantTolerance * all.max_abs)) scale = all.spread;
+  }
+  return std::max(scale, options.min_signal_std);
+}
+
+/// What the rows merged into the points of a data set add to its likelihood: the points' mean
+/// targets have noise σv²/count (`noise_weights` = 1/count) and the rows' deviations from
+/// their means, `scatter` in total over `extra_rows` = rows − points degrees of freedom, have
+/// noise σv². log_count_sum = Σ log count is the Jacobian of the change to means.
+struct RepeatedRows {
+  VectorXd noise_weights;
+  double scatter = 0, log_count_sum = 0;
+  Index extra_rows = 0;
+};
+
 /// The marginal likelihood of one data set, with the workspaces that evaluating it needs.
 class MarginalLikelihood {
  public:
   MarginalLikelihood(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                     const Eigen::Ref<const VectorXd>& targets)
-      : x_(inputs), y_(targets), n_(inputs.rows()), d_(inputs.cols()) {
+                     const Eigen::Ref<const VectorXd>& targets, RepeatedRows repeated)
+      : x_(inputs),
+        y_(targets),
+        n_(inputs.rows()),
+        d_(inputs.cols()),
+        repeated_(std::move(repeated)) {
+    if (repeated_.noise_weights.size() == 0) repeated_.noise_weights = VectorXd::Ones(n_);
     scaled_.resize(n_, d_);
     gram_.resize(n_, n_);
     kernel_.resize(n_, n_);
@@ -68,7 +207,8 @@ class MarginalLikelihood {
   double evaluate(const SeArdHyperparameters& hyper, VectorXd* gradient) {
     build_kernel(hyper);
     gram_ = kernel_;
-    gram_.diagonal().array() += hyper.noise_variance();
+    const double noise_var = hyper.noise_variance();
+    gram_.diagonal().array() += noise_var * repeated_.noise_weights.array();
 
     const int n = static_cast<int>(n_);
     int info = 0;
@@ -80,7 +220,11 @@ class MarginalLikelihood {
     const double data_fit = alpha_.squaredNorm();  // yᵀK⁻¹y = ‖L⁻¹y‖²
     gram_.triangularView<Eigen::Lower>().transpose().solveInPlace(alpha_);  // α = K⁻¹y
     const double log_det = 2.0 * gram_.diagonal().array().log().sum();
-    const double lml = -0.5 * data_fit - 0.5 * log_det - 0.5 * double(n_) * kLog2Pi;
+    double lml = -0.5 * data_fit - 0.5 * log_det - 0.5 * double(n_) * kLog2Pi;
+    if (repeated_.extra_rows > 0)
+      lml += -0.5 * repeated_.scatter / noise_var -
+             0.5 * double(repeated_.extra_rows) * (kLog2Pi + std::log(noise_var)) -
+             0.5 * repeated_.log_count_sum;
     if (gradient) {
       dpotri_("L", &n, gram_.data(), &n, &info);  // lower triangle of K⁻¹
       if (info != 0) throw std::runtime_error("LAPACK dpotri failed");
@@ -106,14 +250,15 @@ class MarginalLikelihood {
   }
 
   // ∂ log p / ∂θ = ½ tr((ααᵀ − K⁻¹) ∂K/∂θ) = −½ Σᵢⱼ Wᵢⱼ (∂K/∂θ)ᵢⱼ with W = K⁻¹ − ααᵀ, using
-  // ∂K/∂log σg = 2K_se, ∂K/∂log ℓd = K_se ∘ Δd²/ℓd², ∂K/∂log σv = 2σv² I. Lower triangles only:
-  // an off-diagonal entry stands for itself and its mirror image.
+  // ∂K/∂log σg = 2K_se, ∂K/∂log ℓd = K_se ∘ Δd²/ℓd², ∂K/∂log σv = 2σv² diag(noise_weights).
+  // Lower triangles only: an off-diagonal entry stands for itself and its mirror image. The
+  // repeated rows add ∂/∂log σv (−scatter/(2σv²) − extra_rows·log σv) = scatter/σv² − extra.
   VectorXd log_gradient(const SeArdHyperparameters& hyper) {
     VectorXd grad = VectorXd::Zero(d_ + 2);
     double trace_w = 0, sum_wk = 0;
     for (Index j = 0; j < n_; ++j) {
       const double wjj = gram_(j, j) - alpha_[j] * alpha_[j];
-      trace_w += wjj;
+      trace_w += wjj * repeated_.noise_weights[j];
       sum_wk += wjj * kernel_(j, j);
       for (Index i = j + 1; i < n_; ++i) {
         // P = W ∘ K_se, stored over K_se (no longer needed after this column).
@@ -136,12 +281,15 @@ class MarginalLikelihood {
     }
     grad[0] = -sum_wk;
     grad[d_ + 1] = -hyper.noise_variance() * trace_w;
+    if (repeated_.extra_rows > 0)
+      grad[d_ + 1] += repeated_.scatter / hyper.noise_variance() - double(repeated_.extra_rows);
     return grad;
   }
 
   const Eigen::Ref<const RowMatrixX<double>> x_;
   const Eigen::Ref<const VectorXd> y_;
   const Index n_, d_;
+  RepeatedRows repeated_;
   Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor> scaled_;
   VectorXd norms_, alpha_;
   MatrixXd gram_;    // K, then its Cholesky factor, then K⁻¹ (lower triangles)
@@ -190,71 +338,135 @@ double log_marginal_likelihood(const Eigen::Ref<const RowMatrixX<double>>& input
     throw std::invalid_argument("lengthscales has " + std::to_string(hyper.input_dim()) +
                                 " entries but inputs have " + std::to_string(inputs.cols()) +
                                 " columns");
-  MarginalLikelihood ml(inputs, targets);
+  MarginalLikelihood ml(inputs, targets, RepeatedRows{});
   return ml.evaluate(hyper, gradient);
+}
+
+MergedData merge_duplicate_inputs(const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                                  const Eigen::Ref<const VectorXd>& targets) {
+  if (inputs.rows() != targets.size())
+    throw std::invalid_argument("inputs has " + std::to_string(inputs.rows()) +
+                                " rows but targets has " + std::to_string(targets.size()));
+  const Index n = inputs.rows(), d = inputs.cols();
+  // Equal rows are adjacent in lexicographic order; a stable sort puts each group's first row
+  // first.
+  std::vector<Index> order(static_cast<std::size_t>(n));
+  std::iota(order.begin(), order.end(), Index(0));
+  const auto less = [&](Index a, Index b) {
+    for (Index k = 0; k < d; ++k)
+      if (inputs(a, k) != inputs(b, k)) return inputs(a, k) < inputs(b, k);
+    return false;
+  };
+  std::stable_sort(order.begin(), order.end(), less);
+  std::vector<Index> first_of(static_cast<std::size_t>(n));  // each row's group, by first row
+  for (std::size_t k = 0; k < order.size(); ++k)
+    first_of[std::size_t(order[k])] =
+        k > 0 && !less(order[k - 1], order[k]) ? first_of[std::size_t(order[k - 1])] : order[k];
+
+  // Points in the order of their first row.
+  std::vector<Index> point_of(static_cast<std::size_t>(n), -1);
+  Index m = 0;
+  for (Index r = 0; r < n; ++r)
+    if (first_of[std::size_t(r)] == r) point_of[std::size_t(r)] = m++;
+  MergedData out;
+  out.rows = n;
+  out.inputs.resize(m, d);
+  out.targets = VectorXd::Zero(m);
+  out.counts = VectorXd::Zero(m);
+  out.scatter = VectorXd::Zero(m);
+  for (Index r = 0; r < n; ++r) {
+    const Index p = point_of[std::size_t(first_of[std::size_t(r)])];
+    if (first_of[std::size_t(r)] == r) out.inputs.row(p) = inputs.row(r);
+    out.targets[p] += targets[r];
+    out.counts[p] += 1;
+  }
+  out.targets.array() /= out.counts.array();
+  for (Index r = 0; r < n; ++r) {
+    const Index p = point_of[std::size_t(first_of[std::size_t(r)])];
+    out.scatter[p] += (targets[r] - out.targets[p]) * (targets[r] - out.targets[p]);
+  }
+  return out;
+}
+
+void check_training_inputs(const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                           const TrainingOptions& options) {
+  const VectorXd no_targets = VectorXd::Zero(inputs.rows());
+  check_data(inputs, no_targets);
+  check_options(options);
+  checked_input_spreads(merge_duplicate_inputs(inputs, no_targets), options);
 }
 
 TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                      const Eigen::Ref<const VectorXd>& targets,
                                      const TrainingOptions& options) {
   check_data(inputs, targets);
-  if (options.max_points < 2) throw std::invalid_argument("max_points must be >= 2");
-  if (options.max_iterations < 1) throw std::invalid_argument("max_iterations must be >= 1");
-  if (options.restarts < 0) throw std::invalid_argument("restarts must be >= 0");
-  if (!(options.min_noise_ratio > 0)) throw std::invalid_argument("min_noise_ratio must be > 0");
+  check_options(options);
+  const MergedData merged = merge_duplicate_inputs(inputs, targets);
+  const VectorXd spreads = checked_input_spreads(merged, options);
 
   std::mt19937_64 rng(options.seed);
-  const Index n_all = inputs.rows(), d = inputs.cols();
+  const Index m_all = merged.inputs.rows(), d = inputs.cols();
 
-  // Subset of data: a seeded random choice of max_points rows, kept in their original order.
-  RowMatrixX<double> x;
-  VectorXd y;
-  if (n_all > options.max_points) {
-    std::vector<Index> rows(static_cast<std::size_t>(n_all));
-    std::iota(rows.begin(), rows.end(), Index(0));
-    std::shuffle(rows.begin(), rows.end(), rng);
-    rows.resize(static_cast<std::size_t>(options.max_points));
-    std::sort(rows.begin(), rows.end());
-    x.resize(options.max_points, d);
-    y.resize(options.max_points);
-    for (Index k = 0; k < options.max_points; ++k) {
-      x.row(k) = inputs.row(rows[std::size_t(k)]);
-      y[k] = targets[rows[std::size_t(k)]];
-    }
-  } else {
-    x = inputs;
-    y = targets;
+  // Subset of data: a seeded random choice of max_points points, kept in their original order.
+  std::vector<Index> points(static_cast<std::size_t>(m_all));
+  std::iota(points.begin(), points.end(), Index(0));
+  if (m_all > options.max_points) {
+    std::shuffle(points.begin(), points.end(), rng);
+    points.resize(static_cast<std::size_t>(options.max_points));
+    std::sort(points.begin(), points.end());
+  }
+  Subset sub;
+  const Index m = static_cast<Index>(points.size());
+  sub.x.resize(m, d);
+  sub.y.resize(m);
+  sub.noise_weights.resize(m);
+  for (Index k = 0; k < m; ++k) {
+    const Index p = points[std::size_t(k)];
+    sub.x.row(k) = merged.inputs.row(p);
+    sub.y[k] = merged.targets[p];
+    sub.noise_weights[k] = 1.0 / merged.counts[p];
+    sub.scatter += merged.scatter[p];
+    sub.log_count_sum += std::log(merged.counts[p]);
+    sub.rows += static_cast<Index>(merged.counts[p]);
   }
 
-  // Data-driven start and box (in log space); the noise floor keeps K well conditioned.
-  const double y_std = std::max(standard_deviation(y), 1e-12 * (1.0 + y.cwiseAbs().maxCoeff()));
-  SeArdHyperparameters start{y_std, VectorXd(d), 0.1 * y_std};
+  // Data-driven start and box (in log space), relative to the scale s of the targets and to
+  // the spread of each input; the noise floor keeps K well conditioned.
+  const double scale = target_scale(targets, sub, options);
+  const double signal_floor = std::max(options.min_signal_std, options.min_signal_ratio * scale);
+  const double noise_floor = options.min_noise_ratio * scale;
+  SeArdHyperparameters start{scale, VectorXd(d), 0.1 * scale};
   VectorXd lower(d + 2), upper(d + 2);
   for (Index k = 0; k < d; ++k) {
-    double s = standard_deviation(x.col(k));
-    if (!(s > 0)) s = 1.0;  // a constant input: any lengthscale explains it
+    double s = standard_deviation(sub.x.col(k));
+    // A subset on which an input happens to be constant: the spread of all points stands in.
+    if (!(s > kConstantTolerance * sub.x.col(k).cwiseAbs().maxCoeff())) s = spreads[k];
     start.lengthscales[k] = s;
-    lower[1 + k] = std::log(1e-3 * s);
-    upper[1 + k] = std::log(1e3 * s);
+    lower[1 + k] = std::log(options.min_lengthscale_ratio * s);
+    upper[1 + k] = std::log(options.max_lengthscale_ratio * s);
   }
-  lower[0] = std::log(1e-3 * y_std);
-  upper[0] = std::log(1e3 * y_std);
-  lower[d + 1] = std::log(options.min_noise_ratio * y_std);
-  upper[d + 1] = std::log(10.0 * y_std);
+  lower[0] = std::log(signal_floor);
+  upper[0] = std::log(1e3 * scale);
+  lower[d + 1] = std::log(noise_floor);
+  upper[d + 1] = std::log(10.0 * scale);
   const VectorXd theta0 = to_log(start).cwiseMax(lower).cwiseMin(upper);
 
-  MarginalLikelihood ml(x, y);
+  RepeatedRows repeated{sub.noise_weights, sub.scatter, sub.log_count_sum, sub.rows - m};
+  MarginalLikelihood ml(sub.x, sub.y, std::move(repeated));
   NegativeLogLikelihood objective(ml);
   LBFGSpp::LBFGSBParam<double> param;
   param.max_iterations = options.max_iterations;
-  param.epsilon = options.gradient_tolerance * double(x.rows());  // ∇ log p grows with N
+  param.epsilon = options.gradient_tolerance * double(sub.x.rows());  // ∇ log p grows with N
   param.epsilon_rel = 0;
   param.past = 1;
   param.delta = 1e-10;
   LBFGSpp::LBFGSBSolver<double> solver(param);
 
   TrainingResult result;
-  result.points_used = x.rows();
+  result.points_used = m;
+  result.duplicates_merged = merged.duplicates();
+  result.signal_std_floor = signal_floor;
+  result.noise_std_floor = noise_floor;
   std::normal_distribution<double> normal;
   for (int start_index = 0; start_index <= options.restarts; ++start_index) {
     VectorXd theta = theta0;

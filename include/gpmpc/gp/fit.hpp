@@ -1,6 +1,10 @@
 /// \file
-/// From data to a GP model: train the hyperparameters, then pick the dictionary.
+/// From data to a GP model: train the hyperparameters, then pick the dictionary, then check
+/// that the model is the prior far from the data (docs/fitting.md).
 #pragma once
+
+#include <functional>
+#include <vector>
 
 #include "gpmpc/gp/dictionary.hpp"
 #include "gpmpc/gp/gp_model.hpp"
@@ -8,19 +12,67 @@
 
 namespace gpmpc {
 
+/// What the fit of one output did.
+struct OutputFitReport {
+  SeArdHyperparameters hyperparameters;  ///< The trained (σg, ℓ, σv).
+  double log_marginal_likelihood = 0;    ///< Eq. (4) on the rows of the training subset.
+  int evaluations = 0;                   ///< Likelihood evaluations of the training.
+  Index points_used = 0;                 ///< Distinct points that trained the hyperparameters.
+  Index duplicates_merged = 0;           ///< Rows merged into an earlier row with the same inputs.
+  Index dictionary_size = 0;             ///< Points the posterior conditions on.
+  double signal_std_floor = 0;           ///< Lower bound of σg (TrainingOptions).
+  double noise_std_floor = 0;            ///< Lower bound of σv (TrainingOptions).
+  double far_variance = 0;  ///< Latent variance at the check's point far from the data.
+};
+
+/// What fit_model() did, one entry per output.
+struct FitReport {
+  std::vector<OutputFitReport> outputs;
+};
+
+/// Where fit_model() is, for FitOptions::progress.
+struct FitProgress {
+  /// An output's fit is about to start, or has finished (then `report` is set).
+  enum class Stage { started, finished };
+  Stage stage = Stage::started;
+  Index output = 0;                         ///< 0-based index of the output.
+  Index outputs = 0;                        ///< Number of outputs being fitted.
+  const OutputFitReport* report = nullptr;  ///< The output's report when finished.
+};
+
 /// Options of fit_model(): training options, dictionary options, applied to every output.
 struct FitOptions {
   TrainingOptions training;
   DictionaryOptions dictionary;
+  /// Called by fit_model() as each output starts and finishes (setup time, never in a
+  /// real-time path); empty: not called.
+  std::function<void(const FitProgress&)> progress;
 };
 
-/// One output: hyperparameters by marginal likelihood (4), then a dictionary chosen by maximum
-/// posterior variance; the returned posterior conditions on the dictionary points only.
+/// One output: hyperparameters by marginal likelihood (4) on the data with repeated input rows
+/// merged, then a dictionary of the distinct points chosen by maximum posterior variance; the
+/// returned posterior conditions on the dictionary points only (a merged point carries the
+/// mean of its rows' targets with the noise σv² of one row), and is checked by
+/// check_prior_far_from_data(). If `report` is non-null it receives what the fit did.
+/// \throws std::invalid_argument (or TrainingDataError) as train_hyperparameters() does, and
+///         if the check fails.
 GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                    const Eigen::Ref<const VectorXd>& targets, const FitOptions& options = {});
+                    const Eigen::Ref<const VectorXd>& targets, const FitOptions& options = {},
+                    OutputFitReport* report = nullptr);
 
 /// Every column of `targets` (N × nz) becomes one output, each with its own dictionary.
+/// If `report` is non-null it receives one entry per output.
+/// \throws TrainingDataError naming the input column or the target column (the output) at
+///         fault; std::invalid_argument "output i: …" for other unusable data or options.
 GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                  const Eigen::Ref<const MatrixXd>& targets, const FitOptions& options = {});
+                  const Eigen::Ref<const MatrixXd>& targets, const FitOptions& options = {},
+                  FitReport* report = nullptr);
+
+/// The check at the end of every fit: σg ≥ signal_std_floor, and at the point ten
+/// lengthscales beyond the dictionary's largest value in every input the posterior is finite
+/// with latent variance σg² to a relative 1e-6 (the prior's, not the collapse to zero of a
+/// degenerate fit). \returns that variance.
+/// \throws std::invalid_argument saying which part failed.
+double check_prior_far_from_data(const GpOutput& output, double signal_std_floor);
 
 }  // namespace gpmpc
