@@ -354,5 +354,116 @@ TEST_F(Cli, FitWritesAModelThatPredicts) {
                       fitted.output(0).mean(w));
 }
 
+// Data a logger really produces but no GP can be fitted to: status 2, one line naming the
+// cause and the CSV column (by its name, not its index), and no model written.
+TEST_F(Cli, DegenerateDataIsRefusedNamingTheColumn) {
+  std::ostringstream constant_b, zero_y, huge_a, repeated;
+  constant_b << "a,b,y\n";
+  zero_y << "a,b,y,y0\n";
+  huge_a << "a,b,y\n";
+  repeated << "a,b,y\n";
+  for (int k = 0; k < 20; ++k) {
+    const double a = -1 + 0.1 * k, b = std::cos(3.0 * k);
+    constant_b << text(a) << ",2.5," << text(std::sin(a)) << "\n";
+    zero_y << text(a) << "," << text(b) << "," << text(std::sin(a)) << ",0\n";
+    huge_a << text(1e300 * a) << "," << text(b) << "," << text(std::sin(a)) << "\n";
+    repeated << "0.3,-0.2," << text(0.01 * k) << "\n";
+  }
+  write(dir_ / "one_row.csv", "a,b,y\n0.3,-0.2,0.204\n");
+  write(dir_ / "constant_b.csv", constant_b.str());
+  write(dir_ / "zero_y.csv", zero_y.str());
+  write(dir_ / "huge_a.csv", huge_a.str());
+  write(dir_ / "repeated.csv", repeated.str());
+  const struct {
+    std::string args, expected;
+  } cases[] = {
+      {"--data one_row.csv --inputs a,b --outputs y",
+       "fit: only 1 distinct input point in 1 row; at least 2 are needed"},
+      {"--data repeated.csv --inputs a,b --outputs y",
+       "fit: only 1 distinct input point in 20 rows (19 repeated rows merged)"},
+      {"--data constant_b.csv --inputs a,b --outputs y",
+       "fit: input column 'b' is constant (every row holds 2.5)"},
+      {"--data zero_y.csv --inputs a,b --outputs y,y0",
+       "fit: output column 'y0' is zero in every row"},
+      {"--data huge_a.csv --inputs a,b --outputs y",
+       "fit: input column 'a' has a spread (standard deviation) of "},
+      {"--data zero_y.csv --inputs a,b --outputs y --min-signal-std -1",
+       "--min-signal-std: expected a number >= 0, got '-1'"},
+  };
+  for (const auto& c : cases) {
+    const Outcome r = gpmpc("fit " + c.args + " -o degenerate.json");
+    SCOPED_TRACE("gpmpc fit " + c.args);
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.out, "");
+    EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "not exactly one line: " << r.err;
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << fingerprint(r.err);
+    EXPECT_FALSE(fs::exists(dir_ / "degenerate.json"));
+  }
+
+  // With a floor for σg the zero target fits: the prior N(0, floor²) far from the data.
+  const Outcome floored =
+      gpmpc("fit --data zero_y.csv --inputs a,b --outputs y0 -o zero.json --min-signal-std 0.5");
+  ASSERT_EQ(floored.status, 0) << fingerprint(floored.err);
+  const GpModel zero = load_model((dir_ / "zero.json").string());
+  EXPECT_NEAR(zero.output(0).hyperparameters().signal_std, 0.5, 1e-12);
+  const Outcome far = gpmpc("predict --model zero.json --at 1e6,1e6");
+  ASSERT_EQ(far.status, 0) << fingerprint(far.err);
+  EXPECT_NEAR(json::parse(far.out)["variance"][0].get<double>(), 0.25, 1e-12);
+}
+
+// --json prints the fit's report; it agrees with the model file written, and counts the
+// repeated rows merged. --progress shows one line per output on stderr.
+TEST_F(Cli, FitJsonReportAndProgress) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  std::ostringstream csv;
+  csv << "x1,x2,y1,y2\n";
+  for (int k = 0; k < 40; ++k) {
+    const double x1 = u(rng), x2 = u(rng);
+    const std::string row =
+        text(x1) + "," + text(x2) + "," + text(std::sin(x1)) + "," + text(x1 * x2 / 4) + "\n";
+    csv << row;
+    if (k % 8 == 0) csv << row;  // 5 rows logged twice
+  }
+  write(dir_ / "two.csv", csv.str());
+
+  const Outcome r =
+      gpmpc("fit --data two.csv --inputs x1,x2 --outputs y1,y2 -o two.json --json --progress");
+  ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+  EXPECT_EQ(r.err, "fitting output 1/2 (y1) ...\nfitting output 2/2 (y2) ...\n");
+  const json j = json::parse(r.out);  // one object, nothing else on stdout
+  EXPECT_EQ(j.at("rows"), 45);
+  EXPECT_EQ(j.at("inputs"), json({"x1", "x2"}));
+  EXPECT_EQ(j.at("model"), "two.json");
+  const GpModel model = load_model((dir_ / "two.json").string());
+  ASSERT_EQ(j.at("outputs").size(), 2u);
+  for (Index i = 0; i < 2; ++i) {
+    const json& o = j.at("outputs")[std::size_t(i)];
+    const GpOutput& g = model.output(i);
+    EXPECT_EQ(o.at("name"), i == 0 ? "y1" : "y2");
+    EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("signal_std").get<double>(),
+                        g.hyperparameters().signal_std);
+    EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("noise_std").get<double>(),
+                        g.hyperparameters().noise_std);
+    ASSERT_EQ(o.at("lengthscales").size(), 2u);
+    for (Index d = 0; d < 2; ++d)
+      EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("lengthscales")[std::size_t(d)].get<double>(),
+                          g.hyperparameters().lengthscales[d]);
+    EXPECT_EQ(o.at("dictionary_size").get<Index>(), g.size());
+    EXPECT_EQ(o.at("duplicates_merged"), 5);
+    EXPECT_EQ(o.at("points_used"), 40);
+    EXPECT_TRUE(o.at("log_marginal_likelihood").is_number()) << o;
+    EXPECT_GT(o.at("signal_std_floor").get<double>(), 0);
+    EXPECT_GT(o.at("noise_std_floor").get<double>(), 0);
+  }
+
+  // Without --json the summary; without --progress (stderr is not a terminal) nothing on stderr.
+  const Outcome plain = gpmpc("fit --data two.csv --inputs x1,x2 --outputs y1,y2 -o two.json");
+  ASSERT_EQ(plain.status, 0) << fingerprint(plain.err);
+  EXPECT_EQ(plain.err, "");
+  EXPECT_NE(plain.out.find("fitted 2 outputs on 45 points"), std::string::npos) << plain.out;
+  EXPECT_NE(plain.out.find("(5 repeated rows merged)"), std::string::npos) << plain.out;
+}
+
 }  // namespace
 }  // namespace gpmpc

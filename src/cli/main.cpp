@@ -4,6 +4,8 @@
 // Every error is one line on stderr ("gpmpc: <problem>") so that scripts can show or grep it;
 // status 2 means the input was at fault (arguments, files, data), 1 that the tool failed.
 
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdio>
@@ -41,6 +43,8 @@ constexpr int kExitFailure = 1;
 struct FitArgs {
   std::string data, inputs, outputs, model_out;
   gpmpc::FitOptions options;  // its defaults are the library's, and the help shows them
+  bool json = false;          // the report as JSON on stdout instead of the summary
+  bool progress = false;      // progress lines on stderr even when it is not a terminal
 };
 
 struct PredictArgs {
@@ -123,8 +127,48 @@ CLI::Validator fraction() {
       "");
 }
 
+CLI::Validator non_negative() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        double v = 0;
+        if (!gpmpc::cli::parse_number(text, v) || v < 0)
+          return "expected a number >= 0, got '" + text + "'";
+        return {};
+      },
+      "");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Subcommands.
+
+// The fit's report as one JSON object: per output its column, hyperparameters, dictionary
+// size, duplicates merged, floors and log likelihood.
+ordered_json fit_report_json(const gpmpc::FitReport& report,
+                             const std::vector<std::string>& output_names,
+                             const std::vector<std::string>& input_names, Index rows,
+                             const std::string& model_path) {
+  ordered_json result;
+  result["rows"] = rows;
+  result["inputs"] = input_names;
+  result["outputs"] = ordered_json::array();
+  for (std::size_t k = 0; k < report.outputs.size(); ++k) {
+    const gpmpc::OutputFitReport& o = report.outputs[k];
+    ordered_json j;
+    j["name"] = output_names[k];
+    j["signal_std"] = o.hyperparameters.signal_std;
+    j["lengthscales"] = vector_json(o.hyperparameters.lengthscales);
+    j["noise_std"] = o.hyperparameters.noise_std;
+    j["log_marginal_likelihood"] = o.log_marginal_likelihood;
+    j["points_used"] = o.points_used;
+    j["duplicates_merged"] = o.duplicates_merged;
+    j["dictionary_size"] = o.dictionary_size;
+    j["signal_std_floor"] = o.signal_std_floor;
+    j["noise_std_floor"] = o.noise_std_floor;
+    result["outputs"].push_back(j);
+  }
+  result["model"] = model_path;
+  return result;
+}
 
 int run_fit(const FitArgs& args) {
   const gpmpc::cli::CsvTable table = gpmpc::cli::read_csv(args.data);
@@ -146,31 +190,56 @@ int run_fit(const FitArgs& args) {
   MatrixXd y(n, static_cast<Index>(out.size()));
   for (std::size_t k = 0; k < in.size(); ++k) x.col(Index(k)) = table.values.col(in[k]);
   for (std::size_t k = 0; k < out.size(); ++k) y.col(Index(k)) = table.values.col(out[k]);
+  auto column_names = [&](const std::vector<Index>& columns) {
+    std::vector<std::string> names;
+    for (const Index c : columns) names.push_back(table.columns[std::size_t(c)]);
+    return names;
+  };
+  const std::vector<std::string> input_names = column_names(in);
+  const std::vector<std::string> output_names = column_names(out);
 
+  gpmpc::FitOptions options = args.options;
+  // Scripts capture stderr and expect one error line there: progress only for a person at a
+  // terminal, or when asked for.
+  if (args.progress || ::isatty(::fileno(stderr)))
+    options.progress = [&](const gpmpc::FitProgress& p) {
+      if (p.stage == gpmpc::FitProgress::Stage::started)
+        std::cerr << "fitting output " << p.output + 1 << "/" << p.outputs << " ("
+                  << output_names[std::size_t(p.output)] << ") ..." << std::endl;
+    };
   GpModel model;
+  gpmpc::FitReport report;
   try {
-    model = gpmpc::fit_model(x, y, args.options);
+    model = gpmpc::fit_model(x, y, options, &report);
+  } catch (const gpmpc::TrainingDataError& e) {  // one column cannot be fitted: name it
+    const bool input = e.role() == gpmpc::TrainingDataError::Role::input;
+    const std::string& name =
+        input ? input_names[std::size_t(e.column())] : output_names[std::size_t(e.column())];
+    throw InputError("fit: " + std::string(input ? "input" : "output") + " column '" + name + "' " +
+                     e.cause());
   } catch (const std::invalid_argument& e) {  // the data or options are unusable
     throw InputError(std::string("fit: ") + e.what());
   }
 
-  auto names = [&](const std::vector<Index>& columns) {
+  auto joined = [](const std::vector<std::string>& names) {
     std::string s;
-    for (const Index c : columns) s += (s.empty() ? "" : ", ") + table.columns[std::size_t(c)];
+    for (const std::string& name : names) s += (s.empty() ? "" : ", ") + name;
     return s;
   };
   std::ostringstream summary;
   summary << std::setprecision(4);
   summary << "fitted " << out.size() << (out.size() == 1 ? " output" : " outputs") << " on " << n
-          << " points of " << args.data << "; inputs: " << names(in) << "\n";
+          << " points of " << args.data << "; inputs: " << joined(input_names) << "\n";
   for (std::size_t k = 0; k < out.size(); ++k) {
-    const gpmpc::GpOutput& o = model.output(Index(k));
-    const auto& h = o.hyperparameters();
-    summary << "  " << table.columns[std::size_t(out[k])] << ": signal_std " << h.signal_std
-            << ", noise_std " << h.noise_std << ", lengthscales [";
+    const gpmpc::OutputFitReport& o = report.outputs[k];
+    const auto& h = o.hyperparameters;
+    summary << "  " << output_names[k] << ": signal_std " << h.signal_std << ", noise_std "
+            << h.noise_std << ", lengthscales [";
     for (Index d = 0; d < h.lengthscales.size(); ++d)
       summary << (d ? ", " : "") << h.lengthscales[d];
-    summary << "], dictionary " << o.size() << " of " << n << " points\n";
+    summary << "], dictionary " << o.dictionary_size << " of " << n << " points";
+    if (o.duplicates_merged > 0) summary << " (" << o.duplicates_merged << " repeated rows merged)";
+    summary << "\n";
   }
 
   try {
@@ -179,7 +248,11 @@ int run_fit(const FitArgs& args) {
     throw InputError(e.what());
   }
   summary << "model written to " << args.model_out << "\n";
-  std::cout << summary.str();
+  if (args.json)
+    std::cout << fit_report_json(report, output_names, input_names, n, args.model_out).dump()
+              << "\n";
+  else
+    std::cout << summary.str();
   return 0;
 }
 
@@ -299,6 +372,18 @@ int main(int argc, char** argv) {
       ->type_name("M>=1")
       ->check(integer_at_least(1))
       ->capture_default_str();
+  fit_cmd
+      ->add_option("--min-signal-std", fit.options.training.min_signal_std,
+                   "Floor of every output's signal_std (0: none; needed to fit a target that is "
+                   "zero in every row)")
+      ->type_name("S>=0")
+      ->check(non_negative())
+      ->capture_default_str();
+  fit_cmd->add_flag("--json", fit.json,
+                    "Print the fit's report (hyperparameters, dictionary sizes, repeated rows "
+                    "merged, log likelihood per output) as one JSON object instead of the summary");
+  fit_cmd->add_flag("--progress", fit.progress,
+                    "Show a progress line per output on stderr even when it is not a terminal");
 
   PredictArgs predict;
   CLI::App* predict_cmd = app.add_subcommand(
