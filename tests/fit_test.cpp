@@ -83,6 +83,12 @@ TEST(FitDegenerate, IdenticalRowsAreMergedAndThenTooFew) {
   const VectorXd y = VectorXd::LinSpaced(50, 0.0, 1.0);
   expect_invalid([&] { fit_model(x, y); },
                  "only 1 distinct input point in 50 rows (49 repeated rows merged)");
+  // About the inputs, so about no output in particular.
+  try {
+    fit_model(x, MatrixXd::Random(50, 2));
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("only 1 distinct", 0), 0u) << e.what();
+  }
 }
 
 TEST(FitDegenerate, FewerPointsThanMinPointsAreRefused) {

@@ -35,9 +35,10 @@ struct FitProgress {
   /// An output's fit is about to start, or has finished (then `report` is set).
   enum class Stage { started, finished };
   Stage stage = Stage::started;
-  Index output = 0;                         ///< 0-based index of the output.
-  Index outputs = 0;                        ///< Number of outputs being fitted.
-  const OutputFitReport* report = nullptr;  ///< The output's report when finished.
+  Index output = 0;   ///< 0-based index of the output.
+  Index outputs = 0;  ///< Number of outputs being fitted.
+  /// The output's report when finished (valid during the call only), else null.
+  const OutputFitReport* report = nullptr;
 };
 
 /// Options of fit_model(): training options, dictionary options, applied to every output.
@@ -62,8 +63,10 @@ GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
 
 /// Every column of `targets` (N × nz) becomes one output, each with its own dictionary.
 /// If `report` is non-null it receives one entry per output.
+/// The inputs are checked once, before any output (check_training_inputs()).
 /// \throws TrainingDataError naming the input column or the target column (the output) at
-///         fault; std::invalid_argument "output i: …" for other unusable data or options.
+///         fault; std::invalid_argument for too few distinct points, bad options, or
+///         "output i: …" for other unusable data.
 GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                   const Eigen::Ref<const MatrixXd>& targets, const FitOptions& options = {},
                   FitReport* report = nullptr);
