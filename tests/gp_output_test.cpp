@@ -176,6 +176,113 @@ TEST(GpOutput, RejectsInvalidSetupWithNamedProblem) {
   EXPECT_EQ(message(ok, x, VectorXd::Constant(5, 1e300)), "no exception");
 }
 
+// ---------------------------------------------------------------------------------------------
+// A prior mean m and output scale s: z = m + s·g with g the GP on the normalised targets.
+
+GpOutput with_scaling(const GpOutput& g, OutputScaling scaling) {
+  return GpOutput(g.hyperparameters(), g.inputs(), g.targets(), scaling);
+}
+
+// The definition: mean m + s·μg, gradient s·∇μg, variance s²σg² (+ s²σv²).
+TEST(GpOutput, PriorMeanAndScaleShiftAndScaleThePosterior) {
+  const GpOutput g = random_output(25, 3, 17);
+  const double m = -2.75, s = 3.5;
+  const GpOutput z = with_scaling(g, {m, s});
+  EXPECT_EQ(z.prior_mean(), m);
+  EXPECT_EQ(z.output_scale(), s);
+  EXPECT_DOUBLE_EQ(z.noise_variance(), s * s * g.hyperparameters().noise_variance());
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  for (int trial = 0; trial < 5; ++trial) {
+    VectorXd w(3);
+    for (Index k = 0; k < 3; ++k) w[k] = normal(rng);
+    EXPECT_DOUBLE_EQ(z.mean(w), m + s * g.mean(w));
+    VectorXd grad_g(3), grad_z(3);
+    EXPECT_DOUBLE_EQ(z.mean_and_gradient(w, grad_z), m + s * g.mean_and_gradient(w, grad_g));
+    EXPECT_LT((grad_z - s * grad_g).norm(), 4e-16 * s * grad_g.norm());
+    EXPECT_DOUBLE_EQ(z.variance(w, Noise::exclude), s * s * g.variance(w, Noise::exclude));
+    EXPECT_DOUBLE_EQ(z.variance(w, Noise::include), s * s * g.variance(w, Noise::include));
+  }
+}
+
+// Independently: the textbook posterior of z itself — prior N(m, s²κ), data yτ = m + s·Zτ
+// with noise s²σv² — is μ = m + k'ᵀK'⁻¹(y − m), σ² = s²σg² − k'ᵀK'⁻¹k' (k' = s²k, K' = s²K).
+TEST(GpOutput, ScaledOutputMatchesTheTextbookPosteriorOfTheUnnormalisedData) {
+  const GpOutput g = random_output(25, 2, 19);
+  const double m = 40.0, s = 0.125;
+  const GpOutput z = with_scaling(g, {m, s});
+  SeArdHyperparameters h = g.hyperparameters();
+  h.signal_std *= s;
+  h.noise_std *= s;
+  const VectorXd y = (m + s * g.targets().array()).matrix();
+  // dense_posterior() of the zero-mean GP on y − m with the scaled hyperparameters, plus m.
+  const GpOutput centred(h, g.inputs(), (y.array() - m).matrix());
+  std::mt19937_64 rng(6);
+  std::normal_distribution<double> normal;
+  for (int trial = 0; trial < 5; ++trial) {
+    const VectorXd w = VectorXd::NullaryExpr(2, [&] { return normal(rng); });
+    const DensePosterior ref = dense_posterior(centred, w);
+    EXPECT_NEAR(z.mean(w), m + ref.mean, 1e-9 * (s + std::abs(ref.mean)));
+    EXPECT_NEAR(z.variance(w), ref.latent_variance, 1e-9 * s * s);
+    EXPECT_NEAR(z.variance(w, Noise::include), ref.latent_variance + h.noise_variance(),
+                1e-9 * s * s);
+  }
+}
+
+TEST(GpOutput, ScaledOutputDifferentiatesThroughCast) {
+  using AD = AutoDiff;
+  const GpOutput z = with_scaling(random_output(20, 3, 5), {1.5, 2.0});
+  const GpOutputTpl<AD> z_ad = z.cast<AD>();
+  EXPECT_EQ(z_ad.prior_mean().value(), 1.5);
+  EXPECT_EQ(z_ad.output_scale().value(), 2.0);
+  VectorXd w(3);
+  w << 0.1, 0.2, -0.4;
+  const VectorX<AD> w_ad = make_autodiff_variables(w);
+  const AD mean = z_ad.mean(w_ad);
+  VectorXd grad(3);
+  EXPECT_NEAR(mean.value(), z.mean_and_gradient(w, grad), 1e-13);
+  EXPECT_LT((mean.derivatives() - grad).norm(), 1e-12);
+  const AD v = z_ad.variance(w_ad, Noise::exclude);
+  for (Index k = 0; k < 3; ++k) {
+    VectorXd wp = w, wm = w;
+    wp[k] += 1e-6;
+    wm[k] -= 1e-6;
+    EXPECT_NEAR(v.derivatives()[k], (z.variance(wp) - z.variance(wm)) / 2e-6, 1e-7);
+  }
+}
+
+TEST(GpOutput, EmptyDictionaryWithPriorMeanAndScaleIsThePriorOfZ) {
+  SeArdHyperparameters hyper{2.0, VectorXd::Ones(3), 0.5};
+  const GpOutput gp(hyper, RowMatrixX<double>(0, 3), VectorXd(0), {-1.25, 3.0});
+  const VectorXd w = VectorXd::Constant(3, 0.7);
+  EXPECT_EQ(gp.mean(w), -1.25);
+  EXPECT_EQ(gp.variance(w, Noise::exclude), 36.0);
+  EXPECT_EQ(gp.variance(w, Noise::include), 38.25);
+}
+
+TEST(GpOutput, RejectsInvalidPriorMeanOrScaleWithNamedProblem) {
+  const RowMatrixX<double> x = RowMatrixX<double>::Random(5, 2);
+  const VectorXd y = VectorXd::Random(5);
+  const SeArdHyperparameters ok{1.0, VectorXd::Ones(2), 0.1};
+  auto message = [&](OutputScaling scaling) {
+    try {
+      GpOutput gp(ok, x, y, scaling);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no exception");
+  };
+  const double inf = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(message({std::nan(""), 1.0}), "prior_mean must be finite");
+  EXPECT_EQ(message({inf, 1.0}), "prior_mean must be finite");
+  EXPECT_EQ(message({0.0, 0.0}), "output_scale must be finite and > 0");
+  EXPECT_EQ(message({0.0, -2.0}), "output_scale must be finite and > 0");
+  EXPECT_EQ(message({0.0, inf}), "output_scale must be finite and > 0");
+  EXPECT_EQ(message({0.0, std::nan("")}), "output_scale must be finite and > 0");
+  EXPECT_EQ(message({0.0, 1e160}), "output_scale^2 * (signal_std^2 + noise_std^2) overflows");
+  EXPECT_EQ(message({-1e300, 1e100}), "no exception");
+}
+
 TEST(GpModel, OutputsMustShareTheInputDimension) {
   std::vector<GpOutput> outs{random_output(5, 2, 1), random_output(5, 3, 2)};
   EXPECT_THROW(GpModel{outs}, std::invalid_argument);

@@ -343,6 +343,25 @@ TEST(ModelFile, MalformedFilesNameTheFieldAndOutput) {
       {"name not a string",
        [](json& j) { j["outputs"][1]["name"] = 5; },
        {"outputs[1].name: expected a string, got number"}},
+      {"prior_mean string",
+       [](json& j) { j["outputs"][1]["prior_mean"] = "0"; },
+       {"outputs[1].prior_mean: expected a number, got string"}},
+      {"prior_mean null",
+       [](json& j) { j["outputs"][0]["prior_mean"] = nullptr; },
+       {"outputs[0].prior_mean: expected a number, got null"}},
+      {"output_scale zero",
+       [](json& j) { j["outputs"][1]["output_scale"] = 0.0; },
+       {"outputs[1].output_scale: must be > 0, got 0.0"}},
+      {"output_scale negative",
+       [](json& j) { j["outputs"][1]["output_scale"] = -2; },
+       {"outputs[1].output_scale: must be > 0, got -2"}},
+      {"output_scale boolean",
+       [](json& j) { j["outputs"][0]["output_scale"] = false; },
+       {"outputs[0].output_scale: expected a number, got boolean"}},
+      {"output_scale whose variances overflow",
+       [](json& j) { j["outputs"][1]["output_scale"] = 1e154; },
+       {"outputs[1].output_scale: output_scale^2 * (signal_std^2 + noise_std^2) overflows a "
+        "double, got 1e+154"}},
       {"repeated inputs without noise",
        [](json& j) {
          j["outputs"][1]["noise_std"] = 0;
@@ -358,6 +377,85 @@ TEST(ModelFile, MalformedFilesNameTheFieldAndOutput) {
       EXPECT_NE(message.find(part), std::string::npos)
           << c.name << ": message \"" << message << "\" lacks \"" << part << "\"";
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The optional prior mean and output scale (z = m + s·g).
+
+// awkward_model() with a prior mean and scale on outputs 0 and 2 (awkward values again: no
+// short decimal form, -0.0) and none on output 1.
+GpModel scaled_awkward_model() {
+  const GpModel plain = awkward_model();
+  const std::vector<OutputScaling> scalings = {
+      {0.1 + 0.2, 1.0 / 3.0}, {0.0, 1.0}, {-0.0, std::sqrt(2.0) * 1e5}};
+  std::vector<GpOutput> outs;
+  for (Index i = 0; i < plain.output_dim(); ++i) {
+    const GpOutput& o = plain.output(i);
+    outs.emplace_back(o.hyperparameters(), o.inputs(), o.targets(), scalings[std::size_t(i)]);
+  }
+  return GpModel(std::move(outs));
+}
+
+TEST(ModelFile, PriorMeanAndScaleRoundTripByteIdenticalAndBitwise) {
+  const GpModel model = scaled_awkward_model();
+  const std::string first = to_json(model);
+  const GpModel loaded = from_json(first);
+  EXPECT_EQ(to_json(loaded), first);
+  for (Index i = 0; i < model.output_dim(); ++i) {
+    SCOPED_TRACE("output " + std::to_string(i));
+    EXPECT_TRUE(same_bits(loaded.output(i).prior_mean(), model.output(i).prior_mean()));
+    EXPECT_TRUE(same_bits(loaded.output(i).output_scale(), model.output(i).output_scale()));
+    const Eigen::Vector3d w(0.4, -0.3, 1.1);
+    EXPECT_TRUE(same_bits(loaded.output(i).mean(w), model.output(i).mean(w)));
+    EXPECT_TRUE(same_bits(loaded.output(i).variance(w, Noise::include),
+                          model.output(i).variance(w, Noise::include)));
+  }
+  // Written after noise_std, only where they differ from the defaults (0 and 1): output 1 has
+  // neither, output 2 keeps the sign of its zero prior mean.
+  const json j = json::parse(first);
+  EXPECT_EQ(j["outputs"][0]["prior_mean"].get<double>(), 0.1 + 0.2);
+  EXPECT_EQ(j["outputs"][0]["output_scale"].get<double>(), 1.0 / 3.0);
+  EXPECT_FALSE(j["outputs"][1].contains("prior_mean"));
+  EXPECT_FALSE(j["outputs"][1].contains("output_scale"));
+  EXPECT_TRUE(std::signbit(j["outputs"][2]["prior_mean"].get<double>()));
+  EXPECT_NE(first.find("      \"noise_std\": 0.1,\n      \"prior_mean\": 0.30000000000000004,\n"
+                       "      \"output_scale\": 0.3333333333333333,\n      \"inputs\": [\n"),
+            std::string::npos)
+      << first;
+}
+
+// A file without the fields is the model it always was: loaded with m = 0, s = 1 and written
+// back byte for byte, with no new field in it.
+TEST(ModelFile, FilesWithoutPriorMeanOrScaleAreUnchanged) {
+  const std::string text = to_json(awkward_model());
+  EXPECT_EQ(text.find("prior_mean"), std::string::npos);
+  EXPECT_EQ(text.find("output_scale"), std::string::npos);
+  const GpModel loaded = from_json(text);
+  for (Index i = 0; i < loaded.output_dim(); ++i) {
+    EXPECT_TRUE(same_bits(loaded.output(i).prior_mean(), 0.0));
+    EXPECT_TRUE(same_bits(loaded.output(i).output_scale(), 1.0));
+  }
+  EXPECT_EQ(to_json(loaded), text);
+  // A file that spells out the defaults loads as the same model; its canonical form (what
+  // to_json writes) leaves them out.
+  json j = json::parse(text);
+  for (auto& o : j["outputs"]) {
+    o["prior_mean"] = 0;
+    o["output_scale"] = 1;
+  }
+  EXPECT_EQ(to_json(from_json(j.dump())), text);
+}
+
+TEST(ModelFile, PriorMeanAndScaleApplyToTheLoadedModel) {
+  json j = valid_document();
+  j["outputs"][1]["prior_mean"] = 10;
+  j["outputs"][1]["output_scale"] = 0.5;
+  const GpModel scaled = from_json(j.dump());
+  const GpModel plain = from_json(valid_document().dump());
+  const Eigen::Vector3d w(0.2, 0.7, -0.1);
+  EXPECT_EQ(scaled.output(1).mean(w), 10 + 0.5 * plain.output(1).mean(w));
+  EXPECT_EQ(scaled.output(1).variance(w), 0.25 * plain.output(1).variance(w));
+  EXPECT_EQ(scaled.output(0).mean(w), plain.output(0).mean(w));
 }
 
 TEST(ModelFile, TopLevelMustBeAnObject) {

@@ -442,7 +442,7 @@ Model scaled_model(const Model& m, double signal_std) {
     const double factor = signal_std / h.signal_std;
     h.signal_std = signal_std;
     h.noise_std *= factor;
-    outputs.emplace_back(h, o.inputs(), VectorXd(factor * o.targets()));
+    outputs.emplace_back(h, o.inputs(), VectorXd(factor * o.targets()), o.scaling());
   }
   return Model(std::move(outputs));
 }

@@ -28,6 +28,8 @@ enum class Noise { exclude, include };
 template <typename Scalar>
 struct SeArdHyperparametersTpl;
 template <typename Scalar>
+struct OutputScalingTpl;
+template <typename Scalar>
 class GpOutputTpl;
 template <typename Scalar>
 class GpModelTpl;
@@ -37,6 +39,7 @@ template <typename Scalar>
 class MomentEvaluatorTpl;
 
 using SeArdHyperparameters = SeArdHyperparametersTpl<double>;
+using OutputScaling = OutputScalingTpl<double>;
 using GpOutput = GpOutputTpl<double>;
 using GpModel = GpModelTpl<double>;
 using Moments = MomentsTpl<double>;

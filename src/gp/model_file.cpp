@@ -106,6 +106,29 @@ Index read_input_dim(const json& root) {
   fail("input_dim", std::string("expected a positive integer, got ") + j.type_name());
 }
 
+// The optional prior mean m and output scale s of z = m + s·g; absent, they are 0 and 1.
+OutputScaling read_scaling(const json& j, const std::string& dot,
+                           const SeArdHyperparameters& hyper) {
+  OutputScaling scaling;
+  if (const auto it = j.find("prior_mean"); it != j.end())
+    scaling.prior_mean = finite_number(*it, dot + "prior_mean");
+  if (const auto it = j.find("output_scale"); it != j.end()) {
+    const double s = finite_number(*it, dot + "output_scale");
+    if (!(s > 0)) fail(dot + "output_scale", "must be > 0, got " + describe(s));
+    // The variances of z are s²(σg² + σv²) at most: beyond that they would be infinite.
+    if (!std::isfinite(s * s * (hyper.signal_variance() + hyper.noise_variance())))
+      fail(dot + "output_scale",
+           "output_scale^2 * (signal_std^2 + noise_std^2) overflows a double, got " + describe(s));
+    scaling.output_scale = s;
+  }
+  return scaling;
+}
+
+// Whether a field is written: only when it differs from its default, so a model without a
+// prior mean or scale is saved exactly as before these fields existed (-0.0 is not +0.0).
+bool writes_prior_mean(double m) { return m != 0 || std::signbit(m); }
+bool writes_output_scale(double s) { return s != 1; }
+
 GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   const std::string prefix = "outputs[" + std::to_string(index) + "]";
   if (!j.is_object()) fail(prefix, std::string("expected an object, got ") + j.type_name());
@@ -144,6 +167,8 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
     fail(dot + "noise_std",
          "signal_std^2 + noise_std^2 overflows a double, got " + describe(hyper.noise_std));
 
+  const OutputScaling scaling = read_scaling(j, dot, hyper);
+
   const json& inputs = array(field(j, "inputs", dot), dot + "inputs");
   const json& targets = array(field(j, "targets", dot), dot + "targets");
   const std::size_t n = inputs.size();
@@ -164,7 +189,7 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
 
   GpOutput out;
   try {
-    out = GpOutput(std::move(hyper), std::move(x), std::move(z));
+    out = GpOutput(std::move(hyper), std::move(x), std::move(z), scaling);
   } catch (const std::invalid_argument& e) {
     // Everything checkable field by field was checked above; what remains is a property of
     // the output as a whole (a Gram matrix that is not positive definite).
@@ -312,8 +337,12 @@ std::string to_json(const GpModel& model) {
         << "      \"lengthscales\": ";
     write_row(out, h.lengthscales);
     out << ",\n"
-        << "      \"noise_std\": " << number(h.noise_std) << ",\n"
-        << "      \"inputs\": [";
+        << "      \"noise_std\": " << number(h.noise_std) << ",\n";
+    if (writes_prior_mean(o.prior_mean()))
+      out << "      \"prior_mean\": " << number(o.prior_mean()) << ",\n";
+    if (writes_output_scale(o.output_scale()))
+      out << "      \"output_scale\": " << number(o.output_scale()) << ",\n";
+    out << "      \"inputs\": [";
     for (Index t = 0; t < o.size(); ++t) {
       out << (t ? ",\n" : "\n") << "        ";
       write_row(out, o.inputs().row(t));

@@ -89,7 +89,20 @@ inline GpModel scaled_gp_model(const GpModel& model, double s) {
   for (const auto& o : model.outputs()) {
     SeArdHyperparameters h = o.hyperparameters();
     h.lengthscales *= s;
-    outs.emplace_back(h, RowMatrixX<double>(o.inputs() * s), o.targets());
+    outs.emplace_back(h, RowMatrixX<double>(o.inputs() * s), o.targets(), o.scaling());
+  }
+  return GpModel(std::move(outs));
+}
+
+/// The same model with output i given the prior mean and output scale `scalings[i]`
+/// (z_i = m_i + s_i·g_i, OutputScaling): every g_i (hyperparameters, dictionary, targets) is
+/// unchanged.
+inline GpModel with_scalings(const GpModel& model, const std::vector<OutputScaling>& scalings) {
+  std::vector<GpOutput> outs;
+  for (Index i = 0; i < model.output_dim(); ++i) {
+    const GpOutput& o = model.output(i);
+    outs.emplace_back(o.hyperparameters(), o.inputs(), o.targets(),
+                      scalings[static_cast<std::size_t>(i)]);
   }
   return GpModel(std::move(outs));
 }

@@ -1,5 +1,6 @@
 /// \file
-/// One scalar GP output: SE-ARD kernel, zero prior mean, its own dictionary, eq. (5).
+/// One scalar GP output: SE-ARD kernel, its own dictionary, eq. (5), with an optional constant
+/// prior mean and output scale (z = m + s·g, OutputScalingTpl).
 #pragma once
 
 #include <Eigen/Cholesky>
@@ -14,14 +15,62 @@
 
 namespace gpmpc {
 
-/// A scalar Gaussian-process posterior, eq. (5): μ(w) = k(w)ᵀβ, β = K⁻¹Z,
-/// σ²(w) = κ(w,w) − k(w)ᵀK⁻¹k(w), with K = [κ(xτ, xτ')] including σv² on its diagonal.
+/// The affine map from the normalised GP g to an output z = m + s·g, with a constant prior
+/// mean m and an output scale s > 0. The SE-ARD GP g (σg, ℓ, σv and the targets Zτ) lives in
+/// normalised units: the targets are Zτ = (yτ − m)/s for measurements yτ of z. Hence the prior
+/// of z is N(m, s²σg²), its noise variance is s²σv², and the posterior moments of z are those
+/// of g shifted by m and scaled by s (variances by s²). This is scikit-learn's `normalize_y`
+/// (m, s = the training targets' mean and standard deviation) and GPyTorch's `ConstantMean`
+/// (s = 1); docs/model-format.md. The default (m = 0, s = 1) is the zero-mean GP g itself.
+template <typename Scalar>
+struct OutputScalingTpl {
+  Scalar prior_mean{0};    ///< m: the prior mean of z, in the units of z.
+  Scalar output_scale{1};  ///< s > 0: the scale of z per unit of g.
+
+  /// Throws std::invalid_argument naming the offending field when a value is not usable: m
+  /// not finite, s not finite and > 0, or s²·`variance` (the largest variance of g, σg² + σv²)
+  /// overflowing a double. `where` prefixes the message (e.g. "output 2").
+  void validate(double variance, const std::string& where = "") const {
+    const std::string prefix = where.empty() ? std::string() : where + ": ";
+    using std::isfinite;
+    if (!isfinite(value(prior_mean)))
+      throw std::invalid_argument(prefix + "prior_mean must be finite");
+    const double s = value(output_scale);
+    if (!(isfinite(s) && s > 0))
+      throw std::invalid_argument(prefix + "output_scale must be finite and > 0");
+    if (!isfinite(variance))
+      throw std::invalid_argument(prefix + "signal_std^2 + noise_std^2 overflows");
+    if (!isfinite(s * s * variance))
+      throw std::invalid_argument(prefix +
+                                  "output_scale^2 * (signal_std^2 + noise_std^2) overflows");
+  }
+
+  template <typename NewScalar>
+  OutputScalingTpl<NewScalar> cast() const {
+    return {NewScalar(prior_mean), NewScalar(output_scale)};
+  }
+
+ private:
+  // The double value behind a Scalar (identity for double; .value() for AD scalars).
+  template <typename S>
+  static double value(const S& s) {
+    if constexpr (std::is_arithmetic_v<S>)
+      return static_cast<double>(s);
+    else
+      return value(s.value());
+  }
+};
+
+/// A scalar Gaussian-process posterior, eq. (5), of an output z = m + s·g (OutputScalingTpl):
+/// g has μg(w) = k(w)ᵀβ, β = K⁻¹Z, σg²(w) = κ(w,w) − k(w)ᵀK⁻¹k(w), with K = [κ(xτ, xτ')]
+/// including σv² on its diagonal, and z has mean m + s·μg(w) and variance s²σg²(w). The
+/// kernel, K, β, K⁻¹ and the targets are those of g (normalised units).
 ///
 /// The dictionary (the points xτ, one per row of `inputs()`) is fixed at construction; the
 /// Cholesky factor of K, β and K⁻¹ are computed once there. Evaluation never allocates and is
 /// templated on the input's scalar so automatic differentiation passes through it; `cast()`
 /// gives the same posterior in another scalar type (the data become constants).
-/// A GP with an empty dictionary is the prior: μ = 0, σ² = σg² (+ σv²).
+/// A GP with an empty dictionary is the prior: μ = m, σ² = s²σg² (+ s²σv²).
 template <typename Scalar>
 class GpOutputTpl {
  public:
@@ -34,12 +83,18 @@ class GpOutputTpl {
 
   /// \param hyper   hyperparameters; validated.
   /// \param inputs  N × D dictionary inputs, one point per row (N may be 0).
-  /// \param targets N targets Zτ.
+  /// \param targets N targets Zτ of g (normalised: (yτ − m)/s).
+  /// \param scaling prior mean m and output scale s of z = m + s·g; validated.
   /// \throws std::invalid_argument on sizes that disagree, non-finite data, or a Gram matrix
   ///         that is not positive definite (a noise_std of zero on repeated points).
-  GpOutputTpl(Hyperparameters hyper, RowMatrix inputs, Vector targets)
-      : hyper_(std::move(hyper)), inputs_(std::move(inputs)), targets_(std::move(targets)) {
+  GpOutputTpl(Hyperparameters hyper, RowMatrix inputs, Vector targets,
+              OutputScalingTpl<Scalar> scaling = {})
+      : hyper_(std::move(hyper)),
+        scaling_(std::move(scaling)),
+        inputs_(std::move(inputs)),
+        targets_(std::move(targets)) {
     hyper_.validate();
+    scaling_.validate(value(hyper_.signal_variance()) + value(hyper_.noise_variance()));
     if (inputs_.rows() > 0 && inputs_.cols() != hyper_.input_dim())
       throw std::invalid_argument("inputs have " + std::to_string(inputs_.cols()) +
                                   " columns but lengthscales has " +
@@ -56,14 +111,20 @@ class GpOutputTpl {
 
   Index size() const { return inputs_.rows(); }           ///< N, the dictionary size.
   Index input_dim() const { return hyper_.input_dim(); }  ///< D.
+  /// The kernel hyperparameters of g (normalised units).
   const Hyperparameters& hyperparameters() const { return hyper_; }
+  const OutputScalingTpl<Scalar>& scaling() const { return scaling_; }  ///< m and s.
+  Scalar prior_mean() const { return scaling_.prior_mean; }             ///< m.
+  Scalar output_scale() const { return scaling_.output_scale; }         ///< s.
+  /// s²σv², the noise variance of z (added by Noise::include).
+  Scalar noise_variance() const { return scaled_variance(hyper_.noise_variance()); }
   const RowMatrix& inputs() const { return inputs_; }           ///< N × D dictionary points.
-  const Vector& targets() const { return targets_; }            ///< N targets.
+  const Vector& targets() const { return targets_; }            ///< N targets of g.
   const Vector& beta() const { return beta_; }                  ///< β = K⁻¹Z.
   const Matrix& cholesky_lower() const { return chol_lower_; }  ///< L with K = LLᵀ.
   const Matrix& gram_inverse() const { return gram_inverse_; }  ///< K⁻¹ (used by (10b)).
 
-  /// k(w) = [σg² exp(−½‖(w − xτ)/ℓ‖²)]τ into `k` (size N). Does not allocate.
+  /// k(w) = [σg² exp(−½‖(w − xτ)/ℓ‖²)]τ into `k` (size N), g's kernel. Does not allocate.
   template <typename Derived, typename OutDerived>
   void kernel_vector(const Eigen::MatrixBase<Derived>& w,
                      const Eigen::MatrixBase<OutDerived>& k) const {
@@ -71,17 +132,17 @@ class GpOutputTpl {
     for (Index t = 0; t < size(); ++t) out[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
   }
 
-  /// Posterior mean μ(w) = k(w)ᵀβ. Does not allocate.
+  /// Posterior mean of z, m + s·k(w)ᵀβ. Does not allocate.
   template <typename Derived>
   typename Derived::Scalar mean(const Eigen::MatrixBase<Derived>& w) const {
     check_input(w);
     typename Derived::Scalar m(0);
     for (Index t = 0; t < size(); ++t) m += beta_[t] * se_ard_kernel(hyper_, w, inputs_.row(t));
-    return m;
+    return scaled_mean(m);
   }
 
-  /// Posterior mean and its gradient ∂μ/∂w = −Λ⁻¹ Σ_τ βτ kτ(w) (w − xτ) into `gradient`
-  /// (size D). Does not allocate.
+  /// Posterior mean of z and its gradient s·∂μg/∂w = −s·Λ⁻¹ Σ_τ βτ kτ(w) (w − xτ) into
+  /// `gradient` (size D). Does not allocate.
   template <typename Derived, typename GradDerived>
   typename Derived::Scalar mean_and_gradient(const Eigen::MatrixBase<Derived>& w,
                                              const Eigen::MatrixBase<GradDerived>& gradient) const {
@@ -96,11 +157,14 @@ class GpOutputTpl {
       for (Index d = 0; d < input_dim(); ++d)
         grad[d] -= bk * (w[d] - inputs_(t, d)) / hyper_.lengthscales[d] / hyper_.lengthscales[d];
     }
-    return m;
+    Scalar scale = scaling_.output_scale;  // a copy: see scaled_mean()
+    for (Index d = 0; d < input_dim(); ++d) grad[d] *= scale;
+    return scaled_mean(m);
   }
 
-  /// Posterior variance σ²(w) = σg² − k(w)ᵀK⁻¹k(w) (+ σv² with Noise::include), clamped at 0
-  /// against rounding. `work` is scratch of size N. Does not allocate.
+  /// Posterior variance of z, s²(σg² − k(w)ᵀK⁻¹k(w)) (+ s²σv² with Noise::include); the
+  /// bracket is clamped at 0 against rounding before the noise is added. `work` is scratch of
+  /// size N. Does not allocate.
   template <typename Derived, typename WorkDerived>
   typename Derived::Scalar variance(const Eigen::MatrixBase<Derived>& w, Noise noise,
                                     const Eigen::MatrixBase<WorkDerived>& work) const {
@@ -112,6 +176,9 @@ class GpOutputTpl {
     S var = S(hyper_.signal_variance()) - v.squaredNorm();
     if (var < S(0)) var = S(0);
     if (noise == Noise::include) var += hyper_.noise_variance();
+    Scalar scale = scaling_.output_scale;  // a copy: see scaled_mean()
+    var *= scale;
+    var *= scale;
     return var;
   }
 
@@ -128,6 +195,7 @@ class GpOutputTpl {
   GpOutputTpl<NewScalar> cast() const {
     GpOutputTpl<NewScalar> out;
     out.hyper_ = hyper_.template cast<NewScalar>();
+    out.scaling_ = scaling_.template cast<NewScalar>();
     out.inputs_ = inputs_.template cast<NewScalar>();
     out.targets_ = targets_.template cast<NewScalar>();
     out.chol_lower_ = chol_lower_.template cast<NewScalar>();
@@ -139,6 +207,31 @@ class GpOutputTpl {
  private:
   template <typename>
   friend class GpOutputTpl;
+
+  // m + s·μg and s²σ², in steps so that AD scalars with and without derivatives mix (see
+  // sum_half in evaluator.hpp). The copies keep an AD product from resizing the stored
+  // constants' (empty) derivative vectors.
+  template <typename S>
+  S scaled_mean(S g_mean) const {
+    Scalar scale = scaling_.output_scale, mean = scaling_.prior_mean;
+    g_mean *= scale;
+    g_mean += mean;
+    return g_mean;
+  }
+  Scalar scaled_variance(Scalar g_variance) const {
+    Scalar scale = scaling_.output_scale;
+    g_variance *= scale;
+    g_variance *= scale;
+    return g_variance;
+  }
+  // The double value behind a Scalar (identity for double; .value() for AD scalars).
+  template <typename S>
+  static double value(const S& s) {
+    if constexpr (std::is_arithmetic_v<S>)
+      return static_cast<double>(s);
+    else
+      return value(s.value());
+  }
 
   template <typename Derived>
   void check_input(const Eigen::MatrixBase<Derived>& w) const {
@@ -172,6 +265,7 @@ class GpOutputTpl {
   }
 
   Hyperparameters hyper_;
+  OutputScalingTpl<Scalar> scaling_;
   RowMatrix inputs_;
   Vector targets_;
   Matrix chol_lower_;

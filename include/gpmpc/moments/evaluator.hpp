@@ -59,6 +59,9 @@ struct is_first_order_ad<S, std::void_t<typename S::DerType>>
 /// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) (and the gain G with
 /// Σwz = Σw G) of z = g(w), w ~ N(μw, Σw), where g is a GpModelTpl (nz independent SE-ARD GPs
 /// on w ∈ R^D), method.md §3. Shapes, units, noise option and status: docs/conventions.md.
+/// An output with a prior mean m and output scale s (zi = mi + si·gi, OutputScalingTpl) has
+/// the moments of its normalised GP gi mapped exactly: μz,i = mi + si·μg,i,
+/// Σz,ij = si sj Σg,ij, Σwz[:, i] = si Σwg[:, i] (and G likewise), and noise variance si²σv,i².
 ///
 /// The evaluator is the mutable workspace of the (constant) model, in the spirit of
 /// Pinocchio's Model/Data split: the constructor sizes every buffer for the model's largest
@@ -119,7 +122,11 @@ class MomentEvaluatorTpl {
       for (Index d = 0; d < dim_; ++d) od.log_det_lambda += log(od.lambda[d]);
       od.signal_variance = o.hyperparameters().signal_variance();
       od.log_signal_variance = log(od.signal_variance);
-      od.noise_variance = o.hyperparameters().noise_variance();
+      od.noise_variance = o.noise_variance();
+      od.prior_mean = o.prior_mean();
+      od.output_scale = o.output_scale();
+      od.scaled =
+          !(detail::scalar_value(od.prior_mean) == 0 && detail::scalar_value(od.output_scale) == 1);
       od.inputs_t = o.inputs().transpose();
       if (fused_small_dim()) {
         od.inputs_n = o.inputs();
@@ -137,6 +144,8 @@ class MomentEvaluatorTpl {
         od.value_beta = values(o.beta());
         od.value_inv_lambda = values(od.inv_lambda);
         od.value_signal_variance = detail::scalar_value(od.signal_variance);
+        od.value_prior_mean = detail::scalar_value(od.prior_mean);
+        od.value_output_scale = detail::scalar_value(od.output_scale);
       }
     }
     if constexpr (chains_posterior) {
@@ -258,17 +267,20 @@ class MomentEvaluatorTpl {
     Scalar log_det_lambda;  // log det Λi
     Scalar signal_variance;
     Scalar log_signal_variance;
-    Scalar noise_variance;
-    Matrix inputs_t;  // D × N dictionary, one point per column (contiguous for GEMM)
-    Matrix w;         // Wi = Ki⁻¹ − βiβiᵀ, N × N
-    Matrix zeta_t;    // workspace: ζτ = xτ − μw, D × N
+    Scalar noise_variance;  // si²σv,i², in the units of z
+    Scalar prior_mean;      // mi
+    Scalar output_scale;    // si
+    bool scaled = false;    // (mi, si) ≠ (0, 1): the moments of gi are mapped onto zi
+    Matrix inputs_t;        // D × N dictionary, one point per column (contiguous for GEMM)
+    Matrix w;               // Wi = Ki⁻¹ − βiβiᵀ, N × N
+    Matrix zeta_t;          // workspace: ζτ = xτ − μw, D × N
     Matrix inputs_n;  // N × D dictionary, one coordinate per column (fused small-D path only)
     Matrix zeta_n;    // workspace: ζᵀ, N × D (fused small-D path only)
     // Chained posterior (first-order AD only): the values of the dictionary (N × D), β, the
-    // Cholesky factor of K, Λ⁻¹ and σg².
+    // Cholesky factor of K, Λ⁻¹, σg², m and s.
     MatrixXd value_inputs, value_chol;
     VectorXd value_beta, value_inv_lambda;
-    double value_signal_variance = 0;
+    double value_signal_variance = 0, value_prior_mean = 0, value_output_scale = 1;
   };
   // The posterior of one output at a point with its derivatives in the point (chained path).
   struct PosteriorExpansion {
@@ -378,8 +390,9 @@ class MomentEvaluatorTpl {
   // The posterior of output i at the value w of μw, in double (chained path, class comment):
   // with aτ = Λ⁻¹(xτ − w), kτ = σg² exp(−½ (xτ − w)ᵀΛ⁻¹(xτ − w)) and cτ = βτkτ,
   //   μ = Σ cτ,  ∇μ = Σ cτ aτ,  ∇²μ = Σ cτ aτaτᵀ − (Σ cτ) Λ⁻¹,
-  //   σ² = σg² − ‖L⁻¹k‖²,  ∇σ² = −2 Σ (K⁻¹k)τ kτ aτ   (K = LLᵀ).
-  // A variance clamped at 0 against rounding has no gradient.
+  //   σ² = σg² − ‖L⁻¹k‖²,  ∇σ² = −2 Σ (K⁻¹k)τ kτ aτ   (K = LLᵀ),
+  // of the normalised gi, then mapped onto zi = m + s·gi. A variance clamped at 0 against
+  // rounding has no gradient.
   void expand_posterior(Index i, const Eigen::Ref<const VectorX<Scalar>>& mean, bool with_hessian) {
     const auto& od = outputs_[static_cast<std::size_t>(i)];
     const Index n = od.value_inputs.rows();
@@ -411,11 +424,19 @@ class MomentEvaluatorTpl {
     if (e.variance <= 0) {
       e.variance = 0;
       e.variance_gradient.setZero();
-      return;
+    } else {
+      od.value_chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
+      v.array() *= k.array();
+      e.variance_gradient.noalias() = -2.0 * (a.transpose() * v);
     }
-    od.value_chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
-    v.array() *= k.array();
-    e.variance_gradient.noalias() = -2.0 * (a.transpose() * v);
+    if (od.scaled) {
+      const double s = od.value_output_scale;
+      e.mean = od.value_prior_mean + s * e.mean;
+      e.gradient *= s;
+      if (with_hessian) e.hessian *= s;
+      e.variance *= s * s;
+      e.variance_gradient *= s * s;
+    }
   }
 
   // The AD scalar with value `value` and derivatives Σd gradient[d] · (derivatives of w[d]).
@@ -500,7 +521,29 @@ class MomentEvaluatorTpl {
         out.cov(j, i) = s;
       }
     }
+    map_scaled_outputs(out);
     return MomentStatus::success;
+  }
+
+  // The moments of z from those of g (class comment) for the outputs with a prior mean or
+  // scale: row and column i of Σ scaled by si scale Σii by si² and Σij by si sj. In steps on
+  // copies, as in sum_half().
+  void map_scaled_outputs(Result& out) const {
+    for (Index i = 0; i < nz_; ++i) {
+      const auto& od = outputs_[static_cast<std::size_t>(i)];
+      if (!od.scaled) continue;
+      Scalar s = od.output_scale, m = od.prior_mean;
+      out.mean[i] *= s;
+      out.mean[i] += m;
+      for (Index d = 0; d < dim_; ++d) {
+        out.cross_cov(d, i) *= s;
+        out.cross_gain(d, i) *= s;
+      }
+      for (Index j = 0; j < nz_; ++j) {
+        out.cov(i, j) *= s;
+        out.cov(j, i) *= s;
+      }
+    }
   }
 
   // One output pair of (10f,g), fused: builds Qij panel by panel (GEMM, exp), reduces each
