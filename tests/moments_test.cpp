@@ -47,7 +47,8 @@ double min_eigenvalue(const MatrixXd& m) {
 // ---------------------------------------------------------------------------------------------
 // Monte Carlo reference: w ~ N(μw, Σw), then z_i = μGP,i(w) + σGP,i(w) ξ_i with independent
 // ξ_i ~ N(0, 1): given w the outputs are independent GPs; σ² is the latent variance, plus σv,i²
-// with Noise::include. Batched: the kernel matrices of a batch come from one GEMM.
+// with Noise::include. An output with prior mean m and scale s is z = m + s·g: its sample is
+// m + s·(sample of g). Batched: the kernel matrices of a batch come from one GEMM.
 struct Samples {
   MatrixXd w;  // n × D
   MatrixXd z;  // n × nz
@@ -87,7 +88,8 @@ Samples sample_moments(const GpModel& model, const VectorXd& mu, const MatrixXd&
       }
       if (noise == Noise::include) var.array() += h.noise_variance();
       s.z.col(i).segment(b0, nb) =
-          mean.array() + var.array().sqrt() * xi.row(i).transpose().array();
+          o.prior_mean() +
+          o.output_scale() * (mean.array() + var.array().sqrt() * xi.row(i).transpose().array());
     }
   }
   return s;
@@ -138,6 +140,7 @@ struct MonteCarloCase {
   Noise noise;
   std::uint64_t seed;
   bool taylor_must_fail;  // strongly nonlinear: the MC check must be able to reject Taylor
+  std::vector<OutputScaling> scalings = {};  // prior mean and scale per output (default: none)
 };
 
 void PrintTo(const MonteCarloCase& c, std::ostream* os) { *os << c.name; }
@@ -147,7 +150,8 @@ class ExactMonteCarlo : public ::testing::TestWithParam<MonteCarloCase> {};
 TEST_P(ExactMonteCarlo, AgreesWithSamplingOfInputAndPosterior) {
   const MonteCarloCase& c = GetParam();
   std::mt19937_64 rng(c.seed);
-  const GpModel model = random_gp_model(rng, c.dim, c.sizes);
+  const GpModel plain = random_gp_model(rng, c.dim, c.sizes);
+  const GpModel model = c.scalings.empty() ? plain : test::with_scalings(plain, c.scalings);
   const double ell = std::sqrt(static_cast<double>(c.dim));  // typical lengthscale
   const VectorXd mu = random_vector(rng, c.dim, 1.0);
   const MatrixXd cov = c.nx < c.dim
@@ -174,7 +178,18 @@ INSTANTIATE_TEST_SUITE_P(
         MonteCarloCase{
             "D10_three_outputs_feedback", 10, {40, 12, 25}, 6, 0.3, Noise::include, 14, false},
         MonteCarloCase{
-            "D10_three_outputs_full_rank", 10, {30, 5, 18}, 10, 0.3, Noise::exclude, 15, false}),
+            "D10_three_outputs_full_rank", 10, {30, 5, 18}, 10, 0.3, Noise::exclude, 15, false},
+        MonteCarloCase{"D3_scaled_outputs_with_prior",
+                       3,
+                       {25, 8, 0},
+                       2,
+                       0.4,
+                       Noise::include,
+                       16,
+                       false,
+                       {{1.7, 2.5}, {-3.0, 0.4}, {0.5, 3.0}}},
+        MonteCarloCase{
+            "D1_scaled_one_output", 1, {15}, 1, 0.6, Noise::exclude, 17, true, {{-40.0, 12.0}}}),
     [](const ::testing::TestParamInfo<MonteCarloCase>& info) { return info.param.name; });
 
 // ---------------------------------------------------------------------------------------------
@@ -667,6 +682,91 @@ TEST(MomentEvaluator, EmptyDictionaryIsThePrior) {
   }
 }
 
+// ---------------------------------------------------------------------------------------------
+// A prior mean m and output scale s (z = m + s·g, OutputScaling): for every method, noise
+// option and Σw (full, singular, zero) the moments of z are those of the plain g mapped,
+// μz = m + s·μg, Σz,ij = si sj Σg,ij (+ si²σv,i² on the diagonal with Noise::include),
+// Σwz[:, i] = si Σwg[:, i], Gi likewise. The evaluator maps its own g moments, so the two
+// differ by the rounding of the map (and of the PSD clipping of Σz, at rounding level).
+const std::vector<OutputScaling> kScalings = {{1.7, 2.5}, {-3.0, 0.4}, {0.5, 1.0}};
+
+TEST(MomentEvaluator, PriorMeanAndScaleMapThePlainMoments) {
+  std::mt19937_64 rng(66);
+  const GpModel plain = random_gp_model(rng, 3, {20, 0, 9});
+  const GpModel scaled = test::with_scalings(plain, kScalings);
+  const VectorXd mu = random_vector(rng, 3, 1.0);
+  for (Noise noise : {Noise::exclude, Noise::include}) {
+    MomentEvaluator ev_plain(plain, Noise::exclude), ev_scaled(scaled, noise);
+    for (const MatrixXd& cov :
+         {random_covariance(rng, 3, 3, 0.4), random_feedback_covariance(rng, 2, 1, 0.4),
+          MatrixXd(MatrixXd::Zero(3, 3))})
+      for (MomentMethod m :
+           {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+        const Moments g = evaluate_or_fail(ev_plain, m, mu, cov);
+        const Moments z = evaluate_or_fail(ev_scaled, m, mu, cov);
+        const std::string what = "method " + std::to_string(static_cast<int>(m)) + " noise " +
+                                 std::to_string(static_cast<int>(noise));
+        for (Index i = 0; i < 3; ++i) {
+          const double mi = kScalings[std::size_t(i)].prior_mean;
+          const double si = kScalings[std::size_t(i)].output_scale;
+          const double want_mean = mi + si * g.mean[i];
+          EXPECT_NEAR(z.mean[i], want_mean, 4 * kEps * (std::abs(mi) + std::abs(want_mean)))
+              << what;
+          EXPECT_EIGEN_NEAR(z.cross_cov.col(i), VectorXd(si * g.cross_cov.col(i)),
+                            4 * kEps * si * g.cross_cov.norm());
+          EXPECT_EIGEN_NEAR(z.cross_gain.col(i), VectorXd(si * g.cross_gain.col(i)),
+                            4 * kEps * si * g.cross_gain.norm());
+          for (Index j = 0; j < 3; ++j) {
+            const double sj = kScalings[std::size_t(j)].output_scale;
+            double want = si * sj * g.cov(i, j);
+            if (i == j && noise == Noise::include)
+              want += si * si * plain.output(i).hyperparameters().noise_variance();
+            EXPECT_NEAR(z.cov(i, j), want, 1e-14 * si * sj * (1 + g.cov.norm()))
+                << what << " cov " << i << j;
+          }
+        }
+      }
+  }
+}
+
+// An independent check of the scale: s·g is the GP with σg' = s·σg, σv' = s·σv on the
+// targets s·Z (K' = s²K, β' = β/s: a different computation, equal moments). The prior mean
+// is kept in both. Agreement to the rounding of the two factorisations.
+TEST(MomentEvaluator, OutputScaleEqualsTheScaledHyperparameters) {
+  std::mt19937_64 rng(67);
+  const Index dim = 3;
+  const GpModel plain = random_gp_model(rng, dim, {20, 0, 9});
+  const GpModel scaled = test::with_scalings(plain, kScalings);
+  std::vector<GpOutput> folded_outputs;
+  for (Index i = 0; i < plain.output_dim(); ++i) {
+    const GpOutput& o = plain.output(i);
+    const OutputScaling& sc = kScalings[std::size_t(i)];
+    SeArdHyperparameters h = o.hyperparameters();
+    h.signal_std *= sc.output_scale;
+    h.noise_std *= sc.output_scale;
+    folded_outputs.emplace_back(h, o.inputs(), VectorXd(sc.output_scale * o.targets()),
+                                OutputScaling{sc.prior_mean, 1.0});
+  }
+  const GpModel folded(std::move(folded_outputs));
+  const VectorXd mu = random_vector(rng, dim, 1.0);
+  for (Noise noise : {Noise::exclude, Noise::include}) {
+    MomentEvaluator ev_scaled(scaled, noise), ev_folded(folded, noise);
+    for (const MatrixXd& cov :
+         {random_covariance(rng, dim, dim, 0.4), random_feedback_covariance(rng, 2, 1, 0.4),
+          MatrixXd(MatrixXd::Zero(dim, dim))})
+      for (MomentMethod m :
+           {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+        const Moments a = evaluate_or_fail(ev_scaled, m, mu, cov);
+        const Moments b = evaluate_or_fail(ev_folded, m, mu, cov);
+        SCOPED_TRACE("method " + std::to_string(static_cast<int>(m)));
+        EXPECT_EIGEN_NEAR(a.mean, b.mean, 1e-12 * (1 + b.mean.norm()));
+        EXPECT_EIGEN_NEAR(a.cov, b.cov, 1e-12 * (1 + b.cov.norm()));
+        EXPECT_EIGEN_NEAR(a.cross_cov, b.cross_cov, 1e-12 * (1 + b.cross_cov.norm()));
+        EXPECT_EIGEN_NEAR(a.cross_gain, b.cross_gain, 1e-12 * (1 + b.cross_gain.norm()));
+      }
+  }
+}
+
 // Relabelling the outputs relabels the moments (the pair loop treats i < j and i = j alike).
 TEST(ExactMoments, OutputOrderIsImmaterial) {
   std::mt19937_64 rng(64);
@@ -728,24 +828,30 @@ TEST(MomentEvaluator, CrossGainReproducesCrossCovariance) {
 // dictionary larger than one panel.
 TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
   std::mt19937_64 rng(71);
-  const GpModel model = random_gp_model(rng, 10, {200, 30, 100});
-  MomentEvaluator ev(model, Noise::include);
-  Moments out = ev.make_result();
+  const GpModel plain = random_gp_model(rng, 10, {200, 30, 100});
+  // With a prior mean and output scale too (their mapping of the moments).
+  const GpModel scaled = test::with_scalings(plain, kScalings);
   const VectorXd mu = random_vector(rng, 10, 1.0);
   const MatrixXd full = random_covariance(rng, 10, 10, 0.3);
   const MatrixXd feedback = random_feedback_covariance(rng, 6, 4, 0.3);
   const MatrixXd zero = MatrixXd::Zero(10, 10);
   MatrixXd bad = full;
   bad(0, 1) += 1.0;
-  for (const MatrixXd* cov : std::initializer_list<const MatrixXd*>{&full, &feedback, &zero, &bad})
-    for (MomentMethod m :
-         {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
-      ev.evaluate(m, mu, *cov, out);  // warm-up (lazily initialised statics such as cache sizes)
-      MomentStatus s = MomentStatus::success;
-      const long n = test::allocations_during([&] { s = ev.evaluate(m, mu, *cov, out); });
-      EXPECT_EQ(n, 0) << "method " << static_cast<int>(m);
-      EXPECT_EQ(s, cov == &bad ? MomentStatus::covariance_not_symmetric : MomentStatus::success);
-    }
+  for (const GpModel* model : {&plain, &scaled}) {
+    MomentEvaluator ev(*model, Noise::include);
+    Moments out = ev.make_result();
+    for (const MatrixXd* cov :
+         std::initializer_list<const MatrixXd*>{&full, &feedback, &zero, &bad})
+      for (MomentMethod m :
+           {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+        ev.evaluate(m, mu, *cov, out);  // warm-up (lazily initialised statics such as cache sizes)
+        MomentStatus s = MomentStatus::success;
+        const long n = test::allocations_during([&] { s = ev.evaluate(m, mu, *cov, out); });
+        EXPECT_EQ(n, 0) << "method " << static_cast<int>(m)
+                        << (model == &scaled ? " (scaled)" : "");
+        EXPECT_EQ(s, cov == &bad ? MomentStatus::covariance_not_symmetric : MomentStatus::success);
+      }
+  }
   // The PSD projection (Jacobi) does not allocate either: the low-noise twins need it.
   std::mt19937_64 rng2(61);
   const std::vector<PsdCase> cases = psd_cases(rng2);
@@ -871,8 +977,7 @@ TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
   using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
   std::mt19937_64 rng(81);
   const Index dim = 3;
-  const GpModel model = random_gp_model(rng, dim, {12, 0, 6});
-  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  const GpModel plain = random_gp_model(rng, dim, {12, 0, 6});
   const VectorXd mu = random_vector(rng, dim, 1.0);
   // Full rank: the finite differences perturb Σw(0,1), which must keep it PSD.
   const MatrixXd cov = random_covariance(rng, dim, dim, 0.4);
@@ -885,40 +990,48 @@ TEST(MomentEvaluator, AutoDiffDerivativesMatchFiniteDifferences) {
   cov_ad(0, 1).derivatives()[dim] = 1;
   cov_ad(1, 0).derivatives()[dim] = 1;
 
-  MomentEvaluator ev(model, Noise::include);
-  MomentEvaluatorTpl<AD> ev_ad(model_ad, Noise::include);
-  for (MomentMethod m :
-       {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
-    MomentsTpl<AD> r = ev_ad.make_result();
-    ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
-    const Moments value = evaluate_or_fail(ev, m, mu, cov);
-    auto der = [&](const AD& x, Index k) {
-      return x.derivatives().size() == 0 ? 0.0 : x.derivatives()[k];
-    };
-    for (Index k = 0; k < nder; ++k) {
-      if (k == dim && m == MomentMethod::mean_equivalent) continue;  // does not depend on Σw
-      const double h = 1e-5;
-      VectorXd mu_up = mu, mu_down = mu;
-      MatrixXd cov_up = cov, cov_down = cov;
-      if (k < dim) {
-        mu_up[k] += h;
-        mu_down[k] -= h;
-      } else {
-        cov_up(0, 1) += h, cov_up(1, 0) += h, cov_down(0, 1) -= h, cov_down(1, 0) -= h;
-      }
-      const Moments up = evaluate_or_fail(ev, m, mu_up, cov_up);
-      const Moments down = evaluate_or_fail(ev, m, mu_down, cov_down);
-      for (Index i = 0; i < 3; ++i) {
-        EXPECT_NEAR(r.mean[i].value(), value.mean[i], 1e-13);
-        EXPECT_NEAR(der(r.mean[i], k), (up.mean[i] - down.mean[i]) / (2 * h), 1e-7)
-            << "method " << static_cast<int>(m) << " mean " << i << " direction " << k;
-        for (Index j = 0; j < 3; ++j)
-          EXPECT_NEAR(der(r.cov(i, j), k), (up.cov(i, j) - down.cov(i, j)) / (2 * h), 1e-7)
-              << "method " << static_cast<int>(m) << " cov " << i << j << " direction " << k;
-        for (Index d = 0; d < dim; ++d)
-          EXPECT_NEAR(der(r.cross_cov(d, i), k),
-                      (up.cross_cov(d, i) - down.cross_cov(d, i)) / (2 * h), 1e-7)
-              << "method " << static_cast<int>(m) << " cross " << d << i << " direction " << k;
+  // With a prior mean and output scale as well (the derivatives scale with s, s²).
+  const GpModel scaled = test::with_scalings(plain, kScalings);
+  for (const GpModel* model : {&plain, &scaled}) {
+    const GpModelTpl<AD> model_ad = model->cast<AD>();
+    MomentEvaluator ev(*model, Noise::include);
+    MomentEvaluatorTpl<AD> ev_ad(model_ad, Noise::include);
+    for (MomentMethod m :
+         {MomentMethod::mean_equivalent, MomentMethod::taylor, MomentMethod::exact}) {
+      MomentsTpl<AD> r = ev_ad.make_result();
+      ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
+      const Moments value = evaluate_or_fail(ev, m, mu, cov);
+      auto der = [&](const AD& x, Index k) {
+        return x.derivatives().size() == 0 ? 0.0 : x.derivatives()[k];
+      };
+      for (Index k = 0; k < nder; ++k) {
+        if (k == dim && m == MomentMethod::mean_equivalent) continue;  // does not depend on Σw
+        const double h = 1e-5;
+        VectorXd mu_up = mu, mu_down = mu;
+        MatrixXd cov_up = cov, cov_down = cov;
+        if (k < dim) {
+          mu_up[k] += h;
+          mu_down[k] -= h;
+        } else {
+          cov_up(0, 1) += h, cov_up(1, 0) += h, cov_down(0, 1) -= h, cov_down(1, 0) -= h;
+        }
+        const Moments up = evaluate_or_fail(ev, m, mu_up, cov_up);
+        const Moments down = evaluate_or_fail(ev, m, mu_down, cov_down);
+        // The tolerances are those of the normalised g, in the units of z (si, si sj).
+        auto scale = [&](Index i) { return model->output(i).output_scale(); };
+        for (Index i = 0; i < 3; ++i) {
+          EXPECT_NEAR(r.mean[i].value(), value.mean[i], 1e-13);
+          EXPECT_NEAR(der(r.mean[i], k), (up.mean[i] - down.mean[i]) / (2 * h), 1e-7 * scale(i))
+              << "method " << static_cast<int>(m) << " mean " << i << " direction " << k;
+          for (Index j = 0; j < 3; ++j)
+            EXPECT_NEAR(der(r.cov(i, j), k), (up.cov(i, j) - down.cov(i, j)) / (2 * h),
+                        1e-7 * scale(i) * scale(j))
+                << "method " << static_cast<int>(m) << " cov " << i << j << " direction " << k;
+          for (Index d = 0; d < dim; ++d)
+            EXPECT_NEAR(der(r.cross_cov(d, i), k),
+                        (up.cross_cov(d, i) - down.cross_cov(d, i)) / (2 * h), 1e-7 * scale(i))
+                << "method " << static_cast<int>(m) << " cross " << d << i << " direction " << k;
+        }
       }
     }
   }
@@ -934,8 +1047,7 @@ TEST(MomentEvaluator, ChainedPosteriorMatchesAutoDiffThroughTheGp) {
   using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
   std::mt19937_64 rng(83);
   const Index dim = 10, ns = 12;
-  const GpModel model = random_gp_model(rng, dim, {60, 15, 40});
-  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  const GpModel plain = random_gp_model(rng, dim, {60, 15, 40});
   const VectorXd mu = random_vector(rng, dim, 1.0);
   const MatrixXd cov = random_covariance(rng, dim, 4, 0.3);
   const MatrixXd mu_dot = MatrixXd::Random(dim, ns);  // Eigen's Random: fixed sequence
@@ -948,7 +1060,6 @@ TEST(MomentEvaluator, ChainedPosteriorMatchesAutoDiffThroughTheGp) {
       cov_ad(r, c) = AD(cov(r, c), VectorXd::Zero(ns));
       cov_ad(r, c).derivatives()[ns - 1] = cov_dot(r, c);  // one direction moves Σw as well
     }
-  MomentEvaluatorTpl<AD> ev_ad(model_ad);
   auto close = [](const AD& got, const AD& want, const std::string& what) {
     EXPECT_NEAR(got.value(), want.value(), 1e-10 * (1 + std::abs(want.value()))) << what;
     // An empty derivative vector is a constant: zeros.
@@ -959,30 +1070,37 @@ TEST(MomentEvaluator, ChainedPosteriorMatchesAutoDiffThroughTheGp) {
     for (Index k = 0; k < ns; ++k)
       EXPECT_NEAR(der(got, k), der(want, k), 1e-10 * (1 + scale)) << what << " direction " << k;
   };
-  for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor}) {
-    MomentsTpl<AD> r = ev_ad.make_result();
-    ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
-    MatrixX<AD> jt(dim, 3);
-    VectorX<AD> variance(3), mean(3);
-    for (Index i = 0; i < 3; ++i) {
-      VectorX<AD> grad(dim);
-      mean[i] = model.output(i).mean_and_gradient(mu_ad, grad);
-      jt.col(i) = grad;
-      variance[i] = model.output(i).variance(mu_ad, Noise::exclude);
-    }
-    const bool taylor = m == MomentMethod::taylor;
-    const std::string name = taylor ? "taylor " : "mean-equivalent ";
-    for (Index i = 0; i < 3; ++i) {
-      close(r.mean[i], mean[i], name + "mean " + std::to_string(i));
-      for (Index j = 0; j < 3; ++j) {
-        AD want = i == j ? variance[i] : AD(0.0, VectorXd::Zero(ns));
-        if (taylor) want += (jt.col(i).transpose() * cov_ad * jt.col(j)).value();
-        close(r.cov(i, j), want, name + "cov " + std::to_string(i) + std::to_string(j));
+  // With a prior mean and output scale as well: the chained expansion maps them itself.
+  const GpModel scaled = test::with_scalings(plain, kScalings);
+  for (const GpModel* model_ptr : {&plain, &scaled}) {
+    const GpModel& model = *model_ptr;
+    const GpModelTpl<AD> model_ad = model.cast<AD>();
+    MomentEvaluatorTpl<AD> ev_ad(model_ad);
+    for (MomentMethod m : {MomentMethod::mean_equivalent, MomentMethod::taylor}) {
+      MomentsTpl<AD> r = ev_ad.make_result();
+      ASSERT_EQ(ev_ad.evaluate(m, mu_ad, cov_ad, r), MomentStatus::success);
+      MatrixX<AD> jt(dim, 3);
+      VectorX<AD> variance(3), mean(3);
+      for (Index i = 0; i < 3; ++i) {
+        VectorX<AD> grad(dim);
+        mean[i] = model.output(i).mean_and_gradient(mu_ad, grad);
+        jt.col(i) = grad;
+        variance[i] = model.output(i).variance(mu_ad, Noise::exclude);
       }
-      if (!taylor) continue;
-      for (Index d = 0; d < dim; ++d) {
-        close(r.cross_gain(d, i), jt(d, i), name + "gain " + std::to_string(d));
-        close(r.cross_cov(d, i), (cov_ad.row(d) * jt.col(i)).value(), name + "cross");
+      const bool taylor = m == MomentMethod::taylor;
+      const std::string name = taylor ? "taylor " : "mean-equivalent ";
+      for (Index i = 0; i < 3; ++i) {
+        close(r.mean[i], mean[i], name + "mean " + std::to_string(i));
+        for (Index j = 0; j < 3; ++j) {
+          AD want = i == j ? variance[i] : AD(0.0, VectorXd::Zero(ns));
+          if (taylor) want += (jt.col(i).transpose() * cov_ad * jt.col(j)).value();
+          close(r.cov(i, j), want, name + "cov " + std::to_string(i) + std::to_string(j));
+        }
+        if (!taylor) continue;
+        for (Index d = 0; d < dim; ++d) {
+          close(r.cross_gain(d, i), jt(d, i), name + "gain " + std::to_string(d));
+          close(r.cross_cov(d, i), (cov_ad.row(d) * jt.col(i)).value(), name + "cross");
+        }
       }
     }
   }
