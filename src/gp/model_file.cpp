@@ -124,8 +124,8 @@ OutputScaling read_scaling(const json& j, const std::string& dot,
   return scaling;
 }
 
-// Whether a field is written: only when it differs from its default, so a model without a
-// prior mean or scale is saved exactly as before these fields existed (-0.0 is not +0.0).
+// Whether a field is written: only when it differs from its default, bit for bit (a prior
+// mean of -0.0 is written), so a model without a prior mean or scale has neither field.
 bool writes_prior_mean(double m) { return m != 0 || std::signbit(m); }
 bool writes_output_scale(double s) { return s != 1; }
 
