@@ -16,6 +16,7 @@ packages=(
   liblbfgspp-dev         # L-BFGS for marginal-likelihood training
   libopenblas-dev        # LAPACK for the O(N^3) factorisations of training
   python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
+  python3-sklearn        # scripts/import_sklearn.py (scikit-learn GP models) and its test
   gawk                   # data generation in the quickstart script
   liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
   clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes of the fuzz preset (fuzz/)

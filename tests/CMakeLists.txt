@@ -37,6 +37,20 @@ target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE GPMPC_CLI_PATH="$<TARGET_FILE:gpmpc_cli>")
 add_dependencies(cli_test gpmpc_cli)
 
+# scripts/import_sklearn.py against scikit-learn's own predictions, through the CLI. The Debian
+# interpreter first: python3-sklearn (scripts/install-deps.sh) is installed for it, not for a
+# python3 that may come first on PATH. Skipped (exit 77) where scikit-learn is missing.
+find_program(GPMPC_PYTHON3 NAMES python3 HINTS /usr/bin
+             DOC "Python 3 interpreter of the scikit-learn import test")
+if(GPMPC_PYTHON3)
+  add_test(NAME sklearn_import
+    COMMAND ${GPMPC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/sklearn_import_test.py
+      --cli $<TARGET_FILE:gpmpc_cli>
+      --importer ${PROJECT_SOURCE_DIR}/scripts/import_sklearn.py
+      --workdir ${CMAKE_CURRENT_BINARY_DIR}/sklearn_import)
+  set_tests_properties(sklearn_import PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
+
 # Every public header compiles on its own.
 file(GLOB_RECURSE GPMPC_PUBLIC_HEADERS RELATIVE ${PROJECT_SOURCE_DIR}/include
      CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/gpmpc/*.hpp)
