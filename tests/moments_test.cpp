@@ -1,4 +1,4 @@
-// Tests of MomentEvaluator (method.md §3, eq. (9)–(10)) against independent references:
+// Tests of MomentEvaluator (docs/method.md §3, eq. (9)–(10)) against independent references:
 // Monte Carlo sampling of w and of the GP posterior, finite differences, closed-form limits.
 #include <gtest/gtest.h>
 

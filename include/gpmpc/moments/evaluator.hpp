@@ -58,7 +58,7 @@ struct is_first_order_ad<S, std::void_t<typename S::DerType>>
 
 /// Evaluates the moments μz = E[z], Σz = Cov(z), Σwz = Cov(w, z) (and the gain G with
 /// Σwz = Σw G) of z = g(w), w ~ N(μw, Σw), where g is a GpModelTpl (nz independent SE-ARD GPs
-/// on w ∈ R^D), method.md §3. Shapes, units, noise option and status: docs/conventions.md.
+/// on w ∈ R^D), docs/method.md §3. Shapes, units, noise option and status: docs/conventions.md.
 /// An output with a prior mean m and output scale s (zi = mi + si·gi, OutputScalingTpl) has
 /// the moments of its normalised GP gi mapped exactly: μz,i = mi + si·μg,i,
 /// Σz,ij = si sj Σg,ij, Σwz[:, i] = si Σwg[:, i] (and G likewise), and noise variance si²σv,i².
@@ -225,7 +225,7 @@ class MomentEvaluatorTpl {
           taylor(mean, out);
           break;
         case MomentMethod::exact:
-          // Σw = 0 reduces (10) to the posterior at μw (method.md §3): take it exactly. Taylor
+          // Σw = 0 reduces (10) to the posterior at μw (docs/method.md §3): take it exactly. Taylor
           // at Σw = 0 is that posterior, with the gain G = Jᵀ that is (10d)'s limit.
           if (sigma_is_zero_)
             taylor(mean, out);
