@@ -65,7 +65,7 @@ void BM_QarmFullUpdateAndSolve(benchmark::State& state) {
 }
 
 /// Van der Pol size (nx = 2, nu = 1) with A(p) changing every iteration: update(Change::all)
-/// + warm solve, the LPV iteration of a nonlinear plant (issue 4 target: ≤ 30 µs at Np = 50).
+/// + warm solve, the LPV iteration of a nonlinear plant.
 template <class SolverT>
 void BM_VanDerPolFullUpdateAndSolve(benchmark::State& state) {
   update_and_solve<SolverT>(state, vanderpol_variants(state.range(0), 16), Change::all, true);

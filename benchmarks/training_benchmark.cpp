@@ -1,4 +1,4 @@
-// Training time of one GP output (issue 2 target: N = 2000, D = 10 in under 60 s).
+// Training time of one GP output against the number of points N and the input dimension D.
 //
 //   build/release/benchmarks/training_benchmark --benchmark_repetitions=3
 #include <benchmark/benchmark.h>

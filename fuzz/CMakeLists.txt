@@ -1,4 +1,4 @@
-# libFuzzer targets for the two file readers (issue 7, section 1). Configure with the `fuzz`
+# libFuzzer targets for the two file readers. Configure with the `fuzz`
 # preset (clang-14): `cmake --workflow --preset fuzz` builds both fuzzers and runs each one for
 # 60 s on a copy of its seed corpus, then replays the checked-in regression inputs.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")

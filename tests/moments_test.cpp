@@ -475,7 +475,7 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Numerical edge cases (issue 7 §4). Models: duplicated training inputs, noise 1e-8, very long
+// Numerical edge cases. Models: duplicated training inputs, noise 1e-8, very long
 // and very short lengthscales, a one-point dictionary; input covariances with eigenvalues
 // spread from 1e-14 to 1e2, exactly singular, and zero. Every method must either succeed with
 // finite, exactly symmetric, PSD moments (eigenvalues ≥ −8·nz·ε·‖Σz‖∞, the rounding of the

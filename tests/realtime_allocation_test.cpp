@@ -1,4 +1,4 @@
-// The real-time path does not allocate (issue 7, section 2): after setup, the moments of every
+// The real-time path does not allocate: after setup, the moments of every
 // method, one horizon propagation (12), a warm QP solve with the dense and with the sparse
 // solver, and LPV-MPC iterations (Algorithm 1) make zero heap allocations. The one place that
 // shows the whole path; component suites keep narrower checks of their own (moments_test:
