@@ -2,6 +2,7 @@
 // the log, runs LPV-EM and NL-EM in the same closed loop, prints the comparison, and writes
 // summary.json, the CSV files, the model and the plots into the output folder.
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -32,8 +33,11 @@ int run(const fs::path& out, const pendulum::Settings& settings,
         const std::vector<std::string>& controllers, bool plots) {
   fs::create_directories(out);
   pendulum::write_excitation_log(settings, (out / "log.csv").string());
+  const auto start = std::chrono::steady_clock::now();
   const auto model = std::make_shared<const GpModel>(pendulum::fit_friction_model(
       settings, (out / "log.csv").string(), (out / "training.csv").string()));
+  const double fit_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   save_model(*model, (out / "friction.gp.json").string());
   write_friction_csv(out / "friction.csv", *model);
 
@@ -48,6 +52,7 @@ int run(const fs::path& out, const pendulum::Settings& settings,
   for (const std::string& name : controllers) {
     ControllerRun run =
         pendulum::run_controller(name, problem, settings, progress_line(name, settings.steps));
+    run.offline_time_s = fit_s;
     write_csv((out / (name + ".csv")).string(), run.result.log);
     summary.runs.push_back(std::move(run));
   }
