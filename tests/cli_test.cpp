@@ -97,10 +97,12 @@ class Cli : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  // Runs `gpmpc <args>` in the suite's directory, capturing stdout and stderr.
-  static Outcome gpmpc(const std::string& args) {
+  // Runs `gpmpc <args>` in the suite's directory, capturing stdout and stderr; standard input
+  // is the file `input` of that directory if one is named (else the test's own).
+  static Outcome gpmpc(const std::string& args, const std::string& input = "") {
     const std::string cmd = "cd " + quote(dir_.string()) + " && " + quote(GPMPC_CLI_PATH) + " " +
-                            args + " > stdout.txt 2> stderr.txt";
+                            args + (input.empty() ? "" : " < " + quote(input)) +
+                            " > stdout.txt 2> stderr.txt";
     const int raw = std::system(cmd.c_str());
     Outcome r;
     r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
@@ -246,7 +248,7 @@ TEST_F(Cli, ErrorsAreOneLineWithStatusTwo) {
       {"", "a subcommand is required"},
       {"frobnicate", "unknown subcommand 'frobnicate'"},
       {"predict --at 1,2,3", "--model is required"},
-      {"predict " + m, "--at is required"},
+      {"predict " + m, "--at or --points is required"},
       {"predict " + m + "--at 1,2", "--at: expected 3 values (model input_dim), got 2"},
       {"predict " + m + "--at 1,abc,2", "--at: value 2 ('abc') is not a finite number"},
       {"predict " + m + "--at 1,nan,2", "--at: value 2 ('nan') is not a finite number"},
@@ -303,6 +305,200 @@ TEST_F(Cli, ErrorsAreOneLineWithStatusTwo) {
     EXPECT_NE(lower(r.err).find(lower(c.expected)), std::string::npos) << fingerprint(r.err);
   }
   EXPECT_FALSE(fs::exists(dir_ / "out.json"));  // nothing written by a failed fit
+}
+
+// |a − b| ≤ 1e-12·max(|a|, |b|): the tool and the test compute the same formula, in the same
+// order, so they agree to rounding whatever the magnitude.
+::testing::AssertionResult RelativelyNear(const char* a_expr, const char* b_expr, double a,
+                                          double b) {
+  if (std::abs(a - b) <= 1e-12 * std::max(std::abs(a), std::abs(b)))
+    return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << a_expr << " = " << text(a) << " differs from " << b_expr
+                                       << " = " << text(b) << " by more than 1e-12 relative";
+}
+
+// Points in R³ as CSV lines: ordinary, a negative zero and a denormal-adjacent tiny value, a
+// dictionary point of output 0 (variance near zero), and a far point (variance near σg²).
+std::vector<Eigen::Vector3d> csv_points(const GpModel& model) {
+  return {{0.1, -1.0 / 3.0, 0.7},
+          {-1.2, 0.4, 2.0},
+          {0.0, -0.0, 1e-300},
+          model.output(0).inputs().row(2).transpose(),
+          {5.0, 5.0, -5.0}};
+}
+
+std::string csv_lines(const std::vector<Eigen::Vector3d>& points) {
+  std::string csv;
+  for (const Eigen::Vector3d& w : points) csv += list(w) + "\n";
+  return csv;
+}
+
+// The JSON of `predict --points` against the library's predictions, point by point.
+void expect_predictions(const std::string& out, const GpModel& model,
+                        const std::vector<Eigen::Vector3d>& points, Noise noise) {
+  const nlohmann::ordered_json j = nlohmann::ordered_json::parse(out);
+  ASSERT_EQ(j.size(), 2u) << out;
+  EXPECT_EQ(j.begin().key(), "mean");
+  ASSERT_EQ(j.at("mean").size(), points.size());
+  ASSERT_EQ(j.at("variance").size(), points.size());
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    SCOPED_TRACE("point " + std::to_string(p) + ": " + list(points[p]));
+    ASSERT_EQ(j.at("mean")[p].size(), std::size_t(model.output_dim()));
+    ASSERT_EQ(j.at("variance")[p].size(), std::size_t(model.output_dim()));
+    for (Index i = 0; i < model.output_dim(); ++i) {
+      const GpOutput& o = model.output(i);
+      const auto k = std::size_t(i);
+      EXPECT_PRED_FORMAT2(RelativelyNear, j.at("mean")[p][k].get<double>(), o.mean(points[p]));
+      EXPECT_PRED_FORMAT2(RelativelyNear, j.at("variance")[p][k].get<double>(),
+                          o.variance(points[p], noise));
+    }
+  }
+}
+
+TEST_F(Cli, PredictPointsMatchesTheLibrary) {
+  // The model as the tool sees it: loaded from the file it reads.
+  const GpModel model = load_model((dir_ / "model.json").string());
+  const std::vector<Eigen::Vector3d> points = csv_points(model);
+  write(dir_ / "points.csv", csv_lines(points));
+  for (const bool noise : {false, true}) {
+    SCOPED_TRACE(noise ? "--noise" : "no --noise");
+    const Outcome r = gpmpc(std::string("predict --model model.json --points points.csv") +
+                            (noise ? " --noise" : ""));
+    ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+    EXPECT_EQ(r.err, "");
+    expect_predictions(r.out, model, points, noise ? Noise::include : Noise::exclude);
+  }
+  // --noise adds σv² exactly (a check of the flag that does not depend on the library's
+  // Noise::include): variance(noise) − variance = σv² for every point and output.
+  const json plain = json::parse(gpmpc("predict --model model.json --points points.csv").out);
+  const json noisy =
+      json::parse(gpmpc("predict --model model.json --points points.csv --noise").out);
+  for (std::size_t p = 0; p < points.size(); ++p)
+    for (Index i = 0; i < model.output_dim(); ++i) {
+      const double sv = model.output(i).hyperparameters().noise_std;
+      EXPECT_NEAR(noisy["variance"][p][std::size_t(i)].get<double>() -
+                      plain["variance"][p][std::size_t(i)].get<double>(),
+                  sv * sv, 1e-15)
+          << p << "," << i;
+    }
+}
+
+// A first line that is not all numbers is a header and skipped; without one, the first line is
+// a point. Comments, blank lines, spaces, quotes and \r\n change nothing.
+TEST_F(Cli, PredictPointsHeaderIsOptional) {
+  const std::vector<Eigen::Vector3d> points = csv_points(*model_);
+  const std::string lines = csv_lines(points);
+  write(dir_ / "no_header.csv", lines);
+  write(dir_ / "header.csv", "x1,x2,x3\n" + lines);
+  write(dir_ / "decorated.csv", "# inputs\n\n \"x1\" , x2 ,x3\r\n" + lines + "\n# end\n");
+  const Outcome reference = gpmpc("predict --model model.json --points no_header.csv");
+  ASSERT_EQ(reference.status, 0) << fingerprint(reference.err);
+  expect_predictions(reference.out, *model_, points, Noise::exclude);
+  for (const std::string file : {"header.csv", "decorated.csv"}) {
+    const Outcome r = gpmpc("predict --model model.json --points " + file);
+    ASSERT_EQ(r.status, 0) << file << ": " << fingerprint(r.err);
+    EXPECT_EQ(r.out, reference.out) << file;
+  }
+}
+
+// A bad points file: status 2, one line naming file:line (and the column of a bad value).
+TEST_F(Cli, PredictPointsBadRowsNameFileAndLine) {
+  write(dir_ / "short_row.csv", "1,2,3\n4,5\n");
+  write(dir_ / "long_row.csv", "x1,x2,x3\n1,2,3\n\n4,5,6,7\n");
+  write(dir_ / "word.csv", "x1,x2,x3\n1,2,3\n4,five,6\n");
+  write(dir_ / "nan.csv", "1,2,3\n# comment\n4,5,nan\n");
+  write(dir_ / "inf.csv", "1,-inf,3\n4,5,6\n");  // a non-numeric first line is a header…
+  write(dir_ / "inf_row.csv", "1,2,3\n-inf,5,6\n");
+  write(dir_ / "overflow.csv", "1,2,3\n4,5,1e999\n");
+  write(dir_ / "narrow_header.csv", "x1,x2\n1,2,3\n");
+  write(dir_ / "only_header.csv", "x1,x2,x3\n# no points\n");
+  write(dir_ / "empty.csv", "");
+  const std::string p = "predict --model model.json --points ";
+  const struct {
+    std::string args, input, expected;
+  } cases[] = {
+      {p + "short_row.csv", "", "short_row.csv:2: expected 3 fields (model input_dim), got 2"},
+      {p + "long_row.csv", "", "long_row.csv:4: expected 3 fields (model input_dim), got 4"},
+      {p + "word.csv", "", "word.csv:3: column 2 ('x2'): 'five' is not a finite number"},
+      {p + "nan.csv", "", "nan.csv:3: column 3: 'nan' is not a finite number"},
+      {p + "inf_row.csv", "", "inf_row.csv:2: column 1: '-inf' is not a finite number"},
+      {p + "overflow.csv", "", "overflow.csv:2: column 3: '1e999' is not a finite number"},
+      {p + "narrow_header.csv", "",
+       "narrow_header.csv:1: expected 3 fields (model input_dim), got 2 in the header"},
+      {p + "only_header.csv", "", "only_header.csv: no points"},
+      {p + "empty.csv", "", "empty.csv: no points"},
+      {p + "missing.csv", "", "cannot open 'missing.csv'"},
+      {p + "-", "word.csv", "<stdin>:3: column 2 ('x2'): 'five' is not a finite number"},
+      {p + "points.csv --at 1,2,3", "", "--at excludes --points"},
+      {"predict --model model.json --at 1,2,3 --noise", "", "--noise requires --points"},
+      {"predict --model - --points -", "model.json",
+       "--model and --points cannot both read standard input"},
+      {"predict --model - --at 1,2,3", "empty.csv", "<stdin>: invalid JSON"},
+      {"moments --model - --mean 0,0,0 --cov 1,0,0,0,1,0,0,0,1", "word.csv",
+       "<stdin>: invalid JSON"},
+      {"fit --data - --inputs x1 --outputs x2 -o out.json", "word.csv",
+       "<stdin>:3: column 'x2': 'five' is not a finite number"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE("gpmpc " + c.args + (c.input.empty() ? "" : " < " + c.input));
+    const Outcome r = gpmpc(c.args, c.input);
+    EXPECT_EQ(r.status, 2);
+    EXPECT_EQ(r.out, "");
+    EXPECT_EQ(r.err.rfind("gpmpc: ", 0), 0u) << fingerprint(r.err);
+    EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "not exactly one line: " << r.err;
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << fingerprint(r.err);
+  }
+  // The header rule takes a first line with a non-number for a header: "1,-inf,3" is one.
+  const Outcome header = gpmpc(p + "inf.csv");
+  ASSERT_EQ(header.status, 0) << fingerprint(header.err);
+  EXPECT_EQ(json::parse(header.out)["mean"].size(), 1u) << header.out;
+  EXPECT_FALSE(fs::exists(dir_ / "out.json"));
+}
+
+// "-" reads standard input for every file argument, with the same result as the file.
+TEST_F(Cli, DashReadsStandardInput) {
+  const std::vector<Eigen::Vector3d> points = csv_points(*model_);
+  write(dir_ / "stdin_points.csv", "x1,x2,x3\n" + csv_lines(points));
+  const std::string at = " --at 0.25,-0.5,1";
+  const std::string moments = " --mean 0.2,-0.7,0.3 --cov 0.09,0,0,0,0.04,0.01,0,0.01,0.16";
+  const struct {
+    std::string from_file, from_stdin, input;
+  } cases[] = {
+      {"predict --model model.json" + at, "predict --model -" + at, "model.json"},
+      {"predict --model model.json --points stdin_points.csv",
+       "predict --model - --points stdin_points.csv", "model.json"},
+      {"predict --model model.json --points stdin_points.csv --noise",
+       "predict --model model.json --points - --noise", "stdin_points.csv"},
+      {"moments --model model.json" + moments, "moments --model -" + moments, "model.json"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE("gpmpc " + c.from_stdin + " < " + c.input);
+    const Outcome expected = gpmpc(c.from_file);
+    ASSERT_EQ(expected.status, 0) << fingerprint(expected.err);
+    const Outcome r = gpmpc(c.from_stdin, c.input);
+    ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+    EXPECT_EQ(r.err, "");
+    EXPECT_EQ(r.out, expected.out);
+  }
+  expect_predictions(gpmpc("predict --model - --points stdin_points.csv", "model.json").out,
+                     *model_, points, Noise::exclude);
+
+  // fit --data -: the same model file as from the file itself (fitting is deterministic).
+  std::ostringstream csv;
+  csv << "x,y\n";
+  for (int k = 0; k < 25; ++k) {
+    const double x = -2.0 + 0.17 * k;
+    csv << text(x) << "," << text(std::cos(x)) << "\n";
+  }
+  write(dir_ / "cosine.csv", csv.str());
+  const Outcome from_file = gpmpc("fit --data cosine.csv --inputs x --outputs y -o cos_file.json");
+  ASSERT_EQ(from_file.status, 0) << fingerprint(from_file.err);
+  const Outcome from_stdin =
+      gpmpc("fit --data - --inputs x --outputs y -o cos_stdin.json", "cosine.csv");
+  ASSERT_EQ(from_stdin.status, 0) << fingerprint(from_stdin.err);
+  const std::string model_text = read(dir_ / "cos_file.json");
+  EXPECT_FALSE(model_text.empty());
+  EXPECT_EQ(read(dir_ / "cos_stdin.json"), model_text);
 }
 
 // Fits y = sin(x) from 60 noisy points with the real training code; the model written must

@@ -34,13 +34,34 @@ struct CsvTable {
   RowMatrixX<double> values;         ///< rows × columns.
 };
 
-/// Reads a comma-separated file whose first line (after blank and '#' comment lines, which are
-/// skipped anywhere) is a header of column names and whose other lines hold one finite number
-/// per column. Header names may be double-quoted; quoting inside data is not supported.
-/// \throws InputError "<path>:<line>: <problem>" for an unreadable file, a missing or numeric
+/// The path that means standard input wherever the tool reads a file.
+inline constexpr const char* kStdinPath = "-";
+
+/// How messages name `path`: "<stdin>" for kStdinPath, otherwise the path itself.
+std::string display_name(const std::string& path);
+
+/// The whole content of `path` (kStdinPath: standard input, read to its end).
+/// \throws InputError "cannot open <what> '<path>': <reason>" for a missing, unreadable or
+///         directory path, and "error while reading <what> '<path>'" for a failed read.
+std::string read_text(const std::string& path, const std::string& what);
+
+/// Reads a comma-separated file (kStdinPath: standard input) whose first line (after blank and '#'
+/// comment lines, which are skipped anywhere) is a header of column names and whose other lines
+/// hold one finite number per column. Header names may be double-quoted; quoting inside data is not
+/// supported. \throws InputError "<path>:<line>: <problem>" for an unreadable file, a missing or
+/// numeric
 ///         header, a line with the wrong number of fields, a field that is not a finite
 ///         number, or a file without data rows.
 CsvTable read_csv(const std::string& path);
+
+/// Reads points of `dim` coordinates, one per line, from a comma-separated file (kStdinPath:
+/// standard input). The first line that is neither blank nor a comment is a header (and
+/// skipped) if it is not all numbers; blank and '#' lines are skipped as in read_csv.
+/// \returns points × dim.
+/// \throws InputError "<path>:<line>: <problem>" for a line with other than `dim` fields or a
+///         field that is not a finite number (naming its 1-based column, and its header name
+///         if there is one), and "<path>: no points" for a file without data lines.
+RowMatrixX<double> read_points(const std::string& path, Index dim);
 
 /// Resolves "name1,name2,…" against the table's header. A token that names no column but is a
 /// non-negative integer is taken as a 0-based column index. `option` prefixes messages.

@@ -44,7 +44,8 @@ struct FitArgs {
 };
 
 struct PredictArgs {
-  std::string model, at;
+  std::string model, at, points;
+  bool noise = false;
 };
 
 struct MomentsArgs {
@@ -56,6 +57,14 @@ struct MomentsArgs {
 // Helpers.
 
 GpModel load(const std::string& path) {
+  if (path == gpmpc::cli::kStdinPath) {
+    const std::string text = gpmpc::cli::read_text(path, "model file");
+    try {
+      return gpmpc::from_json(text);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(gpmpc::cli::display_name(path) + ": " + e.what());
+    }
+  }
   try {
     return gpmpc::load_model(path);
   } catch (const std::exception& e) {  // unreadable (runtime_error) or malformed (invalid_argument)
@@ -183,9 +192,9 @@ int run_fit(const FitArgs& args) {
   return 0;
 }
 
-int run_predict(const PredictArgs& args) {
-  const GpModel model = load(args.model);
-  const VectorXd w = input_vector(args.at, "--at", model.input_dim());
+// `--at`: one point; every output's mean and its variance without and with noise.
+int predict_at(const GpModel& model, const std::string& at) {
+  const VectorXd w = input_vector(at, "--at", model.input_dim());
   VectorXd mean(model.output_dim()), var(model.output_dim()), var_noise(model.output_dim());
   for (Index i = 0; i < model.output_dim(); ++i) {
     const gpmpc::GpOutput& o = model.output(i);
@@ -199,6 +208,38 @@ int run_predict(const PredictArgs& args) {
   result["variance_with_noise"] = vector_json(var_noise);
   std::cout << result.dump() << "\n";
   return 0;
+}
+
+// `--points`: one row of means and one of variances per point (a row of the file).
+int predict_points(const GpModel& model, const std::string& path, gpmpc::Noise noise) {
+  const gpmpc::RowMatrixX<double> points = gpmpc::cli::read_points(path, model.input_dim());
+  MatrixXd mean(points.rows(), model.output_dim()), var(points.rows(), model.output_dim());
+  VectorXd work(model.max_dictionary_size());
+  for (Index i = 0; i < model.output_dim(); ++i) {
+    const gpmpc::GpOutput& o = model.output(i);
+    auto scratch = work.head(o.size());
+    for (Index p = 0; p < points.rows(); ++p) {
+      mean(p, i) = o.mean(points.row(p).transpose());
+      var(p, i) = o.variance(points.row(p).transpose(), noise, scratch);
+    }
+  }
+  ordered_json result;
+  result["mean"] = matrix_json(mean);
+  result["variance"] = matrix_json(var);
+  std::cout << result.dump() << "\n";
+  return 0;
+}
+
+int run_predict(const PredictArgs& args) {
+  if (args.at.empty() && args.points.empty())
+    throw InputError("--at or --points is required (see 'gpmpc predict --help')");
+  if (args.model == gpmpc::cli::kStdinPath && args.points == gpmpc::cli::kStdinPath)
+    throw InputError("--model and --points cannot both read standard input ('-')");
+  const GpModel model = load(args.model);
+  if (!args.points.empty())
+    return predict_points(model, args.points,
+                          args.noise ? gpmpc::Noise::include : gpmpc::Noise::exclude);
+  return predict_at(model, args.at);
 }
 
 int run_moments(const MomentsArgs& args) {
@@ -302,18 +343,32 @@ int main(int argc, char** argv) {
 
   PredictArgs predict;
   CLI::App* predict_cmd = app.add_subcommand(
-      "predict", "Posterior mean and variance of every output at one input; prints JSON.");
-  predict_cmd->add_option("--model", predict.model, "Model file (gpmpc.gp/1)")
+      "predict",
+      "Posterior mean and variance of every output at one input (--at) or at every point of a "
+      "CSV file (--points); prints JSON.");
+  predict_cmd->add_option("--model", predict.model, "Model file (gpmpc.gp/1; - for stdin)")
       ->type_name("FILE")
       ->required();
-  predict_cmd->add_option("--at", predict.at, "Input x1,...,xD")->type_name("X")->required();
+  CLI::Option* at_opt =
+      predict_cmd->add_option("--at", predict.at, "Input x1,...,xD")->type_name("X");
+  CLI::Option* points_opt =
+      predict_cmd
+          ->add_option("--points", predict.points,
+                       "CSV file of inputs, one point of D values per line, optional header "
+                       "(- for stdin)")
+          ->type_name("FILE")
+          ->excludes(at_opt);
+  predict_cmd
+      ->add_flag("--noise", predict.noise,
+                 "With --points: add each output's noise variance to its variance")
+      ->needs(points_opt);
 
   MomentsArgs moments;
   CLI::App* moments_cmd =
       app.add_subcommand("moments",
                          "Mean, covariance and input-output covariance of g(w), w ~ N(mean, cov); "
                          "prints JSON.");
-  moments_cmd->add_option("--model", moments.model, "Model file (gpmpc.gp/1)")
+  moments_cmd->add_option("--model", moments.model, "Model file (gpmpc.gp/1; - for stdin)")
       ->type_name("FILE")
       ->required();
   moments_cmd->add_option("--mean", moments.mean, "Input mean m1,...,mD")
