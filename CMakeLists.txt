@@ -61,13 +61,26 @@ target_link_libraries(gpmpc PRIVATE $<BUILD_INTERFACE:gpmpc_warnings>)
 
 # ---------------------------------------------------------------------------------------------
 # The NMPC reference (22) with Ipopt: a compiled library so that users need no Ipopt headers.
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
-add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
-add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
-target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
-set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON
-  INSTALL_RPATH "$ORIGIN")
+# Optional: without Ipopt everything else (GPs, moments, LPV-MPC, QP solvers, the CLI) builds.
+find_package(PkgConfig)
+if(PkgConfig_FOUND)
+  pkg_check_modules(IPOPT QUIET IMPORTED_TARGET ipopt)
+endif()
+option(GPMPC_WITH_IPOPT
+  "Build the Ipopt NMPC reference (library gpmpc::ipopt, package component ipopt)" ${IPOPT_FOUND})
+if(GPMPC_WITH_IPOPT AND NOT IPOPT_FOUND)
+  message(FATAL_ERROR "GPMPC_WITH_IPOPT is ON but pkg-config finds no Ipopt (ipopt.pc; Debian: "
+    "coinor-libipopt-dev). Install it, or configure with -DGPMPC_WITH_IPOPT=OFF to build "
+    "gpmpc without the NMPC reference.")
+endif()
+message(STATUS "gpmpc: Ipopt NMPC reference (GPMPC_WITH_IPOPT): ${GPMPC_WITH_IPOPT}")
+if(GPMPC_WITH_IPOPT)
+  add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
+  add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
+  target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
+  set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON
+    INSTALL_RPATH "$ORIGIN")
+endif()
 
 # ---------------------------------------------------------------------------------------------
 # The command-line tool.
@@ -79,22 +92,43 @@ set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc
 target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11::CLI11 gpmpc_warnings)
 
 # ---------------------------------------------------------------------------------------------
-# Installation and the CMake package.
+# Installation, the CMake package (components: ipopt) and the pkg-config files.
 set(GPMPC_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gpmpc)
-install(TARGETS gpmpc gpmpc_ipopt EXPORT gpmpcTargets
+set(GPMPC_INSTALLED_LIBRARIES gpmpc)
+if(GPMPC_WITH_IPOPT)
+  list(APPEND GPMPC_INSTALLED_LIBRARIES gpmpc_ipopt)
+endif()
+install(TARGETS ${GPMPC_INSTALLED_LIBRARIES} EXPORT gpmpcTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS gpmpc_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# The NMPC headers declare what only libgpmpc_ipopt defines: installed with it, or not at all.
+set(GPMPC_IPOPT_HEADERS mpc/nmpc.hpp sim/nmpc_controller.hpp)
+if(GPMPC_WITH_IPOPT)
+  install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+else()
+  set(excluded "")
+  foreach(header IN LISTS GPMPC_IPOPT_HEADERS)
+    list(APPEND excluded PATTERN ${header} EXCLUDE)  # PATTERN matches the end of the path
+  endforeach()
+  install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} ${excluded})
+endif()
 install(FILES ${PROJECT_BINARY_DIR}/include/gpmpc/version.hpp
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/gpmpc)
 install(EXPORT gpmpcTargets NAMESPACE gpmpc:: DESTINATION ${GPMPC_CMAKE_DIR})
 configure_package_config_file(cmake/gpmpcConfig.cmake.in
   ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake INSTALL_DESTINATION ${GPMPC_CMAKE_DIR})
+# Until 1.0 a minor release may break the API: 0.1 users accept 0.1.x only.
+if(PROJECT_VERSION_MAJOR EQUAL 0)
+  set(GPMPC_VERSION_COMPATIBILITY SameMinorVersion)
+else()
+  set(GPMPC_VERSION_COMPATIBILITY SameMajorVersion)
+endif()
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
-  COMPATIBILITY SameMajorVersion)
+  COMPATIBILITY ${GPMPC_VERSION_COMPATIBILITY})
 install(FILES ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake ${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
   DESTINATION ${GPMPC_CMAKE_DIR})
+include(cmake/pkg-config.cmake)
 
 # ---------------------------------------------------------------------------------------------
 if(GPMPC_BUILD_TESTS)

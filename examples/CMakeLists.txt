@@ -12,6 +12,12 @@ if(NOT GPMPC_PLOT_PYTHON)
   find_program(GPMPC_PLOT_PYTHON NAMES python3)
 endif()
 add_subdirectory(common)
+# Van der Pol and QArm compare LPV-MPC with the Ipopt NMPC rows (NL-EM, NL-Taylor) of the
+# paper's tables: without Ipopt (GPMPC_WITH_IPOPT=OFF) they are not built.
+if(NOT GPMPC_WITH_IPOPT)
+  message(STATUS "gpmpc: examples vanderpol and qarm need Ipopt (GPMPC_WITH_IPOPT=OFF): skipped")
+  return()
+endif()
 add_subdirectory(vanderpol)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/qarm/CMakeLists.txt)  # lands with issue 6
   add_subdirectory(qarm)

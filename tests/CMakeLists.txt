@@ -26,10 +26,8 @@ gpmpc_add_test(propagation_test)
 target_link_libraries(propagation_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(problem_test)
 gpmpc_add_test(nlp_test)
-gpmpc_add_test(nmpc_test)
-target_link_libraries(nmpc_test PRIVATE gpmpc::ipopt)
 gpmpc_add_test(lpv_test)
-target_link_libraries(lpv_test PRIVATE gpmpc::ipopt gpmpc_allocation_counter)
+target_link_libraries(lpv_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(model_file_test)
 gpmpc_add_test(cli_test)
 target_link_libraries(model_file_test PRIVATE nlohmann_json::nlohmann_json)
@@ -51,25 +49,37 @@ add_library(gpmpc_header_check OBJECT ${header_sources})
 target_link_libraries(gpmpc_header_check PRIVATE gpmpc::gpmpc gpmpc_warnings)
 target_compile_options(gpmpc_header_check PRIVATE -Werror)
 
-# Install into a temporary prefix, then build and run a downstream project against it.
+# Install into a temporary prefix, then build and run downstream projects against it: one that
+# uses find_package (with COMPONENTS ipopt when built with Ipopt), one that asks for a component
+# that does not exist (must fail to configure, with a message), and one built with pkg-config.
 add_test(NAME downstream_find_package
   COMMAND ${CMAKE_COMMAND}
     -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/downstream
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/downstream -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
+    -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
     -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
-    -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+    -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWITH_IPOPT=${GPMPC_WITH_IPOPT}
+    -DVERSION=${PROJECT_VERSION}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
-set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 600)
+set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 900)
 gpmpc_add_test(qp_test)
 target_link_libraries(qp_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(sim_test)
-target_link_libraries(sim_test PRIVATE gpmpc::ipopt)
 gpmpc_add_test(qp_sparse_test)
 gpmpc_add_test(qp_file_test)
 # The whole real-time path (moments, propagation, warm QP solves, LPV steps) without allocation.
 gpmpc_add_test(realtime_allocation_test)
 target_link_libraries(realtime_allocation_test PRIVATE gpmpc_allocation_counter)
 
-# The bundled QP solvers against Ipopt on the same problems.
-gpmpc_add_test(qp_ipopt_test)
-target_link_libraries(qp_ipopt_test PRIVATE PkgConfig::IPOPT)
+# What needs Ipopt (GPMPC_WITH_IPOPT): the NMPC reference, LPV-MPC and the closed-loop runner
+# compared with it, and the bundled QP solvers against Ipopt on the same problems.
+if(GPMPC_WITH_IPOPT)
+  gpmpc_add_test(nmpc_test)
+  target_link_libraries(nmpc_test PRIVATE gpmpc::ipopt)
+  gpmpc_add_test(lpv_nmpc_test)
+  target_link_libraries(lpv_nmpc_test PRIVATE gpmpc::ipopt)
+  gpmpc_add_test(sim_nmpc_test)
+  target_link_libraries(sim_nmpc_test PRIVATE gpmpc::ipopt)
+  gpmpc_add_test(qp_ipopt_test)
+  target_link_libraries(qp_ipopt_test PRIVATE PkgConfig::IPOPT)
+endif()

@@ -1,5 +1,6 @@
-// Closed loop (sim/): RK4 zero-order-hold integration, the runner with LPV-MPC and NMPC,
-// metrics, CSV round trip, and rejection of non-finite controller outputs.
+// Closed loop (sim/): RK4 zero-order-hold integration, the runner with LPV-MPC, metrics, CSV
+// round trip, and rejection of non-finite controller outputs. The runner with the Ipopt NMPC
+// is in sim_nmpc_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,9 +14,9 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
 #include "gpmpc/sim/plant.hpp"
 #include "support/mpc_setups.hpp"
+#include "support/vanderpol_loop.hpp"
 
 namespace gpmpc {
 namespace {
@@ -338,23 +339,6 @@ TEST(ClosedLoop, NonFiniteControllerOutputIsNeverApplied) {
   EXPECT_TRUE(res.log.completed);
 }
 
-// Van der Pol plant in continuous time with a velocity friction the model does not know
-// (the model's GP is random, not trained on it): the Euler model (Ts = 0.05) plus GP is only
-// an approximation, and closing the loop has to compensate.
-struct VanDerPolLoop {
-  VanDerPolSetup setup{11, 10};
-  ZohPlant plant{2, 1,
-                 [](double, const VectorXd& x, const VectorXd& u, VectorXd& xdot) {
-                   xdot[0] = x[1];
-                   xdot[1] = (1.0 - x[0] * x[0]) * x[1] - x[0] + u[0] - 0.4 * std::tanh(3.0 * x[1]);
-                 },
-                 0.05, 5};
-  static void reference(Index k, Eigen::Ref<VectorXd> r) {
-    const double t = 0.05 * double(k);
-    r << 0.5 * std::sin(0.8 * t), 0.4 * std::cos(0.8 * t);
-  }
-};
-
 TEST(ClosedLoop, LpvEmOnVanDerPolWithGpTracksBetterThanZeroInput) {
   VanDerPolLoop v;
   LpvSettings settings;  // LPV-EM, εp = 1e-3, nloop = 10
@@ -390,22 +374,6 @@ TEST(ClosedLoop, LpvEmOnVanDerPolWithGpTracksBetterThanZeroInput) {
               lpv_run.metrics.tracking_error_max, lpv_run.metrics.iterations_mean,
               lpv_run.metrics.iterations_std, zero_run.metrics.tracking_error_max);
   EXPECT_LT(lpv_run.metrics.tracking_error_max, zero_run.metrics.tracking_error_max);
-}
-
-TEST(ClosedLoop, NmpcAdapterRunsNlEm) {
-  VanDerPolLoop v;
-  NmpcController nmpc(v.setup.problem);
-  const VectorXd x0 = (VectorXd(2) << 1.0, 0.0).finished();
-  ClosedLoopSettings s;
-  s.steps = 10;
-  s.horizon = v.setup.problem.horizon();
-  const ClosedLoopResult res =
-      run_closed_loop(v.plant, make_controller(nmpc), VanDerPolLoop::reference, x0, s);
-  EXPECT_EQ(res.metrics.rejected_inputs, 0);
-  EXPECT_EQ(res.metrics.controller_failures, 0);
-  EXPECT_GT(res.metrics.iterations_mean, 0.0);
-  EXPECT_GT(res.metrics.cycle_time_mean_s, 0.0);
-  EXPECT_EQ(res.metrics.qp_time_mean_s, 0.0);
 }
 
 }  // namespace

@@ -1,8 +1,26 @@
-# A minimal user project: what a downstream CMake project writes to use gpmpc.
+# A user project: what a downstream CMake project writes to use gpmpc. run_downstream.cmake
+# builds it against an installed gpmpc and runs every program through ctest.
 cmake_minimum_required(VERSION 3.25)
 project(gpmpc_downstream LANGUAGES CXX)
 
-find_package(gpmpc CONFIG REQUIRED)
+option(DOWNSTREAM_WITH_IPOPT "Also build the programs that need gpmpc's ipopt component" OFF)
 
-add_executable(downstream main.cpp)
-target_link_libraries(downstream PRIVATE gpmpc::gpmpc)
+if(DOWNSTREAM_WITH_IPOPT)
+  find_package(gpmpc CONFIG REQUIRED COMPONENTS ipopt)
+else()
+  find_package(gpmpc CONFIG REQUIRED)
+endif()
+
+enable_testing()
+# downstream_program(NAME SOURCE TARGETS...): a program of one source file linking TARGETS,
+# run as a test (it exits 0 when its checks pass).
+function(downstream_program name source)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE ${ARGN})
+  add_test(NAME ${name} COMMAND ${name})
+endfunction()
+
+downstream_program(downstream main.cpp gpmpc::gpmpc)
+if(DOWNSTREAM_WITH_IPOPT)
+  downstream_program(downstream_nmpc nmpc.cpp gpmpc::ipopt)
+endif()
