@@ -7,7 +7,7 @@ packages=(
   build-essential cmake pkg-config git
   libeigen3-dev          # linear algebra (the numerics are Eigen templates)
   libboost-dev           # Boost.Math (header-only): the normal quantile of the chance constraints
-  coinor-libipopt-dev    # NMPC reference solver (NL-Taylor, NL-EM)
+  coinor-libipopt-dev    # NMPC reference solver (NL-Taylor, NL-EM); optional: GPMPC_WITH_IPOPT
   libsuitesparse-dev     # sparse factorisations for the sparse QP solver
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev       # benchmarks
