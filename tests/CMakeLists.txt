@@ -49,9 +49,10 @@ add_library(gpmpc_header_check OBJECT ${header_sources})
 target_link_libraries(gpmpc_header_check PRIVATE gpmpc::gpmpc gpmpc_warnings)
 target_compile_options(gpmpc_header_check PRIVATE -Werror)
 
-# Install into a temporary prefix, then build and run downstream projects against it: one that
-# uses find_package (with COMPONENTS ipopt when built with Ipopt), one that asks for a component
-# that does not exist (must fail to configure, with a message), and one built with pkg-config.
+# Install into a temporary prefix, then, against it: a user project that uses find_package
+# (with COMPONENTS ipopt when built with Ipopt), requests that must fail to configure with a
+# message (a component that does not exist or was not built, incompatible versions), and a
+# program built with pkg-config only. See docs/install.md.
 add_test(NAME downstream_find_package
   COMMAND ${CMAKE_COMMAND}
     -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
