@@ -12,13 +12,13 @@ if(NOT GPMPC_PLOT_PYTHON)
   find_program(GPMPC_PLOT_PYTHON NAMES python3)
 endif()
 add_subdirectory(common)
-# Van der Pol and QArm compare LPV-MPC with the Ipopt NMPC rows (NL-EM, NL-Taylor) of the
-# paper's tables: without Ipopt (GPMPC_WITH_IPOPT=OFF) they are not built.
+add_subdirectory(overview)
+# Van der Pol, QArm and the pendulum compare LPV-MPC with the Ipopt NMPC rows (NL-EM,
+# NL-Taylor): without Ipopt (GPMPC_WITH_IPOPT=OFF) they are not built.
 if(NOT GPMPC_WITH_IPOPT)
-  message(STATUS "gpmpc: examples vanderpol and qarm need Ipopt (GPMPC_WITH_IPOPT=OFF): skipped")
+  message(STATUS "gpmpc: examples vanderpol, qarm and pendulum need Ipopt (GPMPC_WITH_IPOPT=OFF): skipped")
   return()
 endif()
 add_subdirectory(vanderpol)
 add_subdirectory(qarm)
 add_subdirectory(pendulum)
-add_subdirectory(overview)

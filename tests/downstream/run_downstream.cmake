@@ -1,6 +1,8 @@
 # Installs gpmpc into a fresh prefix, then, against that prefix only:
 #  1. configures, builds and runs (ctest) the user project project/ with find_package(gpmpc
 #     CONFIG REQUIRED), asking for COMPONENTS ipopt when gpmpc was built with Ipopt;
+#     With Ipopt, also the pendulum example (examples/pendulum/) as an outside project, built
+#     and run as a user who copied it would;
 #  2. checks that find_package accepts the same MAJOR.MINOR and refuses, with a message, what
 #     the installed gpmpc cannot give: a component that does not exist, ipopt when it was not
 #     built, an incompatible version;
@@ -53,6 +55,15 @@ run(${CMAKE_COMMAND} -S ${here}/project -B ${WORK_DIR}/build
     "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}" "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
 run(${CMAKE_COMMAND} -E chdir ${WORK_DIR}/build ${CMAKE_CTEST_COMMAND} --output-on-failure)
+
+if(WITH_IPOPT)
+  run(${CMAKE_COMMAND} -S ${SOURCE_DIR}/examples/pendulum -B ${WORK_DIR}/pendulum
+      -DCMAKE_PREFIX_PATH=${prefix} -DCMAKE_BUILD_TYPE=${BUILD_TYPE}
+      -DCMAKE_CXX_COMPILER=${CXX_COMPILER} "-DCMAKE_CXX_COMPILER_LAUNCHER=${CXX_LAUNCHER}"
+      "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}" "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
+  run(${CMAKE_COMMAND} --build ${WORK_DIR}/pendulum)
+  run(${CMAKE_COMMAND} -E chdir ${WORK_DIR}/pendulum ${CMAKE_CTEST_COMMAND} --output-on-failure)
+endif()
 
 # 2. Requests that must fail.
 expect_refusal("gpmpc has no component 'nmpc'" CONFIG REQUIRED COMPONENTS nmpc)
