@@ -232,18 +232,33 @@ TEST(Propagation, AcceptsASingularCovariance) {
             PropagationStatus::covariance_not_psd);
 }
 
-// GpSystem's moment fault hook (fault injection): moments corrupted at one stage are caught
-// there by the propagation's own checks; an idle hook changes nothing and allocates nothing.
+// Fault injection through GpSystem::set_moment_source: a decorator of the system's own
+// evaluator that corrupts the moments of one call. Moments corrupted at one stage are caught
+// there by the propagation's own checks; an idle decorator changes nothing and allocates
+// nothing.
 struct MomentCorruption {
   enum class Kind { none, indefinite, nan_mean, fail } kind = Kind::none;
   Index at_call = 0, calls = 0;
-  static bool hook(Moments& m, void* self) {
-    auto& c = *static_cast<MomentCorruption*>(self);
-    if (c.calls++ != c.at_call) return true;
+};
+
+class CorruptingMoments : public MomentSource {
+ public:
+  CorruptingMoments(const GpModel& gp, Noise noise, MomentCorruption& corruption)
+      : evaluator_(gp, noise), corruption_(corruption) {}
+  MomentStatus evaluate(MomentMethod method, const Eigen::Ref<const VectorXd>& mean,
+                        const Eigen::Ref<const MatrixXd>& cov, Moments& m) override {
+    const MomentStatus status = evaluator_.evaluate(method, mean, cov, m);
+    auto& c = corruption_;
+    if (status != MomentStatus::success || c.calls++ != c.at_call) return status;
+    using Kind = MomentCorruption::Kind;
     if (c.kind == Kind::indefinite) m.cov.diagonal().array() = -1e3;  // Σx+ gets −10 I
     if (c.kind == Kind::nan_mean) m.mean[0] = std::nan("");
-    return c.kind != Kind::fail;
+    return c.kind == Kind::fail ? MomentStatus::numerical_failure : status;
   }
+
+ private:
+  MomentEvaluator evaluator_;
+  MomentCorruption& corruption_;
 };
 
 TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
@@ -256,10 +271,12 @@ TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
   MatrixXd bd = MatrixXd::Zero(nx, 3);
   bd.block(4, 0, 3, 3) = 0.1 * MatrixXd::Identity(3, 3);
   GpSystem plain(linear_dynamics(a, b), gp, bd, MatrixXd::Identity(12, 12));
-  GpSystem hooked = plain;
+  GpSystem decorated = plain;
   MomentCorruption corruption;
-  hooked.set_moment_fault_hook(&MomentCorruption::hook, &corruption);
-  Propagator reference(plain, np), propagator(hooked, np);
+  decorated.set_moment_source([&corruption](const GpModel& model, Noise noise) {
+    return std::make_unique<CorruptingMoments>(model, noise, corruption);
+  });
+  Propagator reference(plain, np), propagator(decorated, np);
   Trajectory expected = reference.make_trajectory(), t = propagator.make_trajectory();
   const VectorXd x0 = VectorXd::Constant(nx, 0.1);
   const MatrixXd inputs = MatrixXd::Ones(nu, np);
@@ -289,6 +306,13 @@ TEST(Propagation, CatchesCorruptedGpMomentsAtTheirStage) {
     EXPECT_EQ(t.failed_stage, 4);
     EXPECT_EQ(t.moment_status, MomentStatus::numerical_failure);
   }
+  // Setup misuse: a source on a system without a GP, a factory that makes no source.
+  GpSystem nominal_only(linear_dynamics(a, b));
+  EXPECT_THROW(nominal_only.set_moment_source(decorated.moment_source()), std::invalid_argument);
+  GpSystem null_source = plain;
+  null_source.set_moment_source(
+      [](const GpModel&, Noise) { return std::unique_ptr<MomentSource>(); });
+  EXPECT_THROW(Propagator(null_source, np), std::invalid_argument);
 }
 
 TEST(NominalLinearization, AutomaticJacobianMatchesFiniteDifferences) {

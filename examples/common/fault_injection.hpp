@@ -14,12 +14,15 @@
 #include <cstdint>
 #include <iomanip>
 #include <limits>
+#include <memory>
 #include <ostream>
 #include <random>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "gpmpc/model/moment_source.hpp"
+#include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
@@ -299,21 +302,45 @@ inline bool must_fail(const Fault& f, Index j) {
   }
 }
 
-/// The GP faults, through GpSystem::set_moment_fault_hook(&MomentFault::hook, &fault) on the
-/// controller's system: while `active` is gp_failure the moments of every stage fail (as an
+/// The GP faults, through a MomentSource that decorates the system's own MomentEvaluator:
+/// installed with `system.set_moment_source(fault.source())` before the controllers are built
+/// on the system. While `active` is gp_failure the moments of every stage fail (as an
 /// evaluator's numerical_failure); while it is gp_not_psd they come back with Σz replaced by
 /// −(Σz + I), finite but with negative variances, so that the propagated Σx+ is indefinite.
+/// Otherwise (and whenever the evaluator itself fails) the evaluator's result is passed on
+/// unchanged.
 struct MomentFault {
   const Kind* active = nullptr;  ///< null: no GP fault
-  static bool hook(Moments& m, void* self) {
-    const Kind* k = static_cast<const MomentFault*>(self)->active;
-    if (!k) return true;
-    if (*k == Kind::gp_not_psd) {
-      m.cov = -m.cov;
-      m.cov.diagonal().array() -= 1.0;
-    }
-    return *k != Kind::gp_failure;
+
+  /// The factory to install on the controllers' system: every propagator built on it gets a
+  /// decorator of its own that reads `active` (this MomentFault must outlive them).
+  MomentSourceFactory source() {
+    return [this](const GpModel& gp, Noise noise) -> std::unique_ptr<MomentSource> {
+      return std::make_unique<Decorator>(gp, noise, *this);
+    };
   }
+
+ private:
+  class Decorator : public MomentSource {
+   public:
+    Decorator(const GpModel& gp, Noise noise, const MomentFault& fault)
+        : evaluator_(gp, noise), fault_(fault) {}
+    MomentStatus evaluate(MomentMethod method, const Eigen::Ref<const VectorXd>& mean,
+                          const Eigen::Ref<const MatrixXd>& cov, Moments& out) override {
+      const MomentStatus status = evaluator_.evaluate(method, mean, cov, out);
+      if (status != MomentStatus::success || !fault_.active) return status;
+      if (*fault_.active == Kind::gp_failure) return MomentStatus::numerical_failure;
+      if (*fault_.active == Kind::gp_not_psd) {
+        out.cov = -out.cov;
+        out.cov.diagonal().array() -= 1.0;
+      }
+      return status;
+    }
+
+   private:
+    MomentEvaluator evaluator_;
+    const MomentFault& fault_;
+  };
 };
 
 /// Switches `moment_fault` on for a GP fault (gp_failure, gp_not_psd), off otherwise.
@@ -321,13 +348,13 @@ struct MomentFault {
 inline void switch_moment_fault(MomentFault* moment_fault, const Fault* f) {
   const bool gp_fault = f && (f->kind == Kind::gp_failure || f->kind == Kind::gp_not_psd);
   if (gp_fault && !moment_fault)
-    throw std::logic_error("a GP fault is scheduled without a MomentFault hook");
+    throw std::logic_error("a GP fault is scheduled without a MomentFault");
   if (moment_fault) moment_fault->active = gp_fault ? &f->kind : nullptr;
 }
 
 /// LPV-MPC under the LPV faults: qp_iteration_limit runs the step on `qp_limited` (the same
 /// problem with a small LpvSettings::qp.max_iterations), gp_failure and gp_not_psd switch
-/// `moment_fault` (installed on the problem's system), the state faults corrupt the
+/// `moment_fault` (its source installed on the problem's system), the state faults corrupt the
 /// measurement, reference_jump replaces the window by `jump`, infeasible_bound halves the
 /// input box [−b, b] of `problem` at every step and makes it empty (u ≤ −b/2 and u ≥ b/2 per
 /// entry) at its last step. When the loop switches controllers the last plan, shifted, is
@@ -402,7 +429,7 @@ struct LpvFaultController {
 
 /// NMPC (Ipopt) under the NMPC faults: ipopt_failure runs the step on `stopped` (the same
 /// problem, NmpcSettings::max_iterations = 1), gp_failure and gp_not_psd switch
-/// `moment_fault` (installed on the problem's system), the state faults corrupt the
+/// `moment_fault` (its source installed on the problem's system), the state faults corrupt the
 /// measurement. On a switch the last plan, shifted, is handed over (set_initial_plan).
 class NmpcFaultController {
  public:

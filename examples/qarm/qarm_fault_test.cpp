@@ -59,8 +59,8 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   // every step falls back; at pu = 0.5 LPV-EM runs without fallback.
   s.input_probability = 0.5;
   GpSystem system = make_system(gp);
-  fault::MomentFault moment_fault;  // gp_failure, gp_not_psd
-  system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  fault::MomentFault moment_fault;                  // gp_failure, gp_not_psd
+  system.set_moment_source(moment_fault.source());  // before the controllers are built
   MpcProblem problem = make_problem(system, s);
   const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
                  upper = VectorXd::Constant(kJoints, s.input_bound);

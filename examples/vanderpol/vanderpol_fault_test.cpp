@@ -89,7 +89,7 @@ void expect_survives(const VdpSetup& s, Index steps, const std::vector<Fault>& f
 
 // The model the earlier gp_failure fault was made of (signal std 2e154: σg² overflows) was
 // accepted by the GpOutput constructor, its factorisation not finite; it is refused now, with
-// a message that names the problem. (gp_failure goes through GpSystem's moment fault hook.)
+// a message that names the problem. (gp_failure goes through fault::MomentFault's moment source.)
 TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
   const VdpSetup s;
   try {
@@ -155,11 +155,11 @@ TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
 // LPV-EM (the example's first controller) in a loop of `steps` under `kinds` placed at seeded
 // random steps: one controller per configuration, the step's plan handed over when the loop
 // switches (set_plan of the shifted plan, what a single controller would start from); the GP
-// moment faults through the hook on the example's own system.
+// moment faults through fault::MomentFault's source on the example's own system.
 void expect_lpv_em_survives(Index steps, std::vector<Kind> kinds, const std::string& title) {
   VdpSetup s;
   fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  s.system.set_moment_source(moment_fault.source());  // before the controllers are built
   const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
@@ -218,20 +218,20 @@ TEST(VanDerPolFaults, LpvEmSurvivesAHugeFiniteState) {
 }
 
 // NL-EM (Ipopt, the example's second controller) in a loop of `steps` under `kinds`: Ipopt
-// stopped after one iteration, NaN/Inf states, GP moment faults (the system's hook).
+// stopped after one iteration, NaN/Inf states, GP moment faults (fault::MomentFault's source on the
+// system).
 void expect_nl_em_survives(VdpSetup& s, Index steps, std::vector<Kind> kinds,
                            const std::string& title) {
   const NmpcSettings nl = nmpc_settings(s.settings, "NL-EM");
   NmpcSettings one = nl;
   one.max_iterations = 1;
-  NmpcController main(s.problem, nl), stopped(s.problem, one);
   fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  s.system.set_moment_source(moment_fault.source());  // before the controllers are built
+  NmpcController main(s.problem, nl), stopped(s.problem, one);
 
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 10, steps, kinds, 2, kGap);
   fault::NmpcFaultController faulty(main, stopped, faults, &moment_fault);
   expect_survives(s, steps, faults, std::ref(faulty), title);
-  s.system.set_moment_fault_hook(nullptr);
 }
 
 // Ipopt steps are slow: shorter loops with few faults.

@@ -20,6 +20,7 @@
 
 // model/: nominal dynamics, the GP-augmented system, mean–variance propagation (12).
 #include "gpmpc/model/gp_system.hpp"
+#include "gpmpc/model/moment_source.hpp"
 #include "gpmpc/model/nominal_dynamics.hpp"
 #include "gpmpc/model/propagation.hpp"
 

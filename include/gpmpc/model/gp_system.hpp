@@ -11,6 +11,7 @@
 
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/model/moment_source.hpp"
 #include "gpmpc/model/nominal_dynamics.hpp"
 
 namespace gpmpc {
@@ -84,25 +85,21 @@ class GpSystem {
     return *this;
   }
 
-  /// Fault injection, for testing what the propagation and the controllers do when the GP
-  /// misbehaves (docs/reliability.md); not for production use. `hook(moments, context)` is
-  /// called on the GP moments of every stage that a double-precision propagation evaluated
-  /// successfully, before they are used. It may overwrite them (e.g. make Σz indefinite):
-  /// what the evaluator guarantees (finite, symmetric PSD Σz) then no longer holds, and what
-  /// comes back is the propagation's own check. Or it may fail them (return false): the stage
-  /// then fails as if the evaluator had (moments_failed, numerical_failure). A plain function
-  /// pointer with a context, so the propagation stays allocation-free; null (the default)
-  /// switches it off. The AD propagations (NMPC derivatives) do not call it.
-  using MomentFaultHook = bool (*)(Moments& moments, void* context);
-  GpSystem& set_moment_fault_hook(MomentFaultHook hook, void* context = nullptr) {
-    moment_fault_hook_ = hook;
-    moment_fault_context_ = context;
+  /// The source of the learned term's moments in the double-precision propagations of this
+  /// system (every Propagator built on it afterwards: LPV-MPC, the NMPC's values), in place
+  /// of a MomentEvaluator of gp(); see MomentSource. An empty factory (the default) restores
+  /// the system's own evaluator. The AD propagations (the NMPC's derivatives) always
+  /// differentiate the MomentEvaluator of gp(), so a source that changes the moments leaves
+  /// those derivatives to the unchanged model.
+  /// \throws std::invalid_argument if the system has no GP.
+  GpSystem& set_moment_source(MomentSourceFactory factory) {
+    if (factory && !has_gp())
+      throw std::invalid_argument("GpSystem: a moment source needs a GP (the system has none)");
+    moment_source_ = std::move(factory);
     return *this;
   }
-  /// Runs the fault hook on `moments`, if one is set; false: the hook failed them.
-  bool inject_moment_fault(Moments& moments) const {
-    return !moment_fault_hook_ || moment_fault_hook_(moments, moment_fault_context_);
-  }
+  /// The factory of set_moment_source(); empty: the system's own MomentEvaluator.
+  const MomentSourceFactory& moment_source() const { return moment_source_; }
 
   const NominalDynamics& nominal() const { return nominal_; }
   bool has_gp() const { return static_cast<bool>(gp_); }
@@ -139,8 +136,7 @@ class GpSystem {
   std::shared_ptr<const GpModel> gp_;
   MatrixXd gp_output_matrix_, gp_input_selection_, output_matrix_, feedback_gain_, process_noise_;
   Noise gp_noise_ = Noise::exclude;
-  MomentFaultHook moment_fault_hook_ = nullptr;
-  void* moment_fault_context_ = nullptr;
+  MomentSourceFactory moment_source_;
 };
 
 }  // namespace gpmpc

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <memory>
 #include <optional>
 #include <type_traits>
 #include <vector>
@@ -69,6 +70,8 @@ using Trajectory = TrajectoryTpl<double>;
 /// w̃ = S·w by the chosen method: mean-equivalent, Taylor (13) or exact (14).
 /// Cov(w, z) = Σw Sᵀ G with G the moments' cross gain, so no singular Σw̃ is ever inverted.
 ///
+/// The moments come from a MomentEvaluator of the system's GP, or, for Scalar = double, from
+/// the MomentSource the system's factory makes at construction (GpSystem::set_moment_source).
 /// For Scalar = double, setup sizes everything and propagate()/step() do not allocate.
 /// Scalar = AutoDiff differentiates a stage (the NMPC reference); it casts the GP once.
 template <typename Scalar>
@@ -87,7 +90,13 @@ class PropagatorTpl {
     const Index nx = system.state_dim(), nu = system.input_dim(), nw = nx + nu;
     if (system.has_gp()) {
       if constexpr (std::is_same_v<Scalar, double>) {
-        evaluator_.emplace(system.gp(), system.gp_noise());
+        if (system.moment_source()) {
+          source_ = system.moment_source()(system.gp(), system.gp_noise());
+          if (!source_)
+            throw std::invalid_argument("Propagator: the system's moment source factory gave null");
+        } else {
+          evaluator_.emplace(system.gp(), system.gp_noise());
+        }
       } else {
         gp_cast_.emplace(system.gp().template cast<Scalar>());
         evaluator_.emplace(*gp_cast_, system.gp_noise());
@@ -203,28 +212,15 @@ class PropagatorTpl {
     multiply(tmp_x_w_, af, cov_w_);
     multiply(cov_next, tmp_x_w_, af.transpose());
 
+    // The system's own evaluator (the default) is tested first: its path has the one test it
+    // would have without moment sources; a source's path (double only) one more.
     if (evaluator_) {
-      multiply(gp_mean_, selection_, w_mean_);
-      multiply(cov_ws_t_, cov_w_, selection_.transpose());  // Σw Sᵀ (nw × D)
-      multiply(gp_cov_, selection_, cov_ws_t_);
-      symmetrize(gp_cov_);
-      MomentsTpl<Scalar>& m = stage.gp;
-      const MomentStatus ms = evaluator_->evaluate(method, gp_mean_, gp_cov_, m);
-      if (moment_status) *moment_status = ms;
-      if (ms != MomentStatus::success) return PropagationStatus::moments_failed;
-      if constexpr (std::is_same_v<Scalar, double>) {
-        if (!system_->inject_moment_fault(m)) {
-          if (moment_status) *moment_status = MomentStatus::numerical_failure;
-          return PropagationStatus::moments_failed;
-        }
-      }
-      multiply_add(mean_next, bd_, m.mean);
-      multiply(cov_wz_, cov_ws_t_, m.cross_gain);  // Cov(w, z) = Σw Sᵀ G
-      multiply(af_cov_wz_, af, cov_wz_);
-      multiply(bd_t_, m.cov, bd_.transpose());
-      multiply_add(cov_next, af_cov_wz_, bd_.transpose());
-      multiply_add(cov_next, bd_, af_cov_wz_.transpose());
-      multiply_add(cov_next, bd_, bd_t_);
+      if (!add_gp_term(*evaluator_, method, af, stage.gp, mean_next, cov_next, moment_status))
+        return PropagationStatus::moments_failed;
+    } else if constexpr (std::is_same_v<Scalar, double>) {
+      if (source_ &&
+          !add_gp_term(*source_, method, af, stage.gp, mean_next, cov_next, moment_status))
+        return PropagationStatus::moments_failed;
     }
     cov_next += process_noise_;
     symmetrize(cov_next);
@@ -234,6 +230,28 @@ class PropagatorTpl {
   }
 
  private:
+  // The GP's part of (12) at w̃ = S·w, Σw̃ = S Σw Sᵀ: the moments from `source` into `m`, then
+  // μx+ += Bd μz and Σx+ += Af Σwz Bdᵀ + Bd Σwzᵀ Afᵀ + Bd Σz Bdᵀ. False if the moments failed.
+  template <typename Source>
+  bool add_gp_term(Source& source, MomentMethod method, const Matrix& af, MomentsTpl<Scalar>& m,
+                   Vector& mean_next, Matrix& cov_next, MomentStatus* moment_status) {
+    multiply(gp_mean_, selection_, w_mean_);
+    multiply(cov_ws_t_, cov_w_, selection_.transpose());  // Σw Sᵀ (nw × D)
+    multiply(gp_cov_, selection_, cov_ws_t_);
+    symmetrize(gp_cov_);
+    const MomentStatus ms = source.evaluate(method, gp_mean_, gp_cov_, m);
+    if (moment_status) *moment_status = ms;
+    if (ms != MomentStatus::success) return false;
+    multiply_add(mean_next, bd_, m.mean);
+    multiply(cov_wz_, cov_ws_t_, m.cross_gain);  // Cov(w, z) = Σw Sᵀ G
+    multiply(af_cov_wz_, af, cov_wz_);
+    multiply(bd_t_, m.cov, bd_.transpose());
+    multiply_add(cov_next, af_cov_wz_, bd_.transpose());
+    multiply_add(cov_next, bd_, af_cov_wz_.transpose());
+    multiply_add(cov_next, bd_, bd_t_);
+    return true;
+  }
+
   template <typename Derived>
   static bool all_finite(const Eigen::MatrixBase<Derived>& m) {
     for (Index j = 0; j < m.cols(); ++j)
@@ -294,7 +312,8 @@ class PropagatorTpl {
   Index horizon_;
   NominalLinearizationTpl<Scalar> linearization_;
   std::optional<GpModelTpl<Scalar>> gp_cast_;            // the GP in Scalar (AD only)
-  std::optional<MomentEvaluatorTpl<Scalar>> evaluator_;  // empty without a GP
+  std::optional<MomentEvaluatorTpl<Scalar>> evaluator_;  // empty without a GP or with a source
+  std::unique_ptr<MomentSource> source_;  // the system's moment source (double only), if any
   Matrix selection_, bd_, transform_, process_noise_;
   Vector w_mean_, gp_mean_, x_, u_;
   Matrix cov_w_, tmp_w_x_, tmp_x_w_, gp_cov_, cov_ws_t_, cov_wz_, af_cov_wz_, bd_t_;
