@@ -4,11 +4,17 @@
 // limit, no allocation.
 
 // Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
+// clang-format off
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
+// clang-format on
+
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
+#include <memory>
 #include <new>
 #include <random>
 #include <sstream>
@@ -18,7 +24,6 @@
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -334,8 +339,9 @@ TEST(SparseSolver, IterationLimitIsReported) {
 
 TEST(SparseSolver, RejectsBadProblemsAndStructureChanges) {
   StageQp p = StageQp::sized(2, 1, 3);
-  p.stages[1].R(0, 0) = -1.0;  // condensed Hessian indefinite
-  EXPECT_THROW(sparse::Solver{p}, std::invalid_argument);
+  p.stages[1].R(0, 0) = -1.0;  // condensed Hessian indefinite: a status of the solve
+  sparse::Solver indefinite(p);
+  EXPECT_EQ(indefinite.solve(), Status::not_convex);
   p = StageQp::sized(2, 1, 3);
   p.stages[1].B.resize(2, 2);
   p.stages[1].B.setZero();
@@ -345,15 +351,82 @@ TEST(SparseSolver, RejectsBadProblemsAndStructureChanges) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("stage 1"), std::string::npos) << e.what();
   }
+  // After setup, data that do not fit are a status of the solve (invalid_data); the solver
+  // keeps its data and takes the next valid update.
   p = StageQp::sized(2, 1, 3);
   sparse::Solver solver(p);
+  ASSERT_EQ(solver.solve(), Status::optimal);
   p.stages[2].x_upper[0] = 1.0;  // a new finite state bound: no row for it
-  EXPECT_THROW(solver.update(p, Change::vectors), std::invalid_argument);
+  solver.update(p, Change::vectors);
+  EXPECT_EQ(solver.solve(), Status::invalid_data);
+  solver.update(p, Change::all);
+  EXPECT_EQ(solver.solve(), Status::invalid_data);
   p = StageQp::sized(2, 1, 3);
   p.stages[0].q[0] = std::nan("");
-  EXPECT_THROW(solver.update(p, Change::vectors), std::invalid_argument);
+  solver.update(p, Change::vectors);
+  EXPECT_EQ(solver.solve(), Status::invalid_data);
+  p.stages[0].q[0] = 0.0;
+  p.stages[1].A(0, 1) = std::numeric_limits<double>::infinity();
+  solver.update(p, Change::all);
+  EXPECT_EQ(solver.solve(), Status::invalid_data);
+  EXPECT_EQ(solver.solve(ActiveSet{}), Status::invalid_data);  // warm start of wrong sizes
+  solver.update(StageQp::sized(2, 1, 3), Change::all);
+  EXPECT_EQ(solver.solve(), Status::optimal);
   sparse::Solver unset;
   EXPECT_EQ(unset.solve(), Status::not_set_up);
+}
+
+// A QP whose condensed Hessian is indefinite (a stage's R = −1000·I) is not_convex from both
+// solvers behind StageQpSolver, via setup() + solve() and via update(Change::all) + solve();
+// update(Change::vectors) keeps it so; the next definite update(Change::all) solves exactly as
+// a fresh setup does. No allocation on that path.
+TEST(StageQpSolvers, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
+  std::mt19937_64 rng(143);
+  const StageQp good = test::random_stage_qp(rng, 4, 2, 15);
+  StageQp bad = good;
+  bad.stages[7].R = -1e3 * MatrixXd::Identity(2, 2);
+  {  // the independent check: the condensed H has a negative diagonal entry
+    Condenser condenser;
+    dense::Qp d;
+    condenser.setup(bad, d);
+    ASSERT_LT(d.H.diagonal().minCoeff(), 0.0);
+  }
+  auto make = [](bool sparse) -> std::unique_ptr<StageQpSolver> {
+    if (sparse) return std::make_unique<RiccatiSolver>();
+    return std::make_unique<CondensingSolver>();
+  };
+  for (bool sparse : {true, false}) {
+    SCOPED_TRACE(sparse ? "RiccatiSolver" : "CondensingSolver");
+    auto from_setup = make(sparse), fresh = make(sparse), solver = make(sparse);
+    from_setup->setup(bad);
+    EXPECT_EQ(from_setup->solve(), Status::not_convex);
+    EXPECT_EQ(from_setup->solution().status, Status::not_convex);
+    EXPECT_EQ(from_setup->solution().iterations, 0);
+    fresh->setup(good);
+    solver->setup(good);
+    ASSERT_EQ(fresh->solve(), Status::optimal);
+    ASSERT_EQ(solver->solve(), Status::optimal);
+    Status via_update = Status::optimal, vectors_after = Status::optimal,
+           warm_after = Status::optimal, recovered = Status::not_set_up;
+    long n = 0;
+    {
+      NoAllocationScope guard;
+      solver->update(bad, Change::all);
+      via_update = solver->solve();
+      solver->update(bad, Change::vectors);
+      vectors_after = solver->solve();
+      warm_after = solver->solve(fresh->solution().active);
+      solver->update(good, Change::all);
+      recovered = solver->solve();
+      n = guard.count();
+    }
+    EXPECT_EQ(n, 0);
+    EXPECT_EQ(via_update, Status::not_convex);
+    EXPECT_EQ(vectors_after, Status::not_convex);
+    EXPECT_EQ(warm_after, Status::not_convex);
+    EXPECT_EQ(recovered, Status::optimal);
+    EXPECT_EQ(solver->solution().u, fresh->solution().u);
+  }
 }
 
 TEST(SparseSolver, QarmWarmStartedLoopDoesNotAllocateAndMatchesDense) {

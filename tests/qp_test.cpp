@@ -2,6 +2,10 @@
 // QP files. Optimality is checked through the KKT conditions, independently of the solver.
 
 // Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
+// clang-format off
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
+// clang-format on
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
@@ -18,7 +22,6 @@
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -235,8 +238,10 @@ TEST(DenseSolver, IterationLimitIsReported) {
 
 TEST(DenseSolver, RejectsBadProblems) {
   dense::Qp qp = dense::Qp::sized(2, 1);
-  qp.H(0, 0) = -1.0;
-  EXPECT_THROW(dense::Solver{qp}, std::invalid_argument);
+  qp.H(0, 0) = -1.0;  // indefinite: a status of the solve, not a setup error
+  dense::Solver indefinite(qp);
+  EXPECT_EQ(indefinite.solve(), Status::not_convex);
+  EXPECT_EQ(indefinite.result().status, Status::not_convex);
   qp = dense::Qp::sized(2, 1);
   qp.f[1] = std::nan("");
   try {
@@ -250,6 +255,89 @@ TEST(DenseSolver, RejectsBadProblems) {
   EXPECT_THROW(dense::Solver{qp}, std::invalid_argument);
   dense::Solver unset;
   EXPECT_EQ(unset.solve(), Status::not_set_up);
+}
+
+// H with its smallest eigenvalue replaced by `lowest` (eigenvectors kept).
+MatrixXd with_lowest_eigenvalue(const MatrixXd& h, double lowest) {
+  Eigen::SelfAdjointEigenSolver<MatrixXd> eig(h);
+  VectorXd lambda = eig.eigenvalues();
+  lambda[0] = lowest;
+  MatrixXd out = eig.eigenvectors() * lambda.asDiagonal() * eig.eigenvectors().transpose();
+  return 0.5 * (out + out.transpose());
+}
+
+// A Hessian that is not positive definite is a status (not_convex) of the solve, whether it
+// came with setup() or with update_matrices(); update_vectors() keeps it; the next positive
+// definite update_matrices() solves as a fresh setup would. No allocation on that path.
+TEST(DenseSolver, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
+  std::mt19937_64 rng(77);
+  const test::KnownQp k = random_known_qp(rng, 12, 8);
+  for (double lowest : {-0.5, -1e-3}) {  // clearly and slightly indefinite
+    dense::Qp bad = k.qp;
+    bad.H = with_lowest_eigenvalue(k.qp.H, lowest);
+    ASSERT_LT(Eigen::SelfAdjointEigenSolver<MatrixXd>(bad.H).eigenvalues()[0], 0.0);
+    dense::Solver from_setup(bad);
+    EXPECT_EQ(from_setup.solve(), Status::not_convex) << "lowest eigenvalue " << lowest;
+    EXPECT_EQ(from_setup.result().iterations, 0);
+
+    dense::Solver fresh(k.qp), solver(k.qp);
+    ASSERT_EQ(fresh.solve(), Status::optimal);
+    ASSERT_EQ(solver.solve(), Status::optimal);
+    Status via_update = Status::optimal, vectors_after = Status::optimal,
+           warm_after = Status::optimal, recovered = Status::not_set_up;
+    const long n = test::allocations_during([&] {
+      solver.update_matrices(bad);
+      via_update = solver.solve();
+      solver.update_vectors(bad);
+      vectors_after = solver.solve();
+      warm_after = solver.solve(fresh.result().active);
+      solver.update_matrices(k.qp);
+      recovered = solver.solve();
+    });
+    EXPECT_EQ(n, 0);
+    EXPECT_EQ(via_update, Status::not_convex);
+    EXPECT_EQ(vectors_after, Status::not_convex);
+    EXPECT_EQ(warm_after, Status::not_convex);
+    EXPECT_EQ(recovered, Status::optimal);
+    EXPECT_EQ(solver.result().x, fresh.result().x);
+    EXPECT_LE(inf_norm(solver.result().x - k.x), 1e-7 * (1.0 + inf_norm(k.x)));
+  }
+}
+
+// After setup, data that do not fit (sizes, NaN, an asymmetric H) and a warm start of the
+// wrong sizes are a status (invalid_data) of the solve, not an exception; the solver keeps
+// its data and takes the next valid update. No allocation on that path.
+TEST(DenseSolver, InvalidUpdatesAreAStatusAndLeaveTheSolverUsable) {
+  std::mt19937_64 rng(78);
+  const test::KnownQp k = random_known_qp(rng, 10, 6);
+  dense::Solver solver(k.qp);
+  ASSERT_EQ(solver.solve(), Status::optimal);
+  const VectorXd x = solver.result().x;
+  dense::Qp nan_f = k.qp, asymmetric = k.qp, wrong_size = dense::Qp::sized(9, 6);
+  nan_f.f[3] = std::nan("");
+  asymmetric.H(0, 1) += 1.0;
+  const ActiveSet wrong_warm{std::vector<Side>(3, Side::inactive), {}};
+  std::vector<Status> statuses;
+  statuses.reserve(8);
+  const long n = test::allocations_during([&] {
+    solver.update_vectors(nan_f);
+    statuses.push_back(solver.solve());
+    solver.update_matrices(nan_f);
+    statuses.push_back(solver.solve());
+    solver.update_matrices(asymmetric);
+    statuses.push_back(solver.solve());
+    solver.update_vectors(wrong_size);
+    statuses.push_back(solver.solve());
+    solver.update_vectors(k.qp);
+    statuses.push_back(solver.solve(wrong_warm));
+    statuses.push_back(solver.solve());
+  });
+  EXPECT_EQ(n, 0);
+  const std::vector<Status> expected{Status::invalid_data, Status::invalid_data,
+                                     Status::invalid_data, Status::invalid_data,
+                                     Status::invalid_data, Status::optimal};
+  EXPECT_EQ(statuses, expected);
+  EXPECT_EQ(solver.result().x, x);
 }
 
 TEST(DenseSolver, SolveDoesNotAllocate) {
@@ -430,7 +518,8 @@ TEST(Condensing, VectorUpdateEqualsFullCondensing) {
   }
   // A state bound that appears after setup has no row: refused.
   p.stages[5].x_upper[2] = 1.0;
-  EXPECT_THROW(condenser.update_vectors(p, d), std::invalid_argument);
+  EXPECT_FALSE(condenser.update_vectors(p, d));
+  EXPECT_FALSE(condenser.update_matrices(p, d));
 }
 
 TEST(Condensing, RandomStageQpsSolveToKkt) {

@@ -101,10 +101,10 @@ TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
   EXPECT_NO_THROW((void)fault::scaled_model(*s.gp, 1e150));
 }
 
-// Found by fault injection (fixed in LpvMpc::step): a valid GP whose outputs are of order
-// 1e150 (signal std 1e150, finite factorisation, moments succeed) made step() throw out of the
-// sparse QP's update ("R + BᵀPB is not positive definite"). It must return a status with a
-// finite, in-box fallback input instead.
+// Found by fault injection: a valid GP whose outputs are of order 1e150 (signal std 1e150,
+// finite factorisation, moments succeed) makes the QP's condensed Hessian indefinite (a
+// Riccati pivot R + BᵀPB is not positive definite). step() must return a status (qp_failed,
+// the QP's not_convex) with a finite, in-box fallback input, not throw.
 TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   const VdpSetup s;
   const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
@@ -115,13 +115,16 @@ TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
   LpvStatus status = LpvStatus::converged;
+  qp::Status qp_status = qp::Status::optimal;
   VectorXd input;
   EXPECT_NO_THROW({
     const LpvResult& r = lpv.step(reference_at(0.0), window);
     status = r.status;
+    qp_status = r.qp_status;
     input = r.input;
   });
   EXPECT_EQ(status, LpvStatus::qp_failed);
+  EXPECT_EQ(qp_status, qp::Status::not_convex) << qp::to_string(qp_status);
   ASSERT_EQ(input.size(), 1);
   EXPECT_TRUE(input.allFinite());
 }

@@ -311,23 +311,14 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       r.qp_time_s += seconds_since(t);
       break;
     }
-    // The solvers reject a QP whose Hessian is not positive definite (a Riccati pivot
-    // R + BᵀPB, or the condensed H, lost definiteness: model values far outside their scale).
-    // That is a failed step, not a programming error: report it, and set the solver up afresh
-    // at the next QP (its factorisation was left half updated).
-    try {
-      if (!qp_ready_) {
-        solver_->setup(qp_, settings_.qp);
-        qp_ready_ = true;
-      } else {
-        solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
-      }
-    } catch (const std::invalid_argument&) {
-      qp_ready_ = false;
-      r.status = LpvStatus::qp_failed;
-      r.qp_time_s += seconds_since(t);
-      ++r.iterations;
-      break;
+    // A QP the solver cannot take (its Hessian not positive definite: model values far
+    // outside their scale) comes back as the solve's status (not_convex, invalid_data): a
+    // failed step, reported as qp_failed below; the next update replaces its data.
+    if (!qp_ready_) {
+      solver_->setup(qp_, settings_.qp);
+      qp_ready_ = true;
+    } else {
+      solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
     }
     const qp::Status qs = warm ? solver_->solve(solver_->solution().active) : solver_->solve();
     r.qp_status = qs;

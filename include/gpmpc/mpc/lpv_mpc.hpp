@@ -63,8 +63,8 @@ inline const char* to_string(LpvStatus s) {
 /// One control step's outcome. `input` is always finite and inside the input box.
 struct LpvResult {
   LpvStatus status = LpvStatus::invalid_input;
-  /// Of the last QP solved; not_set_up if the solver rejected the QP before solving it
-  /// (status qp_failed: its Hessian was not positive definite).
+  /// Of the last QP solved (not_convex: its Hessian was not positive definite); not_set_up
+  /// if no QP was solved in this step.
   qp::Status qp_status = qp::Status::not_set_up;
   VectorXd input;                             ///< u(k) = μu(0).
   MatrixXd plan;                              ///< μu(0..Np−1), nu × Np.

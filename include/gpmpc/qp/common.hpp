@@ -1,8 +1,9 @@
 /// \file
-/// Types shared by every QP solver of gpmpc (dense now, sparse later): the exit status, the
+/// Types shared by every QP solver of gpmpc (dense and sparse): the exit status, the
 /// side at which a constraint is active, the active set used for warm starts, and the settings.
-/// A solver implements the same small interface: set up with a problem (allocates, validates),
-/// `solve()` or `solve(warm_start)` returning a Status without allocating, `result()`.
+/// A solver implements the same small interface: set up with a problem (allocates, validates,
+/// throws on malformed data), update and `solve()` or `solve(warm_start)` returning a Status
+/// without allocating or throwing, `result()`.
 #pragma once
 
 #include <cstdint>
@@ -19,6 +20,15 @@ enum class Status {
   infeasible,      ///< The constraints admit no point (dual unbounded ray, or lower > upper).
   max_iterations,  ///< Iteration limit reached; the result holds the last (dual-feasible) iterate.
   not_set_up,      ///< solve() called before setup().
+  /// The Hessian is not positive definite (dense: H; sparse: a Riccati pivot R + BᵀPB, i.e.
+  /// the condensed Hessian), within Settings::definite_tolerance. Not solved; the solver stays
+  /// set up and takes the next update.
+  not_convex,
+  /// The data of the last update (or the warm-start active set of this solve) do not fit the
+  /// structure of setup() (sizes, stage rows, finite state bounds) or hold a NaN (or an
+  /// infinite entry outside the bounds). Not solved; the solver keeps the data it had and
+  /// takes the next update.
+  invalid_data,
 };
 
 /// Human-readable name of a status, for logs and test messages.
@@ -32,6 +42,10 @@ inline const char* to_string(Status s) {
       return "max_iterations";
     case Status::not_set_up:
       return "not_set_up";
+    case Status::not_convex:
+      return "not_convex";
+    case Status::invalid_data:
+      return "invalid_data";
   }
   return "unknown";
 }
@@ -71,6 +85,24 @@ struct Settings {
   /// Adding constraint k is singular (k linearly dependent on the active rows) if its pivot
   /// in the LDLᵀ factor of the active Gram matrix is below singular_tolerance · G_kk.
   double singular_tolerance = 1e-10;
+  /// The Hessian (dense: H; sparse: every Riccati pivot R + BᵀPB) counts as positive definite
+  /// if its Cholesky factor exists and its smallest pivot exceeds definite_tolerance ·
+  /// sqrt(largest diagonal entry): below that cond ≳ 1/definite_tolerance², and the solves
+  /// would be rounding noise. Otherwise solve() returns Status::not_convex.
+  double definite_tolerance = 1e-8;
+  /// A constraint that was added and dropped at once with a zero multiplier (its violation was
+  /// rounding noise) is ignored for the rest of the solve, which prevents an add/drop cycle.
+  /// When no other constraint is violated, the ignored ones are all reconsidered if one of
+  /// them is violated by more than ignored_violation_factor · primal_tolerance (relative, as
+  /// primal_tolerance), at most ignored_resets times per solve.
+  int ignored_resets = 3;
+  double ignored_violation_factor = 100.0;
+  /// Iterative refinement of the active equalities after the iteration (the Gram entries
+  /// carry the rounding of H⁻¹): at most refinement_steps steps, each skipped once the largest
+  /// relative residual of the active constraints is at most refinement_threshold ·
+  /// primal_tolerance.
+  int refinement_steps = 2;
+  double refinement_threshold = 1e-3;
 };
 
 /// +∞, the bound of an unbounded side.

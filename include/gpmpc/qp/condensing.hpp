@@ -89,10 +89,12 @@ class Condenser {
   }
 
   /// Re-condenses everything (H, A, then the vectors) for data with the structure of setup();
-  /// use it when A, B, Q, R, S, D or E changed. Does not allocate.
-  /// \throws std::invalid_argument if the structure differs from setup().
-  void update_matrices(const StageQp& qp, dense::Qp& out) {
-    check_structure(qp);
+  /// use it when A, B, Q, R, S, D or E changed. Neither allocates nor throws after setup.
+  /// \returns false (and `out` is not touched, or its vectors only partly) if the structure
+  ///          differs from setup(), see update_vectors().
+  /// \throws std::logic_error before setup().
+  bool update_matrices(const StageQp& qp, dense::Qp& out) {
+    if (!has_structure_of_setup(qp)) return false;
     const Index N = N_, nx = nx_, nu = nu_;
     // Γ_{k,j} is stored in block row k − 1 (x_k, k = 1..N), block column j.
     for (Index j = 0; j < N; ++j) {
@@ -141,15 +143,17 @@ class Condenser {
       const Index i = xrow_stage_[t], k = xrow_comp_[t], r = xrow_row_[t];
       for (Index j = 0; j < i; ++j) out.A.block(r, j * nu, 1, nu) = gamma(i, j).row(k);
     }
-    update_vectors(qp, out);
+    return update_vectors(qp, out);
   }
 
   /// Re-condenses the parts that depend on (x₀, c, q, r and all bounds) only: f, constant,
   /// lower, upper, lb, ub. A, B, Q, R, S, D, E must be those of the last update_matrices().
-  /// O(Np·nx²); does not allocate.
-  /// \throws std::invalid_argument if the structure (sizes, finite state bounds) changed.
-  void update_vectors(const StageQp& qp, dense::Qp& out) {
-    check_structure(qp);
+  /// O(Np·nx²); neither allocates nor throws after setup.
+  /// \returns false if the structure (sizes, stage rows, finite state bounds) differs from
+  ///          setup(); `out` may then be partly updated and must not be solved.
+  /// \throws std::logic_error before setup().
+  bool update_vectors(const StageQp& qp, dense::Qp& out) {
+    if (!has_structure_of_setup(qp)) return false;
     const Index N = N_, nx = nx_, nu = nu_;
     Xbar_.col(0) = qp.x0;
     for (Index i = 0; i < N; ++i) {
@@ -199,8 +203,7 @@ class Condenser {
         if (has_row) {
           ++t_check;
         } else if (std::isfinite(xl[k]) || std::isfinite(xu[k])) {
-          throw std::invalid_argument(
-              "condensing: a state bound became finite after setup; call setup() again");
+          return false;
         }
       }
     }
@@ -212,6 +215,7 @@ class Condenser {
       out.lower[r] = xl[k] - Xbar_(k, i);
       out.upper[r] = xu[k] - Xbar_(k, i);
     }
+    return true;
   }
 
   /// Number of condensed general rows m.
@@ -235,17 +239,16 @@ class Condenser {
   static const Stage& stage(const StageQp& qp, Index i) {
     return qp.stages[static_cast<std::size_t>(i)];
   }
-  void check_structure(const StageQp& qp) const {
+  // nx, nu, horizon and the number of polytopic rows of every stage as at setup() (the finite
+  // state bounds are checked by update_vectors()).
+  bool has_structure_of_setup(const StageQp& qp) const {
     if (!is_set_up_) throw std::logic_error("Condenser used before setup");
-    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_)
-      throw std::invalid_argument("condensing: nx, nu or horizon differ from setup");
+    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_) return false;
     for (Index i = 0; i <= N_; ++i) {
       const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
-      if (nc != nc_[static_cast<std::size_t>(i)])
-        throw std::invalid_argument(
-            "condensing: the number of polytopic rows of a stage "
-            "differs from setup");
+      if (nc != nc_[static_cast<std::size_t>(i)]) return false;
     }
+    return true;
   }
 
   Index nx_ = 0, nu_ = 0, N_ = 0, m_ = 0;

@@ -97,10 +97,36 @@ struct StageQp {
     return p;
   }
 
-  /// Checks sizes and values; the message names the stage and the field, e.g.
-  /// "stage QP: stage 3: B is 8×3, expected 8×4".
+  /// Whether the sizes and values are valid (what validate() checks). Neither allocates nor
+  /// throws: for the real-time updates of the solvers.
+  bool is_valid() const {
+    if (nx <= 0 || nu <= 0 || stages.empty() || !vector_ok(x0, nx, false)) return false;
+    for (Index i = 0; i < horizon(); ++i) {
+      const Stage& s = stages[static_cast<std::size_t>(i)];
+      const Index nc = s.D.rows();
+      if (!matrix_ok(s.A, nx, nx) || !matrix_ok(s.B, nx, nu) || !vector_ok(s.c, nx, false) ||
+          !matrix_ok(s.Q, nx, nx) || !matrix_ok(s.R, nu, nu) ||
+          (s.S.size() != 0 && !matrix_ok(s.S, nu, nx)) || !vector_ok(s.q, nx, false) ||
+          !vector_ok(s.r, nu, false) || !matrix_ok(s.D, nc, nx) || !matrix_ok(s.E, nc, nu) ||
+          !vector_ok(s.lower, nc, true) || !vector_ok(s.upper, nc, true) ||
+          !vector_ok(s.u_lower, nu, true) || !vector_ok(s.u_upper, nu, true) ||
+          !vector_ok(s.x_lower, nx, true) || !vector_ok(s.x_upper, nx, true))
+        return false;
+      if (i == 0 && ((s.x_lower.array() > -infinity).any() || (s.x_upper.array() < infinity).any()))
+        return false;
+    }
+    const Index nc = terminal.D.rows();
+    return matrix_ok(terminal.Q, nx, nx) && vector_ok(terminal.q, nx, false) &&
+           matrix_ok(terminal.D, nc, nx) && vector_ok(terminal.lower, nc, true) &&
+           vector_ok(terminal.upper, nc, true) && vector_ok(terminal.x_lower, nx, true) &&
+           vector_ok(terminal.x_upper, nx, true);
+  }
+
+  /// Checks sizes and values as is_valid() does; the message names the stage and the field,
+  /// e.g. "stage QP: stage 3: B is 8×3, expected 8×4".
   /// \throws std::invalid_argument
   void validate() const {
+    if (is_valid()) return;
     if (nx <= 0 || nu <= 0) fail("", "nx and nu must be positive");
     if (stages.empty()) fail("", "horizon must be at least 1");
     vec("", "x0", x0, nx, false);
@@ -142,14 +168,26 @@ struct StageQp {
   [[noreturn]] static void fail(const std::string& at, const std::string& what) {
     throw std::invalid_argument("stage QP: " + at + what);
   }
+  // A plain loop: Eigen's allFinite() (x − x == x − x) is several times slower on the tiny
+  // stage blocks, and is_valid() runs on every update(Change::all).
+  static bool matrix_ok(const MatrixXd& M, Index rows, Index cols) {
+    if (M.rows() != rows || M.cols() != cols) return false;
+    for (Index k = 0; k < M.size(); ++k)
+      if (!std::isfinite(M.data()[k])) return false;
+    return true;
+  }
+  static bool vector_ok(const VectorXd& v, Index size, bool infinite_ok) {
+    if (v.size() != size) return false;
+    for (Index k = 0; k < size; ++k)
+      if (std::isnan(v[k]) || (!infinite_ok && std::isinf(v[k]))) return false;
+    return true;
+  }
   static void mat(const std::string& at, const char* name, const MatrixXd& M, Index rows,
                   Index cols) {
     if (M.rows() != rows || M.cols() != cols)
       fail(at, std::string(name) + " is " + std::to_string(M.rows()) + "×" +
                    std::to_string(M.cols()) + ", expected " + std::to_string(rows) + "×" +
                    std::to_string(cols));
-    // A plain loop: Eigen's allFinite() (x − x == x − x) is several times slower on the tiny
-    // stage blocks, and validate() runs on every update(Change::all).
     for (Index k = 0; k < M.size(); ++k)
       if (!std::isfinite(M.data()[k])) fail(at, std::string(name) + " has a NaN or infinite entry");
   }

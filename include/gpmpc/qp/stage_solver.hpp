@@ -39,7 +39,9 @@ class StageQpSolver {
   /// Validates, sizes every workspace and takes all data. Allocates.
   /// \throws std::invalid_argument naming the stage and field.
   virtual void setup(const StageQp& qp, const Settings& settings = {}) = 0;
-  /// Takes new data of the same structure. Change::vectors must not allocate.
+  /// Takes new data of the same structure. Never throws after setup: data it cannot take
+  /// (another structure, a NaN) or a Hessian that is not positive definite come back as the
+  /// status of the next solve (invalid_data, not_convex). Change::vectors must not allocate.
   virtual void update(const StageQp& qp, Change what) = 0;
   /// Solves from an empty active set. Does not allocate.
   virtual Status solve() = 0;
@@ -58,22 +60,27 @@ class CondensingSolver final : public StageQpSolver {
     condenser_.setup(qp, dense_);
     solver_.setup(dense_, settings);
     qp_ = &qp;
+    structure_valid_ = true;
     solution_ = StageSolution{};
     solution_.u.setZero(dense_.n());
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
   }
   void update(const StageQp& qp, Change what) override {
+    // The stage data are checked by the dense solver on the condensed data (a NaN or Inf
+    // reaches them); a structure the condensing cannot take is refused here.
     if (what == Change::all) {
-      condenser_.update_matrices(qp, dense_);
-      solver_.update_matrices(dense_);
+      structure_valid_ = condenser_.update_matrices(qp, dense_);
+      if (structure_valid_) solver_.update_matrices(dense_);
     } else {
-      condenser_.update_vectors(qp, dense_);
-      solver_.update_vectors(dense_);
+      structure_valid_ = condenser_.update_vectors(qp, dense_);
+      if (structure_valid_) solver_.update_vectors(dense_);
     }
-    qp_ = &qp;
+    if (structure_valid_) qp_ = &qp;
   }
-  Status solve() override { return finish(solver_.solve()); }
-  Status solve(const ActiveSet& warm) override { return finish(solver_.solve(warm)); }
+  Status solve() override { return finish(structure_valid_ ? solver_.solve() : refused()); }
+  Status solve(const ActiveSet& warm) override {
+    return finish(structure_valid_ ? solver_.solve(warm) : refused());
+  }
   const StageSolution& solution() const override { return solution_; }
 
   /// The condensed problem of the last setup/update (e.g. to write it to a QP file).
@@ -82,7 +89,19 @@ class CondensingSolver final : public StageQpSolver {
   const dense::Solver& dense_solver() const { return solver_; }
 
  private:
+  // A solve of data of another structure: not run, the solution keeps its values.
+  Status refused() {
+    solution_.status = Status::invalid_data;
+    solution_.iterations = 0;
+    return Status::invalid_data;
+  }
+
   Status finish(Status status) {
+    if (status == Status::invalid_data || status == Status::not_convex) {
+      solution_.status = status;  // not solved: the solution keeps its values
+      solution_.iterations = 0;
+      return status;
+    }
     const dense::Result& r = solver_.result();
     solution_.status = status;
     solution_.iterations = r.iterations;
@@ -97,6 +116,7 @@ class CondensingSolver final : public StageQpSolver {
   dense::Qp dense_;
   dense::Solver solver_;
   const StageQp* qp_ = nullptr;  ///< data of the last setup/update (must outlive solve())
+  bool structure_valid_ = true;  ///< the last update's structure fitted setup()
   StageSolution solution_;
 };
 

@@ -15,7 +15,7 @@ namespace gpmpc::qp::dense {
 /// Dense QP with n variables and m general two-sided rows. Infinite bounds (±qp::infinity)
 /// mean "no bound"; lower == upper makes an equality row.
 struct Qp {
-  MatrixXd H;      ///< n×n, symmetric positive definite (the solver factorises it).
+  MatrixXd H;      ///< n×n, symmetric; positive definite, or the solver reports not_convex.
   VectorXd f;      ///< n, linear cost.
   MatrixXd A;      ///< m×n, general constraint rows.
   VectorXd lower;  ///< m, lower bounds of A x (−∞ allowed).
@@ -41,9 +41,31 @@ struct Qp {
     return qp;
   }
 
-  /// Checks the matrix data: sizes, H square and symmetric, no NaN/Inf in H, A.
+  /// Whether the matrix data are valid: H square and symmetric (within 1e-10 relative), A of
+  /// n columns (or no row), no NaN/Inf in H, A. Does not allocate or throw.
+  bool has_valid_matrices() const {
+    const Index n_ = n();
+    if (H.cols() != n_ || (A.cols() != n_ && A.rows() > 0)) return false;
+    if (!H.allFinite() || !A.allFinite()) return false;
+    const double scale = 1.0 + H.cwiseAbs().maxCoeff();
+    return n_ == 0 || (H - H.transpose()).cwiseAbs().maxCoeff() <= 1e-10 * scale;
+  }
+
+  /// Whether the vector data fit n and m and hold no NaN (±∞ allowed in the bounds, not in
+  /// f). Does not allocate or throw.
+  bool has_valid_vectors() const {
+    const Index n_ = n(), m_ = m();
+    if (f.size() != n_ || lower.size() != m_ || upper.size() != m_ || lb.size() != n_ ||
+        ub.size() != n_)
+      return false;
+    return f.allFinite() && !lower.hasNaN() && !upper.hasNaN() && !lb.hasNaN() && !ub.hasNaN() &&
+           !std::isnan(constant);
+  }
+
+  /// Checks the matrix data as has_valid_matrices() does.
   /// \throws std::invalid_argument naming the field.
   void validate_matrices() const {
+    if (has_valid_matrices()) return;
     const Index n_ = n();
     if (H.cols() != n_) fail("H", "is " + dims(H) + ", expected square");
     if (A.cols() != n_ && A.rows() > 0)
@@ -55,10 +77,12 @@ struct Qp {
       fail("H", "is not symmetric");
   }
 
-  /// Checks the vector data against n and m: sizes, no NaN (±∞ allowed in the bounds, not in
-  /// f). lower > upper is not an error here: it makes the problem infeasible, which the solver
-  /// reports as Status::infeasible. Does not allocate unless it throws.
+  /// Checks the vector data as has_valid_vectors() does. lower > upper is not an error here:
+  /// it makes the problem infeasible, which the solver reports as Status::infeasible. Does not
+  /// allocate unless it throws.
+  /// \throws std::invalid_argument naming the field.
   void validate_vectors() const {
+    if (has_valid_vectors()) return;
     const Index n_ = n(), m_ = m();
     check_size("f", f, n_);
     check_size("lower", lower, m_);

@@ -3,7 +3,8 @@
 /// and Axehill 2022: the active set is factorised as LDLᵀ of its Gram matrix in the H⁻¹ metric,
 /// updated row by row when a constraint enters or leaves).
 ///
-/// Problem (dense::Qp): min ½xᵀHx + fᵀx s.t. lower ≤ A x ≤ upper, lb ≤ x ≤ ub, H ≻ 0.
+/// Problem (dense::Qp): min ½xᵀHx + fᵀx s.t. lower ≤ A x ≤ upper, lb ≤ x ≤ ub, H ≻ 0 (an H
+/// that is not positive definite is reported as Status::not_convex, never thrown).
 ///
 /// Why this form: with the Gram matrix G = Ā H⁻¹ Āᵀ of all n + m constraints (Ā = [I; A])
 /// precomputed once per (H, A), an iteration costs O(q·(n + m) + q²) for q active constraints
@@ -35,7 +36,8 @@
 namespace gpmpc::qp::dense {
 
 /// Dense dual active-set solver. setup() allocates and factorises; update_matrices(),
-/// update_vectors() and solve() do not allocate.
+/// update_vectors() and solve() neither allocate nor throw (after setup): data they cannot
+/// take come back as the status of the next solve (invalid_data, not_convex).
 ///
 /// Constraint indices inside the solver: k ∈ [0, n) is the bound on x_k, k ∈ [n, n + m) the
 /// general row k − n.
@@ -46,8 +48,9 @@ class Solver {
   explicit Solver(const Qp& qp, const Settings& settings = {}) { setup(qp, settings); }
 
   /// Validates the problem, factorises H (Cholesky), builds the Gram matrix of all constraints
-  /// and sizes every workspace for n variables, m rows.
-  /// \throws std::invalid_argument for bad sizes, NaN, or H not positive definite.
+  /// and sizes every workspace for n variables, m rows. An H that is not positive definite
+  /// is not an error here: solve() returns not_convex until an update brings one that is.
+  /// \throws std::invalid_argument for bad sizes, NaN or an asymmetric H.
   void setup(const Qp& qp, const Settings& settings = {}) {
     qp.validate();
     settings_ = settings;
@@ -58,8 +61,9 @@ class Solver {
     A_ = qp.A;
     W_.resize(n_, nc);
     G_.resize(nc, nc);
-    is_set_up_ = false;  // until H is known to be positive definite
-    factorize();
+    is_set_up_ = false;
+    data_valid_ = true;
+    convex_ = factorize();
 
     f_.resize(n_);
     xu_.resize(n_);
@@ -76,38 +80,37 @@ class Solver {
   }
 
   /// Takes new H and A (and the vectors) of the sizes given to setup() and refactorises in
-  /// the storage of setup(): for A(p) and B(p) that change every LPV iteration. Does not
-  /// allocate. The warm-start active set of the last solve stays usable.
-  /// \throws std::invalid_argument for sizes that differ from setup, NaN, or H not positive
-  ///         definite (the solver is then not set up until the next setup()).
+  /// the storage of setup(): for A(p) and B(p) that change every LPV iteration. Neither
+  /// allocates nor throws. The warm-start active set of the last solve stays usable. Data of
+  /// other sizes, with a NaN or an asymmetric H are not taken (the next solve returns
+  /// invalid_data); an H that is not positive definite is taken (it returns not_convex).
+  /// \throws std::logic_error before setup().
   void update_matrices(const Qp& qp) {
     if (!is_set_up_) throw std::logic_error("dense::Solver::update_matrices before setup");
-    if (qp.n() != n_ || qp.m() != m_)
-      throw std::invalid_argument("dense::Solver::update_matrices: sizes differ from setup");
-    qp.validate();
+    data_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_matrices() && qp.has_valid_vectors();
+    if (!data_valid_) return;
     H_ = qp.H;
     A_ = qp.A;
-    is_set_up_ = false;
-    factorize();
-    is_set_up_ = true;
+    convex_ = factorize();
     update_vectors(qp);
   }
 
   /// Takes the vector data (f, lower, upper, lb, ub, constant) of `qp`, whose H and A must be
   /// those given to setup() (not checked: that would cost as much as the update). Costs one
-  /// Cholesky solve and one product with A. Does not allocate.
-  /// \throws std::invalid_argument for sizes that differ from setup or NaN.
+  /// Cholesky solve and one product with A. Neither allocates nor throws: vectors of other
+  /// sizes or with a NaN are not taken (the next solve returns invalid_data).
+  /// \throws std::logic_error before setup().
   void update_vectors(const Qp& qp) {
     if (!is_set_up_) throw std::logic_error("dense::Solver::update_vectors before setup");
-    if (qp.n() != n_ || qp.m() != m_)
-      throw std::invalid_argument("dense::Solver::update_vectors: sizes differ from setup");
-    qp.validate_vectors();
+    data_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_vectors();
+    if (!data_valid_) return;
     f_ = qp.f;
     constant_ = qp.constant;
     das_.lower.head(n_) = qp.lb;
     das_.lower.tail(m_) = qp.lower;
     das_.upper.head(n_) = qp.ub;
     das_.upper.tail(m_) = qp.upper;
+    if (!convex_) return;  // x_u waits for a positive definite H
     xu_ = -f_;
     llt_.solveInPlace(xu_);
     das_.vu.head(n_) = xu_;
@@ -120,11 +123,11 @@ class Solver {
   /// Warm solve starting from `warm` (e.g. the previous result's active set): its entries
   /// whose bound is finite and that are linearly independent of the earlier ones are
   /// factorised first; wrong guesses are dropped by the iterations. A dual method needs no
-  /// primal starting point. Does not allocate.
-  /// \throws std::invalid_argument if the active set's sizes are not n and m.
+  /// primal starting point. Does not allocate. An active set whose sizes are not n and m
+  /// gives invalid_data.
   Status solve(const ActiveSet& warm) {
     if (static_cast<Index>(warm.bounds.size()) != n_ || static_cast<Index>(warm.rows.size()) != m_)
-      throw std::invalid_argument("dense::Solver::solve: warm-start active set has wrong sizes");
+      return is_set_up_ ? refuse(Status::invalid_data) : refuse(Status::not_set_up);
     return run(&warm);
   }
 
@@ -150,12 +153,13 @@ class Solver {
   void removed(Index, Index) const {}
 
   /// Cholesky factor of H_ and the Gram matrix G = Ā H⁻¹ Āᵀ of A_, in storage sized by setup().
-  void factorize() {
+  /// False (G not built) if H_ is not positive definite within settings_.definite_tolerance.
+  bool factorize() {
     llt_.compute(H_);
-    // A pivot below 1e-8·sqrt(max Hᵢᵢ) means cond(H) ≳ 1e16: the solve would be noise.
-    if (llt_.info() != Eigen::Success || (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
-                                                      1e-8 * std::sqrt(H_.diagonal().maxCoeff()))))
-      throw std::invalid_argument("dense QP: H is not positive definite");
+    if (llt_.info() != Eigen::Success ||
+        (n_ > 0 && !(llt_.matrixLLT().diagonal().minCoeff() >
+                     settings_.definite_tolerance * std::sqrt(H_.diagonal().maxCoeff()))))
+      return false;
     // G = Ā H⁻¹ Āᵀ = WᵀW with W = L⁻¹ Āᵀ; the rank update keeps G exactly symmetric.
     W_.leftCols(n_).setIdentity();
     W_.rightCols(m_) = A_.transpose();
@@ -163,6 +167,7 @@ class Solver {
     G_.setZero();
     G_.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose());
     G_.triangularView<Eigen::StrictlyUpper>() = G_.transpose();
+    return true;
   }
 
   /// v = Ā x(λ) for the current λ, O(q·(n + m)): a combination of Gram columns.
@@ -197,9 +202,19 @@ class Solver {
   }
 
   Status run(const ActiveSet* warm) {
-    if (!is_set_up_) return result_.status = Status::not_set_up;
+    if (!is_set_up_) return refuse(Status::not_set_up);
+    if (!data_valid_) return refuse(Status::invalid_data);
+    if (!convex_) return refuse(Status::not_convex);
     const Status status = das_.run(*this, warm, settings_);
     finish(status);
+    return status;
+  }
+
+  /// A solve that did not run: the result keeps its x and multipliers, with `status` and no
+  /// iteration.
+  Status refuse(Status status) {
+    result_.status = status;
+    result_.iterations = 0;
     return status;
   }
 
@@ -227,6 +242,8 @@ class Solver {
   Settings settings_;
   Index n_ = 0, m_ = 0;
   bool is_set_up_ = false;
+  bool data_valid_ = true;  ///< the last update's data were taken
+  bool convex_ = true;      ///< H_ is positive definite (llt_, G_ and x_u are valid)
   MatrixXd H_, A_;
   Eigen::LLT<MatrixXd> llt_;
   MatrixXd G_;  ///< (n+m)², Gram matrix Ā H⁻¹ Āᵀ.

@@ -123,8 +123,8 @@ class DualActiveSet {
       const Index k = most_violated(settings, s);
       if (k < 0) {
         // Ignored constraints must still hold to noise level once x has moved on; otherwise
-        // reconsider them (a bounded number of times).
-        if (ignored_violated(settings) && resets < 3) {
+        // reconsider them (at most settings.ignored_resets times).
+        if (ignored_violated(settings) && resets < settings.ignored_resets) {
           ++resets;
           std::fill(ignored_.begin(), ignored_.end(), 0);
           continue;
@@ -147,12 +147,13 @@ class DualActiveSet {
   int iterations() const { return iterations_; }
 
   /// Iterative refinement of the active equalities after b.primal(): the Gram entries carry
-  /// the rounding of H⁻¹ (cond(H)·ε), the residual Ā_W x − b_W computed from x does not. Two
-  /// steps G̃_W δλ = s∘(Ā_W x − b_W) bring the active constraints to working accuracy; skipped
-  /// when the residual is already far below the primal tolerance (the common case).
+  /// the rounding of H⁻¹ (cond(H)·ε), the residual Ā_W x − b_W computed from x does not. Up to
+  /// settings.refinement_steps steps G̃_W δλ = s∘(Ā_W x − b_W) bring the active constraints to
+  /// working accuracy; skipped when the residual is already far below the primal tolerance
+  /// (settings.refinement_threshold of it: the common case).
   template <class B>
   void refine(B& b, const Settings& settings) {
-    for (int step = 0; step < 2 && q_ > 0; ++step) {
+    for (int step = 0; step < settings.refinement_steps && q_ > 0; ++step) {
       double worst = 0.0;
       for (Index c = 0; c < q_; ++c) {
         const Index k = active(c);
@@ -160,7 +161,7 @@ class DualActiveSet {
         z_[c] = sign(side(k)) * (b.constraint_value(k) - bk);
         worst = std::max(worst, std::abs(z_[c]) / (1.0 + std::abs(bk)));
       }
-      if (!(worst > 1e-3 * settings.primal_tolerance)) break;
+      if (!(worst > settings.refinement_threshold * settings.primal_tolerance)) break;
       ldl_solve(p_);
       lam_.head(q_) += p_.head(q_);
       b.primal();
@@ -328,13 +329,15 @@ class DualActiveSet {
     return best;
   }
 
-  /// Whether an ignored constraint is violated by more than 100× the primal tolerance.
+  /// Whether an ignored constraint is violated by more than ignored_violation_factor × the
+  /// primal tolerance.
   bool ignored_violated(const Settings& settings) const {
     for (Index k = 0; k < nc_; ++k) {
       if (!ignored_[static_cast<std::size_t>(k)]) continue;
       const double up = (v[k] - upper[k]) / (1.0 + std::abs(upper[k]));
       const double lo = (lower[k] - v[k]) / (1.0 + std::abs(lower[k]));
-      if (std::max(up, lo) > 100.0 * settings.primal_tolerance) return true;
+      if (std::max(up, lo) > settings.ignored_violation_factor * settings.primal_tolerance)
+        return true;
     }
     return false;
   }

@@ -58,18 +58,15 @@ class ConstraintMap {
     }
   }
 
-  /// Checks that `qp` has the structure of setup(). Does not allocate unless it throws.
-  /// \throws std::invalid_argument naming what differs.
-  void check_structure(const StageQp& qp) const {
-    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_)
-      throw std::invalid_argument("sparse QP: nx, nu or horizon differ from setup");
+  /// Whether `qp` has the structure of setup(): nx, nu, horizon, the number of polytopic rows
+  /// of every stage, and no state bound that became finite (it would have no constraint; an
+  /// infinite one just never becomes active). Neither allocates nor throws.
+  bool has_structure_of_setup(const StageQp& qp) const {
+    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_) return false;
     for (Index i = 0; i <= N_; ++i) {
       const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
-      if (nc != nc_[static_cast<std::size_t>(i)])
-        throw std::invalid_argument(
-            "sparse QP: the number of polytopic rows of a stage differs from setup");
+      if (nc != nc_[static_cast<std::size_t>(i)]) return false;
     }
-    // A state bound that became finite has no constraint: refuse it (as the Condenser does).
     std::size_t t = static_cast<std::size_t>(bounds());
     for (Index i = 1; i <= N_; ++i) {
       while (t < list_.size() && list_[t].stage < i) ++t;
@@ -82,11 +79,11 @@ class ConstraintMap {
         if (has) {
           ++t;
         } else if (std::isfinite(xl[c]) || std::isfinite(xu[c])) {
-          throw std::invalid_argument(
-              "sparse QP: a state bound became finite after setup; call setup() again");
+          return false;
         }
       }
     }
+    return true;
   }
 
   /// Number of input bounds Np·nu (the `bounds` part of an ActiveSet).

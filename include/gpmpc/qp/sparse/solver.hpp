@@ -41,8 +41,10 @@
 
 namespace gpmpc::qp::sparse {
 
-/// Riccati-based dual active-set solver. setup() allocates and factorises; update() with
-/// vectors only and solve() do not allocate.
+/// Riccati-based dual active-set solver. setup() allocates and factorises; update() and
+/// solve() do not throw (after setup), and update() with vectors only and solve() do not
+/// allocate: data they cannot take come back as the status of the next solve (invalid_data,
+/// not_convex).
 class Solver {
  public:
   Solver() = default;
@@ -50,9 +52,10 @@ class Solver {
   explicit Solver(const StageQp& qp, const Settings& settings = {}) { setup(qp, settings); }
 
   /// Validates and copies the problem, builds the constraint table, sizes every workspace and
-  /// computes the Riccati factorisation.
-  /// \throws std::invalid_argument for bad data (naming stage and field) or if the condensed
-  /// Hessian is not positive definite (a Riccati pivot R̄_i is not).
+  /// computes the Riccati factorisation. A condensed Hessian that is not positive definite (a
+  /// Riccati pivot R̄_i is not) is not an error here: solve() returns not_convex until an
+  /// update(Change::all) brings one that is.
+  /// \throws std::invalid_argument for bad data (naming stage and field).
   void setup(const StageQp& qp, const Settings& settings = {}) {
     qp.validate();
     settings_ = settings;
@@ -101,23 +104,27 @@ class Solver {
     result_.active.bounds.assign(static_cast<std::size_t>(map_.bounds()), Side::inactive);
     result_.active.rows.assign(static_cast<std::size_t>(map_.rows()), Side::inactive);
     is_set_up_ = true;
-    factorize();
-    refresh_vectors();
+    data_valid_ = true;
+    convex_ = factorize();
+    if (convex_) refresh_vectors();
   }
 
   /// Takes new data of the structure of setup(). Change::vectors copies x₀, c, q, r and all
   /// bounds and costs one Riccati solve, without allocating; Change::all also copies the
-  /// matrices and refactorises (O(Np·(nx + nu)³)).
-  /// \throws std::invalid_argument if the structure differs or the data are invalid.
+  /// matrices and refactorises (O(Np·(nx + nu)³)). Never throws after setup: data of another
+  /// structure or with a NaN (or an infinite entry outside the bounds) are not taken (the next
+  /// solve returns invalid_data); matrices whose condensed Hessian is not positive definite
+  /// are taken (it returns not_convex).
+  /// \throws std::logic_error before setup().
   void update(const StageQp& qp, Change what) {
     if (!is_set_up_) throw std::logic_error("sparse::Solver::update before setup");
-    map_.check_structure(qp);
+    data_valid_ = map_.has_structure_of_setup(qp) &&
+                  (what == Change::all ? qp.is_valid() : vectors_valid(qp));
+    if (!data_valid_) return;
     if (what == Change::all) {
-      qp.validate();
       qp_ = qp;  // same sizes: Eigen assignments reuse the storage
-      factorize();
+      convex_ = factorize();
     } else {
-      check_vectors(qp);
       qp_.x0 = qp.x0;
       for (Index i = 0; i < N_; ++i) {
         const Stage& s = qp.stages[static_cast<std::size_t>(i)];
@@ -138,19 +145,19 @@ class Solver {
       qp_.terminal.x_lower = qp.terminal.x_lower;
       qp_.terminal.x_upper = qp.terminal.x_upper;
     }
-    refresh_vectors();
+    if (convex_) refresh_vectors();  // the vectors' solves wait for a definite factorisation
   }
 
   /// Cold solve from the empty active set. Does not allocate.
   Status solve() { return run(nullptr); }
 
   /// Warm solve from an active set in the shared indexing (e.g. the previous result's, or a
-  /// dense solver's). Does not allocate.
-  /// \throws std::invalid_argument if the active set's sizes are not Np·nu and m.
+  /// dense solver's). Does not allocate. An active set whose sizes are not Np·nu and m gives
+  /// invalid_data.
   Status solve(const ActiveSet& warm) {
     if (static_cast<Index>(warm.bounds.size()) != map_.bounds() ||
         static_cast<Index>(warm.rows.size()) != map_.rows())
-      throw std::invalid_argument("sparse::Solver::solve: warm-start active set has wrong sizes");
+      return refuse(is_set_up_ ? Status::invalid_data : Status::not_set_up);
     return run(&warm);
   }
 
@@ -167,8 +174,9 @@ class Solver {
  private:
   const Stage& stage(Index i) const { return qp_.stages[static_cast<std::size_t>(i)]; }
 
-  /// The vector data must have the sizes of setup and no NaN (bounds may be infinite).
-  void check_vectors(const StageQp& qp) const {
+  /// Whether the vector data have the sizes of setup and no NaN (bounds may be infinite; x0,
+  /// c, q, r may not).
+  bool vectors_valid(const StageQp& qp) const {
     auto bad = [](const VectorXd& v, Index n, bool inf_ok) {
       if (v.size() != n) return true;
       for (Index k = 0; k < n; ++k)
@@ -186,10 +194,7 @@ class Solver {
               bad(s.lower, nc, true) || bad(s.upper, nc, true) || bad(s.u_lower, nu_, true) ||
               bad(s.u_upper, nu_, true) || bad(s.x_lower, nx_, true) || bad(s.x_upper, nx_, true);
     }
-    if (wrong)
-      throw std::invalid_argument(
-          "sparse QP: update(vectors): a vector has the wrong size or a NaN (or an infinite x0, "
-          "c, q, r)");
+    return !wrong;
   }
 
   /// Riccati factorisation (backward): P_N = Q_N; R̄ = R + BᵀPB, S̄ = S + BᵀPA, K = −R̄⁻¹S̄,
@@ -199,8 +204,10 @@ class Solver {
   /// The stage blocks are tiny (nx + nu ≲ 12): every product is coefficient-based (lazyProduct)
   /// and R̄⁻¹ is formed once from its Cholesky factor, because the setup of Eigen's blocked
   /// GEMM and triangular solves costs more than the arithmetic at these sizes (with A(p)
-  /// changing every LPV iteration this runs once per QP).
-  void factorize() {
+  /// changing every LPV iteration this runs once per QP). False if a pivot R̄_i is not
+  /// positive definite within settings_.definite_tolerance (the stages before i are then left
+  /// as they were).
+  bool factorize() {
     P_[static_cast<std::size_t>(N_)] = qp_.terminal.Q;
     for (Index i = N_ - 1; i >= 0; --i) {
       const std::size_t is = static_cast<std::size_t>(i);
@@ -214,10 +221,8 @@ class Solver {
       llt_[is].compute(Rbar_);
       if (llt_[is].info() != Eigen::Success ||
           !(llt_[is].matrixLLT().diagonal().minCoeff() >
-            1e-8 * std::sqrt(std::max(Rbar_.diagonal().maxCoeff(), 0.0))))
-        throw std::invalid_argument("sparse QP: stage " + std::to_string(i) +
-                                    ": R + BᵀPB is not positive definite (the condensed "
-                                    "Hessian is not)");
+            settings_.definite_tolerance * std::sqrt(std::max(Rbar_.diagonal().maxCoeff(), 0.0))))
+        return false;
       // The solves use the closed loop A + BK, −R̄⁻¹Bᵀ and −R̄⁻¹: fewer products per stage.
       negative_inverse(llt_[is].matrixLLT(), Rinv_[is]);
       K_[is].noalias() = Rinv_[is].lazyProduct(Sbar_[is]);
@@ -231,6 +236,7 @@ class Solver {
       Acl_[is].noalias() += s.B.lazyProduct(K_[is]);
       Lb_[is].noalias() = Rinv_[is].lazyProduct(s.B.transpose());
     }
+    return true;
   }
 
   /// out = −R̄⁻¹ from the lower Cholesky factor L of R̄ (only its lower triangle is read):
@@ -368,9 +374,19 @@ class Solver {
   double constraint_value(Index k) const { return map_.value(qp_, k, X_, U_); }
 
   Status run(const ActiveSet* warm) {
-    if (!is_set_up_) return result_.status = Status::not_set_up;
+    if (!is_set_up_) return refuse(Status::not_set_up);
+    if (!data_valid_) return refuse(Status::invalid_data);
+    if (!convex_) return refuse(Status::not_convex);
     const Status status = das_.run(*this, warm, settings_);
     finish(status);
+    return status;
+  }
+
+  /// A solve that did not run: the result keeps its z and multipliers, with `status` and no
+  /// iteration.
+  Status refuse(Status status) {
+    result_.status = status;
+    result_.iterations = 0;
     return status;
   }
 
@@ -426,6 +442,8 @@ class Solver {
   ConstraintMap map_;
   Index nx_ = 0, nu_ = 0, N_ = 0, n_ = 0, nc_ = 0;
   bool is_set_up_ = false;
+  bool data_valid_ = true;  ///< the last update's data were taken
+  bool convex_ = true;      ///< every Riccati pivot is positive definite (the factorisation holds)
   // Riccati factorisation, per stage.
   std::vector<MatrixXd> P_, K_, Sbar_;
   std::vector<Eigen::LLT<MatrixXd>> llt_;
