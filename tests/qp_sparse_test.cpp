@@ -370,6 +370,8 @@ TEST(SparseSolver, RejectsBadProblemsAndStructureChanges) {
   solver.update(p, Change::all);
   EXPECT_EQ(solver.solve(), Status::invalid_data);
   EXPECT_EQ(solver.solve(ActiveSet{}), Status::invalid_data);  // warm start of wrong sizes
+  solver.update(StageQp::sized(2, 1, 3), Change::vectors);     // refused matrices stay refused
+  EXPECT_EQ(solver.solve(), Status::invalid_data);
   solver.update(StageQp::sized(2, 1, 3), Change::all);
   EXPECT_EQ(solver.solve(), Status::optimal);
   sparse::Solver unset;

@@ -305,8 +305,9 @@ TEST(DenseSolver, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
 }
 
 // After setup, data that do not fit (sizes, NaN, an asymmetric H) and a warm start of the
-// wrong sizes are a status (invalid_data) of the solve, not an exception; the solver keeps
-// its data and takes the next valid update. No allocation on that path.
+// wrong sizes are a status (invalid_data) of the solve, not an exception; refused matrices
+// stay refused until an update_matrices() is taken, then the solver solves its data as
+// before. No allocation on that path.
 TEST(DenseSolver, InvalidUpdatesAreAStatusAndLeaveTheSolverUsable) {
   std::mt19937_64 rng(78);
   const test::KnownQp k = random_known_qp(rng, 10, 6);
@@ -328,14 +329,16 @@ TEST(DenseSolver, InvalidUpdatesAreAStatusAndLeaveTheSolverUsable) {
     statuses.push_back(solver.solve());
     solver.update_vectors(wrong_size);
     statuses.push_back(solver.solve());
-    solver.update_vectors(k.qp);
+    solver.update_vectors(k.qp);  // the refused matrices stay refused
+    statuses.push_back(solver.solve());
+    solver.update_matrices(k.qp);
     statuses.push_back(solver.solve(wrong_warm));
     statuses.push_back(solver.solve());
   });
   EXPECT_EQ(n, 0);
-  const std::vector<Status> expected{Status::invalid_data, Status::invalid_data,
-                                     Status::invalid_data, Status::invalid_data,
-                                     Status::invalid_data, Status::optimal};
+  const std::vector<Status> expected{
+      Status::invalid_data, Status::invalid_data, Status::invalid_data, Status::invalid_data,
+      Status::invalid_data, Status::invalid_data, Status::optimal};
   EXPECT_EQ(statuses, expected);
   EXPECT_EQ(solver.result().x, x);
 }

@@ -102,31 +102,38 @@ TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
 }
 
 // Found by fault injection: a valid GP whose outputs are of order 1e150 (signal std 1e150,
-// finite factorisation, moments succeed) makes the QP's condensed Hessian indefinite (a
-// Riccati pivot R + BᵀPB is not positive definite). step() must return a status (qp_failed,
-// the QP's not_convex) with a finite, in-box fallback input, not throw.
+// finite factorisation, moments succeed) makes the QP's data overflow: a Riccati pivot
+// R + BᵀPB is not positive definite, the condensed H has an Inf. step() must return a status
+// (qp_failed, the QP's not_convex or invalid_data) with a finite, in-box fallback input, not
+// throw.
 TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   const VdpSetup s;
   const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
   const GpSystem system = make_system(huge, s.settings.sampling_period);
   const MpcProblem problem = make_problem(system, s.settings);
-  LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"), std::make_unique<qp::RiccatiSolver>());
   MatrixXd window(2, s.settings.horizon);
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
-  LpvStatus status = LpvStatus::converged;
-  qp::Status qp_status = qp::Status::optimal;
-  VectorXd input;
-  EXPECT_NO_THROW({
-    const LpvResult& r = lpv.step(reference_at(0.0), window);
-    status = r.status;
-    qp_status = r.qp_status;
-    input = r.input;
-  });
-  EXPECT_EQ(status, LpvStatus::qp_failed);
-  EXPECT_EQ(qp_status, qp::Status::not_convex) << qp::to_string(qp_status);
-  ASSERT_EQ(input.size(), 1);
-  EXPECT_TRUE(input.allFinite());
+  for (bool sparse : {true, false}) {  // RiccatiSolver, and the default CondensingSolver
+    SCOPED_TRACE(sparse ? "RiccatiSolver" : "CondensingSolver");
+    LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"),
+               sparse ? std::make_unique<qp::RiccatiSolver>() : nullptr);
+    LpvStatus status = LpvStatus::converged;
+    qp::Status qp_status = qp::Status::optimal;
+    VectorXd input;
+    EXPECT_NO_THROW({
+      const LpvResult& r = lpv.step(reference_at(0.0), window);
+      status = r.status;
+      qp_status = r.qp_status;
+      input = r.input;
+    });
+    EXPECT_EQ(status, LpvStatus::qp_failed);
+    // The Riccati pivots lose definiteness; the condensed H overflows to Inf (not finite data).
+    EXPECT_EQ(qp_status, sparse ? qp::Status::not_convex : qp::Status::invalid_data)
+        << qp::to_string(qp_status);
+    ASSERT_EQ(input.size(), 1);
+    EXPECT_TRUE(input.allFinite());
+  }
 }
 
 // Found by fault injection (fixed in LpvMpc::step): a finite but absurd measured state,

@@ -57,10 +57,18 @@ class StageQpSolver {
 class CondensingSolver final : public StageQpSolver {
  public:
   void setup(const StageQp& qp, const Settings& settings = {}) override {
-    condenser_.setup(qp, dense_);
-    solver_.setup(dense_, settings);
+    condenser_.setup(qp, dense_);  // throws on malformed stage data
+    if (dense_.has_valid_matrices() && dense_.has_valid_vectors()) {
+      solver_.setup(dense_, settings);
+    } else {
+      // Valid stage data whose condensing overflowed (model values far outside their scale)
+      // are not misuse: size the solver on a placeholder and refuse the condensed data as an
+      // update would (the solves return invalid_data until an update(Change::all) is taken).
+      solver_.setup(dense::Qp::sized(dense_.n(), dense_.m()), settings);
+      solver_.update_matrices(dense_);
+    }
     qp_ = &qp;
-    structure_valid_ = true;
+    matrices_fit_ = vectors_fit_ = true;
     solution_ = StageSolution{};
     solution_.u.setZero(dense_.n());
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
@@ -68,18 +76,19 @@ class CondensingSolver final : public StageQpSolver {
   void update(const StageQp& qp, Change what) override {
     // The stage data are checked by the dense solver on the condensed data (a NaN or Inf
     // reaches them); a structure the condensing cannot take is refused here.
+    // Refused matrices stay refused until a Change::all is taken, as in the solvers.
     if (what == Change::all) {
-      structure_valid_ = condenser_.update_matrices(qp, dense_);
-      if (structure_valid_) solver_.update_matrices(dense_);
+      vectors_fit_ = matrices_fit_ = condenser_.update_matrices(qp, dense_);
+      if (matrices_fit_) solver_.update_matrices(dense_);
     } else {
-      structure_valid_ = condenser_.update_vectors(qp, dense_);
-      if (structure_valid_) solver_.update_vectors(dense_);
+      vectors_fit_ = condenser_.update_vectors(qp, dense_);
+      if (vectors_fit_) solver_.update_vectors(dense_);
     }
-    if (structure_valid_) qp_ = &qp;
+    if (vectors_fit_) qp_ = &qp;
   }
-  Status solve() override { return finish(structure_valid_ ? solver_.solve() : refused()); }
+  Status solve() override { return finish(fits() ? solver_.solve() : refused()); }
   Status solve(const ActiveSet& warm) override {
-    return finish(structure_valid_ ? solver_.solve(warm) : refused());
+    return finish(fits() ? solver_.solve(warm) : refused());
   }
   const StageSolution& solution() const override { return solution_; }
 
@@ -89,6 +98,8 @@ class CondensingSolver final : public StageQpSolver {
   const dense::Solver& dense_solver() const { return solver_; }
 
  private:
+  bool fits() const { return matrices_fit_ && vectors_fit_; }
+
   // A solve of data of another structure: not run, the solution keeps its values.
   Status refused() {
     solution_.status = Status::invalid_data;
@@ -116,7 +127,8 @@ class CondensingSolver final : public StageQpSolver {
   dense::Qp dense_;
   dense::Solver solver_;
   const StageQp* qp_ = nullptr;  ///< data of the last setup/update (must outlive solve())
-  bool structure_valid_ = true;  ///< the last update's structure fitted setup()
+  bool matrices_fit_ = true;     ///< the last Change::all update's structure fitted setup()
+  bool vectors_fit_ = true;      ///< the last update's structure fitted setup()
   StageSolution solution_;
 };
 

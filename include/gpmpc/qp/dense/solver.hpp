@@ -62,7 +62,7 @@ class Solver {
     W_.resize(n_, nc);
     G_.resize(nc, nc);
     is_set_up_ = false;
-    data_valid_ = true;
+    matrices_valid_ = vectors_valid_ = true;
     convex_ = factorize();
 
     f_.resize(n_);
@@ -82,13 +82,15 @@ class Solver {
   /// Takes new H and A (and the vectors) of the sizes given to setup() and refactorises in
   /// the storage of setup(): for A(p) and B(p) that change every LPV iteration. Neither
   /// allocates nor throws. The warm-start active set of the last solve stays usable. Data of
-  /// other sizes, with a NaN or an asymmetric H are not taken (the next solve returns
-  /// invalid_data); an H that is not positive definite is taken (it returns not_convex).
+  /// other sizes, with a NaN or an asymmetric H are not taken: the solves return invalid_data
+  /// until an update_matrices() is taken. An H that is not positive definite is taken (the
+  /// solves return not_convex).
   /// \throws std::logic_error before setup().
   void update_matrices(const Qp& qp) {
     if (!is_set_up_) throw std::logic_error("dense::Solver::update_matrices before setup");
-    data_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_matrices() && qp.has_valid_vectors();
-    if (!data_valid_) return;
+    matrices_valid_ =
+        qp.n() == n_ && qp.m() == m_ && qp.has_valid_matrices() && qp.has_valid_vectors();
+    if (!matrices_valid_) return;
     H_ = qp.H;
     A_ = qp.A;
     convex_ = factorize();
@@ -102,8 +104,8 @@ class Solver {
   /// \throws std::logic_error before setup().
   void update_vectors(const Qp& qp) {
     if (!is_set_up_) throw std::logic_error("dense::Solver::update_vectors before setup");
-    data_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_vectors();
-    if (!data_valid_) return;
+    vectors_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_vectors();
+    if (!vectors_valid_) return;
     f_ = qp.f;
     constant_ = qp.constant;
     das_.lower.head(n_) = qp.lb;
@@ -203,7 +205,7 @@ class Solver {
 
   Status run(const ActiveSet* warm) {
     if (!is_set_up_) return refuse(Status::not_set_up);
-    if (!data_valid_) return refuse(Status::invalid_data);
+    if (!matrices_valid_ || !vectors_valid_) return refuse(Status::invalid_data);
     if (!convex_) return refuse(Status::not_convex);
     const Status status = das_.run(*this, warm, settings_);
     finish(status);
@@ -242,8 +244,10 @@ class Solver {
   Settings settings_;
   Index n_ = 0, m_ = 0;
   bool is_set_up_ = false;
-  bool data_valid_ = true;  ///< the last update's data were taken
-  bool convex_ = true;      ///< H_ is positive definite (llt_, G_ and x_u are valid)
+  // Whether the last update_matrices() and the last update of the vectors were taken: refused
+  // matrices stay refused (the vectors were meant for them) until an update_matrices() is.
+  bool matrices_valid_ = true, vectors_valid_ = true;
+  bool convex_ = true;  ///< H_ is positive definite (llt_, G_ and x_u are valid)
   MatrixXd H_, A_;
   Eigen::LLT<MatrixXd> llt_;
   MatrixXd G_;  ///< (n+m)², Gram matrix Ā H⁻¹ Āᵀ.

@@ -104,7 +104,7 @@ class Solver {
     result_.active.bounds.assign(static_cast<std::size_t>(map_.bounds()), Side::inactive);
     result_.active.rows.assign(static_cast<std::size_t>(map_.rows()), Side::inactive);
     is_set_up_ = true;
-    data_valid_ = true;
+    matrices_valid_ = vectors_valid_ = true;
     convex_ = factorize();
     if (convex_) refresh_vectors();
   }
@@ -112,15 +112,18 @@ class Solver {
   /// Takes new data of the structure of setup(). Change::vectors copies x₀, c, q, r and all
   /// bounds and costs one Riccati solve, without allocating; Change::all also copies the
   /// matrices and refactorises (O(Np·(nx + nu)³)). Never throws after setup: data of another
-  /// structure or with a NaN (or an infinite entry outside the bounds) are not taken (the next
-  /// solve returns invalid_data); matrices whose condensed Hessian is not positive definite
-  /// are taken (it returns not_convex).
+  /// structure or with a NaN (or an infinite entry outside the bounds) are not taken, and the
+  /// solves return invalid_data until an update is taken (a Change::all one if the refused
+  /// update was Change::all); matrices whose condensed Hessian is not positive definite are
+  /// taken (the solves return not_convex).
   /// \throws std::logic_error before setup().
   void update(const StageQp& qp, Change what) {
     if (!is_set_up_) throw std::logic_error("sparse::Solver::update before setup");
-    data_valid_ = map_.has_structure_of_setup(qp) &&
-                  (what == Change::all ? qp.is_valid() : vectors_valid(qp));
-    if (!data_valid_) return;
+    const bool valid = map_.has_structure_of_setup(qp) &&
+                       (what == Change::all ? qp.is_valid() : vectors_valid(qp));
+    vectors_valid_ = valid;
+    if (what == Change::all) matrices_valid_ = valid;
+    if (!valid) return;
     if (what == Change::all) {
       qp_ = qp;  // same sizes: Eigen assignments reuse the storage
       convex_ = factorize();
@@ -375,7 +378,7 @@ class Solver {
 
   Status run(const ActiveSet* warm) {
     if (!is_set_up_) return refuse(Status::not_set_up);
-    if (!data_valid_) return refuse(Status::invalid_data);
+    if (!matrices_valid_ || !vectors_valid_) return refuse(Status::invalid_data);
     if (!convex_) return refuse(Status::not_convex);
     const Status status = das_.run(*this, warm, settings_);
     finish(status);
@@ -442,8 +445,10 @@ class Solver {
   ConstraintMap map_;
   Index nx_ = 0, nu_ = 0, N_ = 0, n_ = 0, nc_ = 0;
   bool is_set_up_ = false;
-  bool data_valid_ = true;  ///< the last update's data were taken
-  bool convex_ = true;      ///< every Riccati pivot is positive definite (the factorisation holds)
+  // Whether the last Change::all and the last update were taken: refused matrices stay refused
+  // (the vectors were meant for them) until a Change::all is taken.
+  bool matrices_valid_ = true, vectors_valid_ = true;
+  bool convex_ = true;  ///< every Riccati pivot is positive definite (the factorisation holds)
   // Riccati factorisation, per stage.
   std::vector<MatrixXd> P_, K_, Sbar_;
   std::vector<Eigen::LLT<MatrixXd>> llt_;
