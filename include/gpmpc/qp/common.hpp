@@ -26,8 +26,9 @@ enum class Status {
   not_convex,
   /// The data of the last update (or the warm-start active set of this solve) do not fit the
   /// structure of setup() (sizes, stage rows, finite state bounds) or hold a NaN (or an
-  /// infinite entry outside the bounds). Not solved; the solver keeps the data it had and
-  /// takes the next update.
+  /// infinite entry outside the bounds; for CondensingSolver also condensed data that
+  /// overflowed). Not solved; the solver keeps the data it had and takes the next update
+  /// (refused matrices stay refused until new matrices are taken).
   invalid_data,
 };
 
