@@ -89,7 +89,7 @@ void expect_survives(const VdpSetup& s, Index steps, const std::vector<Fault>& f
 
 // The model the earlier gp_failure fault was made of (signal std 2e154: σg² overflows) was
 // accepted by the GpOutput constructor, its factorisation not finite; it is refused now, with
-// a message that names the problem. (gp_failure goes through GpSystem's moment fault hook.)
+// a message that names the problem. (gp_failure goes through fault::MomentFault's moment source.)
 TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
   const VdpSetup s;
   try {
@@ -101,29 +101,39 @@ TEST(VanDerPolFaults, OverflowingGpIsRefusedAtSetup) {
   EXPECT_NO_THROW((void)fault::scaled_model(*s.gp, 1e150));
 }
 
-// Found by fault injection (fixed in LpvMpc::step): a valid GP whose outputs are of order
-// 1e150 (signal std 1e150, finite factorisation, moments succeed) made step() throw out of the
-// sparse QP's update ("R + BᵀPB is not positive definite"). It must return a status with a
-// finite, in-box fallback input instead.
+// Found by fault injection: a valid GP whose outputs are of order 1e150 (signal std 1e150,
+// finite factorisation, moments succeed) makes the QP's data overflow: a Riccati pivot
+// R + BᵀPB is not positive definite, the condensed H has an Inf. step() must return a status
+// (qp_failed, the QP's not_convex or invalid_data) with a finite, in-box fallback input, not
+// throw.
 TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   const VdpSetup s;
   const auto huge = std::make_shared<const GpModel>(fault::scaled_model(*s.gp, 1e150));
   const GpSystem system = make_system(huge, s.settings.sampling_period);
   const MpcProblem problem = make_problem(system, s.settings);
-  LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"), std::make_unique<qp::RiccatiSolver>());
   MatrixXd window(2, s.settings.horizon);
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
-  LpvStatus status = LpvStatus::converged;
-  VectorXd input;
-  EXPECT_NO_THROW({
-    const LpvResult& r = lpv.step(reference_at(0.0), window);
-    status = r.status;
-    input = r.input;
-  });
-  EXPECT_EQ(status, LpvStatus::qp_failed);
-  ASSERT_EQ(input.size(), 1);
-  EXPECT_TRUE(input.allFinite());
+  for (bool sparse : {true, false}) {  // RiccatiSolver, and the default CondensingSolver
+    SCOPED_TRACE(sparse ? "RiccatiSolver" : "CondensingSolver");
+    LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"),
+               sparse ? std::make_unique<qp::RiccatiSolver>() : nullptr);
+    LpvStatus status = LpvStatus::converged;
+    qp::Status qp_status = qp::Status::optimal;
+    VectorXd input;
+    EXPECT_NO_THROW({
+      const LpvResult& r = lpv.step(reference_at(0.0), window);
+      status = r.status;
+      qp_status = r.qp_status;
+      input = r.input;
+    });
+    EXPECT_EQ(status, LpvStatus::qp_failed);
+    // The Riccati pivots lose definiteness; the condensed H overflows to Inf (not finite data).
+    EXPECT_EQ(qp_status, sparse ? qp::Status::not_convex : qp::Status::invalid_data)
+        << qp::to_string(qp_status);
+    ASSERT_EQ(input.size(), 1);
+    EXPECT_TRUE(input.allFinite());
+  }
 }
 
 // Found by fault injection (fixed in LpvMpc::step): a finite but absurd measured state,
@@ -155,11 +165,11 @@ TEST(VanDerPolFaults, HugeFiniteStateGivesAStatusNotAThrow) {
 // LPV-EM (the example's first controller) in a loop of `steps` under `kinds` placed at seeded
 // random steps: one controller per configuration, the step's plan handed over when the loop
 // switches (set_plan of the shifted plan, what a single controller would start from); the GP
-// moment faults through the hook on the example's own system.
+// moment faults through fault::MomentFault's source on the example's own system.
 void expect_lpv_em_survives(Index steps, std::vector<Kind> kinds, const std::string& title) {
   VdpSetup s;
   fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  s.system.set_moment_source(moment_fault.source());  // before the controllers are built
   const LpvSettings base = lpv_settings(s.settings, "LPV-EM");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
@@ -218,20 +228,20 @@ TEST(VanDerPolFaults, LpvEmSurvivesAHugeFiniteState) {
 }
 
 // NL-EM (Ipopt, the example's second controller) in a loop of `steps` under `kinds`: Ipopt
-// stopped after one iteration, NaN/Inf states, GP moment faults (the system's hook).
+// stopped after one iteration, NaN/Inf states, GP moment faults (fault::MomentFault's source on the
+// system).
 void expect_nl_em_survives(VdpSetup& s, Index steps, std::vector<Kind> kinds,
                            const std::string& title) {
   const NmpcSettings nl = nmpc_settings(s.settings, "NL-EM");
   NmpcSettings one = nl;
   one.max_iterations = 1;
-  NmpcController main(s.problem, nl), stopped(s.problem, one);
   fault::MomentFault moment_fault;
-  s.system.set_moment_fault_hook(&fault::MomentFault::hook, &moment_fault);
+  s.system.set_moment_source(moment_fault.source());  // before the controllers are built
+  NmpcController main(s.problem, nl), stopped(s.problem, one);
 
   const std::vector<Fault> faults = fault::random_schedule(kSeed, 10, steps, kinds, 2, kGap);
   fault::NmpcFaultController faulty(main, stopped, faults, &moment_fault);
   expect_survives(s, steps, faults, std::ref(faulty), title);
-  s.system.set_moment_fault_hook(nullptr);
 }
 
 // Ipopt steps are slow: shorter loops with few faults.
