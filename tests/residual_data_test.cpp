@@ -82,9 +82,7 @@ TEST(ResidualData, PartOutsideTheRangeOfBdIsReportedAndDropped) {
 
 TEST(ResidualData, PseudoInverseOfATallBdIsTheLeastSquaresInverse) {
   // Bd with two independent columns in R³: Bd⁺ Bd = I, and Bd⁺ r minimises ‖Bd z − r‖.
-  NominalDynamics zero(3, 1, [](const auto&, const auto&, auto& xn) {
-    xn.setZero();
-  });
+  NominalDynamics zero(3, 1, [](const auto&, const auto&, auto& xn) { xn.setZero(); });
   const MatrixXd bd = (MatrixXd(3, 2) << 1, 0, 1, 1, 0, 2).finished();
   ResidualMap map(zero, bd, MatrixXd::Identity(1, 4));
   EXPECT_LT((map.pseudo_inverse() * bd - MatrixXd::Identity(2, 2)).cwiseAbs().maxCoeff(), 1e-14);
