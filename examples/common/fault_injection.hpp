@@ -1,5 +1,5 @@
 /// \file
-/// Fault injection for the examples' closed loops (issue 7 §3), header-only, test support:
+/// Fault injection for the examples' closed loops, header-only, test support:
 /// a seeded schedule of faults, the audit of every step a controller returns (finite, inside
 /// the input box, status reported), and the counts and recovery figures of a run.
 ///

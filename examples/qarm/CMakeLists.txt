@@ -16,7 +16,7 @@ if(GPMPC_BUILD_TESTS)
   add_executable(qarm_test qarm_test.cpp)
   target_link_libraries(qarm_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
-  # Fault injection in a shortened closed loop (issue 7 §3, docs/reliability.md).
+  # Fault injection in a shortened closed loop (docs/reliability.md).
   add_executable(qarm_fault_test qarm_fault_test.cpp)
   target_link_libraries(qarm_fault_test PRIVATE gpmpc_qarm gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(qarm_fault_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600

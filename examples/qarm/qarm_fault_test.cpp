@@ -1,4 +1,4 @@
-// Fault injection in the QArm closed loop (issue 7 §3): the example's data, GPs (the quick
+// Fault injection in the QArm closed loop: the example's data, GPs (the quick
 // fit of qarm_test: hyperparameters on 500 points), problem, LPV-EM-acc and NL-Taylor,
 // shortened, with faults injected at seeded random steps. Every step must apply a finite input
 // inside the input box U = [−10, 10]⁴, report its status, and the loop must recover within

@@ -14,7 +14,7 @@ if(GPMPC_BUILD_TESTS)
   add_executable(vanderpol_test vanderpol_test.cpp)
   target_link_libraries(vanderpol_test PRIVATE gpmpc_vanderpol gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(vanderpol_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
-  # Fault injection in shortened closed loops (issue 7 §3, docs/reliability.md).
+  # Fault injection in shortened closed loops (docs/reliability.md).
   add_executable(vanderpol_fault_test vanderpol_fault_test.cpp)
   target_link_libraries(vanderpol_fault_test PRIVATE gpmpc_vanderpol gpmpc_warnings GTest::gtest_main)
   gtest_discover_tests(vanderpol_fault_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

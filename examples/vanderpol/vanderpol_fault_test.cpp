@@ -1,4 +1,4 @@
-// Fault injection in the Van der Pol closed loop (issue 7 §3): the example's GP, problem and
+// Fault injection in the Van der Pol closed loop: the example's GP, problem and
 // controllers, shortened, with faults injected at seeded random steps. Every step must apply a
 // finite input inside the input box, report its status, and the loop must recover within
 // kRecoveryWindow steps of the end of each fault. The counts are printed (docs/reliability.md).
