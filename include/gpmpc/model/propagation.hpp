@@ -262,8 +262,8 @@ class PropagatorTpl {
 
   // dst = lhs · rhs and dst += lhs · rhs. For double, Eigen's products (no allocation at these
   // sizes once the destinations are sized). For AD scalars, coefficient-based products: the
-  // GEMM kernel would pack both operands into heap blocks of AD scalars (528 bytes each for
-  // a WideJet) at every call, which cost more than the arithmetic.
+  // GEMM kernel would pack both operands into heap blocks of AD scalars (each as large as
+  // its inline derivative storage) at every call, which costs more than the arithmetic.
   template <typename Dst, typename Lhs, typename Rhs>
   static void multiply(Dst& dst, const Lhs& lhs, const Rhs& rhs) {
     if constexpr (std::is_same_v<Scalar, double>)

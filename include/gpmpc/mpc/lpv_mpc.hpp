@@ -24,10 +24,11 @@ struct LpvSettings {
   /// lemma the cross gain G of Cov(w̃, z) = Σw̃ G is exactly ∂μEM/∂μw̃, so it costs nothing.
   /// The QP then carries the first-order model of the mean dynamics in μ, and a fixed point is
   /// a stationary point of (22) without trace terms up to the dependence of μEM and of (26) on
-  /// Σx (frozen at the scheduling); the paper's (14) also freezes the GP's dependence on μ
-  /// (Van der Pol: plan 2e-5 vs 8e-4 away from NL-EM's). The iteration is Newton's method on the
-  /// mean dynamics: on the Van der Pol example 2–3 QPs per step instead of 5–6, but without a
-  /// line search it can oscillate where the GP mean bends strongly within one step's change.
+  /// Σx (frozen at the scheduling); the paper's (14) also freezes the GP's dependence on μ, so
+  /// its fixed point lies farther from NL-EM's (docs/results.md). The iteration is Newton's
+  /// method on the mean dynamics: it converges in fewer QPs than (14) (docs/results.md),
+  /// but without a line search it can oscillate where the GP mean bends strongly within one
+  /// step's change.
   /// Off: the paper's (14), A = ∂f/∂w (then A stays constant for linear f, and the QP update
   /// only touches vectors).
   bool em_mean_gradient = false;

@@ -33,8 +33,8 @@ enum class CovarianceDerivatives {
 /// or the allocating AutoDiff. Forward mode costs the seeded directions times the operations
 /// that depend on them, and the GP at μw̃ (its mean, gradient and variance, O(N²) per output)
 /// depends on the mean block only: seeded separately, the covariance block passes it as
-/// constants. (One pass over all nx + nx(nx+1)/2 + nu variables, 48 for the QArm, carried 48
-/// derivatives through every N × N operation.) For mean equivalence and Taylor the stage is
+/// constants, so the N × N operations carry nx + nu derivatives, not nx + nx(nx+1)/2 + nu.
+/// For mean equivalence and Taylor the stage is
 /// linear in Σx at fixed (μx, μu) — μx+ does not depend on Σx, and
 /// Σx+ = M Σx Mᵀ + Bd diag(σ²) Bdᵀ + Σv with M = (Af + Bd Gᵀ S) T, T = [I; −K], G = Jᵀ (0 for
 /// mean equivalence) — so the covariance block is taken in closed form from the propagated
