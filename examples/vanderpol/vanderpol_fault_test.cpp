@@ -114,10 +114,14 @@ TEST(VanDerPolFaults, HugeGpOutputsGiveAStatusNotAThrow) {
   MatrixXd window(2, s.settings.horizon);
   for (Index i = 0; i < window.cols(); ++i)
     window.col(i) = reference_at(s.settings.sampling_period * double(i + 1));
-  for (bool sparse : {true, false}) {  // RiccatiSolver, and the default CondensingSolver
+  for (bool sparse : {true, false}) {  // both bundled solvers
     SCOPED_TRACE(sparse ? "RiccatiSolver" : "CondensingSolver");
-    LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"),
-               sparse ? std::make_unique<qp::RiccatiSolver>() : nullptr);
+    std::unique_ptr<qp::StageQpSolver> solver;
+    if (sparse)
+      solver = std::make_unique<qp::RiccatiSolver>();
+    else
+      solver = std::make_unique<qp::CondensingSolver>();
+    LpvMpc lpv(problem, lpv_settings(s.settings, "LPV-EM"), std::move(solver));
     LpvStatus status = LpvStatus::converged;
     qp::Status qp_status = qp::Status::optimal;
     VectorXd input;
