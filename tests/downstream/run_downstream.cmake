@@ -53,7 +53,7 @@ run(${CMAKE_COMMAND} -S ${here}/project -B ${WORK_DIR}/build
     -DCMAKE_CXX_COMPILER=${CXX_COMPILER} "-DCMAKE_CXX_COMPILER_LAUNCHER=${CXX_LAUNCHER}"
     -DDOWNSTREAM_WITH_IPOPT=${WITH_IPOPT}
     "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}" "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
-run(${CMAKE_COMMAND} --build ${WORK_DIR}/build)
+run(${CMAKE_COMMAND} --build ${WORK_DIR}/build --parallel 2)
 run(${CMAKE_COMMAND} -E chdir ${WORK_DIR}/build ${CMAKE_CTEST_COMMAND} --output-on-failure)
 
 if(WITH_IPOPT)
@@ -61,7 +61,7 @@ if(WITH_IPOPT)
       -DCMAKE_PREFIX_PATH=${prefix} -DCMAKE_BUILD_TYPE=${BUILD_TYPE}
       -DCMAKE_CXX_COMPILER=${CXX_COMPILER} "-DCMAKE_CXX_COMPILER_LAUNCHER=${CXX_LAUNCHER}"
       "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}" "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
-  run(${CMAKE_COMMAND} --build ${WORK_DIR}/pendulum)
+  run(${CMAKE_COMMAND} --build ${WORK_DIR}/pendulum --parallel 2)
   run(${CMAKE_COMMAND} -E chdir ${WORK_DIR}/pendulum ${CMAKE_CTEST_COMMAND} --output-on-failure)
 endif()
 
