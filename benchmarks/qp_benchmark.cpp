@@ -32,7 +32,7 @@ void BM_QarmWarmStartedUpdateAndSolve(benchmark::State& state) {
     const StageQp& p = variants[v];
     v = (v + 1) % variants.size();
     condenser.update_vectors(p, d);
-    solver.update_vectors(d);
+    solver.update(d, Change::vectors);
     const Status status = solver.solve(previous);
     if (status != Status::optimal) state.SkipWithError("not optimal");
     previous = solver.result().active;  // same sizes: vector assignment does not allocate
@@ -59,7 +59,7 @@ void BM_QarmColdUpdateAndSolve(benchmark::State& state) {
   for (auto _ : state) {
     condenser.update_vectors(variants[v], d);
     v = (v + 1) % variants.size();
-    solver.update_vectors(d);
+    solver.update(d, Change::vectors);
     if (solver.solve() != Status::optimal) state.SkipWithError("not optimal");
     iterations += solver.result().iterations;
     ++solves;

@@ -143,7 +143,7 @@ TEST(DenseSolver, WarmStartAfterPerturbationIsOptimalAndCheaper) {
   const ActiveSet previous = solver.result().active;
   k.qp.f += 0.01 * test::qp_normal_matrix(rng, 60, 1);
   k.qp.upper.array() += 0.01;
-  solver.update_vectors(k.qp);
+  solver.update(k.qp, Change::vectors);
   ASSERT_EQ(solver.solve(), Status::optimal);
   const dense::Result cold = solver.result();
   ASSERT_EQ(solver.solve(previous), Status::optimal);
@@ -214,11 +214,11 @@ TEST(DenseSolver, LowerAboveUpperIsInfeasible) {
   dense::Solver solver(qp);
   EXPECT_EQ(solver.solve(), Status::infeasible);
   qp.lower[0] = -1.0;
-  solver.update_vectors(qp);
+  solver.update(qp, Change::vectors);
   EXPECT_EQ(solver.solve(), Status::optimal);
   qp.lb[1] = 2.0;
   qp.ub[1] = 1.0;
-  solver.update_vectors(qp);
+  solver.update(qp, Change::vectors);
   EXPECT_EQ(solver.solve(), Status::infeasible);
 }
 
@@ -267,8 +267,8 @@ MatrixXd with_lowest_eigenvalue(const MatrixXd& h, double lowest) {
 }
 
 // A Hessian that is not positive definite is a status (not_convex) of the solve, whether it
-// came with setup() or with update_matrices(); update_vectors() keeps it; the next positive
-// definite update_matrices() solves as a fresh setup would. No allocation on that path.
+// came with setup() or with update(Change::all); update(Change::vectors) keeps it; the next
+// positive definite update(Change::all) solves as a fresh setup would. No allocation on that path.
 TEST(DenseSolver, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
   std::mt19937_64 rng(77);
   const test::KnownQp k = random_known_qp(rng, 12, 8);
@@ -286,12 +286,12 @@ TEST(DenseSolver, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
     Status via_update = Status::optimal, vectors_after = Status::optimal,
            warm_after = Status::optimal, recovered = Status::not_set_up;
     const long n = test::allocations_during([&] {
-      solver.update_matrices(bad);
+      solver.update(bad, Change::all);
       via_update = solver.solve();
-      solver.update_vectors(bad);
+      solver.update(bad, Change::vectors);
       vectors_after = solver.solve();
       warm_after = solver.solve(fresh.result().active);
-      solver.update_matrices(k.qp);
+      solver.update(k.qp, Change::all);
       recovered = solver.solve();
     });
     EXPECT_EQ(n, 0);
@@ -306,7 +306,7 @@ TEST(DenseSolver, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
 
 // After setup, data that do not fit (sizes, NaN, an asymmetric H) and a warm start of the
 // wrong sizes are a status (invalid_data) of the solve, not an exception; refused matrices
-// stay refused until an update_matrices() is taken, then the solver solves its data as
+// stay refused until an update(Change::all) is taken, then the solver solves its data as
 // before. No allocation on that path.
 TEST(DenseSolver, InvalidUpdatesAreAStatusAndLeaveTheSolverUsable) {
   std::mt19937_64 rng(78);
@@ -321,17 +321,17 @@ TEST(DenseSolver, InvalidUpdatesAreAStatusAndLeaveTheSolverUsable) {
   std::vector<Status> statuses;
   statuses.reserve(8);
   const long n = test::allocations_during([&] {
-    solver.update_vectors(nan_f);
+    solver.update(nan_f, Change::vectors);
     statuses.push_back(solver.solve());
-    solver.update_matrices(nan_f);
+    solver.update(nan_f, Change::all);
     statuses.push_back(solver.solve());
-    solver.update_matrices(asymmetric);
+    solver.update(asymmetric, Change::all);
     statuses.push_back(solver.solve());
-    solver.update_vectors(wrong_size);
+    solver.update(wrong_size, Change::vectors);
     statuses.push_back(solver.solve());
-    solver.update_vectors(k.qp);  // the refused matrices stay refused
+    solver.update(k.qp, Change::vectors);  // the refused matrices stay refused
     statuses.push_back(solver.solve());
-    solver.update_matrices(k.qp);
+    solver.update(k.qp, Change::all);
     statuses.push_back(solver.solve(wrong_warm));
     statuses.push_back(solver.solve());
   });
@@ -357,7 +357,7 @@ TEST(DenseSolver, SolveDoesNotAllocate) {
   k.qp.f += 0.01 * test::qp_normal_matrix(rng, 80, 1);
   {
     NoAllocationScope guard;
-    solver.update_vectors(k.qp);
+    solver.update(k.qp, Change::vectors);
     ASSERT_EQ(solver.solve(previous), Status::optimal);
     EXPECT_EQ(guard.count(), 0);
   }
@@ -557,7 +557,7 @@ TEST(Condensing, InfeasibleStageProblemIsReported) {
   EXPECT_EQ(solver.solve(), Status::infeasible);
   p.terminal.x_lower[0] = 2.5;
   condenser.update_vectors(p, d);
-  solver.update_vectors(d);
+  solver.update(d, Change::vectors);
   ASSERT_EQ(solver.solve(), Status::optimal);
   EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
 }
@@ -579,7 +579,7 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
     {
       NoAllocationScope guard;
       condenser.update_vectors(p, d);
-      solver.update_vectors(d);
+      solver.update(d, Change::vectors);
       ASSERT_EQ(solver.solve(previous), Status::optimal);
       EXPECT_EQ(guard.count(), 0);
     }

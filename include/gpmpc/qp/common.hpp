@@ -32,7 +32,7 @@ enum class Status {
   invalid_data,
 };
 
-/// Human-readable name of a status, for logs and test messages.
+/// The enumerator's name, e.g. "not_convex" (as every status's to_string()).
 inline const char* to_string(Status s) {
   switch (s) {
     case Status::optimal:
@@ -50,6 +50,15 @@ inline const char* to_string(Status s) {
   }
   return "unknown";
 }
+
+/// What changed since the last setup/update, given to every solver's update(qp, Change).
+enum class Change {
+  /// Only the vectors: linear costs, bounds, constant (stage form: also x₀ and c). The cheap
+  /// path (LPV-EM with constant A, B).
+  vectors,
+  /// Also the matrices (dense: H, A; stage form: A, B, Q, R, S, D, E), same sizes.
+  all,
+};
 
 /// Which side of a two-sided constraint `lower ≤ aᵀx ≤ upper` holds with equality in the
 /// active set. An equality row (lower == upper) is active at one side: the sign of its

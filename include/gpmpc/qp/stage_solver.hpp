@@ -26,12 +26,6 @@ struct StageSolution {
   ActiveSet active;        ///< Active set in the shared indexing above.
 };
 
-/// What changed since the last setup/update.
-enum class Change {
-  vectors,  ///< only x₀, c, q, r and bounds (LPV-EM with constant A, B: the cheap path)
-  all,      ///< also A, B, Q, R, S, D, E (same structure)
-};
-
 /// Interface of a QP solver on the stage-structured form.
 class StageQpSolver {
  public:
@@ -65,7 +59,7 @@ class CondensingSolver final : public StageQpSolver {
       // are not misuse: size the solver on a placeholder and refuse the condensed data as an
       // update would (the solves return invalid_data until an update(Change::all) is taken).
       solver_.setup(dense::Qp::sized(dense_.n(), dense_.m()), settings);
-      solver_.update_matrices(dense_);
+      solver_.update(dense_, Change::all);
     }
     qp_ = &qp;
     matrices_fit_ = vectors_fit_ = true;
@@ -79,10 +73,10 @@ class CondensingSolver final : public StageQpSolver {
     // Refused matrices stay refused until a Change::all is taken, as in the solvers.
     if (what == Change::all) {
       vectors_fit_ = matrices_fit_ = condenser_.update_matrices(qp, dense_);
-      if (matrices_fit_) solver_.update_matrices(dense_);
+      if (matrices_fit_) solver_.update(dense_, Change::all);
     } else {
       vectors_fit_ = condenser_.update_vectors(qp, dense_);
-      if (vectors_fit_) solver_.update_vectors(dense_);
+      if (vectors_fit_) solver_.update(dense_, Change::vectors);
     }
     if (vectors_fit_) qp_ = &qp;
   }

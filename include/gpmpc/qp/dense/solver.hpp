@@ -35,8 +35,8 @@
 
 namespace gpmpc::qp::dense {
 
-/// Dense dual active-set solver. setup() allocates and factorises; update_matrices(),
-/// update_vectors() and solve() neither allocate nor throw (after setup): data they cannot
+/// Dense dual active-set solver. setup() allocates and factorises; update() and solve()
+/// neither allocate nor throw (after setup): data they cannot
 /// take come back as the status of the next solve (invalid_data, not_convex).
 ///
 /// Constraint indices inside the solver: k ∈ [0, n) is the bound on x_k, k ∈ [n, n + m) the
@@ -79,44 +79,25 @@ class Solver {
     update_vectors(qp);
   }
 
-  /// Takes new H and A (and the vectors) of the sizes given to setup() and refactorises in
-  /// the storage of setup(): for A(p) and B(p) that change every LPV iteration. Neither
-  /// allocates nor throws. The warm-start active set of the last solve stays usable. Data of
-  /// other sizes, with a NaN or an asymmetric H are not taken: the solves return invalid_data
-  /// until an update_matrices() is taken. An H that is not positive definite is taken (the
-  /// solves return not_convex).
+  /// Takes new data of the sizes given to setup(). Neither allocates nor throws; the
+  /// warm-start active set of the last solve stays usable. Like sparse::Solver::update(), the
+  /// solver keeps its own copy of what it takes (the caller's qp may change afterwards).
+  ///  - Change::vectors: f, lower, upper, lb, ub and constant; H and A must be those last
+  ///    taken (not checked: that would cost as much as the update). One Cholesky solve and
+  ///    one product with A.
+  ///  - Change::all: also H and A, refactorised in the storage of setup() (for A(p) and B(p)
+  ///    that change every LPV iteration).
+  /// Data of other sizes, with a NaN or an asymmetric H are not taken: the solves return
+  /// invalid_data until an update is taken (a Change::all one if the refused update was
+  /// Change::all, whose vectors were meant for the refused matrices). An H that is not
+  /// positive definite is taken (the solves return not_convex).
   /// \throws std::logic_error before setup().
-  void update_matrices(const Qp& qp) {
-    if (!is_set_up_) throw std::logic_error("dense::Solver::update_matrices before setup");
-    matrices_valid_ =
-        qp.n() == n_ && qp.m() == m_ && qp.has_valid_matrices() && qp.has_valid_vectors();
-    if (!matrices_valid_) return;
-    H_ = qp.H;
-    A_ = qp.A;
-    convex_ = factorize();
-    update_vectors(qp);
-  }
-
-  /// Takes the vector data (f, lower, upper, lb, ub, constant) of `qp`, whose H and A must be
-  /// those given to setup() (not checked: that would cost as much as the update). Costs one
-  /// Cholesky solve and one product with A. Neither allocates nor throws: vectors of other
-  /// sizes or with a NaN are not taken (the next solve returns invalid_data).
-  /// \throws std::logic_error before setup().
-  void update_vectors(const Qp& qp) {
-    if (!is_set_up_) throw std::logic_error("dense::Solver::update_vectors before setup");
-    vectors_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_vectors();
-    if (!vectors_valid_) return;
-    f_ = qp.f;
-    constant_ = qp.constant;
-    das_.lower.head(n_) = qp.lb;
-    das_.lower.tail(m_) = qp.lower;
-    das_.upper.head(n_) = qp.ub;
-    das_.upper.tail(m_) = qp.upper;
-    if (!convex_) return;  // x_u waits for a positive definite H
-    xu_ = -f_;
-    llt_.solveInPlace(xu_);
-    das_.vu.head(n_) = xu_;
-    das_.vu.tail(m_).noalias() = A_ * xu_;
+  void update(const Qp& qp, Change what) {
+    if (!is_set_up_) throw std::logic_error("dense::Solver::update before setup");
+    if (what == Change::all)
+      update_matrices(qp);
+    else
+      update_vectors(qp);
   }
 
   /// Cold solve from the empty active set. Does not allocate.
@@ -142,6 +123,34 @@ class Solver {
   Index m() const { return m_; }
 
  private:
+  // update(qp, Change::all).
+  void update_matrices(const Qp& qp) {
+    matrices_valid_ =
+        qp.n() == n_ && qp.m() == m_ && qp.has_valid_matrices() && qp.has_valid_vectors();
+    if (!matrices_valid_) return;
+    H_ = qp.H;
+    A_ = qp.A;
+    convex_ = factorize();
+    update_vectors(qp);
+  }
+
+  // update(qp, Change::vectors), also the last part of setup() and of update_matrices().
+  void update_vectors(const Qp& qp) {
+    vectors_valid_ = qp.n() == n_ && qp.m() == m_ && qp.has_valid_vectors();
+    if (!vectors_valid_) return;
+    f_ = qp.f;
+    constant_ = qp.constant;
+    das_.lower.head(n_) = qp.lb;
+    das_.lower.tail(m_) = qp.lower;
+    das_.upper.head(n_) = qp.ub;
+    das_.upper.tail(m_) = qp.upper;
+    if (!convex_) return;  // x_u waits for a positive definite H
+    xu_ = -f_;
+    llt_.solveInPlace(xu_);
+    das_.vu.head(n_) = xu_;
+    das_.vu.tail(m_).noalias() = A_ * xu_;
+  }
+
   friend class detail::DualActiveSet;  // calls the backend functions below
 
   // Backend of the dual iteration (qp/detail/dual_active_set.hpp): Gram entries are read from
@@ -244,8 +253,8 @@ class Solver {
   Settings settings_;
   Index n_ = 0, m_ = 0;
   bool is_set_up_ = false;
-  // Whether the last update_matrices() and the last update of the vectors were taken: refused
-  // matrices stay refused (the vectors were meant for them) until an update_matrices() is.
+  // Whether the last matrices and the last vectors offered were taken: refused matrices stay
+  // refused (the vectors were meant for them) until a Change::all update is taken.
   bool matrices_valid_ = true, vectors_valid_ = true;
   bool convex_ = true;  ///< H_ is positive definite (llt_, G_ and x_u are valid)
   MatrixXd H_, A_;
