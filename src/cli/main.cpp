@@ -26,6 +26,23 @@
 
 namespace {
 
+// What a rejected moment input means, for the one-line error (the status names are terse).
+const char* describe(gpmpc::MomentStatus status) {
+  switch (status) {
+    case gpmpc::MomentStatus::success:
+      return "success";
+    case gpmpc::MomentStatus::input_not_finite:
+      return "input mean or covariance is not finite";
+    case gpmpc::MomentStatus::covariance_not_symmetric:
+      return "input covariance is not symmetric";
+    case gpmpc::MomentStatus::covariance_not_psd:
+      return "input covariance is not positive semi-definite";
+    case gpmpc::MomentStatus::numerical_failure:
+      return "moments overflowed (input far outside the model's scale)";
+  }
+  return "unknown status";
+}
+
 using gpmpc::GpModel;
 using gpmpc::Index;
 using gpmpc::MatrixXd;
@@ -42,9 +59,9 @@ constexpr int kExitFailure = 1;
 
 struct FitArgs {
   std::string data, inputs, outputs, model_out;
-  gpmpc::FitOptions options;  // its defaults are the library's, and the help shows them
-  bool json = false;          // the report as JSON on stdout instead of the summary
-  bool progress = false;      // progress lines on stderr even when it is not a terminal
+  gpmpc::FitSettings options;  // its defaults are the library's, and the help shows them
+  bool json = false;           // the report as JSON on stdout instead of the summary
+  bool progress = false;       // progress lines on stderr even when it is not a terminal
 };
 
 struct PredictArgs {
@@ -207,7 +224,7 @@ int run_fit(const FitArgs& args) {
   const std::vector<std::string> input_names = column_names(in);
   const std::vector<std::string> output_names = column_names(out);
 
-  gpmpc::FitOptions options = args.options;
+  gpmpc::FitSettings options = args.options;
   // Scripts capture stderr and expect one error line there: progress only for a person at a
   // terminal, or when asked for.
   if (args.progress || ::isatty(::fileno(stderr)))
@@ -332,7 +349,7 @@ int run_moments(const MomentsArgs& args) {
   gpmpc::Moments moments = evaluator.make_result();
   const gpmpc::MomentStatus status = evaluator.evaluate(method, mean, cov, moments);
   if (status != gpmpc::MomentStatus::success)
-    throw InputError(std::string("moments: ") + gpmpc::to_string(status));
+    throw InputError(std::string("moments: ") + describe(status));
 
   ordered_json result;
   result["mean"] = vector_json(moments.mean);

@@ -22,20 +22,21 @@ enum class PropagationStatus {
   covariance_not_psd,  ///< Σx(i+1) came out indefinite beyond rounding at `failed_stage`.
 };
 
+/// The enumerator's name, e.g. "moments_failed" (as every status's to_string()).
 inline const char* to_string(PropagationStatus s) {
   switch (s) {
     case PropagationStatus::success:
       return "success";
     case PropagationStatus::input_not_finite:
-      return "initial state or input is not finite";
+      return "input_not_finite";
     case PropagationStatus::moments_failed:
-      return "GP moments failed";
+      return "moments_failed";
     case PropagationStatus::state_not_finite:
-      return "propagated state is not finite";
+      return "state_not_finite";
     case PropagationStatus::covariance_not_psd:
-      return "propagated covariance is not PSD";
+      return "covariance_not_psd";
   }
-  return "unknown status";
+  return "unknown";
 }
 
 /// What one stage of (12) used besides its input: the GP moments at w̃(i) and the

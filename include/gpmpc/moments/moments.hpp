@@ -27,21 +27,21 @@ enum class MomentStatus {
                        ///< near 1e150 or beyond); the result is zeroed.
 };
 
-/// Human-readable name of a status.
+/// The enumerator's name, e.g. "covariance_not_psd" (as every status's to_string()).
 inline const char* to_string(MomentStatus s) {
   switch (s) {
     case MomentStatus::success:
       return "success";
     case MomentStatus::input_not_finite:
-      return "input mean or covariance is not finite";
+      return "input_not_finite";
     case MomentStatus::covariance_not_symmetric:
-      return "input covariance is not symmetric";
+      return "covariance_not_symmetric";
     case MomentStatus::covariance_not_psd:
-      return "input covariance is not positive semi-definite";
+      return "covariance_not_psd";
     case MomentStatus::numerical_failure:
-      return "moments overflowed (input far outside the model's scale)";
+      return "numerical_failure";
   }
-  return "unknown status";
+  return "unknown";
 }
 
 /// Moments of z = g(w) ∈ R^nz at w ~ N(μw, Σw), w ∈ R^nw.

@@ -45,6 +45,7 @@ enum class LpvStatus {
   invalid_input,       ///< NaN/Inf or wrong size in the state or the reference.
 };
 
+/// The enumerator's name, e.g. "qp_failed" (as every status's to_string()).
 inline const char* to_string(LpvStatus s) {
   switch (s) {
     case LpvStatus::converged:
