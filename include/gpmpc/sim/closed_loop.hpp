@@ -32,7 +32,7 @@ struct ControllerOutput {
 /// A controller as the closed-loop runner sees it: a step function (k, x(k), reference window
 /// r(k+1..k+Np) as ny × Np) → ControllerOutput and, when it knows them, the horizon Np of the
 /// window it expects and the output matrix C whose output it tracks. make_controller() of
-/// sim/lpv_controller.hpp and sim/nmpc_controller.hpp fills both from the MPC problem; any
+/// sim/lpv_mpc_adapter.hpp and sim/nmpc_controller_adapter.hpp fills both from the MPC problem; any
 /// other callable converts implicitly, knowing neither.
 class Controller {
  public:
