@@ -104,7 +104,7 @@ install(TARGETS ${GPMPC_INSTALLED_LIBRARIES} EXPORT gpmpcTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS gpmpc_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # The NMPC headers declare what only libgpmpc_ipopt defines: installed with it, or not at all.
-set(GPMPC_IPOPT_HEADERS mpc/nmpc.hpp sim/nmpc_controller.hpp)
+set(GPMPC_IPOPT_HEADERS mpc/nmpc.hpp sim/nmpc_controller_adapter.hpp)
 if(GPMPC_WITH_IPOPT)
   install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 else()

@@ -52,7 +52,7 @@ BENCHMARK(BM_TrainHyperparameters)
 void BM_SelectDictionary(benchmark::State& state) {
   const Data data = make_data(state.range(0), 10, 43);
   const gpmpc::SeArdHyperparameters hyper{0.5, gpmpc::VectorXd::Constant(10, 1.5), 0.1};
-  gpmpc::DictionaryOptions options;
+  gpmpc::DictionarySettings options;
   options.max_size = state.range(1);
   options.variance_threshold = 0;
   for (auto _ : state) benchmark::DoNotOptimize(gpmpc::select_dictionary(data.x, hyper, options));

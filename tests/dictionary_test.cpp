@@ -28,7 +28,7 @@ const SeArdHyperparameters kHyper{1.2, (VectorXd(2) << 0.6, 1.1).finished(), 0.0
 
 TEST(Dictionary, MeetsItsThresholdOnTheFullSet) {
   const RowMatrixX<double> x = random_points(600, 2, 1);
-  DictionaryOptions options;
+  DictionarySettings options;
   options.variance_threshold = 1e-2;
   options.max_size = 600;
   const std::vector<Index> chosen = select_dictionary(x, kHyper, options);
@@ -44,7 +44,7 @@ TEST(Dictionary, MeetsItsThresholdOnTheFullSet) {
 TEST(Dictionary, EachStepTakesTheLargestPosteriorVariance) {
   // Reference: recompute the posterior of every point from scratch (GpOutput's Cholesky).
   const RowMatrixX<double> x = random_points(150, 2, 2);
-  DictionaryOptions options;
+  DictionarySettings options;
   options.variance_threshold = 0;
   options.max_size = 25;
   const std::vector<Index> chosen = select_dictionary(x, kHyper, options);
@@ -59,7 +59,7 @@ TEST(Dictionary, EachStepTakesTheLargestPosteriorVariance) {
 TEST(Dictionary, RespectsMaxSizeAndSkipsDuplicates) {
   RowMatrixX<double> x = random_points(40, 2, 3);
   x.bottomRows(20) = x.topRows(20);  // every point twice
-  DictionaryOptions options;
+  DictionarySettings options;
   // Given its twin, a point's latent variance is σg²σv²/(σg²+σv²) ≈ 2.5e-3 < 1e-2·σg².
   options.variance_threshold = 1e-2;
   options.max_size = 1000;

@@ -94,7 +94,7 @@ TEST(FitDegenerate, IdenticalRowsAreMergedAndThenTooFew) {
 TEST(FitDegenerate, FewerPointsThanMinPointsAreRefused) {
   const RowMatrixX<double> x = uniform_inputs(4, 2, 1);
   const VectorXd y = smooth_targets(x, 0.01, 2);
-  FitOptions options;
+  FitSettings options;
   options.training.min_points = 5;
   expect_invalid([&] { fit_output(x, y, options); }, "only 4 distinct input points in 4 rows");
   options.training.min_points = 4;
@@ -143,7 +143,7 @@ TEST(FitDegenerate, SpreadsBeyondTheDoubleRangeAreRefusedNamingTheColumn) {
 TEST(FitDegenerate, BadFloorOptionsAreRefused) {
   const RowMatrixX<double> x = uniform_inputs(10, 2, 10);
   const VectorXd y = smooth_targets(x, 0.01, 11);
-  TrainingOptions o;
+  TrainingSettings o;
   o.min_signal_std = -1;
   EXPECT_THROW(train_hyperparameters(x, y, o), std::invalid_argument);
   o = {};
@@ -184,7 +184,7 @@ TEST(FitDegenerate, ConstantTargetHasTheClosedFormSignalStd) {
   const RowMatrixX<double> x = uniform_inputs(30, 2, 12);
   const double c = 0.7;
   const VectorXd y = VectorXd::Constant(30, c);
-  TrainingOptions options;
+  TrainingSettings options;
   options.min_noise_ratio = 0.1;
   const TrainingResult r = train_hyperparameters(x, y, options);
   const double closed_form = std::sqrt(c * c - r.hyperparameters.noise_variance() / 30);
@@ -197,7 +197,7 @@ TEST(FitDegenerate, ConstantTargetHasTheClosedFormSignalStd) {
 TEST(FitDegenerate, ZeroTargetWithASignalFloorFitsThePriorOfThatFloor) {
   const RowMatrixX<double> x = uniform_inputs(30, 2, 13);
   const VectorXd y = VectorXd::Zero(30);
-  FitOptions options;
+  FitSettings options;
   options.training.min_signal_std = 0.2;
   OutputFitReport report;
   const GpOutput gp = fit_output(x, y, options, &report);
@@ -218,7 +218,7 @@ TEST(FitDegenerate, NoiseOnlyTargetStopsAtTheSignalFloor) {
   VectorXd y(200);
   for (Index i = 0; i < 200; ++i) y[i] = normal(rng);
   const double y_std = std::sqrt((y.array() - y.mean()).square().sum() / 199);
-  FitOptions options;
+  FitSettings options;
   options.training.min_signal_ratio = 0.1;
   // Lengthscales far below the points' spacing would explain white noise as signal just as
   // well: keep them above it so the noise is noise.
@@ -372,7 +372,7 @@ TEST(FitReport, HasOneEntryPerOutputAndProgressBracketsEach) {
   y.col(1) = d.x.col(0).array().square().matrix() + 0.01 * d.y;
   std::vector<std::string> events;
   std::vector<Index> finished_dictionary_sizes;
-  FitOptions options;
+  FitSettings options;
   options.progress = [&](const FitProgress& p) {
     const bool started = p.stage == FitProgress::Stage::started;
     EXPECT_EQ(p.outputs, 2);

@@ -25,7 +25,7 @@ TEST(LpvMpc, ActiveInputBoundsMatchTheIpoptReference) {
   NmpcSettings tight;
   tight.tolerance = 1e-10;
   NmpcController nmpc(c.problem, tight);
-  const NmpcResult ref = nmpc.solve(c.x0, c.reference);
+  const NmpcResult ref = nmpc.step(c.x0, c.reference);
   ASSERT_EQ(ref.status, NmpcStatus::success);
   EXPECT_LT((r.plan - ref.plan).cwiseAbs().maxCoeff(), 1e-6);
   EXPECT_LE(r.plan.cwiseAbs().maxCoeff(), 0.6 + 1e-12);
@@ -43,7 +43,7 @@ TEST(LpvMpc, CostGapToNlEmIsRecorded) {
   const LpvResult& r = lpv.step(x0, reference);
   ASSERT_EQ(r.status, LpvStatus::converged);
   NmpcController nmpc(setup.problem);
-  const NmpcResult nl = nmpc.solve(x0, reference);
+  const NmpcResult nl = nmpc.step(x0, reference);
   ASSERT_EQ(nl.status, NmpcStatus::success);
   GpMpcNlp nlp(setup.problem, MomentMethod::exact);
   nlp.set_data(x0, reference);

@@ -27,7 +27,7 @@ TEST(Nmpc, LinearSystemWithoutGpGivesTheLqSolution) {
   c.condensed(h, lin);
   const VectorXd lq = h.llt().solve(lin);
   NmpcController nmpc(c.problem, tight());
-  const NmpcResult result = nmpc.solve(c.x0, c.reference);
+  const NmpcResult result = nmpc.step(c.x0, c.reference);
   ASSERT_EQ(result.status, NmpcStatus::success) << result.solver_message;
   const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
   EXPECT_LT((u - lq).cwiseAbs().maxCoeff(), 1e-6);
@@ -41,7 +41,7 @@ TEST(Nmpc, GaussNewtonSolvesTheLinearProblemInAFewIterations) {
   NmpcSettings settings = tight();
   settings.hessian = NmpcHessian::gauss_newton;
   NmpcController nmpc(c.problem, settings);
-  const NmpcResult result = nmpc.solve(c.x0, c.reference);
+  const NmpcResult result = nmpc.step(c.x0, c.reference);
   ASSERT_EQ(result.status, NmpcStatus::success) << result.solver_message;
   const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
   EXPECT_LT((u - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-6);
@@ -57,7 +57,7 @@ TEST(Nmpc, ActiveInputBoundsSatisfyTheKktConditions) {
   VectorXd lin;
   c.condensed(h, lin);
   NmpcController nmpc(c.problem, tight());
-  const NmpcResult result = nmpc.solve(c.x0, c.reference);
+  const NmpcResult result = nmpc.step(c.x0, c.reference);
   ASSERT_EQ(result.status, NmpcStatus::success) << result.solver_message;
   const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
   const VectorXd grad = h * u - lin;  // ∇J of the condensed QP
@@ -86,7 +86,7 @@ TEST(Nmpc, GpProblemConvergesToAFeasibleBetterPlanAndWarmStarts) {
     const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
     MatrixXd reference(2, 10);
     for (Index i = 0; i < 10; ++i) reference.col(i) << 1.0, 0.0;
-    const NmpcResult first = nmpc.solve(x0, reference);
+    const NmpcResult first = nmpc.step(x0, reference);
     ASSERT_EQ(first.status, NmpcStatus::success) << first.solver_message;
 
     GpMpcNlp nlp(setup.problem, method);
@@ -102,7 +102,7 @@ TEST(Nmpc, GpProblemConvergesToAFeasibleBetterPlanAndWarmStarts) {
 
     // Restarting from the solution converges at once.
     nmpc.set_initial_plan(first.plan);
-    const NmpcResult again = nmpc.solve(x0, reference);
+    const NmpcResult again = nmpc.step(x0, reference);
     ASSERT_EQ(again.status, NmpcStatus::success);
     EXPECT_LE(again.iterations, first.iterations);
     EXPECT_LT((again.plan - first.plan).cwiseAbs().maxCoeff(), 1e-4);
@@ -122,7 +122,7 @@ TEST(Nmpc, FailuresApplyTheShiftedPlanClippedToTheBox) {
   // NaN in the state: invalid input, the plan clipped to [−3, 3].
   VectorXd bad = VectorXd::Zero(2);
   bad[0] = std::nan("");
-  NmpcResult r = nmpc.solve(bad, reference);
+  NmpcResult r = nmpc.step(bad, reference);
   EXPECT_EQ(r.status, NmpcStatus::invalid_input);
   EXPECT_TRUE(r.used_fallback);
   EXPECT_EQ(r.input[0], 0.0);
@@ -131,7 +131,7 @@ TEST(Nmpc, FailuresApplyTheShiftedPlanClippedToTheBox) {
   // The next step shifts the plan by one: its first input is the old second one, 1.0.
   MatrixXd bad_reference = reference;
   bad_reference(1, 4) = std::numeric_limits<double>::infinity();
-  r = nmpc.solve(VectorXd::Zero(2), bad_reference);
+  r = nmpc.step(VectorXd::Zero(2), bad_reference);
   EXPECT_EQ(r.status, NmpcStatus::invalid_input);
   EXPECT_EQ(r.input[0], 1.0);
 

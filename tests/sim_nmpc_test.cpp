@@ -2,7 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 #include "support/vanderpol_loop.hpp"
 
 namespace gpmpc {

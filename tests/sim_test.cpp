@@ -13,7 +13,7 @@
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
 #include "gpmpc/sim/plant.hpp"
 #include "support/mpc_setups.hpp"
 #include "support/vanderpol_loop.hpp"

@@ -117,7 +117,7 @@ MatrixXd fisher_information(const RowMatrixX<double>& x, const SeArdHyperparamet
 TEST(Training, RecoversKnownHyperparametersWithinTheirStandardErrors) {
   const SeArdHyperparameters truth{1.5, (VectorXd(2) << 0.7, 2.0).finished(), 0.2};
   const GpSample s = draw_from_gp(truth, 400, 3);
-  TrainingOptions options;
+  TrainingSettings options;
   options.restarts = 2;
   const TrainingResult r = train_hyperparameters(s.x, s.y, options);
 
@@ -142,7 +142,7 @@ TEST(Training, SubsetOfDataAndNoiseFloor) {
     x(i, 0) = -3 + 6.0 * double(i) / double(n - 1);
     y[i] = std::sin(x(i, 0));
   }
-  TrainingOptions options;
+  TrainingSettings options;
   options.max_points = 120;
   options.min_noise_ratio = 1e-2;
   const TrainingResult r = train_hyperparameters(x, y, options);
@@ -162,7 +162,7 @@ TEST(Training, RejectsBadData) {
   y_nan[3] = std::nan("");
   EXPECT_THROW(train_hyperparameters(x, y_nan), std::invalid_argument);
   EXPECT_THROW(train_hyperparameters(RowMatrixX<double>(0, 2), VectorXd(0)), std::invalid_argument);
-  TrainingOptions bad;
+  TrainingSettings bad;
   bad.min_noise_ratio = 0;
   EXPECT_THROW(train_hyperparameters(x, y, bad), std::invalid_argument);
   const SeArdHyperparameters wrong_dim{1.0, VectorXd::Ones(3), 0.1};

@@ -25,8 +25,8 @@
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 
 namespace gpmpc::examples::fault {
 

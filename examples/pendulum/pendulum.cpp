@@ -13,8 +13,8 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 
 namespace gpmpc::examples::pendulum {
 
@@ -102,7 +102,7 @@ GpModel fit_friction_model(const Settings& s, const std::string& log_csv,
   std::ofstream csv(training_csv);
   csv << "omega,z\n" << std::setprecision(17);
   for (Index k = 0; k < n; ++k) csv << data.inputs(k, 0) << ',' << data.targets(k, 0) << '\n';
-  FitOptions options;
+  FitSettings options;
   options.dictionary.max_size = s.max_dictionary;
   return fit_model(data.inputs, data.targets, options);
 }

@@ -13,8 +13,8 @@
 #include "gpmpc/gp/fit.hpp"
 #include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 
 namespace gpmpc::examples::qarm {
 
@@ -416,7 +416,7 @@ TrainingData generate_training_data(const DataOptions& o) {
 }
 
 GpModel fit_gp_model(const TrainingData& data, const GpFitOptions& options) {
-  FitOptions fit;
+  FitSettings fit;
   fit.training.max_points = options.training_points;
   fit.training.min_noise_ratio = options.noise_floor;
   fit.dictionary.variance_threshold = options.variance_threshold;
@@ -577,7 +577,7 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
   if (name == "NL-Taylor") {
     NmpcController nmpc(problem, nmpc_settings(s));
     const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {
-      const NmpcResult result = nmpc.solve(x, r);
+      const NmpcResult result = nmpc.step(x, r);
       const ControllerOutput o = controller_output(result);
       if (k == 0) out.first_prediction = predict(system, MomentMethod::taylor, x, result.plan);
       return o;

@@ -7,8 +7,8 @@
 #include "gpmpc/gp/fit.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 
 namespace gpmpc::examples::vanderpol {
 
@@ -48,7 +48,7 @@ TrainingData make_training_data(Index points, double noise_variance, std::uint64
 }
 
 GpModel fit_friction_model(const TrainingData& data) {
-  FitOptions options;
+  FitSettings options;
   options.training.restarts = 4;  // a 3-parameter likelihood on ~20 points: restarts are cheap
   options.dictionary.variance_threshold = 0;  // keep every training point
   const RowMatrixX<double> inputs = data.velocity;

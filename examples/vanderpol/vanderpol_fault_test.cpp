@@ -14,7 +14,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
-#include "gpmpc/sim/nmpc_controller.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 #include "vanderpol/vanderpol.hpp"
 
 namespace gpmpc::examples::vanderpol {

@@ -83,7 +83,7 @@ TEST(VanDerPolExample, LpvEmWithTheMeanGradientConvergesToTheNlEmSolution) {
   nl.hessian = NmpcHessian::gauss_newton;
   nl.tolerance = 1e-10;
   NmpcController nmpc(problem, nl);
-  const NmpcResult ref = nmpc.solve(x0, reference);
+  const NmpcResult ref = nmpc.step(x0, reference);
   ASSERT_EQ(ref.status, NmpcStatus::success) << ref.solver_message;
 
   const double scale = ref.plan.cwiseAbs().maxCoeff();

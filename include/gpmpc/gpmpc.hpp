@@ -37,7 +37,7 @@
 #include "gpmpc/mpc/problem.hpp"
 
 // sim/: zero-order-hold plants, the closed-loop runner and its metrics. The NMPC adapter is
-// in gpmpc/sim/nmpc_controller.hpp (library gpmpc::ipopt).
+// in gpmpc/sim/nmpc_controller_adapter.hpp (library gpmpc::ipopt).
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/lpv_controller.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
 #include "gpmpc/sim/plant.hpp"

@@ -15,21 +15,21 @@ namespace gpmpc {
 
 std::vector<Index> select_dictionary(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                      const SeArdHyperparameters& hyper,
-                                     const DictionaryOptions& options) {
+                                     const DictionarySettings& settings) {
   hyper.validate();
   if (inputs.cols() != hyper.input_dim())
     throw std::invalid_argument("inputs have " + std::to_string(inputs.cols()) +
                                 " columns but lengthscales has " +
                                 std::to_string(hyper.input_dim()) + " entries");
   if (!inputs.allFinite()) throw std::invalid_argument("inputs contain NaN or Inf");
-  if (options.max_size < 0) throw std::invalid_argument("max_size must be >= 0");
-  if (!(options.variance_threshold >= 0))
+  if (settings.max_size < 0) throw std::invalid_argument("max_size must be >= 0");
+  if (!(settings.variance_threshold >= 0))
     throw std::invalid_argument("variance_threshold must be >= 0");
 
   const Index n = inputs.rows();
-  const Index capacity = std::min(n, options.max_size);
+  const Index capacity = std::min(n, settings.max_size);
   const double noise_var = hyper.noise_variance();
-  const double stop_below = options.variance_threshold * hyper.signal_variance();
+  const double stop_below = settings.variance_threshold * hyper.signal_variance();
 
   MatrixXd factor(n, capacity);  // columns of the partial Cholesky factor G
   VectorXd residual = VectorXd::Constant(n, hyper.signal_variance() + noise_var);

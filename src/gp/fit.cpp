@@ -46,12 +46,12 @@ double check_prior_far_from_data(const GpOutput& output, double signal_std_floor
 }
 
 GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                    const Eigen::Ref<const VectorXd>& targets, const FitOptions& options,
+                    const Eigen::Ref<const VectorXd>& targets, const FitSettings& settings,
                     OutputFitReport* report) {
-  const TrainingResult trained = train_hyperparameters(inputs, targets, options.training);
+  const TrainingResult trained = train_hyperparameters(inputs, targets, settings.training);
   const MergedData merged = merge_duplicate_inputs(inputs, targets);
   const std::vector<Index> rows =
-      select_dictionary(merged.inputs, trained.hyperparameters, options.dictionary);
+      select_dictionary(merged.inputs, trained.hyperparameters, settings.dictionary);
   RowMatrixX<double> dictionary(static_cast<Index>(rows.size()), inputs.cols());
   VectorXd dictionary_targets(dictionary.rows());
   for (Index k = 0; k < dictionary.rows(); ++k) {
@@ -75,20 +75,20 @@ GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
 }
 
 GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                  const Eigen::Ref<const MatrixXd>& targets, const FitOptions& options,
+                  const Eigen::Ref<const MatrixXd>& targets, const FitSettings& settings,
                   FitReport* report) {
   if (targets.rows() != inputs.rows())
     throw std::invalid_argument("inputs has " + std::to_string(inputs.rows()) +
                                 " rows but targets has " + std::to_string(targets.rows()));
   // Once for all outputs, so that an error about the inputs names no output.
-  check_training_inputs(inputs, options.training);
+  check_training_inputs(inputs, settings.training);
   if (report) report->outputs.clear();
   std::vector<GpOutput> outputs;
   for (Index i = 0; i < targets.cols(); ++i) {
-    if (options.progress) options.progress({FitProgress::Stage::started, i, targets.cols()});
+    if (settings.progress) settings.progress({FitProgress::Stage::started, i, targets.cols()});
     OutputFitReport output_report;
     try {
-      outputs.push_back(fit_output(inputs, targets.col(i), options, &output_report));
+      outputs.push_back(fit_output(inputs, targets.col(i), settings, &output_report));
     } catch (const TrainingDataError& e) {
       // An input is at fault for every output alike; a target is this output's.
       if (e.role() == TrainingDataError::Role::input) throw;
@@ -99,8 +99,8 @@ GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
       throw std::runtime_error("output " + std::to_string(i) + ": " + e.what());
     }
     if (report) report->outputs.push_back(output_report);
-    if (options.progress)
-      options.progress({FitProgress::Stage::finished, i, targets.cols(), &output_report});
+    if (settings.progress)
+      settings.progress({FitProgress::Stage::finished, i, targets.cols(), &output_report});
   }
   return GpModel(std::move(outputs));
 }

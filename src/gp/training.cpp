@@ -86,7 +86,7 @@ std::string supported_range() {
   return "the supported [" + number(kSmallestSpread) + ", " + number(kLargestSpread) + "]";
 }
 
-void check_options(const TrainingOptions& o) {
+void check_settings(const TrainingSettings& o) {
   if (o.max_points < 2) throw std::invalid_argument("max_points must be >= 2");
   if (o.max_iterations < 1) throw std::invalid_argument("max_iterations must be >= 1");
   if (o.restarts < 0) throw std::invalid_argument("restarts must be >= 0");
@@ -106,15 +106,15 @@ void check_options(const TrainingOptions& o) {
 
 /// Refuses too few distinct points and inputs that are constant or out of range; returns the
 /// spread of every input over the distinct points.
-VectorXd checked_input_spreads(const MergedData& data, const TrainingOptions& options) {
+VectorXd checked_input_spreads(const MergedData& data, const TrainingSettings& settings) {
   const Index m = data.inputs.rows();
-  if (m < options.min_points)
+  if (m < settings.min_points)
     throw std::invalid_argument(
         "only " + std::to_string(m) + " distinct input point" + (m == 1 ? "" : "s") + " in " +
         std::to_string(data.rows) + (data.rows == 1 ? " row" : " rows") +
         (data.duplicates() > 0 ? " (" + std::to_string(data.duplicates()) + " repeated rows merged)"
                                : std::string()) +
-        "; at least " + std::to_string(options.min_points) + " are needed to fit a GP");
+        "; at least " + std::to_string(settings.min_points) + " are needed to fit a GP");
   VectorXd spreads(data.inputs.cols());
   for (Index k = 0; k < data.inputs.cols(); ++k) {
     const ColumnScale c = column_scale(data.inputs.col(k));
@@ -155,15 +155,15 @@ double row_spread(const Subset& s) {
 /// rows if the subset's is degenerate), their root mean square if they are constant, raised to
 /// min_signal_std. Refuses a scale that is zero or out of range.
 double target_scale(const Eigen::Ref<const VectorXd>& targets, const Subset& subset,
-                    const TrainingOptions& options) {
+                    const TrainingSettings& settings) {
   const ColumnScale all = column_scale(targets);
   const double data_scale = all.constant() ? all.rms : all.spread;
-  if (data_scale == 0 && options.min_signal_std == 0)
+  if (data_scale == 0 && settings.min_signal_std == 0)
     throw TrainingDataError(TrainingDataError::Role::target, 0,
                             "is zero in every row: the size of its variation cannot be learned; "
-                            "give a floor for the signal_std (TrainingOptions::min_signal_std)");
+                            "give a floor for the signal_std (TrainingSettings::min_signal_std)");
   if (data_scale > kLargestSpread ||
-      (data_scale > 0 && data_scale < kSmallestSpread && options.min_signal_std == 0))
+      (data_scale > 0 && data_scale < kSmallestSpread && settings.min_signal_std == 0))
     throw TrainingDataError(TrainingDataError::Role::target, 0,
                             "has a scale (standard deviation, or root mean square if constant) "
                             "of " +
@@ -174,7 +174,7 @@ double target_scale(const Eigen::Ref<const VectorXd>& targets, const Subset& sub
     scale = row_spread(subset);
     if (!(scale > kConstantTolerance * all.max_abs)) scale = all.spread;
   }
-  return std::max(scale, options.min_signal_std);
+  return std::max(scale, settings.min_signal_std);
 }
 
 /// What the rows merged into the points of a data set add to its likelihood: the points' mean
@@ -389,30 +389,30 @@ MergedData merge_duplicate_inputs(const Eigen::Ref<const RowMatrixX<double>>& in
 }
 
 void check_training_inputs(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                           const TrainingOptions& options) {
+                           const TrainingSettings& settings) {
   const VectorXd no_targets = VectorXd::Zero(inputs.rows());
   check_data(inputs, no_targets);
-  check_options(options);
-  checked_input_spreads(merge_duplicate_inputs(inputs, no_targets), options);
+  check_settings(settings);
+  checked_input_spreads(merge_duplicate_inputs(inputs, no_targets), settings);
 }
 
 TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                      const Eigen::Ref<const VectorXd>& targets,
-                                     const TrainingOptions& options) {
+                                     const TrainingSettings& settings) {
   check_data(inputs, targets);
-  check_options(options);
+  check_settings(settings);
   const MergedData merged = merge_duplicate_inputs(inputs, targets);
-  const VectorXd spreads = checked_input_spreads(merged, options);
+  const VectorXd spreads = checked_input_spreads(merged, settings);
 
-  std::mt19937_64 rng(options.seed);
+  std::mt19937_64 rng(settings.seed);
   const Index m_all = merged.inputs.rows(), d = inputs.cols();
 
   // Subset of data: a seeded random choice of max_points points, kept in their original order.
   std::vector<Index> points(static_cast<std::size_t>(m_all));
   std::iota(points.begin(), points.end(), Index(0));
-  if (m_all > options.max_points) {
+  if (m_all > settings.max_points) {
     std::shuffle(points.begin(), points.end(), rng);
-    points.resize(static_cast<std::size_t>(options.max_points));
+    points.resize(static_cast<std::size_t>(settings.max_points));
     std::sort(points.begin(), points.end());
   }
   Subset sub;
@@ -432,9 +432,9 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
 
   // Data-driven start and box (in log space), relative to the scale s of the targets and to
   // the spread of each input; the noise floor keeps K well conditioned.
-  const double scale = target_scale(targets, sub, options);
-  const double signal_floor = std::max(options.min_signal_std, options.min_signal_ratio * scale);
-  const double noise_floor = options.min_noise_ratio * scale;
+  const double scale = target_scale(targets, sub, settings);
+  const double signal_floor = std::max(settings.min_signal_std, settings.min_signal_ratio * scale);
+  const double noise_floor = settings.min_noise_ratio * scale;
   SeArdHyperparameters start{scale, VectorXd(d), 0.1 * scale};
   VectorXd lower(d + 2), upper(d + 2);
   for (Index k = 0; k < d; ++k) {
@@ -442,8 +442,8 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
     // A subset on which an input happens to be constant: the spread of all points stands in.
     if (!(s > kConstantTolerance * sub.x.col(k).cwiseAbs().maxCoeff())) s = spreads[k];
     start.lengthscales[k] = s;
-    lower[1 + k] = std::log(options.min_lengthscale_ratio * s);
-    upper[1 + k] = std::log(options.max_lengthscale_ratio * s);
+    lower[1 + k] = std::log(settings.min_lengthscale_ratio * s);
+    upper[1 + k] = std::log(settings.max_lengthscale_ratio * s);
   }
   lower[0] = std::log(signal_floor);
   upper[0] = std::log(1e3 * scale);
@@ -455,8 +455,8 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
   MarginalLikelihood ml(sub.x, sub.y, std::move(repeated));
   NegativeLogLikelihood objective(ml);
   LBFGSpp::LBFGSBParam<double> param;
-  param.max_iterations = options.max_iterations;
-  param.epsilon = options.gradient_tolerance * double(sub.x.rows());  // ∇ log p grows with N
+  param.max_iterations = settings.max_iterations;
+  param.epsilon = settings.gradient_tolerance * double(sub.x.rows());  // ∇ log p grows with N
   param.epsilon_rel = 0;
   param.past = 1;
   param.delta = 1e-10;
@@ -468,7 +468,7 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
   result.signal_std_floor = signal_floor;
   result.noise_std_floor = noise_floor;
   std::normal_distribution<double> normal;
-  for (int start_index = 0; start_index <= options.restarts; ++start_index) {
+  for (int start_index = 0; start_index <= settings.restarts; ++start_index) {
     VectorXd theta = theta0;
     if (start_index > 0)
       for (Index k = 0; k < theta.size(); ++k) theta[k] += normal(rng);

@@ -273,11 +273,10 @@ struct NmpcController::Impl {
     if (np > 1) plan.leftCols(np - 1) = plan.rightCols(np - 1).eval();
   }
 
-  NmpcResult fallback(NmpcResult r) const {
+  void apply_fallback(NmpcResult& r) const {
     r.plan = clipped(plan);
     r.input = r.plan.col(0);
     r.used_fallback = true;
-    return r;
   }
 
   const MpcProblem& problem;
@@ -286,6 +285,7 @@ struct NmpcController::Impl {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
   Index nu = 0, np = 0;
   MatrixXd plan;
+  NmpcResult result;  // of the last step()
   bool shift_next = false;
   VectorXd input_lower, input_upper;
 };
@@ -311,8 +311,8 @@ void NmpcController::reset() {
 
 const MpcProblem& NmpcController::problem() const { return impl_->problem; }
 
-NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
-                                 const Eigen::Ref<const MatrixXd>& reference) {
+const NmpcResult& NmpcController::step(const Eigen::Ref<const VectorXd>& state,
+                                       const Eigen::Ref<const MatrixXd>& reference) {
   Impl& s = *impl_;
   const auto start = std::chrono::steady_clock::now();
   auto elapsed = [&] {
@@ -322,14 +322,15 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
   s.shift_next = true;
   s.plan = s.clipped(s.plan);
 
-  NmpcResult result;
+  NmpcResult& result = s.result;
+  result = NmpcResult{};
   try {
     s.nlp.set_data(state, reference);
   } catch (const std::invalid_argument& e) {
     result.status = NmpcStatus::invalid_input;
     result.solver_message = e.what();
-    result = s.fallback(std::move(result));
-    result.solve_time_s = elapsed();
+    s.apply_fallback(result);
+    result.total_time_s = elapsed();
     return result;
   }
 
@@ -349,13 +350,13 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
     result.input = s.clipped(s.plan.col(0));  // inside the box up to Ipopt's tolerance
     result.cost = program->objective_;
   } else {
-    result = s.fallback(std::move(result));
+    s.apply_fallback(result);
     double cost = 0;
     const VectorXd u = Eigen::Map<const VectorXd>(result.plan.data(), result.plan.size());
     if (s.nlp.evaluate(u, cost) == PropagationStatus::success && std::isfinite(cost))
       result.cost = cost;
   }
-  result.solve_time_s = elapsed();
+  result.total_time_s = elapsed();
   return result;
 }
 

@@ -8,8 +8,8 @@
 
 namespace gpmpc {
 
-/// Options of select_dictionary().
-struct DictionaryOptions {
+/// Settings of select_dictionary().
+struct DictionarySettings {
   /// Stop when the largest latent posterior variance over the data, given the points chosen so
   /// far, is below variance_threshold · σg² (a fraction of the prior variance).
   double variance_threshold = 1e-2;
@@ -22,7 +22,7 @@ struct DictionaryOptions {
 /// (an incremental pivoted Cholesky factorisation).
 std::vector<Index> select_dictionary(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                      const SeArdHyperparameters& hyper,
-                                     const DictionaryOptions& options = {});
+                                     const DictionarySettings& settings = {});
 
 /// Latent posterior variance at each row of `points` given a GP whose dictionary is
 /// `dictionary` (rows), with the noise σv² on the dictionary's Gram matrix.

@@ -20,8 +20,8 @@ struct OutputFitReport {
   Index points_used = 0;                 ///< Distinct points that trained the hyperparameters.
   Index duplicates_merged = 0;           ///< Rows merged into an earlier row with the same inputs.
   Index dictionary_size = 0;             ///< Points the posterior conditions on.
-  double signal_std_floor = 0;           ///< Lower bound of σg (TrainingOptions).
-  double noise_std_floor = 0;            ///< Lower bound of σv (TrainingOptions).
+  double signal_std_floor = 0;           ///< Lower bound of σg (TrainingSettings).
+  double noise_std_floor = 0;            ///< Lower bound of σv (TrainingSettings).
   double far_variance = 0;  ///< Latent variance at the check's point far from the data.
 };
 
@@ -30,7 +30,7 @@ struct FitReport {
   std::vector<OutputFitReport> outputs;
 };
 
-/// Where fit_model() is, for FitOptions::progress.
+/// Where fit_model() is, for FitSettings::progress.
 struct FitProgress {
   /// An output's fit is about to start, or has finished (then `report` is set).
   enum class Stage { started, finished };
@@ -41,10 +41,10 @@ struct FitProgress {
   const OutputFitReport* report = nullptr;
 };
 
-/// Options of fit_model(): training options, dictionary options, applied to every output.
-struct FitOptions {
-  TrainingOptions training;
-  DictionaryOptions dictionary;
+/// Settings of fit_model(): training settings, dictionary settings, applied to every output.
+struct FitSettings {
+  TrainingSettings training;
+  DictionarySettings dictionary;
   /// Called by fit_model() as each output starts and finishes (setup time, never in a
   /// real-time path); empty: not called.
   std::function<void(const FitProgress&)> progress;
@@ -58,17 +58,17 @@ struct FitOptions {
 /// \throws std::invalid_argument (or TrainingDataError) as train_hyperparameters() does, and
 ///         if the check fails.
 GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                    const Eigen::Ref<const VectorXd>& targets, const FitOptions& options = {},
+                    const Eigen::Ref<const VectorXd>& targets, const FitSettings& settings = {},
                     OutputFitReport* report = nullptr);
 
 /// Every column of `targets` (N × nz) becomes one output, each with its own dictionary.
 /// If `report` is non-null it receives one entry per output.
 /// The inputs are checked once, before any output (check_training_inputs()).
 /// \throws TrainingDataError naming the input column or the target column (the output) at
-///         fault; std::invalid_argument for too few distinct points, bad options, or
+///         fault; std::invalid_argument for too few distinct points, bad settings, or
 ///         "output i: …" for other unusable data.
 GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                  const Eigen::Ref<const MatrixXd>& targets, const FitOptions& options = {},
+                  const Eigen::Ref<const MatrixXd>& targets, const FitSettings& settings = {},
                   FitReport* report = nullptr);
 
 /// The check at the end of every fit: σg ≥ signal_std_floor, and at the point ten

@@ -32,11 +32,11 @@ inline constexpr double kLargestSpread = 1e100;  ///< See kSmallestSpread.
 /// is rounding, not data.
 inline constexpr double kConstantTolerance = 1e-12;
 
-/// Options of train_hyperparameters(). The defaults suit standardised data of a few thousand
+/// Settings of train_hyperparameters(). The defaults suit standardised data of a few thousand
 /// points. The scale of a target, s, is its sample standard deviation (its root mean square if
 /// it is constant), raised to min_signal_std; every bound below is relative to s or to the
 /// spread of an input, so the fit does not depend on the data's units.
-struct TrainingOptions {
+struct TrainingSettings {
   int max_iterations = 200;  ///< L-BFGS-B iterations per start.
   int restarts = 0;          ///< Extra random starts around the default start.
   std::uint64_t seed = 1;    ///< Seed for the restarts and the data subset.
@@ -110,23 +110,23 @@ struct MergedData {
 MergedData merge_duplicate_inputs(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                   const Eigen::Ref<const VectorXd>& targets);
 
-/// The checks train_hyperparameters() makes of its options and inputs alone (the same for
+/// The checks train_hyperparameters() makes of its settings and inputs alone (the same for
 /// every output of a model): finite, non-empty, at least min_points distinct rows, and no
 /// input column constant or with a spread outside [kSmallestSpread, kLargestSpread].
 /// \throws std::invalid_argument, or TrainingDataError naming the input column.
 void check_training_inputs(const Eigen::Ref<const RowMatrixX<double>>& inputs,
-                           const TrainingOptions& options = {});
+                           const TrainingSettings& settings = {});
 
 /// Maximises (4) over log-hyperparameters with its analytic gradient (L-BFGS-B from LBFGSpp),
 /// on the data with repeated input rows merged, starting from a data-driven default
 /// (σg = s, ℓd = spread of input d, σv = 0.1·s) and optionally from `restarts` perturbed
-/// starts; the best start wins. σg, σv and ℓ stay in the boxes of TrainingOptions.
-/// \throws std::invalid_argument on empty or non-finite data, size mismatch, bad options, or
+/// starts; the best start wins. σg, σv and ℓ stay in the boxes of TrainingSettings.
+/// \throws std::invalid_argument on empty or non-finite data, size mismatch, bad settings, or
 ///         fewer than min_points distinct inputs; TrainingDataError (an invalid_argument) on an
 ///         input that is constant or whose spread is outside [kSmallestSpread, kLargestSpread],
 ///         and on a target whose scale is zero or outside that range.
 TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                                      const Eigen::Ref<const VectorXd>& targets,
-                                     const TrainingOptions& options = {});
+                                     const TrainingSettings& settings = {});
 
 }  // namespace gpmpc

@@ -48,6 +48,7 @@ enum class NmpcStatus {
   invalid_input,   ///< NaN/Inf or wrong size in the state or the reference: fallback.
 };
 
+/// The enumerator's name, e.g. "solver_failed" (as every status's to_string()).
 const char* to_string(NmpcStatus status);
 
 /// What one NMPC step produced. `input` is always finite and inside the input box.
@@ -58,7 +59,7 @@ struct NmpcResult {
   MatrixXd plan;               ///< μu(0..Np−1), nu × Np (the fallback plan after a failure).
   double cost = 0;             ///< (20) of the plan (NaN-free; 0 if it could not be evaluated).
   int iterations = 0;          ///< Ipopt iterations.
-  double solve_time_s = 0;     ///< Wall time of the step.
+  double total_time_s = 0;     ///< Wall time of the step.
   bool used_fallback = false;  ///< The plan is the shifted previous plan, clipped to the box.
 };
 
@@ -74,11 +75,12 @@ class NmpcController {
   NmpcController(const NmpcController&) = delete;
   NmpcController& operator=(const NmpcController&) = delete;
 
-  /// One step at the measured state x(k) with the reference r(k+1..k+Np) (ny × Np).
-  NmpcResult solve(const Eigen::Ref<const VectorXd>& state,
-                   const Eigen::Ref<const MatrixXd>& reference);
+  /// One step at the measured state x(k) with the reference r(k+1..k+Np) (ny × Np). The
+  /// result stays valid until the next step() (as LpvMpc::step's).
+  const NmpcResult& step(const Eigen::Ref<const VectorXd>& state,
+                         const Eigen::Ref<const MatrixXd>& reference);
 
-  /// Sets the plan the next solve() starts from (nu × Np); it is not shifted first.
+  /// Sets the plan the next step() starts from (nu × Np); it is not shifted first.
   void set_initial_plan(const Eigen::Ref<const MatrixXd>& plan);
   /// Forgets the previous plan (the next start is zero, clipped to the input box).
   void reset();

@@ -17,7 +17,7 @@ int main() {
   NmpcController nmpc(problem);
   const VectorXd x0 = VectorXd::Zero(1);
   const MatrixXd reference = MatrixXd::Ones(1, horizon);
-  const NmpcResult result = nmpc.solve(x0, reference);
+  const NmpcResult result = nmpc.step(x0, reference);
   if (result.status != NmpcStatus::success) {
     std::cerr << "NMPC failed: " << result.solver_message << "\n";
     return 1;
