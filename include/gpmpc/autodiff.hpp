@@ -1,6 +1,7 @@
 /// \file
 /// Forward-mode automatic differentiation scalars used to differentiate through gpmpc's
-/// Scalar-templated numerics (Eigen's unsupported AutoDiff module).
+/// Scalar-templated numerics (Eigen's unsupported AutoDiff module), and value_of(), the double
+/// behind any of them. It depends on nothing of gpmpc but fwd.hpp, so every layer may use it.
 #pragma once
 
 #include <Eigen/Core>
@@ -50,7 +51,8 @@ template <typename S>
 inline constexpr bool is_autodiff_v = is_autodiff<S>::value;
 
 /// The double value behind a scalar: identity for arithmetic types, `.value()` (recursively)
-/// for automatic-differentiation scalars.
+/// for automatic-differentiation scalars. Checks of finiteness, signs and sizes on Scalar data
+/// look at this value, so they mean the same for double and for AD.
 template <typename S>
 double value_of(const S& s) {
   if constexpr (std::is_arithmetic_v<S>)

@@ -8,7 +8,6 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
-#include <type_traits>
 #include <utility>
 
 #include "gpmpc/gp/se_ard_kernel.hpp"
@@ -33,9 +32,9 @@ struct OutputScalingTpl {
   void validate(double variance, const std::string& where = "") const {
     const std::string prefix = where.empty() ? std::string() : where + ": ";
     using std::isfinite;
-    if (!isfinite(value(prior_mean)))
+    if (!isfinite(value_of(prior_mean)))
       throw std::invalid_argument(prefix + "prior_mean must be finite");
-    const double s = value(output_scale);
+    const double s = value_of(output_scale);
     if (!(isfinite(s) && s > 0))
       throw std::invalid_argument(prefix + "output_scale must be finite and > 0");
     if (!isfinite(variance))
@@ -48,16 +47,6 @@ struct OutputScalingTpl {
   template <typename NewScalar>
   OutputScalingTpl<NewScalar> cast() const {
     return {NewScalar(prior_mean), NewScalar(output_scale)};
-  }
-
- private:
-  // The double value behind a Scalar (identity for double; .value() for AD scalars).
-  template <typename S>
-  static double value(const S& s) {
-    if constexpr (std::is_arithmetic_v<S>)
-      return static_cast<double>(s);
-    else
-      return value(s.value());
   }
 };
 
@@ -94,7 +83,7 @@ class GpOutputTpl {
         inputs_(std::move(inputs)),
         targets_(std::move(targets)) {
     hyper_.validate();
-    scaling_.validate(value(hyper_.signal_variance()) + value(hyper_.noise_variance()));
+    scaling_.validate(value_of(hyper_.signal_variance()) + value_of(hyper_.noise_variance()));
     if (inputs_.rows() > 0 && inputs_.cols() != hyper_.input_dim())
       throw std::invalid_argument("inputs have " + std::to_string(inputs_.cols()) +
                                   " columns but lengthscales has " +
@@ -224,15 +213,6 @@ class GpOutputTpl {
     g_variance *= scale;
     return g_variance;
   }
-  // The double value behind a Scalar (identity for double; .value() for AD scalars).
-  template <typename S>
-  static double value(const S& s) {
-    if constexpr (std::is_arithmetic_v<S>)
-      return static_cast<double>(s);
-    else
-      return value(s.value());
-  }
-
   template <typename Derived>
   void check_input(const Eigen::MatrixBase<Derived>& w) const {
     eigen_assert(w.size() == input_dim() && "GP input has the wrong dimension");

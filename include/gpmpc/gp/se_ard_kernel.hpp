@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gpmpc/autodiff.hpp"
 #include "gpmpc/fwd.hpp"
 
 namespace gpmpc {
@@ -27,18 +28,18 @@ struct SeArdHyperparametersTpl {
   void validate(const std::string& where = "") const {
     const std::string prefix = where.empty() ? std::string() : where + ": ";
     using std::isfinite;
-    if (!(isfinite(value(signal_std)) && value(signal_std) > 0))
+    if (!(isfinite(value_of(signal_std)) && value_of(signal_std) > 0))
       throw std::invalid_argument(prefix + "signal_std must be finite and > 0");
-    if (!(isfinite(value(noise_std)) && value(noise_std) >= 0))
+    if (!(isfinite(value_of(noise_std)) && value_of(noise_std) >= 0))
       throw std::invalid_argument(prefix + "noise_std must be finite and >= 0");
-    if (!isfinite(value(signal_std) * value(signal_std)) ||
-        !isfinite(value(noise_std) * value(noise_std)))
+    if (!isfinite(value_of(signal_std) * value_of(signal_std)) ||
+        !isfinite(value_of(noise_std) * value_of(noise_std)))
       throw std::invalid_argument(prefix +
                                   "signal_std or noise_std is so large that its "
                                   "square (the variance) overflows");
     if (lengthscales.size() == 0) throw std::invalid_argument(prefix + "lengthscales is empty");
     for (Index d = 0; d < lengthscales.size(); ++d)
-      if (!(isfinite(value(lengthscales[d])) && value(lengthscales[d]) > 0))
+      if (!(isfinite(value_of(lengthscales[d])) && value_of(lengthscales[d]) > 0))
         throw std::invalid_argument(prefix + "lengthscales[" + std::to_string(d) +
                                     "] must be finite and > 0");
   }
@@ -46,16 +47,6 @@ struct SeArdHyperparametersTpl {
   template <typename NewScalar>
   SeArdHyperparametersTpl<NewScalar> cast() const {
     return {NewScalar(signal_std), lengthscales.template cast<NewScalar>(), NewScalar(noise_std)};
-  }
-
- private:
-  // The double value behind a Scalar (identity for double; .value() for AD scalars).
-  template <typename S>
-  static double value(const S& s) {
-    if constexpr (std::is_arithmetic_v<S>)
-      return static_cast<double>(s);
-    else
-      return value(s.value());
   }
 };
 
