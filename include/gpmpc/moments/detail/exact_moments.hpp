@@ -1,0 +1,339 @@
+/// \file
+/// Exact moment matching for the SE kernel at Σw ≠ 0, eq. (10a)–(10h): the per-output terms
+/// (10a,d,e), the geometry of each output pair and the dispatch of (10f,g) to the flat
+/// (small-D, double) or the GEMM-panel reduction (MomentEvaluatorTpl).
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <cmath>
+#include <cstddef>
+#include <optional>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "gpmpc/autodiff.hpp"
+#include "gpmpc/fwd.hpp"
+#include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/moments/detail/flat_pair_reduction.hpp"
+#include "gpmpc/moments/detail/panel_pair_reduction.hpp"
+#include "gpmpc/moments/detail/scalar_ops.hpp"
+#include "gpmpc/moments/moments.hpp"
+#include "gpmpc/moments/vector_exp.hpp"
+
+namespace gpmpc::detail {
+
+/// The exact moments of z = g(w), w ~ N(μw, Σw), Σw ≠ 0, before the clean-up of Σz (symmetry,
+/// PSD, noise) that MomentEvaluatorTpl applies to every method. The constructor precomputes
+/// what does not depend on (μw, Σw) — Λi⁻¹, log det Λi, the transposed dictionaries and
+/// Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — and sizes every workspace; evaluate() does not allocate
+/// for Scalar = double.
+template <typename Scalar>
+class ExactMomentsTpl {
+ public:
+  using Vector = VectorX<Scalar>;
+  using Matrix = MatrixX<Scalar>;
+  using Result = MomentsTpl<Scalar>;
+
+  /// Keeps a reference to `model` (it must outlive this object).
+  explicit ExactMomentsTpl(const GpModelTpl<Scalar>& model)
+      : model_(&model),
+        dim_(model.input_dim()),
+        panels_(model.max_dictionary_size()),
+        output_(dim_, model.max_dictionary_size()),
+        pair_(dim_, model.max_dictionary_size()) {
+    const Index nz = model.output_dim();
+    for (Index i = 0; i < nz; ++i) outputs_.push_back(output_terms(model.output(i)));
+    for (Index i = 0; i < nz; ++i)
+      for (Index j = i; j < nz; ++j) pairs_.push_back(pair_terms(i, j));
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (dim_ <= small_dim_max)
+        flat_.emplace(model, [this](Index i) -> const MatrixXd& { return output(i).w; });
+    }
+  }
+
+  /// μz, Σz, Σwz and G of (10) at (mean, input_cov), input_cov = Σw symmetric and nonzero,
+  /// into `out` (sized D × nz). Σz is symmetric up to rounding only.
+  /// \returns success, or covariance_not_psd if Σw + Λi or M = Λij^{1/2}ΣwΛij^{1/2} + I is not
+  ///          positive definite.
+  MomentStatus evaluate(const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
+                        Result& out) {
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (flat_) flat_->center(mean);
+    }
+    for (Index i = 0; i < model_->output_dim(); ++i)
+      if (!output_moments(i, mean, input_cov, out)) return MomentStatus::covariance_not_psd;
+    for (std::size_t k = 0; k < pairs_.size(); ++k) {
+      const PairTerms& p = pairs_[k];
+      Scalar s(0);
+      if (!pair_reduction(Index(k), p, input_cov, s)) return MomentStatus::covariance_not_psd;
+      const Index i = p.i, j = p.j;
+      Scalar mm = out.mean[i];
+      mm *= out.mean[j];
+      if (i == j) {  // (10b), with s = sum(Qii ∘ Wi)
+        Scalar v = output(i).signal_variance;
+        v -= mm;
+        v -= s;
+        out.cov(i, i) = v;
+      } else {  // (10c), with s = βiᵀ Qij βj
+        s -= mm;
+        out.cov(i, j) = s;
+        out.cov(j, i) = s;
+      }
+    }
+    map_scaled_outputs(out);
+    return MomentStatus::success;
+  }
+
+ private:
+  // What (10) needs of output i that does not depend on (μw, Σw), and its centred dictionary.
+  struct OutputTerms {
+    Vector lambda;          // Λi = diag(ℓi²)
+    Vector inv_lambda;      // Λi⁻¹
+    Scalar log_det_lambda;  // log det Λi
+    Scalar signal_variance;
+    Scalar log_signal_variance;
+    Scalar prior_mean;    // mi
+    Scalar output_scale;  // si
+    bool scaled = false;  // (mi, si) ≠ (0, 1): the moments of gi are mapped onto zi
+    Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
+    Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N
+    Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by output_moments()
+  };
+  // What (10f,g) needs of the pair (i, j ≥ i) that does not depend on (μw, Σw).
+  struct PairTerms {
+    Index i = 0, j = 0;  // i ≤ j
+    Vector d;            // Λij^{1/2} = (Λi⁻¹ + Λj⁻¹)^{1/2}
+    Vector s_i, s_j;     // Λi⁻¹Λij^{-1/2}, Λj⁻¹Λij^{-1/2}
+    Scalar log_signal;   // log(σg,i² σg,j²)
+  };
+  // Workspace of output_moments().
+  struct OutputWorkspace {
+    OutputWorkspace(Index dim, Index n_max)
+        : cov_plus_lambda(Matrix::Zero(dim, dim)),
+          cov_plus_lambda_llt(dim),
+          whitened_zeta(Matrix::Zero(dim, n_max)),
+          beta_q(Vector::Zero(n_max)),
+          gain(Vector::Zero(dim)) {}
+    Matrix cov_plus_lambda;                  // Σw + Λi
+    Eigen::LLT<Matrix> cov_plus_lambda_llt;  // its Cholesky factor L
+    Matrix whitened_zeta;                    // L⁻¹ζ, D × max N
+    Vector beta_q;                           // βτ qτ of (10a), max N
+    Vector gain;                             // (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ, D
+  };
+  // Workspace of pair_reduction().
+  struct PairWorkspace {
+    PairWorkspace(Index dim, Index n_max)
+        : scaled_cov(Matrix::Zero(dim, dim)),
+          m(Matrix::Zero(dim, dim)),
+          m_llt(dim),
+          g(Matrix::Zero(dim, dim)),
+          self_form(Matrix::Zero(dim, dim)),
+          cross_form(Matrix::Zero(dim, dim)),
+          self_form_zeta(Matrix::Zero(dim, n_max)),
+          cross_zeta(Matrix::Zero(dim, n_max)),
+          row(Vector::Zero(n_max)),
+          col(Vector::Zero(n_max)) {}
+    Matrix scaled_cov;         // DΣwD, D = Λij^{1/2}
+    Matrix m;                  // M = DΣwD + I
+    Eigen::LLT<Matrix> m_llt;  // its Cholesky factor
+    Matrix g;                  // G = M⁻¹(DΣwD), symmetrised
+    Matrix self_form;          // Hii − Λi⁻¹ (or Hjj − Λj⁻¹)
+    Matrix cross_form;         // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹
+    Matrix self_form_zeta;     // (Hii − Λi⁻¹)ζ, D × max N
+    Matrix cross_zeta;         // Hij ζj, D × max N
+    Vector row, col;           // the exponent's terms in τ and in τ', max N
+  };
+
+  const OutputTerms& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
+
+  OutputTerms output_terms(const GpOutputTpl<Scalar>& o) const {
+    using std::log;
+    OutputTerms t;
+    const auto& ell = o.hyperparameters().lengthscales;
+    t.lambda = ell.cwiseProduct(ell);
+    t.inv_lambda = t.lambda.cwiseInverse();
+    t.log_det_lambda = Scalar(0);
+    for (Index d = 0; d < dim_; ++d) t.log_det_lambda += log(t.lambda[d]);
+    t.signal_variance = o.hyperparameters().signal_variance();
+    t.log_signal_variance = log(t.signal_variance);
+    t.prior_mean = o.prior_mean();
+    t.output_scale = o.output_scale();
+    t.scaled = !(value_of(t.prior_mean) == 0 && value_of(t.output_scale) == 1);
+    t.inputs_t = o.inputs().transpose();
+    // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
+    t.w = o.gram_inverse() - o.beta() * o.beta().transpose();
+    t.zeta_t.resize(dim_, o.size());
+    return t;
+  }
+
+  PairTerms pair_terms(Index i, Index j) const {
+    using std::log;
+    using std::sqrt;
+    const OutputTerms& a = output(i);
+    const OutputTerms& b = output(j);
+    PairTerms p;
+    p.i = i;
+    p.j = j;
+    p.d.resize(dim_);
+    for (Index d = 0; d < dim_; ++d) p.d[d] = sqrt(a.inv_lambda[d] + b.inv_lambda[d]);
+    p.s_i = a.inv_lambda.cwiseQuotient(p.d);
+    p.s_j = b.inv_lambda.cwiseQuotient(p.d);
+    p.log_signal = log(a.signal_variance * b.signal_variance);
+    return p;
+  }
+
+  // (10a,d,e) for output i: μg,i, Σwg[:, i] and Gi into `out`, and ζ into zeta_t. False if
+  // Σw + Λi is not positive definite.
+  bool output_moments(Index i, const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
+                      Result& out) {
+    using std::log;
+    OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
+    OutputWorkspace& ws = output_;
+    const Index n = t.inputs_t.cols();
+    t.zeta_t = t.inputs_t;
+    t.zeta_t.colwise() -= mean;
+    if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
+      out.mean[i] = Scalar(0);
+      out.cross_cov.col(i).setZero();
+      out.cross_gain.col(i).setZero();
+      return true;
+    }
+    // (10a,e) with the Cholesky factor of Σw + Λi (SPD even for singular Σw):
+    // det(ΣwΛi⁻¹ + I) = det(Σw + Λi)/det Λi, ζᵀ(Σw + Λi)⁻¹ζ = ‖L⁻¹ζ‖².
+    ws.cov_plus_lambda = input_cov;
+    ws.cov_plus_lambda.diagonal() += t.lambda;
+    auto& llt = ws.cov_plus_lambda_llt;
+    llt.compute(ws.cov_plus_lambda);
+    if (llt.info() != Eigen::Success) return false;
+    Scalar log_det = llt.matrixLLT().diagonal().array().log().sum();
+    log_det *= Scalar(2);
+    log_det -= t.log_det_lambda;
+    auto y = ws.whitened_zeta.leftCols(n);
+    y = t.zeta_t;
+    llt.matrixL().solveInPlace(y);
+    log_det *= Scalar(0.5);
+    const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
+    auto beta_q = ws.beta_q.head(n);
+    if constexpr (std::is_same_v<Scalar, double>) {
+      beta_q = -0.5 * y.colwise().squaredNorm().transpose();
+      exp_shifted_inplace(beta_q.data(), log_c, n);
+    } else {
+      beta_q = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
+    }
+    beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ
+    out.mean[i] = beta_q.sum();
+    // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
+    ws.gain.noalias() = t.zeta_t * beta_q;
+    llt.solveInPlace(ws.gain);
+    out.cross_gain.col(i) = ws.gain;
+    out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
+    return true;
+  }
+
+  // (10f,g) for one output pair, into `result`: sum(Qii ∘ Wi) for i = j, βiᵀQijβj otherwise.
+  // False if M is not positive definite.
+  bool pair_reduction(Index pair, const PairTerms& p, const Matrix& input_cov, Scalar& result) {
+    const OutputTerms& a = output(p.i);
+    const OutputTerms& b = output(p.j);
+    PairWorkspace& ws = pair_;
+    const Index ni = a.inputs_t.cols(), nj = b.inputs_t.cols();
+    result = Scalar(0);
+    if (ni == 0 || nj == 0) return true;  // Qij has no entry
+
+    // Symmetric forms with D = Λij^{1/2}, M = DΣwD + I (SPD): det Rij = det M and
+    // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed.
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) ws.scaled_cov(r, c) = p.d[r] * input_cov(r, c) * p.d[c];
+    ws.m = ws.scaled_cov;
+    ws.m.diagonal().array() += Scalar(1);
+    ws.m_llt.compute(ws.m);
+    if (ws.m_llt.info() != Eigen::Success) return false;
+    const Scalar half_log_det_m = ws.m_llt.matrixLLT().diagonal().array().log().sum();
+    ws.g = ws.scaled_cov;
+    ws.m_llt.solveInPlace(ws.g);  // symmetric up to rounding
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < c; ++r) ws.g(r, c) = ws.g(c, r) = half_sum(ws.g(r, c), ws.g(c, r));
+
+    // Exponent of (10f) = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of (10h) expanded:
+    // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹, row(τ) = log(σi²σj²) − ½log det M + ½ζτᵀ(Hii − Λi⁻¹)ζτ,
+    // col(τ') = ½ζτ'ᵀ(Hjj − Λj⁻¹)ζτ'. Every Q entry is ≤ σi²σj², so the sum does not overflow.
+    half_quadratic_form(p.s_i, a, ws.row.head(ni));
+    if (p.i == p.j)
+      ws.col.head(ni) = ws.row.head(ni);
+    else
+      half_quadratic_form(p.s_j, b, ws.col.head(nj));
+    const Scalar log_c = p.log_signal - half_log_det_m;
+    ws.row.head(ni) = ws.row.head(ni).array() + log_c;
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
+    auto hz = ws.cross_zeta.leftCols(nj);
+    multiply_into(hz, ws.cross_form, b.zeta_t);
+
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (flat_) {
+        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col);
+        return true;
+      }
+    }
+    if (p.i == p.j)
+      result = panels_.same_output(a.zeta_t, hz, ws.row, ws.col, a.w);
+    else
+      result = panels_.cross_output(a.zeta_t, hz, ws.row, ws.col, model_->output(p.i).beta(),
+                                    model_->output(p.j).beta());
+    return true;
+  }
+
+  // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
+  void half_quadratic_form(const Vector& s, const OutputTerms& t, Eigen::Ref<Vector> term) {
+    PairWorkspace& ws = pair_;
+    const Index n = t.zeta_t.cols();
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) ws.self_form(r, c) = s[r] * ws.g(r, c) * s[c];
+    ws.self_form.diagonal() -= t.inv_lambda;
+    auto pz = ws.self_form_zeta.leftCols(n);
+    multiply_into(pz, ws.self_form, t.zeta_t);
+    if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
+      for (Index k = 0; k < n; ++k) {
+        Scalar sum = t.zeta_t(0, k) * pz(0, k);
+        for (Index d = 1; d < dim_; ++d) sum += t.zeta_t(d, k) * pz(d, k);
+        term[k] = Scalar(0.5) * sum;
+      }
+    } else {
+      term = Scalar(0.5) * (t.zeta_t.array() * pz.array()).colwise().sum().transpose();
+    }
+  }
+
+  // The moments of z from those of g for the outputs with a prior mean or scale (zi = mi +
+  // si·gi, MomentEvaluatorTpl's class comment): row and column i of Σ scaled by si scale Σii
+  // by si² and Σij by si sj. In steps on copies, as in half_sum().
+  void map_scaled_outputs(Result& out) const {
+    const Index nz = model_->output_dim();
+    for (Index i = 0; i < nz; ++i) {
+      const OutputTerms& t = output(i);
+      if (!t.scaled) continue;
+      Scalar s = t.output_scale, m = t.prior_mean;
+      out.mean[i] *= s;
+      out.mean[i] += m;
+      for (Index d = 0; d < dim_; ++d) {
+        out.cross_cov(d, i) *= s;
+        out.cross_gain(d, i) *= s;
+      }
+      for (Index j = 0; j < nz; ++j) {
+        out.cov(i, j) *= s;
+        out.cov(j, i) *= s;
+      }
+    }
+  }
+
+  const GpModelTpl<Scalar>* model_;
+  Index dim_;
+  std::vector<OutputTerms> outputs_;
+  std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
+  std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only
+  PanelPairReductionTpl<Scalar> panels_;   // every other case
+  OutputWorkspace output_;
+  PairWorkspace pair_;
+};
+
+}  // namespace gpmpc::detail

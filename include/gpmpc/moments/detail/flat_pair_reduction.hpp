@@ -1,0 +1,112 @@
+/// \file
+/// The reduction of (10f,g) over one output pair for small input dimensions (D ≤
+/// small_dim_max, double): the flat layout of the exact moments' Qij (MomentEvaluatorTpl).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+#include "gpmpc/fwd.hpp"
+#include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/moments/vector_exp.hpp"
+
+namespace gpmpc::detail {
+
+/// With so short an inner dimension a GEMM panel costs more than the exponentials, and the
+/// columns of Qii's lower triangle are too short to keep a SIMD exp busy. So the exponents of
+/// (10f) are laid out flat — Qii's lower triangle column by column, or Qij whole, the cross
+/// term ζτᵀHijζτ' as D axpys over contiguous ζ columns — exponentiated in long runs, and
+/// reduced by one dot product with the pair's constant weights, stored in the same order:
+/// 2Wi below the diagonal and Wi on it (sum(Qii ∘ Wi), Wi = Ki⁻¹ − βiβiᵀ), or βiβjᵀ column by
+/// column (βiᵀQijβj). Sized at construction; reduce() does not allocate.
+class FlatPairReduction {
+ public:
+  /// Entries exponentiated per run at most (or the largest dictionary, if longer).
+  static constexpr Index run_max = 4096;
+
+  /// The dictionaries of `model` one coordinate per column and the weights of every pair
+  /// (i, j ≥ i), in the order i = 0..nz−1, j = i..nz−1; `variance_weights(i)` is Wi (Ni × Ni).
+  template <typename VarianceWeights>
+  FlatPairReduction(const GpModel& model, const VarianceWeights& variance_weights) {
+    const Index nz = model.output_dim();
+    for (Index i = 0; i < nz; ++i) {
+      inputs_.push_back(model.output(i).inputs());
+      centered_inputs_.push_back(MatrixXd::Zero(model.output(i).size(), model.input_dim()));
+    }
+    for (Index i = 0; i < nz; ++i)
+      for (Index j = i; j < nz; ++j)
+        pair_weights_.push_back(weights(model, variance_weights, i, j));
+    run_.setZero(std::max(model.max_dictionary_size(), run_max));
+  }
+
+  /// ζτᵀ = (xτ − μw)ᵀ of every output: the rows of its centred dictionary.
+  void center(const Eigen::Ref<const VectorXd>& mean) {
+    for (std::size_t i = 0; i < inputs_.size(); ++i) {
+      centered_inputs_[i] = inputs_[i];
+      centered_inputs_[i].rowwise() -= mean.transpose();
+    }
+  }
+
+  /// sum(Qii ∘ Wi) (i = j) or βiᵀQijβj (i ≠ j) for the pair of index `pair` (constructor
+  /// order), from the exponent of (10f) = row[τ] + col[τ'] + ζτᵀ cross[:, τ'], with
+  /// cross = Hij ζj (D × Nj) and row, col of sizes Ni, Nj. After center().
+  double reduce(Index pair, Index i, Index j, const Eigen::Ref<const MatrixXd>& cross,
+                const VectorXd& row, const VectorXd& col) {
+    const MatrixXd& zeta = centered_inputs_[static_cast<std::size_t>(i)];
+    const VectorXd& weights = pair_weights_[static_cast<std::size_t>(pair)];
+    const Index ni = zeta.rows(), nj = cross.cols(), dim = zeta.cols();
+    double result = 0;
+    Index filled = 0, reduced = 0;  // entries waiting in run_; entries already reduced
+    auto flush = [&] {
+      exp_shifted_inplace(run_.data(), 0.0, filled);
+      result += run_.head(filled).dot(weights.segment(reduced, filled));
+      reduced += filled;
+      filled = 0;
+    };
+    for (Index c = 0; c < nj; ++c) {
+      const Index first = i == j ? c : 0, len = ni - first;
+      if (filled + len > run_.size()) flush();
+      // Plain loops: a column can be a few entries, where Eigen's per-expression set-up
+      // (alignment peeling, size dispatch) costs more than the adds themselves.
+      double* __restrict run = run_.data() + filled;
+      const double* __restrict row_first = row.data() + first;
+      const double col_c = col[c];
+      for (Index r = 0; r < len; ++r) run[r] = row_first[r] + col_c;
+      for (Index d = 0; d < dim; ++d) {
+        const double h = cross(d, c);
+        const double* __restrict z = zeta.col(d).data() + first;
+        for (Index r = 0; r < len; ++r) run[r] += h * z[r];
+      }
+      filled += len;
+    }
+    flush();
+    return result;
+  }
+
+ private:
+  template <typename VarianceWeights>
+  static VectorXd weights(const GpModel& model, const VarianceWeights& variance_weights, Index i,
+                          Index j) {
+    const VectorXd& beta_i = model.output(i).beta();
+    const VectorXd& beta_j = model.output(j).beta();
+    const Index ni = beta_i.size(), nj = beta_j.size();
+    if (i != j) {
+      VectorXd w(ni * nj);
+      for (Index c = 0; c < nj; ++c) w.segment(c * ni, ni) = beta_j[c] * beta_i;
+      return w;
+    }
+    const MatrixXd& wi = variance_weights(i);
+    VectorXd w(ni * (ni + 1) / 2);
+    for (Index c = 0, k = 0; c < ni; ++c)
+      for (Index r = c; r < ni; ++r, ++k) w[k] = r == c ? wi(c, c) : 2 * wi(r, c);
+    return w;
+  }
+
+  std::vector<MatrixXd> inputs_;           // N × D dictionary of each output
+  std::vector<MatrixXd> centered_inputs_;  // ζᵀ = dictionary − 1μwᵀ of each output
+  std::vector<VectorXd> pair_weights_;     // per pair, in the layout of the runs
+  VectorXd run_;                           // exponents of a run, then its Q entries
+};
+
+}  // namespace gpmpc::detail
