@@ -58,12 +58,9 @@ GpMpcNlp::GpMpcNlp(const MpcProblem& problem, MomentMethod method)
   ns_ = nx_ + nsig_;
   auto& cov_block = stage_derivatives_->cov_block;
   if (method != MomentMethod::exact) {
-    const Index nw = nx_ + nu_;
-    transform_.setZero(nw, nx_);
-    transform_.topRows(nx_).setIdentity();
-    transform_.bottomRows(nu_) = -sys.feedback_gain();
+    transform_ = feedback_transform(sys);
     covariance_map_.setZero(nx_, nx_);
-    map_w_.setZero(nx_, nw);
+    map_w_.setZero(nx_, nx_ + nu_);
   } else if (nsig_ <= kMaxJetVariables) {
     cov_block.emplace<StageDifferentiator<Jet>>(sys);
   } else if (nsig_ <= kMaxWideJetVariables) {
@@ -202,10 +199,12 @@ PropagationStatus GpMpcNlp::stage_block(Differentiator& d, Index i, bool mean_bl
 PropagationStatus GpMpcNlp::linear_covariance_block(Index i) {
   const StageLinearization& st = trajectory_.stage[std::size_t(i)];
   const GpSystem& sys = problem_->system();
-  map_w_ = st.jacobian;  // Af
-  if (sys.has_gp() && method_ == MomentMethod::taylor)
-    map_w_.noalias() +=
-        sys.gp_output_matrix() * (st.gp.cross_gain.transpose() * sys.gp_input_selection());
+  if (sys.has_gp() && method_ == MomentMethod::taylor) {
+    MatrixXd gp_jacobian;  // Gᵀ S
+    mean_dynamics_jacobian(sys, st, gp_jacobian, map_w_);
+  } else {
+    map_w_ = st.jacobian;  // Af
+  }
   covariance_map_.noalias() = map_w_ * transform_;  // M
   const MatrixXd& m = covariance_map_;
   stage_jacobian_.topRows(nx_).middleCols(nx_, nsig_).setZero();

@@ -64,6 +64,28 @@ struct TrajectoryTpl {
 using StageLinearization = StageLinearizationTpl<double>;
 using Trajectory = TrajectoryTpl<double>;
 
+/// T = [I; −K], (nx + nu) × nx: the deviation of w = (x, u) from (μx, μu) per deviation of x
+/// under the ancillary feedback u = μu − K(x − μx), so that Σw = T Σx Tᵀ (18).
+inline MatrixXd feedback_transform(const GpSystem& system) {
+  const Index nx = system.state_dim(), nu = system.input_dim();
+  MatrixXd t = MatrixXd::Zero(nx + nu, nx);
+  t.topRows(nx).setIdentity();
+  t.bottomRows(nu) = -system.feedback_gain();
+  return t;
+}
+
+/// `jacobian` = Af + Bd Gᵀ S, nx × (nx + nu): the Jacobian in w of the mean step (12),
+/// μx+ = f(w) + Bd μz(S·w), at `stage`, with Gᵀ S (G = stage.gp.cross_gain) for ∂μz/∂w — the
+/// Taylor Jacobian J (13), or the mean gradient of the exact moments. `gp_jacobian` receives
+/// Gᵀ S (nz × (nx + nu)). Neither allocates when it comes in with its size.
+/// Precondition: system.has_gp().
+inline void mean_dynamics_jacobian(const GpSystem& system, const StageLinearization& stage,
+                                   MatrixXd& gp_jacobian, MatrixXd& jacobian) {
+  jacobian = stage.jacobian;
+  gp_jacobian.noalias() = stage.gp.cross_gain.transpose() * system.gp_input_selection();
+  jacobian.noalias() += system.gp_output_matrix() * gp_jacobian;
+}
+
 /// Propagates (12): μx+ = f(μx, μu) + Bd μz,
 /// Σx+ = [Af Bd] [Σw Σwz; Σwzᵀ Σz] [Af Bd]ᵀ + Σv, with Af = [∂f/∂x ∂f/∂u](μx, μu),
 /// Σw = [I; −K] Σx [I; −K]ᵀ (18), and (μz, Σz, Σwz = Cov(w, z)) the GP moments at
@@ -111,9 +133,7 @@ class PropagatorTpl {
       bd_t_.setZero(nz, nx);
       af_cov_wz_.setZero(nx, nz);
     }
-    transform_.setZero(nw, nx);
-    transform_.topRows(nx).setIdentity();
-    transform_.bottomRows(nu) = -system.feedback_gain().template cast<Scalar>();
+    transform_ = feedback_transform(system).template cast<Scalar>();
     process_noise_ = system.process_noise().template cast<Scalar>();
     w_mean_.setZero(nw);
     cov_w_.setZero(nw, nw);
