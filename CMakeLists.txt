@@ -11,6 +11,8 @@ option(GPMPC_BUILD_TESTS "Build the unit tests" ${PROJECT_IS_TOP_LEVEL})
 option(GPMPC_BUILD_BENCHMARKS "Build the Google benchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(GPMPC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(GPMPC_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang only; the fuzz preset)" OFF)
+option(GPMPC_TEST_DOWNSTREAM
+       "Add the test downstream_find_package (install, then build user projects against the prefix)" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

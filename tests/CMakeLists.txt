@@ -70,17 +70,22 @@ target_compile_options(gpmpc_header_check PRIVATE -Werror)
 # Install into a temporary prefix, then, against it: a user project that uses find_package
 # (with COMPONENTS ipopt when built with Ipopt), requests that must fail to configure with a
 # message (a component that does not exist or was not built, incompatible versions), and a
-# program built with pkg-config only. See docs/install.md.
-add_test(NAME downstream_find_package
-  COMMAND ${CMAKE_COMMAND}
-    -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/downstream -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
-    -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
-    -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
-    -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWITH_IPOPT=${GPMPC_WITH_IPOPT}
-    -DVERSION=${PROJECT_VERSION}
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
-set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 900)
+# program built with pkg-config only. See docs/install.md. GPMPC_TEST_DOWNSTREAM=OFF leaves it
+# out: the asan preset does, since what it checks (packaging) does not depend on the sanitizers
+# and the release workflow runs it.
+if(GPMPC_TEST_DOWNSTREAM)
+  add_test(NAME downstream_find_package
+    COMMAND ${CMAKE_COMMAND}
+      -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DBINARY_DIR=${PROJECT_BINARY_DIR}
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/downstream -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
+      -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
+      -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
+      -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWITH_IPOPT=${GPMPC_WITH_IPOPT}
+      -DVERSION=${PROJECT_VERSION}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
+  set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 900)
+endif()
+
 gpmpc_add_test(qp_test)
 target_link_libraries(qp_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(sim_test)
