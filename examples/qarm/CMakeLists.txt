@@ -2,7 +2,7 @@
 # controllers (shared by the program and its test), the program, the plotting script, the tests.
 find_package(orocos_kdl REQUIRED)  # Debian: liborocos-kdl-dev (rigid-body dynamics)
 
-add_library(gpmpc_qarm STATIC qarm.cpp)
+add_library(gpmpc_qarm STATIC qarm_model.cpp qarm_data.cpp qarm_controllers.cpp)
 target_include_directories(gpmpc_qarm PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_include_directories(gpmpc_qarm SYSTEM PRIVATE ${orocos_kdl_INCLUDE_DIRS})
 target_link_libraries(gpmpc_qarm PUBLIC gpmpc_example_common gpmpc::ipopt
