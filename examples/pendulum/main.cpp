@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "common/program.hpp"
 #include "gpmpc/gp/model_file.hpp"
 #include "pendulum/pendulum.hpp"
 
@@ -36,8 +37,7 @@ int run(const fs::path& out, const pendulum::Settings& settings,
   const auto start = std::chrono::steady_clock::now();
   const auto model = std::make_shared<const GpModel>(pendulum::fit_friction_model(
       settings, (out / "log.csv").string(), (out / "training.csv").string()));
-  const double fit_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double fit_s = seconds_since(start);
   save_model(*model, (out / "friction.gp.json").string());
   write_friction_csv(out / "friction.csv", *model);
 

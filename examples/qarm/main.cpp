@@ -13,6 +13,7 @@
 #include <map>
 #include <sstream>
 
+#include "common/program.hpp"
 #include "gpmpc/gp/model_file.hpp"
 #include "qarm/qarm.hpp"
 
@@ -21,18 +22,6 @@ using namespace gpmpc;
 using namespace gpmpc::examples;
 
 namespace {
-
-std::vector<std::string> split(const std::string& list) {
-  std::vector<std::string> out;
-  std::stringstream s(list);
-  for (std::string item; std::getline(s, item, ',');)
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 // The paper's Table 1 (MATLAB, Intel i5-4590): error, offline s, solver s, simulation s,
 // iterations, cycle s; NaN where the paper has "−".
@@ -305,7 +294,7 @@ int main(int argc, char** argv) {
       hessian == "gauss-newton" ? NmpcHessian::gauss_newton : NmpcHessian::limited_memory;
   settings.em_mean_gradient = !embedding_14;
   try {
-    const auto names = split(controllers);
+    const auto names = comma_separated(controllers);
     const auto& known = qarm::controller_names();
     for (const auto& n : names)
       if (std::find(known.begin(), known.end(), n) == known.end())

@@ -6,8 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <sstream>
 
+#include "common/program.hpp"
 #include "gpmpc/gp/model_file.hpp"
 #include "vanderpol/vanderpol.hpp"
 
@@ -16,14 +16,6 @@ using namespace gpmpc;
 using namespace gpmpc::examples;
 
 namespace {
-
-std::vector<std::string> split(const std::string& list) {
-  std::vector<std::string> out;
-  std::stringstream s(list);
-  for (std::string item; std::getline(s, item, ',');)
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 // The friction curve beside the GP: true gd, GP mean and standard deviation (latent and with
 // the noise of the samples) on a velocity grid; and the training samples.
@@ -55,8 +47,7 @@ int run(const fs::path& out, vanderpol::Settings settings,
   const auto data = vanderpol::make_training_data(settings.training_points, settings.noise_variance,
                                                   settings.seed);
   auto model = std::make_shared<const GpModel>(vanderpol::fit_friction_model(data));
-  const double offline_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double offline_s = seconds_since(start);
   save_model(*model, (out / "friction.gp.json").string());
   write_friction_csv(out, *model, data);
   const auto& hyper = model->output(0).hyperparameters();
@@ -122,7 +113,7 @@ int main(int argc, char** argv) {
                "include the trace terms of (20) in the cost (the LPV QP leaves them out)");
   CLI11_PARSE(app, argc, argv);
   try {
-    const auto names = split(controllers);
+    const auto names = comma_separated(controllers);
     for (const auto& n : names) {
       const auto& known = vanderpol::controller_names();
       if (std::find(known.begin(), known.end(), n) == known.end())
