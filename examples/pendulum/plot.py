@@ -11,7 +11,6 @@ RESULTS_DIR and writes there:
   friction.png   the residual the GP learns (−τf), its mean with a 95 % band, the training data
   tracking.png   angle, velocity (with the speed limit) and torque of every controller
 """
-import csv
 import glob
 import os
 import sys
@@ -21,24 +20,14 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
-Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
-IMG_DIR = None  # where small copies of the plots go, if anywhere
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from plot_common import Z95, Plots, read  # noqa: E402
 
-
-def save(fig, d, name):
-    fig.savefig(os.path.join(d, name + ".png"), dpi=150)
-    if IMG_DIR:
-        fig.savefig(os.path.join(IMG_DIR, "%s-%s.png" % ("pendulum", name)), dpi=60)
 NOT_RUNS = {"friction", "training", "log"}
 
 
-def read(path):
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {key: [float(r[key]) for r in rows] for key in rows[0]} if rows else {}
-
-
-def friction_plot(d):
+def friction_plot(plots):
+    d = plots.results_dir
     grid, data = read(os.path.join(d, "friction.csv")), read(os.path.join(d, "training.csv"))
     w, mean = grid["omega"], grid["gp_mean"]
     fig, ax = plt.subplots(figsize=(6.4, 4))
@@ -53,10 +42,11 @@ def friction_plot(d):
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    save(fig, d, "friction")
+    plots.save(fig, "friction")
 
 
-def tracking_plot(d):
+def tracking_plot(plots):
+    d = plots.results_dir
     runs = {}
     for path in sorted(glob.glob(os.path.join(d, "*.csv"))):
         name = os.path.splitext(os.path.basename(path))[0]
@@ -80,16 +70,13 @@ def tracking_plot(d):
     axes[0].legend(loc="upper right", fontsize=8)
     axes[2].set_xlabel("time [s]")
     fig.tight_layout()
-    save(fig, d, "tracking")
+    plots.save(fig, "tracking")
 
 
 def main():
-    global IMG_DIR
-    if len(sys.argv) not in (2, 3):
-        sys.exit(__doc__)
-    IMG_DIR = sys.argv[2] if len(sys.argv) == 3 else None
-    friction_plot(sys.argv[1])
-    tracking_plot(sys.argv[1])
+    plots = Plots.from_command_line("pendulum", __doc__)
+    friction_plot(plots)
+    tracking_plot(plots)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@
 writes into its output folder: end-effector paths against the reference in 3-D, the
 scheduling difference of each LPV iteration (log scale), and the predictions at k = 0 with
 95.45 % bands. Usage: plot.py OUTPUT_FOLDER"""
-import csv
 import os
 import sys
 
@@ -12,11 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-
-def read(path):
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    return {k: [float(r[k]) for r in rows] for k in rows[0]} if rows else {}
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from plot_common import read  # noqa: E402
 
 
 def end_effector_paths(out, names):

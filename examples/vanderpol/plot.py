@@ -12,7 +12,6 @@ from RESULTS_DIR and writes there:
   tracking.png     position, velocity and input of every controller vs the reference (Fig. 7)
   phase.png        the phase plot of the controlled oscillator and of the free one (Fig. 8)
 """
-import csv
 import json
 import os
 import sys
@@ -22,23 +21,12 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
-Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
-IMG_DIR = None  # where small copies of the plots go, if anywhere
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from plot_common import Z95, Plots, read  # noqa: E402
 
 
-def save(fig, d, name):
-    fig.savefig(os.path.join(d, name + ".png"), dpi=150)
-    if IMG_DIR:
-        fig.savefig(os.path.join(IMG_DIR, "%s-%s.png" % ("vanderpol", name)), dpi=60)
-
-
-def read(path):
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {key: [float(r[key]) for r in rows] for key in rows[0]} if rows else {}
-
-
-def friction_plot(d):
+def friction_plot(plots):
+    d = plots.results_dir
     grid, samples = read(os.path.join(d, "friction.csv")), read(os.path.join(d, "training.csv"))
     v, mean = grid["velocity"], grid["gp_mean"]
     fig, ax = plt.subplots(figsize=(6.4, 4))
@@ -53,10 +41,10 @@ def friction_plot(d):
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    save(fig, d, "friction")
+    plots.save(fig, "friction")
 
 
-def tracking_plot(d, runs):
+def tracking_plot(plots, runs):
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     first = next(iter(runs.values()))
     axes[0].plot(first["t"], first["r1"], "r--", lw=1.5, label="reference")
@@ -71,7 +59,7 @@ def tracking_plot(d, runs):
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[2].set_xlabel("time [s]")
     fig.tight_layout()
-    save(fig, d, "tracking")
+    plots.save(fig, "tracking")
 
 
 def limit_cycle(with_friction, friction):
@@ -92,8 +80,8 @@ def limit_cycle(with_friction, friction):
     return [p[0] for p in path], [p[1] for p in path]
 
 
-def phase_plot(d, runs):
-    grid = read(os.path.join(d, "friction.csv"))
+def phase_plot(plots, runs):
+    grid = read(os.path.join(plots.results_dir, "friction.csv"))
     # The true friction, interpolated from the grid the program wrote (same formula as C++).
     v_grid, g_grid = grid["velocity"], grid["friction"]
 
@@ -119,23 +107,20 @@ def phase_plot(d, runs):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    save(fig, d, "phase")
+    plots.save(fig, "phase")
 
 
 def main():
-    global IMG_DIR
-    if len(sys.argv) not in (2, 3):
-        sys.exit(__doc__)
-    IMG_DIR = sys.argv[2] if len(sys.argv) == 3 else None
-    d = sys.argv[1]
+    plots = Plots.from_command_line("vanderpol", __doc__)
+    d = plots.results_dir
     # The controllers of the last run (older CSVs in the folder are not plotted).
     with open(os.path.join(d, "summary.json")) as f:
         names = [c["name"] for c in json.load(f)["controllers"]]
     runs = {n: read(os.path.join(d, n + ".csv")) for n in names}
-    friction_plot(d)
+    friction_plot(plots)
     if runs:
-        tracking_plot(d, runs)
-        phase_plot(d, runs)
+        tracking_plot(plots, runs)
+        phase_plot(plots, runs)
 
 
 if __name__ == "__main__":
