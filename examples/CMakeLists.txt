@@ -1,6 +1,7 @@
 # The examples: each is a program a user runs (the README's first command runs Van der Pol),
 # a library with its setup so that a shortened closed loop runs in ctest, and a full run
-# labelled `heavy` (outside the default test presets).
+# labelled `heavy` (outside the default test presets): gpmpc_add_example() in common/ builds
+# these for Van der Pol, QArm and the pendulum.
 if(GPMPC_BUILD_TESTS)
   find_package(GTest REQUIRED)  # imported targets are directory-scoped: tests/ has its own
   include(GoogleTest)
