@@ -8,6 +8,8 @@
 /// - qarm_data.hpp: the training trajectory, the GP data and the fit of the three GPs;
 /// - qarm_controllers.hpp: the prediction model (41), the problem, the reference and the
 ///   controllers of Table 1.
+/// The program (main.cpp) adds qarm_report.hpp: Table 1 beside the paper's and the CSV files
+/// of the plots.
 #pragma once
 
 #include "qarm/qarm_controllers.hpp"
