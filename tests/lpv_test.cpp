@@ -32,7 +32,7 @@ TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {
   settings.max_iterations = 1;
   LpvMpc once(c.problem, settings);
   const LpvResult& r1 = once.step(c.x0, c.reference);
-  EXPECT_EQ(r1.status, LpvStatus::max_iterations);
+  EXPECT_EQ(r1.status, LpvStatus::not_converged);
   EXPECT_LT((flat(r1.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
 }
 

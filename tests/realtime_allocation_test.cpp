@@ -233,7 +233,7 @@ TEST(RealTimeAllocation, WarmDenseQpSolveWithNewDynamics) {
 /// the allocations of each later step.
 std::vector<long> lpv_steps(LpvMpc& lpv, VectorXd x, const MatrixXd& reference, int steps) {
   const LpvStatus first = lpv.step(x, reference).status;
-  EXPECT_TRUE(first == LpvStatus::converged || first == LpvStatus::max_iterations)
+  EXPECT_TRUE(first == LpvStatus::converged || first == LpvStatus::not_converged)
       << to_string(first);
   std::vector<long> counts;
   for (int k = 0; k < steps; ++k) {
@@ -245,7 +245,7 @@ std::vector<long> lpv_steps(LpvMpc& lpv, VectorXd x, const MatrixXd& reference, 
       status = r.status;
       iterations = r.iterations;
     }));
-    EXPECT_TRUE(status == LpvStatus::converged || status == LpvStatus::max_iterations)
+    EXPECT_TRUE(status == LpvStatus::converged || status == LpvStatus::not_converged)
         << to_string(status) << " at step " << k;
     EXPECT_GE(iterations, 1);
   }

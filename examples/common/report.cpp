@@ -58,9 +58,10 @@ nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : 
 }  // namespace
 
 void print_summary_table(std::ostream& os, const Summary& summary) {
-  const std::vector<std::string> head = {"controller", "max |r-Cx|", "vs " + summary.baseline,
-                                         "iterations", "ms/input",   "max ms",
-                                         "QP ms",      "sim ms",     "fallbacks"};
+  const std::vector<std::string> head = {"controller",   "max |r-Cx|", "vs " + summary.baseline,
+                                         "iterations",   "ms/input",   "max ms",
+                                         "QP ms",        "sim ms",     "fallbacks",
+                                         "not converged"};
   std::vector<std::vector<std::string>> rows;
   for (const auto& run : summary.runs) {
     const ClosedLoopMetrics& m = run.result.metrics;
@@ -70,7 +71,8 @@ void print_summary_table(std::ostream& os, const Summary& summary) {
                     fixed(m.iterations_mean, 2) + " ± " + fixed(m.iterations_std, 2),
                     milliseconds(m.cycle_time_mean_s), milliseconds(m.cycle_time_max_s),
                     milliseconds(m.qp_time_mean_s), milliseconds(m.simulation_time_mean_s),
-                    std::to_string(m.controller_failures) + "/" + std::to_string(m.steps)});
+                    std::to_string(m.controller_failures) + "/" + std::to_string(m.steps),
+                    std::to_string(m.not_converged_steps) + "/" + std::to_string(m.steps)});
   }
   std::vector<std::size_t> width(head.size());
   // Column widths in characters; "±" counts as one (it is two bytes in UTF-8).
@@ -120,6 +122,7 @@ void write_summary_json(const std::string& path, const Summary& summary) {
     c["steps"] = m.steps;
     c["controller_failures"] = m.controller_failures;
     c["rejected_inputs"] = m.rejected_inputs;
+    c["not_converged_steps"] = m.not_converged_steps;
     c["completed"] = run.result.log.completed;
     for (const auto& [key, value] : run.extra) c[key] = number(value);
     doc["controllers"].push_back(std::move(c));

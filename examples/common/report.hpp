@@ -35,7 +35,8 @@ struct Summary {
 
 /// The terminal table: per controller the max tracking error, its relative difference to the
 /// baseline, iterations mean ± std, time per input mean and max, QP and simulation time per
-/// input, and the number of steps on which the controller fell back.
+/// input, the number of steps on which the controller fell back, and the number on which it
+/// did not converge (an applied, regular input of an iteration stopped at its limit).
 void print_summary_table(std::ostream& os, const Summary& summary);
 
 /// Writes `summary.json`:
@@ -43,7 +44,8 @@ void print_summary_table(std::ostream& os, const Summary& summary);
 ///   "tracking_error_max": …, "tracking_error_relative_to_baseline": …,
 ///   "time_per_input_mean_s": …, "time_per_input_max_s": …, "iterations_mean": …,
 ///   "iterations_std": …, "qp_time_mean_s": …, "simulation_time_mean_s": …,
-///   "offline_time_s": …, "steps": …, "controller_failures": …, "rejected_inputs": …, …extra}]}`.
+///   "offline_time_s": …, "steps": …, "controller_failures": …, "rejected_inputs": …,
+///   "not_converged_steps": …, …extra}]}`.
 /// A figure that is not finite is written as null (JSON has no NaN).
 /// \throws std::runtime_error if the file cannot be written.
 void write_summary_json(const std::string& path, const Summary& summary);

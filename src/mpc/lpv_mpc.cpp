@@ -81,6 +81,10 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
     throw std::invalid_argument("LPV-MPC: acceleration_iterations (nacc) must be >= 0");
   if (!(settings_.scheduling_tolerance > 0))
     throw std::invalid_argument("LPV-MPC: scheduling_tolerance (eps_p) must be > 0");
+  if (settings_.line_search_trials < 0)
+    throw std::invalid_argument("LPV-MPC: line_search_trials must be >= 0");
+  if (!(settings_.constraint_penalty >= 0) || !std::isfinite(settings_.constraint_penalty))
+    throw std::invalid_argument("LPV-MPC: constraint_penalty must be finite and >= 0");
   const GpSystem& sys = problem.system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem.horizon();
   trajectory_ = propagator_.make_trajectory();
@@ -92,6 +96,8 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   p_stage_.assign(std::size_t(np), propagator_.make_stage());
   plan_.setZero(nu, np);
   best_plan_.setZero(nu, np);
+  base_plan_.setZero(nu, np);
+  qp_plan_.setZero(nu, np);
   x0_.setZero(nx);
   scratch_mean_.setZero(nx);
   scratch_cov_.setZero(nx, nx);
@@ -143,9 +149,15 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   cost_gain_ = -2.0 * c.transpose() * problem.state_weight();
   k_sigma_.setZero(nu, nx);
   input_cov_.setZero(nu, nu);
+  output_weight_ = c.transpose() * problem.state_weight() * c;
+  input_weight_ = sys.feedback_gain().transpose() * problem.input_weight() * sys.feedback_gain();
+  output_error_.setZero(c.rows());
+  weighted_error_.setZero(c.rows());
+  weighted_input_.setZero(nu);
   if (sys.has_gp()) gp_jacobian_.setZero(sys.gp_output_dim(), nx + nu);
   result_.scheduling_difference.reserve(std::size_t(settings_.max_iterations));
   result_.accelerated.reserve(std::size_t(settings_.max_iterations));
+  result_.step_length.reserve(std::size_t(settings_.max_iterations));
   result_.plan.setZero(nu, np);
   result_.input.setZero(nu);
 }
@@ -180,6 +192,57 @@ double LpvMpc::scheduling_difference() const {
     d = std::max(d, (p_cov_[i] - p_cov_old_[i]).cwiseAbs().maxCoeff());
   }
   return d;
+}
+
+double LpvMpc::simulation_difference() const {
+  double d = 0;
+  for (std::size_t i = 0; i < p_input_old_.size(); ++i) {
+    d = std::max(d, (trajectory_.state_mean[i] - p_mean_[i]).cwiseAbs().maxCoeff());
+    d = std::max(d, (trajectory_.input_mean[i] - p_input_old_[i]).cwiseAbs().maxCoeff());
+    d = std::max(d, (trajectory_.state_cov[i] - p_cov_[i]).cwiseAbs().maxCoeff());
+  }
+  return d;
+}
+
+double LpvMpc::merit(const Eigen::Ref<const MatrixXd>& reference) {
+  const GpSystem& sys = problem_->system();
+  const Index np = problem_->horizon();
+  const MatrixXd& c = sys.output_matrix();
+  const bool traces = problem_->variance_cost();
+  double cost = 0;
+  for (Index i = 1; i <= np; ++i) {  // (20): E‖r − Cx‖²_Q over the horizon
+    const auto si = std::size_t(i);
+    output_error_ = reference.col(i - 1);
+    output_error_.noalias() -= c * trajectory_.state_mean[si];
+    weighted_error_.noalias() = problem_->state_weight() * output_error_;
+    cost += output_error_.dot(weighted_error_);
+    if (traces) cost += output_weight_.cwiseProduct(trajectory_.state_cov[si]).sum();
+  }
+  for (Index i = 0; i < np; ++i) {  // E‖u‖²_R with u = μu + K(x − μx)
+    const auto si = std::size_t(i);
+    weighted_input_.noalias() = problem_->input_weight() * trajectory_.input_mean[si];
+    cost += trajectory_.input_mean[si].dot(weighted_input_);
+    if (traces) cost += input_weight_.cwiseProduct(trajectory_.state_cov[si]).sum();
+  }
+  double violation = 0;
+  if (const auto& st = problem_->state_constraints(); st && settings_.constraint_penalty > 0)
+    for (Index i = 1; i <= np; ++i) {
+      const auto si = std::size_t(i);
+      for (Index j = 0; j < st->rows(); ++j)
+        violation += std::max(0.0, st->polytope().normals.row(j).dot(trajectory_.state_mean[si]) -
+                                       st->tightened_bound(j, trajectory_.state_cov[si]));
+    }
+  if (const auto& in = problem_->input_constraints(); in && settings_.constraint_penalty > 0)
+    for (Index i = 0; i < np; ++i) {
+      const auto si = std::size_t(i);
+      k_sigma_.noalias() = sys.feedback_gain() * trajectory_.state_cov[si];
+      input_cov_.noalias() = k_sigma_ * sys.feedback_gain().transpose();  // K Σx Kᵀ
+      for (Index j = 0; j < in->rows(); ++j)
+        violation += std::max(0.0, in->polytope().normals.row(j).dot(trajectory_.input_mean[si]) -
+                                       in->tightened_bound(j, input_cov_));
+    }
+  const double m = cost + settings_.constraint_penalty * violation;
+  return std::isfinite(m) ? m : kInf;
 }
 
 bool LpvMpc::propagate_plan() {
@@ -292,6 +355,8 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   r.iterations = 0;
   r.scheduling_difference.clear();
   r.accelerated.clear();
+  r.step_length.clear();
+  r.merit = kInf;
   r.qp_time_s = r.simulation_time_s = 0;
   r.qp_status = qp::Status::not_set_up;
 
@@ -317,6 +382,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   if (has_plan_) {
     if (shift_next_)
       for (Index i = 0; i + 1 < np; ++i) plan_.col(i) = plan_.col(i + 1);
+    for (Index i = 0; i < np; ++i) clip_to_box(plan_.col(i));
     simulated = propagate_plan();
   }
   if (simulated) {
@@ -338,9 +404,16 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   }
   for (Index i = 0; i < np; ++i) clip_to_box(plan_.col(i));
   best_plan_ = plan_;
+  // The merit of the plan the line search starts from. (28) is not a simulation: its plan
+  // (zero, clipped) is simulated for its merit only, so that the first QP's step must also beat
+  // doing nothing; on a long horizon the first linearisation at rest can otherwise predict a
+  // plan whose simulation diverges. The scheduling stays (28).
+  bool trajectory_is_best = simulated || propagate_plan();  // trajectory_ simulates best_plan_
+  double current_merit = trajectory_is_best ? merit(reference) : kInf;
+  double best_merit = current_merit;
   r.simulation_time_s += seconds_since(t);
 
-  r.status = LpvStatus::max_iterations;
+  r.status = LpvStatus::not_converged;
   bool warm = false;
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
@@ -369,27 +442,58 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     warm = true;
     const qp::StageSolution& sol = solver_->solution();
-    plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), sys.input_dim(), np);
+    qp_plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), sys.input_dim(), np);
 
-    // Simulate (12) with the QP's inputs, then update the scheduling.
+    // Line search on the input update: simulate (12) with plan + α (plan_QP − plan).
     t = Clock::now();
+    for (Index i = 0; i < np; ++i)
+      p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
+    base_plan_ = plan_;
+    const int trials = std::max(1, settings_.line_search_trials);
+    double alpha = 1, trial_merit = kInf, difference = kInf;
+    bool accepted = false, simulated_any = false;
+    for (int trial = 0; trial < trials; ++trial) {
+      if (trial == 0) {
+        plan_ = qp_plan_;
+      } else {
+        alpha *= 0.5;
+        plan_ = base_plan_ + alpha * (qp_plan_ - base_plan_);
+      }
+      trajectory_is_best = false;
+      if (!propagate_plan()) continue;
+      simulated_any = true;
+      trial_merit = merit(reference);
+      difference = simulation_difference();
+      accepted = settings_.line_search_trials == 0 || trial_merit < current_merit ||
+                 (trial == 0 && difference < settings_.scheduling_tolerance);
+      if (accepted) break;
+    }
+    if (!accepted) {
+      r.step_length.push_back(0);
+      r.simulation_time_s += seconds_since(t);
+      plan_ = base_plan_;
+      if (!simulated_any) r.status = LpvStatus::propagation_failed;
+      break;
+    }
+    r.step_length.push_back(alpha);
+    current_merit = trial_merit;
+    const bool fixed_point = difference < alpha * settings_.scheduling_tolerance;
+    if (trial_merit < best_merit || fixed_point) {
+      best_merit = trial_merit;
+      best_plan_ = plan_;
+      trajectory_is_best = true;
+    }
+
+    // Update the scheduling from the accepted simulation (or the QP's prediction, (31)).
     for (Index i = 0; i <= np; ++i) {
       p_mean_old_[std::size_t(i)] = p_mean_[std::size_t(i)];
       p_cov_old_[std::size_t(i)] = p_cov_[std::size_t(i)];
     }
-    for (Index i = 0; i < np; ++i)
-      p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
-    if (!propagate_plan()) {
-      r.status = LpvStatus::propagation_failed;
-      r.simulation_time_s += seconds_since(t);
-      break;
-    }
-    best_plan_ = plan_;
     double prediction_gap = 0;  // max_i ‖μx(i) − μ̂x(i)‖², (32)
     for (Index i = 0; i <= np; ++i)
       prediction_gap = std::max(
           prediction_gap, (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
-    const bool accelerate = l <= settings_.acceleration_iterations &&
+    const bool accelerate = alpha == 1 && l <= settings_.acceleration_iterations &&
                             prediction_gap >= settings_.acceleration_tolerance;
     for (Index i = 0; i <= np; ++i) {
       if (accelerate)
@@ -402,17 +506,24 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       for (Index i = 0; i < np; ++i) schedule_stage(i);
     else
       for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
-    const double diff = scheduling_difference();
+    const double diff = accelerate ? scheduling_difference() : difference;
     r.scheduling_difference.push_back(diff);
     r.accelerated.push_back(accelerate);
     r.simulation_time_s += seconds_since(t);
-    if (diff < settings_.scheduling_tolerance) {
+    if (diff < alpha * settings_.scheduling_tolerance) {
       r.status = LpvStatus::converged;
       break;
     }
   }
 
+  // The applied plan's prediction: re-simulated if the last simulation was another plan's.
   plan_ = best_plan_;
+  r.merit = best_merit;
+  if (!trajectory_is_best) {
+    t = Clock::now();
+    if (propagate_plan()) r.merit = merit(reference);
+    r.simulation_time_s += seconds_since(t);
+  }
   has_plan_ = true;
   shift_next_ = true;
   r.plan = best_plan_;

@@ -74,6 +74,7 @@ ClosedLoopMetrics compute_metrics(const ClosedLoopLog& log, const MatrixXd& outp
     it_sum += log.iterations[s];
     if (!log.ok[s]) ++m.controller_failures;
     if (log.rejected[s]) ++m.rejected_inputs;
+    if (log.ok[s] && s < log.converged.size() && !log.converged[s]) ++m.not_converged_steps;
   }
   const double dn = double(n);
   m.cycle_time_mean_s /= dn;
@@ -133,6 +134,7 @@ ClosedLoopResult run_closed_loop(ZohPlant& plant, const Controller& controller,
   log.iterations.reserve(std::size_t(n));
   log.ok.reserve(std::size_t(n));
   log.rejected.reserve(std::size_t(n));
+  log.converged.reserve(std::size_t(n));
   log.status.reserve(std::size_t(n));
 
   VectorXd x = x0, x_next(nx), r_now(ny);
@@ -189,6 +191,7 @@ ClosedLoopResult run_closed_loop(ZohPlant& plant, const Controller& controller,
     log.total_time_s.push_back(total);
     log.ok.push_back(o.ok && !rejected);
     log.rejected.push_back(rejected);
+    log.converged.push_back(o.converged);
     log.status.push_back(std::move(o.status));
     time_sum += total;
     done = k + 1;

@@ -26,19 +26,29 @@ struct LpvSettings {
   /// a stationary point of (22) without trace terms up to the dependence of μEM and of (26) on
   /// Σx (frozen at the scheduling); the paper's (14) also freezes the GP's dependence on μ, so
   /// its fixed point lies farther from NL-EM's (docs/results.md). The iteration is Newton's
-  /// method on the mean dynamics: it converges in fewer QPs than (14) (docs/results.md),
-  /// but without a line search it can oscillate where the GP mean bends strongly within one
-  /// step's change.
+  /// method on the mean dynamics: it converges in fewer QPs than (14) (docs/results.md);
+  /// where the GP mean bends strongly within one step's change the full step can overshoot,
+  /// which the line search below catches.
   /// Off: the paper's (14), A = ∂f/∂w (then A stays constant for linear f, and the QP update
   /// only touches vectors).
   bool em_mean_gradient = false;
+  /// Step lengths α = 1, ½, ¼, … tried on the input update plan + α (plan_QP − plan) before
+  /// an iteration is rejected (the line search on the merit, see LpvMpc); 0: every full step
+  /// is accepted (the paper's Algorithm 1, no globalisation).
+  int line_search_trials = 4;
+  /// ρ of the merit's ℓ1 penalty: merit = (20) of the simulated trajectory + ρ · Σ max(0,
+  /// violation of a tightened constraint (21)) over stages and rows, in the cost's units per
+  /// unit of violation. An exact penalty needs ρ above the constraints' multipliers.
+  double constraint_penalty = 1e4;
   qp::Settings qp;  ///< Settings of the QP solver.
 };
 
 /// How a control step of Algorithm 1 ended.
 enum class LpvStatus {
-  converged,       ///< The scheduling converged (29).
-  max_iterations,  ///< nloop QPs without convergence: the last plan is applied.
+  converged,  ///< The scheduling converged (29).
+  /// No convergence: nloop QPs, or no trial step length decreased the merit (line search
+  /// exhausted). The plan with the smallest merit seen in the step is applied.
+  not_converged,
   qp_failed,  ///< A QP failed or was rejected: the best plan so far is applied (see qp_status).
   propagation_failed,  ///< The mean–variance model failed (or its linearisation overflowed):
                        ///< the best plan so far is applied.
@@ -49,8 +59,8 @@ inline const char* to_string(LpvStatus s) {
   switch (s) {
     case LpvStatus::converged:
       return "converged";
-    case LpvStatus::max_iterations:
-      return "max_iterations";
+    case LpvStatus::not_converged:
+      return "not_converged";
     case LpvStatus::qp_failed:
       return "qp_failed";
     case LpvStatus::propagation_failed:
@@ -72,8 +82,11 @@ struct LpvResult {
   int iterations = 0;                         ///< QPs solved in this step.
   std::vector<double> scheduling_difference;  ///< max_i ‖p_new(i) − p(i)‖∞ of each iteration.
   std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
-  double qp_time_s = 0;                       ///< Building, updating and solving the QPs.
-  double simulation_time_s = 0;               ///< Propagating (12) and evaluating the scheduling.
+  /// The step length α accepted at iteration l (0: every trial was rejected).
+  std::vector<double> step_length;
+  double merit = 0;      ///< Of the applied plan's simulation (+∞ if it could not be simulated).
+  double qp_time_s = 0;  ///< Building, updating and solving the QPs.
+  double simulation_time_s = 0;  ///< Propagating (12) and evaluating the scheduling.
   double total_time_s = 0;
 };
 
@@ -98,6 +111,16 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// from p (26): a QP in μu (27), solved by a StageQpSolver. Each iteration solves the QP,
 /// simulates (12) with its inputs, updates p and stops on (29). The first step starts from
 /// (28), p(i) = (x(0), 0, 0); later steps from the shifted plan (30) re-simulated at x(k).
+///
+/// Globalisation: the QP's plan is a direction, not an accepted iterate. The merit of a plan
+/// is the cost (20) of its simulation (12) plus the ℓ1 penalty of its violations of the
+/// tightened constraints (LpvSettings::constraint_penalty). The step lengths α = 1, ½, … are
+/// tried on plan + α (plan_QP − plan) until the merit decreases, so every accepted iteration
+/// decreases it; a full step whose scheduling change is already below εp ends the step as
+/// converged (it is the fixed point, where the merit's change is within rounding). When no
+/// trial decreases the merit the step ends not_converged. A step that does not converge
+/// applies the plan of smallest merit. Stopping on (29) with α < 1 needs the change below
+/// α·εp, so that a short step does not pass for convergence.
 ///
 /// Setup sizes everything; step() does not allocate, with either QP solver and whether or
 /// not A(p) changes between iterations (tests/realtime_allocation_test.cpp).
@@ -136,6 +159,10 @@ class LpvMpc {
   bool build_qp(const Eigen::Ref<const MatrixXd>& reference);
   void schedule_stage(Index i);
   double scheduling_difference() const;
+  // max_i of the change between the scheduling and the simulated trajectory_ (29).
+  double simulation_difference() const;
+  // The merit of trajectory_: (20) + constraint_penalty × ℓ1 violation of (21).
+  double merit(const Eigen::Ref<const MatrixXd>& reference);
   bool propagate_plan();
   void clip_to_box(Eigen::Ref<VectorXd> u) const;
 
@@ -153,9 +180,10 @@ class LpvMpc {
   bool matrices_changed_ = false;  // A or B differ from the previous QP's
   bool has_plan_ = false;
   bool shift_next_ = false;  // shift (30) the plan at the next step
-  MatrixXd plan_, best_plan_;
+  MatrixXd plan_, best_plan_, base_plan_, qp_plan_;
   VectorXd x0_, input_box_lower_, input_box_upper_;
-  VectorXd scratch_mean_;
+  VectorXd scratch_mean_, output_error_, weighted_error_, weighted_input_;
+  MatrixXd output_weight_, input_weight_;  // CᵀQC and KᵀRK: the trace terms of (20)
   MatrixXd scratch_cov_, a_full_, gp_jacobian_, cost_gain_, k_sigma_, input_cov_;
   std::vector<Index> state_rows_general_, input_rows_general_;  // non-box polytope rows
   LpvResult result_;

@@ -26,6 +26,9 @@ struct ControllerOutput {
   /// The controller's own cycle time; if ≤ 0 the runner uses its wall-clock time of the call.
   double total_time_s = 0;
   bool ok = true;  ///< False if the controller fell back (its input is still applied if finite).
+  /// False if an iterative controller stopped short of its convergence test (e.g. LPV-MPC at
+  /// nloop): its input is a regular one (ok stays true), but the step is counted apart.
+  bool converged = true;
   std::string status;  ///< Free text for logs, e.g. "converged".
 };
 
@@ -105,6 +108,7 @@ struct ClosedLoopLog {
   std::vector<double> qp_time_s, simulation_time_s, total_time_s;  ///< per step
   std::vector<bool> ok;             ///< the controller reported success and its input was applied
   std::vector<bool> rejected;       ///< the controller's input was not finite (or threw): held
+  std::vector<bool> converged;      ///< the controller reported convergence (see ControllerOutput)
   std::vector<std::string> status;  ///< the controller's status text (or why it was rejected)
   bool completed = true;            ///< false if the plant state became non-finite (run stopped)
 
@@ -122,6 +126,9 @@ struct ClosedLoopMetrics {
   Index steps = 0;
   Index controller_failures = 0;  ///< steps with ok == false (fallback or rejected)
   Index rejected_inputs = 0;      ///< steps whose input was held (non-finite output or throw)
+  /// Steps with ok == true but converged == false (an iteration that stopped at its limit);
+  /// fallbacks are counted in controller_failures only.
+  Index not_converged_steps = 0;
 };
 
 /// Metrics of a recorded run (all steps, except the tracking error: steps k ≥ k0 only).

@@ -10,8 +10,10 @@
 namespace gpmpc {
 
 /// One LpvMpc::step's result as a ControllerOutput. `ok` is true when the step converged (29)
-/// or used its nloop QPs (the normal end with nloop = 1, Remark 2); after a QP or propagation
-/// failure LpvMpc still returns its best finite, in-box plan, which is applied with ok = false.
+/// or did not converge (its plan of smallest merit is applied: not a fallback, but counted by
+/// `converged` = false; with nloop = 1, Remark 2's mode, that is the normal end); after a QP or
+/// propagation failure LpvMpc still returns its best finite, in-box plan, which is applied
+/// with ok = false.
 /// The status text is LpvStatus's, with the QP's own status after a QP failure. Times are
 /// LpvMpc's own split: QP, simulation (12) and total.
 inline ControllerOutput controller_output(const LpvResult& r) {
@@ -21,7 +23,8 @@ inline ControllerOutput controller_output(const LpvResult& r) {
   o.qp_time_s = r.qp_time_s;
   o.simulation_time_s = r.simulation_time_s;
   o.total_time_s = r.total_time_s;
-  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::max_iterations;
+  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::not_converged;
+  o.converged = r.status == LpvStatus::converged;
   o.status = to_string(r.status);
   if (r.status == LpvStatus::qp_failed)
     o.status += std::string(" (QP ") + qp::to_string(r.qp_status) + ")";
