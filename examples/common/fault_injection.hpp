@@ -24,6 +24,7 @@
 #include "gpmpc/model/moment_source.hpp"
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/mpc/plan.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_controller.hpp"
 #include "gpmpc/sim/nmpc_controller.hpp"
@@ -271,7 +272,7 @@ inline void print_faults(std::ostream& os, const ClosedLoopLog& log,
 /// The plan shifted by one step (30), the last column repeated.
 inline MatrixXd shifted(const MatrixXd& plan) {
   MatrixXd s = plan;
-  for (Index i = 0; i + 1 < plan.cols(); ++i) s.col(i) = plan.col(i + 1);
+  shift_plan(s);
   return s;
 }
 

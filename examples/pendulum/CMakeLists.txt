@@ -37,4 +37,8 @@ elseif(GPMPC_BUILD_TESTS)
   add_test(NAME pendulum_full_run
            COMMAND pendulum --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots)
   set_tests_properties(pendulum_full_run PROPERTIES LABELS heavy TIMEOUT 3600)
+  add_test(NAME pendulum_long_horizon_full_run
+           COMMAND pendulum_test --gtest_also_run_disabled_tests
+                   --gtest_filter=*DISABLED_LongHorizonFullLoop*)
+  set_tests_properties(pendulum_long_horizon_full_run PROPERTIES LABELS heavy TIMEOUT 3600)
 endif()

@@ -89,5 +89,37 @@ TEST(PendulumExample, ShortLoopLpvEmTracksLikeNlEmWithinTheSpeedLimit) {
   EXPECT_LE(e_lpv, 1.1 * e_nl);
 }
 
+// A 10 s horizon (Np = 200): the first linearisation at rest predicts a plan whose simulation
+// swings the pendulum over, which the unglobalised iteration cannot leave (every step at
+// nloop, the loop spinning or its QPs infeasible under the tightened speed limit). With the
+// line search LPV-EM converges on at least 99 % of the steps and tracks within 10 % of NL-EM
+// on the same problem.
+void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
+  Settings settings = fitted().settings;
+  settings.horizon = 200;
+  settings.steps = steps;
+  const auto model = std::make_shared<const GpModel>(fitted().model);
+  const GpSystem system = make_system(model, settings);
+  const MpcProblem problem = make_problem(system, settings);
+  const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
+  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+  EXPECT_EQ(nl.result.metrics.controller_failures, 0);
+  const ClosedLoopMetrics& m = lpv.result.metrics;
+  EXPECT_EQ(m.steps, steps);
+  EXPECT_EQ(m.controller_failures, 0);
+  EXPECT_LE(double(m.not_converged_steps), 0.01 * double(steps));
+  EXPECT_LE(m.tracking_error_max, 1.1 * nl.result.metrics.tracking_error_max);
+}
+
+// CI-sized: the first 1.5 s, from rest through the start of the first swing.
+TEST(PendulumExample, LongHorizonShortLoopLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(30);
+}
+
+// The example's full 400 steps (heavy: run by the ctest test pendulum_long_horizon_full_run).
+TEST(PendulumExample, DISABLED_LongHorizonFullLoopLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(400);
+}
+
 }  // namespace
 }  // namespace gpmpc::examples::pendulum

@@ -22,4 +22,8 @@ if(GPMPC_BUILD_TESTS)
   add_test(NAME vanderpol_full_run
            COMMAND vanderpol --out ${CMAKE_CURRENT_BINARY_DIR}/full-run --no-plots)
   set_tests_properties(vanderpol_full_run PROPERTIES LABELS heavy TIMEOUT 3600)
+  add_test(NAME vanderpol_long_horizon_full_run
+           COMMAND vanderpol_test --gtest_also_run_disabled_tests
+                   --gtest_filter=*DISABLED_LongHorizonFullLoop*)
+  set_tests_properties(vanderpol_long_horizon_full_run PROPERTIES LABELS heavy TIMEOUT 3600)
 endif()

@@ -108,11 +108,15 @@ int main(int argc, char** argv) {
   CLI::App app{"GP-MPC of a Van der Pol oscillator with unknown friction (the paper's 5.2)"};
   std::string out = "vanderpol-results";
   Index steps = 700;
+  Index horizon = vanderpol::Settings{}.horizon;
   std::string controllers = "LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14";
   bool no_plots = false, variance_cost = false;
   app.add_option("-o,--out", out, "output folder (created)")->capture_default_str();
   app.add_option("-n,--steps", steps, "closed-loop steps of 0.02 s")
       ->check(CLI::Range(Index(1), Index(100000)))
+      ->capture_default_str();
+  app.add_option("--horizon", horizon, "prediction horizon Np")
+      ->check(CLI::Range(Index(1), Index(1000)))
       ->capture_default_str();
   app.add_option("-c,--controllers", controllers,
                  "comma-separated subset of LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14")
@@ -131,6 +135,7 @@ int main(int argc, char** argv) {
     if (names.empty()) throw std::invalid_argument("--controllers is empty");
     vanderpol::Settings settings;
     settings.steps = steps;
+    settings.horizon = horizon;
     settings.variance_cost = variance_cost;
     return run(out, settings, names, !no_plots);
   } catch (const std::exception& e) {

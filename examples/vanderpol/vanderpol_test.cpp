@@ -143,5 +143,36 @@ TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
             0.01 * input_range);
 }
 
+// A 4 s horizon (Np = 200, four times the example's): LPV-EM converges on at least 99 % of the
+// steps and tracks within 10 % of NL-EM on the same problem.
+void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
+  Settings settings;
+  settings.horizon = 200;
+  settings.steps = steps;
+  const TrainingData data =
+      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
+  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
+                                      settings.sampling_period);
+  const MpcProblem problem = make_problem(system, settings);
+  const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
+  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+  EXPECT_EQ(nl.result.metrics.controller_failures, 0);
+  const ClosedLoopMetrics& m = lpv.result.metrics;
+  EXPECT_EQ(m.steps, steps);
+  EXPECT_EQ(m.controller_failures, 0);
+  EXPECT_LE(double(m.not_converged_steps), 0.01 * double(steps));
+  EXPECT_LE(m.tracking_error_max, 1.1 * nl.result.metrics.tracking_error_max);
+}
+
+// CI-sized: the first 0.8 s.
+TEST(VanDerPolExample, LongHorizonShortLoopLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(40);
+}
+
+// The example's full 700 steps (heavy: run by the ctest test vanderpol_long_horizon_full_run).
+TEST(VanDerPolExample, DISABLED_LongHorizonFullLoopLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(700);
+}
+
 }  // namespace
 }  // namespace gpmpc::examples::vanderpol

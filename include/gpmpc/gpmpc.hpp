@@ -34,6 +34,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/mpc/nlp.hpp"
+#include "gpmpc/mpc/plan.hpp"
 #include "gpmpc/mpc/problem.hpp"
 
 // sim/: zero-order-hold plants, the closed-loop runner and its metrics. The NMPC adapter is

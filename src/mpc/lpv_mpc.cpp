@@ -5,6 +5,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "gpmpc/mpc/plan.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 
 namespace gpmpc {
@@ -170,10 +171,6 @@ void LpvMpc::set_plan(const Eigen::Ref<const MatrixXd>& plan) {
   plan_ = plan;
   has_plan_ = true;
   shift_next_ = false;
-}
-
-void LpvMpc::clip_to_box(Eigen::Ref<VectorXd> u) const {
-  u = u.cwiseMax(input_box_lower_).cwiseMin(input_box_upper_);
 }
 
 // Stage data (moments, linearisation) at p(i), for a scheduling not produced by simulation.
@@ -365,11 +362,10 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
                      reference.allFinite();
   if (!valid) {  // apply the shifted plan, clipped: finite and inside the box
     r.status = LpvStatus::invalid_input;
-    if (has_plan_ && shift_next_)
-      for (Index i = 0; i + 1 < np; ++i) plan_.col(i) = plan_.col(i + 1);
+    if (has_plan_ && shift_next_) shift_plan(plan_);
     shift_next_ = has_plan_;
     r.plan = plan_;
-    for (Index i = 0; i < np; ++i) clip_to_box(r.plan.col(i));
+    clip_to_box(r.plan, input_box_lower_, input_box_upper_);
     r.input = r.plan.col(0);
     r.total_time_s = seconds_since(start);
     return r;
@@ -380,9 +376,8 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   auto t = Clock::now();
   bool simulated = false;
   if (has_plan_) {
-    if (shift_next_)
-      for (Index i = 0; i + 1 < np; ++i) plan_.col(i) = plan_.col(i + 1);
-    for (Index i = 0; i < np; ++i) clip_to_box(plan_.col(i));
+    if (shift_next_) shift_plan(plan_);
+    clip_to_box(plan_, input_box_lower_, input_box_upper_);
     simulated = propagate_plan();
   }
   if (simulated) {
@@ -402,7 +397,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       schedule_stage(i);
     }
   }
-  for (Index i = 0; i < np; ++i) clip_to_box(plan_.col(i));
+  clip_to_box(plan_, input_box_lower_, input_box_upper_);
   best_plan_ = plan_;
   // The merit of the plan the line search starts from. (28) is not a simulation: its plan
   // (zero, clipped) is simulated for its merit only, so that the first QP's step must also beat
@@ -415,6 +410,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
 
   r.status = LpvStatus::not_converged;
   bool warm = false;
+  double previous_difference = kInf;  // of the last accepted full step
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
     t = Clock::now();
@@ -464,8 +460,13 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       simulated_any = true;
       trial_merit = merit(reference);
       difference = simulation_difference();
+      // A full step is also accepted when the iteration contracts (its scheduling change is
+      // below the previous one's): the fixed point of (23)-(27) is not the merit's minimiser
+      // (Σx and the GP term in c(p) are frozen), so near it the merit may rise by the gap.
       accepted = settings_.line_search_trials == 0 || trial_merit < current_merit ||
-                 (trial == 0 && difference < settings_.scheduling_tolerance);
+                 (trial == 0 &&
+                  (difference < settings_.scheduling_tolerance ||
+                   (std::isfinite(previous_difference) && difference < previous_difference)));
       if (accepted) break;
     }
     if (!accepted) {
@@ -477,6 +478,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     r.step_length.push_back(alpha);
     current_merit = trial_merit;
+    previous_difference = alpha == 1 ? difference : kInf;
     const bool fixed_point = difference < alpha * settings_.scheduling_tolerance;
     if (trial_merit < best_merit || fixed_point) {
       best_merit = trial_merit;
@@ -528,7 +530,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   shift_next_ = true;
   r.plan = best_plan_;
   r.input = r.plan.col(0);
-  clip_to_box(r.input);
+  clip_to_box(r.input, input_box_lower_, input_box_upper_);
   r.total_time_s = seconds_since(start);
   return r;
 }

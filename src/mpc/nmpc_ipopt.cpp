@@ -8,6 +8,7 @@
 
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/mpc/plan.hpp"
 
 namespace gpmpc {
 
@@ -263,15 +264,12 @@ struct NmpcController::Impl {
 
   MatrixXd clipped(const MatrixXd& m) const {
     MatrixXd c = m;
-    for (Index i = 0; i < c.cols(); ++i)
-      c.col(i) = c.col(i).cwiseMax(input_lower).cwiseMin(input_upper);
+    clip_to_box(c, input_lower, input_upper);
     return c;
   }
 
   // (30): μu(i|k) = μu(i+1|k−1), the last input repeated.
-  void shift() {
-    if (np > 1) plan.leftCols(np - 1) = plan.rightCols(np - 1).eval();
-  }
+  void shift() { shift_plan(plan); }
 
   NmpcResult fallback(NmpcResult r) const {
     r.plan = clipped(plan);

@@ -115,10 +115,13 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// Globalisation: the QP's plan is a direction, not an accepted iterate. The merit of a plan
 /// is the cost (20) of its simulation (12) plus the ℓ1 penalty of its violations of the
 /// tightened constraints (LpvSettings::constraint_penalty). The step lengths α = 1, ½, … are
-/// tried on plan + α (plan_QP − plan) until the merit decreases, so every accepted iteration
-/// decreases it; a full step whose scheduling change is already below εp ends the step as
-/// converged (it is the fixed point, where the merit's change is within rounding). When no
-/// trial decreases the merit the step ends not_converged. A step that does not converge
+/// tried on plan + α (plan_QP − plan) until the merit decreases. A full step is accepted
+/// without a decrease only while the iteration contracts (its scheduling change is below the
+/// previous full step's, or below εp): the fixed point freezes Σx and the GP term of c(p), so
+/// it is not the merit's minimiser and close to it the merit may rise by that gap. So every
+/// accepted iteration decreases the merit or contracts the fixed-point iteration; the first
+/// iteration of a step must decrease it. When no trial is accepted the step ends
+/// not_converged. A step that does not converge
 /// applies the plan of smallest merit. Stopping on (29) with α < 1 needs the change below
 /// α·εp, so that a short step does not pass for convergence.
 ///
@@ -164,7 +167,6 @@ class LpvMpc {
   // The merit of trajectory_: (20) + constraint_penalty × ℓ1 violation of (21).
   double merit(const Eigen::Ref<const MatrixXd>& reference);
   bool propagate_plan();
-  void clip_to_box(Eigen::Ref<VectorXd> u) const;
 
   const MpcProblem* problem_;
   LpvSettings settings_;
