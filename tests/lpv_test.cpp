@@ -84,7 +84,7 @@ TEST(LpvMpc, ConvergedPlanIsAFixedPointOnANonlinearGpModel) {
     const LpvResult& r = lpv.step(x0, reference);
     ASSERT_EQ(r.status, LpvStatus::converged)
         << "method " << int(method) << ", last difference " << r.scheduling_difference.back()
-        << " after " << r.iterations;
+        << " after " << r.iterations << " (step lengths " << Eigen::Map<const VectorXd>(r.step_length.data(), Index(r.step_length.size())).transpose() << "; differences " << Eigen::Map<const VectorXd>(r.scheduling_difference.data(), Index(r.scheduling_difference.size())).transpose() << ")";
     const MatrixXd plan = r.plan;
 
     settings.max_iterations = 1;

@@ -410,7 +410,12 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
 
   r.status = LpvStatus::not_converged;
   bool warm = false;
-  double previous_difference = kInf;  // of the last accepted full step
+  // The scheduling change a full step must stay below to be accepted without a merit
+  // decrease: that of the last accepted step, divided by its α (the change its full step
+  // would have made, to first order). A warm start (the shifted plan, close to the previous
+  // step's fixed point) accepts its first full step; the cold start (28) must decrease the
+  // merit (−1: no step contracts).
+  double previous_difference = simulated ? kInf : -1;
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
     t = Clock::now();
@@ -464,9 +469,8 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       // below the previous one's): the fixed point of (23)-(27) is not the merit's minimiser
       // (Σx and the GP term in c(p) are frozen), so near it the merit may rise by the gap.
       accepted = settings_.line_search_trials == 0 || trial_merit < current_merit ||
-                 (trial == 0 &&
-                  (difference < settings_.scheduling_tolerance ||
-                   (std::isfinite(previous_difference) && difference < previous_difference)));
+                 (trial == 0 && (difference < settings_.scheduling_tolerance ||
+                                 difference < previous_difference));
       if (accepted) break;
     }
     if (!accepted) {
@@ -478,7 +482,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     r.step_length.push_back(alpha);
     current_merit = trial_merit;
-    previous_difference = alpha == 1 ? difference : kInf;
+    previous_difference = difference / alpha;
     const bool fixed_point = difference < alpha * settings_.scheduling_tolerance;
     if (trial_merit < best_merit || fixed_point) {
       best_merit = trial_merit;

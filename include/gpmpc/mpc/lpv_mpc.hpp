@@ -119,11 +119,12 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// without a decrease only while the iteration contracts (its scheduling change is below the
 /// previous full step's, or below εp): the fixed point freezes Σx and the GP term of c(p), so
 /// it is not the merit's minimiser and close to it the merit may rise by that gap. So every
-/// accepted iteration decreases the merit or contracts the fixed-point iteration; the first
-/// iteration of a step must decrease it. When no trial is accepted the step ends
-/// not_converged. A step that does not converge
-/// applies the plan of smallest merit. Stopping on (29) with α < 1 needs the change below
-/// α·εp, so that a short step does not pass for convergence.
+/// accepted iteration decreases the merit or contracts the fixed-point iteration. The first
+/// full step of a warm-started step (the shifted plan) counts as contracting; at the cold start
+/// (28) it must decrease the merit. After a shortened step the reference is its change / α. When no
+/// trial is accepted the step ends not_converged. A step that does not converge applies the plan of
+/// smallest merit. Stopping on (29) with α < 1 needs the change below α·εp, so that a short step
+/// does not pass for convergence.
 ///
 /// Setup sizes everything; step() does not allocate, with either QP solver and whether or
 /// not A(p) changes between iterations (tests/realtime_allocation_test.cpp).
