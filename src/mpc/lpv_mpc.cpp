@@ -416,6 +416,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   // step's fixed point) accepts its first full step; the cold start (28) must decrease the
   // merit (−1: no step contracts).
   double previous_difference = simulated ? kInf : -1;
+  bool rest_scheduling = !simulated;  // the scheduling is (28), not a simulation
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
     t = Clock::now();
@@ -475,11 +476,27 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     if (!accepted) {
       r.step_length.push_back(0);
-      r.simulation_time_s += seconds_since(t);
       plan_ = base_plan_;
+      // (28) linearises at rest, not along the start plan's trajectory, so its QP step need
+      // not descend: schedule on the start plan's simulation once and try again.
+      if (simulated_any && rest_scheduling && propagate_plan()) {
+        rest_scheduling = false;
+        trajectory_is_best = true;
+        r.scheduling_difference.push_back(simulation_difference());
+        r.accelerated.push_back(false);
+        for (Index i = 0; i <= np; ++i) {
+          p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+          p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
+        }
+        for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
+        r.simulation_time_s += seconds_since(t);
+        continue;
+      }
+      r.simulation_time_s += seconds_since(t);
       if (!simulated_any) r.status = LpvStatus::propagation_failed;
       break;
     }
+    rest_scheduling = false;
     r.step_length.push_back(alpha);
     current_merit = trial_merit;
     previous_difference = difference / alpha;
