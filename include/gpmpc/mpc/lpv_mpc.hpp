@@ -121,7 +121,9 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// it is not the merit's minimiser and close to it the merit may rise by that gap. So every
 /// accepted iteration decreases the merit or contracts the fixed-point iteration. The first
 /// full step of a warm-started step (the shifted plan) counts as contracting; at the cold start
-/// (28) it must decrease the merit. After a shortened step the reference is its change / α. When no
+/// (28) it must decrease the merit (that of the zero plan's simulation), and if no trial does,
+/// the scheduling moves once to that simulation and the iteration goes on. After a shortened
+/// step the reference is its change / α. When no
 /// trial is accepted the step ends not_converged. A step that does not converge applies the plan of
 /// smallest merit. Stopping on (29) with α < 1 needs the change below α·εp, so that a short step
 /// does not pass for convergence.
