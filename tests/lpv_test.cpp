@@ -84,7 +84,13 @@ TEST(LpvMpc, ConvergedPlanIsAFixedPointOnANonlinearGpModel) {
     const LpvResult& r = lpv.step(x0, reference);
     ASSERT_EQ(r.status, LpvStatus::converged)
         << "method " << int(method) << ", last difference " << r.scheduling_difference.back()
-        << " after " << r.iterations << " (step lengths " << Eigen::Map<const VectorXd>(r.step_length.data(), Index(r.step_length.size())).transpose() << "; differences " << Eigen::Map<const VectorXd>(r.scheduling_difference.data(), Index(r.scheduling_difference.size())).transpose() << ")";
+        << " after " << r.iterations << " (step lengths "
+        << Eigen::Map<const VectorXd>(r.step_length.data(), Index(r.step_length.size())).transpose()
+        << "; differences "
+        << Eigen::Map<const VectorXd>(r.scheduling_difference.data(),
+                                      Index(r.scheduling_difference.size()))
+               .transpose()
+        << ")";
     const MatrixXd plan = r.plan;
 
     settings.max_iterations = 1;
@@ -95,6 +101,38 @@ TEST(LpvMpc, ConvergedPlanIsAFixedPointOnANonlinearGpModel) {
     EXPECT_LT((again.plan - plan).cwiseAbs().maxCoeff(), 1e-8);
     EXPECT_LT(again.scheduling_difference[0], 1e-8);
   }
+}
+
+// The merit of the applied plan is MpcProblem::cost (20) of its prediction (trace terms
+// included, the problem's default) plus ρ times the summed violations of the tightened rows.
+TEST(LpvMpc, MeritIsTheCostOfThePredictionPlusThePenaltyOfItsViolations) {
+  VanDerPolSetup setup(13, 10);
+  LpvSettings settings;
+  settings.constraint_penalty = 50.0;
+  LpvMpc lpv(setup.problem, settings);
+  const VectorXd x0 = (VectorXd(2) << 1.2, 0.9).finished();
+  MatrixXd reference(2, 10);
+  for (Index i = 0; i < 10; ++i) reference.col(i) << 2.5, 0.0;  // pushes against x1 + ... ≤ 2
+  const LpvResult& r = lpv.step(x0, reference);
+  ASSERT_TRUE(r.status == LpvStatus::converged || r.status == LpvStatus::not_converged);
+  const Trajectory& t = lpv.prediction();
+  const MatrixXd& k = setup.system.feedback_gain();
+  double violation = 0;
+  const ChanceConstraint& st = *setup.problem.state_constraints();
+  const ChanceConstraint& in = *setup.problem.input_constraints();
+  for (Index i = 1; i <= 10; ++i)
+    for (Index j = 0; j < st.rows(); ++j)
+      violation += std::max(0.0, st.polytope().normals.row(j).dot(t.state_mean[std::size_t(i)]) -
+                                     st.tightened_bound(j, t.state_cov[std::size_t(i)]));
+  for (Index i = 0; i < 10; ++i) {
+    const MatrixXd input_cov = k * t.state_cov[std::size_t(i)] * k.transpose();
+    for (Index j = 0; j < in.rows(); ++j)
+      violation += std::max(0.0, in.polytope().normals.row(j).dot(t.input_mean[std::size_t(i)]) -
+                                     in.tightened_bound(j, input_cov));
+  }
+  const double expected = setup.problem.cost(t, reference) + 50.0 * violation;
+  EXPECT_NEAR(r.merit, expected, 1e-10 * std::max(1.0, expected));
+  EXPECT_EQ(r.step_length.size(), std::size_t(r.iterations));
 }
 
 TEST(LpvMpc, AccelerationDoesNotChangeTheConvergedPlan) {

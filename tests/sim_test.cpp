@@ -271,6 +271,9 @@ TEST(ClosedLoop, MetricsOfAHandMadeTrajectory) {
   log.ok = {true, false, true, true};
   log.rejected = {false, true, false, false};
   log.status = {"a", "b", "c", "d"};
+  // Step 1 fell back (counted as a failure only), step 2 applied a regular input without
+  // converging.
+  log.converged = {true, false, false, true};
   const MatrixXd c = (MatrixXd(1, 2) << 1.0, 0.0).finished();  // velocity (5.0) not tracked
   const ClosedLoopMetrics m = compute_metrics(log, c, 1);
   // k ≥ 1: |1 − 0.5| = 0.5, |1 − 0.9| = 0.1, |1 − 1.2| = 0.2 (k = 0's 3.0 excluded).
@@ -285,6 +288,7 @@ TEST(ClosedLoop, MetricsOfAHandMadeTrajectory) {
   EXPECT_EQ(m.steps, 4);
   EXPECT_EQ(m.controller_failures, 1);
   EXPECT_EQ(m.rejected_inputs, 1);
+  EXPECT_EQ(m.not_converged_steps, 1);
   EXPECT_DOUBLE_EQ(compute_metrics(log, c, 0).tracking_error_max, 3.0);
   EXPECT_TRUE(std::isnan(compute_metrics(log, c, 4).tracking_error_max));
   EXPECT_THROW(compute_metrics(log, MatrixXd::Identity(3, 3), 0), std::invalid_argument);

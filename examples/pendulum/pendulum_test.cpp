@@ -93,8 +93,10 @@ TEST(PendulumExample, ShortLoopLpvEmTracksLikeNlEmWithinTheSpeedLimit) {
 // swings the pendulum over, which the unglobalised iteration cannot leave (every step at
 // nloop, the loop spinning or its QPs infeasible under the tightened speed limit). With the
 // line search LPV-EM converges on at least 99 % of the steps and tracks within 10 % of NL-EM
-// on the same problem.
-void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
+// on the same problem. NL-EM at Np = 200 takes seconds per step, so the CI-sized test compares
+// with NL-EM at the tutorial's Np = 25 (which tracks like NL-EM at Np = 200); the heavy test
+// runs both at Np = 200.
+void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps, Index nl_horizon) {
   Settings settings = fitted().settings;
   settings.horizon = 200;
   settings.steps = steps;
@@ -102,7 +104,10 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
   const GpSystem system = make_system(model, settings);
   const MpcProblem problem = make_problem(system, settings);
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
-  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+  Settings nl_settings = settings;
+  nl_settings.horizon = nl_horizon;
+  const MpcProblem nl_problem = make_problem(system, nl_settings);
+  const ControllerRun nl = run_controller("NL-EM", nl_problem, nl_settings);
   EXPECT_EQ(nl.result.metrics.controller_failures, 0);
   const ClosedLoopMetrics& m = lpv.result.metrics;
   EXPECT_EQ(m.steps, steps);
@@ -111,14 +116,14 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
   EXPECT_LE(m.tracking_error_max, 1.1 * nl.result.metrics.tracking_error_max);
 }
 
-// CI-sized: the first 1.5 s, from rest through the start of the first swing.
-TEST(PendulumExample, LongHorizonShortLoopLpvEmConvergesAndTracksLikeNlEm) {
-  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(30);
+// CI-sized: the first 5 s (one period of the reference), NL-EM at Np = 25.
+TEST(PendulumExample, LongHorizonLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(100, 25);
 }
 
 // The example's full 400 steps (heavy: run by the ctest test pendulum_long_horizon_full_run).
 TEST(PendulumExample, DISABLED_LongHorizonFullLoopLpvEmConvergesAndTracksLikeNlEm) {
-  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(400);
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(400, 200);
 }
 
 }  // namespace

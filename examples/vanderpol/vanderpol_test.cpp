@@ -144,8 +144,9 @@ TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
 }
 
 // A 4 s horizon (Np = 200, four times the example's): LPV-EM converges on at least 99 % of the
-// steps and tracks within 10 % of NL-EM on the same problem.
-void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
+// steps and tracks within 10 % of NL-EM. NL-EM at Np = 200 is slow, so the CI-sized test
+// compares with NL-EM at the example's Np = 50; the heavy test runs both at Np = 200.
+void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps, Index nl_horizon) {
   Settings settings;
   settings.horizon = 200;
   settings.steps = steps;
@@ -155,7 +156,10 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
                                       settings.sampling_period);
   const MpcProblem problem = make_problem(system, settings);
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
-  const ControllerRun nl = run_controller("NL-EM", problem, settings);
+  Settings nl_settings = settings;
+  nl_settings.horizon = nl_horizon;
+  const MpcProblem nl_problem = make_problem(system, nl_settings);
+  const ControllerRun nl = run_controller("NL-EM", nl_problem, nl_settings);
   EXPECT_EQ(nl.result.metrics.controller_failures, 0);
   const ClosedLoopMetrics& m = lpv.result.metrics;
   EXPECT_EQ(m.steps, steps);
@@ -164,14 +168,14 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps) {
   EXPECT_LE(m.tracking_error_max, 1.1 * nl.result.metrics.tracking_error_max);
 }
 
-// CI-sized: the first 0.8 s.
-TEST(VanDerPolExample, LongHorizonShortLoopLpvEmConvergesAndTracksLikeNlEm) {
-  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(40);
+// CI-sized: the first 2 s, NL-EM at Np = 50.
+TEST(VanDerPolExample, LongHorizonLpvEmConvergesAndTracksLikeNlEm) {
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(100, 50);
 }
 
 // The example's full 700 steps (heavy: run by the ctest test vanderpol_long_horizon_full_run).
 TEST(VanDerPolExample, DISABLED_LongHorizonFullLoopLpvEmConvergesAndTracksLikeNlEm) {
-  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(700);
+  expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(700, 200);
 }
 
 }  // namespace
