@@ -111,8 +111,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
   for (auto _ : state) {
     for (Index i = 0; i < np; ++i) P::reference(k + 1 + i, window.col(i));
     const LpvResult& r = lpv.step(x, window);
-    if (r.status != LpvStatus::converged && r.status != LpvStatus::not_converged &&
-        failures++ == 0)
+    if (r.status != LpvStatus::converged && r.status != LpvStatus::not_converged && failures++ == 0)
       first_failure = "step " + std::to_string(k) + ": " + to_string(r.status) + " (QP " +
                       qp::to_string(r.qp_status) + ")";
     total += r.total_time_s;
