@@ -25,4 +25,9 @@ elseif(GPMPC_BUILD_TESTS)
   target_link_libraries(pendulum_test PRIVATE nlohmann_json::nlohmann_json)
   target_compile_definitions(pendulum_test PRIVATE GPMPC_CLI_PATH="$<TARGET_FILE:gpmpc_cli>")
   add_dependencies(pendulum_test gpmpc_cli)
+  # NL-EM at Np = 200 on the whole loop, outside the default presets.
+  add_test(NAME pendulum_long_horizon_full_run
+           COMMAND pendulum_test --gtest_also_run_disabled_tests
+                   --gtest_filter=*DISABLED_LongHorizonFullLoop*)
+  set_tests_properties(pendulum_long_horizon_full_run PROPERTIES LABELS heavy TIMEOUT 3600)
 endif()
