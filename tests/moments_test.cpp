@@ -28,7 +28,7 @@ using test::random_covariance;
 using test::random_feedback_covariance;
 using test::random_gp_model;
 using test::random_vector;
-using test::RandomGpOptions;
+using test::RandomGpSettings;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 
@@ -429,7 +429,7 @@ struct PsdCase {
 std::vector<PsdCase> psd_cases(std::mt19937_64& rng) {
   std::vector<PsdCase> cases;
   cases.push_back({random_gp_model(rng, 4, {15, 10, 5}), false});
-  RandomGpOptions low_noise;
+  RandomGpSettings low_noise;
   low_noise.noise_std_min = low_noise.noise_std_max = 1e-3;
   const GpOutput dup4 = test::random_gp_output(rng, 4, 40, low_noise);
   cases.push_back({GpModel({dup4, dup4, test::random_gp_output(rng, 4, 7)}), false});

@@ -89,7 +89,7 @@ TEST(Propagation, LinearModelWithZeroDataGpIsTheTextbookRecursion) {
 TEST(Propagation, OneExactStepMatchesMonteCarlo) {
   std::mt19937_64 rng(2024);
   const LinearModel lin = example_linear();
-  RandomGpOptions gp_opt;
+  RandomGpSettings gp_opt;
   gp_opt.input_half_width = 1.0;
   auto gp = std::make_shared<const GpModel>(random_gp_model(rng, 2, {30, 12}, gp_opt));
   // The GP sees (x2, u); its two outputs enter both states.

@@ -114,13 +114,13 @@ void make_weakly_active(StageQp& p, const MatrixXd& X, const MatrixXd& U, int ev
 
 struct SparseCase {
   Index nx, nu, N;
-  test::RandomStageOptions options;
+  test::RandomStageSettings options;
   bool duplicated, weak;
   const char* name;
 };
 
-test::RandomStageOptions stage_options(Index nc, bool cross, bool state_bounds, double tight) {
-  test::RandomStageOptions o;
+test::RandomStageSettings stage_options(Index nc, bool cross, bool state_bounds, double tight) {
+  test::RandomStageSettings o;
   o.nc = nc;
   o.cross_term = cross;
   o.state_bounds = state_bounds;
@@ -193,7 +193,7 @@ INSTANTIATE_TEST_SUITE_P(
 
 TEST(SparseSolver, UnconstrainedEqualsCondensedMinusHinvF) {
   std::mt19937_64 rng(3);
-  test::RandomStageOptions o = stage_options(0, true, false, 0.3);
+  test::RandomStageSettings o = stage_options(0, true, false, 0.3);
   StageQp p = test::random_stage_qp(rng, 5, 2, 25, o);
   for (Stage& s : p.stages) {
     s.u_lower.setConstant(-infinity);

@@ -28,7 +28,7 @@
 namespace gpmpc::qp {
 namespace {
 
-using test::KnownQpOptions;
+using test::KnownQpSettings;
 using test::random_known_qp;
 
 /// Counts operator-new calls and forbids Eigen heap allocation while alive.
@@ -68,7 +68,7 @@ TEST(DenseSolver, UnconstrainedEqualsMinusHinvF) {
 
 struct KnownCase {
   Index n, m;
-  KnownQpOptions options;
+  KnownQpSettings options;
   const char* name;
 };
 
@@ -92,8 +92,8 @@ TEST_P(DenseKnown, MatchesKnownSolutionAndKkt) {
   }
 }
 
-KnownQpOptions options_with(double pu, double pl, double pw, double pe, Index dup = 0) {
-  KnownQpOptions o;
+KnownQpSettings options_with(double pu, double pl, double pw, double pe, Index dup = 0) {
+  KnownQpSettings o;
   o.p_upper = pu;
   o.p_lower = pl;
   o.p_weak = pw;
@@ -171,7 +171,7 @@ TEST(DenseSolver, IllConditionedDegenerateProblemsDoNotCycle) {
     std::mt19937_64 rng(seed * 31 + 5);
     const Index n = 5 + static_cast<Index>((seed * 7) % 120),
                 m = static_cast<Index>((seed * 13) % 150);
-    KnownQpOptions o;
+    KnownQpSettings o;
     o.h_shift = 1e-4;
     const test::KnownQp k = random_known_qp(rng, n, m, o);
     dense::Solver solver(k.qp);
@@ -528,7 +528,7 @@ TEST(Condensing, VectorUpdateEqualsFullCondensing) {
 TEST(Condensing, RandomStageQpsSolveToKkt) {
   std::mt19937_64 rng(101);
   for (int trial = 0; trial < 6; ++trial) {
-    test::RandomStageOptions o;
+    test::RandomStageSettings o;
     o.tightness = trial % 2 == 0 ? 0.05 : 0.3;  // tight margins: many active constraints
     const StageQp p = test::random_stage_qp(rng, 4, 2, 10 + 5 * trial, o);
     Condenser condenser;

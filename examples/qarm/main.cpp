@@ -20,7 +20,8 @@ using namespace gpmpc::examples;
 namespace {
 
 int run(const fs::path& out, qarm::Settings settings, const std::vector<std::string>& controllers,
-        bool plots, const qarm::DataOptions& data_options, const qarm::GpFitOptions& fit_options) {
+        bool plots, const qarm::DataSettings& data_options,
+        const qarm::GpFitSettings& fit_options) {
   fs::create_directories(out);
   const Index steps = settings.steps;
 
@@ -111,8 +112,8 @@ int main(int argc, char** argv) {
   Index& steps = settings.steps;
   std::string controllers = "LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc";
   bool no_plots = false;
-  qarm::DataOptions data;
-  qarm::GpFitOptions fit;
+  qarm::DataSettings data;
+  qarm::GpFitSettings fit;
   app.add_option("-o,--out", out, "output folder (created)")->capture_default_str();
   app.add_option("-n,--steps", steps, "closed-loop steps of 0.1 s")
       ->check(CLI::Range(Index(1), Index(100000)))

@@ -62,7 +62,7 @@ struct JointSpline {
   }
 };
 
-JointSpline random_spline(const DataOptions& o, double duration) {
+JointSpline random_spline(const DataSettings& o, double duration) {
   const JointLimits lim = joint_limits();
   const Vector4d mid = 0.5 * (lim.lower + lim.upper), half = 0.5 * (lim.upper - lim.lower);
   std::mt19937_64 rng(o.seed);
@@ -105,7 +105,7 @@ void fill_gp_input(const Eigen::Ref<const VectorXd>& x, const Eigen::Ref<const V
 
 }  // namespace
 
-TrainingData generate_training_data(const DataOptions& o) {
+TrainingData generate_training_data(const DataSettings& o) {
   const double duration = double(o.samples) * kSamplingPeriod;
   const JointSpline spline = random_spline(o, duration);
   ZohPlant plant = make_plant(false);
@@ -147,7 +147,7 @@ TrainingData generate_training_data(const DataOptions& o) {
   return d;
 }
 
-GpModel fit_gp_model(const TrainingData& data, const GpFitOptions& options) {
+GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options) {
   FitSettings fit;
   fit.training.max_points = options.training_points;
   fit.training.min_noise_ratio = options.noise_floor;

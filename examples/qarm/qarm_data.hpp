@@ -14,7 +14,7 @@
 namespace gpmpc::examples::qarm {
 
 /// How the training data are generated (the paper's §5.1.2).
-struct DataOptions {
+struct DataSettings {
   Index waypoints = 121;  ///< random joint-space points of the spline
   Index samples = 5000;   ///< N, recorded at Ts
   std::uint64_t seed = 2023;
@@ -40,10 +40,10 @@ struct TrainingData {
 /// u = q̈r + Kp(qr − q) + Kd(q̇r − q̇). (The paper feeds the torque along the reference forward; on
 /// our arm that open loop lets the elbow fall: the gravity stiffness of the forearm exceeds what a
 /// PD scaled by H(qr) can hold.)
-TrainingData generate_training_data(const DataOptions& options = {});
+TrainingData generate_training_data(const DataSettings& options = {});
 
 /// Hyperparameter and dictionary options of the three GPs.
-struct GpFitOptions {
+struct GpFitSettings {
   Index training_points = 1000;      ///< subset for the marginal likelihood (seeded)
   double variance_threshold = 1e-2;  ///< dictionary: stop below this fraction of σg²
   Index max_dictionary = 200;
@@ -53,6 +53,6 @@ struct GpFitOptions {
   double noise_floor = 1e-2;
 };
 /// Fits the three GPs (hyperparameters by marginal likelihood, dictionaries by max variance).
-GpModel fit_gp_model(const TrainingData& data, const GpFitOptions& options = {});
+GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options = {});
 
 }  // namespace gpmpc::examples::qarm

@@ -50,7 +50,7 @@ ClosedLoopResult run(const Settings& s, const GpSystem& system, const Controller
 
 TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const TrainingData data = generate_training_data();
-  GpFitOptions fit;
+  GpFitSettings fit;
   fit.training_points = 500;  // qarm_test's quick fit
   const auto gp = std::make_shared<const GpModel>(fit_gp_model(data, fit));
   Settings s;

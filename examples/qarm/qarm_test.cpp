@@ -101,8 +101,8 @@ TEST(QarmModel, ReferenceIsReachableAndSlow) {
   }
 }
 
-DataOptions small_data() {
-  DataOptions o;
+DataSettings small_data() {
+  DataSettings o;
   o.samples = 1500;
   o.waypoints = 37;  // the paper's density, 121 points per 5000 samples
   return o;
@@ -145,7 +145,7 @@ TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
 // instead of 2.53σ) LPV-EM runs here, and this test checks that mode.
 TEST(QarmClosedLoop, LpvEmBeatsLtiAtLowerInputProbability) {
   const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
-  GpFitOptions fit;
+  GpFitSettings fit;
   fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
   auto model = std::make_shared<const GpModel>(fit_gp_model(d, fit));
   Settings s;

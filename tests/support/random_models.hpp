@@ -16,7 +16,7 @@
 namespace gpmpc::test {
 
 /// Ranges a random GP output is drawn from (all uniform).
-struct RandomGpOptions {
+struct RandomGpSettings {
   double input_half_width = 1.5;  ///< dictionary inputs uniform in [−a, a]^D.
   double lengthscale_min = 0.6;   ///< ℓ_d ∈ [min, max] · sqrt(D) (√D keeps kernel values of
   double lengthscale_max = 1.6;   ///< random pairs of points O(1) in any dimension).
@@ -46,7 +46,7 @@ inline MatrixXd random_normal_matrix(std::mt19937_64& rng, Index rows, Index col
 /// One GP output with N random dictionary points in D dimensions and targets from a smooth
 /// random function (a sum of a few random sinusoids) plus noise of the drawn σv.
 inline GpOutput random_gp_output(std::mt19937_64& rng, Index dim, Index n,
-                                 const RandomGpOptions& opt = {}) {
+                                 const RandomGpSettings& opt = {}) {
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   auto uniform = [&](double lo, double hi) { return lo + (hi - lo) * u01(rng); };
   SeArdHyperparameters hyper;
@@ -76,7 +76,7 @@ inline GpOutput random_gp_output(std::mt19937_64& rng, Index dim, Index n,
 
 /// A model with one output per entry of `sizes` (dictionary sizes may differ, and be 0).
 inline GpModel random_gp_model(std::mt19937_64& rng, Index dim, const std::vector<Index>& sizes,
-                               const RandomGpOptions& opt = {}) {
+                               const RandomGpSettings& opt = {}) {
   std::vector<GpOutput> outs;
   for (Index n : sizes) outs.push_back(random_gp_output(rng, dim, n, opt));
   return GpModel(std::move(outs));

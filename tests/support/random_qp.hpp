@@ -36,7 +36,7 @@ inline MatrixXd random_spd(std::mt19937_64& rng, Index n, double shift) {
 }
 
 /// What each constraint of a known-solution QP is at the chosen solution (probabilities).
-struct KnownQpOptions {
+struct KnownQpSettings {
   double p_upper = 0.15;      ///< active at the upper side, multiplier > 0
   double p_lower = 0.15;      ///< active at the lower side, multiplier < 0
   double p_weak = 0.05;       ///< at a bound with multiplier 0 (degenerate)
@@ -56,7 +56,7 @@ struct KnownQp {
 
 /// Builds a QP backwards from x*, multipliers and an active pattern: f = −(Hx* + Āᵀy).
 inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
-                               const KnownQpOptions& o = {}) {
+                               const KnownQpSettings& o = {}) {
   std::uniform_real_distribution<double> u01(0.0, 1.0), usym(-1.0, 1.0);
   KnownQp k;
   qp::dense::Qp& d = k.qp;
@@ -116,7 +116,7 @@ inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
 }
 
 /// Options of a random stage-structured QP.
-struct RandomStageOptions {
+struct RandomStageSettings {
   Index nc = 2;              ///< polytopic rows per stage (and at the terminal stage)
   bool cross_term = true;    ///< random S_i
   bool state_bounds = true;  ///< bounds on a few state components
@@ -126,7 +126,7 @@ struct RandomStageOptions {
 /// Random time-varying stage QP, feasible by construction: every constraint holds with margin
 /// on a nominal trajectory simulated from random inputs.
 inline qp::StageQp random_stage_qp(std::mt19937_64& rng, Index nx, Index nu, Index N,
-                                   const RandomStageOptions& o = {}) {
+                                   const RandomStageSettings& o = {}) {
   std::uniform_real_distribution<double> u01(0.0, 1.0), usym(-1.0, 1.0);
   qp::StageQp p = qp::StageQp::sized(nx, nu, N);
   for (Index i = 0; i < nx; ++i) p.x0[i] = usym(rng);
