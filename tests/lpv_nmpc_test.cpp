@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <iostream>
+#include <memory>
+#include <vector>
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
@@ -61,6 +63,74 @@ TEST(LpvMpc, CostGapToNlEmIsRecorded) {
   nlp.evaluate(VectorXd::Zero(10), zero_cost);
   EXPECT_LT(lpv_cost, zero_cost);
   EXPECT_TRUE(std::isfinite(gap));
+}
+
+// Soft state constraints the plan must violate (a box x0 lies far outside): both QP solvers'
+// LPV-MPC and the Ipopt reference solve the same exact-penalty problem (a linear system
+// without GP: one QP), with the same plan and the same largest slack.
+TEST(LpvMpc, SoftStateConstraintsMatchTheIpoptReference) {
+  LinearCase c;
+  c.problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  c.problem.set_state_constraints(
+      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9,
+      SoftPenalty::uniform(4, 5.0, 2.0));
+  NmpcSettings tight;
+  tight.tolerance = 1e-10;
+  NmpcController nmpc(c.problem, tight);
+  const NmpcResult ref = nmpc.solve(c.x0, c.reference);
+  ASSERT_EQ(ref.status, NmpcStatus::success);
+  ASSERT_GT(ref.max_slack, 0.1);
+  std::vector<std::unique_ptr<qp::StageQpSolver>> solvers;
+  solvers.push_back(std::make_unique<qp::CondensingSolver>());
+  solvers.push_back(std::make_unique<qp::RiccatiSolver>());
+  for (auto& solver : solvers) {
+    LpvMpc lpv(c.problem, {}, std::move(solver));
+    const LpvResult& r = lpv.step(c.x0, c.reference);
+    ASSERT_EQ(r.status, LpvStatus::converged);
+    EXPECT_LT((r.plan - ref.plan).cwiseAbs().maxCoeff(), 1e-6);
+    EXPECT_NEAR(r.max_slack, ref.max_slack, 1e-6);
+    EXPECT_LE(r.plan.cwiseAbs().maxCoeff(), 0.6 + 1e-12);  // inputs stay hard
+  }
+}
+
+// An input box far narrower than the back-off Σx builds up over the horizon: LPV-MPC and NMPC
+// both cap the tightening (the QP and the NLP stay feasible) and report the capped stages.
+TEST(LpvMpc, BoxEmptyingTighteningIsCappedAndReportedByBothControllers) {
+  VanDerPolSetup setup(11, 10);
+  setup.problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(1, -0.01), VectorXd::Constant(1, 0.01)), 0.9545);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference = MatrixXd::Zero(2, 10);
+  reference.row(0).setConstant(1.0);
+  LpvMpc lpv(setup.problem);
+  const LpvResult& r = lpv.step(x0, reference);
+  EXPECT_NE(r.status, LpvStatus::qp_failed);
+  EXPECT_EQ(r.qp_status, qp::Status::optimal);
+  ASSERT_EQ(r.chance_level_capped.size(), 11u);
+  EXPECT_FALSE(r.chance_level_capped[0]);  // Σx(0) = 0: nothing to back off
+  const double capped_half_width = (1 - ChanceConstraint::kDefaultMaxBackoffFraction) * 0.01;
+  int capped = 0;
+  for (Index i = 0; i < 10; ++i) {
+    if (!r.chance_level_capped[std::size_t(i)]) continue;
+    ++capped;
+    EXPECT_LE(std::abs(r.plan(0, i)), capped_half_width + 1e-9) << "stage " << i;
+  }
+  EXPECT_GT(capped, 0);
+
+  NmpcController nmpc(setup.problem);
+  const NmpcResult n = nmpc.solve(x0, reference);
+  EXPECT_TRUE(n.status == NmpcStatus::success || n.status == NmpcStatus::acceptable)
+      << to_string(n.status);
+  EXPECT_FALSE(n.used_fallback);
+  ASSERT_EQ(n.chance_level_capped.size(), 11u);
+  int nmpc_capped = 0;
+  for (Index i = 0; i < 10; ++i) {
+    if (!n.chance_level_capped[std::size_t(i)]) continue;
+    ++nmpc_capped;
+    EXPECT_LE(std::abs(n.plan(0, i)), capped_half_width + 1e-6) << "stage " << i;
+  }
+  EXPECT_GT(nmpc_capped, 0);
 }
 
 }  // namespace

@@ -133,19 +133,50 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
   problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
   problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)),
                                 0.95);
-  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)),
-                                0.9);
-  LpvMpc lpv(problem);
-  MatrixXd reference = MatrixXd::Zero(2, 20);
-  reference.row(0).setConstant(0.5);
-  VectorXd x = (VectorXd(2) << -0.2, 0.1).finished();
-  lpv.step(x, reference);  // first step: the QP solver's setup allocates
-  for (int k = 0; k < 3; ++k) {
-    x[0] += 0.05;
-    LpvStatus status = LpvStatus::invalid_input;
-    const long n = allocations_during([&] { status = lpv.step(x, reference).status; });
-    EXPECT_EQ(status, LpvStatus::converged);
-    EXPECT_EQ(n, 0) << "step " << k;
+  // Hard, then soft state constraints (a box the reference leaves, so the slacks bind).
+  for (const bool soft : {false, true}) {
+    if (soft)
+      problem.set_state_constraints(
+          Polytope::box(VectorXd::Constant(2, -0.3), VectorXd::Constant(2, 0.3)), 0.9,
+          SoftPenalty::uniform(4, 10.0, 1.0));
+    else
+      problem.set_state_constraints(
+          Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
+    LpvMpc lpv(problem);
+    MatrixXd reference = MatrixXd::Zero(2, 20);
+    reference.row(0).setConstant(0.5);
+    VectorXd x = (VectorXd(2) << -0.2, 0.1).finished();
+    lpv.step(x, reference);  // first step: the QP solver's setup allocates
+    for (int k = 0; k < 3; ++k) {
+      x[0] += 0.05;
+      LpvStatus status = LpvStatus::invalid_input;
+      const long n = allocations_during([&] { status = lpv.step(x, reference).status; });
+      EXPECT_EQ(status, LpvStatus::converged) << "soft " << soft;
+      EXPECT_EQ(n, 0) << "step " << k << " soft " << soft;
+      if (soft) EXPECT_GT(lpv.step(x, reference).max_slack, 1e-3);
+    }
+  }
+}
+
+// The infeasible hard state box of the test below, soft: the step converges and reports how
+// far the plan leaves the box.
+TEST(LpvMpc, SoftStateConstraintsTurnAnInfeasibleQpIntoAConvergedStep) {
+  LinearCase c;
+  c.problem.set_input_constraints(
+      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+  c.problem.set_state_constraints(
+      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9,
+      SoftPenalty::uniform(4, 10.0, 1.0));
+  for (const bool sparse : {false, true}) {
+    LpvMpc lpv(c.problem, {},
+               sparse ? std::unique_ptr<qp::StageQpSolver>(new qp::RiccatiSolver)
+                      : std::unique_ptr<qp::StageQpSolver>(new qp::CondensingSolver));
+    const LpvResult& r = lpv.step(c.x0, c.reference);
+    EXPECT_EQ(r.status, LpvStatus::converged);
+    EXPECT_EQ(r.qp_status, qp::Status::optimal);
+    // x0 = (1, −0.5) lies 0.9 outside the box, and one step cannot close that.
+    EXPECT_GT(r.max_slack, 0.1);
+    EXPECT_LE(std::abs(r.input[0]), 0.6);
   }
 }
 

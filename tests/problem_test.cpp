@@ -158,5 +158,42 @@ TEST(MpcProblem, BadSetupIsReportedClearly) {
   EXPECT_THROW(problem.validate_reference(MatrixXd::Zero(2, 4)), std::invalid_argument);
 }
 
+// The box −1 ≤ v ≤ 3 (half-width 2) under a variance that would back each side off by
+// 2·10 = 20: each back-off is capped at 0.9 · 2, leaving [0.8, 1.2] (10 % of the width),
+// and the cap is reported; a small variance is tightened by (21) as before.
+TEST(ChanceConstraint, BackoffIsCappedSoTheBoxCannotEmpty) {
+  MatrixXd normals(3, 1);
+  normals << 1, -1, 2;  // v ≤ 3, −v ≤ 1, 2v ≤ 10 (no opposite row of its own scale needed)
+  const VectorXd bounds = (VectorXd(3) << 3, 1, 10).finished();
+  const ChanceConstraint c({normals, bounds}, 0.9545, 1, "test");
+  EXPECT_NEAR(c.backoff_cap(0), 1.8, 1e-15);
+  EXPECT_NEAR(c.backoff_cap(1), 1.8, 1e-15);
+  // Row 2 bounds v ≤ 5 against v ≥ −1: half-width 3, in the row's units 2 · 0.9 · 3.
+  EXPECT_NEAR(c.backoff_cap(2), 5.4, 1e-15);
+  const MatrixXd large = MatrixXd::Constant(1, 1, 100.0), small = MatrixXd::Constant(1, 1, 0.01);
+  bool capped = false;
+  EXPECT_NEAR(c.tightened_bound(0, large, &capped), 3 - 1.8, 1e-15);
+  EXPECT_TRUE(capped);
+  EXPECT_NEAR(c.tightened_bound(1, large, &capped), 1 - 1.8, 1e-15);
+  EXPECT_TRUE(capped);
+  EXPECT_NEAR(c.tightened_bound(0, small, &capped), 3 - c.factor() * 0.1, 1e-15);
+  EXPECT_FALSE(capped);
+  VectorXd out(3);
+  EXPECT_TRUE(c.tightened_bounds(large, out));
+  EXPECT_LT(-out[1], out[0]);  // lower 0.8 < upper 1.2: never empty
+  EXPECT_FALSE(c.tightened_bounds(small, out));
+  // A row without an opposite side is never capped.
+  const ChanceConstraint one_sided({MatrixXd::Ones(1, 1), VectorXd::Ones(1)}, 0.9, 1, "test");
+  EXPECT_EQ(one_sided.backoff_cap(0), std::numeric_limits<double>::infinity());
+  EXPECT_THROW(ChanceConstraint({normals, bounds}, 0.9, 1, "test", 1.0), std::invalid_argument);
+}
+
+TEST(SoftPenalty, ValidateNamesTheProblem) {
+  EXPECT_NO_THROW(SoftPenalty::uniform(2, 1.0, 0.1).validate(2, "x"));
+  EXPECT_THROW(SoftPenalty::uniform(2, 1.0, 0.1).validate(3, "x"), std::invalid_argument);
+  EXPECT_THROW(SoftPenalty::uniform(2, -1.0, 0.1).validate(2, "x"), std::invalid_argument);
+  EXPECT_THROW(SoftPenalty::uniform(2, 1.0, 0.0).validate(2, "x"), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace gpmpc

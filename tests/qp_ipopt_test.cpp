@@ -163,5 +163,107 @@ TEST(QpVersusIpopt, BothReportAnInfeasibleQp) {
   EXPECT_EQ(solve_with_ipopt(qp).status, Ipopt::Infeasible_Problem_Detected);
 }
 
+// The exact-penalty problem of a stage QP with soft rows, written out independently of
+// qp/soft_lifting.hpp: variables (U, σ); each soft row j of the condensed hard problem becomes
+// aᵀU − σ ≤ upper and lower ≤ aᵀU + σ, σ ≥ 0, with ρ1 σ + ½ρ2 σ² in the cost. Slacks in the
+// order of SoftLifting::recover() (stage 1's soft rows, …, the terminal's).
+qp::dense::Qp soft_reference(const qp::StageQp& soft) {
+  const qp::StageQp hard = test::hardened(soft);
+  qp::Condenser condenser;
+  qp::dense::Qp d;
+  condenser.setup(hard, d);
+  struct SoftRow {
+    Index row;
+    double rho1, rho2;
+  };
+  std::vector<SoftRow> rows;
+  for (Index i = 1; i <= soft.horizon(); ++i) {
+    const bool terminal = i == soft.horizon();
+    const VectorXd& l1 =
+        terminal ? soft.terminal.soft_linear : soft.stages[std::size_t(i)].soft_linear;
+    const VectorXd& l2 =
+        terminal ? soft.terminal.soft_quadratic : soft.stages[std::size_t(i)].soft_quadratic;
+    for (Index j = 0; j < l1.size(); ++j)
+      if (l1[j] != 0 || l2[j] != 0) rows.push_back({condenser.polytope_row(i) + j, l1[j], l2[j]});
+  }
+  const Index n = d.n(), m = d.m(), ns = Index(rows.size());
+  qp::dense::Qp out = qp::dense::Qp::sized(n + ns, m + ns);
+  out.H.setZero();
+  out.H.topLeftCorner(n, n) = d.H;
+  out.f.head(n) = d.f;
+  out.A.setZero();
+  out.A.topLeftCorner(m, n) = d.A;
+  out.lower.head(m) = d.lower;
+  out.upper.head(m) = d.upper;
+  out.lb.head(n) = d.lb;
+  out.ub.head(n) = d.ub;
+  for (Index t = 0; t < ns; ++t) {
+    const SoftRow& r = rows[std::size_t(t)];
+    out.H(n + t, n + t) = r.rho2;
+    out.f[n + t] = r.rho1;
+    out.lb[n + t] = 0;
+    out.ub[n + t] = qp::infinity;
+    out.A(r.row, n + t) = -1;  // aᵀU − σ ≤ upper
+    out.lower[r.row] = -qp::infinity;
+    out.A.row(m + t).head(n) = d.A.row(r.row);
+    out.A(m + t, n + t) = 1;  // lower ≤ aᵀU + σ
+    out.lower[m + t] = d.lower[r.row];
+    out.upper[m + t] = qp::infinity;
+  }
+  return out;
+}
+
+// Both bundled solvers on soft stage QPs (one- and two-sided soft rows, with and without a
+// hard version that is infeasible) against Ipopt on the written-out penalty problem.
+TEST(QpVersusIpopt, SoftStageQpsAgree) {
+  std::mt19937_64 rng(79);
+  for (int trial = 0; trial < 4; ++trial) {
+    const bool conflicting = trial % 2 == 1;
+    const qp::StageQp soft =
+        test::with_soft_rows(test::random_stage_qp(rng, 3, 2, 10), rng, 2, 2.0, 0.5, conflicting);
+    const qp::dense::Qp reference = soft_reference(soft);
+    const IpoptAnswer ip = solve_with_ipopt(reference);
+    ASSERT_EQ(ip.status, Ipopt::Solve_Succeeded) << "trial " << trial;
+    const Index n = soft.horizon() * soft.nu;
+    const VectorXd ip_slack = ip.x.tail(ip.x.size() - n);
+    ASSERT_GT(ip_slack.maxCoeff(), 1e-3) << "the soft rows must bind, trial " << trial;
+    qp::CondensingSolver dense;
+    qp::RiccatiSolver sparse;
+    for (qp::StageQpSolver* solver :
+         {static_cast<qp::StageQpSolver*>(&dense), static_cast<qp::StageQpSolver*>(&sparse)}) {
+      solver->setup(soft);
+      ASSERT_EQ(solver->solve(), qp::Status::optimal) << "trial " << trial;
+      const qp::StageSolution& sol = solver->solution();
+      EXPECT_LT((sol.u - ip.x.head(n)).cwiseAbs().maxCoeff(), 1e-6) << "trial " << trial;
+      ASSERT_EQ(sol.slack.size(), ip_slack.size());
+      EXPECT_LT((sol.slack - ip_slack).cwiseAbs().maxCoeff(), 1e-6) << "trial " << trial;
+      EXPECT_NEAR(sol.max_slack, ip_slack.maxCoeff(), 1e-6);
+    }
+  }
+}
+
+// The hard version of a soft problem whose terminal rows contradict each other: both stage
+// solvers (and Ipopt) report it infeasible, the soft one is solved.
+TEST(QpVersusIpopt, StageSolversReportAnInfeasibleHardQp) {
+  std::mt19937_64 rng(80);
+  const qp::StageQp soft =
+      test::with_soft_rows(test::random_stage_qp(rng, 3, 2, 8), rng, 1, 1.0, 1.0, true);
+  const qp::StageQp hard = test::hardened(soft);
+  qp::CondensingSolver dense;
+  qp::RiccatiSolver sparse;
+  for (qp::StageQpSolver* solver :
+       {static_cast<qp::StageQpSolver*>(&dense), static_cast<qp::StageQpSolver*>(&sparse)}) {
+    solver->setup(hard);
+    EXPECT_EQ(solver->solve(), qp::Status::infeasible);
+    solver->setup(soft);
+    EXPECT_EQ(solver->solve(), qp::Status::optimal);
+    EXPECT_GE(solver->solution().max_slack, 0.5 - 1e-9);  // d·x ≤ −0.5 and d·x ≥ 0.5
+  }
+  qp::Condenser condenser;
+  qp::dense::Qp condensed;
+  condenser.setup(hard, condensed);
+  EXPECT_EQ(solve_with_ipopt(condensed).status, Ipopt::Infeasible_Problem_Detected);
+}
+
 }  // namespace
 }  // namespace gpmpc

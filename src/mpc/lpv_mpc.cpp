@@ -113,6 +113,12 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   input_rows_general_ = rows.general;
   rows.split(st);
   state_rows_general_ = rows.general;
+  // Soft state rows are all polytopic rows (the stage QP softens those only), at stages 1..Np.
+  const std::optional<SoftPenalty>& penalty = problem.state_penalty();
+  if (st && penalty) {
+    state_rows_general_.clear();
+    for (Index j = 0; j < st->rows(); ++j) state_rows_general_.push_back(j);
+  }
 
   // The QP's fixed structure: cost (25) as ½xᵀ(2CᵀQC)x − (2CᵀQr)ᵀx and ½uᵀ(2R)u; general
   // rows as D/E rows, box rows as bounds.
@@ -133,6 +139,12 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
       s.E.row(r) = in->polytope().normals.row(input_rows_general_[std::size_t(r)]);
     for (Index r = 0; r < nst; ++r)
       s.D.row(n_in + r) = st->polytope().normals.row(state_rows_general_[std::size_t(r)]);
+    if (penalty && nst > 0) {
+      s.soft_linear.setZero(n_in + nst);
+      s.soft_quadratic.setZero(n_in + nst);
+      s.soft_linear.tail(nst) = penalty->linear;
+      s.soft_quadratic.tail(nst) = penalty->quadratic;
+    }
   }
   qp_.terminal.Q = cqc;
   qp_.terminal.D.setZero(n_st, nx);
@@ -140,6 +152,10 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   qp_.terminal.upper = VectorXd::Constant(n_st, kInf);
   for (Index r = 0; r < n_st; ++r)
     qp_.terminal.D.row(r) = st->polytope().normals.row(state_rows_general_[std::size_t(r)]);
+  if (penalty && n_st > 0) {
+    qp_.terminal.soft_linear = penalty->linear;
+    qp_.terminal.soft_quadratic = penalty->quadratic;
+  }
   cost_gain_ = -2.0 * c.transpose() * problem.state_weight();
   k_sigma_.setZero(nu, nx);
   input_cov_.setZero(nu, nu);
@@ -148,6 +164,7 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   result_.accelerated.reserve(std::size_t(settings_.max_iterations));
   result_.plan.setZero(nu, np);
   result_.input.setZero(nu);
+  result_.chance_level_capped.assign(std::size_t(np + 1), false);
 }
 
 void LpvMpc::set_plan(const Eigen::Ref<const MatrixXd>& plan) {
@@ -227,6 +244,7 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   for (Index i = 0; i <= np; ++i) {
     const auto si = std::size_t(i);
     const MatrixXd& sigma = p_cov_[si];
+    bool capped = false, row_capped = false;
     if (i < np && in) {
       qp::Stage& s = qp_.stages[si];
       k_sigma_.noalias() = k * sigma;
@@ -235,7 +253,8 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       s.u_lower.setConstant(-kInf);
       s.u_upper.setConstant(kInf);
       for (Index j = 0; j < poly.rows(); ++j) {
-        const double t = in->tightened_bound(j, input_cov_);
+        const double t = in->tightened_bound(j, input_cov_, &row_capped);
+        capped = capped || row_capped;
         const Index axis = poly.axis_of_row(j);
         if (axis >= 0) {
           const double a = poly.normals(j, axis);
@@ -247,7 +266,8 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       }
       for (Index r = 0; r < n_in; ++r) {
         const Index j = input_rows_general_[std::size_t(r)];
-        s.upper[r] = in->tightened_bound(j, input_cov_);
+        s.upper[r] = in->tightened_bound(j, input_cov_, &row_capped);
+        capped = capped || row_capped;
       }
     }
     if (i > 0 && stc) {
@@ -256,10 +276,11 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       VectorXd& xu = i < np ? qp_.stages[si].x_upper : qp_.terminal.x_upper;
       xl.setConstant(-kInf);
       xu.setConstant(kInf);
-      for (Index j = 0; j < poly.rows(); ++j) {
+      for (Index j = 0; j < poly.rows() && !problem_->state_penalty(); ++j) {
         const Index axis = poly.axis_of_row(j);
         if (axis < 0) continue;
-        const double t = stc->tightened_bound(j, sigma);
+        const double t = stc->tightened_bound(j, sigma, &row_capped);
+        capped = capped || row_capped;
         const double a = poly.normals(j, axis);
         if (a > 0)
           xu[axis] = std::min(xu[axis], t / a);
@@ -270,9 +291,11 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
       const Index offset = i < np ? n_in : 0;
       for (std::size_t r = 0; r < state_rows_general_.size(); ++r) {
         const Index j = state_rows_general_[r];
-        upper[offset + Index(r)] = stc->tightened_bound(j, sigma);
+        upper[offset + Index(r)] = stc->tightened_bound(j, sigma, &row_capped);
+        capped = capped || row_capped;
       }
     }
+    result_.chance_level_capped[si] = capped;
   }
   // A scheduling far outside the model's scale (e.g. a finite but absurd measured state) can
   // overflow the linearisation: such a QP is not handed to the solver (which would reject it).
@@ -294,6 +317,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   r.accelerated.clear();
   r.qp_time_s = r.simulation_time_s = 0;
   r.qp_status = qp::Status::not_set_up;
+  r.max_slack = 0;
 
   const bool valid = state.size() == nx && state.allFinite() &&
                      reference.rows() == sys.output_dim() && reference.cols() == np &&
@@ -369,6 +393,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     warm = true;
     const qp::StageSolution& sol = solver_->solution();
+    r.max_slack = sol.max_slack;
     plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), sys.input_dim(), np);
 
     // Simulate (12) with the QP's inputs, then update the scheduling.

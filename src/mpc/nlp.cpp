@@ -275,21 +275,23 @@ void GpMpcNlp::cost_gradient(VectorXd& grad) const {
   }
 }
 
-// One tightened row h = Sᵀμ + φ sqrt(Tᵀ Σ T) and, if asked, ∂h/∂(μ-part, vech Σ).
+// One back-off φ sqrt(Tᵀ Σ T), capped at `cap` (ChanceConstraint::backoff_cap), and, if
+// asked, its derivative with respect to vech Σ (zero where the cap binds).
 double GpMpcNlp::tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t, const MatrixXd& sigma,
-                               double factor, Eigen::RowVectorXd* dsig) const {
+                               double factor, double cap, Eigen::RowVectorXd* dsig) const {
   const double var = quadratic_form(t, sigma);
   const double sd = std::sqrt(var);
+  const bool capped = factor * sd > cap;
   if (dsig) {
     dsig->setZero(nsig_);
     // d sqrt(v) = dv / (2 sqrt v); at v = 0 (a deterministic stage) the variance cannot
     // decrease, so the one-sided derivative used is 0.
-    if (sd > 1e-150)
+    if (sd > 1e-150 && !capped)
       for (Index b = 0; b < nx_; ++b)
         for (Index a = b; a < nx_; ++a)
           (*dsig)[vech_index(a, b)] = factor / (2 * sd) * (a == b ? t[a] * t[a] : 2 * t[a] * t[b]);
   }
-  return factor * sd;
+  return capped ? cap : factor * sd;
 }
 
 void GpMpcNlp::constraints(VectorXd* g, MatrixXd* jac) const {
@@ -304,9 +306,9 @@ void GpMpcNlp::constraints(VectorXd* g, MatrixXd* jac) const {
       const auto si = std::size_t(i + 1);
       for (Index j = 0; j < state_rows_; ++j, ++row) {
         const auto s = c.polytope().normals.row(j);
-        const double h =
-            s.dot(trajectory_.state_mean[si]) +
-            tightened_row(s, trajectory_.state_cov[si], c.factor(), jac ? &dsig : nullptr);
+        const double h = s.dot(trajectory_.state_mean[si]) +
+                         tightened_row(s, trajectory_.state_cov[si], c.factor(), c.backoff_cap(j),
+                                       jac ? &dsig : nullptr);
         if (g) (*g)[row] = h;
         if (jac)
           jac->row(row) =
@@ -319,8 +321,9 @@ void GpMpcNlp::constraints(VectorXd* g, MatrixXd* jac) const {
       for (Index j = 0; j < input_rows_; ++j, ++row) {
         const auto s = c.polytope().normals.row(j);
         const Eigen::RowVectorXd t = s * k;  // Sᵀ_j K
-        const double h = s.dot(inputs_.col(i)) + tightened_row(t, trajectory_.state_cov[si],
-                                                               c.factor(), jac ? &dsig : nullptr);
+        const double h =
+            s.dot(inputs_.col(i)) + tightened_row(t, trajectory_.state_cov[si], c.factor(),
+                                                  c.backoff_cap(j), jac ? &dsig : nullptr);
         if (g) (*g)[row] = h;
         if (jac) {
           jac->row(row) = dsig * sensitivity_[si].bottomRows(nsig_);

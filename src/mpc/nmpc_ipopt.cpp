@@ -35,18 +35,55 @@ constexpr double kIpoptInfinity = 1e19;  // Ipopt's default nlp_upper_bound_inf
 
 /// GpMpcNlp as an Ipopt TNLP. Everything at a point is computed once (Ipopt asks for f, ∇f,
 /// g and ∂g at the same x in turn) and cached until x changes.
+///
+/// Soft state constraints (MpcProblem::state_penalty()) add one slack σ ≥ 0 per state row and
+/// stage after U: the row reads g_r(U) − σ ≤ upper_r and the cost gains ρ1 σ + ½ρ2 σ², the
+/// exact-penalty problem the LPV-MPC's QPs solve (qp/soft_lifting.hpp).
 class IpoptProgram : public Ipopt::TNLP {
  public:
   IpoptProgram(GpMpcNlp& nlp, const VectorXd& start, NmpcHessian hessian)
-      : nlp_(nlp), start_(start), hessian_(hessian) {
+      : nlp_(nlp), hessian_(hessian) {
     upper_ = nlp.constraint_upper_bounds();
     for (Index r = 0; r < upper_.size(); ++r)
       if (!(upper_[r] < kIpoptInfinity)) upper_[r] = kIpoptInfinity;
+    const MpcProblem& p = nlp.problem();
+    nu_total_ = nlp.num_variables();
+    if (p.state_penalty() && p.state_constraints()) {
+      const Index rows = p.state_constraints()->rows();
+      const Index per_stage = rows + (p.input_constraints() ? p.input_constraints()->rows() : 0);
+      for (Index i = 0; i < p.horizon(); ++i)
+        for (Index j = 0; j < rows; ++j) {
+          slack_row_.push_back(i * per_stage + j);  // row order of GpMpcNlp::evaluate()
+          slack_linear_.push_back(p.state_penalty()->linear[j]);
+          slack_quadratic_.push_back(p.state_penalty()->quadratic[j]);
+        }
+    }
+    row_slack_.assign(std::size_t(nlp.num_constraints()), -1);
+    for (std::size_t t = 0; t < slack_row_.size(); ++t)
+      row_slack_[std::size_t(slack_row_[t])] = Index(t);
+    // Slacks start at the violation of the starting point (0 where it holds).
+    start_.setZero(nu_total_ + Index(slack_row_.size()));
+    start_.head(nu_total_) = start;
+    if (!slack_row_.empty()) {
+      double cost = 0;
+      VectorXd g;
+      if (nlp.evaluate(start, cost, nullptr, &g) == PropagationStatus::success && g.allFinite())
+        for (std::size_t t = 0; t < slack_row_.size(); ++t)
+          start_[nu_total_ + Index(t)] = std::max(0.0, g[slack_row_[t]] - upper_[slack_row_[t]]);
+    }
   }
+
+  /// The largest slack of a solution (0 without soft constraints).
+  double max_slack(const VectorXd& solution) const {
+    double m = 0;
+    for (Index t = nu_total_; t < solution.size(); ++t) m = std::max(m, solution[t]);
+    return m;
+  }
+  Index input_variables() const { return nu_total_; }
 
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
                     Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
-    n = Ipopt::Index(nlp_.num_variables());
+    n = Ipopt::Index(nu_total_ + Index(slack_row_.size()));
     m = Ipopt::Index(nlp_.num_constraints());
     nnz_jac_g = n * m;  // dense: stage i's rows depend on all earlier inputs
     // Gauss–Newton: the dense lower triangle; L-BFGS: none.
@@ -57,7 +94,8 @@ class IpoptProgram : public Ipopt::TNLP {
 
   bool get_bounds_info(Ipopt::Index n, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index m,
                        Ipopt::Number* g_l, Ipopt::Number* g_u) override {
-    for (Ipopt::Index k = 0; k < n; ++k) x_l[k] = -kIpoptInfinity, x_u[k] = kIpoptInfinity;
+    for (Ipopt::Index k = 0; k < n; ++k)
+      x_l[k] = k < nu_total_ ? -kIpoptInfinity : 0.0, x_u[k] = kIpoptInfinity;
     for (Ipopt::Index r = 0; r < m; ++r) g_l[r] = -kIpoptInfinity, g_u[r] = upper_[r];
     return true;
   }
@@ -72,18 +110,25 @@ class IpoptProgram : public Ipopt::TNLP {
   bool eval_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number& f) override {
     if (!update(n, x, new_x)) return false;
     f = cost_;
+    for (std::size_t t = 0; t < slack_row_.size(); ++t) {
+      const double sigma = x[nu_total_ + Index(t)];
+      f += slack_linear_[t] * sigma + 0.5 * slack_quadratic_[t] * sigma * sigma;
+    }
     return true;
   }
   bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x,
                    Ipopt::Number* grad) override {
     if (!update(n, x, new_x, /*derivatives=*/true)) return false;
-    Eigen::Map<VectorXd>(grad, n) = gradient_;
+    Eigen::Map<VectorXd>(grad, nu_total_) = gradient_;
+    for (std::size_t t = 0; t < slack_row_.size(); ++t)
+      grad[nu_total_ + Index(t)] = slack_linear_[t] + slack_quadratic_[t] * x[nu_total_ + Index(t)];
     return true;
   }
   bool eval_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m,
               Ipopt::Number* g) override {
     if (!update(n, x, new_x)) return false;
     Eigen::Map<VectorXd>(g, m) = g_;
+    for (std::size_t t = 0; t < slack_row_.size(); ++t) g[slack_row_[t]] -= x[nu_total_ + Index(t)];
     return true;
   }
   bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Index,
@@ -97,7 +142,9 @@ class IpoptProgram : public Ipopt::TNLP {
     if (!update(n, x, new_x, /*derivatives=*/true)) return false;
     Ipopt::Index e = 0;
     for (Ipopt::Index r = 0; r < m; ++r)
-      for (Ipopt::Index c = 0; c < n; ++c, ++e) values[e] = jacobian_(r, c);
+      for (Ipopt::Index c = 0; c < n; ++c, ++e)
+        values[e] = c < nu_total_ ? jacobian_(r, c)
+                                  : (row_slack_[std::size_t(r)] == c - nu_total_ ? -1.0 : 0.0);
     return true;
   }
 
@@ -117,7 +164,14 @@ class IpoptProgram : public Ipopt::TNLP {
     nlp_.gauss_newton_hessian(hessian_matrix_);
     Ipopt::Index e = 0;
     for (Ipopt::Index r = 0; r < n; ++r)
-      for (Ipopt::Index c = 0; c <= r; ++c, ++e) values[e] = obj_factor * hessian_matrix_(r, c);
+      for (Ipopt::Index c = 0; c <= r; ++c, ++e) {
+        double h = 0;
+        if (r < nu_total_)
+          h = hessian_matrix_(r, c);
+        else if (r == c)
+          h = slack_quadratic_[std::size_t(r - nu_total_)];
+        values[e] = obj_factor * h;
+      }
     return true;
   }
 
@@ -139,8 +193,9 @@ class IpoptProgram : public Ipopt::TNLP {
   // with them the sensitivities the Hessian uses) only when Ipopt asks for them: a trial
   // point the line search rejects costs one propagation, not the AD sweep.
   bool update(Ipopt::Index n, const Ipopt::Number* x, bool new_x, bool derivatives = false) {
-    const Eigen::Map<const VectorXd> u(x, n);
-    if (new_x || point_.size() != n || u != point_) {
+    const Eigen::Map<const VectorXd> u(x, nu_total_);
+    (void)n;
+    if (new_x || point_.size() != nu_total_ || u != point_) {
       point_ = u;
       has_values_ = has_derivatives_ = false;
     }
@@ -157,6 +212,9 @@ class IpoptProgram : public Ipopt::TNLP {
 
   GpMpcNlp& nlp_;
   VectorXd start_, upper_, point_, gradient_, g_;
+  Index nu_total_ = 0;                        // Np·nu input variables; the slacks follow
+  std::vector<Index> slack_row_, row_slack_;  // slack → its row of g, row → its slack or −1
+  std::vector<double> slack_linear_, slack_quadratic_;
   NmpcHessian hessian_;
   MatrixXd jacobian_, hessian_matrix_;
   double cost_ = 0;
@@ -221,6 +279,37 @@ const char* name_of(Ipopt::ApplicationReturnStatus s) {
       return "Internal_Error";
   }
   return "unknown Ipopt status";
+}
+
+// Per stage i = 0..Np of the plan's propagation: whether a tightened row's back-off is capped
+// (ChanceConstraint::tightened_bound, the rule the LPV-MPC applies too). All false if the
+// plan cannot be propagated.
+std::vector<bool> capped_stages(const MpcProblem& p, GpMpcNlp& nlp, const MatrixXd& plan) {
+  std::vector<bool> capped(std::size_t(p.horizon() + 1), false);
+  double cost = 0;
+  const VectorXd u = Eigen::Map<const VectorXd>(plan.data(), plan.size());
+  if (nlp.evaluate(u, cost) != PropagationStatus::success) return capped;
+  const Trajectory& t = nlp.trajectory();
+  const MatrixXd& k = p.system().feedback_gain();
+  bool row_capped = false;
+  for (Index i = 0; i <= p.horizon(); ++i) {
+    const MatrixXd& sigma = t.state_cov[std::size_t(i)];
+    bool any = false;
+    if (i < p.horizon() && p.input_constraints()) {
+      const MatrixXd input_cov = k * sigma * k.transpose();
+      for (Index j = 0; j < p.input_constraints()->rows(); ++j) {
+        p.input_constraints()->tightened_bound(j, input_cov, &row_capped);
+        any = any || row_capped;
+      }
+    }
+    if (i > 0 && p.state_constraints())
+      for (Index j = 0; j < p.state_constraints()->rows(); ++j) {
+        p.state_constraints()->tightened_bound(j, sigma, &row_capped);
+        any = any || row_capped;
+      }
+    capped[std::size_t(i)] = any;
+  }
+  return capped;
 }
 
 }  // namespace
@@ -346,6 +435,7 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
   if (solved && program->solution_.allFinite()) {
     s.plan = Eigen::Map<const MatrixXd>(program->solution_.data(), s.nu, s.np);
     result.plan = s.plan;
+    result.max_slack = program->max_slack(program->solution_);
     result.input = s.clipped(s.plan.col(0));  // inside the box up to Ipopt's tolerance
     result.cost = program->objective_;
   } else {
@@ -355,6 +445,7 @@ NmpcResult NmpcController::solve(const Eigen::Ref<const VectorXd>& state,
     if (s.nlp.evaluate(u, cost) == PropagationStatus::success && std::isfinite(cost))
       result.cost = cost;
   }
+  result.chance_level_capped = capped_stages(s.problem, s.nlp, result.plan);
   result.solve_time_s = elapsed();
   return result;
 }

@@ -175,6 +175,56 @@ inline qp::StageQp random_stage_qp(std::mt19937_64& rng, Index nx, Index nu, Ind
   return p;
 }
 
+/// Appends `rows` soft state rows lower ≤ d·x ≤ upper (E = 0, weights ρ1 = rho1, ρ2 = rho2) to
+/// stages 1..N−1 and the terminal, narrow bands around 0 that the unconstrained plan violates,
+/// the first row of a stage one-sided, the others two-sided. With `conflicting`, the terminal
+/// also gets d·x ≤ −0.5 and d·x ≥ 0.5 (as two rows): the hard version is infeasible.
+inline qp::StageQp with_soft_rows(qp::StageQp p, std::mt19937_64& rng, Index rows, double rho1,
+                                  double rho2, bool conflicting) {
+  auto append = [&](MatrixXd& D, MatrixXd* E, VectorXd& lower, VectorXd& upper, VectorXd& l1,
+                    VectorXd& l2, bool terminal) {
+    const Index nc = D.rows();
+    const Index extra = rows + (terminal && conflicting ? 2 : 0);
+    if (l1.size() == 0) l1.setZero(nc), l2.setZero(nc);
+    D.conservativeResize(nc + extra, Eigen::NoChange);
+    if (E) E->conservativeResize(nc + extra, Eigen::NoChange);
+    lower.conservativeResize(nc + extra);
+    upper.conservativeResize(nc + extra);
+    l1.conservativeResize(nc + extra);
+    l2.conservativeResize(nc + extra);
+    const MatrixXd d = qp_normal_matrix(rng, rows + 1, D.cols());
+    for (Index k = 0; k < extra; ++k) {
+      const Index r = nc + k;
+      D.row(r) = d.row(std::min(k, rows));
+      if (E) E->row(r).setZero();
+      lower[r] = k == 0 ? -qp_inf : -0.05;
+      upper[r] = 0.05;
+      if (k == rows) lower[r] = -qp_inf, upper[r] = -0.5;  // d·x ≤ −0.5
+      if (k == rows + 1) {                                 // −d·x ≤ −0.5
+        D.row(r) = -d.row(rows);
+        lower[r] = -qp_inf, upper[r] = -0.5;
+      }
+      l1[r] = rho1;
+      l2[r] = rho2;
+    }
+  };
+  for (std::size_t i = 1; i < p.stages.size(); ++i) {
+    qp::Stage& s = p.stages[i];
+    append(s.D, &s.E, s.lower, s.upper, s.soft_linear, s.soft_quadratic, false);
+  }
+  qp::TerminalStage& t = p.terminal;
+  append(t.D, nullptr, t.lower, t.upper, t.soft_linear, t.soft_quadratic, true);
+  return p;
+}
+
+/// The same problem with every soft row made hard.
+inline qp::StageQp hardened(qp::StageQp p) {
+  for (qp::Stage& s : p.stages) s.soft_linear.resize(0), s.soft_quadratic.resize(0);
+  p.terminal.soft_linear.resize(0);
+  p.terminal.soft_quadratic.resize(0);
+  return p;
+}
+
 /// QArm-size problem: 4 decoupled double integrators (nx = 8, nu = 4), Ts = 0.05 s, tracking
 /// the origin from x0 (positions in [−1.5, 1.5] rad, zero velocity), inputs in [−10, 10];
 /// A, B constant as in LPV-EM. x0 is far enough that the first inputs saturate.

@@ -111,22 +111,71 @@ struct Polytope {
   }
 };
 
+/// Exact-penalty weights of soft constraint rows: row j may be violated by a slack σ_j ≥ 0 at
+/// the cost ρ1_j σ_j + ½ ρ2_j σ_j² (ρ1 = `linear`, ρ2 = `quadratic`, one entry per row). The
+/// penalty is exact — the soft problem has the hard problem's solution whenever that exists —
+/// once ρ1_j exceeds the multiplier of row j in the hard problem; ρ2 does not affect exactness
+/// (its derivative vanishes at σ = 0) and must be positive, because the bundled dual active-set
+/// solvers need a positive definite Hessian in the slacks (docs/qp.md).
+struct SoftPenalty {
+  VectorXd linear;     ///< ρ1, per row, ≥ 0.
+  VectorXd quadratic;  ///< ρ2, per row, > 0.
+
+  /// The same weights for all `rows` rows.
+  static SoftPenalty uniform(Index rows, double linear, double quadratic) {
+    return {VectorXd::Constant(rows, linear), VectorXd::Constant(rows, quadratic)};
+  }
+  /// \throws std::invalid_argument naming `what` on a size other than `rows`, a weight that is
+  ///         not finite, ρ1 < 0 or ρ2 ≤ 0.
+  void validate(Index rows, const std::string& what) const {
+    if (linear.size() != rows || quadratic.size() != rows)
+      throw std::invalid_argument(what + ": soft penalty needs " + std::to_string(rows) +
+                                  " weights, got " + std::to_string(linear.size()) +
+                                  " linear and " + std::to_string(quadratic.size()) + " quadratic");
+    for (Index j = 0; j < rows; ++j) {
+      if (!std::isfinite(linear[j]) || linear[j] < 0)
+        throw std::invalid_argument(what + ": linear soft weight " + std::to_string(j) +
+                                    " must be finite and >= 0");
+      if (!std::isfinite(quadratic[j]) || !(quadratic[j] > 0))
+        throw std::invalid_argument(what + ": quadratic soft weight " + std::to_string(j) +
+                                    " must be finite and > 0 (the QP solvers need a positive "
+                                    "definite Hessian in the slacks)");
+    }
+  }
+};
+
 /// Chance constraint P(Sᵀ_j v ≤ s_j for all j) ≥ p for Gaussian v ~ N(μ, Σ), made
 /// deterministic by Boole's inequality (each row gets (1 − p)/n) and the Gaussian quantile:
 /// Sᵀ_j μ ≤ s_j − Φ⁻¹(1 − (1 − p)/n) · sqrt(Sᵀ_j Σ S_j), eq. (21).
+///
+/// Capped back-off: a row j that bounds one coordinate and has an opposite row on the same
+/// coordinate (a box side) never backs off by more than max_backoff_fraction times the box's
+/// half-width, so the tightened box keeps at least (1 − max_backoff_fraction) of its width and
+/// cannot become empty however large Σ grows. Where the cap binds, the row holds with a
+/// probability below its share of p: tightened_bound() reports it.
 class ChanceConstraint {
  public:
+  /// Default of max_backoff_fraction: the tightened box keeps at least 10 % of its width.
+  static constexpr double kDefaultMaxBackoffFraction = 0.9;
+
   ChanceConstraint() = default;
   /// \param probability p ∈ (0, 1); p = 1 is not allowed (infinite tightening).
-  ChanceConstraint(Polytope polytope, double probability, Index dim, const std::string& what)
+  /// \param max_backoff_fraction in (0, 1): the cap of the box rows' back-off, as a fraction of
+  ///        the half-width.
+  ChanceConstraint(Polytope polytope, double probability, Index dim, const std::string& what,
+                   double max_backoff_fraction = kDefaultMaxBackoffFraction)
       : polytope_(std::move(polytope)), probability_(probability) {
     polytope_.validate(dim, what);
     if (!(probability > 0 && probability < 1))
       throw std::invalid_argument(what + ": probability must lie in (0, 1), got " +
                                   std::to_string(probability));
+    if (!(max_backoff_fraction > 0 && max_backoff_fraction < 1))
+      throw std::invalid_argument(what + ": max_backoff_fraction must lie in (0, 1), got " +
+                                  std::to_string(max_backoff_fraction));
     factor_ = polytope_.rows() > 0
                   ? normal_quantile(1 - (1 - probability) / double(polytope_.rows()))
                   : 0.0;
+    compute_backoff_caps(max_backoff_fraction);
   }
 
   const Polytope& polytope() const { return polytope_; }
@@ -134,23 +183,59 @@ class ChanceConstraint {
   Index rows() const { return polytope_.rows(); }
   /// Φ⁻¹(1 − (1 − p)/n).
   double factor() const { return factor_; }
+  /// The largest back-off of row j (+∞ for a row that is not a side of a finite box).
+  double backoff_cap(Index j) const { return backoff_cap_[j]; }
 
-  /// The tightened bound of row j, s_j − factor · sqrt(Sᵀ_j Σ S_j). No allocation.
+  /// The tightened bound of row j, s_j − min(factor · sqrt(Sᵀ_j Σ S_j), backoff_cap(j)); sets
+  /// *capped (if given) to whether the cap bound. No allocation.
   template <typename Cov>
-  double tightened_bound(Index j, const Cov& cov) const {
-    return polytope_.bounds[j] - factor_ * std::sqrt(quadratic_form(polytope_.normals.row(j), cov));
+  double tightened_bound(Index j, const Cov& cov, bool* capped = nullptr) const {
+    const double backoff = factor_ * std::sqrt(quadratic_form(polytope_.normals.row(j), cov));
+    const bool cap = backoff > backoff_cap_[j];
+    if (capped) *capped = cap;
+    return polytope_.bounds[j] - (cap ? backoff_cap_[j] : backoff);
   }
 
   /// Every tightened bound into `out` (size n). No allocation.
+  /// \returns whether the cap bound in some row.
   template <typename Derived>
-  void tightened_bounds(const Eigen::MatrixBase<Derived>& cov, Eigen::Ref<VectorXd> out) const {
-    for (Index j = 0; j < rows(); ++j) out[j] = tightened_bound(j, cov);
+  bool tightened_bounds(const Eigen::MatrixBase<Derived>& cov, Eigen::Ref<VectorXd> out) const {
+    bool any = false;
+    for (Index j = 0; j < rows(); ++j) {
+      bool capped = false;
+      out[j] = tightened_bound(j, cov, &capped);
+      any = any || capped;
+    }
+    return any;
   }
 
  private:
+  // Row j and row o bound the same coordinate k from opposite sides: the box's half-width on
+  // k is (upper − lower)/2, the same for both rows.
+  void compute_backoff_caps(double fraction) {
+    backoff_cap_.setConstant(rows(), std::numeric_limits<double>::infinity());
+    for (Index j = 0; j < rows(); ++j) {
+      const Index k = polytope_.axis_of_row(j);
+      if (k < 0 || !std::isfinite(polytope_.bounds[j])) continue;
+      const double a = polytope_.normals(j, k);
+      for (Index o = 0; o < rows(); ++o) {
+        if (o == j || polytope_.axis_of_row(o) != k || !std::isfinite(polytope_.bounds[o]))
+          continue;
+        const double b = polytope_.normals(o, k);
+        if ((a > 0) == (b > 0)) continue;
+        const double upper = a > 0 ? polytope_.bounds[j] / a : polytope_.bounds[o] / b;
+        const double lower = a > 0 ? polytope_.bounds[o] / b : polytope_.bounds[j] / a;
+        const double half_width = std::max(0.0, 0.5 * (upper - lower));
+        // The cap is a back-off in the units of row j (its normal's scale |a|).
+        backoff_cap_[j] = std::min(backoff_cap_[j], fraction * half_width * std::abs(a));
+      }
+    }
+  }
+
   Polytope polytope_;
   double probability_ = 0.5;
   double factor_ = 0;
+  VectorXd backoff_cap_;
 };
 
 }  // namespace gpmpc

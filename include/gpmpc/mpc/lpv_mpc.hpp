@@ -72,8 +72,15 @@ struct LpvResult {
   int iterations = 0;                         ///< QPs solved in this step.
   std::vector<double> scheduling_difference;  ///< max_i ‖p_new(i) − p(i)‖∞ of each iteration.
   std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
-  double qp_time_s = 0;                       ///< Building, updating and solving the QPs.
-  double simulation_time_s = 0;               ///< Propagating (12) and evaluating the scheduling.
+  /// The largest slack of the soft state constraints in the last QP solved (0 when they are
+  /// hard or none is violated): how far the plan's tightened constraints are violated.
+  double max_slack = 0;
+  /// Size Np + 1; entry i: a tightened row of stage i (its input rows, or its state rows for
+  /// i ≥ 1) had its back-off capped (ChanceConstraint::backoff_cap) in the last QP built, so
+  /// the chance level is not attained there. The QP stays feasible.
+  std::vector<bool> chance_level_capped;
+  double qp_time_s = 0;          ///< Building, updating and solving the QPs.
+  double simulation_time_s = 0;  ///< Propagating (12) and evaluating the scheduling.
   double total_time_s = 0;
 };
 

@@ -23,7 +23,10 @@ enum class CovarianceDerivatives {
 /// NMPC (22) by single shooting: variables U = (μu(0), …, μu(Np−1)) ∈ R^{Np·nu}; cost (20);
 /// constraints g(U) ≤ g_upper with one row per polytope row and stage:
 ///   state rows, stage i = 1..Np:    Sᵀ_j μx(i) + φx sqrt(Sᵀ_j Σx(i) S_j)       ≤ s_j,
-///   input rows, stage i = 0..Np−1:  Sᵀ_j μu(i) + φu sqrt(Sᵀ_j K Σx(i) Kᵀ S_j)  ≤ s_j  (21).
+///   input rows, stage i = 0..Np−1:  Sᵀ_j μu(i) + φu sqrt(Sᵀ_j K Σx(i) Kᵀ S_j)  ≤ s_j  (21),
+/// each back-off capped at ChanceConstraint::backoff_cap(j) as in the LPV-MPC. Soft state
+/// constraints get their slacks in the Ipopt program (NmpcController), not here: g is the
+/// same.
 ///
 /// Derivatives: every stage map (μx, Σx, μu) → (μx+, Σx+) of (12) is differentiated by
 /// forward-mode AD through the same PropagatorTpl, in two column blocks: the mean block
@@ -102,7 +105,7 @@ class GpMpcNlp {
   Eigen::RowVectorXd trace_gradient(const MatrixXd& m) const;
   void cost_gradient(VectorXd& grad) const;
   double tightened_row(const Eigen::Ref<const Eigen::RowVectorXd>& t, const MatrixXd& sigma,
-                       double factor, Eigen::RowVectorXd* dsig) const;
+                       double factor, double cap, Eigen::RowVectorXd* dsig) const;
   void constraints(VectorXd* g, MatrixXd* jac) const;
 
   const MpcProblem* problem_;

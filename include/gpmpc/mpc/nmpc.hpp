@@ -5,6 +5,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "gpmpc/mpc/problem.hpp"
 
@@ -60,6 +61,12 @@ struct NmpcResult {
   int iterations = 0;          ///< Ipopt iterations.
   double solve_time_s = 0;     ///< Wall time of the step.
   bool used_fallback = false;  ///< The plan is the shifted previous plan, clipped to the box.
+  /// The largest slack of the soft state constraints in the solution (0 when hard, or after a
+  /// fallback).
+  double max_slack = 0;
+  /// Size Np + 1: entry i, a tightened row of stage i of the applied plan had its back-off
+  /// capped (ChanceConstraint::backoff_cap), so the chance level is not attained there.
+  std::vector<bool> chance_level_capped;
 };
 
 /// NMPC (22) with Ipopt: minimises (20) over the mean inputs subject to (12) and (21), with

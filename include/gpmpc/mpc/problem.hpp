@@ -42,6 +42,16 @@ class MpcProblem {
   MpcProblem& set_state_constraints(Polytope polytope, double probability) {
     state_ = ChanceConstraint(std::move(polytope), probability, system_->state_dim(),
                               "state constraints");
+    state_penalty_.reset();
+    return *this;
+  }
+  /// The state constraints as soft constraints (exact penalty, docs/mpc.md): each row j of
+  /// stage i = 1..Np may be violated by a slack σ_j(i) ≥ 0 that costs ρ1_j σ + ½ρ2_j σ² in (20).
+  /// \throws std::invalid_argument if the penalty does not have one weight pair per row.
+  MpcProblem& set_state_constraints(Polytope polytope, double probability, SoftPenalty penalty) {
+    set_state_constraints(std::move(polytope), probability);
+    penalty.validate(state_->rows(), "state constraints");
+    state_penalty_ = std::move(penalty);
     return *this;
   }
   /// P(Su u(i) ≤ su) ≥ probability for i = 0..Np−1, with u(i) = μu(i) − K(x(i) − μx(i)).
@@ -58,6 +68,8 @@ class MpcProblem {
   bool variance_cost() const { return variance_cost_; }
   const std::optional<ChanceConstraint>& state_constraints() const { return state_; }
   const std::optional<ChanceConstraint>& input_constraints() const { return input_; }
+  /// The exact-penalty weights of soft state constraints; empty when they are hard.
+  const std::optional<SoftPenalty>& state_penalty() const { return state_penalty_; }
 
   /// Checks a reference r(1..Np) (ny × Np, column i−1 = r(i)).
   /// \throws std::invalid_argument on a wrong size or a NaN/Inf entry.
@@ -111,6 +123,7 @@ class MpcProblem {
   MatrixXd q_, r_;
   bool variance_cost_ = true;
   std::optional<ChanceConstraint> state_, input_;
+  std::optional<SoftPenalty> state_penalty_;
 };
 
 }  // namespace gpmpc

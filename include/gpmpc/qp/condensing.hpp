@@ -38,6 +38,9 @@ class Condenser {
   /// \throws std::invalid_argument from StageQp::validate().
   void setup(const StageQp& qp, dense::Qp& out) {
     qp.validate();
+    if (qp.has_soft_rows())
+      throw std::invalid_argument(
+          "condensing: soft rows are solved through CondensingSolver (qp/soft_lifting.hpp)");
     nx_ = qp.nx;
     nu_ = qp.nu;
     N_ = qp.horizon();
@@ -244,6 +247,7 @@ class Condenser {
   bool has_structure_of_setup(const StageQp& qp) const {
     if (!is_set_up_) throw std::logic_error("Condenser used before setup");
     if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_) return false;
+    if (qp.has_soft_rows()) return false;  // condensed as hard rows they would be wrong
     for (Index i = 0; i <= N_; ++i) {
       const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
       if (nc != nc_[static_cast<std::size_t>(i)]) return false;

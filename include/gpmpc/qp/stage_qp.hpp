@@ -5,6 +5,11 @@
 ///   s.t. x_{i+1} = Aᵢxᵢ + Bᵢuᵢ + cᵢ,  x₀ given,
 ///        lowerᵢ ≤ Dᵢxᵢ + Eᵢuᵢ ≤ upperᵢ,  u_lowerᵢ ≤ uᵢ ≤ u_upperᵢ,  x_lowerᵢ ≤ xᵢ ≤ x_upperᵢ,
 ///        terminal: lower_N ≤ D_N x_N ≤ upper_N,  x_lower_N ≤ x_N ≤ x_upper_N.
+/// Soft rows: a polytopic row j with soft weights (ρ1_j, ρ2_j) ≠ 0 may be violated by a slack
+/// σ_j ≥ 0, lower_j − σ_j ≤ D_j x + E_j u ≤ upper_j + σ_j, which adds ρ1_j σ_j + ½ρ2_j σ_j² to
+/// the cost (an exact penalty, docs/qp.md). Soft rows constrain states only (E_j = 0; input
+/// constraints are physical and stay hard), at stages 1..Np, and need ρ2_j > 0. The solvers
+/// take them through qp/soft_lifting.hpp.
 /// Stored per stage as small matrices; nothing horizon-sized.
 #pragma once
 
@@ -16,6 +21,12 @@
 #include "gpmpc/qp/common.hpp"
 
 namespace gpmpc::qp {
+
+/// What changed since the last setup/update.
+enum class Change {
+  vectors,  ///< only x₀, c, q, r and bounds (LPV-EM with constant A, B: the cheap path)
+  all,      ///< also A, B, Q, R, S, D, E (same structure)
+};
 
 /// Data of stage i (nx states, nu inputs, nc_i polytopic rows; nc_i may differ per stage).
 struct Stage {
@@ -35,18 +46,29 @@ struct Stage {
   VectorXd u_upper;  ///< nu.
   VectorXd x_lower;  ///< nx, state box; must be all −∞ at stage 0 (x₀ is given).
   VectorXd x_upper;  ///< nx; must be all +∞ at stage 0.
+  /// nc or empty (no soft rows): ρ1 of each polytopic row, ≥ 0; a row with ρ1 = ρ2 = 0 is hard.
+  VectorXd soft_linear;
+  /// nc or empty: ρ2 of each polytopic row, ≥ 0 and > 0 on soft rows.
+  VectorXd soft_quadratic;
 };
 
 /// Terminal data on x_N.
 struct TerminalStage {
-  MatrixXd Q;        ///< nx×nx, symmetric PSD terminal weight.
-  VectorXd q;        ///< nx.
-  MatrixXd D;        ///< nc_N×nx terminal polytope.
-  VectorXd lower;    ///< nc_N.
-  VectorXd upper;    ///< nc_N.
-  VectorXd x_lower;  ///< nx terminal box.
-  VectorXd x_upper;  ///< nx.
+  MatrixXd Q;               ///< nx×nx, symmetric PSD terminal weight.
+  VectorXd q;               ///< nx.
+  MatrixXd D;               ///< nc_N×nx terminal polytope.
+  VectorXd lower;           ///< nc_N.
+  VectorXd upper;           ///< nc_N.
+  VectorXd x_lower;         ///< nx terminal box.
+  VectorXd x_upper;         ///< nx.
+  VectorXd soft_linear;     ///< nc_N or empty, as Stage::soft_linear.
+  VectorXd soft_quadratic;  ///< nc_N or empty, as Stage::soft_quadratic.
 };
+
+/// Whether row j of a stage with soft weights (linear, quadratic) (each nc or empty) is soft.
+inline bool is_soft_row(const VectorXd& linear, const VectorXd& quadratic, Index j) {
+  return linear.size() > 0 && (linear[j] != 0 || quadratic[j] != 0);
+}
 
 /// Stage-structured QP with horizon Np = stages.size().
 ///
@@ -86,6 +108,8 @@ struct StageQp {
       s.u_upper = VectorXd::Constant(nu, infinity);
       s.x_lower = VectorXd::Constant(nx, -infinity);
       s.x_upper = VectorXd::Constant(nx, infinity);
+      s.soft_linear.resize(0);
+      s.soft_quadratic.resize(0);
     }
     p.terminal.Q = MatrixXd::Zero(nx, nx);
     p.terminal.q = VectorXd::Zero(nx);
@@ -114,8 +138,12 @@ struct StageQp {
         return false;
       if (i == 0 && ((s.x_lower.array() > -infinity).any() || (s.x_upper.array() < infinity).any()))
         return false;
+      if (soft_problem(s.soft_linear, s.soft_quadratic, s.D.rows(), &s.E, i == 0) != nullptr)
+        return false;
     }
     const Index nc = terminal.D.rows();
+    if (soft_problem(terminal.soft_linear, terminal.soft_quadratic, nc, nullptr, false) != nullptr)
+      return false;
     return matrix_ok(terminal.Q, nx, nx) && vector_ok(terminal.q, nx, false) &&
            matrix_ok(terminal.D, nc, nx) && vector_ok(terminal.lower, nc, true) &&
            vector_ok(terminal.upper, nc, true) && vector_ok(terminal.x_lower, nx, true) &&
@@ -152,6 +180,8 @@ struct StageQp {
       vec(at, "x_upper", s.x_upper, nx, true);
       if (i == 0 && ((s.x_lower.array() > -infinity).any() || (s.x_upper.array() < infinity).any()))
         fail(at, "x_lower/x_upper must be infinite at stage 0 (x0 is given, not a variable)");
+      if (const char* why = soft_problem(s.soft_linear, s.soft_quadratic, nc, &s.E, i == 0))
+        fail(at, why);
     }
     const std::string at = "terminal: ";
     mat(at, "Q", terminal.Q, nx, nx);
@@ -162,9 +192,45 @@ struct StageQp {
     vec(at, "upper", terminal.upper, nc, true);
     vec(at, "x_lower", terminal.x_lower, nx, true);
     vec(at, "x_upper", terminal.x_upper, nx, true);
+    if (const char* why =
+            soft_problem(terminal.soft_linear, terminal.soft_quadratic, nc, nullptr, false))
+      fail(at, why);
+  }
+
+  /// Whether any stage or the terminal has a soft row.
+  bool has_soft_rows() const {
+    for (const Stage& s : stages)
+      for (Index j = 0; j < s.soft_linear.size(); ++j)
+        if (is_soft_row(s.soft_linear, s.soft_quadratic, j)) return true;
+    for (Index j = 0; j < terminal.soft_linear.size(); ++j)
+      if (is_soft_row(terminal.soft_linear, terminal.soft_quadratic, j)) return true;
+    return false;
   }
 
  private:
+  // What is wrong with the soft weights of a stage with nc rows (E: its input rows, or null at
+  // the terminal), or null if nothing. No allocation.
+  static const char* soft_problem(const VectorXd& linear, const VectorXd& quadratic, Index nc,
+                                  const MatrixXd* E, bool first_stage) {
+    if (linear.size() == 0 && quadratic.size() == 0) return nullptr;
+    if (linear.size() != nc || quadratic.size() != nc)
+      return "soft_linear and soft_quadratic must both be empty or have one entry per row";
+    for (Index j = 0; j < nc; ++j) {
+      if (!std::isfinite(linear[j]) || !std::isfinite(quadratic[j]) || linear[j] < 0 ||
+          quadratic[j] < 0)
+        return "soft weights must be finite and >= 0";
+      if (!is_soft_row(linear, quadratic, j)) continue;
+      if (!(quadratic[j] > 0))
+        return "a soft row needs soft_quadratic > 0 (the dual active set needs a positive "
+               "definite Hessian in the slacks)";
+      if (first_stage) return "stage 0 cannot have soft rows (x0 is given)";
+      if (E != nullptr)
+        for (Index k = 0; k < E->cols(); ++k)
+          if ((*E)(j, k) != 0) return "a soft row must not involve the input (E row nonzero)";
+    }
+    return nullptr;
+  }
+
   [[noreturn]] static void fail(const std::string& at, const std::string& what) {
     throw std::invalid_argument("stage QP: " + at + what);
   }

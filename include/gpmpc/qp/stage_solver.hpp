@@ -12,6 +12,7 @@
 #include "gpmpc/qp/common.hpp"
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/soft_lifting.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
 namespace gpmpc::qp {
@@ -23,13 +24,12 @@ struct StageSolution {
   MatrixXd x;              ///< nx × (Np+1), the predicted states x₀ … x_N (the QP's μ̂x).
   double objective = 0.0;  ///< Stage-wise cost (eq. (25) form) at (u, x).
   int iterations = 0;      ///< Solver iterations of the last solve.
-  ActiveSet active;        ///< Active set in the shared indexing above.
-};
-
-/// What changed since the last setup/update.
-enum class Change {
-  vectors,  ///< only x₀, c, q, r and bounds (LPV-EM with constant A, B: the cheap path)
-  all,      ///< also A, B, Q, R, S, D, E (same structure)
+  /// Active set in the shared indexing above; with soft rows, in the indexing of the lifted
+  /// problem (qp/soft_lifting.hpp), which a warm start of the same solver takes back.
+  ActiveSet active;
+  /// The slacks of the soft rows (SoftLifting::recover() order; empty without soft rows).
+  VectorXd slack;
+  double max_slack = 0.0;  ///< The largest slack (0 without soft rows).
 };
 
 /// Interface of a QP solver on the stage-structured form.
@@ -51,13 +51,16 @@ class StageQpSolver {
   virtual const StageSolution& solution() const = 0;
 };
 
-/// Dense implementation: condense, then the dual active-set solver. Change::vectors costs the
+/// Dense implementation: condense, then the dual active-set solver (soft rows through
+/// SoftLifting). Change::vectors costs the
 /// vector re-condensing and one Cholesky solve; Change::all re-condenses H and A and
 /// refactorises in the storage of setup(). Neither allocates.
 class CondensingSolver final : public StageQpSolver {
  public:
-  void setup(const StageQp& qp, const Settings& settings = {}) override {
-    condenser_.setup(qp, dense_);  // throws on malformed stage data
+  void setup(const StageQp& lifted_or_hard, const Settings& settings = {}) override {
+    lifting_.setup(lifted_or_hard);  // throws on malformed stage data
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : lifted_or_hard;
+    condenser_.setup(qp, dense_);
     if (dense_.has_valid_matrices() && dense_.has_valid_vectors()) {
       solver_.setup(dense_, settings);
     } else {
@@ -70,10 +73,17 @@ class CondensingSolver final : public StageQpSolver {
     qp_ = &qp;
     matrices_fit_ = vectors_fit_ = true;
     solution_ = StageSolution{};
-    solution_.u.setZero(dense_.n());
+    solution_.u.setZero(lifted_or_hard.horizon() * lifted_or_hard.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
+    solution_.slack.setZero(lifting_.slack_count());
   }
-  void update(const StageQp& qp, Change what) override {
+  void update(const StageQp& soft_or_hard, Change what) override {
+    if (lifting_.active() && !lifting_.update(soft_or_hard, what)) {
+      vectors_fit_ = false;
+      if (what == Change::all) matrices_fit_ = false;
+      return;
+    }
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : soft_or_hard;
     // The stage data are checked by the dense solver on the condensed data (a NaN or Inf
     // reaches them); a structure the condensing cannot take is refused here.
     // Refused matrices stay refused until a Change::all is taken, as in the solvers.
@@ -116,13 +126,17 @@ class CondensingSolver final : public StageQpSolver {
     const dense::Result& r = solver_.result();
     solution_.status = status;
     solution_.iterations = r.iterations;
-    solution_.u = r.x;
     solution_.active = r.active;  // same sizes every time: no allocation
     solution_.objective = r.objective;
-    if (qp_ != nullptr) simulate(*qp_, solution_.u, solution_.x);
+    if (qp_ != nullptr) simulate(*qp_, r.x, solution_.x);
+    if (lifting_.active())
+      solution_.max_slack = lifting_.recover(r.x, solution_.u, solution_.slack);
+    else
+      solution_.u = r.x;
     return status;
   }
 
+  SoftLifting lifting_;
   Condenser condenser_;
   dense::Qp dense_;
   dense::Solver solver_;

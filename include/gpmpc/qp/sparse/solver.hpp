@@ -58,6 +58,9 @@ class Solver {
   /// \throws std::invalid_argument for bad data (naming stage and field).
   void setup(const StageQp& qp, const Settings& settings = {}) {
     qp.validate();
+    if (qp.has_soft_rows())
+      throw std::invalid_argument(
+          "sparse solver: soft rows are solved through RiccatiSolver (qp/soft_lifting.hpp)");
     settings_ = settings;
     qp_ = qp;
     map_.setup(qp_);
@@ -119,7 +122,7 @@ class Solver {
   /// \throws std::logic_error before setup().
   void update(const StageQp& qp, Change what) {
     if (!is_set_up_) throw std::logic_error("sparse::Solver::update before setup");
-    const bool valid = map_.has_structure_of_setup(qp) &&
+    const bool valid = map_.has_structure_of_setup(qp) && !qp.has_soft_rows() &&
                        (what == Change::all ? qp.is_valid() : vectors_valid(qp));
     vectors_valid_ = valid;
     if (what == Change::all) matrices_valid_ = valid;
@@ -468,18 +471,25 @@ class Solver {
 namespace gpmpc::qp {
 
 /// Sparse implementation of StageQpSolver: sparse::Solver (Riccati-based dual active set) on
-/// the stage form, no condensing. Change::vectors costs one Riccati solve and does not
-/// allocate; Change::all refactorises in O(Np·(nx + nu)³).
+/// the stage form, no condensing (soft rows through SoftLifting). Change::vectors costs one Riccati
+/// solve and does not allocate; Change::all refactorises in O(Np·(nx + nu)³).
 class RiccatiSolver final : public StageQpSolver {
  public:
   void setup(const StageQp& qp, const Settings& settings = {}) override {
-    solver_.setup(qp, settings);
+    lifting_.setup(qp);
+    solver_.setup(lifting_.active() ? lifting_.lifted() : qp, settings);
     solution_ = StageSolution{};
     solution_.u.setZero(qp.horizon() * qp.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
+    solution_.slack.setZero(lifting_.slack_count());
     solution_.active = solver_.result().active;
   }
-  void update(const StageQp& qp, Change what) override { solver_.update(qp, what); }
+  void update(const StageQp& qp, Change what) override {
+    if (!lifting_.active()) return solver_.update(qp, what);
+    // Refused data: the sparse solver refuses them too (a NaN), so its next solve reports it.
+    if (!lifting_.update(qp, what)) return solver_.update(qp, what);
+    solver_.update(lifting_.lifted(), what);
+  }
   Status solve() override { return finish(solver_.solve()); }
   Status solve(const ActiveSet& warm) override { return finish(solver_.solve(warm)); }
   const StageSolution& solution() const override { return solution_; }
@@ -492,13 +502,18 @@ class RiccatiSolver final : public StageQpSolver {
     const sparse::Result& r = solver_.result();
     solution_.status = status;
     solution_.iterations = r.iterations;
-    solution_.u = Eigen::Map<const VectorXd>(r.u.data(), r.u.size());
+    const Eigen::Map<const VectorXd> u(r.u.data(), r.u.size());
+    if (lifting_.active())
+      solution_.max_slack = lifting_.recover(u, solution_.u, solution_.slack);
+    else
+      solution_.u = u;
     solution_.x = r.x;
     solution_.objective = r.objective;
     solution_.active = r.active;  // same sizes: no allocation
     return status;
   }
 
+  SoftLifting lifting_;
   sparse::Solver solver_;
   StageSolution solution_;
 };
