@@ -9,6 +9,7 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
 #include "support/mpc_setups.hpp"
 
 namespace gpmpc {
@@ -117,6 +118,15 @@ TEST(LpvMpc, BoxEmptyingTighteningIsCappedAndReportedByBothControllers) {
     EXPECT_LE(std::abs(r.plan(0, i)), capped_half_width + 1e-9) << "stage " << i;
   }
   EXPECT_GT(capped, 0);
+  // Uncapped, the back-off K Σx Kᵀ of the plan's prediction would empty the box somewhere.
+  const MatrixXd& k = setup.system.feedback_gain();
+  double widest_backoff = 0;
+  for (Index i = 0; i < 10; ++i)
+    widest_backoff = std::max(
+        widest_backoff,
+        setup.problem.input_constraints()->factor() *
+            std::sqrt((k * lpv.prediction().state_cov[std::size_t(i)] * k.transpose())(0, 0)));
+  EXPECT_GT(widest_backoff, 0.01);
 
   NmpcController nmpc(setup.problem);
   const NmpcResult n = nmpc.solve(x0, reference);

@@ -133,12 +133,13 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
   problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
   problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)),
                                 0.95);
-  // Hard, then soft state constraints (a box the reference leaves, so the slacks bind).
+  // Hard, then soft state constraints: a box the reference leaves, with a penalty light
+  // enough that the plan follows the reference out of it (the slacks bind).
   for (const bool soft : {false, true}) {
     if (soft)
       problem.set_state_constraints(
           Polytope::box(VectorXd::Constant(2, -0.3), VectorXd::Constant(2, 0.3)), 0.9,
-          SoftPenalty::uniform(4, 10.0, 1.0));
+          SoftPenalty::uniform(4, 0.01, 0.1));
     else
       problem.set_state_constraints(
           Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
@@ -153,7 +154,9 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
       const long n = allocations_during([&] { status = lpv.step(x, reference).status; });
       EXPECT_EQ(status, LpvStatus::converged) << "soft " << soft;
       EXPECT_EQ(n, 0) << "step " << k << " soft " << soft;
-      if (soft) EXPECT_GT(lpv.step(x, reference).max_slack, 1e-3);
+      if (soft) {
+        EXPECT_GT(lpv.step(x, reference).max_slack, 1e-3);
+      }
     }
   }
 }
