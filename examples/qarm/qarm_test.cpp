@@ -138,19 +138,18 @@ TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
   EXPECT_GT(e_lti, 10 * e_oracle);
 }
 
-// At the paper's pu = 95.45 % with this test's quicker fit (hyperparameters on 500 points)
-// the tightened input box is empty within the horizon and every step falls back (30 of 30,
-// measured 2026-12-13, with the exact mean's gradient in A(p)); the full example, fitted on
-// 1000 points, runs at 95.45 % with 1 fallback in 175 steps. At pu = 0.5 (tightening 1.53σ
-// instead of 2.53σ) LPV-EM runs here, and this test checks that mode.
-TEST(QarmClosedLoop, LpvEmBeatsLtiAtLowerInputProbability) {
+// At the paper's pu = 95.45 %, with this test's quicker fit (hyperparameters on 500 points):
+// the back-off of the input box grows with Σx along the horizon beyond the box's half-width,
+// and the capped tightening (ChanceConstraint::backoff_cap) keeps every QP feasible, so no
+// step falls back.
+TEST(QarmClosedLoop, LpvEmBeatsLtiAtThePapersInputProbability) {
   const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
   GpFitOptions fit;
   fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
   auto model = std::make_shared<const GpModel>(fit_gp_model(d, fit));
   Settings s;
   s.steps = 30;
-  s.input_probability = 0.5;
+  s.input_probability = 0.9545;
   const GpSystem gp = make_system(model), lti = make_system(nullptr);
   const QarmRun lpv = run_controller("LPV-EM-acc", gp, lti, s);
   const QarmRun plain = run_controller("LTI", gp, lti, s);
