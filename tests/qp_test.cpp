@@ -19,6 +19,7 @@
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
 #include "gpmpc/qp/qp_file.hpp"
+#include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
@@ -680,6 +681,71 @@ TEST(QpFile, StageRoundTripThroughAFileIsByteIdentical) {
   EXPECT_EQ(to_text(load_dense_qp(dpath)), to_text(d1));
   std::remove(path.c_str());
   std::remove(dpath.c_str());
+}
+
+// Soft weights are written for the stages that have them and read back: the solves of the
+// read problem are bitwise those of the written one, with both solvers.
+TEST(QpFile, SoftStageRoundTripSolvesIdentically) {
+  std::mt19937_64 rng(132);
+  const StageQp p =
+      test::with_soft_rows(test::random_stage_qp(rng, 3, 2, 6), rng, 2, 1.5, 0.5, true);
+  const StageQp back = stage_qp_from_text(to_text(p));
+  EXPECT_EQ(to_text(back), to_text(p));
+  EXPECT_EQ(back.stages[1].soft_linear, p.stages[1].soft_linear);
+  EXPECT_EQ(back.terminal.soft_quadratic, p.terminal.soft_quadratic);
+  EXPECT_EQ(back.stages[0].soft_linear.size(), 0);
+  CondensingSolver a, b;
+  a.setup(p);
+  b.setup(back);
+  ASSERT_EQ(a.solve(), Status::optimal);
+  ASSERT_EQ(b.solve(), Status::optimal);
+  EXPECT_EQ(a.solution().u, b.solution().u);
+  EXPECT_EQ(a.solution().slack, b.solution().slack);
+  EXPECT_GT(a.solution().max_slack, 0.4);  // the contradictory terminal rows
+}
+
+// Soft stage QPs through both stage solvers: updates (vectors and matrices) and warm solves
+// do not allocate, and a changed soft-row pattern is refused as invalid data.
+TEST(SoftRows, UpdatesAndWarmSolvesDoNotAllocate) {
+  std::mt19937_64 rng(133);
+  StageQp p = test::with_soft_rows(test::random_stage_qp(rng, 3, 2, 8), rng, 2, 1.0, 0.5, false);
+  CondensingSolver dense;
+  RiccatiSolver sparse;
+  for (StageQpSolver* solver :
+       {static_cast<StageQpSolver*>(&dense), static_cast<StageQpSolver*>(&sparse)}) {
+    solver->setup(p);
+    ASSERT_EQ(solver->solve(), Status::optimal);
+    Status vectors = Status::not_set_up, all = Status::not_set_up;
+    long n = 0;
+    {
+      NoAllocationScope scope;
+      // Only the soft rows and the cost change: the hard rows keep the problem feasible.
+      p.stages[3].upper[p.stages[3].upper.size() - 1] -= 0.02;
+      p.stages[5].soft_linear[p.stages[5].soft_linear.size() - 1] *= 0.5;
+      solver->update(p, Change::vectors);
+      vectors = solver->solve(solver->solution().active);
+      p.stages[2].Q(0, 0) += 0.01;
+      p.stages[4].soft_quadratic[p.stages[4].soft_quadratic.size() - 1] *= 2;
+      solver->update(p, Change::all);
+      all = solver->solve(solver->solution().active);
+      n = scope.count();
+    }
+    EXPECT_EQ(n, 0);
+    EXPECT_EQ(vectors, Status::optimal);
+    EXPECT_EQ(all, Status::optimal);
+    // A fresh setup on the updated data gives the same solution.
+    CondensingSolver fresh;
+    fresh.setup(p);
+    ASSERT_EQ(fresh.solve(), Status::optimal);
+    EXPECT_LT((fresh.solution().u - solver->solution().u).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT((fresh.solution().slack - solver->solution().slack).cwiseAbs().maxCoeff(), 1e-9);
+    // Another soft-row pattern: refused.
+    StageQp other = p;
+    other.stages[2].soft_linear.setZero();
+    other.stages[2].soft_quadratic.setZero();
+    solver->update(other, Change::vectors);
+    EXPECT_EQ(solver->solve(), Status::invalid_data);
+  }
 }
 
 /// Replaces the first occurrence of `from` in `text` by `to` (the test fails if absent).

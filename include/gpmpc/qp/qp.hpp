@@ -12,6 +12,7 @@
 #include "gpmpc/qp/qp_file.hpp"
 #include "gpmpc/qp/sparse/model.hpp"
 #include "gpmpc/qp/sparse/results.hpp"
+#include "gpmpc/qp/soft_lifting.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"

@@ -175,6 +175,17 @@ class Reader {
     return matrix(name, rows, cols);
   }
 
+  /// Reads "name <size>" and the entries if the next line starts with `name`; otherwise reads
+  /// nothing and returns an empty vector.
+  VectorXd optional_vector(const std::string& name, Index size) {
+    if (pos_ >= lines_.size()) return VectorXd(0);
+    const std::size_t save = pos_;
+    const auto t = next("'" + name + "'");
+    pos_ = save;
+    if (t.empty() || t[0] != name) return VectorXd(0);
+    return vector(name, size);
+  }
+
   void end() {
     keyword("end");
     if (pos_ < lines_.size())
@@ -298,6 +309,10 @@ inline std::string to_text(const StageQp& qp) {
     put_vector(out, "u_upper", s.u_upper);
     put_vector(out, "x_lower", s.x_lower);
     put_vector(out, "x_upper", s.x_upper);
+    if (s.soft_linear.size() != 0 || s.soft_quadratic.size() != 0) {
+      put_vector(out, "soft_linear", s.soft_linear);  // only for stages with soft weights
+      put_vector(out, "soft_quadratic", s.soft_quadratic);
+    }
   }
   const TerminalStage& t = qp.terminal;
   out += "terminal\n";
@@ -308,6 +323,10 @@ inline std::string to_text(const StageQp& qp) {
   put_vector(out, "upper", t.upper);
   put_vector(out, "x_lower", t.x_lower);
   put_vector(out, "x_upper", t.x_upper);
+  if (t.soft_linear.size() != 0 || t.soft_quadratic.size() != 0) {
+    put_vector(out, "soft_linear", t.soft_linear);
+    put_vector(out, "soft_quadratic", t.soft_quadratic);
+  }
   out += "end\n";
   return out;
 }
@@ -365,6 +384,8 @@ inline StageQp stage_qp_from_text(const std::string& text) {
     s.u_upper = r.vector("u_upper", nu);
     s.x_lower = r.vector("x_lower", nx);
     s.x_upper = r.vector("x_upper", nx);
+    s.soft_linear = r.optional_vector("soft_linear", nc);
+    s.soft_quadratic = r.optional_vector("soft_quadratic", nc);
   }
   r.keyword("terminal");
   TerminalStage& t = qp.terminal;
@@ -375,6 +396,8 @@ inline StageQp stage_qp_from_text(const std::string& text) {
   t.upper = r.vector("upper", t.D.rows());
   t.x_lower = r.vector("x_lower", nx);
   t.x_upper = r.vector("x_upper", nx);
+  t.soft_linear = r.optional_vector("soft_linear", t.D.rows());
+  t.soft_quadratic = r.optional_vector("soft_quadratic", t.D.rows());
   r.end();
   return qp;
 }

@@ -118,8 +118,12 @@ class SoftLifting {
       const VectorXd& q = i < N_ ? stage(qp, i).soft_quadratic : qp.terminal.soft_quadratic;
       const Index nc = i < N_ ? stage(qp, i).D.rows() : qp.terminal.D.rows();
       if (nc != nc_[std::size_t(i)]) return false;
-      if (l.size() != nc || q.size() != nc) return false;  // a soft stage keeps its weights
       const std::vector<Index>& soft = soft_[std::size_t(i)];
+      if (l.size() == 0 && q.size() == 0) {  // no weights: no soft row
+        if (!soft.empty()) return false;
+        continue;
+      }
+      if (l.size() != nc || q.size() != nc) return false;
       std::size_t t = 0;
       for (Index j = 0; j < nc; ++j) {
         const bool expected = t < soft.size() && soft[t] == j;
