@@ -55,8 +55,8 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   const auto gp = std::make_shared<const GpModel>(fit_gp_model(data, fit));
   Settings s;
   s.steps = 500;  // 50 s, 5.7 laps of the path (the example: 175 steps)
-  // qarm_test: at pu = 95.45 % the quick fit's tightened box is empty within the horizon and
-  // every step falls back; at pu = 0.5 LPV-EM runs without fallback.
+  // pu = 0.5, the setting the fallback counts of docs/reliability.md refer to (qarm_test runs
+  // the paper's 95.45 %, where the capped tightening keeps the quick fit's QPs feasible).
   s.input_probability = 0.5;
   GpSystem system = make_system(gp);
   fault::MomentFault moment_fault;                  // gp_failure, gp_not_psd
