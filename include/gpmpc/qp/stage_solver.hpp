@@ -32,7 +32,9 @@ struct StageSolution {
   double max_slack = 0.0;  ///< The largest slack (0 without soft rows).
 };
 
-/// Interface of a QP solver on the stage-structured form.
+/// Interface of a QP solver on the stage-structured form. Soft rows (qp/stage_qp.hpp) are
+/// solved as their exact-penalty problem (qp/soft_lifting.hpp): the solution carries u and x of
+/// that problem and the slacks.
 class StageQpSolver {
  public:
   virtual ~StageQpSolver() = default;
@@ -57,9 +59,9 @@ class StageQpSolver {
 /// refactorises in the storage of setup(). Neither allocates.
 class CondensingSolver final : public StageQpSolver {
  public:
-  void setup(const StageQp& lifted_or_hard, const Settings& settings = {}) override {
-    lifting_.setup(lifted_or_hard);  // throws on malformed stage data
-    const StageQp& qp = lifting_.active() ? lifting_.lifted() : lifted_or_hard;
+  void setup(const StageQp& problem, const Settings& settings = {}) override {
+    lifting_.setup(problem);  // throws on malformed stage data
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
     condenser_.setup(qp, dense_);
     if (dense_.has_valid_matrices() && dense_.has_valid_vectors()) {
       solver_.setup(dense_, settings);
@@ -73,17 +75,17 @@ class CondensingSolver final : public StageQpSolver {
     qp_ = &qp;
     matrices_fit_ = vectors_fit_ = true;
     solution_ = StageSolution{};
-    solution_.u.setZero(lifted_or_hard.horizon() * lifted_or_hard.nu);
+    solution_.u.setZero(problem.horizon() * problem.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
     solution_.slack.setZero(lifting_.slack_count());
   }
-  void update(const StageQp& soft_or_hard, Change what) override {
-    if (lifting_.active() && !lifting_.update(soft_or_hard, what)) {
+  void update(const StageQp& problem, Change what) override {
+    if (lifting_.active() && !lifting_.update(problem, what)) {
       vectors_fit_ = false;
       if (what == Change::all) matrices_fit_ = false;
       return;
     }
-    const StageQp& qp = lifting_.active() ? lifting_.lifted() : soft_or_hard;
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
     // The stage data are checked by the dense solver on the condensed data (a NaN or Inf
     // reaches them); a structure the condensing cannot take is refused here.
     // Refused matrices stay refused until a Change::all is taken, as in the solvers.
@@ -102,7 +104,8 @@ class CondensingSolver final : public StageQpSolver {
   }
   const StageSolution& solution() const override { return solution_; }
 
-  /// The condensed problem of the last setup/update (e.g. to write it to a QP file).
+  /// The condensed problem of the last setup/update (e.g. to write it to a QP file); with soft
+  /// rows, that of the lifted problem (variables: the inputs and slacks of every stage).
   const dense::Qp& condensed() const { return dense_; }
   /// The dense solver (its result carries the condensed multipliers).
   const dense::Solver& dense_solver() const { return solver_; }
