@@ -10,6 +10,7 @@
 #include "gpmpc/qp/dense/results.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
 #include "gpmpc/qp/qp_file.hpp"
+#include "gpmpc/qp/soft_lifting.hpp"
 #include "gpmpc/qp/sparse/model.hpp"
 #include "gpmpc/qp/sparse/results.hpp"
 #include "gpmpc/qp/sparse/solver.hpp"

@@ -12,6 +12,7 @@
 #include "gpmpc/qp/common.hpp"
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/soft_lifting.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
 namespace gpmpc::qp {
@@ -23,10 +24,17 @@ struct StageSolution {
   MatrixXd x;              ///< nx × (Np+1), the predicted states x₀ … x_N (the QP's μ̂x).
   double objective = 0.0;  ///< Stage-wise cost (eq. (25) form) at (u, x).
   int iterations = 0;      ///< Solver iterations of the last solve.
-  ActiveSet active;        ///< Active set in the shared indexing above.
+  /// Active set in the shared indexing above; with soft rows, in the indexing of the lifted
+  /// problem (qp/soft_lifting.hpp), which a warm start of the same solver takes back.
+  ActiveSet active;
+  /// The slacks of the soft rows (SoftLifting::recover() order; empty without soft rows).
+  VectorXd slack;
+  double max_slack = 0.0;  ///< The largest slack (0 without soft rows).
 };
 
-/// Interface of a QP solver on the stage-structured form.
+/// Interface of a QP solver on the stage-structured form. Soft rows (qp/stage_qp.hpp) are
+/// solved as their exact-penalty problem (qp/soft_lifting.hpp): the solution carries u and x of
+/// that problem and the slacks.
 class StageQpSolver {
  public:
   virtual ~StageQpSolver() = default;
@@ -45,13 +53,16 @@ class StageQpSolver {
   virtual const StageSolution& solution() const = 0;
 };
 
-/// Dense implementation: condense, then the dual active-set solver. Change::vectors costs the
-/// vector re-condensing and one Cholesky solve; Change::all re-condenses H and A and
-/// refactorises in the storage of setup(). Neither allocates.
+/// Dense implementation: condense, then the dual active-set solver (soft rows through
+/// SoftLifting). Change::vectors costs the vector re-condensing and one Cholesky solve;
+/// Change::all re-condenses H and A and refactorises in the storage of setup(). Neither
+/// allocates. Like every solver in qp/, it keeps a copy of the data it takes.
 class CondensingSolver final : public StageQpSolver {
  public:
-  void setup(const StageQp& qp, const Settings& settings = {}) override {
-    condenser_.setup(qp, dense_);  // throws on malformed stage data
+  void setup(const StageQp& problem, const Settings& settings = {}) override {
+    lifting_.setup(problem);  // throws on malformed stage data
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
+    condenser_.setup(qp, dense_);
     if (dense_.has_valid_matrices() && dense_.has_valid_vectors()) {
       solver_.setup(dense_, settings);
     } else {
@@ -61,13 +72,20 @@ class CondensingSolver final : public StageQpSolver {
       solver_.setup(dense::Qp::sized(dense_.n(), dense_.m()), settings);
       solver_.update(dense_, Change::all);
     }
-    qp_ = &qp;
+    if (!lifting_.active()) problem_ = problem;
     matrices_fit_ = vectors_fit_ = true;
     solution_ = StageSolution{};
-    solution_.u.setZero(dense_.n());
+    solution_.u.setZero(problem.horizon() * problem.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
+    solution_.slack.setZero(lifting_.slack_count());
   }
-  void update(const StageQp& qp, Change what) override {
+  void update(const StageQp& problem, Change what) override {
+    if (lifting_.active() && !lifting_.update(problem, what)) {
+      vectors_fit_ = false;
+      if (what == Change::all) matrices_fit_ = false;
+      return;
+    }
+    const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
     // The stage data are checked by the dense solver on the condensed data (a NaN or Inf
     // reaches them); a structure the condensing cannot take is refused here.
     // Refused matrices stay refused until a Change::all is taken, as in the solvers.
@@ -78,7 +96,11 @@ class CondensingSolver final : public StageQpSolver {
       vectors_fit_ = condenser_.update_vectors(qp, dense_);
       if (vectors_fit_) solver_.update(dense_, Change::vectors);
     }
-    if (vectors_fit_) qp_ = &qp;
+    if (!vectors_fit_ || lifting_.active()) return;  // the lifting keeps its own copy
+    if (what == Change::all)
+      problem_ = problem;  // same sizes: the assignments reuse the storage
+    else
+      problem_.copy_vectors_from(problem);
   }
   Status solve() override { return finish(fits() ? solver_.solve() : refused()); }
   Status solve(const ActiveSet& warm) override {
@@ -86,7 +108,8 @@ class CondensingSolver final : public StageQpSolver {
   }
   const StageSolution& solution() const override { return solution_; }
 
-  /// The condensed problem of the last setup/update (e.g. to write it to a QP file).
+  /// The condensed problem of the last setup/update (e.g. to write it to a QP file); with soft
+  /// rows, that of the lifted problem (variables: the inputs and slacks of every stage).
   const dense::Qp& condensed() const { return dense_; }
   /// The dense solver (its result carries the condensed multipliers).
   const dense::Solver& dense_solver() const { return solver_; }
@@ -110,19 +133,23 @@ class CondensingSolver final : public StageQpSolver {
     const dense::Result& r = solver_.result();
     solution_.status = status;
     solution_.iterations = r.iterations;
-    solution_.u = r.x;
     solution_.active = r.active;  // same sizes every time: no allocation
     solution_.objective = r.objective;
-    if (qp_ != nullptr) simulate(*qp_, solution_.u, solution_.x);
+    simulate(lifting_.active() ? lifting_.lifted() : problem_, r.x, solution_.x);
+    if (lifting_.active())
+      solution_.max_slack = lifting_.recover(r.x, solution_.u, solution_.slack);
+    else
+      solution_.u = r.x;
     return status;
   }
 
+  SoftLifting lifting_;
   Condenser condenser_;
   dense::Qp dense_;
   dense::Solver solver_;
-  const StageQp* qp_ = nullptr;  ///< data of the last setup/update (must outlive solve())
-  bool matrices_fit_ = true;     ///< the last Change::all update's structure fitted setup()
-  bool vectors_fit_ = true;      ///< the last update's structure fitted setup()
+  StageQp problem_;  ///< copy of the data of the last setup/update taken (without soft rows)
+  bool matrices_fit_ = true;  ///< the last Change::all update's structure fitted setup()
+  bool vectors_fit_ = true;   ///< the last update's structure fitted setup()
   StageSolution solution_;
 };
 
