@@ -7,8 +7,8 @@
 #include <stdexcept>
 #include <vector>
 
-#include "gpmpc/qp/sparse/solver.hpp"
-#include "gpmpc/qp/stage_solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "qp_problems.hpp"
 
 namespace {

@@ -12,9 +12,9 @@
 #include <string>
 
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/qp_file.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
-#include "gpmpc/qp/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 
 namespace {
 

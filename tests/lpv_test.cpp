@@ -6,7 +6,8 @@
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
 

@@ -6,7 +6,9 @@
 #include <IpTNLP.hpp>
 #include <random>
 
+#include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/qp.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/random_qp.hpp"
 
 namespace gpmpc {

@@ -21,9 +21,9 @@
 #include <string>
 
 #include "gpmpc/qp/condensing.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
-#include "gpmpc/qp/stage_solver.hpp"
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 

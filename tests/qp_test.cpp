@@ -18,10 +18,10 @@
 
 #include "gpmpc/qp/condensing.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/qp_file.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
-#include "gpmpc/qp/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"

@@ -13,7 +13,7 @@
 
 #include "common/fault_expectations.hpp"
 #include "common/fault_injection.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "qarm/qarm.hpp"
 
 namespace {

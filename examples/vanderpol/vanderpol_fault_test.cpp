@@ -13,7 +13,8 @@
 #include "common/fault_injection.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/sim/nmpc_controller_adapter.hpp"
 #include "vanderpol/vanderpol.hpp"
 

@@ -9,7 +9,7 @@
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 
 namespace gpmpc::examples::vanderpol {
 namespace {

@@ -6,7 +6,8 @@
 #include <stdexcept>
 
 #include "gpmpc/mpc/plan.hpp"
-#include "gpmpc/qp/sparse/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 
 namespace gpmpc {
 namespace {
