@@ -141,7 +141,7 @@ TEST(Nmpc, FailuresApplyTheShiftedPlanClippedToTheBox) {
   one.max_iterations = 1;
   NmpcController limited(setup.problem, one);
   limited.set_initial_plan(plan);
-  r = limited.solve((VectorXd(2) << 0.5, -0.3).finished(), reference);
+  r = limited.step((VectorXd(2) << 0.5, -0.3).finished(), reference);
   EXPECT_EQ(r.status, NmpcStatus::max_iterations) << r.solver_message;
   EXPECT_TRUE(r.used_fallback);
   EXPECT_TRUE(r.input.allFinite());
