@@ -443,7 +443,7 @@ class NmpcFaultController {
     NmpcController* c = f && f->kind == Kind::ipopt_failure ? &stopped_ : &main_;
     switch_moment_fault(moment_fault_, f);
     if (c != previous_ && last_plan_.size()) c->set_initial_plan(shifted(last_plan_));
-    const NmpcResult r = c->solve(measured(f, k, x), w);
+    const NmpcResult r = c->step(measured(f, k, x), w);
     previous_ = c;
     last_plan_ = r.plan;
     return controller_output(r);
