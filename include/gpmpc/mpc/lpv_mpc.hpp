@@ -85,7 +85,7 @@ struct LpvResult {
   std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
   /// The step length α accepted at iteration l (0: every trial was rejected).
   std::vector<double> step_length;
-  double merit = 0;      ///< Of the applied plan's simulation (+∞ if it could not be simulated).
+  double merit = 0;  ///< Of the applied plan's simulation (+∞ if it could not be simulated).
   /// The largest slack of the soft state constraints in the last QP solved (0 when they are
   /// hard or none is violated): how far the plan's tightened constraints are violated.
   double max_slack = 0;
