@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 namespace {
 
@@ -156,6 +157,72 @@ TEST(QarmClosedLoop, LpvEmBeatsLtiAtThePapersInputProbability) {
   EXPECT_EQ(lpv.run.result.metrics.controller_failures, 0);
   // Over steps 20..29: LPV-EM ~0.016 against LTI's 0.21 when it was written.
   EXPECT_LT(lpv.run.result.metrics.tracking_error_max, plain.run.result.metrics.tracking_error_max);
+}
+
+// The GP model of the example's defaults (5000 samples, hyperparameters on 1000 points), fitted
+// once for the tests that need the program's own model.
+std::shared_ptr<const GpModel> example_model() {
+  static const auto model =
+      std::make_shared<const GpModel>(fit_gp_model(generate_training_data(), GpFitSettings{}));
+  return model;
+}
+
+// The reference window r(1..Np) of the first step, as the closed loop hands it over.
+Eigen::MatrixXd first_reference(Index horizon) {
+  Eigen::MatrixXd r(4, horizon);
+  for (Index i = 1; i <= horizon; ++i) r.col(i - 1) = reference_joints(double(i) * kSamplingPeriod);
+  return r;
+}
+
+// The first step of the LPV rows at k = 0 with the program's model and settings, from either
+// cold start: the arm at rest away from the path's start, where the first QP, linearised at
+// rest, predicts a plan whose simulation is worse than doing nothing (the rest-scheduling
+// retry of LpvMpc takes over). The nominal LTI plan's simulation with the GP is also worse
+// than the zero plan's, so ColdStart::nominal_plan keeps (28) here.
+TEST(QarmClosedLoop, LpvColdStartDoesNotFallBack) {
+  const Settings s;
+  const GpSystem gp = make_system(example_model());
+  const MpcProblem problem = make_problem(gp, s);
+  for (const bool accelerated : {false, true})
+    for (const ColdStart start : {ColdStart::rest, ColdStart::nominal_plan}) {
+      LpvSettings settings = lpv_settings(s, accelerated, /*single_qp=*/false);
+      settings.cold_start = start;
+      LpvMpc lpv(problem, settings);
+      const LpvResult& r = lpv.step(initial_state(), first_reference(s.horizon));
+      SCOPED_TRACE(std::string(accelerated ? "LPV-EM-acc" : "LPV-EM") +
+                   (start == ColdStart::rest ? ", rest" : ", nominal plan") + ": " +
+                   to_string(r.status) + " (QP " + qp::to_string(r.qp_status) + ")");
+      EXPECT_EQ(r.status, LpvStatus::converged);
+      EXPECT_FALSE(r.nominal_start);
+      EXPECT_TRUE(std::isfinite(r.merit));
+      // The plan keeps the arm inside its joint range over the horizon.
+      const JointLimits lim = joint_limits();
+      for (const VectorXd& x : lpv.prediction().state_mean) {
+        EXPECT_TRUE(((x.head<4>() - lim.lower).array() > 0).all());
+        EXPECT_TRUE(((lim.upper - x.head<4>()).array() > 0).all());
+      }
+    }
+}
+
+// Without a GP the nominal model's plan is the first QP's plan of (28): ColdStart::nominal_plan
+// starts from it, and the iteration converges at once to the same plan as (28)'s.
+TEST(QarmClosedLoop, NominalPlanStartOfTheLtiModelIsItsFixedPoint) {
+  Settings s;
+  s.input_probability = 0.5;
+  const GpSystem lti = make_system(nullptr);
+  const MpcProblem problem = make_problem(lti, s);
+  LpvSettings settings = lpv_settings(s, false, /*single_qp=*/false);
+  LpvMpc rest(problem, settings);
+  settings.cold_start = ColdStart::nominal_plan;
+  LpvMpc nominal(problem, settings);
+  const Eigen::MatrixXd reference = first_reference(s.horizon);
+  const Eigen::MatrixXd rest_plan = rest.step(initial_state(), reference).plan;
+  const LpvResult& r = nominal.step(initial_state(), reference);
+  EXPECT_TRUE(r.nominal_start);
+  EXPECT_EQ(r.status, LpvStatus::converged);
+  EXPECT_EQ(r.iterations, 1);
+  EXPECT_LT((r.plan - rest_plan).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_GT(rest_plan.cwiseAbs().maxCoeff(), 0.1);  // the plan moves the arm
 }
 
 }  // namespace

@@ -266,14 +266,15 @@ bool LpvMpc::propagate_plan() {
 }
 
 // (23) + (25) + (26) at the current scheduling.
-bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
+bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_only) {
   const GpSystem& sys = problem_->system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
   const MatrixXd& k = sys.feedback_gain();
   // ∂μGP/∂w (Taylor, (13)) or ∂μEM/∂w (EM with em_mean_gradient) joins A; both are Gᵀ S.
+  const bool gp_term = sys.has_gp() && !nominal_only;
   const bool gp_gradient =
-      sys.has_gp() && (settings_.method == MomentMethod::taylor ||
-                       (settings_.method == MomentMethod::exact && settings_.em_mean_gradient));
+      gp_term && (settings_.method == MomentMethod::taylor ||
+                  (settings_.method == MomentMethod::exact && settings_.em_mean_gradient));
   qp_.x0 = x0_;
   matrices_changed_ = false;
   for (Index i = 0; i < np; ++i) {
@@ -288,7 +289,7 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
     s.A = a_full_.leftCols(nx);
     s.B = a_full_.rightCols(nu);
     s.c = st.nominal;
-    if (sys.has_gp()) s.c.noalias() += sys.gp_output_matrix() * st.gp.mean;
+    if (gp_term) s.c.noalias() += sys.gp_output_matrix() * st.gp.mean;
     s.c.noalias() -= s.A * p_mean_[si];
     s.c.noalias() -= s.B * trajectory_.input_mean[si];
     if (i > 0) s.q.noalias() = cost_gain_ * reference.col(i - 1);
@@ -366,6 +367,39 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference) {
   return qp_.terminal.q.allFinite();
 }
 
+qp::Status LpvMpc::solve_qp(bool warm) {
+  // A QP the solver cannot take (its Hessian not positive definite: model values far outside
+  // their scale) comes back as the solve's status (not_convex, invalid_data); the next update
+  // replaces its data.
+  if (!qp_ready_) {
+    solver_->setup(qp_, settings_.qp);
+    qp_ready_ = true;
+  } else {
+    solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
+  }
+  return warm ? solver_->solve(solver_->solution().active) : solver_->solve();
+}
+
+bool LpvMpc::try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
+                              double& nominal_merit) {
+  // The scheduling is (28) with Σx = 0, so the constraints are not tightened.
+  auto t = Clock::now();
+  const bool built = build_qp(reference, /*nominal_only=*/true);
+  const qp::Status qs = built ? solve_qp(/*warm=*/false) : qp::Status::invalid_data;
+  result_.qp_time_s += seconds_since(t);
+  if (qs != qp::Status::optimal) return false;
+  t = Clock::now();
+  const qp::StageSolution& sol = solver_->solution();
+  plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), plan_.rows(), plan_.cols());
+  clip_to_box(plan_, input_box_lower_, input_box_upper_);
+  nominal_merit = propagate_plan() ? merit(reference) : kInf;
+  result_.simulation_time_s += seconds_since(t);
+  if (nominal_merit < zero_merit) return true;
+  plan_.setZero();
+  clip_to_box(plan_, input_box_lower_, input_box_upper_);
+  return false;
+}
+
 const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
                               const Eigen::Ref<const MatrixXd>& reference) {
   const auto start = Clock::now();
@@ -380,6 +414,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   r.qp_time_s = r.simulation_time_s = 0;
   r.qp_status = qp::Status::not_set_up;
   r.max_slack = 0;
+  r.nominal_start = false;
 
   const bool valid = state.size() == nx && state.allFinite() &&
                      reference.rows() == sys.output_dim() && reference.cols() == np &&
@@ -429,8 +464,27 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   // plan whose simulation diverges. The scheduling stays (28).
   bool trajectory_is_best = simulated || propagate_plan();  // trajectory_ simulates best_plan_
   double current_merit = trajectory_is_best ? merit(reference) : kInf;
-  double best_merit = current_merit;
   r.simulation_time_s += seconds_since(t);
+  const bool warm_started = simulated;
+  if (!simulated && settings_.cold_start == ColdStart::nominal_plan) {
+    double nominal_merit = kInf;
+    if (try_nominal_plan(reference, current_merit, nominal_merit)) {
+      // Start from the nominal plan as from a warm start: scheduled on its simulation.
+      r.nominal_start = simulated = trajectory_is_best = true;
+      current_merit = nominal_merit;
+      best_plan_ = plan_;
+      for (Index i = 0; i <= np; ++i) {
+        p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+        p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
+      }
+      for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
+    } else if (trajectory_is_best) {
+      t = Clock::now();  // trajectory_ simulates the zero plan again
+      trajectory_is_best = propagate_plan();
+      r.simulation_time_s += seconds_since(t);
+    }
+  }
+  double best_merit = current_merit;
 
   r.status = LpvStatus::not_converged;
   bool warm = false;
@@ -438,8 +492,9 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   // decrease: that of the last accepted step, divided by its α (the change its full step
   // would have made, to first order). A warm start (the shifted plan, close to the previous
   // step's fixed point) accepts its first full step; the cold start (28) must decrease the
-  // merit (−1: no step contracts).
-  double previous_difference = simulated ? kInf : -1;
+  // merit (−1: no step contracts), and so must the first step from the nominal plan, which is
+  // not a fixed point of the iteration.
+  double previous_difference = warm_started ? kInf : -1;
   bool rest_scheduling = !simulated;  // the scheduling is (28), not a simulation
   for (int l = 1; l <= settings_.max_iterations; ++l) {
     // QP (27) at the frozen scheduling.
@@ -449,16 +504,8 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
       r.qp_time_s += seconds_since(t);
       break;
     }
-    // A QP the solver cannot take (its Hessian not positive definite: model values far
-    // outside their scale) comes back as the solve's status (not_convex, invalid_data): a
-    // failed step, reported as qp_failed below; the next update replaces its data.
-    if (!qp_ready_) {
-      solver_->setup(qp_, settings_.qp);
-      qp_ready_ = true;
-    } else {
-      solver_->update(qp_, matrices_changed_ ? qp::Change::all : qp::Change::vectors);
-    }
-    const qp::Status qs = warm ? solver_->solve(solver_->solution().active) : solver_->solve();
+    // A QP the solver rejects is a failed step, reported as qp_failed below.
+    const qp::Status qs = solve_qp(warm);
     r.qp_status = qs;
     r.qp_time_s += seconds_since(t);
     ++r.iterations;

@@ -13,6 +13,17 @@
 
 namespace gpmpc {
 
+/// How a control step without a plan to start from (the first one, or after reset()) starts.
+enum class ColdStart {
+  /// The paper's (28): the scheduling p(i) = (x(0), 0, 0), the linearisation at rest.
+  rest,
+  /// The plan of the nominal model's LTI-MPC: one QP on f alone (no GP term), linearised at
+  /// (x(0), 0) with Σx = 0 (the untightened constraints). Its plan is simulated with the GP
+  /// model (12) and, if that simulation's merit is below the zero plan's, the iteration starts
+  /// from it as from a warm start (scheduled on its simulation); otherwise from (28).
+  nominal_plan,
+};
+
 /// Options of Algorithm 1 (names of the paper in brackets).
 struct LpvSettings {
   MomentMethod method = MomentMethod::exact;  ///< LPV-EM (exact) or LPV-Taylor.
@@ -40,6 +51,8 @@ struct LpvSettings {
   /// violation of a tightened constraint (21)) over stages and rows, in the cost's units per
   /// unit of violation. An exact penalty needs ρ above the constraints' multipliers.
   double constraint_penalty = 1e4;
+  /// The start of a step without a plan (docs/mpc.md says when nominal_plan helps).
+  ColdStart cold_start = ColdStart::rest;
   qp::Settings qp;  ///< Settings of the QP solver.
 };
 
@@ -85,7 +98,10 @@ struct LpvResult {
   std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
   /// The step length α accepted at iteration l (0: every trial was rejected).
   std::vector<double> step_length;
-  double merit = 0;      ///< Of the applied plan's simulation (+∞ if it could not be simulated).
+  double merit = 0;  ///< Of the applied plan's simulation (+∞ if it could not be simulated).
+  /// The step started from the nominal model's plan (ColdStart::nominal_plan, accepted by its
+  /// merit); its QP is not counted in `iterations`.
+  bool nominal_start = false;
   /// The largest slack of the soft state constraints in the last QP solved (0 when they are
   /// hard or none is violated): how far the plan's tightened constraints are violated.
   double max_slack = 0;
@@ -118,7 +134,8 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// the cost is (20) without the trace terms (25), and the constraints are (21) with Σx taken
 /// from p (26): a QP in μu (27), solved by a StageQpSolver. Each iteration solves the QP,
 /// simulates (12) with its inputs, updates p and stops on (29). The first step starts from
-/// (28), p(i) = (x(0), 0, 0); later steps from the shifted plan (30) re-simulated at x(k).
+/// (28), p(i) = (x(0), 0, 0), or from the nominal model's plan (LpvSettings::cold_start);
+/// later steps from the shifted plan (30) re-simulated at x(k).
 ///
 /// Globalisation: the QP's plan is a direction, not an accepted iterate. The merit of a plan
 /// is the cost (20) of its simulation (12) plus the ℓ1 penalty of its violations of the
@@ -170,7 +187,15 @@ class LpvMpc {
 
  private:
   // False if the linearisation at the scheduling is not finite (the QP is not built).
-  bool build_qp(const Eigen::Ref<const MatrixXd>& reference);
+  // nominal_only: the dynamics of f alone (no GP term in A or c), for ColdStart::nominal_plan.
+  bool build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_only = false);
+  // Sets up or updates the solver with qp_ and solves it (warm: from the last active set).
+  qp::Status solve_qp(bool warm);
+  // The nominal model's plan at the rest scheduling (28), simulated; true if its merit
+  // (`nominal_merit`) beats `zero_merit`: then trajectory_ simulates plan_ = that plan; else
+  // plan_ is the zero plan (clipped) again and trajectory_ is another plan's.
+  bool try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
+                        double& nominal_merit);
   void schedule_stage(Index i);
   double scheduling_difference() const;
   // max_i of the change between the scheduling and the simulated trajectory_ (29).
