@@ -58,6 +58,8 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   summary.figures["steps"] = double(steps);
   summary.figures["k0"] = double(settings.k0);
   summary.figures["input_probability"] = settings.input_probability;
+  summary.figures["joint_limits"] = settings.joint_limits ? 1.0 : 0.0;
+  if (settings.joint_limits) summary.figures["state_probability"] = settings.state_probability;
   summary.figures["mismatch_mass_matrix"] = mismatch.mass_matrix;
   summary.figures["mismatch_bias"] = mismatch.bias;
   summary.figures["training_samples"] = double(data.inputs.cols());
@@ -70,6 +72,10 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
         qarm::run_controller(name, gp_system, lti_system, settings, progress_line(name, steps));
     // The LTI controllers need no data: their offline time is building the problem (≈ 0).
     r.run.offline_time_s = name.rfind("LTI", 0) == 0 ? 0.0 : offline_s;
+    // Measured in both setups: without --joint-limits nothing keeps the arm inside them.
+    const qarm::JointLimitViolation violation = qarm::joint_limit_violation(r.run.result.log);
+    r.run.extra["constraint_violation_steps"] = double(violation.steps);
+    r.run.extra["constraint_violation_max"] = violation.maximum;
     write_csv((out / (name + ".csv")).string(), r.run.result.log);
     qarm::write_end_effector_csv(out / (name + "_end_effector.csv"), r.run.result.log);
     if (!r.scheduling.difference.empty() && name.rfind("LPV", 0) == 0)
@@ -84,6 +90,14 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
             << " s, Np = " << settings.horizon << " (times per control input, this machine)\n";
   print_summary_table(std::cout, summary);
   qarm::print_table1(std::cout, runs);
+  std::cout << "joint limits"
+            << (settings.joint_limits ? " (soft state chance constraints, px = " +
+                                            std::to_string(settings.state_probability) + ")"
+                                      : " (not constrained)")
+            << ": measured states outside them, max excursion rad\n";
+  for (const auto& r : summary.runs)
+    std::cout << "  " << r.name << ": " << r.extra.at("constraint_violation_steps") << " steps, "
+              << r.extra.at("constraint_violation_max") << '\n';
   const ControllerRun* acc = summary.find("LPV-EM-acc");
   const ControllerRun* nl = summary.find("NL-Taylor");
   if (acc && nl)
@@ -133,6 +147,14 @@ int main(int argc, char** argv) {
                "LPV-EM with the paper's embedding (14), A = df/dw, instead of the mean gradient");
   app.add_option("--input-probability", settings.input_probability,
                  "pu of the tightened input constraints (paper 0.9545)")
+      ->check(CLI::Range(0.01, 0.9999))
+      ->capture_default_str();
+  app.add_flag("--joint-limits", settings.joint_limits,
+               "add the arm's position limits as soft state chance constraints (px = "
+               "--state-probability) in NL-Taylor, LPV-EM and LPV-EM-acc, deterministic in the "
+               "LTI rows; without it the paper's setup (no state constraints)");
+  app.add_option("--state-probability", settings.state_probability,
+                 "px of the joint limits with --joint-limits")
       ->check(CLI::Range(0.01, 0.9999))
       ->capture_default_str();
   app.add_option("--nmpc-iterations", settings.nmpc_max_iterations,

@@ -64,7 +64,40 @@ MpcProblem make_problem(const GpSystem& system, const Settings& s) {
   problem.set_input_constraints(
       Polytope::box(VectorXd::Constant(4, -s.input_bound), VectorXd::Constant(4, s.input_bound)),
       s.input_probability);
+  if (s.joint_limits)
+    problem.set_state_constraints(joint_limit_constraints(), s.state_probability,
+                                  joint_limit_penalty());
   return problem;
+}
+
+Polytope joint_limit_constraints() {
+  const JointLimits lim = joint_limits();
+  Polytope p;
+  p.normals = Eigen::MatrixXd::Zero(2 * kJoints, kStates);
+  p.bounds.resize(2 * kJoints);
+  for (Index j = 0; j < kJoints; ++j) {
+    p.normals(2 * j, j) = 1;
+    p.bounds[2 * j] = lim.upper[j];
+    p.normals(2 * j + 1, j) = -1;
+    p.bounds[2 * j + 1] = -lim.lower[j];
+  }
+  return p;
+}
+
+SoftPenalty joint_limit_penalty() { return SoftPenalty::uniform(2 * kJoints, 1e4, 1.0); }
+
+JointLimitViolation joint_limit_violation(const ClosedLoopLog& log) {
+  const JointLimits lim = joint_limits();
+  JointLimitViolation v;
+  for (Index k = 0; k < log.states.cols(); ++k) {
+    const Vector4d q = log.states.col(k).head<4>();
+    const double excursion = std::max((q - lim.upper).maxCoeff(), (lim.lower - q).maxCoeff());
+    if (excursion > 0) {
+      ++v.steps;
+      v.maximum = std::max(v.maximum, excursion);
+    }
+  }
+  return v;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -51,7 +51,30 @@ struct Settings {
   /// docs/mpc.md).
   NmpcHessian nmpc_hessian = NmpcHessian::gauss_newton;
   int nmpc_print_level = 0;  ///< Ipopt's print_level (NL-Taylor)
+  /// The manufacturer's position limits (joint_limits()) as soft state chance constraints
+  /// (joint_limit_constraints()); false: the paper's setup, without state constraints.
+  bool joint_limits = false;
+  /// px of the joint limits. The LTI controllers' Σx is 0: for them the limits are
+  /// deterministic.
+  double state_probability = 0.95;
 };
+
+/// The position rows of the joint limits on x = (q, q̇): q_j ≤ upper_j (row 2j) and
+/// −q_j ≤ −lower_j (row 2j + 1). The speed limit |q̇| ≤ π/2 rad/s is left out: the reference's
+/// rates stay below half of it and the plans' below it (docs/results.md).
+Polytope joint_limit_constraints();
+/// The exact penalty of the joint limits' slacks: ρ1 = 10⁴ per rad (the ρ of LpvMpc's merit,
+/// LpvSettings::constraint_penalty, so that the QP and the line search weigh a violation
+/// alike) and ρ2 = 1 per rad².
+SoftPenalty joint_limit_penalty();
+
+/// How far the measured joint positions of a run left the joint limits.
+struct JointLimitViolation {
+  Index steps = 0;     ///< logged states with a joint outside its position limits
+  double maximum = 0;  ///< the largest excursion beyond a limit, rad (0: none)
+};
+/// Over every logged state x(k) of the run.
+JointLimitViolation joint_limit_violation(const ClosedLoopLog& log);
 
 /// Algorithm 1's settings: LPV-EM (accelerated: LPV-EM-acc); single_qp: one QP per step with
 /// the embedding (14) (the LTI controllers).
@@ -68,7 +91,8 @@ Eigen::MatrixXd ancillary_gain();
 /// The prediction model (41): with `gp` the GP-augmented one, without it x+ = Φx + Γu.
 /// C = [I4 0], K = ancillary_gain().
 GpSystem make_system(std::shared_ptr<const GpModel> gp);
-/// The problem: Q, R, the input box with pu (tightened only where Σx ≠ 0), Np.
+/// The problem: Q, R, the input box with pu (tightened only where Σx ≠ 0), Np, and with
+/// Settings::joint_limits the soft joint limits with px.
 MpcProblem make_problem(const GpSystem& system, const Settings& settings);
 
 /// The reference of the closed loop (see the file comment).

@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <random>
+#include <iostream>
+#include <cstdlib>
 #include <string>
 
 namespace {
@@ -143,11 +145,18 @@ TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
 // the back-off of the input box grows with Σx along the horizon beyond the box's half-width,
 // and the capped tightening (ChanceConstraint::backoff_cap) keeps every QP feasible, so no
 // step falls back.
+std::shared_ptr<const GpModel> quick_model() {
+  static const auto model = [] {
+    const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
+    GpFitSettings fit;
+    fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
+    return std::make_shared<const GpModel>(fit_gp_model(d, fit));
+  }();
+  return model;
+}
+
 TEST(QarmClosedLoop, LpvEmBeatsLtiAtThePapersInputProbability) {
-  const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
-  GpFitSettings fit;
-  fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
-  auto model = std::make_shared<const GpModel>(fit_gp_model(d, fit));
+  const auto model = quick_model();
   Settings s;
   s.steps = 30;
   s.input_probability = 0.9545;
@@ -223,6 +232,56 @@ TEST(QarmClosedLoop, NominalPlanStartOfTheLtiModelIsItsFixedPoint) {
   EXPECT_EQ(r.iterations, 1);
   EXPECT_LT((r.plan - rest_plan).cwiseAbs().maxCoeff(), 1e-8);
   EXPECT_GT(rest_plan.cwiseAbs().maxCoeff(), 0.1);  // the plan moves the arm
+}
+
+TEST(QarmModel, JointLimitConstraintsAreThePositionLimits) {
+  const Polytope p = joint_limit_constraints();
+  const JointLimits lim = joint_limits();
+  ASSERT_EQ(p.rows(), 8);
+  ASSERT_EQ(p.dim(), kStates);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> speed(-3, 3);
+  for (int s = 0; s < 200; ++s) {  // inside the limits ⇔ every row holds
+    VectorXd x(kStates);
+    x.head<4>() = random_pose(rng) * 1.2;  // some poses beyond the limits
+    for (Index j = 4; j < kStates; ++j) x[j] = speed(rng);
+    const bool inside = ((x.head<4>() - lim.lower).array() >= 0).all() &&
+                        ((lim.upper - x.head<4>()).array() >= 0).all();
+    EXPECT_EQ(inside, ((p.normals * x - p.bounds).array() <= 0).all());
+  }
+  ClosedLoopLog log;
+  log.states = Eigen::MatrixXd::Zero(kStates, 3);
+  log.states(1, 1) = lim.upper[1] + 0.25;
+  log.states(2, 2) = lim.lower[2] - 0.5;
+  const JointLimitViolation v = joint_limit_violation(log);
+  EXPECT_EQ(v.steps, 2);
+  EXPECT_NEAR(v.maximum, 0.5, 1e-12);
+}
+
+// --joint-limits: the soft joint limits in NL-Taylor, LPV-EM-acc and LTI over the short loop at
+// the paper's pu; no step falls back, the arm stays inside its limits, and the GP controllers'
+// predictions at k = 0 keep the joints within the limits at ±2σ (the tightening of px = 0.95 over
+// 8 rows is 2.5σ).
+TEST(QarmClosedLoop, JointLimitsHoldWithoutFallback) {
+  Settings s;
+  s.steps = 30;
+  s.joint_limits = true;
+  const GpSystem gp = make_system(quick_model()), lti = make_system(nullptr);
+  const JointLimits lim = joint_limits();
+  const char* only = std::getenv("QARM_ONLY");
+  for (const std::string name : {"LPV-EM-acc", "NL-Taylor", "LTI"}) {
+    if (only && name != only) continue;
+    SCOPED_TRACE(name);
+    const QarmRun run = run_controller(name, gp, lti, s, [&](Index k, double t) { std::cerr << name << " k " << k << " t " << t << std::endl; });
+    EXPECT_EQ(run.run.result.metrics.controller_failures, 0);
+    EXPECT_EQ(joint_limit_violation(run.run.result.log).steps, 0);
+    const Prediction& p = run.first_prediction;
+    for (Index i = 0; i < p.state_mean.cols(); ++i) {
+      const Vector4d q = p.state_mean.col(i).head<4>(), sd = p.state_std.col(i).head<4>();
+      EXPECT_TRUE(((q - 2 * sd - lim.lower).array() >= 0).all()) << "stage " << i;
+      EXPECT_TRUE(((lim.upper - q - 2 * sd).array() >= 0).all()) << "stage " << i;
+    }
+  }
 }
 
 }  // namespace
