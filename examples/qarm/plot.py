@@ -2,7 +2,10 @@
 """Plots of the QArm example (the paper's Fig. 3, 4 and 5) from the CSV files that `qarm`
 writes into its output folder: end-effector paths against the reference in 3-D, the
 scheduling difference of each LPV iteration (log scale), and the predictions at k = 0 with
-95.45 % bands. Usage: plot.py OUTPUT_FOLDER"""
+95.45 % bands (with --joint-limits, the position limits dotted in each joint's colour).
+Usage: plot.py OUTPUT_FOLDER"""
+import json
+import math
 import os
 import sys
 
@@ -53,17 +56,33 @@ def scheduling(out, name, steps=30):
     fig.savefig(os.path.join(out, "fig4_scheduling_%s.png" % name), dpi=120)
 
 
+# The arm's position limits in degrees (qarm_model.cpp, joint_limits()).
+JOINT_LIMITS_DEG = [(-170, 170), (-85, 85), (-95, 75), (-160, 160)]
+
+
+def joint_limits_constrained(out):
+    try:
+        with open(os.path.join(out, "summary.json")) as f:
+            return json.load(f)["figures"].get("joint_limits") == 1
+    except (OSError, ValueError, KeyError):
+        return False
+
+
 def predictions(out, names):
     names = [n for n in names if os.path.exists(os.path.join(out, n + "_prediction.csv"))]
     if not names:
         return
+    limits = joint_limits_constrained(out)
     fig, axes = plt.subplots(2, len(names), figsize=(6 * len(names), 7), squeeze=False)
     for c, name in enumerate(names):
         d = read(os.path.join(out, name + "_prediction.csv"))
         i = d["i"]
         for j in range(1, 5):
             m, s = d["x%d" % j], d["x%d_std" % j]
-            axes[0][c].plot(i, m, label="q%d" % j)
+            line, = axes[0][c].plot(i, m, label="q%d" % j)
+            if limits and j <= 3:  # the wrist's ±160° would flatten the other joints' scale
+                for bound in JOINT_LIMITS_DEG[j - 1]:
+                    axes[0][c].axhline(math.radians(bound), color=line.get_color(), ls=":")
             axes[0][c].fill_between(i, [a - 2 * b for a, b in zip(m, s)],
                                     [a + 2 * b for a, b in zip(m, s)], alpha=0.3)
             m, s = d["u%d" % j], d["u%d_std" % j]

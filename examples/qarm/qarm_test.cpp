@@ -7,8 +7,6 @@
 
 #include <cmath>
 #include <random>
-#include <iostream>
-#include <cstdlib>
 #include <string>
 
 namespace {
@@ -258,24 +256,23 @@ TEST(QarmModel, JointLimitConstraintsAreThePositionLimits) {
   EXPECT_NEAR(v.maximum, 0.5, 1e-12);
 }
 
-// --joint-limits: the soft joint limits in NL-Taylor, LPV-EM-acc and LTI over the short loop at
-// the paper's pu; no step falls back, the arm stays inside its limits, and the GP controllers'
-// predictions at k = 0 keep the joints within the limits at ±2σ (the tightening of px = 0.95 over
-// 8 rows is 2.5σ).
+// --joint-limits at the paper's pu: LPV-EM-acc and LTI over the short loop, NL-Taylor (Ipopt,
+// slow) over its cold step and the first warm ones. No step falls back, the arm stays inside its
+// limits, and the GP controllers' predictions at k = 0 keep the joints within the limits at ±2σ
+// (the tightening of px = 0.95 over 8 rows is 2.5σ where the back-off is not capped).
 TEST(QarmClosedLoop, JointLimitsHoldWithoutFallback) {
-  Settings s;
-  s.steps = 30;
-  s.joint_limits = true;
   const GpSystem gp = make_system(quick_model()), lti = make_system(nullptr);
   const JointLimits lim = joint_limits();
-  const char* only = std::getenv("QARM_ONLY");
   for (const std::string name : {"LPV-EM-acc", "NL-Taylor", "LTI"}) {
-    if (only && name != only) continue;
     SCOPED_TRACE(name);
-    const QarmRun run = run_controller(name, gp, lti, s, [&](Index k, double t) { std::cerr << name << " k " << k << " t " << t << std::endl; });
+    Settings s;
+    s.steps = name == "NL-Taylor" ? 10 : 30;
+    s.joint_limits = true;
+    const QarmRun run = run_controller(name, gp, lti, s);
     EXPECT_EQ(run.run.result.metrics.controller_failures, 0);
     EXPECT_EQ(joint_limit_violation(run.run.result.log).steps, 0);
     const Prediction& p = run.first_prediction;
+    EXPECT_EQ(p.state_mean.cols(), name == "LTI" ? 0 : s.horizon + 1);
     for (Index i = 0; i < p.state_mean.cols(); ++i) {
       const Vector4d q = p.state_mean.col(i).head<4>(), sd = p.state_std.col(i).head<4>();
       EXPECT_TRUE(((q - 2 * sd - lim.lower).array() >= 0).all()) << "stage " << i;
