@@ -90,11 +90,12 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
             << " s, Np = " << settings.horizon << " (times per control input, this machine)\n";
   print_summary_table(std::cout, summary);
   qarm::print_table1(std::cout, runs);
-  std::cout << "joint limits"
-            << (settings.joint_limits ? " (soft state chance constraints, px = " +
-                                            std::to_string(settings.state_probability) + ")"
-                                      : " (not constrained)")
-            << ": measured states outside them, max excursion rad\n";
+  std::cout << "joint limits ";
+  if (settings.joint_limits)
+    std::cout << "(soft state chance constraints, px = " << settings.state_probability << ")";
+  else
+    std::cout << "(not constrained)";
+  std::cout << ": measured states outside them, max excursion rad\n";
   for (const auto& r : summary.runs)
     std::cout << "  " << r.name << ": " << r.extra.at("constraint_violation_steps") << " steps, "
               << r.extra.at("constraint_violation_max") << '\n';
