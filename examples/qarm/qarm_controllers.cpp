@@ -84,7 +84,7 @@ Polytope joint_limit_constraints() {
   return p;
 }
 
-SoftPenalty joint_limit_penalty() { return SoftPenalty::uniform(2 * kJoints, 100.0, 1.0); }
+SoftPenalty joint_limit_penalty() { return SoftPenalty::uniform(2 * kJoints, 10.0, 1.0); }
 
 JointLimitViolation joint_limit_violation(const ClosedLoopLog& log) {
   const JointLimits lim = joint_limits();

@@ -63,10 +63,9 @@ struct Settings {
 /// −q_j ≤ −lower_j (row 2j + 1). The speed limit |q̇| ≤ π/2 rad/s is left out: the reference's
 /// rates stay below half of it and the plans' below it (docs/results.md).
 Polytope joint_limit_constraints();
-/// The exact penalty of the joint limits' slacks: ρ1 = 100 per rad (ten times Q) and ρ2 = 1 per
-/// rad². Large enough that a plan which can keep the limits does; a much larger ρ1 scales the
-/// cold first NLP of NL-Taylor so badly that Ipopt stops at its iteration limit (the choice is
-/// argued in docs/results.md).
+/// The exact penalty of the joint limits' slacks: ρ1 = 10 per rad (Q's weight) and ρ2 = 1 per
+/// rad². Larger weights scale the cold first NLP of NL-Taylor so badly that Ipopt stops at its
+/// iteration limit (the choice and its evidence are in docs/results.md).
 SoftPenalty joint_limit_penalty();
 
 /// How far the measured joint positions of a run left the joint limits.
