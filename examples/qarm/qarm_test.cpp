@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 namespace {
 
@@ -142,11 +143,18 @@ TEST(QarmClosedLoop, LtiOracleTracksFarBetterThanLti) {
 // the back-off of the input box grows with Σx along the horizon beyond the box's half-width,
 // and the capped tightening (ChanceConstraint::backoff_cap) keeps every QP feasible, so no
 // step falls back.
+std::shared_ptr<const GpModel> quick_model() {
+  static const auto model = [] {
+    const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
+    GpFitSettings fit;
+    fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
+    return std::make_shared<const GpModel>(fit_gp_model(d, fit));
+  }();
+  return model;
+}
+
 TEST(QarmClosedLoop, LpvEmBeatsLtiAtThePapersInputProbability) {
-  const TrainingData d = generate_training_data();  // the full 5000 samples take ~1 s
-  GpFitSettings fit;
-  fit.training_points = 500;  // hyperparameters on 500 points instead of 1000 (~2 s)
-  auto model = std::make_shared<const GpModel>(fit_gp_model(d, fit));
+  const auto model = quick_model();
   Settings s;
   s.steps = 30;
   s.input_probability = 0.9545;
@@ -156,6 +164,121 @@ TEST(QarmClosedLoop, LpvEmBeatsLtiAtThePapersInputProbability) {
   EXPECT_EQ(lpv.run.result.metrics.controller_failures, 0);
   // Over steps 20..29: LPV-EM ~0.016 against LTI's 0.21 when it was written.
   EXPECT_LT(lpv.run.result.metrics.tracking_error_max, plain.run.result.metrics.tracking_error_max);
+}
+
+// The GP model of the example's defaults (5000 samples, hyperparameters on 1000 points), fitted
+// once for the tests that need the program's own model.
+std::shared_ptr<const GpModel> example_model() {
+  static const auto model =
+      std::make_shared<const GpModel>(fit_gp_model(generate_training_data(), GpFitSettings{}));
+  return model;
+}
+
+// The reference window r(1..Np) of the first step, as the closed loop hands it over.
+Eigen::MatrixXd first_reference(Index horizon) {
+  Eigen::MatrixXd r(4, horizon);
+  for (Index i = 1; i <= horizon; ++i) r.col(i - 1) = reference_joints(double(i) * kSamplingPeriod);
+  return r;
+}
+
+// The first step of the LPV rows at k = 0 with the program's model and settings, from either
+// cold start: the arm at rest away from the path's start, where the first QP, linearised at
+// rest, predicts a plan whose simulation is worse than doing nothing (the rest-scheduling
+// retry of LpvMpc takes over). The nominal LTI plan's simulation with the GP is also worse
+// than the zero plan's, so ColdStart::nominal_plan keeps (28) here.
+TEST(QarmClosedLoop, LpvColdStartDoesNotFallBack) {
+  const Settings s;
+  const GpSystem gp = make_system(example_model());
+  const MpcProblem problem = make_problem(gp, s);
+  for (const bool accelerated : {false, true})
+    for (const ColdStart start : {ColdStart::rest, ColdStart::nominal_plan}) {
+      LpvSettings settings = lpv_settings(s, accelerated, /*single_qp=*/false);
+      settings.cold_start = start;
+      LpvMpc lpv(problem, settings);
+      const LpvResult& r = lpv.step(initial_state(), first_reference(s.horizon));
+      SCOPED_TRACE(std::string(accelerated ? "LPV-EM-acc" : "LPV-EM") +
+                   (start == ColdStart::rest ? ", rest" : ", nominal plan") + ": " +
+                   to_string(r.status) + " (QP " + qp::to_string(r.qp_status) + ")");
+      EXPECT_EQ(r.status, LpvStatus::converged);
+      EXPECT_FALSE(r.nominal_start);
+      EXPECT_TRUE(std::isfinite(r.merit));
+      // The plan keeps the arm inside its joint range over the horizon.
+      const JointLimits lim = joint_limits();
+      for (const VectorXd& x : lpv.prediction().state_mean) {
+        EXPECT_TRUE(((x.head<4>() - lim.lower).array() > 0).all());
+        EXPECT_TRUE(((lim.upper - x.head<4>()).array() > 0).all());
+      }
+    }
+}
+
+// Without a GP the nominal model's plan is the first QP's plan of (28): ColdStart::nominal_plan
+// starts from it, and the iteration converges at once to the same plan as (28)'s.
+TEST(QarmClosedLoop, NominalPlanStartOfTheLtiModelIsItsFixedPoint) {
+  Settings s;
+  s.input_probability = 0.5;
+  const GpSystem lti = make_system(nullptr);
+  const MpcProblem problem = make_problem(lti, s);
+  LpvSettings settings = lpv_settings(s, false, /*single_qp=*/false);
+  LpvMpc rest(problem, settings);
+  settings.cold_start = ColdStart::nominal_plan;
+  LpvMpc nominal(problem, settings);
+  const Eigen::MatrixXd reference = first_reference(s.horizon);
+  const Eigen::MatrixXd rest_plan = rest.step(initial_state(), reference).plan;
+  const LpvResult& r = nominal.step(initial_state(), reference);
+  EXPECT_TRUE(r.nominal_start);
+  EXPECT_EQ(r.status, LpvStatus::converged);
+  EXPECT_EQ(r.iterations, 1);
+  EXPECT_LT((r.plan - rest_plan).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_GT(rest_plan.cwiseAbs().maxCoeff(), 0.1);  // the plan moves the arm
+}
+
+TEST(QarmModel, JointLimitConstraintsAreThePositionLimits) {
+  const Polytope p = joint_limit_constraints();
+  const JointLimits lim = joint_limits();
+  ASSERT_EQ(p.rows(), 8);
+  ASSERT_EQ(p.dim(), kStates);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> speed(-3, 3);
+  for (int s = 0; s < 200; ++s) {  // inside the limits ⇔ every row holds
+    VectorXd x(kStates);
+    x.head<4>() = random_pose(rng) * 1.2;  // some poses beyond the limits
+    for (Index j = 4; j < kStates; ++j) x[j] = speed(rng);
+    const bool inside = ((x.head<4>() - lim.lower).array() >= 0).all() &&
+                        ((lim.upper - x.head<4>()).array() >= 0).all();
+    EXPECT_EQ(inside, ((p.normals * x - p.bounds).array() <= 0).all());
+  }
+  ClosedLoopLog log;
+  log.states = Eigen::MatrixXd::Zero(kStates, 3);
+  log.states(1, 1) = lim.upper[1] + 0.25;
+  log.states(2, 2) = lim.lower[2] - 0.5;
+  const JointLimitViolation v = joint_limit_violation(log);
+  EXPECT_EQ(v.steps, 2);
+  EXPECT_NEAR(v.maximum, 0.5, 1e-12);
+}
+
+// --joint-limits at the paper's pu: LPV-EM-acc and LTI over the short loop, NL-Taylor (Ipopt,
+// slow) over its cold step and the first warm ones. No step falls back, the arm stays inside its
+// limits, and the GP controllers' predictions at k = 0 keep the joints within the limits at ±2σ
+// (the tightening of px = 0.95 over 8 rows is 2.5σ where the back-off is not capped).
+TEST(QarmClosedLoop, JointLimitsHoldWithoutFallback) {
+  const GpSystem gp = make_system(quick_model()), lti = make_system(nullptr);
+  const JointLimits lim = joint_limits();
+  for (const std::string name : {"LPV-EM-acc", "NL-Taylor", "LTI"}) {
+    SCOPED_TRACE(name);
+    Settings s;
+    s.steps = name == "NL-Taylor" ? 10 : 30;
+    s.joint_limits = true;
+    const QarmRun run = run_controller(name, gp, lti, s);
+    EXPECT_EQ(run.run.result.metrics.controller_failures, 0);
+    EXPECT_EQ(joint_limit_violation(run.run.result.log).steps, 0);
+    const Prediction& p = run.first_prediction;
+    EXPECT_EQ(p.state_mean.cols(), name == "LTI" ? 0 : s.horizon + 1);
+    for (Index i = 0; i < p.state_mean.cols(); ++i) {
+      const Vector4d q = p.state_mean.col(i).head<4>(), sd = p.state_std.col(i).head<4>();
+      EXPECT_TRUE(((q - 2 * sd - lim.lower).array() >= 0).all()) << "stage " << i;
+      EXPECT_TRUE(((lim.upper - q - 2 * sd).array() >= 0).all()) << "stage " << i;
+    }
+  }
 }
 
 }  // namespace
