@@ -14,6 +14,8 @@
 
 namespace gpmpc {
 
+class OnlineGpOutput;
+
 /// The affine map from the normalised GP g to an output z = m + s·g, with a constant prior
 /// mean m and an output scale s > 0. The SE-ARD GP g (σg, ℓ, σv and the targets Zτ) lives in
 /// normalised units: the targets are Zτ = (yτ − m)/s for measurements yτ of z. Hence the prior
@@ -196,6 +198,8 @@ class GpOutputTpl {
  private:
   template <typename>
   friend class GpOutputTpl;
+  // Hands over the factorisation it keeps up to date (gpmpc/gp/online.hpp).
+  friend class OnlineGpOutput;
 
   // m + s·μg and s²σ², in steps so that AD scalars with and without derivatives mix (see
   // sum_half in evaluator.hpp). The copies keep an AD product from resizing the stored

@@ -1,0 +1,356 @@
+/// \file
+/// Online dictionary updates of a GP output: points added and removed one at a time with
+/// rank-one updates of the Cholesky factor of K, O(m²) each, in storage fixed at setup
+/// (docs/online.md).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "gpmpc/gp/gp_model.hpp"
+
+namespace gpmpc {
+
+/// Outcome of OnlineGpOutput::add() and remove(). On every status but success the output is
+/// left exactly (bitwise) as it was.
+enum class OnlineStatus {
+  success,                ///< The dictionary was changed and every derived quantity follows.
+  dictionary_full,        ///< add(): the dictionary already holds capacity() points.
+  sample_not_finite,      ///< add(): the input or the target has a NaN or Inf entry.
+  not_positive_definite,  ///< add(): the new pivot of K's Cholesky factor would be too small
+                          ///< (OnlineSettings::min_pivot): the point repeats one of the
+                          ///< dictionary for the noise σv; K would not stay positive definite.
+  index_out_of_range,     ///< remove(): there is no dictionary point of that index.
+};
+
+/// The enumerator's name, e.g. "dictionary_full".
+inline const char* to_string(OnlineStatus s) {
+  switch (s) {
+    case OnlineStatus::success:
+      return "success";
+    case OnlineStatus::dictionary_full:
+      return "dictionary_full";
+    case OnlineStatus::sample_not_finite:
+      return "sample_not_finite";
+    case OnlineStatus::not_positive_definite:
+      return "not_positive_definite";
+    case OnlineStatus::index_out_of_range:
+      return "index_out_of_range";
+  }
+  return "unknown";
+}
+
+/// Settings of OnlineGpOutput, fixed at construction.
+struct OnlineSettings {
+  /// The most dictionary points the output can hold: every buffer is sized for it once.
+  Index capacity = 200;
+  /// add() refuses a point whose squared pivot s = σg² + σv² − kᵀK⁻¹k (the Schur complement
+  /// of K in the enlarged Gram matrix, the latent posterior variance at the point plus σv²)
+  /// is below min_pivot · (σg² + σv²). In exact arithmetic s ≥ σv²; the bound matters for a
+  /// point that repeats a dictionary point when σv is (near) zero.
+  double min_pivot = 1e-10;
+};
+
+/// One scalar GP output (GpOutputTpl's posterior, eq. (5), of z = m + s·g) whose dictionary
+/// changes while it is used: add() appends a point, remove() deletes one, each in O(m²) for a
+/// dictionary of m points and without allocation. The kernel hyperparameters and the output
+/// scaling stay those of the output it was made from.
+///
+/// Kept consistent after every update, all of size m (normalised units of g):
+/// the dictionary X (m × D, one point per row, in the order of insertion; remove() shifts the
+/// later points up by one), the targets Z, the lower Cholesky factor L of K = LLᵀ (updated by
+/// appending a row, or downdated by deleting a row and column and a rank-one update of the
+/// trailing block), β = K⁻¹Z (two triangular solves with L, so it does not drift), K⁻¹
+/// (block-inverse updates) and Wi = K⁻¹ − ββᵀ, what the exact moments (10b) weigh Qii by.
+/// to_gp_output() hands these quantities to a GpOutput without refactorising it.
+///
+/// Storage is sized for OnlineSettings::capacity at construction; add(), remove() and the
+/// evaluation functions never allocate and never throw. Not thread-safe.
+class OnlineGpOutput {
+ public:
+  /// Starts from the dictionary and factorisation of `start` (possibly empty: the prior).
+  /// \throws std::invalid_argument if settings.capacity < max(1, start.size()), or min_pivot
+  ///         is not finite and ≥ 0.
+  OnlineGpOutput(const GpOutput& start, const OnlineSettings& settings)
+      : settings_(settings), hyper_(start.hyperparameters()), scaling_(start.scaling()) {
+    if (settings.capacity < std::max<Index>(1, start.size()))
+      throw std::invalid_argument("OnlineSettings::capacity is " +
+                                  std::to_string(settings.capacity) + " but the output has " +
+                                  std::to_string(start.size()) + " points (at least 1 needed)");
+    if (!(std::isfinite(settings.min_pivot) && settings.min_pivot >= 0))
+      throw std::invalid_argument("OnlineSettings::min_pivot must be finite and >= 0");
+    const Index c = settings.capacity, d = start.input_dim();
+    inputs_.setZero(c, d);
+    targets_.setZero(c);
+    chol_.setZero(c, c);
+    gram_inverse_.setZero(c, c);
+    beta_.setZero(c);
+    variance_weights_.setZero(c, c);
+    solve_.setZero(c);
+    back_solve_.setZero(c);
+    size_ = start.size();
+    inputs_.topRows(size_) = start.inputs();
+    targets_.head(size_) = start.targets();
+    chol_.topLeftCorner(size_, size_) = start.cholesky_lower();
+    gram_inverse_.topLeftCorner(size_, size_) = start.gram_inverse();
+    refresh_weights();
+  }
+
+  Index size() const { return size_; }                          ///< m, the dictionary size.
+  Index capacity() const { return settings_.capacity; }         ///< The largest m.
+  Index input_dim() const { return hyper_.input_dim(); }        ///< D.
+  const OnlineSettings& settings() const { return settings_; }  ///< As constructed.
+  /// The kernel hyperparameters of g (normalised units), fixed.
+  const SeArdHyperparameters& hyperparameters() const { return hyper_; }
+  const OutputScaling& scaling() const { return scaling_; }  ///< m and s of z = m + s·g.
+
+  /// m × D dictionary points, one per row, in the order of insertion.
+  Eigen::Ref<const RowMatrixX<double>> inputs() const { return inputs_.topRows(size_); }
+  /// m targets Zτ of g (normalised: (yτ − m)/s).
+  Eigen::Ref<const VectorXd> targets() const { return targets_.head(size_); }
+  /// L, m × m lower triangular (zero above the diagonal), with K = LLᵀ.
+  Eigen::Ref<const MatrixXd> cholesky_lower() const { return chol_.topLeftCorner(size_, size_); }
+  /// β = K⁻¹Z, size m.
+  Eigen::Ref<const VectorXd> beta() const { return beta_.head(size_); }
+  /// K⁻¹, m × m.
+  Eigen::Ref<const MatrixXd> gram_inverse() const {
+    return gram_inverse_.topLeftCorner(size_, size_);
+  }
+  /// Wi = K⁻¹ − ββᵀ of (10b), m × m.
+  Eigen::Ref<const MatrixXd> variance_weights() const {
+    return variance_weights_.topLeftCorner(size_, size_);
+  }
+
+  /// Appends the point w with a measurement y of z (in the units of z: its target is
+  /// (y − m)/s). O(m² + mD): L gains the row (L⁻¹k(w))ᵀ and the pivot √s; K⁻¹ the blocks of
+  /// the bordered inverse; β and Wi are recomputed from L. Does not allocate.
+  /// \param w  size D.
+  /// \returns success, or why the point was refused (the output is then unchanged).
+  template <typename Derived>
+  OnlineStatus add(const Eigen::MatrixBase<Derived>& w, double y) {
+    eigen_assert(w.size() == input_dim() && "OnlineGpOutput::add: wrong input dimension");
+    if (size_ == capacity()) return OnlineStatus::dictionary_full;
+    if (!w.allFinite() || !std::isfinite(y)) return OnlineStatus::sample_not_finite;
+    const Index n = size_;
+    for (Index t = 0; t < n; ++t) solve_[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
+    forward_solve(solve_, n);  // l = L⁻¹k
+    const double prior = hyper_.signal_variance() + hyper_.noise_variance();
+    double pivot = prior;  // s = κ(w, w) + σv² − lᵀl
+    for (Index t = 0; t < n; ++t) pivot -= solve_[t] * solve_[t];
+    if (!(pivot > settings_.min_pivot * prior) || !std::isfinite(pivot))
+      return OnlineStatus::not_positive_definite;
+    const double target = (y - scaling_.prior_mean) / scaling_.output_scale;
+    if (!std::isfinite(target)) return OnlineStatus::sample_not_finite;
+
+    for (Index t = 0; t < n; ++t) back_solve_[t] = solve_[t];
+    backward_solve(back_solve_, n);  // u = L⁻ᵀl = K⁻¹k
+    inputs_.row(n) = w.transpose();
+    targets_[n] = target;
+    for (Index t = 0; t < n; ++t) chol_(n, t) = solve_[t];
+    chol_(n, n) = std::sqrt(pivot);
+    // Bordered inverse: K'⁻¹ = [K⁻¹ + uuᵀ/s, −u/s; −uᵀ/s, 1/s].
+    const double inv_pivot = 1.0 / pivot;
+    for (Index c = 0; c < n; ++c) {
+      const double uc = back_solve_[c] * inv_pivot;
+      for (Index r = 0; r < n; ++r) gram_inverse_(r, c) += back_solve_[r] * uc;
+      gram_inverse_(n, c) = gram_inverse_(c, n) = -uc;
+    }
+    gram_inverse_(n, n) = inv_pivot;
+    size_ = n + 1;
+    refresh_weights();
+    return OnlineStatus::success;
+  }
+
+  /// Deletes dictionary point `index` (0-based; the later points move up by one). O(m²): the
+  /// row and column of L are deleted and the trailing block takes a rank-one update with the
+  /// deleted column; K⁻¹ becomes A − bbᵀ/c (A, b, c: K⁻¹ without, off and on the deleted
+  /// diagonal); β and Wi are recomputed from L. Does not allocate.
+  /// \returns success, or index_out_of_range (the output is then unchanged).
+  OnlineStatus remove(Index index) {
+    if (index < 0 || index >= size_) return OnlineStatus::index_out_of_range;
+    const Index n = size_, trailing = n - 1 - index;
+    for (Index k = 0; k < trailing; ++k) solve_[k] = chol_(index + 1 + k, index);
+    for (Index r = 0, k = 0; r < n; ++r)
+      if (r != index) back_solve_[k++] = gram_inverse_(r, index);
+    const double corner = gram_inverse_(index, index);
+
+    delete_row_and_column(chol_, index, n);
+    delete_row_and_column(gram_inverse_, index, n);
+    for (Index r = index; r + 1 < n; ++r) {
+      inputs_.row(r) = inputs_.row(r + 1);
+      targets_[r] = targets_[r + 1];
+    }
+    inputs_.row(n - 1).setZero();
+    targets_[n - 1] = 0;
+    rank_one_update(index, trailing);
+    for (Index c = 0; c + 1 < n; ++c) {
+      const double bc = back_solve_[c] / corner;
+      for (Index r = 0; r + 1 < n; ++r) gram_inverse_(r, c) -= back_solve_[r] * bc;
+    }
+    size_ = n - 1;
+    refresh_weights();
+    return OnlineStatus::success;
+  }
+
+  /// Posterior mean of z at w, m + s·k(w)ᵀβ (as GpOutput::mean). Does not allocate.
+  template <typename Derived>
+  double mean(const Eigen::MatrixBase<Derived>& w) const {
+    eigen_assert(w.size() == input_dim() && "OnlineGpOutput::mean: wrong input dimension");
+    double g = 0;
+    for (Index t = 0; t < size_; ++t) g += beta_[t] * se_ard_kernel(hyper_, w, inputs_.row(t));
+    return scaling_.prior_mean + scaling_.output_scale * g;
+  }
+
+  /// Posterior variance of z at w, s²(σg² − k(w)ᵀK⁻¹k(w)) clamped at 0 (+ s²σv² with
+  /// Noise::include), as GpOutput::variance. `work` is scratch of size ≥ m. Does not allocate.
+  template <typename Derived>
+  double variance(const Eigen::MatrixBase<Derived>& w, Noise noise,
+                  Eigen::Ref<VectorXd> work) const {
+    eigen_assert(w.size() == input_dim() && "OnlineGpOutput::variance: wrong input dimension");
+    eigen_assert(work.size() >= size_ && "OnlineGpOutput::variance: work is too small");
+    for (Index t = 0; t < size_; ++t) work[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
+    forward_solve_with(chol_, work, size_);
+    double var = hyper_.signal_variance() - work.head(size_).squaredNorm();
+    if (var < 0) var = 0;
+    if (noise == Noise::include) var += hyper_.noise_variance();
+    return scaling_.output_scale * scaling_.output_scale * var;
+  }
+
+  /// The current posterior as a GpOutput (for MomentEvaluator, model files, ...), made of the
+  /// quantities kept here, without refactorising K. Allocates: not for real-time loops.
+  GpOutput to_gp_output() const {
+    GpOutput out;
+    out.hyper_ = hyper_;
+    out.scaling_ = scaling_;
+    out.inputs_ = inputs();
+    out.targets_ = targets();
+    out.chol_lower_ = cholesky_lower();
+    out.beta_ = beta();
+    out.gram_inverse_ = gram_inverse();
+    return out;
+  }
+
+ private:
+  // y ← L⁻¹y over the first n entries, L = the leading n × n block of `chol`.
+  template <typename Vec>
+  static void forward_solve_with(const MatrixXd& chol, Vec& y, Index n) {
+    for (Index j = 0; j < n; ++j) {
+      y[j] /= chol(j, j);
+      const double yj = y[j];
+      for (Index r = j + 1; r < n; ++r) y[r] -= chol(r, j) * yj;
+    }
+  }
+  void forward_solve(VectorXd& y, Index n) const { forward_solve_with(chol_, y, n); }
+  // y ← L⁻ᵀy over the first n entries.
+  void backward_solve(VectorXd& y, Index n) const {
+    for (Index j = n - 1; j >= 0; --j) {
+      double sum = y[j];
+      for (Index r = j + 1; r < n; ++r) sum -= chol_(r, j) * y[r];
+      y[j] = sum / chol_(j, j);
+    }
+  }
+
+  // Deletes row and column `index` of the leading n × n block of `m`, moving the later rows
+  // up and the later columns left; the freed last row and column are zeroed. Column-major,
+  // traversed in storage order: every entry moves to a place already read.
+  static void delete_row_and_column(MatrixXd& m, Index index, Index n) {
+    for (Index c = 0; c < n; ++c) {
+      if (c == index) continue;
+      const Index to_c = c < index ? c : c - 1;
+      for (Index r = 0; r < n; ++r) {
+        if (r == index) continue;
+        m(r < index ? r : r - 1, to_c) = m(r, c);
+      }
+    }
+    m.col(n - 1).head(n).setZero();
+    m.row(n - 1).head(n).setZero();
+  }
+
+  // L₃₃ ← chol(L₃₃L₃₃ᵀ + xxᵀ) for the trailing block of `size` rows from `first`, with x in
+  // solve_ (overwritten): Givens-like sweeps, the standard rank-one Cholesky update.
+  void rank_one_update(Index first, Index size) {
+    for (Index k = 0; k < size; ++k) {
+      const Index kk = first + k;
+      const double a = chol_(kk, kk), xk = solve_[k];
+      const double r = std::hypot(a, xk), c = r / a, s = xk / a;
+      chol_(kk, kk) = r;
+      for (Index j = k + 1; j < size; ++j) {
+        double& l = chol_(first + j, kk);
+        l = (l + s * solve_[j]) / c;
+        solve_[j] = c * solve_[j] - s * l;
+      }
+    }
+  }
+
+  // β = L⁻ᵀL⁻¹Z and Wi = K⁻¹ − ββᵀ from L, K⁻¹ and Z.
+  void refresh_weights() {
+    const Index n = size_;
+    for (Index t = 0; t < n; ++t) beta_[t] = targets_[t];
+    forward_solve(beta_, n);
+    backward_solve(beta_, n);
+    for (Index t = n; t < capacity(); ++t) beta_[t] = 0;
+    for (Index c = 0; c < n; ++c)
+      for (Index r = 0; r < n; ++r)
+        variance_weights_(r, c) = gram_inverse_(r, c) - beta_[r] * beta_[c];
+    if (n < capacity()) {
+      variance_weights_.col(n).head(n + 1).setZero();
+      variance_weights_.row(n).head(n + 1).setZero();
+    }
+  }
+
+  OnlineSettings settings_;
+  SeArdHyperparameters hyper_;
+  OutputScaling scaling_;
+  Index size_ = 0;
+  RowMatrixX<double> inputs_;    // capacity × D; the first size_ rows are the dictionary
+  VectorXd targets_;             // capacity
+  MatrixXd chol_;                // capacity × capacity; L in the leading block, zero elsewhere
+  MatrixXd gram_inverse_;        // capacity × capacity; K⁻¹ in the leading block
+  VectorXd beta_;                // capacity
+  MatrixXd variance_weights_;    // capacity × capacity; Wi in the leading block
+  VectorXd solve_, back_solve_;  // scratch of size capacity (l, u, deleted column)
+};
+
+/// nz OnlineGpOutputs on a common input: an online GpModel. Each output keeps its own
+/// dictionary (updated independently, e.g. only where a residual component was measured).
+class OnlineGpModel {
+ public:
+  /// One OnlineGpOutput per output of `start`, all with `settings`.
+  /// \throws std::invalid_argument as OnlineGpOutput's constructor, naming the output.
+  OnlineGpModel(const GpModel& start, const OnlineSettings& settings) {
+    if (start.output_dim() == 0)
+      throw std::invalid_argument("a GP model needs at least one output");
+    outputs_.reserve(static_cast<std::size_t>(start.output_dim()));
+    for (Index i = 0; i < start.output_dim(); ++i) {
+      try {
+        outputs_.emplace_back(start.output(i), settings);
+      } catch (const std::invalid_argument& e) {
+        throw std::invalid_argument("output " + std::to_string(i) + ": " + e.what());
+      }
+    }
+  }
+
+  Index input_dim() const { return outputs_[0].input_dim(); }               ///< D.
+  Index output_dim() const { return static_cast<Index>(outputs_.size()); }  ///< nz.
+  /// Output i (0 ≤ i < nz).
+  const OnlineGpOutput& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
+  /// Output i, to add() or remove() points.
+  OnlineGpOutput& output(Index i) { return outputs_[static_cast<std::size_t>(i)]; }
+
+  /// The current posterior as a GpModel (OnlineGpOutput::to_gp_output()). Allocates.
+  GpModel to_gp_model() const {
+    std::vector<GpOutput> outs;
+    outs.reserve(outputs_.size());
+    for (const auto& o : outputs_) outs.push_back(o.to_gp_output());
+    return GpModel(std::move(outs));
+  }
+
+ private:
+  std::vector<OnlineGpOutput> outputs_;
+};
+
+}  // namespace gpmpc
