@@ -111,21 +111,23 @@ GpModel starting_model(std::mt19937_64& rng, Index dim) {
 
 class RandomUpdates : public ::testing::TestWithParam<Index> {};
 
-// 1000 random additions and removals per output (sizes wander between 0 and the capacity);
-// after every 100, and at the end, everything equals the batch refit to 1e-10.
+// 1000 random additions and removals per output (each dictionary grows from its 1 or 3
+// starting points to about 80 % of the capacity and wanders there, reaching it now and then);
+// after every 100 steps everything equals the batch refit to 1e-10.
 TEST_P(RandomUpdates, ThousandAddsAndRemovesMatchBatchRefit) {
   const Index dim = GetParam();
   std::mt19937_64 rng(17 + static_cast<std::uint64_t>(dim));
   OnlineSettings settings;
-  settings.capacity = 30;
+  settings.capacity = 40;
   OnlineGpModel online(starting_model(rng, dim), settings);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   int adds = 0, removes = 0;
+  Index largest = 0;
   for (int step = 1; step <= 1000; ++step) {
     for (Index i = 0; i < online.output_dim(); ++i) {
       OnlineGpOutput& o = online.output(i);
-      // Grow while small, shrink while nearly full, otherwise either with equal odds.
-      const double p_add = o.size() < 5 ? 0.9 : o.size() > settings.capacity - 5 ? 0.1 : 0.5;
+      // Grow towards 80 % of the capacity, then hover there (now and then full).
+      const double p_add = 5 * o.size() < 4 * o.capacity() ? 0.75 : 0.35;
       if (o.size() == 0 || (o.size() < o.capacity() && u01(rng) < p_add)) {
         const VectorXd w = test::random_vector(rng, dim, 1.5);
         ASSERT_EQ(o.add(w, measurement(w, rng)), OnlineStatus::success) << "step " << step;
@@ -135,6 +137,7 @@ TEST_P(RandomUpdates, ThousandAddsAndRemovesMatchBatchRefit) {
         ASSERT_EQ(o.remove(std::min(index, o.size() - 1)), OnlineStatus::success);
         ++removes;
       }
+      largest = std::max(largest, o.size());
     }
     if (step % 100 == 0) {
       for (Index i = 0; i < online.output_dim(); ++i)
@@ -142,8 +145,9 @@ TEST_P(RandomUpdates, ThousandAddsAndRemovesMatchBatchRefit) {
       expect_moments_match_batch(online, rng);
     }
   }
-  EXPECT_GT(adds, 500);
-  EXPECT_GT(removes, 500);
+  EXPECT_EQ(adds + removes, 1000 * online.output_dim());
+  EXPECT_GT(removes, 400 * online.output_dim());
+  EXPECT_EQ(largest, settings.capacity);
 }
 
 // D = 2 takes the flat small-D reduction of the exact moments, D = 6 the GEMM panels.
