@@ -265,5 +265,147 @@ TEST(OnlineGpOutput, AddRemoveAndEvaluationDoNotAllocate) {
             1);
 }
 
+// ---------------------------------------------------------------------------------------------
+// The budgeted policy.
+
+double counted(const SampleCounters& c) {
+  return static_cast<double>(c.admitted + c.not_informative + c.not_finite + c.outliers +
+                             c.refused);
+}
+
+// A GP with a small noise, so that a dictionary point's latent variance is far below 1 % of
+// the prior and a large error there is an outlier.
+GpOutput quiet_output(std::mt19937_64& rng, Index n) {
+  SeArdHyperparameters hyper{1.0, VectorXd::Constant(2, 0.6), 0.02};
+  RowMatrixX<double> x(n, 2);
+  VectorXd y(n);
+  for (Index t = 0; t < n; ++t) {
+    x.row(t) = test::random_vector(rng, 2, 2.0).transpose();
+    y[t] = measurement(x.row(t).transpose(), rng);
+  }
+  return GpOutput(hyper, x, y);
+}
+
+TEST(BudgetedGpOutput, RejectsNonFiniteOutlierAndUninformativeSamplesAndCountsThem) {
+  std::mt19937_64 rng(11);
+  BudgetSettings settings;
+  settings.budget = 20;
+  BudgetedGpOutput gp(quiet_output(rng, 10), settings);
+  const OutputState before = state_of(gp.output());
+  const VectorXd x0 = gp.output().inputs().row(0).transpose();
+  VectorXd work(21);
+  const double sigma_y = std::sqrt(gp.output().variance(x0, Noise::include, work));
+  const double mu = gp.output().mean(x0);
+
+  EXPECT_EQ(gp.offer(Eigen::Vector2d(NAN, 0), 0.0), SampleStatus::not_finite);
+  EXPECT_EQ(gp.offer(Eigen::Vector2d(0, INFINITY), 0.0), SampleStatus::not_finite);
+  EXPECT_EQ(gp.offer(x0, NAN), SampleStatus::not_finite);
+  EXPECT_EQ(gp.offer(x0, mu + 7 * sigma_y), SampleStatus::outlier);
+  EXPECT_EQ(gp.offer(x0, mu - 50 * sigma_y), SampleStatus::outlier);
+  EXPECT_EQ(gp.offer(x0, mu + 0.5 * sigma_y), SampleStatus::not_informative);
+  EXPECT_TRUE(state_of(gp.output()) == before);
+  const SampleCounters& c = gp.counters();
+  EXPECT_EQ(c.offered, 6);
+  EXPECT_EQ(c.not_finite, 3);
+  EXPECT_EQ(c.outliers, 2);
+  EXPECT_EQ(c.not_informative, 1);
+  EXPECT_EQ(c.admitted, 0);
+
+  // Within the error threshold but off the dictionary: informative by its variance.
+  EXPECT_EQ(gp.offer(Eigen::Vector2d(5, 5), 0.0), SampleStatus::admitted);
+  // At a dictionary point, 3 σ off: informative by its error.
+  EXPECT_EQ(gp.offer(x0, mu + 3 * sigma_y), SampleStatus::admitted);
+  EXPECT_EQ(gp.output().size(), 12);
+  EXPECT_EQ(c.admitted, 2);
+  EXPECT_EQ(c.evicted, 0);
+}
+
+// Leave-one-out predictive variance of point τ, by refitting without it (independent of the
+// identity 1/[K⁻¹]ττ the policy uses).
+double leave_one_out_variance(const OnlineGpOutput& o, Index tau) {
+  RowMatrixX<double> x(o.size() - 1, o.input_dim());
+  VectorXd z(o.size() - 1);
+  for (Index t = 0, k = 0; t < o.size(); ++t) {
+    if (t == tau) continue;
+    x.row(k) = o.inputs().row(t);
+    z[k++] = o.targets()[t];
+  }
+  const GpOutput without(o.hyperparameters(), x, z, o.scaling());
+  return without.variance(VectorXd(o.inputs().row(tau).transpose()), Noise::include);
+}
+
+// 300 samples spread over the plane with a budget of 8: the dictionary never exceeds it, each
+// eviction removes the older point of smallest leave-one-out variance (computed by refits with
+// the new sample in), and the result is still the batch posterior of the points kept.
+TEST(BudgetedGpOutput, KeepsTheBudgetAndEvictsTheBestPredictedPoint) {
+  std::mt19937_64 rng(12);
+  BudgetSettings settings;
+  settings.budget = 8;
+  BudgetedGpOutput gp(quiet_output(rng, 0), settings);
+  int evictions_checked = 0;
+  for (int k = 0; k < 300; ++k) {
+    const VectorXd w = test::random_vector(rng, 2, 2.0);
+    const double y = measurement(w, rng);
+    OnlineGpOutput with_sample = gp.output();  // a copy, before the offer
+    const long evicted = gp.counters().evicted;
+    const SampleStatus status = gp.offer(w, y);
+    ASSERT_LE(gp.output().size(), settings.budget);
+    if (gp.counters().evicted == evicted) continue;
+    ASSERT_EQ(status, SampleStatus::admitted);
+    // The row that left: the first where the kept rows (in order) differ from the old ones.
+    const RowMatrixX<double> old_inputs = with_sample.inputs();
+    const RowMatrixX<double> now = gp.output().inputs();
+    Index left = settings.budget - 1;
+    for (Index t = 0; t + 1 < settings.budget; ++t)
+      if (now.row(t) != old_inputs.row(t)) {
+        left = t;
+        break;
+      }
+    ASSERT_TRUE(now.row(settings.budget - 1) == w.transpose());
+    // The same choice by refits: the old points and the new one, each old point left out.
+    ASSERT_EQ(with_sample.add(w, y), OnlineStatus::success);
+    double smallest = INFINITY;
+    for (Index t = 0; t < settings.budget; ++t)
+      smallest = std::min(smallest, leave_one_out_variance(with_sample, t));
+    EXPECT_LE(leave_one_out_variance(with_sample, left), smallest * (1 + 1e-9))
+        << "sample " << k << " evicted point " << left;
+    ++evictions_checked;
+  }
+  EXPECT_GT(evictions_checked, 10);
+  const SampleCounters& c = gp.counters();
+  EXPECT_EQ(static_cast<double>(c.offered), counted(c));
+  EXPECT_EQ(c.admitted - c.evicted, gp.output().size());
+  EXPECT_GT(c.not_informative, 0);
+  std::mt19937_64 check_rng(13);
+  expect_output_matches_batch(gp.output(), check_rng);
+}
+
+// Offers of every kind (admitted with and without eviction, uninformative, NaN, outliers).
+TEST(BudgetedGpOutput, OfferDoesNotAllocate) {
+  std::mt19937_64 rng(14);
+  BudgetSettings settings;
+  settings.budget = 30;
+  BudgetedGpOutput gp(quiet_output(rng, 5), settings);
+  const int steps = 400;
+  RowMatrixX<double> samples(steps, 2);
+  VectorXd values(steps);
+  for (int k = 0; k < steps; ++k) {
+    const VectorXd w = test::random_vector(rng, 2, 2.0);
+    samples.row(k) = w.transpose();
+    values[k] = k % 10 == 3 ? NAN : k % 10 == 7 ? 100.0 : measurement(w, rng);
+  }
+  Eigen::internal::set_is_malloc_allowed(false);
+  const long n = test::allocations_during([&] {
+    for (int k = 0; k < steps; ++k) gp.offer(samples.row(k).transpose(), values[k]);
+  });
+  Eigen::internal::set_is_malloc_allowed(true);
+  EXPECT_EQ(n, 0);
+  const SampleCounters& c = gp.counters();
+  EXPECT_EQ(c.not_finite, steps / 10);
+  EXPECT_EQ(c.outliers, steps / 10);
+  EXPECT_GT(c.evicted, 0);
+  EXPECT_GT(c.not_informative, 0);
+}
+
 }  // namespace
 }  // namespace gpmpc

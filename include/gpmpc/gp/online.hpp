@@ -353,4 +353,170 @@ class OnlineGpModel {
   std::vector<OnlineGpOutput> outputs_;
 };
 
+/// Settings of BudgetedGpOutput, fixed at construction. The thresholds are scale-free: the
+/// variance one is a fraction of the prior variance, the error ones are in predictive
+/// standard deviations.
+struct BudgetSettings {
+  /// The most dictionary points kept (the budget).
+  Index budget = 100;
+  /// A sample is informative if the latent posterior variance at its input exceeds
+  /// variance_threshold · s²σg² (a fraction of the prior variance: the region is not yet
+  /// covered) ...
+  double variance_threshold = 0.01;
+  /// ... or if its standardised prediction error e = |y − μz(w)| / σy(w) exceeds
+  /// error_threshold (the dictionary covers the region but predicts it wrongly), with
+  /// σy² = s²(σg²(w) + σv²) the predictive variance of a measurement. +∞ turns it off.
+  double error_threshold = 2.0;
+  /// A sample with e > outlier_threshold (k) is rejected as an outlier. +∞ turns it off.
+  double outlier_threshold = 6.0;
+  /// As OnlineSettings::min_pivot.
+  double min_pivot = 1e-10;
+};
+
+/// Outcome of BudgetedGpOutput::offer(). On every status but admitted the output is
+/// unchanged.
+enum class SampleStatus {
+  admitted,               ///< Added (and, on a full dictionary, the least useful point left).
+  not_informative,        ///< Neither the variance nor the error criterion was met.
+  not_finite,             ///< The input or the measurement has a NaN or Inf entry.
+  outlier,                ///< |y − μz(w)| > outlier_threshold · σy(w).
+  not_positive_definite,  ///< OnlineGpOutput::add() refused the point (a repeated input).
+};
+
+/// The enumerator's name, e.g. "outlier".
+inline const char* to_string(SampleStatus s) {
+  switch (s) {
+    case SampleStatus::admitted:
+      return "admitted";
+    case SampleStatus::not_informative:
+      return "not_informative";
+    case SampleStatus::not_finite:
+      return "not_finite";
+    case SampleStatus::outlier:
+      return "outlier";
+    case SampleStatus::not_positive_definite:
+      return "not_positive_definite";
+  }
+  return "unknown";
+}
+
+/// How many samples BudgetedGpOutput::offer() saw and what became of them:
+/// offered = admitted + not_informative + not_finite + outliers + refused.
+struct SampleCounters {
+  long offered = 0;          ///< Every call of offer().
+  long admitted = 0;         ///< SampleStatus::admitted.
+  long evicted = 0;          ///< Points removed to keep the budget (≤ admitted).
+  long not_informative = 0;  ///< SampleStatus::not_informative.
+  long not_finite = 0;       ///< SampleStatus::not_finite.
+  long outliers = 0;         ///< SampleStatus::outlier.
+  long refused = 0;          ///< SampleStatus::not_positive_definite.
+};
+
+/// An OnlineGpOutput under a budget of dictionary points with an admission policy, for
+/// learning from a stream of measurements (docs/online.md):
+/// - a sample (w, y) with a NaN or Inf is rejected (not_finite);
+/// - one whose standardised error e = |y − μz(w)|/σy(w) exceeds outlier_threshold is rejected
+///   (outlier): a measurement fault must not teach the model;
+/// - it enters only if informative: latent variance at w above variance_threshold · s²σg², or
+///   e above error_threshold;
+/// - when the budget is then exceeded, the least useful of the older points leaves: the one
+///   with the largest [K⁻¹]ττ, i.e. the smallest leave-one-out predictive variance
+///   1/[K⁻¹]ττ = σ²₋τ(xτ) + σv² (Rasmussen & Williams eq. (5.12)): the point the rest of the
+///   dictionary, the new sample included, already predicts most confidently. Ties go to the
+///   oldest. Evaluating it takes O(m).
+/// The sample is added before a point leaves (the storage holds budget + 1 points), so a
+/// refused addition loses nothing. offer() is O(m² + mD), never allocates, never throws.
+class BudgetedGpOutput {
+ public:
+  /// Starts from `start` (possibly empty).
+  /// \throws std::invalid_argument if budget < max(1, start.size()), variance_threshold is not
+  ///         in [0, 1], error_threshold or outlier_threshold is NaN or < 0, or min_pivot is
+  ///         not finite and ≥ 0.
+  BudgetedGpOutput(const GpOutput& start, const BudgetSettings& settings)
+      : settings_(validated(settings, start.size())),
+        output_(start, OnlineSettings{settings.budget + 1, settings.min_pivot}),
+        work_(VectorXd::Zero(settings.budget + 1)) {}
+
+  /// Offers the sample (w, y), y a measurement of z at w (size D). Does not allocate.
+  /// \returns admitted, or why the sample was not taken (the output is then unchanged).
+  template <typename Derived>
+  SampleStatus offer(const Eigen::MatrixBase<Derived>& w, double y) {
+    ++counters_.offered;
+    if (!w.allFinite() || !std::isfinite(y)) return count(SampleStatus::not_finite);
+    const double s = output_.scaling().output_scale;
+    const double latent = output_.variance(w, Noise::exclude, work_);
+    const double predictive = latent + s * s * output_.hyperparameters().noise_variance();
+    const double error = std::abs(y - output_.mean(w)) / std::sqrt(predictive);
+    if (error > settings_.outlier_threshold) return count(SampleStatus::outlier);
+    const double prior = s * s * output_.hyperparameters().signal_variance();
+    if (!(latent > settings_.variance_threshold * prior) && !(error > settings_.error_threshold))
+      return count(SampleStatus::not_informative);
+    if (output_.add(w, y) != OnlineStatus::success)
+      return count(SampleStatus::not_positive_definite);
+    if (output_.size() > settings_.budget) {
+      output_.remove(least_useful(output_.size() - 1));
+      ++counters_.evicted;
+    }
+    return count(SampleStatus::admitted);
+  }
+
+  /// The index (0-based) of the point the eviction criterion picks among the current ones:
+  /// the largest [K⁻¹]ττ, the oldest on a tie; −1 if the dictionary is empty.
+  Index least_useful() const { return least_useful(output_.size()); }
+
+  const OnlineGpOutput& output() const { return output_; }      ///< The learned output.
+  const SampleCounters& counters() const { return counters_; }  ///< Since construction.
+  const BudgetSettings& settings() const { return settings_; }  ///< As constructed.
+
+ private:
+  static const BudgetSettings& validated(const BudgetSettings& s, Index start_size) {
+    if (s.budget < std::max<Index>(1, start_size))
+      throw std::invalid_argument("BudgetSettings::budget is " + std::to_string(s.budget) +
+                                  " but the output has " + std::to_string(start_size) +
+                                  " points (at least 1 needed)");
+    if (!(s.variance_threshold >= 0 && s.variance_threshold <= 1))
+      throw std::invalid_argument("BudgetSettings::variance_threshold must be in [0, 1]");
+    if (!(s.error_threshold >= 0))
+      throw std::invalid_argument("BudgetSettings::error_threshold must be >= 0");
+    if (!(s.outlier_threshold >= 0))
+      throw std::invalid_argument("BudgetSettings::outlier_threshold must be >= 0");
+    return s;
+  }
+
+  // argmax over the first n points of [K⁻¹]ττ (the first on a tie); −1 for n = 0.
+  Index least_useful(Index n) const {
+    const auto inverse = output_.gram_inverse();
+    Index best = n > 0 ? 0 : -1;
+    for (Index t = 1; t < n; ++t)
+      if (inverse(t, t) > inverse(best, best)) best = t;
+    return best;
+  }
+
+  SampleStatus count(SampleStatus status) {
+    switch (status) {
+      case SampleStatus::admitted:
+        ++counters_.admitted;
+        break;
+      case SampleStatus::not_informative:
+        ++counters_.not_informative;
+        break;
+      case SampleStatus::not_finite:
+        ++counters_.not_finite;
+        break;
+      case SampleStatus::outlier:
+        ++counters_.outliers;
+        break;
+      case SampleStatus::not_positive_definite:
+        ++counters_.refused;
+        break;
+    }
+    return status;
+  }
+
+  BudgetSettings settings_;
+  OnlineGpOutput output_;  // capacity budget + 1: the sample enters before a point leaves
+  SampleCounters counters_;
+  VectorXd work_;  // L⁻¹k(w), budget + 1
+};
+
 }  // namespace gpmpc
