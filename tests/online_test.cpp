@@ -50,7 +50,7 @@ double measurement(const VectorXd& w, std::mt19937_64& rng) {
   return std::sin(1.3 * w[0]) + 0.5 * std::cos(w[w.size() - 1]) + noise(rng);
 }
 
-// One output of `online` against its batch refit: L, β, K⁻¹, Wi and the posterior.
+// One output of `online` against its batch refit: L, β, K⁻¹ and the posterior.
 void expect_output_matches_batch(const OnlineGpOutput& online, std::mt19937_64& rng) {
   const GpOutput batch = batch_refit(online);
   const double prior_var = online.hyperparameters().signal_variance();
@@ -58,8 +58,6 @@ void expect_output_matches_batch(const OnlineGpOutput& online, std::mt19937_64& 
   ASSERT_TRUE(relatively_near(online.cholesky_lower(), batch.cholesky_lower(), 0));
   ASSERT_TRUE(relatively_near(online.beta(), batch.beta(), 0));
   ASSERT_TRUE(relatively_near(online.gram_inverse(), batch.gram_inverse(), 0));
-  const MatrixXd w = batch.gram_inverse() - batch.beta() * batch.beta().transpose();
-  ASSERT_TRUE(relatively_near(online.variance_weights(), w, 0));
   VectorXd work(online.capacity());
   for (int k = 0; k < 10; ++k) {
     const VectorXd x = test::random_vector(rng, online.input_dim(), 2.0);
@@ -156,12 +154,11 @@ INSTANTIATE_TEST_SUITE_P(InputDims, RandomUpdates, ::testing::Values(Index(2), I
 // Everything add() and remove() may change.
 struct OutputState {
   RowMatrixX<double> inputs;
-  MatrixXd chol, gram_inverse, variance_weights;
+  MatrixXd chol, gram_inverse;
   VectorXd targets, beta;
   bool operator==(const OutputState& o) const {
     return same(inputs, o.inputs) && same(chol, o.chol) && same(gram_inverse, o.gram_inverse) &&
-           same(variance_weights, o.variance_weights) && same(targets, o.targets) &&
-           same(beta, o.beta);
+           same(targets, o.targets) && same(beta, o.beta);
   }
   // Equal sizes and bitwise equal entries (Eigen's == needs equal sizes).
   template <typename M>
@@ -171,8 +168,7 @@ struct OutputState {
   }
 };
 OutputState state_of(const OnlineGpOutput& o) {
-  return {o.inputs(),           o.cholesky_lower(), o.gram_inverse(),
-          o.variance_weights(), o.targets(),        o.beta()};
+  return {o.inputs(), o.cholesky_lower(), o.gram_inverse(), o.targets(), o.beta()};
 }
 
 TEST(OnlineGpOutput, RefusedUpdatesLeaveTheOutputBitwiseUnchanged) {

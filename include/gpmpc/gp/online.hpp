@@ -64,9 +64,10 @@ struct OnlineSettings {
 /// the dictionary X (m × D, one point per row, in the order of insertion; remove() shifts the
 /// later points up by one), the targets Z, the lower Cholesky factor L of K = LLᵀ (updated by
 /// appending a row, or downdated by deleting a row and column and a rank-one update of the
-/// trailing block), β = K⁻¹Z (two triangular solves with L, so it does not drift), K⁻¹
-/// (block-inverse updates) and Wi = K⁻¹ − ββᵀ, what the exact moments (10b) weigh Qii by.
-/// to_gp_output() hands these quantities to a GpOutput without refactorising it.
+/// trailing block), K⁻¹ and β = K⁻¹Z (block-inverse updates of both). These are what the
+/// posterior and the moment evaluator use (the exact moments' Wi = K⁻¹ − ββᵀ of (10b) is
+/// O(m²) from them, in whatever layout the evaluator keeps). to_gp_output() hands them to a
+/// GpOutput without refactorising it.
 ///
 /// Storage is sized for OnlineSettings::capacity at construction; add(), remove() and the
 /// evaluation functions never allocate and never throw. Not thread-safe.
@@ -89,7 +90,6 @@ class OnlineGpOutput {
     chol_.setZero(c, c);
     gram_inverse_.setZero(c, c);
     beta_.setZero(c);
-    variance_weights_.setZero(c, c);
     solve_.setZero(c);
     back_solve_.setZero(c);
     size_ = start.size();
@@ -97,7 +97,7 @@ class OnlineGpOutput {
     targets_.head(size_) = start.targets();
     chol_.topLeftCorner(size_, size_) = start.cholesky_lower();
     gram_inverse_.topLeftCorner(size_, size_) = start.gram_inverse();
-    refresh_weights();
+    beta_.head(size_) = start.beta();
   }
 
   Index size() const { return size_; }                          ///< m, the dictionary size.
@@ -120,14 +120,11 @@ class OnlineGpOutput {
   Eigen::Ref<const MatrixXd> gram_inverse() const {
     return gram_inverse_.topLeftCorner(size_, size_);
   }
-  /// Wi = K⁻¹ − ββᵀ of (10b), m × m.
-  Eigen::Ref<const MatrixXd> variance_weights() const {
-    return variance_weights_.topLeftCorner(size_, size_);
-  }
 
   /// Appends the point w with a measurement y of z (in the units of z: its target is
-  /// (y − m)/s). O(m² + mD): L gains the row (L⁻¹k(w))ᵀ and the pivot √s; K⁻¹ the blocks of
-  /// the bordered inverse; β and Wi are recomputed from L. Does not allocate.
+  /// (y − m)/s). O(m² + mD): with l = L⁻¹k(w), s = σg² + σv² − lᵀl, u = L⁻ᵀl = K⁻¹k(w) and the
+  /// prediction error r = (y − m)/s − k(w)ᵀβ, L gains the row lᵀ and the pivot √s, K⁻¹ the
+  /// blocks of the bordered inverse, β becomes [β − u r/s; r/s]. Does not allocate.
   /// \param w  size D.
   /// \returns success, or why the point was refused (the output is then unchanged).
   template <typename Derived>
@@ -137,62 +134,63 @@ class OnlineGpOutput {
     if (!w.allFinite() || !std::isfinite(y)) return OnlineStatus::sample_not_finite;
     const Index n = size_;
     for (Index t = 0; t < n; ++t) solve_[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
-    forward_solve(solve_, n);  // l = L⁻¹k
+    const double predicted = solve_.head(n).dot(beta_.head(n));  // k(w)ᵀβ
+    forward_solve(solve_, n);                                    // l = L⁻¹k
     const double prior = hyper_.signal_variance() + hyper_.noise_variance();
-    double pivot = prior;  // s = κ(w, w) + σv² − lᵀl
-    for (Index t = 0; t < n; ++t) pivot -= solve_[t] * solve_[t];
+    const double pivot = prior - solve_.head(n).squaredNorm();  // s = κ(w, w) + σv² − lᵀl
     if (!(pivot > settings_.min_pivot * prior) || !std::isfinite(pivot))
       return OnlineStatus::not_positive_definite;
     const double target = (y - scaling_.prior_mean) / scaling_.output_scale;
     if (!std::isfinite(target)) return OnlineStatus::sample_not_finite;
 
-    for (Index t = 0; t < n; ++t) back_solve_[t] = solve_[t];
+    back_solve_.head(n) = solve_.head(n);
     backward_solve(back_solve_, n);  // u = L⁻ᵀl = K⁻¹k
     inputs_.row(n) = w.transpose();
     targets_[n] = target;
-    for (Index t = 0; t < n; ++t) chol_(n, t) = solve_[t];
+    chol_.row(n).head(n) = solve_.head(n).transpose();
     chol_(n, n) = std::sqrt(pivot);
-    // Bordered inverse: K'⁻¹ = [K⁻¹ + uuᵀ/s, −u/s; −uᵀ/s, 1/s].
+    // Bordered inverse: K'⁻¹ = [K⁻¹ + uuᵀ/s, −u/s; −uᵀ/s, 1/s], column by column (axpys).
     const double inv_pivot = 1.0 / pivot;
-    for (Index c = 0; c < n; ++c) {
-      const double uc = back_solve_[c] * inv_pivot;
-      for (Index r = 0; r < n; ++r) gram_inverse_(r, c) += back_solve_[r] * uc;
-      gram_inverse_(n, c) = gram_inverse_(c, n) = -uc;
-    }
+    const auto u = back_solve_.head(n);
+    for (Index c = 0; c < n; ++c) gram_inverse_.col(c).head(n) += (u[c] * inv_pivot) * u;
+    gram_inverse_.col(n).head(n) = -inv_pivot * u;
+    gram_inverse_.row(n).head(n) = -inv_pivot * u.transpose();
     gram_inverse_(n, n) = inv_pivot;
+    const double weight = (target - predicted) * inv_pivot;  // r/s
+    beta_.head(n) -= weight * u;
+    beta_[n] = weight;
     size_ = n + 1;
-    refresh_weights();
     return OnlineStatus::success;
   }
 
   /// Deletes dictionary point `index` (0-based; the later points move up by one). O(m²): the
   /// row and column of L are deleted and the trailing block takes a rank-one update with the
   /// deleted column; K⁻¹ becomes A − bbᵀ/c (A, b, c: K⁻¹ without, off and on the deleted
-  /// diagonal); β and Wi are recomputed from L. Does not allocate.
+  /// diagonal) and β becomes β₋ − b βindex/c. Does not allocate.
   /// \returns success, or index_out_of_range (the output is then unchanged).
   OnlineStatus remove(Index index) {
     if (index < 0 || index >= size_) return OnlineStatus::index_out_of_range;
     const Index n = size_, trailing = n - 1 - index;
-    for (Index k = 0; k < trailing; ++k) solve_[k] = chol_(index + 1 + k, index);
+    solve_.head(trailing) = chol_.col(index).segment(index + 1, trailing);
     for (Index r = 0, k = 0; r < n; ++r)
       if (r != index) back_solve_[k++] = gram_inverse_(r, index);
-    const double corner = gram_inverse_(index, index);
+    const double corner = gram_inverse_(index, index), removed_beta = beta_[index];
 
-    delete_row_and_column(chol_, index, n);
-    delete_row_and_column(gram_inverse_, index, n);
-    for (Index r = index; r + 1 < n; ++r) {
-      inputs_.row(r) = inputs_.row(r + 1);
-      targets_[r] = targets_[r + 1];
-    }
+    delete_row_and_column(chol_, index, n, Triangle::lower);
+    delete_row_and_column(gram_inverse_, index, n, Triangle::full);
+    const Index dim = input_dim();  // rows of the row-major dictionary are contiguous
+    std::copy(inputs_.data() + (index + 1) * dim, inputs_.data() + n * dim,
+              inputs_.data() + index * dim);
+    std::copy(targets_.data() + index + 1, targets_.data() + n, targets_.data() + index);
+    std::copy(beta_.data() + index + 1, beta_.data() + n, beta_.data() + index);
     inputs_.row(n - 1).setZero();
     targets_[n - 1] = 0;
+    beta_[n - 1] = 0;
     rank_one_update(index, trailing);
-    for (Index c = 0; c + 1 < n; ++c) {
-      const double bc = back_solve_[c] / corner;
-      for (Index r = 0; r + 1 < n; ++r) gram_inverse_(r, c) -= back_solve_[r] * bc;
-    }
+    const auto b = back_solve_.head(n - 1);
+    for (Index c = 0; c + 1 < n; ++c) gram_inverse_.col(c).head(n - 1) -= (b[c] / corner) * b;
+    beta_.head(n - 1) -= (removed_beta / corner) * b;
     size_ = n - 1;
-    refresh_weights();
     return OnlineStatus::success;
   }
 
@@ -235,35 +233,37 @@ class OnlineGpOutput {
   }
 
  private:
+  // Which entries of a matrix are kept: the lower triangle (L) or all (K⁻¹).
+  enum class Triangle { lower, full };
+
   // y ← L⁻¹y over the first n entries, L = the leading n × n block of `chol`.
   template <typename Vec>
   static void forward_solve_with(const MatrixXd& chol, Vec& y, Index n) {
-    for (Index j = 0; j < n; ++j) {
-      y[j] /= chol(j, j);
-      const double yj = y[j];
-      for (Index r = j + 1; r < n; ++r) y[r] -= chol(r, j) * yj;
-    }
+    auto head = y.head(n);
+    chol.topLeftCorner(n, n).triangularView<Eigen::Lower>().solveInPlace(head);
   }
   void forward_solve(VectorXd& y, Index n) const { forward_solve_with(chol_, y, n); }
   // y ← L⁻ᵀy over the first n entries.
   void backward_solve(VectorXd& y, Index n) const {
-    for (Index j = n - 1; j >= 0; --j) {
-      double sum = y[j];
-      for (Index r = j + 1; r < n; ++r) sum -= chol_(r, j) * y[r];
-      y[j] = sum / chol_(j, j);
-    }
+    auto head = y.head(n);
+    chol_.topLeftCorner(n, n).triangularView<Eigen::Lower>().transpose().solveInPlace(head);
   }
 
-  // Deletes row and column `index` of the leading n × n block of `m`, moving the later rows
-  // up and the later columns left; the freed last row and column are zeroed. Column-major,
-  // traversed in storage order: every entry moves to a place already read.
-  static void delete_row_and_column(MatrixXd& m, Index index, Index n) {
+  // Deletes row and column `index` of the leading n × n block of `m` (column-major), moving
+  // the later rows up and the later columns left, one contiguous segment per column; the freed
+  // last row and column are zeroed. With Triangle::lower only the entries on and below the
+  // diagonal are moved (those above are zero and stay so).
+  static void delete_row_and_column(MatrixXd& m, Index index, Index n, Triangle kept) {
     for (Index c = 0; c < n; ++c) {
       if (c == index) continue;
-      const Index to_c = c < index ? c : c - 1;
-      for (Index r = 0; r < n; ++r) {
-        if (r == index) continue;
-        m(r < index ? r : r - 1, to_c) = m(r, c);
+      const double* from = m.col(c).data();
+      double* to = m.col(c < index ? c : c - 1).data();
+      if (c < index) {  // rows below `index` move up by one (a forward copy: safe in place)
+        std::copy(from + index + 1, from + n, to + index);
+      } else {  // the column moves left, without row `index`
+        const Index first = kept == Triangle::lower ? c : 0;
+        if (first < index) std::copy(from + first, from + index, to + first);
+        std::copy(from + std::max(first, index + 1), from + n, to + std::max(first, index + 1) - 1);
       }
     }
     m.col(n - 1).head(n).setZero();
@@ -271,34 +271,17 @@ class OnlineGpOutput {
   }
 
   // L₃₃ ← chol(L₃₃L₃₃ᵀ + xxᵀ) for the trailing block of `size` rows from `first`, with x in
-  // solve_ (overwritten): Givens-like sweeps, the standard rank-one Cholesky update.
+  // solve_ (overwritten): the standard rank-one Cholesky update, one rotation per column.
   void rank_one_update(Index first, Index size) {
     for (Index k = 0; k < size; ++k) {
-      const Index kk = first + k;
+      const Index kk = first + k, len = size - k - 1;
       const double a = chol_(kk, kk), xk = solve_[k];
-      const double r = std::hypot(a, xk), c = r / a, s = xk / a;
+      const double r = std::hypot(a, xk), c = r / a, s = xk / a, inv_c = a / r;
       chol_(kk, kk) = r;
-      for (Index j = k + 1; j < size; ++j) {
-        double& l = chol_(first + j, kk);
-        l = (l + s * solve_[j]) / c;
-        solve_[j] = c * solve_[j] - s * l;
-      }
-    }
-  }
-
-  // β = L⁻ᵀL⁻¹Z and Wi = K⁻¹ − ββᵀ from L, K⁻¹ and Z.
-  void refresh_weights() {
-    const Index n = size_;
-    for (Index t = 0; t < n; ++t) beta_[t] = targets_[t];
-    forward_solve(beta_, n);
-    backward_solve(beta_, n);
-    for (Index t = n; t < capacity(); ++t) beta_[t] = 0;
-    for (Index c = 0; c < n; ++c)
-      for (Index r = 0; r < n; ++r)
-        variance_weights_(r, c) = gram_inverse_(r, c) - beta_[r] * beta_[c];
-    if (n < capacity()) {
-      variance_weights_.col(n).head(n + 1).setZero();
-      variance_weights_.row(n).head(n + 1).setZero();
+      auto l = chol_.col(kk).segment(kk + 1, len);
+      auto x = solve_.segment(k + 1, len);
+      l = inv_c * (l + s * x);
+      x = c * x - s * l;
     }
   }
 
@@ -311,7 +294,6 @@ class OnlineGpOutput {
   MatrixXd chol_;                // capacity × capacity; L in the leading block, zero elsewhere
   MatrixXd gram_inverse_;        // capacity × capacity; K⁻¹ in the leading block
   VectorXd beta_;                // capacity
-  MatrixXd variance_weights_;    // capacity × capacity; Wi in the leading block
   VectorXd solve_, back_solve_;  // scratch of size capacity (l, u, deleted column)
 };
 
