@@ -5,12 +5,13 @@
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/version.hpp"
 
-// gp/: kernel, regression, training, sparse dictionary, model files.
+// gp/: kernel, regression, training, sparse dictionary, model files, online updates.
 #include "gpmpc/gp/dictionary.hpp"
 #include "gpmpc/gp/fit.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/gp/gp_output.hpp"
 #include "gpmpc/gp/model_file.hpp"
+#include "gpmpc/gp/online.hpp"
 #include "gpmpc/gp/se_ard_kernel.hpp"
 #include "gpmpc/gp/training.hpp"
 
