@@ -19,3 +19,7 @@ target_include_directories(lpv_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 add_executable(qp_sparse_benchmark qp_sparse_benchmark.cpp)
 target_link_libraries(qp_sparse_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
 target_include_directories(qp_sparse_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+add_executable(online_benchmark online_benchmark.cpp)
+target_link_libraries(online_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
+target_include_directories(online_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
