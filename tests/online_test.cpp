@@ -220,6 +220,23 @@ TEST(OnlineGpOutput, CapacitySmallerThanTheStartingDictionaryThrows) {
   EXPECT_THROW(OnlineGpOutput(test::random_gp_output(rng, 2, 0), settings), std::invalid_argument);
 }
 
+TEST(OnlineGpModel, SetupErrorNamesTheOutput) {
+  std::mt19937_64 rng(8);
+  const GpModel model({test::random_gp_output(rng, 2, 2), test::random_gp_output(rng, 2, 5)});
+  OnlineSettings settings;
+  settings.capacity = 4;
+  try {
+    OnlineGpModel online(model, settings);
+    ADD_FAILURE() << "a capacity below output 1's dictionary was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("output 1"), std::string::npos) << e.what();
+  }
+  settings.capacity = 5;
+  const OnlineGpModel online(model, settings);
+  EXPECT_EQ(online.output_dim(), 2);
+  EXPECT_EQ(online.output(1).size(), 5);
+}
+
 TEST(OnlineGpOutput, AddRemoveAndEvaluationDoNotAllocate) {
   std::mt19937_64 rng(7);
   OnlineSettings settings;
