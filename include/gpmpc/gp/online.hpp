@@ -22,8 +22,8 @@ enum class OnlineStatus {
   dictionary_full,        ///< add(): the dictionary already holds capacity() points.
   sample_not_finite,      ///< add(): the input or the target has a NaN or Inf entry.
   not_positive_definite,  ///< add(): the new pivot of K's Cholesky factor would be too small
-                          ///< (OnlineSettings::min_pivot): the point repeats one of the
-                          ///< dictionary for the noise σv; K would not stay positive definite.
+                          ///< (OnlineSettings::min_pivot): the point (nearly) repeats a
+                          ///< dictionary point and σv is too small to keep K positive definite.
   index_out_of_range,     ///< remove(): there is no dictionary point of that index.
 };
 
