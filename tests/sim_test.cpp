@@ -248,7 +248,7 @@ TEST(ClosedLoop, ReferenceWindowIsRkPlusOneToRkPlusNp) {
       EXPECT_EQ(w(0, i), double(k + 1 + i));
       EXPECT_EQ(w(1, i), -double(k + 1 + i));
     }
-    return ControllerOutput{VectorXd::Zero(1), 1, 0, 0, 1e-3, true, "fixed"};
+    return ControllerOutput{VectorXd::Zero(1), 1, 0, 0, 1e-3, true, true, "fixed"};
   };
   const ClosedLoopResult res = run_closed_loop(plant, c, reference, VectorXd::Zero(2), s);
   EXPECT_EQ(calls, 5);
@@ -412,7 +412,7 @@ TEST(ClosedLoop, LpvEmOnVanDerPolWithGpTracksBetterThanZeroInput) {
       run_closed_loop(v.plant, make_controller(lpv), VanDerPolLoop::reference, x0, s);
   EXPECT_EQ(progress_calls, 3);  // after 10, 20, 30 steps
   Controller zero = [](Index, const VectorXd&, const MatrixXd&) {
-    return ControllerOutput{VectorXd::Zero(1), 0, 0, 0, 0, true, "zero"};
+    return ControllerOutput{VectorXd::Zero(1), 0, 0, 0, 0, true, true, "zero"};
   };
   s.progress = nullptr;
   const ClosedLoopResult zero_run = run_closed_loop(v.plant, zero, VanDerPolLoop::reference, x0, s);
