@@ -32,6 +32,27 @@ struct RowSplit {
   }
 };
 
+void check_settings(const LpvSettings& settings) {
+  if (settings.max_iterations < 1)
+    throw std::invalid_argument("LPV-MPC: max_iterations (nloop) must be >= 1");
+  if (settings.acceleration_iterations < 0)
+    throw std::invalid_argument("LPV-MPC: acceleration_iterations (nacc) must be >= 0");
+  if (!(settings.scheduling_tolerance > 0))
+    throw std::invalid_argument("LPV-MPC: scheduling_tolerance (eps_p) must be > 0");
+  if (settings.line_search_trials < 0)
+    throw std::invalid_argument("LPV-MPC: line_search_trials must be >= 0");
+  if (!(settings.constraint_penalty >= 0) || !std::isfinite(settings.constraint_penalty))
+    throw std::invalid_argument("LPV-MPC: constraint_penalty must be finite and >= 0");
+}
+
+// Tightens one side of a box [lower, upper] by the row a·v ≤ t on one variable v.
+void tighten_box_side(double a, double t, double& lower, double& upper) {
+  if (a > 0)
+    upper = std::min(upper, t / a);
+  else
+    lower = std::max(lower, t / a);
+}
+
 // Whether f's Jacobian [∂f/∂x ∂f/∂u] is the same at a few probe points spread over a few
 // orders of magnitude (f affine). A non-finite Jacobian counts as "not affine".
 bool nominal_is_affine(const NominalDynamics& f) {
@@ -77,18 +98,16 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
       settings_(std::move(settings)),
       solver_(solver ? std::move(solver) : default_qp_solver(problem, settings_)),
       propagator_(problem.system(), problem.horizon()) {
-  if (settings_.max_iterations < 1)
-    throw std::invalid_argument("LPV-MPC: max_iterations (nloop) must be >= 1");
-  if (settings_.acceleration_iterations < 0)
-    throw std::invalid_argument("LPV-MPC: acceleration_iterations (nacc) must be >= 0");
-  if (!(settings_.scheduling_tolerance > 0))
-    throw std::invalid_argument("LPV-MPC: scheduling_tolerance (eps_p) must be > 0");
-  if (settings_.line_search_trials < 0)
-    throw std::invalid_argument("LPV-MPC: line_search_trials must be >= 0");
-  if (!(settings_.constraint_penalty >= 0) || !std::isfinite(settings_.constraint_penalty))
-    throw std::invalid_argument("LPV-MPC: constraint_penalty must be finite and >= 0");
-  const GpSystem& sys = problem.system();
-  const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem.horizon();
+  check_settings(settings_);
+  size_workspace();
+  split_constraint_rows();
+  set_up_qp_structure();
+}
+
+void LpvMpc::size_workspace() {
+  const GpSystem& sys = problem_->system();
+  const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
+  const MatrixXd& c = sys.output_matrix();
   trajectory_ = propagator_.make_trajectory();
   p_mean_.assign(std::size_t(np + 1), VectorXd::Zero(nx));
   p_mean_old_ = p_mean_;
@@ -104,39 +123,62 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   scratch_mean_.setZero(nx);
   scratch_cov_.setZero(nx, nx);
   a_full_.setZero(nx, nx + nu);
+  k_sigma_.setZero(nu, nx);
+  input_cov_.setZero(nu, nu);
+  output_weight_ = c.transpose() * problem_->state_weight() * c;
+  input_weight_ = sys.feedback_gain().transpose() * problem_->input_weight() * sys.feedback_gain();
+  output_error_.setZero(c.rows());
+  weighted_error_.setZero(c.rows());
+  weighted_input_.setZero(nu);
+  if (sys.has_gp()) gp_jacobian_.setZero(sys.gp_output_dim(), nx + nu);
+  result_.scheduling_difference.reserve(std::size_t(settings_.max_iterations));
+  result_.accelerated.reserve(std::size_t(settings_.max_iterations));
+  result_.step_length.reserve(std::size_t(settings_.max_iterations));
+  result_.plan.setZero(nu, np);
+  result_.input.setZero(nu);
+  result_.chance_level_capped.assign(std::size_t(np + 1), false);
+}
 
-  // The input box implied by axis-aligned input rows bounds every applied input.
-  RowSplit rows;
-  const ChanceConstraint* in =
-      problem.input_constraints() ? &*problem.input_constraints() : nullptr;
-  const ChanceConstraint* st =
-      problem.state_constraints() ? &*problem.state_constraints() : nullptr;
+// Box rows (one variable) become bounds, the other rows general D/E rows of the QP. The input
+// box implied by axis-aligned input rows bounds every applied input.
+void LpvMpc::split_constraint_rows() {
+  const Index nu = problem_->system().input_dim();
+  const ChanceConstraint* in = input_constraints();
+  const ChanceConstraint* st = state_constraints();
   if (in) {
     in->polytope().implied_box(input_box_lower_, input_box_upper_);
   } else {
     input_box_lower_ = VectorXd::Constant(nu, -kInf);
     input_box_upper_ = VectorXd::Constant(nu, kInf);
   }
+  RowSplit rows;
   rows.split(in);
   input_rows_general_ = rows.general;
   rows.split(st);
   state_rows_general_ = rows.general;
   // Soft state rows are all polytopic rows (the stage QP softens those only), at stages 1..Np.
-  const std::optional<SoftPenalty>& penalty = problem.state_penalty();
-  if (st && penalty) {
+  if (st && problem_->state_penalty()) {
     state_rows_general_.clear();
     for (Index j = 0; j < st->rows(); ++j) state_rows_general_.push_back(j);
   }
+}
 
-  // The QP's fixed structure: cost (25) as ½xᵀ(2CᵀQC)x − (2CᵀQr)ᵀx and ½uᵀ(2R)u; general
-  // rows as D/E rows, box rows as bounds.
+// The QP's fixed structure: cost (25) as ½xᵀ(2CᵀQC)x − (2CᵀQr)ᵀx and ½uᵀ(2R)u; general rows
+// as D/E rows (with their soft weights), box rows as bounds.
+void LpvMpc::set_up_qp_structure() {
+  const GpSystem& sys = problem_->system();
+  const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
+  const ChanceConstraint* in = input_constraints();
+  const ChanceConstraint* st = state_constraints();
+  const std::optional<SoftPenalty>& penalty = problem_->state_penalty();
   qp_ = qp::StageQp::sized(nx, nu, np);
   const MatrixXd& c = sys.output_matrix();
-  const MatrixXd cqc = 2.0 * c.transpose() * problem.state_weight() * c;
+  const MatrixXd cqc = 2.0 * c.transpose() * problem_->state_weight() * c;
+  cost_gain_ = -2.0 * c.transpose() * problem_->state_weight();
   const Index n_in = Index(input_rows_general_.size()), n_st = Index(state_rows_general_.size());
   for (Index i = 0; i < np; ++i) {
     qp::Stage& s = qp_.stages[std::size_t(i)];
-    s.R = 2.0 * problem.input_weight();
+    s.R = 2.0 * problem_->input_weight();
     if (i > 0) s.Q = cqc;
     const Index nst = i > 0 ? n_st : 0;
     s.D.setZero(n_in + nst, nx);
@@ -164,21 +206,14 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
     qp_.terminal.soft_linear = penalty->linear;
     qp_.terminal.soft_quadratic = penalty->quadratic;
   }
-  cost_gain_ = -2.0 * c.transpose() * problem.state_weight();
-  k_sigma_.setZero(nu, nx);
-  input_cov_.setZero(nu, nu);
-  output_weight_ = c.transpose() * problem.state_weight() * c;
-  input_weight_ = sys.feedback_gain().transpose() * problem.input_weight() * sys.feedback_gain();
-  output_error_.setZero(c.rows());
-  weighted_error_.setZero(c.rows());
-  weighted_input_.setZero(nu);
-  if (sys.has_gp()) gp_jacobian_.setZero(sys.gp_output_dim(), nx + nu);
-  result_.scheduling_difference.reserve(std::size_t(settings_.max_iterations));
-  result_.accelerated.reserve(std::size_t(settings_.max_iterations));
-  result_.step_length.reserve(std::size_t(settings_.max_iterations));
-  result_.plan.setZero(nu, np);
-  result_.input.setZero(nu);
-  result_.chance_level_capped.assign(std::size_t(np + 1), false);
+}
+
+const ChanceConstraint* LpvMpc::input_constraints() const {
+  return problem_->input_constraints() ? &*problem_->input_constraints() : nullptr;
+}
+
+const ChanceConstraint* LpvMpc::state_constraints() const {
+  return problem_->state_constraints() ? &*problem_->state_constraints() : nullptr;
 }
 
 void LpvMpc::set_plan(const Eigen::Ref<const MatrixXd>& plan) {
@@ -220,12 +255,18 @@ double LpvMpc::simulation_difference() const {
 }
 
 double LpvMpc::merit(const Eigen::Ref<const MatrixXd>& reference) {
-  const GpSystem& sys = problem_->system();
+  double m = tracking_cost(reference);
+  if (settings_.constraint_penalty > 0) m += settings_.constraint_penalty * constraint_violation();
+  return std::isfinite(m) ? m : kInf;
+}
+
+// (20) of trajectory_: E‖r − Cx‖²_Q + E‖u‖²_R with u = μu + K(x − μx).
+double LpvMpc::tracking_cost(const Eigen::Ref<const MatrixXd>& reference) {
   const Index np = problem_->horizon();
-  const MatrixXd& c = sys.output_matrix();
+  const MatrixXd& c = problem_->system().output_matrix();
   const bool traces = problem_->variance_cost();
   double cost = 0;
-  for (Index i = 1; i <= np; ++i) {  // (20): E‖r − Cx‖²_Q over the horizon
+  for (Index i = 1; i <= np; ++i) {
     const auto si = std::size_t(i);
     output_error_ = reference.col(i - 1);
     output_error_.noalias() -= c * trajectory_.state_mean[si];
@@ -233,31 +274,37 @@ double LpvMpc::merit(const Eigen::Ref<const MatrixXd>& reference) {
     cost += output_error_.dot(weighted_error_);
     if (traces) cost += output_weight_.cwiseProduct(trajectory_.state_cov[si]).sum();
   }
-  for (Index i = 0; i < np; ++i) {  // E‖u‖²_R with u = μu + K(x − μx)
+  for (Index i = 0; i < np; ++i) {
     const auto si = std::size_t(i);
     weighted_input_.noalias() = problem_->input_weight() * trajectory_.input_mean[si];
     cost += trajectory_.input_mean[si].dot(weighted_input_);
     if (traces) cost += input_weight_.cwiseProduct(trajectory_.state_cov[si]).sum();
   }
+  return cost;
+}
+
+// The ℓ1 violation of the tightened constraints (21) by trajectory_.
+double LpvMpc::constraint_violation() {
+  const Index np = problem_->horizon();
+  const MatrixXd& k = problem_->system().feedback_gain();
   double violation = 0;
-  if (const auto& st = problem_->state_constraints(); st && settings_.constraint_penalty > 0)
+  if (const ChanceConstraint* st = state_constraints())
     for (Index i = 1; i <= np; ++i) {
       const auto si = std::size_t(i);
       for (Index j = 0; j < st->rows(); ++j)
         violation += std::max(0.0, st->polytope().normals.row(j).dot(trajectory_.state_mean[si]) -
                                        st->tightened_bound(j, trajectory_.state_cov[si]));
     }
-  if (const auto& in = problem_->input_constraints(); in && settings_.constraint_penalty > 0)
+  if (const ChanceConstraint* in = input_constraints())
     for (Index i = 0; i < np; ++i) {
       const auto si = std::size_t(i);
-      k_sigma_.noalias() = sys.feedback_gain() * trajectory_.state_cov[si];
-      input_cov_.noalias() = k_sigma_ * sys.feedback_gain().transpose();  // K Σx Kᵀ
+      k_sigma_.noalias() = k * trajectory_.state_cov[si];
+      input_cov_.noalias() = k_sigma_ * k.transpose();  // K Σx Kᵀ
       for (Index j = 0; j < in->rows(); ++j)
         violation += std::max(0.0, in->polytope().normals.row(j).dot(trajectory_.input_mean[si]) -
                                        in->tightened_bound(j, input_cov_));
     }
-  const double m = cost + settings_.constraint_penalty * violation;
-  return std::isfinite(m) ? m : kInf;
+  return violation;
 }
 
 bool LpvMpc::propagate_plan() {
@@ -267,15 +314,22 @@ bool LpvMpc::propagate_plan() {
 
 // (23) + (25) + (26) at the current scheduling.
 bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_only) {
+  qp_.x0 = x0_;
+  linearize_dynamics(nominal_only);
+  set_tracking_cost(reference);
+  tighten_constraints();
+  return qp_is_finite();
+}
+
+// (23): A(p), B(p) and the affine term c(p) of every stage, linearised at the scheduling.
+void LpvMpc::linearize_dynamics(bool nominal_only) {
   const GpSystem& sys = problem_->system();
   const Index nx = sys.state_dim(), nu = sys.input_dim(), np = problem_->horizon();
-  const MatrixXd& k = sys.feedback_gain();
   // ∂μGP/∂w (Taylor, (13)) or ∂μEM/∂w (EM with em_mean_gradient) joins A; both are Gᵀ S.
   const bool gp_term = sys.has_gp() && !nominal_only;
   const bool gp_gradient =
       gp_term && (settings_.method == MomentMethod::taylor ||
                   (settings_.method == MomentMethod::exact && settings_.em_mean_gradient));
-  qp_.x0 = x0_;
   matrices_changed_ = false;
   for (Index i = 0; i < np; ++i) {
     const auto si = std::size_t(i);
@@ -292,78 +346,86 @@ bool LpvMpc::build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_
     if (gp_term) s.c.noalias() += sys.gp_output_matrix() * st.gp.mean;
     s.c.noalias() -= s.A * p_mean_[si];
     s.c.noalias() -= s.B * trajectory_.input_mean[si];
-    if (i > 0) s.q.noalias() = cost_gain_ * reference.col(i - 1);
   }
-  qp_.terminal.q.noalias() = cost_gain_ * reference.col(np - 1);
+}
 
-  // Tightened constraints (26) with Σx from the scheduling.
-  const ChanceConstraint* in =
-      problem_->input_constraints() ? &*problem_->input_constraints() : nullptr;
-  const ChanceConstraint* stc =
-      problem_->state_constraints() ? &*problem_->state_constraints() : nullptr;
-  const Index n_in = Index(input_rows_general_.size());
+// (25): the linear term −2CᵀQr of the tracking cost; its Hessian is fixed at construction.
+void LpvMpc::set_tracking_cost(const Eigen::Ref<const MatrixXd>& reference) {
+  const Index np = problem_->horizon();
+  for (Index i = 1; i < np; ++i)
+    qp_.stages[std::size_t(i)].q.noalias() = cost_gain_ * reference.col(i - 1);
+  qp_.terminal.q.noalias() = cost_gain_ * reference.col(np - 1);
+}
+
+// (26): the chance constraints tightened with Σx of the scheduling; records where a back-off
+// was capped.
+void LpvMpc::tighten_constraints() {
+  const Index np = problem_->horizon();
   for (Index i = 0; i <= np; ++i) {
-    const auto si = std::size_t(i);
-    const MatrixXd& sigma = p_cov_[si];
-    bool capped = false, row_capped = false;
-    if (i < np && in) {
-      qp::Stage& s = qp_.stages[si];
-      k_sigma_.noalias() = k * sigma;
-      input_cov_.noalias() = k_sigma_ * k.transpose();  // K Σx Kᵀ
-      const auto& poly = in->polytope();
-      s.u_lower.setConstant(-kInf);
-      s.u_upper.setConstant(kInf);
-      for (Index j = 0; j < poly.rows(); ++j) {
-        const double t = in->tightened_bound(j, input_cov_, &row_capped);
-        capped = capped || row_capped;
-        const Index axis = poly.axis_of_row(j);
-        if (axis >= 0) {
-          const double a = poly.normals(j, axis);
-          if (a > 0)
-            s.u_upper[axis] = std::min(s.u_upper[axis], t / a);
-          else
-            s.u_lower[axis] = std::max(s.u_lower[axis], t / a);
-        }
-      }
-      for (Index r = 0; r < n_in; ++r) {
-        const Index j = input_rows_general_[std::size_t(r)];
-        s.upper[r] = in->tightened_bound(j, input_cov_, &row_capped);
-        capped = capped || row_capped;
-      }
-    }
-    if (i > 0 && stc) {
-      const auto& poly = stc->polytope();
-      VectorXd& xl = i < np ? qp_.stages[si].x_lower : qp_.terminal.x_lower;
-      VectorXd& xu = i < np ? qp_.stages[si].x_upper : qp_.terminal.x_upper;
-      xl.setConstant(-kInf);
-      xu.setConstant(kInf);
-      for (Index j = 0; j < poly.rows() && !problem_->state_penalty(); ++j) {
-        const Index axis = poly.axis_of_row(j);
-        if (axis < 0) continue;
-        const double t = stc->tightened_bound(j, sigma, &row_capped);
-        capped = capped || row_capped;
-        const double a = poly.normals(j, axis);
-        if (a > 0)
-          xu[axis] = std::min(xu[axis], t / a);
-        else
-          xl[axis] = std::max(xl[axis], t / a);
-      }
-      VectorXd& upper = i < np ? qp_.stages[si].upper : qp_.terminal.upper;
-      const Index offset = i < np ? n_in : 0;
-      for (std::size_t r = 0; r < state_rows_general_.size(); ++r) {
-        const Index j = state_rows_general_[r];
-        upper[offset + Index(r)] = stc->tightened_bound(j, sigma, &row_capped);
-        capped = capped || row_capped;
-      }
-    }
-    result_.chance_level_capped[si] = capped;
+    const bool input_capped = i < np && tighten_input_constraints(i);
+    const bool state_capped = i > 0 && tighten_state_constraints(i);
+    result_.chance_level_capped[std::size_t(i)] = input_capped || state_capped;
   }
-  // A scheduling far outside the model's scale (e.g. a finite but absurd measured state) can
-  // overflow the linearisation: such a QP is not handed to the solver (which would reject it).
-  for (Index i = 0; i < np; ++i) {
-    const qp::Stage& s = qp_.stages[std::size_t(i)];
+}
+
+bool LpvMpc::tighten_input_constraints(Index i) {
+  const ChanceConstraint* in = input_constraints();
+  if (!in) return false;
+  const MatrixXd& k = problem_->system().feedback_gain();
+  qp::Stage& s = qp_.stages[std::size_t(i)];
+  k_sigma_.noalias() = k * p_cov_[std::size_t(i)];
+  input_cov_.noalias() = k_sigma_ * k.transpose();  // K Σx Kᵀ
+  const auto& poly = in->polytope();
+  bool capped = false, row_capped = false;
+  s.u_lower.setConstant(-kInf);
+  s.u_upper.setConstant(kInf);
+  for (Index j = 0; j < poly.rows(); ++j) {
+    const double t = in->tightened_bound(j, input_cov_, &row_capped);
+    capped = capped || row_capped;
+    const Index axis = poly.axis_of_row(j);
+    if (axis >= 0) tighten_box_side(poly.normals(j, axis), t, s.u_lower[axis], s.u_upper[axis]);
+  }
+  for (std::size_t r = 0; r < input_rows_general_.size(); ++r) {
+    s.upper[Index(r)] = in->tightened_bound(input_rows_general_[r], input_cov_, &row_capped);
+    capped = capped || row_capped;
+  }
+  return capped;
+}
+
+bool LpvMpc::tighten_state_constraints(Index i) {
+  const ChanceConstraint* stc = state_constraints();
+  if (!stc) return false;
+  const Index np = problem_->horizon();
+  const MatrixXd& sigma = p_cov_[std::size_t(i)];
+  const auto& poly = stc->polytope();
+  const bool terminal = i == np;
+  VectorXd& xl = terminal ? qp_.terminal.x_lower : qp_.stages[std::size_t(i)].x_lower;
+  VectorXd& xu = terminal ? qp_.terminal.x_upper : qp_.stages[std::size_t(i)].x_upper;
+  bool capped = false, row_capped = false;
+  xl.setConstant(-kInf);
+  xu.setConstant(kInf);
+  // Soft rows are all general rows (the stage QP softens those only): no state box then.
+  for (Index j = 0; j < poly.rows() && !problem_->state_penalty(); ++j) {
+    const Index axis = poly.axis_of_row(j);
+    if (axis < 0) continue;
+    const double t = stc->tightened_bound(j, sigma, &row_capped);
+    capped = capped || row_capped;
+    tighten_box_side(poly.normals(j, axis), t, xl[axis], xu[axis]);
+  }
+  VectorXd& upper = terminal ? qp_.terminal.upper : qp_.stages[std::size_t(i)].upper;
+  const Index offset = terminal ? 0 : Index(input_rows_general_.size());
+  for (std::size_t r = 0; r < state_rows_general_.size(); ++r) {
+    upper[offset + Index(r)] = stc->tightened_bound(state_rows_general_[r], sigma, &row_capped);
+    capped = capped || row_capped;
+  }
+  return capped;
+}
+
+// A scheduling far outside the model's scale (e.g. a finite but absurd measured state) can
+// overflow the linearisation: such a QP is not handed to the solver (which would reject it).
+bool LpvMpc::qp_is_finite() const {
+  for (const qp::Stage& s : qp_.stages)
     if (!s.A.allFinite() || !s.B.allFinite() || !s.c.allFinite() || !s.q.allFinite()) return false;
-  }
   return qp_.terminal.q.allFinite();
 }
 
@@ -400,11 +462,30 @@ bool LpvMpc::try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, doubl
   return false;
 }
 
-const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
-                              const Eigen::Ref<const MatrixXd>& reference) {
-  const auto start = Clock::now();
-  const GpSystem& sys = problem_->system();
-  const Index nx = sys.state_dim(), np = problem_->horizon();
+void LpvMpc::schedule_on_simulation() {
+  const Index np = problem_->horizon();
+  for (Index i = 0; i <= np; ++i) {
+    p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+    p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
+  }
+  for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
+}
+
+// (28): the state at rest, Σx = 0, the zero plan.
+void LpvMpc::schedule_at_rest() {
+  const Index np = problem_->horizon();
+  plan_.setZero();
+  for (Index i = 0; i <= np; ++i) {
+    p_mean_[std::size_t(i)] = x0_;
+    p_cov_[std::size_t(i)].setZero();
+  }
+  for (Index i = 0; i < np; ++i) {
+    trajectory_.input_mean[std::size_t(i)].setZero();
+    schedule_stage(i);
+  }
+}
+
+void LpvMpc::reset_result() {
   LpvResult& r = result_;
   r.iterations = 0;
   r.scheduling_difference.clear();
@@ -415,207 +496,201 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   r.qp_status = qp::Status::not_set_up;
   r.max_slack = 0;
   r.nominal_start = false;
+}
 
-  const bool valid = state.size() == nx && state.allFinite() &&
-                     reference.rows() == sys.output_dim() && reference.cols() == np &&
-                     reference.allFinite();
-  if (!valid) {  // apply the shifted plan, clipped: finite and inside the box
-    r.status = LpvStatus::invalid_input;
-    if (has_plan_ && shift_next_) shift_plan(plan_);
-    shift_next_ = has_plan_;
-    r.plan = plan_;
-    clip_to_box(r.plan, input_box_lower_, input_box_upper_);
-    r.input = r.plan.col(0);
-    r.total_time_s = seconds_since(start);
-    return r;
-  }
-  x0_ = state;
+// An invalid measurement or reference: apply the shifted plan, clipped (finite, in the box).
+const LpvResult& LpvMpc::hold_shifted_plan(Clock::time_point start) {
+  LpvResult& r = result_;
+  r.status = LpvStatus::invalid_input;
+  if (has_plan_ && shift_next_) shift_plan(plan_);
+  shift_next_ = has_plan_;
+  r.plan = plan_;
+  clip_to_box(r.plan, input_box_lower_, input_box_upper_);
+  r.input = r.plan.col(0);
+  r.total_time_s = seconds_since(start);
+  return r;
+}
 
-  // The initial scheduling: (28) at the first step, the shifted plan (30) re-simulated later.
-  auto t = Clock::now();
+LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& reference) {
+  const auto t = Clock::now();
+  // The shifted plan (30), re-simulated; (28) at the first step or if that simulation fails.
   bool simulated = false;
   if (has_plan_) {
     if (shift_next_) shift_plan(plan_);
     clip_to_box(plan_, input_box_lower_, input_box_upper_);
     simulated = propagate_plan();
   }
-  if (simulated) {
-    for (Index i = 0; i <= np; ++i) {
-      p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
-      p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
-    }
-    for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
-  } else {
-    plan_.setZero();
-    for (Index i = 0; i <= np; ++i) {
-      p_mean_[std::size_t(i)] = x0_;
-      p_cov_[std::size_t(i)].setZero();
-    }
-    for (Index i = 0; i < np; ++i) {
-      trajectory_.input_mean[std::size_t(i)].setZero();
-      schedule_stage(i);
-    }
-  }
+  if (simulated)
+    schedule_on_simulation();
+  else
+    schedule_at_rest();
   clip_to_box(plan_, input_box_lower_, input_box_upper_);
   best_plan_ = plan_;
   // The merit of the plan the line search starts from. (28) is not a simulation: its plan
   // (zero, clipped) is simulated for its merit only, so that the first QP's step must also beat
   // doing nothing; on a long horizon the first linearisation at rest can otherwise predict a
   // plan whose simulation diverges. The scheduling stays (28).
-  bool trajectory_is_best = simulated || propagate_plan();  // trajectory_ simulates best_plan_
-  double current_merit = trajectory_is_best ? merit(reference) : kInf;
-  r.simulation_time_s += seconds_since(t);
-  const bool warm_started = simulated;
-  if (!simulated && settings_.cold_start == ColdStart::nominal_plan) {
-    double nominal_merit = kInf;
-    if (try_nominal_plan(reference, current_merit, nominal_merit)) {
-      // Start from the nominal plan as from a warm start: scheduled on its simulation.
-      r.nominal_start = simulated = trajectory_is_best = true;
-      current_merit = nominal_merit;
-      best_plan_ = plan_;
-      for (Index i = 0; i <= np; ++i) {
-        p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
-        p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
-      }
-      for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
-    } else if (trajectory_is_best) {
-      t = Clock::now();  // trajectory_ simulates the zero plan again
-      trajectory_is_best = propagate_plan();
-      r.simulation_time_s += seconds_since(t);
+  Iterate it;
+  it.trajectory_is_best = simulated || propagate_plan();
+  it.current_merit = it.trajectory_is_best ? merit(reference) : kInf;
+  // The scheduling change a full step must stay below to be accepted without a merit
+  // decrease. A warm start (the shifted plan, close to the previous step's fixed point)
+  // accepts its first full step; the cold start (28) must decrease the merit (−1: no step
+  // contracts), and so must the first step from the nominal plan, which is not a fixed point
+  // of the iteration.
+  it.previous_difference = simulated ? kInf : -1;
+  it.rest_scheduling = !simulated;
+  result_.simulation_time_s += seconds_since(t);
+  if (!simulated && settings_.cold_start == ColdStart::nominal_plan)
+    start_from_nominal_plan(reference, it);
+  it.best_merit = it.current_merit;
+  return it;
+}
+
+void LpvMpc::start_from_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, Iterate& it) {
+  double nominal_merit = kInf;
+  if (try_nominal_plan(reference, it.current_merit, nominal_merit)) {
+    // Start from the nominal plan as from a warm start: scheduled on its simulation.
+    result_.nominal_start = it.trajectory_is_best = true;
+    it.rest_scheduling = false;
+    it.current_merit = nominal_merit;
+    best_plan_ = plan_;
+    schedule_on_simulation();
+  } else if (it.trajectory_is_best) {
+    const auto t = Clock::now();  // trajectory_ simulates the zero plan again
+    it.trajectory_is_best = propagate_plan();
+    result_.simulation_time_s += seconds_since(t);
+  }
+}
+
+// (27) at the frozen scheduling; its solution in qp_plan_.
+bool LpvMpc::solve_frozen_qp(const Eigen::Ref<const MatrixXd>& reference, Iterate& it) {
+  LpvResult& r = result_;
+  const auto t = Clock::now();
+  if (!build_qp(reference)) {
+    r.status = LpvStatus::propagation_failed;
+    r.qp_time_s += seconds_since(t);
+    return false;
+  }
+  // A QP the solver rejects is a failed step.
+  r.qp_status = solve_qp(it.warm);
+  r.qp_time_s += seconds_since(t);
+  ++r.iterations;
+  if (r.qp_status != qp::Status::optimal) {
+    r.status = LpvStatus::qp_failed;
+    return false;
+  }
+  it.warm = true;
+  const qp::StageSolution& sol = solver_->solution();
+  r.max_slack = sol.max_slack;
+  qp_plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), qp_plan_.rows(), qp_plan_.cols());
+  return true;
+}
+
+// Backtracking on the input update: simulate (12) with plan + α (plan_QP − plan), α = 1, ½, …
+LpvMpc::LineSearchStep LpvMpc::line_search(const Eigen::Ref<const MatrixXd>& reference,
+                                           Iterate& it) {
+  const Index np = problem_->horizon();
+  for (Index i = 0; i < np; ++i)
+    p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
+  base_plan_ = plan_;
+  const int trials = std::max(1, settings_.line_search_trials);
+  LineSearchStep step;
+  double alpha = 1;
+  for (int trial = 0; trial < trials; ++trial) {
+    if (trial == 0) {
+      plan_ = qp_plan_;
+    } else {
+      alpha *= 0.5;
+      plan_ = base_plan_ + alpha * (qp_plan_ - base_plan_);
+    }
+    it.trajectory_is_best = false;
+    if (!propagate_plan()) continue;
+    step.simulated_any = true;
+    step.merit = merit(reference);
+    step.difference = simulation_difference();
+    // A full step is also accepted when the iteration contracts (its scheduling change is
+    // below the previous one's): the fixed point of (23)-(27) is not the merit's minimiser
+    // (Σx and the GP term in c(p) are frozen), so near it the merit may rise by the gap.
+    const bool accepted = settings_.line_search_trials == 0 || step.merit < it.current_merit ||
+                          (trial == 0 && (step.difference < settings_.scheduling_tolerance ||
+                                          step.difference < it.previous_difference));
+    if (accepted) {
+      step.alpha = alpha;
+      return step;
     }
   }
-  double best_merit = current_merit;
+  step.alpha = 0;
+  plan_ = base_plan_;
+  return step;
+}
 
-  r.status = LpvStatus::not_converged;
-  bool warm = false;
-  // The scheduling change a full step must stay below to be accepted without a merit
-  // decrease: that of the last accepted step, divided by its α (the change its full step
-  // would have made, to first order). A warm start (the shifted plan, close to the previous
-  // step's fixed point) accepts its first full step; the cold start (28) must decrease the
-  // merit (−1: no step contracts), and so must the first step from the nominal plan, which is
-  // not a fixed point of the iteration.
-  double previous_difference = warm_started ? kInf : -1;
-  bool rest_scheduling = !simulated;  // the scheduling is (28), not a simulation
-  for (int l = 1; l <= settings_.max_iterations; ++l) {
-    // QP (27) at the frozen scheduling.
-    t = Clock::now();
-    if (!build_qp(reference)) {
-      r.status = LpvStatus::propagation_failed;
-      r.qp_time_s += seconds_since(t);
-      break;
-    }
-    // A QP the solver rejects is a failed step, reported as qp_failed below.
-    const qp::Status qs = solve_qp(warm);
-    r.qp_status = qs;
-    r.qp_time_s += seconds_since(t);
-    ++r.iterations;
-    if (qs != qp::Status::optimal) {
-      r.status = LpvStatus::qp_failed;
-      break;
-    }
-    warm = true;
-    const qp::StageSolution& sol = solver_->solution();
-    r.max_slack = sol.max_slack;
-    qp_plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), sys.input_dim(), np);
+// No step length gave an acceptable plan. (28) linearises at rest, not along the start plan's
+// trajectory, so its QP step need not descend: schedule on the start plan's simulation once
+// and iterate again.
+bool LpvMpc::leave_rest_scheduling(const LineSearchStep& step, Iterate& it) {
+  if (!step.simulated_any || !it.rest_scheduling || !propagate_plan()) return false;
+  it.rest_scheduling = false;
+  it.trajectory_is_best = true;
+  result_.scheduling_difference.push_back(simulation_difference());
+  result_.accelerated.push_back(false);
+  schedule_on_simulation();
+  return true;
+}
 
-    // Line search on the input update: simulate (12) with plan + α (plan_QP − plan).
-    t = Clock::now();
-    for (Index i = 0; i < np; ++i)
-      p_input_old_[std::size_t(i)] = trajectory_.input_mean[std::size_t(i)];
-    base_plan_ = plan_;
-    const int trials = std::max(1, settings_.line_search_trials);
-    double alpha = 1, trial_merit = kInf, difference = kInf;
-    bool accepted = false, simulated_any = false;
-    for (int trial = 0; trial < trials; ++trial) {
-      if (trial == 0) {
-        plan_ = qp_plan_;
-      } else {
-        alpha *= 0.5;
-        plan_ = base_plan_ + alpha * (qp_plan_ - base_plan_);
-      }
-      trajectory_is_best = false;
-      if (!propagate_plan()) continue;
-      simulated_any = true;
-      trial_merit = merit(reference);
-      difference = simulation_difference();
-      // A full step is also accepted when the iteration contracts (its scheduling change is
-      // below the previous one's): the fixed point of (23)-(27) is not the merit's minimiser
-      // (Σx and the GP term in c(p) are frozen), so near it the merit may rise by the gap.
-      accepted = settings_.line_search_trials == 0 || trial_merit < current_merit ||
-                 (trial == 0 && (difference < settings_.scheduling_tolerance ||
-                                 difference < previous_difference));
-      if (accepted) break;
-    }
-    if (!accepted) {
-      r.step_length.push_back(0);
-      plan_ = base_plan_;
-      // (28) linearises at rest, not along the start plan's trajectory, so its QP step need
-      // not descend: schedule on the start plan's simulation once and try again.
-      if (simulated_any && rest_scheduling && propagate_plan()) {
-        rest_scheduling = false;
-        trajectory_is_best = true;
-        r.scheduling_difference.push_back(simulation_difference());
-        r.accelerated.push_back(false);
-        for (Index i = 0; i <= np; ++i) {
-          p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
-          p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
-        }
-        for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
-        r.simulation_time_s += seconds_since(t);
-        continue;
-      }
-      r.simulation_time_s += seconds_since(t);
-      if (!simulated_any) r.status = LpvStatus::propagation_failed;
-      break;
-    }
-    rest_scheduling = false;
-    r.step_length.push_back(alpha);
-    current_merit = trial_merit;
-    previous_difference = difference / alpha;
-    const bool fixed_point = difference < alpha * settings_.scheduling_tolerance;
-    if (trial_merit < best_merit || fixed_point) {
-      best_merit = trial_merit;
-      best_plan_ = plan_;
-      trajectory_is_best = true;
-    }
+void LpvMpc::accept_step(const LineSearchStep& step, Iterate& it) {
+  it.rest_scheduling = false;
+  it.current_merit = step.merit;
+  // The change the full step would have made, to first order.
+  it.previous_difference = step.difference / step.alpha;
+  const bool fixed_point = step.difference < step.alpha * settings_.scheduling_tolerance;
+  if (step.merit < it.best_merit || fixed_point) {
+    it.best_merit = step.merit;
+    best_plan_ = plan_;
+    it.trajectory_is_best = true;
+  }
+}
 
-    // Update the scheduling from the accepted simulation (or the QP's prediction, (31)).
+// (29)–(32): the next scheduling from the accepted simulation, or from the QP's prediction
+// while that is far from the simulation (the acceleration (31)). Returns the scheduling change.
+double LpvMpc::update_scheduling(const LineSearchStep& step, int iteration) {
+  const Index np = problem_->horizon();
+  const qp::StageSolution& sol = solver_->solution();
+  for (Index i = 0; i <= np; ++i) {
+    p_mean_old_[std::size_t(i)] = p_mean_[std::size_t(i)];
+    p_cov_old_[std::size_t(i)] = p_cov_[std::size_t(i)];
+  }
+  double prediction_gap = 0;  // max_i ‖μx(i) − μ̂x(i)‖², (32)
+  for (Index i = 0; i <= np; ++i)
+    prediction_gap = std::max(
+        prediction_gap, (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
+  const bool accelerate = step.alpha == 1 && iteration <= settings_.acceleration_iterations &&
+                          prediction_gap >= settings_.acceleration_tolerance;
+  double difference = step.difference;
+  if (accelerate) {
     for (Index i = 0; i <= np; ++i) {
-      p_mean_old_[std::size_t(i)] = p_mean_[std::size_t(i)];
-      p_cov_old_[std::size_t(i)] = p_cov_[std::size_t(i)];
-    }
-    double prediction_gap = 0;  // max_i ‖μx(i) − μ̂x(i)‖², (32)
-    for (Index i = 0; i <= np; ++i)
-      prediction_gap = std::max(
-          prediction_gap, (trajectory_.state_mean[std::size_t(i)] - sol.x.col(i)).squaredNorm());
-    const bool accelerate = alpha == 1 && l <= settings_.acceleration_iterations &&
-                            prediction_gap >= settings_.acceleration_tolerance;
-    for (Index i = 0; i <= np; ++i) {
-      if (accelerate)
-        p_mean_[std::size_t(i)] = sol.x.col(i);
-      else
-        p_mean_[std::size_t(i)] = trajectory_.state_mean[std::size_t(i)];
+      p_mean_[std::size_t(i)] = sol.x.col(i);
       p_cov_[std::size_t(i)] = trajectory_.state_cov[std::size_t(i)];
     }
-    if (accelerate)
-      for (Index i = 0; i < np; ++i) schedule_stage(i);
-    else
-      for (Index i = 0; i < np; ++i) p_stage_[std::size_t(i)] = trajectory_.stage[std::size_t(i)];
-    const double diff = accelerate ? scheduling_difference() : difference;
-    r.scheduling_difference.push_back(diff);
-    r.accelerated.push_back(accelerate);
-    r.simulation_time_s += seconds_since(t);
-    if (diff < alpha * settings_.scheduling_tolerance) {
-      r.status = LpvStatus::converged;
-      break;
-    }
+    for (Index i = 0; i < np; ++i) schedule_stage(i);
+    difference = scheduling_difference();
+  } else {
+    schedule_on_simulation();
   }
+  result_.scheduling_difference.push_back(difference);
+  result_.accelerated.push_back(accelerate);
+  return difference;
+}
 
-  // The applied plan's prediction: re-simulated if the last simulation was another plan's.
+// The plan of smallest merit is applied; its prediction is re-simulated if the last
+// simulation was another plan's.
+const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
+                                     Clock::time_point start) {
+  LpvResult& r = result_;
   plan_ = best_plan_;
-  r.merit = best_merit;
-  if (!trajectory_is_best) {
-    t = Clock::now();
+  r.merit = it.best_merit;
+  if (!it.trajectory_is_best) {
+    const auto t = Clock::now();
     if (propagate_plan()) r.merit = merit(reference);
     r.simulation_time_s += seconds_since(t);
   }
@@ -626,6 +701,45 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   clip_to_box(r.input, input_box_lower_, input_box_upper_);
   r.total_time_s = seconds_since(start);
   return r;
+}
+
+// Algorithm 1: from the initial scheduling, solve the QP at the frozen scheduling, take a step
+// along its input update, re-simulate and reschedule, until the scheduling stops changing.
+const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
+                              const Eigen::Ref<const MatrixXd>& reference) {
+  const auto start = Clock::now();
+  const GpSystem& sys = problem_->system();
+  reset_result();
+  const bool valid = state.size() == sys.state_dim() && state.allFinite() &&
+                     reference.rows() == sys.output_dim() &&
+                     reference.cols() == problem_->horizon() && reference.allFinite();
+  if (!valid) return hold_shifted_plan(start);
+  x0_ = state;
+
+  Iterate it = initial_scheduling(reference);
+  result_.status = LpvStatus::not_converged;
+  for (int l = 1; l <= settings_.max_iterations; ++l) {
+    if (!solve_frozen_qp(reference, it)) break;
+    const auto t = Clock::now();
+    const LineSearchStep step = line_search(reference, it);
+    if (step.alpha == 0) {
+      result_.step_length.push_back(0);
+      const bool retry = leave_rest_scheduling(step, it);
+      result_.simulation_time_s += seconds_since(t);
+      if (retry) continue;
+      if (!step.simulated_any) result_.status = LpvStatus::propagation_failed;
+      break;
+    }
+    result_.step_length.push_back(step.alpha);
+    accept_step(step, it);
+    const double difference = update_scheduling(step, l);
+    result_.simulation_time_s += seconds_since(t);
+    if (difference < step.alpha * settings_.scheduling_tolerance) {
+      result_.status = LpvStatus::converged;
+      break;
+    }
+  }
+  return finish_step(reference, it, start);
 }
 
 }  // namespace gpmpc

@@ -186,9 +186,52 @@ class LpvMpc {
   const qp::StageQpSolver& solver() const { return *solver_; }
 
  private:
-  // False if the linearisation at the scheduling is not finite (the QP is not built).
+  using TimePoint = std::chrono::steady_clock::time_point;
+  // What one step's iteration carries from one QP to the next.
+  struct Iterate {
+    double current_merit = 0;         // the merit of the plan the next line search starts from
+    double best_merit = 0;            // the smallest merit so far, that of best_plan_
+    double previous_difference = 0;   // a full step below this change contracts
+    bool trajectory_is_best = false;  // trajectory_ simulates best_plan_
+    bool rest_scheduling = false;     // the scheduling is (28), not a simulation
+    bool warm = false;                // the solver holds an active set to start from
+  };
+  // An accepted step length (0: none), the merit and scheduling change (29) of its simulation.
+  struct LineSearchStep {
+    double alpha = 0, merit = 0, difference = 0;
+    bool simulated_any = false;  // some trial plan's simulation succeeded
+  };
+
+  // Construction: the workspace, the constraint rows by kind, the QP's fixed structure.
+  void size_workspace();
+  void split_constraint_rows();
+  void set_up_qp_structure();
+  const ChanceConstraint* input_constraints() const;  // nullptr if none
+  const ChanceConstraint* state_constraints() const;
+
+  // The steps of Algorithm 1, in the order step() takes them.
+  void reset_result();
+  const LpvResult& hold_shifted_plan(TimePoint start);
+  Iterate initial_scheduling(const Eigen::Ref<const MatrixXd>& reference);
+  void start_from_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
+  bool solve_frozen_qp(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
+  LineSearchStep line_search(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
+  bool leave_rest_scheduling(const LineSearchStep& step, Iterate& it);
+  void accept_step(const LineSearchStep& step, Iterate& it);
+  double update_scheduling(const LineSearchStep& step, int iteration);
+  const LpvResult& finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
+                               TimePoint start);
+
+  // The QP (27): false if the linearisation at the scheduling is not finite (not built).
   // nominal_only: the dynamics of f alone (no GP term in A or c), for ColdStart::nominal_plan.
   bool build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_only = false);
+  void linearize_dynamics(bool nominal_only);
+  void set_tracking_cost(const Eigen::Ref<const MatrixXd>& reference);
+  void tighten_constraints();
+  // Each returns whether a back-off of stage i was capped.
+  bool tighten_input_constraints(Index i);
+  bool tighten_state_constraints(Index i);
+  bool qp_is_finite() const;
   // Sets up or updates the solver with qp_ and solves it (warm: from the last active set).
   qp::Status solve_qp(bool warm);
   // The nominal model's plan at the rest scheduling (28), simulated; true if its merit
@@ -196,12 +239,18 @@ class LpvMpc {
   // plan_ is the zero plan (clipped) again and trajectory_ is another plan's.
   bool try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
                         double& nominal_merit);
+
+  // The scheduling: from the simulation trajectory_, at rest (28), or one stage's data at it.
+  void schedule_on_simulation();
+  void schedule_at_rest();
   void schedule_stage(Index i);
   double scheduling_difference() const;
   // max_i of the change between the scheduling and the simulated trajectory_ (29).
   double simulation_difference() const;
   // The merit of trajectory_: (20) + constraint_penalty × ℓ1 violation of (21).
   double merit(const Eigen::Ref<const MatrixXd>& reference);
+  double tracking_cost(const Eigen::Ref<const MatrixXd>& reference);
+  double constraint_violation();
   bool propagate_plan();
 
   const MpcProblem* problem_;
