@@ -1,21 +1,14 @@
 // Tests of the sparse (Riccati-based) dual active-set solver on the stage form, qp/sparse/:
 // agreement with the dense CondensingSolver, KKT conditions of the condensed problem checked
 // independently, warm starts (also exchanged with the dense solver), infeasibility, iteration
-// limit, no allocation.
-
-// Every Eigen heap allocation inside a guarded region must fail the test, in Release too.
-// clang-format off
-#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
-// clang-format on
+// limit. The contract both stage solvers share (no allocation, not_convex) is in
+// stage_qp_solver_test.cpp.
 
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <memory>
-#include <new>
 #include <random>
 #include <sstream>
 #include <string>
@@ -27,38 +20,8 @@
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
-// ---- global operator new counter: solve() must not allocate ---------------------------------
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-namespace {
-std::atomic<long> g_news{0};
-}
-void* operator new(std::size_t size) {
-  ++g_news;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) {
-  ++g_news;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-
 namespace gpmpc::qp {
 namespace {
-
-class NoAllocationScope {
- public:
-  NoAllocationScope() : start_(g_news.load()) { Eigen::internal::set_is_malloc_allowed(false); }
-  ~NoAllocationScope() { Eigen::internal::set_is_malloc_allowed(true); }
-  long count() const { return g_news.load() - start_; }
-
- private:
-  long start_;
-};
 
 using test::inf_norm;
 using test::kkt_holds;
@@ -376,144 +339,6 @@ TEST(SparseSolver, RejectsBadProblemsAndStructureChanges) {
   EXPECT_EQ(solver.solve(), Status::optimal);
   sparse::Solver unset;
   EXPECT_EQ(unset.solve(), Status::not_set_up);
-}
-
-// A QP whose condensed Hessian is indefinite (a stage's R = −1000·I) is not_convex from both
-// solvers behind StageQpSolver, via setup() + solve() and via update(Change::all) + solve();
-// update(Change::vectors) keeps it so; the next definite update(Change::all) solves exactly as
-// a fresh setup does. No allocation on that path.
-TEST(StageQpSolvers, IndefiniteHessianIsNotConvexViaSetupAndUpdate) {
-  std::mt19937_64 rng(143);
-  const StageQp good = test::random_stage_qp(rng, 4, 2, 15);
-  StageQp bad = good;
-  bad.stages[7].R = -1e3 * MatrixXd::Identity(2, 2);
-  {  // the independent check: the condensed H has a negative diagonal entry
-    Condenser condenser;
-    dense::Qp d;
-    condenser.setup(bad, d);
-    ASSERT_LT(d.H.diagonal().minCoeff(), 0.0);
-  }
-  auto make = [](bool sparse) -> std::unique_ptr<StageQpSolver> {
-    if (sparse) return std::make_unique<RiccatiSolver>();
-    return std::make_unique<CondensingSolver>();
-  };
-  for (bool sparse : {true, false}) {
-    SCOPED_TRACE(sparse ? "RiccatiSolver" : "CondensingSolver");
-    auto from_setup = make(sparse), fresh = make(sparse), solver = make(sparse);
-    from_setup->setup(bad);
-    EXPECT_EQ(from_setup->solve(), Status::not_convex);
-    EXPECT_EQ(from_setup->solution().status, Status::not_convex);
-    EXPECT_EQ(from_setup->solution().iterations, 0);
-    fresh->setup(good);
-    solver->setup(good);
-    ASSERT_EQ(fresh->solve(), Status::optimal);
-    ASSERT_EQ(solver->solve(), Status::optimal);
-    Status via_update = Status::optimal, vectors_after = Status::optimal,
-           warm_after = Status::optimal, recovered = Status::not_set_up;
-    long n = 0;
-    {
-      NoAllocationScope guard;
-      solver->update(bad, Change::all);
-      via_update = solver->solve();
-      solver->update(bad, Change::vectors);
-      vectors_after = solver->solve();
-      warm_after = solver->solve(fresh->solution().active);
-      solver->update(good, Change::all);
-      recovered = solver->solve();
-      n = guard.count();
-    }
-    EXPECT_EQ(n, 0);
-    EXPECT_EQ(via_update, Status::not_convex);
-    EXPECT_EQ(vectors_after, Status::not_convex);
-    EXPECT_EQ(warm_after, Status::not_convex);
-    EXPECT_EQ(recovered, Status::optimal);
-    EXPECT_EQ(solver->solution().u, fresh->solution().u);
-  }
-}
-
-TEST(SparseSolver, QarmWarmStartedLoopDoesNotAllocateAndMatchesDense) {
-  std::mt19937_64 rng(141);
-  StageQp p = test::qarm_stage_qp(rng);
-  // State bounds and a polytopic row on the states, as the LPV-MPC tightening produces them.
-  for (Index i = 1; i < p.horizon(); ++i) {
-    Stage& s = p.stages[static_cast<std::size_t>(i)];
-    s.x_upper[1] = 4.0;
-    s.x_lower[1] = -4.0;
-    s.D = MatrixXd::Zero(1, p.nx);
-    s.D(0, 0) = 1.0;
-    s.D(0, 2) = 1.0;
-    s.E = MatrixXd::Zero(1, p.nu);
-    s.lower = VectorXd::Constant(1, -2.0);
-    s.upper = VectorXd::Constant(1, 2.0);
-  }
-  RiccatiSolver concrete;
-  StageQpSolver& solver = concrete;
-  solver.setup(p);
-  CondensingSolver dense;
-  dense.setup(p);
-  ASSERT_EQ(solver.solve(), Status::optimal);
-  const int cold_iterations = solver.solution().iterations;
-  ActiveSet previous = solver.solution().active;
-  std::normal_distribution<double> n01(0.0, 1.0);
-  for (int it = 0; it < 4; ++it) {
-    test::perturb_lpv_vectors(rng, n01, p, 1e-2, 0.3);
-    {
-      NoAllocationScope guard;
-      solver.update(p, Change::vectors);
-      ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
-    }
-    {
-      NoAllocationScope guard;
-      ASSERT_EQ(solver.solve(), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
-    }
-    ASSERT_EQ(solver.solve(previous), Status::optimal);
-    const StageSolution& sol = solver.solution();
-    EXPECT_LT(sol.iterations, cold_iterations);
-    dense.update(p, Change::vectors);
-    ASSERT_EQ(dense.solve(previous), Status::optimal);
-    EXPECT_LE(inf_norm(sol.u - dense.solution().u), 1e-8 * 11.0);
-    EXPECT_NEAR(sol.objective, dense.solution().objective,
-                1e-8 * (1.0 + std::abs(dense.solution().objective)));
-    EXPECT_TRUE(sparse_kkt_holds(p, concrete.sparse_solver().result(), 1e-8));
-    previous = sol.active;
-  }
-  // A change of A, B goes through the full path and is solved as well as a fresh setup.
-  for (Stage& s : p.stages) s.B *= 1.1;
-  solver.update(p, Change::all);
-  ASSERT_EQ(solver.solve(previous), Status::optimal);
-  RiccatiSolver fresh;
-  fresh.setup(p);
-  ASSERT_EQ(fresh.solve(), Status::optimal);
-  EXPECT_LE(inf_norm(fresh.solution().u - solver.solution().u), 1e-9);
-}
-
-// A(p) changing every LPV iteration (Van der Pol size): update(Change::all) refactorises in the
-// storage of setup, so the whole update + warm solve does not allocate either, and it solves
-// the new problem as a fresh setup does.
-TEST(SparseSolver, TimeVaryingDynamicsUpdateAllDoesNotAllocate) {
-  std::mt19937_64 rng(2027);
-  std::normal_distribution<double> n01(0.0, 1.0);
-  RiccatiSolver solver;
-  solver.setup(test::vanderpol_stage_qp(rng, n01));
-  ASSERT_EQ(solver.solve(), Status::optimal);
-  ActiveSet previous = solver.solution().active;
-  for (int it = 0; it < 4; ++it) {
-    const StageQp p = test::vanderpol_stage_qp(rng, n01);  // allocates: outside the guard
-    {
-      NoAllocationScope guard;
-      solver.update(p, Change::all);
-      ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
-    }
-    RiccatiSolver fresh;
-    fresh.setup(p);
-    ASSERT_EQ(fresh.solve(), Status::optimal);
-    const VectorXd& u = fresh.solution().u;
-    EXPECT_LE(inf_norm(solver.solution().u - u), 1e-9 * (1.0 + inf_norm(u)));
-    previous = solver.solution().active;
-  }
 }
 
 }  // namespace

@@ -589,49 +589,6 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
   }
 }
 
-TEST(StageSolver, CondensingSolverThroughTheInterfaceWarmStartsWithoutAllocating) {
-  std::mt19937_64 rng(141);
-  StageQp p = test::qarm_stage_qp(rng);
-  CondensingSolver concrete;
-  StageQpSolver& solver = concrete;
-  solver.setup(p);
-  ASSERT_EQ(solver.solve(), Status::optimal);
-  const int cold_iterations = solver.solution().iterations;
-  ActiveSet previous = solver.solution().active;
-  std::normal_distribution<double> n01(0.0, 1.0);
-  for (int it = 0; it < 4; ++it) {
-    test::perturb_lpv_vectors(rng, n01, p, 1e-2, 0.3);
-    {
-      NoAllocationScope guard;
-      solver.update(p, Change::vectors);
-      ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
-    }
-    const StageSolution& sol = solver.solution();
-    EXPECT_LT(sol.iterations, cold_iterations);
-    EXPECT_TRUE(kkt_holds(concrete.condensed(), concrete.dense_solver().result(), 1e-8));
-    // The reported states are the simulation of the inputs and the objective the stage cost.
-    MatrixXd X;
-    simulate(p, sol.u, X);
-    EXPECT_LE((X - sol.x).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + X.cwiseAbs().maxCoeff()));
-    const double J = stage_cost(p, sol.u, X);
-    EXPECT_NEAR(sol.objective, J, 1e-9 * (1.0 + std::abs(J)));
-    for (Index k = 0; k < sol.u.size(); ++k) {
-      EXPECT_LE(sol.u[k], 10.0 + 1e-9);
-      EXPECT_GE(sol.u[k], -10.0 - 1e-9);
-    }
-    previous = sol.active;
-  }
-  // A change of A, B goes through the full path and is solved as well as a fresh setup.
-  for (Stage& s : p.stages) s.B *= 1.1;
-  solver.update(p, Change::all);
-  ASSERT_EQ(solver.solve(previous), Status::optimal);
-  CondensingSolver fresh;
-  fresh.setup(p);
-  ASSERT_EQ(fresh.solve(), Status::optimal);
-  EXPECT_LE((fresh.solution().u - solver.solution().u).cwiseAbs().maxCoeff(), 1e-9);
-}
-
 // ---- QP files --------------------------------------------------------------------------------
 
 TEST(QpFile, DenseRoundTripIsByteIdenticalAndSolvesIdentically) {
