@@ -72,11 +72,7 @@ TEST(LpvMpc, CostGapToNlEmIsRecorded) {
 // without GP: one QP), with the same plan and the same largest slack.
 TEST(LpvMpc, SoftStateConstraintsMatchTheIpoptReference) {
   LinearCase c;
-  c.problem.set_input_constraints(
-      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
-  c.problem.set_state_constraints(
-      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9,
-      SoftPenalty::uniform(4, 5.0, 2.0));
+  c.constrain_to_an_unreachable_state_box(SoftPenalty::uniform(4, 5.0, 2.0));
   NmpcSettings tight;
   tight.tolerance = 1e-10;
   NmpcController nmpc(c.problem, tight);

@@ -204,11 +204,7 @@ TEST(LpvMpc, StepDoesNotAllocateWhenOnlyVectorsChange) {
 // far the plan leaves the box.
 TEST(LpvMpc, SoftStateConstraintsTurnAnInfeasibleQpIntoAConvergedStep) {
   LinearCase c;
-  c.problem.set_input_constraints(
-      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
-  c.problem.set_state_constraints(
-      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9,
-      SoftPenalty::uniform(4, 10.0, 1.0));
+  c.constrain_to_an_unreachable_state_box(SoftPenalty::uniform(4, 10.0, 1.0));
   for (const bool sparse : {false, true}) {
     LpvMpc lpv(c.problem, {},
                sparse ? std::unique_ptr<qp::StageQpSolver>(new qp::RiccatiSolver)
@@ -224,11 +220,7 @@ TEST(LpvMpc, SoftStateConstraintsTurnAnInfeasibleQpIntoAConvergedStep) {
 
 TEST(LpvMpc, FailuresKeepTheInputFiniteAndInsideTheBox) {
   LinearCase c;
-  c.problem.set_input_constraints(
-      Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
-  // A state box the tightened QP cannot meet from x0 = (1, −0.5) in one step: infeasible.
-  c.problem.set_state_constraints(
-      Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1)), 0.9);
+  c.constrain_to_an_unreachable_state_box();  // hard: the tightened QP is infeasible
   LpvMpc lpv(c.problem);
   const LpvResult& r = lpv.step(c.x0, c.reference);
   EXPECT_EQ(r.status, LpvStatus::qp_failed);

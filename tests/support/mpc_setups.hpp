@@ -6,6 +6,7 @@
 
 #include <Eigen/Cholesky>
 #include <memory>
+#include <optional>
 #include <random>
 
 #include "gpmpc/mpc/problem.hpp"
@@ -98,6 +99,18 @@ struct LinearCase {
   LinearCase() {
     problem.set_weights(q, r);
     for (Index i = 0; i < np; ++i) reference(0, i) = 0.5 * std::sin(0.3 * double(i));
+  }
+  /// The input box |u| ≤ 0.6 (pu = 0.95) and the state box |x| ≤ 0.1 (px = 0.9), which
+  /// x0 = (1, −0.5) lies 0.9 outside and one step cannot reach: hard, its tightened QP is
+  /// infeasible; soft with `penalty` (4 rows), the plan must violate it.
+  void constrain_to_an_unreachable_state_box(std::optional<SoftPenalty> penalty = {}) {
+    problem.set_input_constraints(
+        Polytope::box(VectorXd::Constant(1, -0.6), VectorXd::Constant(1, 0.6)), 0.95);
+    Polytope box = Polytope::box(VectorXd::Constant(2, -0.1), VectorXd::Constant(2, 0.1));
+    if (penalty)
+      problem.set_state_constraints(std::move(box), 0.9, *penalty);
+    else
+      problem.set_state_constraints(std::move(box), 0.9);
   }
   /// The cost (20) as ½UᵀHU − linᵀU + const, from the batch form.
   void condensed(MatrixXd& h, VectorXd& lin) const {
