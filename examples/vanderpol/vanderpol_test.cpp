@@ -7,6 +7,7 @@
 #include <iostream>
 #include <memory>
 
+#include "common/closed_loop_expectations.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
@@ -160,12 +161,7 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps, Ind
   nl_settings.horizon = nl_horizon;
   const MpcProblem nl_problem = make_problem(system, nl_settings);
   const ControllerRun nl = run_controller("NL-EM", nl_problem, nl_settings);
-  EXPECT_EQ(nl.result.metrics.controller_failures, 0);
-  const ClosedLoopMetrics& m = lpv.result.metrics;
-  EXPECT_EQ(m.steps, steps);
-  EXPECT_EQ(m.controller_failures, 0);
-  EXPECT_LE(double(m.not_converged_steps), 0.01 * double(steps));
-  EXPECT_LE(m.tracking_error_max, 1.1 * nl.result.metrics.tracking_error_max);
+  expect_converges_and_tracks_like(lpv.result.metrics, nl.result.metrics, steps);
 }
 
 // CI-sized: the first 2 s, NL-EM at Np = 50.
