@@ -69,19 +69,20 @@ struct QarmProblem {
 };
 
 /// Van der Pol-sized problem (method.md §7): explicit Euler, Ts = 0.02, a random GP on x2
-/// with 20 points entering ẋ2, Q = 10⁴·I2, R = 0.1, K = 0, no constraints, Np = 50.
+/// with m points (20 by default) entering ẋ2, Q = 10⁴·I2, R = 0.1, K = 0, no constraints,
+/// horizon Np (50 by default).
 struct VanDerPolProblem {
   static constexpr double ts = 0.02;
   std::shared_ptr<const GpModel> gp;
   GpSystem system;
   MpcProblem problem;
 
-  VanDerPolProblem() : system(make()), problem(system, 50) {
+  explicit VanDerPolProblem(Index np = 50, Index m = 20) : system(make(m)), problem(system, np) {
     problem.set_weights(1e4 * MatrixXd::Identity(2, 2), MatrixXd::Constant(1, 1, 0.1));
   }
-  GpSystem make() {
+  GpSystem make(Index m) {
     std::mt19937_64 rng(77);
-    gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 1, {20}));
+    gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 1, {m}));
     NominalDynamics f(2, 1, [](const auto& x, const auto& u, auto& xn) {
       xn[0] = x[0] + ts * x[1];
       xn[1] = x[1] + ts * ((1.0 - x[0] * x[0]) * x[1] - x[0] + u[0]);
@@ -135,6 +136,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
   state.counters["iterations"] = double(iterations) / n;
   state.counters["qp_per_iteration_s"] = qp / double(iterations);
   state.counters["sim_per_iteration_s"] = sim / double(iterations);
+  state.counters["total_per_iteration_s"] = total / double(iterations);
 }
 
 /// QArm, LPV-EM with the paper's settings (εp = 1e-3, nloop = 20, nacc = 10); arg: 1 = LQR K.
@@ -157,6 +159,23 @@ void BM_VanDerPolLpvEmStep(benchmark::State& state) {
   closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
 }
 BENCHMARK(BM_VanDerPolLpvEmStep)->Iterations(200)->Unit(benchmark::kMicrosecond);
+
+/// How a step's cost grows: the Van der Pol LPV-EM step of BM_VanDerPolLpvEmStep against the
+/// horizon Np (first argument, m = 20) and the dictionary size m (second argument, Np = 50).
+/// Per iteration the Riccati QP is O(Np) and the exact moments O(Np·m²); the table with the
+/// fitted exponents comes from benchmarks/scaling_table.py (docs/performance.md).
+void BM_VanDerPolLpvEmScaling(benchmark::State& state) {
+  VanDerPolProblem p(state.range(0), state.range(1));
+  LpvSettings s;
+  s.max_iterations = 10;
+  s.acceleration_iterations = 5;
+  closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
+}
+BENCHMARK(BM_VanDerPolLpvEmScaling)
+    ->ArgsProduct({{25, 50, 100, 200, 400}, {20}})
+    ->ArgsProduct({{50}, {10, 30, 100, 300}})
+    ->Iterations(100)
+    ->Unit(benchmark::kMillisecond);
 
 /// QArm (LQR K), the NMPC program (22) at a fixed plan: Arg(0) the propagation (12) and the
 /// cost and constraints only, Arg(1) with the gradient and the constraint Jacobian; Arg(1)'s
