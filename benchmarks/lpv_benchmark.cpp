@@ -97,7 +97,8 @@ struct VanDerPolProblem {
 };
 
 /// Runs state.iterations() closed-loop steps of LPV-EM from x0 and reports the per-step
-/// means: total, QP and simulation time, iterations, and the per-iteration QP/simulation time.
+/// means: total, QP and simulation time, iterations, and the per-iteration QP/simulation time;
+/// and the number of steps that ended at nloop without converging.
 template <typename P>
 void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings, VectorXd x) {
   LpvMpc lpv(p.problem, settings);
@@ -107,7 +108,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
   VectorXd xn(sys.state_dim());
   Index k = 0;
   double total = 0, qp = 0, sim = 0;
-  long iterations = 0, steps = 0, failures = 0;
+  long iterations = 0, steps = 0, failures = 0, not_converged = 0;
   std::string first_failure;
   for (auto _ : state) {
     for (Index i = 0; i < np; ++i) P::reference(k + 1 + i, window.col(i));
@@ -115,6 +116,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
     if (r.status != LpvStatus::converged && r.status != LpvStatus::not_converged && failures++ == 0)
       first_failure = "step " + std::to_string(k) + ": " + to_string(r.status) + " (QP " +
                       qp::to_string(r.qp_status) + ")";
+    if (r.status == LpvStatus::not_converged) ++not_converged;
     total += r.total_time_s;
     qp += r.qp_time_s;
     sim += r.simulation_time_s;
@@ -134,6 +136,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
   state.counters["qp_s"] = qp / n;
   state.counters["sim_s"] = sim / n;
   state.counters["iterations"] = double(iterations) / n;
+  state.counters["not_converged"] = double(not_converged);
   state.counters["qp_per_iteration_s"] = qp / double(iterations);
   state.counters["sim_per_iteration_s"] = sim / double(iterations);
   state.counters["total_per_iteration_s"] = total / double(iterations);
