@@ -22,7 +22,7 @@
 #include "gpmpc/qp/qp_file.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
-#include "support/allocation_counter.hpp"
+#include "support/no_allocation_scope.hpp"
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -30,18 +30,8 @@ namespace gpmpc::qp {
 namespace {
 
 using test::KnownQpSettings;
+using test::NoAllocationScope;
 using test::random_known_qp;
-
-/// Counts operator-new calls and forbids Eigen heap allocation while alive.
-class NoAllocationScope {
- public:
-  NoAllocationScope() {
-    Eigen::internal::set_is_malloc_allowed(false);
-    test::start_counting_allocations();
-  }
-  ~NoAllocationScope() { Eigen::internal::set_is_malloc_allowed(true); }
-  long count() const { return test::stop_counting_allocations(); }
-};
 
 using test::inf_norm;
 using test::kkt_holds;
@@ -352,7 +342,7 @@ TEST(DenseSolver, SolveDoesNotAllocate) {
   {
     NoAllocationScope guard;
     ASSERT_EQ(solver.solve(), Status::optimal);
-    EXPECT_EQ(guard.count(), 0);
+    EXPECT_EQ(guard.stop(), 0);
   }
   previous = solver.result().active;
   k.qp.f += 0.01 * test::qp_normal_matrix(rng, 80, 1);
@@ -360,13 +350,13 @@ TEST(DenseSolver, SolveDoesNotAllocate) {
     NoAllocationScope guard;
     solver.update(k.qp, Change::vectors);
     ASSERT_EQ(solver.solve(previous), Status::optimal);
-    EXPECT_EQ(guard.count(), 0);
+    EXPECT_EQ(guard.stop(), 0);
   }
   // The guard itself works: an allocating call is counted.
   {
     NoAllocationScope guard;
     std::vector<int>* v = new std::vector<int>(3);
-    EXPECT_GT(guard.count(), 0);
+    EXPECT_GT(guard.stop(), 0);
     delete v;
   }
 }
@@ -505,7 +495,7 @@ TEST(Condensing, VectorUpdateEqualsFullCondensing) {
   {
     NoAllocationScope guard;
     condenser.update_vectors(p, d);
-    EXPECT_EQ(guard.count(), 0);
+    EXPECT_EQ(guard.stop(), 0);
   }
   Condenser fresh;
   dense::Qp e;
@@ -582,7 +572,7 @@ TEST(Condensing, QarmWarmStartedLoopDoesNotAllocate) {
       condenser.update_vectors(p, d);
       solver.update(d, Change::vectors);
       ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
+      EXPECT_EQ(guard.stop(), 0);
     }
     EXPECT_TRUE(kkt_holds(d, solver.result(), 1e-8));
     previous = solver.result().active;
@@ -685,7 +675,7 @@ TEST(SoftRows, UpdatesAndWarmSolvesDoNotAllocate) {
       p.stages[4].soft_quadratic[p.stages[4].soft_quadratic.size() - 1] *= 2;
       solver->update(p, Change::all);
       all = solver->solve(solver->solution().active);
-      n = scope.count();
+      n = scope.stop();
     }
     EXPECT_EQ(n, 0);
     EXPECT_EQ(vectors, Status::optimal);

@@ -18,7 +18,7 @@
 #include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
-#include "support/allocation_counter.hpp"
+#include "support/no_allocation_scope.hpp"
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"
 
@@ -26,17 +26,7 @@ namespace gpmpc::qp {
 namespace {
 
 using test::inf_norm;
-
-/// Counts heap allocations and forbids Eigen's while alive.
-class NoAllocationScope {
- public:
-  NoAllocationScope() {
-    Eigen::internal::set_is_malloc_allowed(false);
-    test::start_counting_allocations();
-  }
-  ~NoAllocationScope() { Eigen::internal::set_is_malloc_allowed(true); }
-  long count() const { return test::stop_counting_allocations(); }
-};
+using test::NoAllocationScope;
 
 // The inner solver's multipliers, in the indexing of the condensed problem for both solvers.
 const dense::Result& multipliers(const CondensingSolver& s) { return s.dense_solver().result(); }
@@ -102,7 +92,7 @@ TYPED_TEST(StageQpSolverContract, WarmStartedLoopSolvesToKktWithoutAllocating) {
       solver.update(p, Change::vectors);
       ASSERT_EQ(solver.solve(), Status::optimal);  // cold, in the same storage
       ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
+      EXPECT_EQ(guard.stop(), 0);
     }
     const StageSolution& sol = solver.solution();
     EXPECT_LT(sol.iterations, cold_iterations);
@@ -137,7 +127,7 @@ TYPED_TEST(StageQpSolverContract, TimeVaryingDynamicsUpdateAllDoesNotAllocate) {
       NoAllocationScope guard;
       solver.update(p, Change::all);
       ASSERT_EQ(solver.solve(previous), Status::optimal);
-      EXPECT_EQ(guard.count(), 0);
+      EXPECT_EQ(guard.stop(), 0);
     }
     EXPECT_TRUE(solves_to_kkt(p, solver, 1e-8));
     TypeParam fresh;
@@ -185,7 +175,7 @@ TYPED_TEST(StageQpSolverContract, IndefiniteHessianIsNotConvexViaSetupAndUpdate)
     warm_after = solver.solve(fresh.solution().active);
     solver.update(good, Change::all);
     recovered = solver.solve();
-    n = guard.count();
+    n = guard.stop();
   }
   EXPECT_EQ(n, 0);
   EXPECT_EQ(via_update, Status::not_convex);
