@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <limits>
+#include <stdexcept>
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/nlp.hpp"
@@ -14,6 +16,8 @@
 namespace gpmpc {
 namespace {
 using namespace gpmpc::test;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
 
 VectorXd flat(const MatrixXd& m) { return Eigen::Map<const VectorXd>(m.data(), m.size()); }
 
@@ -35,6 +39,54 @@ TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {
   const LpvResult& r1 = once.step(c.x0, c.reference);
   EXPECT_EQ(r1.status, LpvStatus::not_converged);
   EXPECT_LT((flat(r1.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+// The time budget, on a clock injected by the test that advances 1 ms at every reading, so that
+// durations count the step's timer readings: deterministic, independent of the machine.
+TEST(LpvMpc, TimeBudgetStopsTheIterationAndAppliesTheBestPlanSoFar) {
+  VanDerPolSetup vdp(11, 10);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference = MatrixXd::Zero(2, 10);
+  for (Index i = 0; i < 10; ++i) reference(0, i) = 0.4 * std::sin(0.5 * double(i));
+  double ticks = 0;
+  LpvSettings settings;
+  settings.scheduling_tolerance = 1e-300;  // never converges: every step runs to its limit
+  settings.clock = [&ticks] { return ticks += 1e-3; };
+  auto run = [&](int max_iterations, double budget) {
+    LpvSettings s = settings;
+    s.max_iterations = max_iterations;
+    s.time_budget_s = budget;
+    LpvMpc lpv(vdp.problem, s);
+    return lpv.step(x0, reference);
+  };
+  // One iteration's duration on this clock: the difference of one- and two-QP steps.
+  const LpvResult one = run(1, kInf), two = run(2, kInf);
+  ASSERT_EQ(one.status, LpvStatus::not_converged);
+  ASSERT_EQ(two.iterations, 2);
+  const double iteration = two.total_time_s - one.total_time_s;
+  ASSERT_GT(iteration, 0.0);
+  const LpvResult unlimited = run(10, kInf);
+  ASSERT_EQ(unlimited.iterations, 10);
+  const double budget = one.total_time_s + 2.5 * iteration;  // room for about three QPs
+  const LpvResult r = run(10, budget);
+  EXPECT_EQ(r.status, LpvStatus::deadline);
+  EXPECT_GE(r.iterations, 2);
+  EXPECT_LT(r.iterations, unlimited.iterations);
+  EXPECT_LE(r.total_time_s, budget + iteration + 1e-12);
+  // The applied plan is the one a step limited to as many QPs applies (the best by merit).
+  const LpvResult same = run(r.iterations, kInf);
+  EXPECT_EQ(r.plan, same.plan);
+  EXPECT_EQ(r.merit, same.merit);
+  EXPECT_TRUE(r.input.allFinite());
+  EXPECT_LE(r.input.cwiseAbs().maxCoeff(), 3.0);
+  // The first QP always runs, however small the budget.
+  const LpvResult tiny = run(10, 1e-9);
+  EXPECT_EQ(tiny.status, LpvStatus::deadline);
+  EXPECT_EQ(tiny.iterations, 1);
+  EXPECT_EQ(tiny.plan, one.plan);
+  LpvSettings bad;
+  bad.time_budget_s = 0;
+  EXPECT_THROW(LpvMpc(vdp.problem, bad), std::invalid_argument);
 }
 
 // The default QP solver follows the dynamics: Riccati where A(p) changes with the

@@ -14,9 +14,8 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
+double steady_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 // The constraint rows of one chance constraint, split into box rows (one variable) and general
@@ -43,6 +42,8 @@ void check_settings(const LpvSettings& settings) {
     throw std::invalid_argument("LPV-MPC: line_search_trials must be >= 0");
   if (!(settings.constraint_penalty >= 0) || !std::isfinite(settings.constraint_penalty))
     throw std::invalid_argument("LPV-MPC: constraint_penalty must be finite and >= 0");
+  if (!(settings.time_budget_s > 0))
+    throw std::invalid_argument("LPV-MPC: time_budget_s must be > 0 (infinity: no budget)");
 }
 
 // Tightens one side of a box [lower, upper] by the row a·v ≤ t on one variable v.
@@ -445,17 +446,17 @@ qp::Status LpvMpc::solve_qp(bool warm) {
 bool LpvMpc::try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
                               double& nominal_merit) {
   // The scheduling is (28) with Σx = 0, so the constraints are not tightened.
-  auto t = Clock::now();
+  double t = now();
   const bool built = build_qp(reference, /*nominal_only=*/true);
   const qp::Status qs = built ? solve_qp(/*warm=*/false) : qp::Status::invalid_data;
-  result_.qp_time_s += seconds_since(t);
+  result_.qp_time_s += (now() - t);
   if (qs != qp::Status::optimal) return false;
-  t = Clock::now();
+  t = now();
   const qp::StageSolution& sol = solver_->solution();
   plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), plan_.rows(), plan_.cols());
   clip_to_box(plan_, input_box_lower_, input_box_upper_);
   nominal_merit = propagate_plan() ? merit(reference) : kInf;
-  result_.simulation_time_s += seconds_since(t);
+  result_.simulation_time_s += (now() - t);
   if (nominal_merit < zero_merit) return true;
   plan_.setZero();
   clip_to_box(plan_, input_box_lower_, input_box_upper_);
@@ -485,6 +486,8 @@ void LpvMpc::schedule_at_rest() {
   }
 }
 
+double LpvMpc::now() const { return settings_.clock ? settings_.clock() : steady_seconds(); }
+
 void LpvMpc::reset_result() {
   LpvResult& r = result_;
   r.iterations = 0;
@@ -499,7 +502,7 @@ void LpvMpc::reset_result() {
 }
 
 // An invalid measurement or reference: apply the shifted plan, clipped (finite, in the box).
-const LpvResult& LpvMpc::hold_shifted_plan(Clock::time_point start) {
+const LpvResult& LpvMpc::hold_shifted_plan(double start) {
   LpvResult& r = result_;
   r.status = LpvStatus::invalid_input;
   if (has_plan_ && shift_next_) shift_plan(plan_);
@@ -507,12 +510,12 @@ const LpvResult& LpvMpc::hold_shifted_plan(Clock::time_point start) {
   r.plan = plan_;
   clip_to_box(r.plan, input_box_lower_, input_box_upper_);
   r.input = r.plan.col(0);
-  r.total_time_s = seconds_since(start);
+  r.total_time_s = (now() - start);
   return r;
 }
 
 LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& reference) {
-  const auto t = Clock::now();
+  const double t = now();
   // The shifted plan (30), re-simulated; (28) at the first step or if that simulation fails.
   bool simulated = false;
   if (has_plan_) {
@@ -540,7 +543,7 @@ LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& ref
   // of the iteration.
   it.previous_difference = simulated ? kInf : -1;
   it.rest_scheduling = !simulated;
-  result_.simulation_time_s += seconds_since(t);
+  result_.simulation_time_s += (now() - t);
   if (!simulated && settings_.cold_start == ColdStart::nominal_plan)
     start_from_nominal_plan(reference, it);
   it.best_merit = it.current_merit;
@@ -557,24 +560,24 @@ void LpvMpc::start_from_nominal_plan(const Eigen::Ref<const MatrixXd>& reference
     best_plan_ = plan_;
     schedule_on_simulation();
   } else if (it.trajectory_is_best) {
-    const auto t = Clock::now();  // trajectory_ simulates the zero plan again
+    const double t = now();  // trajectory_ simulates the zero plan again
     it.trajectory_is_best = propagate_plan();
-    result_.simulation_time_s += seconds_since(t);
+    result_.simulation_time_s += (now() - t);
   }
 }
 
 // (27) at the frozen scheduling; its solution in qp_plan_.
 bool LpvMpc::solve_frozen_qp(const Eigen::Ref<const MatrixXd>& reference, Iterate& it) {
   LpvResult& r = result_;
-  const auto t = Clock::now();
+  const double t = now();
   if (!build_qp(reference)) {
     r.status = LpvStatus::propagation_failed;
-    r.qp_time_s += seconds_since(t);
+    r.qp_time_s += (now() - t);
     return false;
   }
   // A QP the solver rejects is a failed step.
   r.qp_status = solve_qp(it.warm);
-  r.qp_time_s += seconds_since(t);
+  r.qp_time_s += (now() - t);
   ++r.iterations;
   if (r.qp_status != qp::Status::optimal) {
     r.status = LpvStatus::qp_failed;
@@ -685,21 +688,21 @@ double LpvMpc::update_scheduling(const LineSearchStep& step, int iteration) {
 // The plan of smallest merit is applied; its prediction is re-simulated if the last
 // simulation was another plan's.
 const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
-                                     Clock::time_point start) {
+                                     double start) {
   LpvResult& r = result_;
   plan_ = best_plan_;
   r.merit = it.best_merit;
   if (!it.trajectory_is_best) {
-    const auto t = Clock::now();
+    const double t = now();
     if (propagate_plan()) r.merit = merit(reference);
-    r.simulation_time_s += seconds_since(t);
+    r.simulation_time_s += (now() - t);
   }
   has_plan_ = true;
   shift_next_ = true;
   r.plan = best_plan_;
   r.input = r.plan.col(0);
   clip_to_box(r.input, input_box_lower_, input_box_upper_);
-  r.total_time_s = seconds_since(start);
+  r.total_time_s = (now() - start);
   return r;
 }
 
@@ -707,7 +710,7 @@ const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference
 // along its input update, re-simulate and reschedule, until the scheduling stops changing.
 const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
                               const Eigen::Ref<const MatrixXd>& reference) {
-  const auto start = Clock::now();
+  const double start = now();
   const GpSystem& sys = problem_->system();
   reset_result();
   const bool valid = state.size() == sys.state_dim() && state.allFinite() &&
@@ -718,14 +721,22 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
 
   Iterate it = initial_scheduling(reference);
   result_.status = LpvStatus::not_converged;
+  double iteration_start = start;
   for (int l = 1; l <= settings_.max_iterations; ++l) {
+    // The budget: the next iteration is taken to last as long as the last one did.
+    const double t_now = now();
+    if (l > 1 && (t_now - start) + (t_now - iteration_start) > settings_.time_budget_s) {
+      result_.status = LpvStatus::deadline;
+      break;
+    }
+    iteration_start = t_now;
     if (!solve_frozen_qp(reference, it)) break;
-    const auto t = Clock::now();
+    const double t = now();
     const LineSearchStep step = line_search(reference, it);
     if (step.alpha == 0) {
       result_.step_length.push_back(0);
       const bool retry = leave_rest_scheduling(step, it);
-      result_.simulation_time_s += seconds_since(t);
+      result_.simulation_time_s += (now() - t);
       if (retry) continue;
       if (!step.simulated_any) result_.status = LpvStatus::propagation_failed;
       break;
@@ -733,7 +744,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     result_.step_length.push_back(step.alpha);
     accept_step(step, it);
     const double difference = update_scheduling(step, l);
-    result_.simulation_time_s += seconds_since(t);
+    result_.simulation_time_s += (now() - t);
     if (difference < step.alpha * settings_.scheduling_tolerance) {
       result_.status = LpvStatus::converged;
       break;

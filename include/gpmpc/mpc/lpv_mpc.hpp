@@ -4,7 +4,8 @@
 #pragma once
 
 #include <algorithm>
-#include <chrono>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -53,6 +54,15 @@ struct LpvSettings {
   double constraint_penalty = 1e4;
   /// The start of a step without a plan (docs/mpc.md says when nominal_plan helps).
   ColdStart cold_start = ColdStart::rest;
+  /// A control step's time budget in seconds (∞: none). The first QP always runs; a further
+  /// iteration does not start when the time spent so far plus the last iteration's duration
+  /// would pass the budget: the best plan by merit is applied and the status is `deadline`.
+  /// So a step ends within the budget plus about one iteration (plus the final simulation of
+  /// the applied plan when that was not the last one simulated).
+  double time_budget_s = std::numeric_limits<double>::infinity();
+  /// The time source of the step's timers and budget, in seconds of a monotonic clock; empty:
+  /// std::chrono::steady_clock. Called a few times per iteration; it must not allocate.
+  std::function<double()> clock;
   qp::Settings qp;  ///< Settings of the QP solver.
 };
 
@@ -66,6 +76,9 @@ enum class LpvStatus {
   propagation_failed,  ///< The mean–variance model failed (or its linearisation overflowed):
                        ///< the best plan so far is applied.
   invalid_input,       ///< NaN/Inf or wrong size in the state or the reference.
+  /// The time budget (LpvSettings::time_budget_s) left no room for another iteration: the
+  /// plan with the smallest merit seen in the step is applied.
+  deadline,
 };
 
 /// The enumerator's name, e.g. "qp_failed" (as every status's to_string()).
@@ -81,6 +94,8 @@ inline const char* to_string(LpvStatus s) {
       return "propagation_failed";
     case LpvStatus::invalid_input:
       return "invalid_input";
+    case LpvStatus::deadline:
+      return "deadline";
   }
   return "unknown";
 }
@@ -186,7 +201,6 @@ class LpvMpc {
   const qp::StageQpSolver& solver() const { return *solver_; }
 
  private:
-  using TimePoint = std::chrono::steady_clock::time_point;
   // What one step's iteration carries from one QP to the next.
   struct Iterate {
     double current_merit = 0;         // the merit of the plan the next line search starts from
@@ -209,9 +223,12 @@ class LpvMpc {
   const ChanceConstraint* input_constraints() const;  // nullptr if none
   const ChanceConstraint* state_constraints() const;
 
+  // Seconds of settings_.clock (or the steady clock): every timer of a step and its budget.
+  double now() const;
+
   // The steps of Algorithm 1, in the order step() takes them.
   void reset_result();
-  const LpvResult& hold_shifted_plan(TimePoint start);
+  const LpvResult& hold_shifted_plan(double start);
   Iterate initial_scheduling(const Eigen::Ref<const MatrixXd>& reference);
   void start_from_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
   bool solve_frozen_qp(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
@@ -220,7 +237,7 @@ class LpvMpc {
   void accept_step(const LineSearchStep& step, Iterate& it);
   double update_scheduling(const LineSearchStep& step, int iteration);
   const LpvResult& finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
-                               TimePoint start);
+                               double start);
 
   // The QP (27): false if the linearisation at the scheduling is not finite (not built).
   // nominal_only: the dynamics of f alone (no GP term in A or c), for ColdStart::nominal_plan.

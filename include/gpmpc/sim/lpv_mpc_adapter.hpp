@@ -9,9 +9,10 @@
 
 namespace gpmpc {
 
-/// One LpvMpc::step's result as a ControllerOutput. `ok` is true when the step converged (29)
-/// or did not converge (its plan of smallest merit is applied: not a fallback, but counted by
-/// `converged` = false; with nloop = 1, Remark 2's mode, that is the normal end); after a QP or
+/// One LpvMpc::step's result as a ControllerOutput. `ok` is true when the step converged (29),
+/// did not converge or reached its time budget (its plan of smallest merit is applied: not a
+/// fallback, but counted by `converged` = false; with nloop = 1, Remark 2's mode, that is the
+/// normal end); after a QP or
 /// propagation failure LpvMpc still returns its best finite, in-box plan, which is applied
 /// with ok = false.
 /// The status text is LpvStatus's, with the QP's own status after a QP failure. Times are
@@ -23,7 +24,8 @@ inline ControllerOutput controller_output(const LpvResult& r) {
   o.qp_time_s = r.qp_time_s;
   o.simulation_time_s = r.simulation_time_s;
   o.total_time_s = r.total_time_s;
-  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::not_converged;
+  o.ok = r.status == LpvStatus::converged || r.status == LpvStatus::not_converged ||
+         r.status == LpvStatus::deadline;
   o.converged = r.status == LpvStatus::converged;
   o.status = to_string(r.status);
   if (r.status == LpvStatus::qp_failed)
