@@ -64,6 +64,22 @@ void BM_QarmFullUpdateAndSolve(benchmark::State& state) {
   update_and_solve<SolverT>(state, qarm_variants(state.range(0), 16), Change::all, true);
 }
 
+/// QArm with the soft joint limits (qarm_soft_variants: Np·8 slacks), update(Change::vectors)
+/// + warm-started solve.
+template <class SolverT>
+void BM_QarmSoftWarmStartedUpdateAndSolve(benchmark::State& state) {
+  update_and_solve<SolverT>(state, bench::qarm_soft_variants(state.range(0), 16), Change::vectors,
+                            true);
+}
+
+/// QArm with the soft joint limits, update(Change::vectors) + cold solve: the first QP of an
+/// LPV-MPC step.
+template <class SolverT>
+void BM_QarmSoftColdUpdateAndSolve(benchmark::State& state) {
+  update_and_solve<SolverT>(state, bench::qarm_soft_variants(state.range(0), 16), Change::vectors,
+                            false);
+}
+
 /// Van der Pol size (nx = 2, nu = 1) with A(p) changing every iteration: update(Change::all)
 /// + warm solve, the LPV iteration of a nonlinear plant.
 template <class SolverT>
@@ -95,6 +111,18 @@ BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, CondensingSolver)
 BENCHMARK_TEMPLATE(BM_QarmFullUpdateAndSolve, RiccatiSolver)
     ->Arg(50)
     ->Arg(200)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmSoftWarmStartedUpdateAndSolve, CondensingSolver)
+    ->Arg(50)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmSoftWarmStartedUpdateAndSolve, RiccatiSolver)
+    ->Arg(50)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmSoftColdUpdateAndSolve, CondensingSolver)
+    ->Arg(50)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_QarmSoftColdUpdateAndSolve, RiccatiSolver)
+    ->Arg(50)
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_TEMPLATE(BM_VanDerPolFullUpdateAndSolve, CondensingSolver)
     ->Arg(50)
