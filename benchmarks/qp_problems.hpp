@@ -33,7 +33,7 @@ inline std::vector<qp::StageQp> qarm_variants(Index N, int count) {
 
 /// qarm_variants() with the QArm's soft joint limits as LPV-EM-acc's `--joint-limits` builds
 /// them: at stages 1..Np and the terminal, the rows q_j ≤ ub_j and −q_j ≤ −lb_j on the four
-/// joint positions (8 one-sided soft rows, ρ1 = 10, ρ2 = 1), limits [−1, 1] rad so that the
+/// joint positions (8 one-sided soft rows, ρ1 = 10, ρ2 = 1), limits [−0.5, 0.5] rad so that the
 /// start (positions up to 1.5 rad) violates some of them over the first stages, and the others
 /// are inactive: Np·8 slacks, most of them 0 at the optimum.
 inline std::vector<qp::StageQp> qarm_soft_variants(Index N, int count) {
@@ -44,7 +44,7 @@ inline std::vector<qp::StageQp> qarm_soft_variants(Index N, int count) {
     D.setZero(rows, nx);
     if (E) E->setZero(rows, nu);
     lower.setConstant(rows, -qp::infinity);
-    upper.setConstant(rows, 1.0);
+    upper.setConstant(rows, 0.5);
     l1.setConstant(rows, 10.0);
     l2.setConstant(rows, 1.0);
     for (Index j = 0; j < joints; ++j) {

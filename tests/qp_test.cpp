@@ -748,6 +748,143 @@ TEST(SoftRows, UpdatesAndWarmSolvesDoNotAllocate) {
   }
 }
 
+/// A dense QP with n0 coupled variables (random H, box [−1, 1], hard rows a·x ≤ upper that
+/// x = 0 satisfies) and ns slack-like variables σ_t ≥ 0 (H_tt = ρ2 ∈ [0.5, 2], f_t = ρ1 ∈
+/// [1, 5]: x_u violates every σ_t ≥ 0), each used by the row d_t·x − σ_t ≤ upper_t and, for
+/// every other t, also by lower_t ≤ d_t·x + σ_t: the lifted form of soft rows.
+dense::Qp soft_like_dense_qp(std::mt19937_64& rng, Index n0, Index hard, Index ns) {
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  Index m = hard;
+  for (Index t = 0; t < ns; ++t) m += 1 + (t % 2);
+  dense::Qp qp = dense::Qp::sized(n0 + ns, m);
+  qp.H.topLeftCorner(n0, n0) = test::random_spd(rng, n0, 0.1);
+  qp.f.head(n0) = 3.0 * test::qp_normal_matrix(rng, n0, 1);
+  qp.lb.head(n0).setConstant(-1.0);
+  qp.ub.head(n0).setConstant(1.0);
+  qp.A.topLeftCorner(hard, n0) = test::qp_normal_matrix(rng, hard, n0);
+  for (Index i = 0; i < hard; ++i) qp.upper[i] = 0.5 * u01(rng);
+  Index r = hard;
+  for (Index t = 0; t < ns; ++t) {
+    const Index k = n0 + t;
+    qp.H(k, k) = 0.5 + 1.5 * u01(rng);
+    qp.f[k] = 1.0 + 4.0 * u01(rng);
+    qp.lb[k] = 0.0;
+    const MatrixXd d = test::qp_normal_matrix(rng, 1, n0);
+    qp.A.block(r, 0, 1, n0) = d;
+    qp.A(r, k) = -1.0;
+    qp.upper[r++] = 0.3 * u01(rng) - 0.1;
+    if (t % 2 == 0) continue;
+    qp.A.block(r, 0, 1, n0) = d;
+    qp.A(r, k) = 1.0;
+    qp.lower[r++] = -0.3 * u01(rng) + 0.1;
+  }
+  return qp;
+}
+
+// Holding decoupled bounds outside the factor (Settings::implicit_decoupled_bounds) gives the
+// plain dual method's solution and multipliers, in fewer active-set changes, cold and warm.
+TEST(DenseSolver, ImplicitDecoupledBoundsGiveThePlainSolution) {
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    std::mt19937_64 rng(700 + seed);
+    const dense::Qp qp = soft_like_dense_qp(rng, 15, 8, 40);
+    dense::Solver plain(qp);
+    Settings with;
+    with.implicit_decoupled_bounds = true;
+    dense::Solver implicit(qp, with);
+    ASSERT_EQ(plain.solve(), Status::optimal) << seed;
+    ASSERT_EQ(implicit.solve(), Status::optimal) << seed;
+    const dense::Result& p = plain.result();
+    const dense::Result& r = implicit.result();
+    EXPECT_TRUE(kkt_holds(qp, r, 1e-8)) << seed;
+    const double scale = 1.0 + inf_norm(p.x);
+    EXPECT_LE(inf_norm(r.x - p.x), 1e-9 * scale) << seed;
+    EXPECT_LE(inf_norm(r.y_bounds - p.y_bounds), 1e-8 * (1.0 + inf_norm(p.y_bounds))) << seed;
+    EXPECT_LE(inf_norm(r.y_rows - p.y_rows), 1e-8 * (1.0 + inf_norm(p.y_rows))) << seed;
+    EXPECT_LT(r.iterations, p.iterations) << seed;
+    // The held bounds are reported active: the result's active set is the plain one.
+    EXPECT_EQ(r.active.bounds, p.active.bounds) << seed;
+    EXPECT_EQ(r.active.rows, p.active.rows) << seed;
+    // Warm starts from its own active set and from the plain solver's.
+    const ActiveSet own = r.active;
+    ASSERT_EQ(implicit.solve(own), Status::optimal) << seed;
+    EXPECT_LE(implicit.result().iterations, 2) << seed;
+    EXPECT_LE(inf_norm(implicit.result().x - p.x), 1e-9 * scale) << seed;
+    ASSERT_EQ(implicit.solve(p.active), Status::optimal) << seed;
+    EXPECT_LE(inf_norm(implicit.result().x - p.x), 1e-9 * scale) << seed;
+    // From a wrong guess: every slack bound active, no row.
+    ActiveSet guess = own;
+    std::fill(guess.rows.begin(), guess.rows.end(), Side::inactive);
+    ASSERT_EQ(implicit.solve(guess), Status::optimal) << seed;
+    EXPECT_LE(inf_norm(implicit.result().x - p.x), 1e-9 * scale) << seed;
+  }
+}
+
+/// The QArm problem (test::qarm_stage_qp) with soft joint limits |q_j| ≤ 0.5 rad at stages
+/// 1..Np and the terminal (8 one-sided rows each, ρ1 = 10, ρ2 = 1), as the QArm's
+/// `--joint-limits` builds them: the start (|q_j| up to 1.5 rad) violates some of them over the
+/// first stages, the others are inactive.
+StageQp qarm_with_soft_joint_limits(std::mt19937_64& rng, Index N) {
+  StageQp p = test::qarm_stage_qp(rng, N);
+  const Index joints = 4, rows = 2 * joints;
+  auto add = [&](MatrixXd& D, MatrixXd* E, VectorXd& lower, VectorXd& upper, VectorXd& l1,
+                 VectorXd& l2) {
+    D.setZero(rows, p.nx);
+    if (E) E->setZero(rows, p.nu);
+    lower.setConstant(rows, -infinity);
+    upper.setConstant(rows, 0.5);
+    l1.setConstant(rows, 10.0);
+    l2.setConstant(rows, 1.0);
+    for (Index j = 0; j < joints; ++j) {
+      D(2 * j, 2 * j) = 1.0;
+      D(2 * j + 1, 2 * j) = -1.0;
+    }
+  };
+  for (std::size_t i = 1; i < p.stages.size(); ++i) {
+    Stage& s = p.stages[i];
+    add(s.D, &s.E, s.lower, s.upper, s.soft_linear, s.soft_quadratic);
+  }
+  add(p.terminal.D, nullptr, p.terminal.lower, p.terminal.upper, p.terminal.soft_linear,
+      p.terminal.soft_quadratic);
+  return p;
+}
+
+// A cold solve of a soft QP whose slacks are mostly 0 takes a few active-set changes per
+// active row, not one per slack bound σ ≥ 0: both stage solvers hold the slack bounds outside
+// the factor. The plain dual method on the same lifted problem (the condensed QP) agrees.
+TEST(SoftRows, ColdSolveTakesFewerActiveSetChangesThanSlacks) {
+  std::mt19937_64 rng(2024);
+  const Index N = 30;
+  const StageQp p = qarm_with_soft_joint_limits(rng, N);
+  CondensingSolver dense;
+  RiccatiSolver sparse;
+  dense.setup(p);
+  sparse.setup(p);
+  ASSERT_EQ(dense.solve(), Status::optimal);
+  ASSERT_EQ(sparse.solve(), Status::optimal);
+  const Index slacks = dense.solution().slack.size();
+  ASSERT_EQ(slacks, 8 * N);
+  EXPECT_GT(dense.solution().max_slack, 0.05);  // some limits are violated
+  EXPECT_LT(dense.solution().iterations, slacks / 4);
+  EXPECT_LT(sparse.solution().iterations, slacks / 4);
+  dense::Solver plain(dense.condensed());
+  ASSERT_EQ(plain.solve(), Status::optimal);
+  EXPECT_GT(plain.result().iterations, slacks);  // it adds the slack bounds one by one
+  const VectorXd& x = plain.result().x;
+  const Index nw = p.nu + 8;
+  for (Index l = 0; l < N; ++l) {
+    EXPECT_LE(inf_norm(dense.solution().u.segment(l * p.nu, p.nu) - x.segment(l * nw, p.nu)), 1e-8);
+    EXPECT_LE(inf_norm(sparse.solution().u.segment(l * p.nu, p.nu) - x.segment(l * nw, p.nu)),
+              1e-8);
+  }
+  EXPECT_LE(inf_norm(dense.solution().slack - sparse.solution().slack), 1e-8);
+  // The active sets carry the held slack bounds: a warm start from them is immediate.
+  EXPECT_EQ(dense.solution().active.bounds, plain.result().active.bounds);
+  ASSERT_EQ(dense.solve(dense.solution().active), Status::optimal);
+  ASSERT_EQ(sparse.solve(sparse.solution().active), Status::optimal);
+  EXPECT_LE(dense.solution().iterations, 2);
+  EXPECT_LE(sparse.solution().iterations, 2);
+}
+
 /// Replaces the first occurrence of `from` in `text` by `to` (the test fails if absent).
 std::string replaced(std::string text, const std::string& from, const std::string& to) {
   const auto at = text.find(from);

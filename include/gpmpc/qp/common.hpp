@@ -113,6 +113,14 @@ struct Settings {
   /// primal_tolerance.
   int refinement_steps = 2;
   double refinement_threshold = 1e-3;
+  /// Hold the bounds of decoupled variables outside the active-set factor while none of the
+  /// rows using them is active (qp/detail/dual_active_set.hpp): a variable whose Hessian row is
+  /// zero off the diagonal and that at most two general rows use (which use no other such
+  /// variable), e.g. the slack of a soft row. Exact (the same solution); a cold solve then takes
+  /// one active-set change per active row instead of one per slack as well. CondensingSolver
+  /// and RiccatiSolver turn it on for the lifted problem of soft rows (qp/soft_lifting.hpp);
+  /// off otherwise, so that the iteration on other problems stays the plain dual method.
+  bool implicit_decoupled_bounds = false;
 };
 
 /// +∞, the bound of an unbounded side.

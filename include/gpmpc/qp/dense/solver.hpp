@@ -63,11 +63,11 @@ class Solver {
     G_.resize(nc, nc);
     is_set_up_ = false;
     matrices_valid_ = vectors_valid_ = true;
+    das_.resize(nc, n_);
     convex_ = factorize();
 
     f_.resize(n_);
     xu_.resize(n_);
-    das_.resize(nc, n_);
     rhs_.setZero(n_);
     result_ = Result{};
     result_.x.setZero(n_);
@@ -178,7 +178,32 @@ class Solver {
     G_.setZero();
     G_.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose());
     G_.triangularView<Eigen::StrictlyUpper>() = G_.transpose();
+    declare_decoupled();
     return true;
+  }
+
+  /// Declares to the dual iteration every variable whose H row is zero off the diagonal and
+  /// that at most two rows of A use (Settings::implicit_decoupled_bounds). O(n(n + m)).
+  void declare_decoupled() {
+    das_.clear_decoupled();
+    for (Index k = 0; k < n_; ++k) {
+      bool coupled = false;
+      for (Index j = 0; j < n_ && !coupled; ++j) coupled = j != k && H_(j, k) != 0.0;
+      if (coupled) continue;
+      Index rows[2] = {-1, -1};
+      double coef[2] = {0.0, 0.0};
+      int count = 0;
+      for (Index i = 0; i < m_ && count <= 2; ++i) {
+        if (A_(i, k) == 0.0) continue;
+        if (count < 2) {
+          rows[count] = n_ + i;
+          coef[count] = A_(i, k);
+        }
+        ++count;
+      }
+      if (count <= 2) das_.add_decoupled(k, G_(k, k), rows, coef, count);
+    }
+    das_.finish_decoupled();
   }
 
   /// v = Ā x(λ) for the current λ, O(q·(n + m)): a combination of Gram columns.
@@ -201,6 +226,7 @@ class Solver {
       else
         r.y_rows[k - n_] = y;
     }
+    das_.for_each_implicit([&r](Index k, Side, double y) { r.y_bounds[k] = y; });
     rhs_ = f_ + r.y_bounds;
     rhs_.noalias() += A_.transpose() * r.y_rows;
     r.x = -rhs_;
@@ -244,6 +270,8 @@ class Solver {
       else
         r.active.rows[static_cast<std::size_t>(k - n_)] = das_.side(k);
     }
+    das_.for_each_implicit(
+        [&r](Index k, Side s, double) { r.active.bounds[static_cast<std::size_t>(k)] = s; });
     primal();
     das_.refine(*this, settings_);
     // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.

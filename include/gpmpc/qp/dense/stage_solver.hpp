@@ -25,13 +25,16 @@ class CondensingSolver final : public StageQpSolver {
     lifting_.setup(problem);  // throws on malformed stage data
     const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
     condenser_.setup(qp, dense_);
+    Settings used = settings;
+    // The slacks are decoupled variables (qp/soft_lifting.hpp): held outside the factor.
+    if (lifting_.active()) used.implicit_decoupled_bounds = true;
     if (dense_.has_valid_matrices() && dense_.has_valid_vectors()) {
-      solver_.setup(dense_, settings);
+      solver_.setup(dense_, used);
     } else {
       // Valid stage data whose condensing overflowed (model values far outside their scale)
       // are not misuse: size the solver on a placeholder and refuse the condensed data as an
       // update would (the solves return invalid_data until an update(Change::all) is taken).
-      solver_.setup(dense::Qp::sized(dense_.n(), dense_.m()), settings);
+      solver_.setup(dense::Qp::sized(dense_.n(), dense_.m()), used);
       solver_.update(dense_, Change::all);
     }
     if (!lifting_.active()) problem_ = problem;

@@ -17,6 +17,22 @@
 ///
 /// Constraint indices k ∈ [0, n) are the bounds on the variables (ActiveSet::bounds), k ∈
 /// [n, nc) the general rows (ActiveSet::rows). Nothing here allocates after resize().
+///
+/// Decoupled bounds (Settings::implicit_decoupled_bounds; the backend declares them with
+/// add_decoupled()): a variable x_k whose Hessian row is zero off the diagonal and that appears
+/// in at most two general rows (its companions, which use no other decoupled variable), such as
+/// the slack of a soft row (qp/soft_lifting.hpp). While none of its companions is in W and x_u
+/// violates its bound, the bound is held *implicitly*: x_k sits at the bound with the
+/// multiplier y_k = (x_u,k − b_k)/G_kk (the full-step multiplier of the bound alone), outside
+/// the factor. This is exact: nothing in W couples with x_k (G_jk = 0 for every j ∈ W), so W's
+/// multipliers, x elsewhere and the factor are those of W ∪ {k}, and only the values of k and
+/// its companions move (by a_jk·(b_k − x_u,k)). Holding it is the full dual step of adding the
+/// violated bound, so the dual objective still increases; when a companion enters W the bound
+/// enters the factor first, with that multiplier, and from then on takes part in the iteration
+/// like any other constraint. A cold solve with Np·ns slacks then costs a few iterations per
+/// violated soft row instead of one per slack, and the factor holds only the coupled part of
+/// the active set. The backends include the implicit multipliers (for_each_implicit()) in the
+/// primal x and in the result's active set, but not in constraint_values().
 #pragma once
 
 #include <algorithm>
@@ -45,6 +61,9 @@ class DualActiveSet {
     side_.assign(static_cast<std::size_t>(nc), Side::inactive);
     ignored_.assign(static_cast<std::size_t>(nc), 0);
     const Index cap = n + 1;
+    decoupled_.clear();
+    decoupled_.reserve(static_cast<std::size_t>(n));
+    decoupled_index_.assign(static_cast<std::size_t>(nc), -1);
     act_.assign(static_cast<std::size_t>(cap), 0);
     q_ = 0;
     Lt_.setZero(cap, cap);
@@ -54,6 +73,67 @@ class DualActiveSet {
   VectorXd lower, upper;  ///< nc, bounds of every constraint (±∞: none), set by the solver.
   VectorXd vu;            ///< nc, Ā x_u, the constraint values at the unconstrained minimiser.
   VectorXd v;             ///< nc, Ā x(λ), written by the backend's constraint_values().
+
+  /// Forgets the decoupled bounds (before the backend declares those of new matrices).
+  void clear_decoupled() {
+    for (const DecoupledBound& d : decoupled_) {
+      decoupled_index_[static_cast<std::size_t>(d.bound)] = -1;
+      for (int t = 0; t < d.count; ++t) decoupled_index_[static_cast<std::size_t>(d.rows[t])] = -1;
+    }
+    decoupled_.clear();
+  }
+
+  /// Declares the bound of variable k < n decoupled (see the file comment): gkk = G_kk =
+  /// 1/H_kk, and its companions rows[0..count) (constraint indices ≥ n, count ≤ 2) with the
+  /// coefficients a_jk of x_k in them. A companion that is already another one's makes neither
+  /// of them decoupled. Does not allocate (capacity n from resize()).
+  void add_decoupled(Index k, double gkk, const Index* rows, const double* coef, int count) {
+    DecoupledBound d;
+    d.bound = k;
+    d.gkk = gkk;
+    d.count = count;
+    for (int t = 0; t < count; ++t) {
+      d.rows[t] = rows[t];
+      d.coef[t] = coef[t];
+      const Index owner = decoupled_index_[static_cast<std::size_t>(rows[t])];
+      if (owner >= 0) {
+        decoupled_[static_cast<std::size_t>(owner)].shared = true;
+        d.shared = true;
+      }
+    }
+    const Index index = static_cast<Index>(decoupled_.size());
+    decoupled_.push_back(d);
+    decoupled_index_[static_cast<std::size_t>(k)] = index;
+    for (int t = 0; t < count; ++t) decoupled_index_[static_cast<std::size_t>(rows[t])] = index;
+  }
+
+  /// Removes the declared bounds whose companions turned out to be shared (after the last
+  /// add_decoupled()). Does not allocate.
+  void finish_decoupled() {
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < decoupled_.size(); ++i)
+      if (!decoupled_[i].shared) decoupled_[kept++] = decoupled_[i];
+    decoupled_.resize(kept);  // shrinking keeps the capacity
+    std::fill(decoupled_index_.begin(), decoupled_index_.end(), -1);
+    for (std::size_t i = 0; i < decoupled_.size(); ++i) {
+      const DecoupledBound& d = decoupled_[i];
+      decoupled_index_[static_cast<std::size_t>(d.bound)] = static_cast<Index>(i);
+      for (int t = 0; t < d.count; ++t)
+        decoupled_index_[static_cast<std::size_t>(d.rows[t])] = static_cast<Index>(i);
+    }
+  }
+
+  /// Whether the last run() could hold bounds implicitly (some are declared and
+  /// Settings::implicit_decoupled_bounds was on).
+  bool uses_decoupled() const { return use_decoupled_ && !decoupled_.empty(); }
+
+  /// Calls f(k, side, y) for every bound held implicitly at the current active set, y its
+  /// signed multiplier (y > 0 at the upper side).
+  template <class F>
+  void for_each_implicit(F&& f) const {
+    for (const DecoupledBound& d : decoupled_)
+      if (implicit(d)) f(d.bound, d.violated, implicit_multiplier(d));
+  }
 
   /// Whether some lower > upper (the problem is infeasible without iterating).
   bool bounds_inconsistent() const { return (lower.array() > upper.array()).any(); }
@@ -76,6 +156,8 @@ class DualActiveSet {
   /// the solver's result and refine().
   template <class B>
   Status run(B& b, const ActiveSet* warm, const Settings& settings) {
+    primal_tolerance_ = settings.primal_tolerance;
+    use_decoupled_ = settings.implicit_decoupled_bounds;
     reset();
     if (bounds_inconsistent()) return Status::infeasible;
     if (warm != nullptr) {
@@ -83,7 +165,8 @@ class DualActiveSet {
         const Side s = k < n_ ? warm->bounds[static_cast<std::size_t>(k)]
                               : warm->rows[static_cast<std::size_t>(k - n_)];
         if (s == Side::inactive || !std::isfinite(bound(k, s)) || q_ >= n_) continue;
-        if (append(b, k, s, settings)) lam_[q_ - 1] = 0.0;
+        if (k < n_ && held_by_warm_start(k, s, *warm)) continue;
+        if (append(b, k, s, settings, /*enter_implicit=*/false)) lam_[q_ - 1] = 0.0;
       }
       cached_ = -1;
     }
@@ -119,6 +202,7 @@ class DualActiveSet {
       }
       lam_.head(q_) = lam_star_.head(q_).cwiseMax(0.0);
       b.constraint_values(v);
+      hold_implicit(v);
       Side s = Side::inactive;
       const Index k = most_violated(settings, s);
       if (k < 0) {
@@ -170,6 +254,8 @@ class DualActiveSet {
 
  private:
   void reset() {
+    for (DecoupledBound& d : decoupled_)
+      d.violated = use_decoupled_ ? violated_side(d.bound, vu[d.bound]) : Side::inactive;
     q_ = 0;
     cached_ = -1;
     values_current_ = false;
@@ -183,11 +269,26 @@ class DualActiveSet {
     return status;
   }
 
+  /// append_one() of constraint k; if k is a companion of a bound held implicitly (and
+  /// enter_implicit), that bound enters the factor first, with its implicit multiplier.
+  template <class B>
+  bool append(B& b, Index k, Side s, const Settings& settings, bool enter_implicit = true) {
+    const Index d = decoupled_index_[static_cast<std::size_t>(k)];
+    if (enter_implicit && k >= n_ && d >= 0) {
+      const DecoupledBound& e = decoupled_[static_cast<std::size_t>(d)];
+      // If the factor is full, the row's own append fails as well and the null-space step
+      // makes room; the bound enters on the retry.
+      if (implicit(e) && append_one(b, e.bound, e.violated, settings))
+        lam_[q_ - 1] = sign(e.violated) * implicit_multiplier(e);
+    }
+    return append_one(b, k, s, settings);
+  }
+
   /// New LDLᵀ row of constraint k at side s into lnew_; appends it unless its pivot is
   /// (numerically) zero, i.e. k depends on the active constraints. The Gram column is kept
   /// (aligned by remove()) so that a dependent constraint re-enters without recomputing it.
   template <class B>
-  bool append(B& b, Index k, Side s, const Settings& settings) {
+  bool append_one(B& b, Index k, Side s, const Settings& settings) {
     if (cached_ != k) {
       b.gram_column(k, gcol_, gkk_);
       cached_ = k;
@@ -299,10 +400,67 @@ class DualActiveSet {
     for (Index c = 0; c < q_; ++c) lam_[c] = std::max(0.0, lam_[c] + alpha * p_[c]);
     pending_lam += alpha;
     remove(b, blocking);
-    if (append(b, pending, pending_side, settings)) {
+    // The pending row's decoupled bound entered the factor at its first attempt; if this step
+    // removed it, its multiplier reached 0 and it is not held again before the row enters.
+    if (append(b, pending, pending_side, settings, /*enter_implicit=*/false)) {
       lam_[q_ - 1] = pending_lam;
       pending = -1;
     }
+    return true;
+  }
+
+  /// The side of bound k that the value vk violates (as most_violated() tests), or inactive.
+  Side violated_side(Index k, double vk) const {
+    if ((vk - upper[k]) / (1.0 + std::abs(upper[k])) > primal_tolerance_) return Side::upper;
+    if ((lower[k] - vk) / (1.0 + std::abs(lower[k])) > primal_tolerance_) return Side::lower;
+    return Side::inactive;
+  }
+
+  /// A bound declared decoupled by the backend, and its companion rows.
+  struct DecoupledBound {
+    Index bound = -1;          ///< constraint index (< n)
+    Index rows[2] = {-1, -1};  ///< companion constraint indices (≥ n), count of them
+    double coef[2] = {0.0, 0.0};
+    int count = 0;
+    double gkk = 0.0;                ///< G_kk = 1/H_kk
+    Side violated = Side::inactive;  ///< the side x_u violates (set by reset())
+    bool shared = false;             ///< a companion is also another bound's
+  };
+
+  /// Whether d is held implicitly: x_u violates it, it is not in W, nor is any companion.
+  bool implicit(const DecoupledBound& d) const {
+    if (d.violated == Side::inactive || side(d.bound) != Side::inactive) return false;
+    for (int t = 0; t < d.count; ++t)
+      if (side(d.rows[t]) != Side::inactive) return false;
+    return true;
+  }
+
+  /// Signed multiplier of d held implicitly: (x_u,k − b_k)/G_kk.
+  double implicit_multiplier(const DecoupledBound& d) const {
+    return (vu[d.bound] - bound(d.bound, d.violated)) / d.gkk;
+  }
+
+  /// v (the backend's values at x(λ) of W) with the implicit bounds at their bound: the bound's
+  /// value and its companions' move by a_jk·(b_k − x_u,k).
+  void hold_implicit(VectorXd& values) const {
+    for (const DecoupledBound& d : decoupled_) {
+      if (!implicit(d)) continue;
+      const double bk = bound(d.bound, d.violated);
+      const double delta = bk - vu[d.bound];
+      values[d.bound] = bk;
+      for (int t = 0; t < d.count; ++t) values[d.rows[t]] += d.coef[t] * delta;
+    }
+  }
+
+  /// Whether the warm start's bound k at side s is left to be held implicitly: x_u violates it
+  /// at that side and no companion is in the warm start.
+  bool held_by_warm_start(Index k, Side s, const ActiveSet& warm) const {
+    const Index d = decoupled_index_[static_cast<std::size_t>(k)];
+    if (d < 0) return false;
+    const DecoupledBound& e = decoupled_[static_cast<std::size_t>(d)];
+    if (e.violated != s) return false;
+    for (int t = 0; t < e.count; ++t)
+      if (warm.rows[static_cast<std::size_t>(e.rows[t] - n_)] != Side::inactive) return false;
     return true;
   }
 
@@ -343,9 +501,13 @@ class DualActiveSet {
   }
 
   Index n_ = 0, nc_ = 0;
-  std::vector<Side> side_;     ///< nc, side of every constraint (inactive if not in W)
-  std::vector<char> ignored_;  ///< constraints whose violation proved to be rounding noise
-  std::vector<Index> act_;     ///< active constraint indices, in factor order (q_ of them)
+  double primal_tolerance_ = 0.0;  ///< of the current run()
+  bool use_decoupled_ = false;     ///< Settings::implicit_decoupled_bounds of the current run()
+  std::vector<DecoupledBound> decoupled_;
+  std::vector<Index> decoupled_index_;  ///< nc: the decoupled entry of a bound or companion, or −1
+  std::vector<Side> side_;              ///< nc, side of every constraint (inactive if not in W)
+  std::vector<char> ignored_;           ///< constraints whose violation proved to be rounding noise
+  std::vector<Index> act_;              ///< active constraint indices, in factor order (q_ of them)
   Index q_ = 0;
   Index cached_ = -1;  ///< constraint whose Gram column is in gcol_/gkk_
   double gkk_ = 0.0;

@@ -98,6 +98,9 @@ class Solver {
     GU_.setZero(nu_, N_);
     Gw_.setZero(n_ + 1, n_ + 1);
     das_.resize(nc_, n_);
+    first_row_.assign(Ns + 1, -1);
+    for (Index k = nc_ - 1; k >= map_.bounds(); --k)
+      if (map_[k].kind == Kind::polytope) first_row_[static_cast<std::size_t>(map_[k].stage)] = k;
     result_ = Result{};
     result_.u.setZero(nu_, N_);
     result_.x.setZero(nx_, N_ + 1);
@@ -223,7 +226,40 @@ class Solver {
       Acl_[is].noalias() += s.B.lazyProduct(K_[is]);
       Lb_[is].noalias() = Rinv_[is].lazyProduct(s.B.transpose());
     }
+    declare_decoupled();
     return true;
+  }
+
+  /// Declares to the dual iteration every input u_i[c] that nothing couples to the other
+  /// variables: B's column c, S's row c and R's row c off the diagonal are zero, and at most two
+  /// polytopic rows of stage i use it (Settings::implicit_decoupled_bounds). Its G_kk is
+  /// R̄_i⁻¹(c, c) = 1/R_i(c, c), which the Riccati solve of its bound would give.
+  void declare_decoupled() {
+    das_.clear_decoupled();
+    for (Index i = 0; i < N_; ++i) {
+      const Stage& s = stage(i);
+      const Index first = first_row_[static_cast<std::size_t>(i)];
+      for (Index c = 0; c < nu_; ++c) {
+        bool coupled = !s.B.col(c).isZero(0.0) || (s.S.size() != 0 && !s.S.row(c).isZero(0.0));
+        for (Index j = 0; j < nu_ && !coupled; ++j) coupled = j != c && s.R(c, j) != 0.0;
+        if (coupled) continue;
+        Index rows[2] = {-1, -1};
+        double coef[2] = {0.0, 0.0};
+        int count = 0;
+        for (Index r = 0; r < s.E.rows() && count <= 2; ++r) {
+          if (s.E(r, c) == 0.0) continue;
+          if (count < 2) {
+            rows[count] = first + r;
+            coef[count] = s.E(r, c);
+          }
+          ++count;
+        }
+        if (count <= 2)
+          das_.add_decoupled(i * nu_ + c, -Rinv_[static_cast<std::size_t>(i)](c, c), rows, coef,
+                             count);
+      }
+    }
+    das_.finish_decoupled();
   }
 
   /// out = −R̄⁻¹ from the lower Cholesky factor L of R̄ (only its lower triangle is read):
@@ -310,8 +346,9 @@ class Solver {
     for (Index k = 0; k < nc_; ++k) das_.vu[k] = map_.value(qp_, k, X_, U_);
   }
 
-  /// GX_, GU_ = (q, r) (+ Σ yₖaₖ over the active set if with_active).
-  void gradient_from_multipliers(bool with_active) {
+  /// GX_, GU_ = (q, r) (+ Σ yₖaₖ over the active set if with_active, + the bounds held
+  /// implicitly if also with_implicit).
+  void gradient_from_multipliers(bool with_active, bool with_implicit = true) {
     for (Index i = 0; i < N_; ++i) {
       GX_.col(i) = stage(i).q;
       GU_.col(i) = stage(i).r;
@@ -320,6 +357,9 @@ class Solver {
     if (!with_active) return;
     for (Index c = 0; c < das_.size(); ++c)
       map_.add_gradient(qp_, das_.active(c), das_.signed_multiplier(c), GX_, GU_);
+    if (with_implicit)
+      das_.for_each_implicit(
+          [this](Index k, Side, double y) { GU_(map_[k].index, map_[k].stage) += y; });
   }
 
   friend class detail::DualActiveSet;  // calls the backend functions below
@@ -342,7 +382,8 @@ class Solver {
     for (Index c = r; c + 1 < q; ++c) Gw_.col(c).head(q) = Gw_.col(c + 1).head(q);
     for (Index c = r; c + 1 < q; ++c) Gw_.row(c).head(q - 1) = Gw_.row(c + 1).head(q - 1);
   }
-  /// v = the values of all constraints at z(λ): one Riccati solve (none at λ = 0).
+  /// v = the values of all constraints at z(λ) of the active set (the dual iteration moves the
+  /// bounds held implicitly): one Riccati solve (none at λ = 0).
   void constraint_values(VectorXd& v) {
     if (das_.size() == 0) {
       gradient_from_multipliers(false);
@@ -350,7 +391,8 @@ class Solver {
       v = das_.vu;
       return;
     }
-    primal();
+    gradient_from_multipliers(true, /*with_implicit=*/false);
+    solve_full();
     for (Index k = 0; k < nc_; ++k) v[k] = map_.value(qp_, k, X_, U_);
   }
   /// (X_, U_) = z(λ).
@@ -386,7 +428,8 @@ class Solver {
     std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
     std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
     const Index nb = map_.bounds();
-    if (!das_.values_current()) primal();
+    // The values of the iteration leave out the bounds held implicitly.
+    if (!das_.values_current() || das_.uses_decoupled()) primal();
     das_.refine(*this, settings_);
     r.y_bounds.setZero();
     r.y_rows.setZero();
@@ -401,6 +444,10 @@ class Solver {
         r.active.rows[static_cast<std::size_t>(k - nb)] = das_.side(k);
       }
     }
+    das_.for_each_implicit([&r](Index k, Side s, double y) {
+      r.y_bounds[k] = y;
+      r.active.bounds[static_cast<std::size_t>(k)] = s;
+    });
     r.u = U_;
     r.x = X_;
     r.objective = objective();
@@ -443,7 +490,8 @@ class Solver {
   MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
   // Dual active-set state, over nc_ = Np·nu + m constraints.
   detail::DualActiveSet das_;
-  MatrixXd Gw_;  ///< Gram matrix of the active set, in factor order
+  MatrixXd Gw_;                   ///< Gram matrix of the active set, in factor order
+  std::vector<Index> first_row_;  ///< per stage, the constraint index of its first polytopic row
   Result result_;
 };
 

@@ -19,7 +19,10 @@ class RiccatiSolver final : public StageQpSolver {
  public:
   void setup(const StageQp& qp, const Settings& settings = {}) override {
     lifting_.setup(qp);
-    solver_.setup(lifting_.active() ? lifting_.lifted() : qp, settings);
+    Settings used = settings;
+    // The slacks are decoupled variables (qp/soft_lifting.hpp): held outside the factor.
+    if (lifting_.active()) used.implicit_decoupled_bounds = true;
+    solver_.setup(lifting_.active() ? lifting_.lifted() : qp, used);
     solution_ = StageSolution{};
     solution_.u.setZero(qp.horizon() * qp.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
