@@ -885,6 +885,42 @@ TEST(SoftRows, ColdSolveTakesFewerActiveSetChangesThanSlacks) {
   EXPECT_LE(sparse.solution().iterations, 2);
 }
 
+// Random soft stage QPs (one- and two-sided soft rows, and contradictory terminal rows that
+// only the slacks reconcile): both stage solvers, cold and warm after a perturbation, give the
+// plain dual method's solution of the same lifted problem (the condensed QP, solved with
+// Settings::implicit_decoupled_bounds off).
+TEST(SoftRows, StageSolversMatchThePlainDualMethod) {
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    std::mt19937_64 rng(900 + seed);
+    const bool conflicting = seed % 2 == 0;
+    StageQp p = test::with_soft_rows(test::random_stage_qp(rng, 3, 2, 10), rng, 2,
+                                     0.5 + 3.0 * double(seed % 5), 0.5, conflicting);
+    CondensingSolver dense;
+    RiccatiSolver sparse;
+    dense.setup(p);
+    sparse.setup(p);
+    for (int round = 0; round < 2; ++round) {
+      const Status ds = round == 0 ? dense.solve() : dense.solve(dense.solution().active);
+      const Status ss = round == 0 ? sparse.solve() : sparse.solve(sparse.solution().active);
+      dense::Solver plain(dense.condensed());
+      ASSERT_EQ(plain.solve(), Status::optimal) << seed << " round " << round;
+      ASSERT_EQ(ds, Status::optimal) << seed << " round " << round;
+      ASSERT_EQ(ss, Status::optimal) << seed << " round " << round;
+      const VectorXd& x = plain.result().x;
+      const double scale = 1.0 + inf_norm(x);
+      EXPECT_LE(inf_norm(dense.dense_solver().result().x - x), 1e-9 * scale) << seed;
+      EXPECT_LE(inf_norm(sparse.solution().u - dense.solution().u), 1e-8 * scale) << seed;
+      EXPECT_LE(inf_norm(sparse.solution().slack - dense.solution().slack), 1e-8 * scale) << seed;
+      EXPECT_EQ(dense.dense_solver().result().active.bounds, plain.result().active.bounds) << seed;
+      // The next round: shifted soft bounds and linear costs (the hard rows stay feasible).
+      for (std::size_t i = 1; i < p.stages.size(); ++i) p.stages[i].upper.tail(1).array() -= 0.03;
+      for (Stage& s : p.stages) s.q.array() += 0.2;
+      dense.update(p, Change::vectors);
+      sparse.update(p, Change::vectors);
+    }
+  }
+}
+
 /// Replaces the first occurrence of `from` in `text` by `to` (the test fails if absent).
 std::string replaced(std::string text, const std::string& from, const std::string& to) {
   const auto at = text.find(from);
