@@ -57,11 +57,18 @@ struct OutputScalingTpl {
 /// including σv² on its diagonal, and z has mean m + s·μg(w) and variance s²σg²(w). The
 /// kernel, K, β, K⁻¹ and the targets are those of g (normalised units).
 ///
-/// The dictionary (the points xτ, one per row of `inputs()`) is fixed at construction; the
+/// The dictionary (the points xτ, one per row of `inputs()`) is given at construction; the
 /// Cholesky factor of K, β and K⁻¹ are computed once there. Evaluation never allocates and is
 /// templated on the input's scalar so automatic differentiation passes through it; `cast()`
 /// gives the same posterior in another scalar type (the data become constants).
 /// A GP with an empty dictionary is the prior: μ = m, σ² = s²σg² (+ s²σv²).
+///
+/// Storage is sized for a capacity ≥ N, N by default. reserve() enlarges it at setup, so that
+/// OnlineGpOutput::copy_to() can later rewrite the dictionary in place, without allocation, as
+/// long as it holds at most capacity() points (docs/online.md). The accessors of the data
+/// therefore return views (Eigen blocks) of the leading N rows and columns: take them as
+/// `const auto&`, an Eigen::Ref or an Eigen expression argument; binding one to a
+/// `const MatrixXd&` copies it.
 template <typename Scalar>
 class GpOutputTpl {
  public:
@@ -97,10 +104,37 @@ class GpOutputTpl {
     if (inputs_.rows() == 0) inputs_.resize(0, hyper_.input_dim());
     if (!inputs_.allFinite()) throw std::invalid_argument("inputs contain NaN or Inf");
     if (!targets_.allFinite()) throw std::invalid_argument("targets contain NaN or Inf");
+    size_ = inputs_.rows();
     factorize();
   }
 
-  Index size() const { return inputs_.rows(); }           ///< N, the dictionary size.
+  /// Enlarges the storage to hold `capacity` points (nothing changes if it already does); the
+  /// posterior is unchanged. Allocates: setup only, before the evaluators or propagators that
+  /// read this output are built (their buffers are sized for the capacity they see).
+  /// \throws std::invalid_argument if capacity < size().
+  void reserve(Index capacity) {
+    if (capacity < size_)
+      throw std::invalid_argument("GpOutput::reserve: capacity " + std::to_string(capacity) +
+                                  " is below the dictionary size " + std::to_string(size_));
+    if (capacity <= this->capacity()) return;
+    const Index n = size_;
+    RowMatrix inputs = RowMatrix::Zero(capacity, input_dim());
+    Vector targets = Vector::Zero(capacity), beta = Vector::Zero(capacity);
+    Matrix chol = Matrix::Zero(capacity, capacity), inverse = Matrix::Zero(capacity, capacity);
+    inputs.topRows(n) = this->inputs();
+    targets.head(n) = this->targets();
+    beta.head(n) = this->beta();
+    chol.topLeftCorner(n, n) = cholesky_lower();
+    inverse.topLeftCorner(n, n) = gram_inverse();
+    inputs_.swap(inputs);
+    targets_.swap(targets);
+    beta_.swap(beta);
+    chol_lower_.swap(chol);
+    gram_inverse_.swap(inverse);
+  }
+
+  Index size() const { return size_; }                    ///< N, the dictionary size.
+  Index capacity() const { return inputs_.rows(); }       ///< The largest N storage holds.
   Index input_dim() const { return hyper_.input_dim(); }  ///< D.
   /// The kernel hyperparameters of g (normalised units).
   const Hyperparameters& hyperparameters() const { return hyper_; }
@@ -109,18 +143,21 @@ class GpOutputTpl {
   Scalar output_scale() const { return scaling_.output_scale; }         ///< s.
   /// s²σv², the noise variance of z (added by Noise::include).
   Scalar noise_variance() const { return scaled_variance(hyper_.noise_variance()); }
-  const RowMatrix& inputs() const { return inputs_; }           ///< N × D dictionary points.
-  const Vector& targets() const { return targets_; }            ///< N targets of g.
-  const Vector& beta() const { return beta_; }                  ///< β = K⁻¹Z.
-  const Matrix& cholesky_lower() const { return chol_lower_; }  ///< L with K = LLᵀ.
-  const Matrix& gram_inverse() const { return gram_inverse_; }  ///< K⁻¹ (used by (10b)).
+  /// N × D dictionary points, one per row (a view).
+  auto inputs() const { return inputs_.topRows(size_); }
+  auto targets() const { return targets_.head(size_); }  ///< N targets of g (a view).
+  auto beta() const { return beta_.head(size_); }        ///< β = K⁻¹Z, N (a view).
+  /// L with K = LLᵀ, N × N (a view; zero above the diagonal).
+  auto cholesky_lower() const { return chol_lower_.topLeftCorner(size_, size_); }
+  /// K⁻¹, N × N (a view; used by (10b)).
+  auto gram_inverse() const { return gram_inverse_.topLeftCorner(size_, size_); }
 
   /// k(w) = [σg² exp(−½‖(w − xτ)/ℓ‖²)]τ into `k` (size N), g's kernel. Does not allocate.
   template <typename Derived, typename OutDerived>
   void kernel_vector(const Eigen::MatrixBase<Derived>& w,
                      const Eigen::MatrixBase<OutDerived>& k) const {
     auto& out = const_cast<Eigen::MatrixBase<OutDerived>&>(k);
-    for (Index t = 0; t < size(); ++t) out[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
+    for (Index t = 0; t < size_; ++t) out[t] = se_ard_kernel(hyper_, w, inputs_.row(t));
   }
 
   /// Posterior mean of z, m + s·k(w)ᵀβ. Does not allocate.
@@ -163,7 +200,7 @@ class GpOutputTpl {
     using S = typename Derived::Scalar;
     auto& v = const_cast<Eigen::MatrixBase<WorkDerived>&>(work);
     kernel_vector(w, v);
-    chol_lower_.template triangularView<Eigen::Lower>().solveInPlace(v);
+    cholesky_lower().template triangularView<Eigen::Lower>().solveInPlace(v);
     S var = S(hyper_.signal_variance()) - v.squaredNorm();
     if (var < S(0)) var = S(0);
     if (noise == Noise::include) var += hyper_.noise_variance();
@@ -192,14 +229,45 @@ class GpOutputTpl {
     out.chol_lower_ = chol_lower_.template cast<NewScalar>();
     out.beta_ = beta_.template cast<NewScalar>();
     out.gram_inverse_ = gram_inverse_.template cast<NewScalar>();
+    out.size_ = size_;
     return out;
   }
 
  private:
   template <typename>
   friend class GpOutputTpl;
+  template <typename>
+  friend class GpModelTpl;
   // Hands over the factorisation it keeps up to date (gpmpc/gp/online.hpp).
   friend class OnlineGpOutput;
+
+  // Rewrites this output as `source` (cast to Scalar) in place: no allocation when the
+  // capacity holds source.size() points and the input dimensions agree (else the storage
+  // grows). Entries past the dictionary are left as they were: the views never show them.
+  template <typename OtherScalar>
+  void assign(const GpOutputTpl<OtherScalar>& source) {
+    if (source.size() > capacity() || source.input_dim() != input_dim()) {
+      *this = source.template cast<Scalar>();
+      return;
+    }
+    const Index n = source.size();
+    hyper_.signal_std = source.hyper_.signal_std;
+    hyper_.noise_std = source.hyper_.noise_std;
+    for (Index d = 0; d < input_dim(); ++d) hyper_.lengthscales[d] = source.hyper_.lengthscales[d];
+    scaling_.prior_mean = source.scaling_.prior_mean;
+    scaling_.output_scale = source.scaling_.output_scale;
+    size_ = n;
+    for (Index t = 0; t < n; ++t) {
+      for (Index d = 0; d < input_dim(); ++d) inputs_(t, d) = source.inputs_(t, d);
+      targets_[t] = source.targets_[t];
+      beta_[t] = source.beta_[t];
+    }
+    for (Index c = 0; c < n; ++c)
+      for (Index r = 0; r < n; ++r) {
+        chol_lower_(r, c) = source.chol_lower_(r, c);
+        gram_inverse_(r, c) = source.gram_inverse_(r, c);
+      }
+  }
 
   // m + s·μg and s²σ², in steps so that AD scalars with and without derivatives mix (see
   // sum_half in evaluator.hpp). The copies keep an AD product from resizing the stored
@@ -250,11 +318,12 @@ class GpOutputTpl {
 
   Hyperparameters hyper_;
   OutputScalingTpl<Scalar> scaling_;
-  RowMatrix inputs_;
-  Vector targets_;
-  Matrix chol_lower_;
-  Vector beta_;
-  Matrix gram_inverse_;
+  Index size_ = 0;       // N; the storage below holds capacity() ≥ N points
+  RowMatrix inputs_;     // capacity × D, the dictionary in the first N rows
+  Vector targets_;       // capacity
+  Matrix chol_lower_;    // capacity × capacity, L in the leading N × N block
+  Vector beta_;          // capacity
+  Matrix gram_inverse_;  // capacity × capacity, K⁻¹ in the leading N × N block
 };
 
 }  // namespace gpmpc

@@ -229,7 +229,36 @@ class OnlineGpOutput {
     out.chol_lower_ = cholesky_lower();
     out.beta_ = beta();
     out.gram_inverse_ = gram_inverse();
+    out.size_ = size_;
     return out;
+  }
+
+  /// Writes the current posterior into output `output` of `model` in place and advances
+  /// model.revision(), so that every MomentEvaluator and Propagator of `model` (and so LpvMpc
+  /// and NmpcController on a GpSystem holding it) uses it from its next evaluation on. O(m²)
+  /// copies; does not allocate and does not throw. `model` should have been reserved for
+  /// this output's capacity (GpModel::reserve(capacity()) at setup), and have this output's
+  /// input dimension.
+  /// \returns success; index_out_of_range if `model` has no output `output`; dictionary_full
+  ///          if that output's capacity is below size() (the model is then unchanged).
+  OnlineStatus copy_to(GpModel& model, Index output) const {
+    if (output < 0 || output >= model.output_dim()) return OnlineStatus::index_out_of_range;
+    GpOutput& out = model.outputs_[static_cast<std::size_t>(output)];
+    eigen_assert(out.input_dim() == input_dim() && "OnlineGpOutput::copy_to: input dimension");
+    if (out.capacity() < size_) return OnlineStatus::dictionary_full;
+    const Index n = size_;
+    out.hyper_.signal_std = hyper_.signal_std;
+    out.hyper_.noise_std = hyper_.noise_std;
+    out.hyper_.lengthscales = hyper_.lengthscales;
+    out.scaling_ = scaling_;
+    out.size_ = n;
+    out.inputs_.topRows(n) = inputs_.topRows(n);
+    out.targets_.head(n) = targets_.head(n);
+    out.beta_.head(n) = beta_.head(n);
+    out.chol_lower_.topLeftCorner(n, n) = chol_.topLeftCorner(n, n);
+    out.gram_inverse_.topLeftCorner(n, n) = gram_inverse_.topLeftCorner(n, n);
+    ++model.revision_;
+    return OnlineStatus::success;
   }
 
  private:
@@ -329,6 +358,17 @@ class OnlineGpModel {
     outs.reserve(outputs_.size());
     for (const auto& o : outputs_) outs.push_back(o.to_gp_output());
     return GpModel(std::move(outs));
+  }
+
+  /// OnlineGpOutput::copy_to(model, i) for every output i, in place, one revision each.
+  /// \returns success, or the first failure's status (the outputs before it are written).
+  OnlineStatus copy_to(GpModel& model) const {
+    if (model.output_dim() != output_dim()) return OnlineStatus::index_out_of_range;
+    for (Index i = 0; i < output_dim(); ++i) {
+      const OnlineStatus s = output(i).copy_to(model, i);
+      if (s != OnlineStatus::success) return s;
+    }
+    return OnlineStatus::success;
   }
 
  private:

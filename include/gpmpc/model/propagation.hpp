@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <type_traits>
@@ -96,7 +97,9 @@ inline void mean_dynamics_jacobian(const GpSystem& system, const StageLinearizat
 /// The moments come from a MomentEvaluator of the system's GP, or, for Scalar = double, from
 /// the MomentSource the system's factory makes at construction (GpSystem::set_moment_source).
 /// For Scalar = double, setup sizes everything and propagate()/step() do not allocate.
-/// Scalar = AutoDiff differentiates a stage (the NMPC reference); it casts the GP once.
+/// Scalar = AutoDiff differentiates a stage (the NMPC reference); it casts the GP once, and
+/// again in place (GpModelTpl::assign) at the first step() after the system's GP was
+/// rewritten (its revision() changed: online learning, docs/online.md).
 template <typename Scalar>
 class PropagatorTpl {
  public:
@@ -122,6 +125,7 @@ class PropagatorTpl {
         }
       } else {
         gp_cast_.emplace(system.gp().template cast<Scalar>());
+        cast_revision_ = system.gp().revision();
         evaluator_.emplace(*gp_cast_, system.gp_noise());
       }
       const Index d = system.gp_input_dim(), nz = system.gp_output_dim();
@@ -219,6 +223,12 @@ class PropagatorTpl {
   PropagationStatus step(MomentMethod method, const Vector& mean, const Matrix& cov,
                          const Vector& input, Stage& stage, Vector& mean_next, Matrix& cov_next,
                          MomentStatus* moment_status = nullptr) {
+    if constexpr (!std::is_same_v<Scalar, double>) {
+      if (gp_cast_ && system_->gp().revision() != cast_revision_) {
+        gp_cast_->assign(system_->gp());
+        cast_revision_ = system_->gp().revision();
+      }
+    }
     x_ = mean;
     u_ = input;
     w_mean_ << x_, u_;
@@ -333,6 +343,7 @@ class PropagatorTpl {
   Index horizon_;
   NominalLinearizationTpl<Scalar> linearization_;
   std::optional<GpModelTpl<Scalar>> gp_cast_;            // the GP in Scalar (AD only)
+  std::uint64_t cast_revision_ = 0;                      // the system GP's, when cast
   std::optional<MomentEvaluatorTpl<Scalar>> evaluator_;  // empty without a GP or with a source
   std::unique_ptr<MomentSource> source_;  // the system's moment source (double only), if any
   Matrix selection_, bd_, transform_, process_noise_;

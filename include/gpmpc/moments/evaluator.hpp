@@ -11,6 +11,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -40,6 +41,12 @@ namespace gpmpc {
 /// transposed dictionaries and Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — so that evaluate() neither
 /// allocates (for Scalar = double) nor resizes. One evaluator is not thread-safe; use one per
 /// thread (they may share the model).
+///
+/// The model may be rewritten in place while the evaluator refers to it (GpModelTpl::assign,
+/// OnlineGpOutput::copy_to): evaluate() compares the model's revision() with the one it
+/// precomputed for and, if it changed, first recomputes the precomputed terms, in O(Σ Ni² + D)
+/// and without allocation as long as every dictionary fits the capacity the model had when the
+/// evaluator was built (GpModelTpl::reserve; docs/online.md).
 ///
 /// With `Scalar` an automatic-differentiation type (Eigen::AutoDiffScalar, built from
 /// `model.cast<AD>()`), the same formulas are evaluated so μz, Σz, Σwz can be differentiated
@@ -82,7 +89,8 @@ class MomentEvaluatorTpl {
         noise_variance_(nz_),
         posterior_variance_(Vector::Zero(nz_)),
         jacobian_t_(Matrix::Zero(dim_, nz_)),
-        cov_jacobian_t_(Matrix::Zero(dim_, nz_)) {
+        cov_jacobian_t_(Matrix::Zero(dim_, nz_)),
+        revision_(model.revision()) {
     for (Index i = 0; i < nz_; ++i) noise_variance_[i] = model.output(i).noise_variance();
   }
 
@@ -99,6 +107,7 @@ class MomentEvaluatorTpl {
   MomentStatus evaluate(MomentMethod method, const Eigen::Ref<const VectorX<Scalar>>& mean,
                         const Eigen::Ref<const MatrixX<Scalar>>& cov, Result& out) {
     if (mean.size() != dim_ || cov.rows() != dim_ || cov.cols() != dim_) throw_size(mean, cov);
+    if (model_->revision() != revision_) refresh();
     if (out.mean.size() != nz_ || out.cov.rows() != nz_ || out.cov.cols() != nz_ ||
         out.cross_cov.rows() != dim_ || out.cross_cov.cols() != nz_ ||
         out.cross_gain.rows() != dim_ || out.cross_gain.cols() != nz_)
@@ -157,6 +166,14 @@ class MomentEvaluatorTpl {
     if (model.output_dim() == 0)
       throw std::invalid_argument("MomentEvaluator: the GP model has no output");
     return model;
+  }
+
+  // Follows the model, rewritten in place since the last evaluation.
+  void refresh() {
+    posterior_.refresh(*model_);
+    exact_.refresh();
+    for (Index i = 0; i < nz_; ++i) noise_variance_[i] = model_->output(i).noise_variance();
+    revision_ = model_->revision();
   }
 
   [[noreturn]] void throw_size(const Eigen::Ref<const VectorX<Scalar>>& mean,
@@ -270,6 +287,7 @@ class MomentEvaluatorTpl {
   Vector posterior_variance_;                          // σ²GP,i(μw) (nz)
   Matrix jacobian_t_;                                  // Jᵀ, D × nz
   Matrix cov_jacobian_t_;                              // ΣwJᵀ, D × nz
+  std::uint64_t revision_;                             // the model's, as last precomputed
 };
 
 }  // namespace gpmpc

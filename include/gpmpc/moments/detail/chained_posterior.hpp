@@ -27,35 +27,44 @@ class ChainedPosteriorTpl {
  public:
   using Vector = VectorX<Scalar>;
 
-  /// Copies the values of `model`'s data (the model need not outlive this object).
+  /// Copies the values of `model`'s data (the model need not outlive this object) into
+  /// storage sized for its capacities.
   explicit ChainedPosteriorTpl(const GpModelTpl<Scalar>& model) : dim_(model.input_dim()) {
-    const Index n_max = model.max_dictionary_size();
-    auto values = [](const auto& m) {
-      return m.unaryExpr([](const Scalar& x) { return value_of(x); }).eval();
-    };
+    for (Index i = 0; i < model.output_dim(); ++i) outputs_.emplace_back();
+    expansion_.gradient.setZero(dim_);
+    expansion_.variance_gradient.setZero(dim_);
+    expansion_.hessian.setZero(dim_, dim_);
+    point_.setZero(dim_);
+    size_workspace(model.max_capacity());
+    refresh(model);
+  }
+
+  /// Copies the values of `model`'s data again (the constructor's model, rewritten in place).
+  /// Does not allocate while each dictionary fits the capacity the storage was sized for.
+  void refresh(const GpModelTpl<Scalar>& model) {
+    auto value = [](const Scalar& x) { return value_of(x); };
     for (Index i = 0; i < model.output_dim(); ++i) {
       const auto& o = model.output(i);
       const auto& ell = o.hyperparameters().lengthscales;
-      OutputValues v;
-      v.inputs = values(o.inputs());
-      v.cholesky_lower = values(o.cholesky_lower());
-      v.beta = values(o.beta());
-      v.inv_lambda = values(ell.cwiseProduct(ell).cwiseInverse());
+      OutputValues& v = outputs_[static_cast<std::size_t>(i)];
+      const Index n = o.size();
+      if (v.inputs.rows() < n || v.inv_lambda.size() != dim_) {
+        v.inputs.setZero(o.capacity(), dim_);
+        v.cholesky_lower.setZero(o.capacity(), o.capacity());
+        v.beta.setZero(o.capacity());
+        v.inv_lambda.setZero(dim_);
+      }
+      v.size = n;
+      v.inputs.topRows(n) = o.inputs().unaryExpr(value);
+      v.cholesky_lower.topLeftCorner(n, n) = o.cholesky_lower().unaryExpr(value);
+      v.beta.head(n) = o.beta().unaryExpr(value);
+      for (Index d = 0; d < dim_; ++d) v.inv_lambda[d] = value_of(Scalar(1) / (ell[d] * ell[d]));
       v.signal_variance = value_of(o.hyperparameters().signal_variance());
       v.prior_mean = value_of(o.prior_mean());
       v.output_scale = value_of(o.output_scale());
       v.scaled = !(v.prior_mean == 0 && v.output_scale == 1);
-      outputs_.push_back(std::move(v));
     }
-    expansion_.gradient.setZero(dim_);
-    expansion_.variance_gradient.setZero(dim_);
-    expansion_.hessian.setZero(dim_, dim_);
-    scaled_offsets_.setZero(n_max, dim_);
-    weighted_offsets_.setZero(n_max, dim_);
-    kernel_.setZero(n_max);
-    mean_weights_.setZero(n_max);
-    variance_weights_.setZero(n_max);
-    point_.setZero(dim_);
+    if (kernel_.size() < model.max_dictionary_size()) size_workspace(model.max_capacity());
   }
 
   /// μ and σ² of output i at w.
@@ -78,8 +87,10 @@ class ChainedPosteriorTpl {
 
  private:
   // The values of one output's data: the dictionary (N × D, one point per row), the Cholesky
-  // factor of K, β, Λ⁻¹, σg², m and s, and whether (m, s) ≠ (0, 1).
+  // factor of K, β (each in the leading part of storage sized for the capacity), Λ⁻¹, σg², m
+  // and s, and whether (m, s) ≠ (0, 1).
   struct OutputValues {
+    Index size = 0;  // N
     MatrixXd inputs, cholesky_lower;
     VectorXd beta, inv_lambda;
     double signal_variance = 0, prior_mean = 0, output_scale = 1;
@@ -100,20 +111,20 @@ class ChainedPosteriorTpl {
   // rounding has no gradient.
   void expand(Index i, const Eigen::Ref<const Vector>& w, bool with_hessian) {
     const OutputValues& o = outputs_[static_cast<std::size_t>(i)];
-    const Index n = o.inputs.rows();
+    const Index n = o.size;
     Expansion& e = expansion_;
     for (Index d = 0; d < dim_; ++d) point_[d] = value_of(w[d]);
     auto a = scaled_offsets_.topRows(n);
     auto k = kernel_.head(n);
     for (Index d = 0; d < dim_; ++d)
-      a.col(d) = (o.inputs.col(d).array() - point_[d]) * o.inv_lambda[d];
+      a.col(d) = (o.inputs.col(d).head(n).array() - point_[d]) * o.inv_lambda[d];
     for (Index t = 0; t < n; ++t) {
       double sq = 0;
       for (Index d = 0; d < dim_; ++d) sq += a(t, d) * (o.inputs(t, d) - point_[d]);
       k[t] = o.signal_variance * std::exp(-0.5 * sq);
     }
     auto c = mean_weights_.head(n);
-    c = o.beta.cwiseProduct(k);
+    c = o.beta.head(n).cwiseProduct(k);
     e.mean = c.sum();
     e.gradient.noalias() = a.transpose() * c;
     if (with_hessian) {
@@ -124,13 +135,14 @@ class ChainedPosteriorTpl {
     }
     auto v = variance_weights_.head(n);
     v = k;
-    o.cholesky_lower.template triangularView<Eigen::Lower>().solveInPlace(v);  // L⁻¹k
+    const auto chol = o.cholesky_lower.topLeftCorner(n, n);
+    chol.template triangularView<Eigen::Lower>().solveInPlace(v);  // L⁻¹k
     e.variance = o.signal_variance - v.squaredNorm();
     if (e.variance <= 0) {
       e.variance = 0;
       e.variance_gradient.setZero();
     } else {
-      o.cholesky_lower.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
+      chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
       v.array() *= k.array();
       e.variance_gradient.noalias() = -2.0 * (a.transpose() * v);
     }
@@ -142,6 +154,15 @@ class ChainedPosteriorTpl {
       e.variance *= s * s;
       e.variance_gradient *= s * s;
     }
+  }
+
+  // The workspace of expand() for dictionaries of up to n_max points.
+  void size_workspace(Index n_max) {
+    scaled_offsets_.setZero(n_max, dim_);
+    weighted_offsets_.setZero(n_max, dim_);
+    kernel_.setZero(n_max);
+    mean_weights_.setZero(n_max);
+    variance_weights_.setZero(n_max);
   }
 
   // The AD scalar with value `value` and derivatives Σd gradient[d] · (derivatives of w[d]).

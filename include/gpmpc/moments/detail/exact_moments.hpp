@@ -26,8 +26,10 @@ namespace gpmpc::detail {
 /// The exact moments of z = g(w), w ~ N(μw, Σw), Σw ≠ 0, before the clean-up of Σz (symmetry,
 /// PSD, noise) that MomentEvaluatorTpl applies to every method. The constructor precomputes
 /// what does not depend on (μw, Σw) — Λi⁻¹, log det Λi, the transposed dictionaries and
-/// Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — and sizes every workspace; evaluate() does not allocate
-/// for Scalar = double.
+/// Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — into storage sized for the model's capacities, and sizes
+/// every workspace; evaluate() does not allocate for Scalar = double. refresh() recomputes the
+/// precomputed terms after the model was rewritten in place, without allocation while its
+/// dictionaries stay within the capacities seen at construction.
 template <typename Scalar>
 class ExactMomentsTpl {
  public:
@@ -39,16 +41,37 @@ class ExactMomentsTpl {
   explicit ExactMomentsTpl(const GpModelTpl<Scalar>& model)
       : model_(&model),
         dim_(model.input_dim()),
-        panels_(model.max_dictionary_size()),
-        output_(dim_, model.max_dictionary_size()),
-        pair_(dim_, model.max_dictionary_size()) {
+        capacity_(model.max_capacity()),
+        panels_(capacity_),
+        output_(dim_, capacity_),
+        pair_(dim_, capacity_) {
     const Index nz = model.output_dim();
-    for (Index i = 0; i < nz; ++i) outputs_.push_back(output_terms(model.output(i)));
+    for (Index i = 0; i < nz; ++i) outputs_.push_back(sized_output_terms(model.output(i)));
     for (Index i = 0; i < nz; ++i)
-      for (Index j = i; j < nz; ++j) pairs_.push_back(pair_terms(i, j));
+      for (Index j = i; j < nz; ++j) pairs_.push_back(sized_pair_terms(i, j));
+    refresh_terms();
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (dim_ <= small_dim_max)
-        flat_.emplace(model, [this](Index i) -> const MatrixXd& { return output(i).w; });
+      if (dim_ <= small_dim_max) flat_.emplace(model, variance_weights());
+    }
+  }
+
+  /// Recomputes every precomputed term from the model (rewritten in place: GpModelTpl's
+  /// revision). Does not allocate while each output's dictionary fits the capacity it had at
+  /// construction (a larger one re-sizes that output's storage).
+  void refresh() {
+    if (model_->max_capacity() > capacity_) {
+      capacity_ = model_->max_capacity();
+      panels_ = PanelPairReductionTpl<Scalar>(capacity_);
+      output_ = OutputWorkspace(dim_, capacity_);
+      pair_ = PairWorkspace(dim_, capacity_);
+    }
+    for (Index i = 0; i < model_->output_dim(); ++i) {
+      OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
+      if (model_->output(i).size() > t.w.rows()) t = sized_output_terms(model_->output(i));
+    }
+    refresh_terms();
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (flat_) flat_->refresh(*model_, variance_weights());
     }
   }
 
@@ -96,8 +119,9 @@ class ExactMomentsTpl {
     Scalar prior_mean;    // mi
     Scalar output_scale;  // si
     bool scaled = false;  // (mi, si) ≠ (0, 1): the moments of gi are mapped onto zi
+    Index size = 0;       // N; the matrices below have room for the output's capacity
     Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
-    Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N
+    Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N in the leading block
     Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by output_moments()
   };
   // What (10f,g) needs of the pair (i, j ≥ i) that does not depend on (μw, Σw).
@@ -146,10 +170,42 @@ class ExactMomentsTpl {
   };
 
   const OutputTerms& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
+  // The dictionary part of output t's terms: ζ (D × N) and Wi (N × N).
+  static auto zeta(const OutputTerms& t) { return t.zeta_t.leftCols(t.size); }
+  static auto variance_weight(const OutputTerms& t) { return t.w.topLeftCorner(t.size, t.size); }
+  // Wi of output i, for the flat reduction.
+  auto variance_weights() const {
+    return [this](Index i) { return variance_weight(output(i)); };
+  }
 
-  OutputTerms output_terms(const GpOutputTpl<Scalar>& o) const {
-    using std::log;
+  // Storage of output o's terms, for its capacity.
+  OutputTerms sized_output_terms(const GpOutputTpl<Scalar>& o) const {
     OutputTerms t;
+    t.lambda = Vector::Zero(dim_);
+    t.inv_lambda = Vector::Zero(dim_);
+    t.inputs_t = Matrix::Zero(dim_, o.capacity());
+    t.w = Matrix::Zero(o.capacity(), o.capacity());
+    t.zeta_t = Matrix::Zero(dim_, o.capacity());
+    return t;
+  }
+  PairTerms sized_pair_terms(Index i, Index j) const {
+    PairTerms p;
+    p.i = i;
+    p.j = j;
+    p.d = Vector::Zero(dim_);
+    p.s_i = Vector::Zero(dim_);
+    p.s_j = Vector::Zero(dim_);
+    return p;
+  }
+
+  void refresh_terms() {
+    for (Index i = 0; i < model_->output_dim(); ++i)
+      refresh_output_terms(model_->output(i), outputs_[static_cast<std::size_t>(i)]);
+    for (PairTerms& p : pairs_) refresh_pair_terms(p);
+  }
+
+  void refresh_output_terms(const GpOutputTpl<Scalar>& o, OutputTerms& t) const {
+    using std::log;
     const auto& ell = o.hyperparameters().lengthscales;
     t.lambda = ell.cwiseProduct(ell);
     t.inv_lambda = t.lambda.cwiseInverse();
@@ -160,27 +216,25 @@ class ExactMomentsTpl {
     t.prior_mean = o.prior_mean();
     t.output_scale = o.output_scale();
     t.scaled = !(value_of(t.prior_mean) == 0 && value_of(t.output_scale) == 1);
-    t.inputs_t = o.inputs().transpose();
+    const Index n = o.size();
+    t.size = n;
+    t.inputs_t.leftCols(n) = o.inputs().transpose();
     // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
-    t.w = o.gram_inverse() - o.beta() * o.beta().transpose();
-    t.zeta_t.resize(dim_, o.size());
-    return t;
+    const auto inverse = o.gram_inverse();
+    const auto beta = o.beta();
+    for (Index c = 0; c < n; ++c)
+      for (Index r = 0; r < n; ++r) t.w(r, c) = inverse(r, c) - beta[r] * beta[c];
   }
 
-  PairTerms pair_terms(Index i, Index j) const {
+  void refresh_pair_terms(PairTerms& p) const {
     using std::log;
     using std::sqrt;
-    const OutputTerms& a = output(i);
-    const OutputTerms& b = output(j);
-    PairTerms p;
-    p.i = i;
-    p.j = j;
-    p.d.resize(dim_);
+    const OutputTerms& a = output(p.i);
+    const OutputTerms& b = output(p.j);
     for (Index d = 0; d < dim_; ++d) p.d[d] = sqrt(a.inv_lambda[d] + b.inv_lambda[d]);
     p.s_i = a.inv_lambda.cwiseQuotient(p.d);
     p.s_j = b.inv_lambda.cwiseQuotient(p.d);
     p.log_signal = log(a.signal_variance * b.signal_variance);
-    return p;
   }
 
   // (10a,d,e) for output i: μg,i, Σwg[:, i] and Gi into `out`, and ζ into zeta_t. False if
@@ -190,9 +244,10 @@ class ExactMomentsTpl {
     using std::log;
     OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
     OutputWorkspace& ws = output_;
-    const Index n = t.inputs_t.cols();
-    t.zeta_t = t.inputs_t;
-    t.zeta_t.colwise() -= mean;
+    const Index n = t.size;
+    auto zeta_t = t.zeta_t.leftCols(n);
+    zeta_t = t.inputs_t.leftCols(n);
+    zeta_t.colwise() -= mean;
     if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
@@ -210,7 +265,7 @@ class ExactMomentsTpl {
     log_det *= Scalar(2);
     log_det -= t.log_det_lambda;
     auto y = ws.whitened_zeta.leftCols(n);
-    y = t.zeta_t;
+    y = zeta_t;
     llt.matrixL().solveInPlace(y);
     log_det *= Scalar(0.5);
     const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
@@ -224,7 +279,7 @@ class ExactMomentsTpl {
     beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ
     out.mean[i] = beta_q.sum();
     // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
-    ws.gain.noalias() = t.zeta_t * beta_q;
+    ws.gain.noalias() = zeta_t * beta_q;
     llt.solveInPlace(ws.gain);
     out.cross_gain.col(i) = ws.gain;
     out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
@@ -237,7 +292,7 @@ class ExactMomentsTpl {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
     PairWorkspace& ws = pair_;
-    const Index ni = a.inputs_t.cols(), nj = b.inputs_t.cols();
+    const Index ni = a.size, nj = b.size;
     result = Scalar(0);
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
 
@@ -268,7 +323,7 @@ class ExactMomentsTpl {
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
     auto hz = ws.cross_zeta.leftCols(nj);
-    multiply_into(hz, ws.cross_form, b.zeta_t);
+    multiply_into(hz, ws.cross_form, zeta(b));
 
     if constexpr (std::is_same_v<Scalar, double>) {
       if (flat_) {
@@ -277,9 +332,9 @@ class ExactMomentsTpl {
       }
     }
     if (p.i == p.j)
-      result = panels_.same_output(a.zeta_t, hz, ws.row, ws.col, a.w);
+      result = panels_.same_output(zeta(a), hz, ws.row, ws.col, variance_weight(a));
     else
-      result = panels_.cross_output(a.zeta_t, hz, ws.row, ws.col, model_->output(p.i).beta(),
+      result = panels_.cross_output(zeta(a), hz, ws.row, ws.col, model_->output(p.i).beta(),
                                     model_->output(p.j).beta());
     return true;
   }
@@ -287,20 +342,21 @@ class ExactMomentsTpl {
   // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
   void half_quadratic_form(const Vector& s, const OutputTerms& t, Eigen::Ref<Vector> term) {
     PairWorkspace& ws = pair_;
-    const Index n = t.zeta_t.cols();
+    const Index n = t.size;
+    const auto z = zeta(t);
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) ws.self_form(r, c) = s[r] * ws.g(r, c) * s[c];
     ws.self_form.diagonal() -= t.inv_lambda;
     auto pz = ws.self_form_zeta.leftCols(n);
-    multiply_into(pz, ws.self_form, t.zeta_t);
+    multiply_into(pz, ws.self_form, z);
     if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
       for (Index k = 0; k < n; ++k) {
-        Scalar sum = t.zeta_t(0, k) * pz(0, k);
-        for (Index d = 1; d < dim_; ++d) sum += t.zeta_t(d, k) * pz(d, k);
+        Scalar sum = z(0, k) * pz(0, k);
+        for (Index d = 1; d < dim_; ++d) sum += z(d, k) * pz(d, k);
         term[k] = Scalar(0.5) * sum;
       }
     } else {
-      term = Scalar(0.5) * (t.zeta_t.array() * pz.array()).colwise().sum().transpose();
+      term = Scalar(0.5) * (z.array() * pz.array()).colwise().sum().transpose();
     }
   }
 
@@ -328,6 +384,7 @@ class ExactMomentsTpl {
 
   const GpModelTpl<Scalar>* model_;
   Index dim_;
+  Index capacity_;  // the largest dictionary the workspaces hold
   std::vector<OutputTerms> outputs_;
   std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
   std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only

@@ -27,24 +27,55 @@ class FlatPairReduction {
 
   /// The dictionaries of `model` one coordinate per column and the weights of every pair
   /// (i, j ≥ i), in the order i = 0..nz−1, j = i..nz−1; `variance_weights(i)` is Wi (Ni × Ni).
+  /// The storage is sized for the outputs' capacities.
   template <typename VarianceWeights>
   FlatPairReduction(const GpModel& model, const VarianceWeights& variance_weights) {
     const Index nz = model.output_dim();
     for (Index i = 0; i < nz; ++i) {
-      inputs_.push_back(model.output(i).inputs());
-      centered_inputs_.push_back(MatrixXd::Zero(model.output(i).size(), model.input_dim()));
+      const Index capacity = model.output(i).capacity();
+      inputs_.push_back(MatrixXd::Zero(capacity, model.input_dim()));
+      centered_inputs_.push_back(MatrixXd::Zero(capacity, model.input_dim()));
+      sizes_.push_back(0);
     }
     for (Index i = 0; i < nz; ++i)
       for (Index j = i; j < nz; ++j)
-        pair_weights_.push_back(weights(model, variance_weights, i, j));
-    run_.setZero(std::max(model.max_dictionary_size(), run_max));
+        pair_weights_.push_back(VectorXd::Zero(weight_count(model, i, j, /*capacity=*/true)));
+    run_.setZero(std::max(model.max_capacity(), run_max));
+    refresh(model, variance_weights);
+  }
+
+  /// Copies the dictionaries and recomputes the weights of `model` (the constructor's, changed
+  /// in place). Does not allocate while every dictionary fits the capacity of construction.
+  template <typename VarianceWeights>
+  void refresh(const GpModel& model, const VarianceWeights& variance_weights) {
+    const Index nz = model.output_dim();
+    for (Index i = 0; i < nz; ++i) {
+      const auto si = static_cast<std::size_t>(i);
+      const Index n = model.output(i).size();
+      if (n > inputs_[si].rows()) {
+        inputs_[si].setZero(n, model.input_dim());
+        centered_inputs_[si].setZero(n, model.input_dim());
+      }
+      sizes_[si] = n;
+      inputs_[si].topRows(n) = model.output(i).inputs();
+    }
+    std::size_t pair = 0;
+    for (Index i = 0; i < nz; ++i)
+      for (Index j = i; j < nz; ++j, ++pair) {
+        VectorXd& w = pair_weights_[pair];
+        if (w.size() < weight_count(model, i, j, false))
+          w.setZero(weight_count(model, i, j, false));
+        write_weights(model, variance_weights, i, j, w);
+      }
+    if (run_.size() < model.max_dictionary_size()) run_.setZero(model.max_dictionary_size());
   }
 
   /// ζτᵀ = (xτ − μw)ᵀ of every output: the rows of its centred dictionary.
   void center(const Eigen::Ref<const VectorXd>& mean) {
     for (std::size_t i = 0; i < inputs_.size(); ++i) {
-      centered_inputs_[i] = inputs_[i];
-      centered_inputs_[i].rowwise() -= mean.transpose();
+      auto centered = centered_inputs_[i].topRows(sizes_[i]);
+      centered = inputs_[i].topRows(sizes_[i]);
+      centered.rowwise() -= mean.transpose();
     }
   }
 
@@ -53,9 +84,9 @@ class FlatPairReduction {
   /// cross = Hij ζj (D × Nj) and row, col of sizes Ni, Nj. After center().
   double reduce(Index pair, Index i, Index j, const Eigen::Ref<const MatrixXd>& cross,
                 const VectorXd& row, const VectorXd& col) {
-    const MatrixXd& zeta = centered_inputs_[static_cast<std::size_t>(i)];
+    const MatrixXd& zeta = centered_inputs_[static_cast<std::size_t>(i)];  // first ni rows
     const VectorXd& weights = pair_weights_[static_cast<std::size_t>(pair)];
-    const Index ni = zeta.rows(), nj = cross.cols(), dim = zeta.cols();
+    const Index ni = sizes_[static_cast<std::size_t>(i)], nj = cross.cols(), dim = zeta.cols();
     double result = 0;
     Index filled = 0, reduced = 0;  // entries waiting in run_; entries already reduced
     auto flush = [&] {
@@ -85,28 +116,37 @@ class FlatPairReduction {
   }
 
  private:
-  template <typename VarianceWeights>
-  static VectorXd weights(const GpModel& model, const VarianceWeights& variance_weights, Index i,
-                          Index j) {
-    const VectorXd& beta_i = model.output(i).beta();
-    const VectorXd& beta_j = model.output(j).beta();
-    const Index ni = beta_i.size(), nj = beta_j.size();
-    if (i != j) {
-      VectorXd w(ni * nj);
-      for (Index c = 0; c < nj; ++c) w.segment(c * ni, ni) = beta_j[c] * beta_i;
-      return w;
-    }
-    const MatrixXd& wi = variance_weights(i);
-    VectorXd w(ni * (ni + 1) / 2);
-    for (Index c = 0, k = 0; c < ni; ++c)
-      for (Index r = c; r < ni; ++r, ++k) w[k] = r == c ? wi(c, c) : 2 * wi(r, c);
-    return w;
+  // Entries of pair (i, j)'s weights: Ni(Ni + 1)/2 for i = j, Ni·Nj otherwise, with N the
+  // dictionary sizes or (capacity) the capacities.
+  static Index weight_count(const GpModel& model, Index i, Index j, bool capacity) {
+    const auto& a = model.output(i);
+    const auto& b = model.output(j);
+    const Index ni = capacity ? a.capacity() : a.size(), nj = capacity ? b.capacity() : b.size();
+    return i == j ? ni * (ni + 1) / 2 : ni * nj;
   }
 
-  std::vector<MatrixXd> inputs_;           // N × D dictionary of each output
-  std::vector<MatrixXd> centered_inputs_;  // ζᵀ = dictionary − 1μwᵀ of each output
-  std::vector<VectorXd> pair_weights_;     // per pair, in the layout of the runs
-  VectorXd run_;                           // exponents of a run, then its Q entries
+  // The weights of pair (i, j) into the head of `w`: βjτ' βi column by column (i ≠ j), or Wi's
+  // lower triangle column by column with the entries below the diagonal doubled (i = j).
+  template <typename VarianceWeights>
+  static void write_weights(const GpModel& model, const VarianceWeights& variance_weights, Index i,
+                            Index j, VectorXd& w) {
+    const auto beta_i = model.output(i).beta();
+    const auto beta_j = model.output(j).beta();
+    const Index ni = beta_i.size(), nj = beta_j.size();
+    if (i != j) {
+      for (Index c = 0; c < nj; ++c) w.segment(c * ni, ni) = beta_j[c] * beta_i;
+      return;
+    }
+    const auto wi = variance_weights(i);
+    for (Index c = 0, k = 0; c < ni; ++c)
+      for (Index r = c; r < ni; ++r, ++k) w[k] = r == c ? wi(c, c) : 2 * wi(r, c);
+  }
+
+  std::vector<MatrixXd> inputs_;           // N × D dictionary of each output (capacity rows)
+  std::vector<MatrixXd> centered_inputs_;  // ζᵀ = dictionary − 1μwᵀ of each output (as inputs_)
+  std::vector<Index> sizes_;               // N of each output
+  std::vector<VectorXd> pair_weights_;  // per pair, in the layout of the runs
+  VectorXd run_;                        // exponents of a run, then its Q entries
 };
 
 }  // namespace gpmpc::detail

@@ -18,7 +18,13 @@ class ModelPosteriorTpl {
 
   /// Keeps a reference to `model` (it must outlive this object).
   explicit ModelPosteriorTpl(const GpModelTpl<Scalar>& model)
-      : model_(&model), variance_work_(Vector::Zero(model.max_dictionary_size())) {}
+      : model_(&model), variance_work_(Vector::Zero(model.max_capacity())) {}
+
+  /// Follows the model (rewritten in place): only the workspace's size depends on it.
+  void refresh(const GpModelTpl<Scalar>& model) {
+    if (variance_work_.size() < model.max_dictionary_size())
+      variance_work_.setZero(model.max_capacity());
+  }
 
   /// μ and σ² of output i at w.
   void mean_and_variance(Index i, const Eigen::Ref<const Vector>& w, Scalar& mean,

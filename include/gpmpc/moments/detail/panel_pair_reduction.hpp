@@ -34,8 +34,8 @@ class PanelPairReductionTpl {
   /// size Ni and Wi = Ki⁻¹ − βiβiᵀ. Qii is symmetric: for each column panel only the rows from
   /// the panel's first column down are built; with Wi symmetric too, the entries below the
   /// diagonal count twice.
-  Scalar same_output(const Matrix& zeta, const Eigen::Ref<const Matrix>& cross, const Vector& row,
-                     const Vector& col, const Matrix& w) {
+  Scalar same_output(const Eigen::Ref<const Matrix>& zeta, const Eigen::Ref<const Matrix>& cross,
+                     const Vector& row, const Vector& col, const Eigen::Ref<const Matrix>& w) {
     const Index ni = zeta.cols();
     Scalar result(0);
     for (Index c0 = 0; c0 < ni; c0 += panel_width) {
@@ -68,8 +68,9 @@ class PanelPairReductionTpl {
 
   /// βiᵀQijβj, (10c), with zeta = ζi (D × Ni), cross = Hij ζj (D × Nj), row of size Ni and
   /// col of size Nj: βiᵀ(Σ_panels Qij,panel βj,panel).
-  Scalar cross_output(const Matrix& zeta, const Eigen::Ref<const Matrix>& cross, const Vector& row,
-                      const Vector& col, const Vector& beta_i, const Vector& beta_j) {
+  Scalar cross_output(const Eigen::Ref<const Matrix>& zeta, const Eigen::Ref<const Matrix>& cross,
+                      const Vector& row, const Vector& col, const Eigen::Ref<const Vector>& beta_i,
+                      const Eigen::Ref<const Vector>& beta_j) {
     const Index ni = zeta.cols(), nj = cross.cols();
     auto u = q_beta_.head(ni);
     u.setZero();
