@@ -25,6 +25,7 @@
 #include "gpmpc/model/nominal_dynamics.hpp"
 #include "gpmpc/model/propagation.hpp"
 #include "gpmpc/model/residual_data.hpp"
+#include "gpmpc/model/transition_learner.hpp"
 
 // qp/: stage-structured QPs, condensing, the bundled active-set solvers, QP files.
 #include "gpmpc/qp/qp.hpp"
