@@ -133,8 +133,9 @@ TEST(OnlineLoop, ControllerPropagationAfterUpdatesEqualsBatchSystem) {
     ASSERT_TRUE(map.sample(x, r.input, next, w, z));
     for (Index i = 0; i < 2; ++i) {
       OnlineGpOutput& o = online.output(i);
-      if (o.size() == o.capacity() || (k % 7 == 6 && o.size() > 1))
+      if (o.size() == o.capacity() || (k % 7 == 6 && o.size() > 1)) {
         ASSERT_EQ(o.remove(k % o.size()), OnlineStatus::success);
+      }
       const OnlineStatus added = o.add(w, z[i]);
       ASSERT_TRUE(added == OnlineStatus::success || added == OnlineStatus::not_positive_definite);
     }
