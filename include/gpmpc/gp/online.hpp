@@ -116,8 +116,10 @@ class OnlineGpOutput {
   Eigen::Ref<const MatrixXd> cholesky_lower() const { return chol_.topLeftCorner(size_, size_); }
   /// β = K⁻¹Z, size m.
   Eigen::Ref<const VectorXd> beta() const { return beta_.head(size_); }
-  /// K⁻¹, m × m.
+  /// K⁻¹, m × m. The updates keep its lower triangle; the first call after an update copies
+  /// it onto the upper one (O(m²/2), no allocation), so K⁻¹ is exactly symmetric.
   Eigen::Ref<const MatrixXd> gram_inverse() const {
+    mirror_gram_inverse();
     return gram_inverse_.topLeftCorner(size_, size_);
   }
 
@@ -149,13 +151,15 @@ class OnlineGpOutput {
     targets_[n] = target;
     chol_.row(n).head(n) = solve_.head(n).transpose();
     chol_(n, n) = std::sqrt(pivot);
-    // Bordered inverse: K'⁻¹ = [K⁻¹ + uuᵀ/s, −u/s; −uᵀ/s, 1/s], column by column (axpys).
+    // Bordered inverse: K'⁻¹ = [K⁻¹ + uuᵀ/s, −u/s; −uᵀ/s, 1/s], its lower triangle column by
+    // column (axpys).
     const double inv_pivot = 1.0 / pivot;
     const auto u = back_solve_.head(n);
-    for (Index c = 0; c < n; ++c) gram_inverse_.col(c).head(n) += (u[c] * inv_pivot) * u;
-    gram_inverse_.col(n).head(n) = -inv_pivot * u;
+    for (Index c = 0; c < n; ++c)
+      gram_inverse_.col(c).segment(c, n - c) += (u[c] * inv_pivot) * u.segment(c, n - c);
     gram_inverse_.row(n).head(n) = -inv_pivot * u.transpose();
     gram_inverse_(n, n) = inv_pivot;
+    upper_mirrored_ = false;
     const double weight = (target - predicted) * inv_pivot;  // r/s
     beta_.head(n) -= weight * u;
     beta_[n] = weight;
@@ -173,11 +177,12 @@ class OnlineGpOutput {
     const Index n = size_, trailing = n - 1 - index;
     solve_.head(trailing) = chol_.col(index).segment(index + 1, trailing);
     for (Index r = 0, k = 0; r < n; ++r)
-      if (r != index) back_solve_[k++] = gram_inverse_(r, index);
+      if (r != index)
+        back_solve_[k++] = r < index ? gram_inverse_(index, r) : gram_inverse_(r, index);
     const double corner = gram_inverse_(index, index), removed_beta = beta_[index];
 
-    delete_row_and_column(chol_, index, n, Triangle::lower);
-    delete_row_and_column(gram_inverse_, index, n, Triangle::full);
+    delete_row_and_column(chol_, index, n);
+    delete_row_and_column(gram_inverse_, index, n);
     const Index dim = input_dim();  // rows of the row-major dictionary are contiguous
     std::copy(inputs_.data() + (index + 1) * dim, inputs_.data() + n * dim,
               inputs_.data() + index * dim);
@@ -188,7 +193,9 @@ class OnlineGpOutput {
     beta_[n - 1] = 0;
     rank_one_update(index, trailing);
     const auto b = back_solve_.head(n - 1);
-    for (Index c = 0; c + 1 < n; ++c) gram_inverse_.col(c).head(n - 1) -= (b[c] / corner) * b;
+    for (Index c = 0; c + 1 < n; ++c)
+      gram_inverse_.col(c).segment(c, n - 1 - c) -= (b[c] / corner) * b.segment(c, n - 1 - c);
+    upper_mirrored_ = false;
     beta_.head(n - 1) -= (removed_beta / corner) * b;
     size_ = n - 1;
     return OnlineStatus::success;
@@ -256,14 +263,22 @@ class OnlineGpOutput {
     out.targets_.head(n) = targets_.head(n);
     out.beta_.head(n) = beta_.head(n);
     out.chol_lower_.topLeftCorner(n, n) = chol_.topLeftCorner(n, n);
+    mirror_gram_inverse();
     out.gram_inverse_.topLeftCorner(n, n) = gram_inverse_.topLeftCorner(n, n);
     ++model.revision_;
     return OnlineStatus::success;
   }
 
  private:
-  // Which entries of a matrix are kept: the lower triangle (L) or all (K⁻¹).
-  enum class Triangle { lower, full };
+  friend class BudgetedGpOutput;  // reads the diagonal of K⁻¹ without the mirror
+
+  // The upper triangle of K⁻¹ from its lower one, once after each update.
+  void mirror_gram_inverse() const {
+    if (upper_mirrored_) return;
+    for (Index c = 1; c < size_; ++c)
+      for (Index r = 0; r < c; ++r) gram_inverse_(r, c) = gram_inverse_(c, r);
+    upper_mirrored_ = true;
+  }
 
   // y ← L⁻¹y over the first n entries, L = the leading n × n block of `chol`.
   template <typename Vec>
@@ -278,21 +293,19 @@ class OnlineGpOutput {
     chol_.topLeftCorner(n, n).triangularView<Eigen::Lower>().transpose().solveInPlace(head);
   }
 
-  // Deletes row and column `index` of the leading n × n block of `m` (column-major), moving
-  // the later rows up and the later columns left, one contiguous segment per column; the freed
-  // last row and column are zeroed. With Triangle::lower only the entries on and below the
-  // diagonal are moved (those above are zero and stay so).
-  static void delete_row_and_column(MatrixXd& m, Index index, Index n, Triangle kept) {
+  // Deletes row and column `index` of the lower triangle of the leading n × n block of `m`
+  // (column-major), moving the later rows up and the later columns left, one contiguous
+  // segment per column; the freed last row and column are zeroed. The entries above the
+  // diagonal are not moved (zero in L, mirrored on demand in K⁻¹).
+  static void delete_row_and_column(MatrixXd& m, Index index, Index n) {
     for (Index c = 0; c < n; ++c) {
       if (c == index) continue;
       const double* from = m.col(c).data();
       double* to = m.col(c < index ? c : c - 1).data();
       if (c < index) {  // rows below `index` move up by one (a forward copy: safe in place)
         std::copy(from + index + 1, from + n, to + index);
-      } else {  // the column moves left, without row `index`
-        const Index first = kept == Triangle::lower ? c : 0;
-        if (first < index) std::copy(from + first, from + index, to + first);
-        std::copy(from + std::max(first, index + 1), from + n, to + std::max(first, index + 1) - 1);
+      } else {  // the column's lower part (rows c.. > index) moves left and up by one
+        std::copy(from + c, from + n, to + c - 1);
       }
     }
     m.col(n - 1).head(n).setZero();
@@ -318,10 +331,13 @@ class OnlineGpOutput {
   SeArdHyperparameters hyper_;
   OutputScaling scaling_;
   Index size_ = 0;
-  RowMatrixX<double> inputs_;    // capacity × D; the first size_ rows are the dictionary
-  VectorXd targets_;             // capacity
-  MatrixXd chol_;                // capacity × capacity; L in the leading block, zero elsewhere
-  MatrixXd gram_inverse_;        // capacity × capacity; K⁻¹ in the leading block
+  RowMatrixX<double> inputs_;  // capacity × D; the first size_ rows are the dictionary
+  VectorXd targets_;           // capacity
+  MatrixXd chol_;              // capacity × capacity; L in the leading block, zero elsewhere
+  // capacity × capacity; K⁻¹ in the leading block, kept in its lower triangle by the updates
+  // and copied onto the upper one on demand (mirror_gram_inverse()).
+  mutable MatrixXd gram_inverse_;
+  mutable bool upper_mirrored_ = true;
   VectorXd beta_;                // capacity
   VectorXd solve_, back_solve_;  // scratch of size capacity (l, u, deleted column)
 };
@@ -507,7 +523,7 @@ class BudgetedGpOutput {
 
   // argmax over the first n points of [K⁻¹]ττ (the first on a tie); −1 for n = 0.
   Index least_useful(Index n) const {
-    const auto inverse = output_.gram_inverse();
+    const MatrixXd& inverse = output_.gram_inverse_;  // the diagonal: current without the mirror
     Index best = n > 0 ? 0 : -1;
     for (Index t = 1; t < n; ++t)
       if (inverse(t, t) > inverse(best, best)) best = t;
