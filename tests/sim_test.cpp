@@ -255,6 +255,29 @@ TEST(ClosedLoop, ReferenceWindowIsRkPlusOneToRkPlusNp) {
   for (Index k = 0; k < 5; ++k) EXPECT_EQ(res.log.references(0, k), double(k));
 }
 
+// The 99th percentile by nearest rank over 200 steps of 1, 2, …, 200 ms in shuffled order:
+// the ⌈0.99·200⌉ = 198th smallest.
+TEST(ClosedLoop, CycleTimePercentileIsTheNearestRank) {
+  ClosedLoopLog log;
+  const Index n = 200;
+  log.sampling_period = 0.1;
+  log.time = VectorXd::LinSpaced(n, 0.0, 0.1 * double(n - 1));
+  log.states = MatrixXd::Zero(1, n);
+  log.inputs = MatrixXd::Zero(1, n);
+  log.references = MatrixXd::Zero(1, n);
+  log.iterations.assign(std::size_t(n), 1);
+  log.qp_time_s.assign(std::size_t(n), 0.0);
+  log.simulation_time_s.assign(std::size_t(n), 0.0);
+  for (Index k = 0; k < n; ++k) log.total_time_s.push_back(1e-3 * double((k * 37) % n + 1));
+  log.ok.assign(std::size_t(n), true);
+  log.rejected.assign(std::size_t(n), false);
+  log.converged.assign(std::size_t(n), true);
+  log.status.assign(std::size_t(n), "ok");
+  const ClosedLoopMetrics m = compute_metrics(log, MatrixXd::Identity(1, 1), 0);
+  EXPECT_DOUBLE_EQ(m.cycle_time_max_s, 0.2);
+  EXPECT_DOUBLE_EQ(m.cycle_time_p99_s, 0.198);
+}
+
 TEST(ClosedLoop, MetricsOfAHandMadeTrajectory) {
   ClosedLoopLog log;
   log.sampling_period = 0.5;
@@ -280,6 +303,7 @@ TEST(ClosedLoop, MetricsOfAHandMadeTrajectory) {
   EXPECT_DOUBLE_EQ(m.tracking_error_max, 0.5);
   EXPECT_DOUBLE_EQ(m.cycle_time_mean_s, 6e-3);
   EXPECT_DOUBLE_EQ(m.cycle_time_max_s, 11e-3);
+  EXPECT_DOUBLE_EQ(m.cycle_time_p99_s, 11e-3);  // ⌈0.99·4⌉ = 4th smallest of 4
   EXPECT_DOUBLE_EQ(m.iterations_mean, 3.0);
   // Sample std of {1, 4, 2, 5}: sqrt((4 + 1 + 1 + 4) / 3).
   EXPECT_DOUBLE_EQ(m.iterations_std, std::sqrt(10.0 / 3.0));

@@ -114,6 +114,7 @@ void write_summary_json(const std::string& path, const Summary& summary) {
     c["tracking_error_relative_to_baseline"] = number(summary.relative_tracking_difference(run));
     c["time_per_input_mean_s"] = number(m.cycle_time_mean_s);
     c["time_per_input_max_s"] = number(m.cycle_time_max_s);
+    c["time_per_input_p99_s"] = number(m.cycle_time_p99_s);
     c["iterations_mean"] = number(m.iterations_mean);
     c["iterations_std"] = number(m.iterations_std);
     c["qp_time_mean_s"] = number(m.qp_time_mean_s);

@@ -42,8 +42,8 @@ void print_summary_table(std::ostream& os, const Summary& summary);
 /// Writes `summary.json`:
 /// `{"example": …, "baseline": …, "figures": {…}, "controllers": [{"name": …,
 ///   "tracking_error_max": …, "tracking_error_relative_to_baseline": …,
-///   "time_per_input_mean_s": …, "time_per_input_max_s": …, "iterations_mean": …,
-///   "iterations_std": …, "qp_time_mean_s": …, "simulation_time_mean_s": …,
+///   "time_per_input_mean_s": …, "time_per_input_max_s": …, "time_per_input_p99_s": …,
+///   "iterations_mean": …, "iterations_std": …, "qp_time_mean_s": …, "simulation_time_mean_s": …,
 ///   "offline_time_s": …, "steps": …, "controller_failures": …, "rejected_inputs": …,
 ///   "not_converged_steps": …, …extra}]}`.
 /// A figure that is not finite is written as null (JSON has no NaN).

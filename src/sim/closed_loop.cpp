@@ -78,6 +78,10 @@ ClosedLoopMetrics compute_metrics(const ClosedLoopLog& log, const MatrixXd& outp
   }
   const double dn = double(n);
   m.cycle_time_mean_s /= dn;
+  std::vector<double> times = log.total_time_s;
+  const auto rank = std::size_t(std::ceil(0.99 * dn)) - 1;
+  std::nth_element(times.begin(), times.begin() + std::ptrdiff_t(rank), times.end());
+  m.cycle_time_p99_s = times[rank];
   m.qp_time_mean_s /= dn;
   m.simulation_time_mean_s /= dn;
   m.iterations_mean = it_sum / dn;

@@ -120,6 +120,9 @@ struct ClosedLoopMetrics {
   /// max over k0 ≤ k < N of ‖r(k) − C x(k)‖∞ (NaN if no step is at or after k0).
   double tracking_error_max = std::numeric_limits<double>::quiet_NaN();
   double cycle_time_mean_s = 0, cycle_time_max_s = 0;  ///< of total_time_s
+  /// The 99th percentile of total_time_s (nearest rank: the ⌈0.99·n⌉-th smallest), the
+  /// cycle a real-time budget has to hold for all but 1 % of the steps.
+  double cycle_time_p99_s = 0;
   double iterations_mean = 0;
   double iterations_std = 0;  ///< sample standard deviation (N − 1 divisor; 0 for N = 1)
   double qp_time_mean_s = 0, simulation_time_mean_s = 0;  ///< per step
