@@ -19,6 +19,7 @@
 #include "gpmpc/model/transition_learner.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "support/allocation_counter.hpp"
+#include "support/no_allocation_scope.hpp"
 #include "support/random_models.hpp"
 
 namespace gpmpc {
@@ -195,29 +196,7 @@ TEST(OnlineLoop, ControllerPropagationAfterUpdatesEqualsBatchSystem) {
   }
 }
 
-/// Forbids Eigen heap allocation and counts every allocation while alive.
-class RealTimeScope {
- public:
-  RealTimeScope() {
-    Eigen::internal::set_is_malloc_allowed(false);
-    test::start_counting_allocations();
-  }
-  ~RealTimeScope() { stop(); }
-  RealTimeScope(const RealTimeScope&) = delete;
-  RealTimeScope& operator=(const RealTimeScope&) = delete;
-  long stop() {
-    if (running_) {
-      count_ = test::stop_counting_allocations();
-      Eigen::internal::set_is_malloc_allowed(true);
-      running_ = false;
-    }
-    return count_;
-  }
-
- private:
-  bool running_ = true;
-  long count_ = 0;
-};
+using test::NoAllocationScope;
 
 // learn() (sample, offer: add and, on a full budget, remove; copy into the model) and the next
 // LPV-MPC step (whose evaluator then refreshes what it precomputed) make no allocation; so do
@@ -241,7 +220,7 @@ TEST(OnlineLoop, LearnAndStepDoNotAllocate) {
       long allocations = 0;
       LpvStatus status = LpvStatus::invalid_input;
       {
-        RealTimeScope scope;
+        NoAllocationScope scope;
         const std::vector<SampleStatus>& s = learner.learn(x, u, next);
         admitted += std::count(s.begin(), s.end(), SampleStatus::admitted);
         const LpvResult& r = lpv.step(next, setup.reference);
@@ -267,7 +246,7 @@ TEST(OnlineLoop, LearnAndStepDoNotAllocate) {
     const VectorXd w = test::random_vector(rng, 2, 2.0);
     long allocations = 0;
     {
-      RealTimeScope scope;
+      NoAllocationScope scope;
       ASSERT_EQ(direct.add(w, 0.3), OnlineStatus::success);
       ASSERT_EQ(direct.copy_to(*setup.gp, 0), OnlineStatus::success);
       lpv.step(x, setup.reference);

@@ -4,7 +4,7 @@
 // shows the whole path; component suites keep narrower checks of their own (moments_test:
 // PSD projection and Σw = 0; qp_test / qp_sparse_test: condensing, the StageQpSolver interface).
 //
-// Two independent detectors guard every region (RealTimeScope):
+// Two independent detectors guard every region (NoAllocationScope):
 //  - the counting global allocators of support/allocation_counter (operator new everywhere;
 //    malloc too, hence Eigen and the compiled libgpmpc, except under AddressSanitizer, which
 //    owns malloc: there only operator new is counted);
@@ -30,41 +30,19 @@
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
+#include "support/no_allocation_scope.hpp"
 #include "support/random_models.hpp"
 #include "support/random_qp.hpp"
 
 namespace gpmpc {
 namespace {
 
-/// Forbids Eigen heap allocation and counts every allocation while alive.
-class RealTimeScope {
- public:
-  RealTimeScope() {
-    Eigen::internal::set_is_malloc_allowed(false);
-    test::start_counting_allocations();
-  }
-  ~RealTimeScope() { stop(); }
-  RealTimeScope(const RealTimeScope&) = delete;
-  RealTimeScope& operator=(const RealTimeScope&) = delete;
-  /// Ends the region; the number of allocations made in it.
-  long stop() {
-    if (running_) {
-      count_ = test::stop_counting_allocations();
-      Eigen::internal::set_is_malloc_allowed(true);
-      running_ = false;
-    }
-    return count_;
-  }
+using test::NoAllocationScope;
 
- private:
-  bool running_ = true;
-  long count_ = 0;
-};
-
-/// The allocations made by f() inside a RealTimeScope.
+/// The allocations made by f() inside a NoAllocationScope.
 template <typename F>
 long realtime_allocations(F&& f) {
-  RealTimeScope scope;
+  NoAllocationScope scope;
   f();
   return scope.stop();
 }
@@ -97,7 +75,7 @@ TEST(RealTimeAllocationDeathTest, EigenGuardAbortsOnAnEigenAllocation) {
   GTEST_FLAG_SET(death_test_style, "threadsafe");
   EXPECT_DEATH(
       {
-        RealTimeScope scope;
+        NoAllocationScope scope;
         MatrixXd m = MatrixXd::Constant(40, 40, 1.0);
         volatile double sink = m(3, 3);
         (void)sink;
