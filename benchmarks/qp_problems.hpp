@@ -31,35 +31,11 @@ inline std::vector<qp::StageQp> qarm_variants(Index N, int count) {
   return out;
 }
 
-/// qarm_variants() with the QArm's soft joint limits as LPV-EM-acc's `--joint-limits` builds
-/// them: at stages 1..Np and the terminal, the rows q_j ≤ ub_j and −q_j ≤ −lb_j on the four
-/// joint positions (8 one-sided soft rows, ρ1 = 10, ρ2 = 1), limits [−0.5, 0.5] rad so that the
-/// start (positions up to 1.5 rad) violates some of them over the first stages, and the others
-/// are inactive: Np·8 slacks, most of them 0 at the optimum.
+/// qarm_variants() with the QArm's soft joint limits (test::add_soft_joint_limits(), |q_j| ≤
+/// 0.5 rad): Np·8 slacks, most of them 0 at the optimum.
 inline std::vector<qp::StageQp> qarm_soft_variants(Index N, int count) {
   std::vector<qp::StageQp> out = qarm_variants(N, count);
-  const Index joints = 4, rows = 2 * joints;
-  auto add_limits = [&](MatrixXd& D, MatrixXd* E, VectorXd& lower, VectorXd& upper, VectorXd& l1,
-                        VectorXd& l2, Index nx, Index nu) {
-    D.setZero(rows, nx);
-    if (E) E->setZero(rows, nu);
-    lower.setConstant(rows, -qp::infinity);
-    upper.setConstant(rows, 0.5);
-    l1.setConstant(rows, 10.0);
-    l2.setConstant(rows, 1.0);
-    for (Index j = 0; j < joints; ++j) {
-      D(2 * j, 2 * j) = 1.0;
-      D(2 * j + 1, 2 * j) = -1.0;
-    }
-  };
-  for (qp::StageQp& p : out) {
-    for (std::size_t i = 1; i < p.stages.size(); ++i) {
-      qp::Stage& s = p.stages[i];
-      add_limits(s.D, &s.E, s.lower, s.upper, s.soft_linear, s.soft_quadratic, p.nx, p.nu);
-    }
-    qp::TerminalStage& t = p.terminal;
-    add_limits(t.D, nullptr, t.lower, t.upper, t.soft_linear, t.soft_quadratic, p.nx, p.nu);
-  }
+  for (qp::StageQp& p : out) test::add_soft_joint_limits(p);
   return out;
 }
 

@@ -766,32 +766,11 @@ TEST(DenseSolver, ImplicitDecoupledBoundsGiveThePlainSolution) {
   }
 }
 
-/// The QArm problem (test::qarm_stage_qp) with soft joint limits |q_j| ≤ 0.5 rad at stages
-/// 1..Np and the terminal (8 one-sided rows each, ρ1 = 10, ρ2 = 1), as the QArm's
-/// `--joint-limits` builds them: the start (|q_j| up to 1.5 rad) violates some of them over the
-/// first stages, the others are inactive.
+/// The QArm problem (test::qarm_stage_qp) with soft joint limits |q_j| ≤ 0.5 rad
+/// (test::add_soft_joint_limits()).
 StageQp qarm_with_soft_joint_limits(std::mt19937_64& rng, Index N) {
   StageQp p = test::qarm_stage_qp(rng, N);
-  const Index joints = 4, rows = 2 * joints;
-  auto add = [&](MatrixXd& D, MatrixXd* E, VectorXd& lower, VectorXd& upper, VectorXd& l1,
-                 VectorXd& l2) {
-    D.setZero(rows, p.nx);
-    if (E) E->setZero(rows, p.nu);
-    lower.setConstant(rows, -infinity);
-    upper.setConstant(rows, 0.5);
-    l1.setConstant(rows, 10.0);
-    l2.setConstant(rows, 1.0);
-    for (Index j = 0; j < joints; ++j) {
-      D(2 * j, 2 * j) = 1.0;
-      D(2 * j + 1, 2 * j) = -1.0;
-    }
-  };
-  for (std::size_t i = 1; i < p.stages.size(); ++i) {
-    Stage& s = p.stages[i];
-    add(s.D, &s.E, s.lower, s.upper, s.soft_linear, s.soft_quadratic);
-  }
-  add(p.terminal.D, nullptr, p.terminal.lower, p.terminal.upper, p.terminal.soft_linear,
-      p.terminal.soft_quadratic);
+  test::add_soft_joint_limits(p);
   return p;
 }
 

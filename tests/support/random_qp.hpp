@@ -281,6 +281,34 @@ inline qp::StageQp vanderpol_stage_qp(std::mt19937_64& rng, std::normal_distribu
   return p;
 }
 
+/// Soft joint limits on a qarm_stage_qp() problem, as the QArm's `--joint-limits` builds them:
+/// at stages 1..Np and the terminal the rows q_j ≤ limit and −q_j ≤ limit on the four joint
+/// positions (8 one-sided soft rows, ρ1 = 10, ρ2 = 1). With the default 0.5 rad the start
+/// (positions up to 1.5 rad) violates some of them over the first stages and the others are
+/// inactive: Np·8 slacks, most of them 0 at the optimum.
+inline void add_soft_joint_limits(qp::StageQp& p, double limit = 0.5) {
+  const Index joints = 4, rows = 2 * joints;
+  auto add = [&](MatrixXd& D, MatrixXd* E, VectorXd& lower, VectorXd& upper, VectorXd& l1,
+                 VectorXd& l2) {
+    D.setZero(rows, p.nx);
+    if (E) E->setZero(rows, p.nu);
+    lower.setConstant(rows, -qp::infinity);
+    upper.setConstant(rows, limit);
+    l1.setConstant(rows, 10.0);
+    l2.setConstant(rows, 1.0);
+    for (Index j = 0; j < joints; ++j) {
+      D(2 * j, 2 * j) = 1.0;
+      D(2 * j + 1, 2 * j) = -1.0;
+    }
+  };
+  for (std::size_t i = 1; i < p.stages.size(); ++i) {
+    qp::Stage& s = p.stages[i];
+    add(s.D, &s.E, s.lower, s.upper, s.soft_linear, s.soft_quadratic);
+  }
+  qp::TerminalStage& t = p.terminal;
+  add(t.D, nullptr, t.lower, t.upper, t.soft_linear, t.soft_quadratic);
+}
+
 /// Changes a qarm_stage_qp() problem as one LPV-EM iteration does: every c_i drawn anew
 /// (c_scale·N(0, 1) per component, the frozen GP mean) and every input upper bound tightened to
 /// 10 − tighten·|N(0, 1)|. Draws from `n01` so that a caller's sequence continues unchanged.
