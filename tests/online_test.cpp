@@ -270,12 +270,13 @@ TEST(OnlineGpOutput, AddRemoveAndEvaluationDoNotAllocate) {
   EXPECT_EQ(n, 0);
   EXPECT_EQ(changes, steps);
   EXPECT_TRUE(std::isfinite(sink));
-  // The counter sees an allocation when there is one.
+  // The counter sees an allocation when there is one (Eigen's malloc is not counted under
+  // AddressSanitizer, which owns malloc).
   EXPECT_GE(test::allocations_during([] {
               VectorXd v(64);
               v.setOnes();
             }),
-            1);
+            test::allocation_counter_sees_malloc() ? 1 : 0);
 }
 
 // ---------------------------------------------------------------------------------------------
