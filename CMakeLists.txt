@@ -13,6 +13,7 @@ option(GPMPC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(GPMPC_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang only; the fuzz preset)" OFF)
 option(GPMPC_TEST_DOWNSTREAM
        "Add the test downstream_find_package (install, then build user projects against the prefix)" ON)
+option(GPMPC_CHECK_HEADERS "With the tests, compile every public header on its own" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

@@ -57,19 +57,21 @@ if(GPMPC_PYTHON3)
   set_tests_properties(sklearn_import PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
 
-# Every public header compiles on its own.
-file(GLOB_RECURSE GPMPC_PUBLIC_HEADERS RELATIVE ${PROJECT_SOURCE_DIR}/include
-     CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/gpmpc/*.hpp)
-set(header_sources "")
-foreach(header IN LISTS GPMPC_PUBLIC_HEADERS)
-  string(MAKE_C_IDENTIFIER ${header} stem)
-  set(source ${CMAKE_CURRENT_BINARY_DIR}/headers/${stem}.cpp)
-  file(CONFIGURE OUTPUT ${source} CONTENT "#include <${header}>\n")
-  list(APPEND header_sources ${source})
-endforeach()
-add_library(gpmpc_header_check OBJECT ${header_sources})
-target_link_libraries(gpmpc_header_check PRIVATE gpmpc::gpmpc gpmpc_warnings)
-target_compile_options(gpmpc_header_check PRIVATE -Werror)
+# Every public header compiles on its own (GPMPC_CHECK_HEADERS).
+if(GPMPC_CHECK_HEADERS)
+  file(GLOB_RECURSE GPMPC_PUBLIC_HEADERS RELATIVE ${PROJECT_SOURCE_DIR}/include
+       CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/gpmpc/*.hpp)
+  set(header_sources "")
+  foreach(header IN LISTS GPMPC_PUBLIC_HEADERS)
+    string(MAKE_C_IDENTIFIER ${header} stem)
+    set(source ${CMAKE_CURRENT_BINARY_DIR}/headers/${stem}.cpp)
+    file(CONFIGURE OUTPUT ${source} CONTENT "#include <${header}>\n")
+    list(APPEND header_sources ${source})
+  endforeach()
+  add_library(gpmpc_header_check OBJECT ${header_sources})
+  target_link_libraries(gpmpc_header_check PRIVATE gpmpc::gpmpc gpmpc_warnings)
+  target_compile_options(gpmpc_header_check PRIVATE -Werror)
+endif()
 
 # Install into a temporary prefix, then, against it: a user project that uses find_package
 # (with COMPONENTS ipopt when built with Ipopt), requests that must fail to configure with a
