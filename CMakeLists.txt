@@ -25,6 +25,8 @@ find_path(LBFGSPP_INCLUDE_DIR LBFGSB.h REQUIRED DOC "LBFGSpp (Debian: liblbfgspp
 # OpenBLAS's LAPACK factorises the N×N Gram matrices of training (12× Eigen's speed at N = 2000).
 set(BLA_VENDOR OpenBLAS)
 find_package(LAPACK REQUIRED)
+# The background thread of TransitionLearner's hyperparameter re-training.
+find_package(Threads REQUIRED)
 
 option(BUILD_SHARED_LIBS "Build libgpmpc as a shared library" ON)
 
@@ -36,6 +38,7 @@ add_library(gpmpc
   src/gp/dictionary.cpp
   src/gp/fit.cpp
   src/gp/model_file.cpp
+  src/model/transition_learner.cpp
   src/mpc/lpv_mpc.cpp
   src/mpc/nlp.cpp
   src/sim/closed_loop.cpp
@@ -49,7 +52,7 @@ target_include_directories(gpmpc PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 # Header-only private dependencies stay out of the exported link interface.
 target_link_libraries(gpmpc PUBLIC Eigen3::Eigen Boost::headers
-  PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> LAPACK::LAPACK)
+  PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> LAPACK::LAPACK Threads::Threads)
 target_include_directories(gpmpc SYSTEM PRIVATE ${LBFGSPP_INCLUDE_DIR})
 # A library and its users must agree on Eigen's alignment, whatever -march each one uses.
 target_compile_definitions(gpmpc PUBLIC EIGEN_MAX_ALIGN_BYTES=32)

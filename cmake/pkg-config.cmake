@@ -32,11 +32,13 @@ if(GPMPC_PC_CFLAGS MATCHES "\\$<")
   message(FATAL_ERROR "gpmpc.pc: the exported compile flags contain a generator expression")
 endif()
 
-# A static libgpmpc carries LAPACK (and libgpmpc_ipopt carries Ipopt) to the final link.
+# A static libgpmpc carries LAPACK and the thread library (and libgpmpc_ipopt carries Ipopt) to
+# the final link.
 set(GPMPC_PC_LIBS_PRIVATE "")
 set(GPMPC_IPOPT_PC_REQUIRES_PRIVATE "")
 if(NOT BUILD_SHARED_LIBS)
   list(JOIN LAPACK_LIBRARIES " " GPMPC_PC_LIBS_PRIVATE)
+  string(APPEND GPMPC_PC_LIBS_PRIVATE " ${CMAKE_THREAD_LIBS_INIT}")
   set(GPMPC_IPOPT_PC_REQUIRES_PRIVATE "ipopt")
 endif()
 

@@ -7,14 +7,19 @@
 // clang-format on
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "gpmpc/autodiff.hpp"
 #include "gpmpc/gp/online.hpp"
+#include "gpmpc/gp/training.hpp"
 #include "gpmpc/model/propagation.hpp"
 #include "gpmpc/model/transition_learner.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
@@ -296,6 +301,202 @@ TEST(OnlineLoop, LearnerSamplesAreThoseOfOfflineFitting) {
   EXPECT_EQ(learner.output(0).counters().not_finite, 1);
   EXPECT_EQ(learner.output(1).counters().not_finite, 1);
   EXPECT_THROW(TransitionLearner(*LearningVanDerPol::make_gp(0), setup.system, BudgetSettings{}),
+               std::invalid_argument);
+}
+
+// Transitions of the plant from random states and inputs (|x| ≤ 2, |u| ≤ 2).
+struct Transition {
+  VectorXd state, input, next;
+};
+std::vector<Transition> random_transitions(LearningVanDerPol& setup, int count,
+                                           std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<Transition> out;
+  for (int k = 0; k < count; ++k) {
+    Transition t{test::random_vector(rng, 2, 2.0), test::random_vector(rng, 1, 2.0), VectorXd(2)};
+    setup.plant(t.state, t.input, t.next);
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+// The model outputs' dictionaries, factorisations and hyperparameters are bitwise equal.
+void expect_same_model(const GpModel& a, const GpModel& b) {
+  ASSERT_EQ(a.output_dim(), b.output_dim());
+  for (Index i = 0; i < a.output_dim(); ++i) {
+    const GpOutput &x = a.output(i), &y = b.output(i);
+    ASSERT_EQ(x.size(), y.size()) << "output " << i;
+    EXPECT_EQ(x.hyperparameters().lengthscales, y.hyperparameters().lengthscales);
+    EXPECT_EQ(x.hyperparameters().signal_std, y.hyperparameters().signal_std);
+    EXPECT_EQ(x.hyperparameters().noise_std, y.hyperparameters().noise_std);
+    EXPECT_EQ(x.inputs(), y.inputs()) << "output " << i;
+    EXPECT_EQ(x.beta(), y.beta()) << "output " << i;
+    EXPECT_EQ(x.cholesky_lower(), y.cholesky_lower()) << "output " << i;
+  }
+}
+
+// A re-training job trains each output's hyperparameters on the window of recent transitions
+// (in the output's normalised units) and re-factorises the dictionary it had when the job
+// started; the swap re-offers what arrived meanwhile and writes the model without allocating.
+// Checked against the same training called directly on a window kept by the test, against a
+// batch GP on the model's final points, and by the likelihood, which must not decrease.
+TEST(OnlineLoop, RetrainingSwapsInHyperparametersTrainedOnTheWindow) {
+  LearningVanDerPol setup(0);
+  BudgetSettings budget;
+  budget.budget = 30;
+  budget.outlier_threshold = std::numeric_limits<double>::infinity();  // every sample trusted
+  RetrainingSettings retraining;
+  retraining.period = 25;
+  retraining.window = 40;
+  TransitionLearner learner(*setup.gp, setup.system, budget, retraining);
+  const std::vector<GpOutput> initial = {setup.gp->output(0), setup.gp->output(1)};
+  const std::vector<Transition> stream = random_transitions(setup, 26, 9);
+
+  RowMatrixX<double> window(25, 2);
+  MatrixXd window_targets(25, 2);
+  for (int k = 0; k < 25; ++k) {
+    learner.learn(stream[k].state, stream[k].input, stream[k].next);
+    window.row(k) = learner.last_gp_input().transpose();
+    window_targets.row(k) = learner.last_target().transpose();
+  }
+  ASSERT_EQ(learner.retraining().started, 1);
+  // What each output had when the job started, and the job's expected result.
+  std::vector<BudgetedGpOutput> expected;
+  for (Index i = 0; i < 2; ++i) {
+    const OnlineGpOutput& at_start = learner.output(i).output();
+    const OutputScaling& scaling = at_start.scaling();
+    const VectorXd targets =
+        (window_targets.col(i).array() - scaling.prior_mean) / scaling.output_scale;
+    const TrainingResult trained = train_hyperparameters(window, targets, retraining.training);
+    EXPECT_GE(trained.log_marginal_likelihood,
+              log_marginal_likelihood(window, targets, initial[i].hyperparameters()) - 1e-9)
+        << "output " << i;
+    expected.emplace_back(GpOutput(trained.hyperparameters, RowMatrixX<double>(at_start.inputs()),
+                                   VectorXd(at_start.targets()), scaling),
+                          budget);
+  }
+
+  learner.wait_for_retraining();
+  const auto revision = setup.gp->revision();
+  long allocations = 0;
+  {
+    NoAllocationScope scope;
+    learner.learn(stream[25].state, stream[25].input, stream[25].next);  // swaps the job in
+    allocations = scope.stop();
+  }
+  EXPECT_EQ(allocations, 0);
+  EXPECT_EQ(learner.retraining().swapped, 1);
+  EXPECT_EQ(learner.retraining().reoffered, 1);
+  EXPECT_EQ(learner.retraining().failed, 0);
+  EXPECT_GT(setup.gp->revision(), revision);
+  EXPECT_EQ(learner.output(0).counters().offered, 26);  // a re-offer is not an offer
+
+  std::mt19937_64 rng(4);
+  for (Index i = 0; i < 2; ++i) {
+    expected[std::size_t(i)].offer(learner.last_gp_input(), learner.last_target()[i]);
+    const GpOutput& got = setup.gp->output(i);
+    const OnlineGpOutput& want = expected[std::size_t(i)].output();
+    EXPECT_EQ(got.hyperparameters().lengthscales, want.hyperparameters().lengthscales);
+    EXPECT_EQ(got.hyperparameters().signal_std, want.hyperparameters().signal_std);
+    EXPECT_EQ(got.hyperparameters().noise_std, want.hyperparameters().noise_std);
+    EXPECT_NE(got.hyperparameters().signal_std, initial[i].hyperparameters().signal_std);
+    const GpOutput batch(got.hyperparameters(), RowMatrixX<double>(got.inputs()),
+                         VectorXd(got.targets()), got.scaling());
+    ASSERT_EQ(got.size(), want.size());
+    for (int t = 0; t < 20; ++t) {
+      const VectorXd w = test::random_vector(rng, 2, 2.5);
+      const double mean = batch.mean(w), variance = batch.variance(w);
+      EXPECT_NEAR(got.mean(w), mean, relative_tol * std::max(1.0, std::abs(mean)));
+      EXPECT_NEAR(want.mean(w), mean, relative_tol * std::max(1.0, std::abs(mean)));
+      EXPECT_NEAR(got.variance(w), variance, relative_tol);
+    }
+  }
+}
+
+// A job that fails (the trainer throws, or training refuses the window) leaves the model
+// exactly as a learner without re-training leaves it, and says why.
+TEST(OnlineLoop, RetrainingThatFailsKeepsTheModelAndSaysWhy) {
+  for (bool degenerate_window : {false, true}) {
+    LearningVanDerPol setup(0), plain(0);
+    RetrainingSettings retraining;
+    retraining.period = 10;
+    retraining.window = 10;
+    if (!degenerate_window)
+      retraining.trainer = [](const auto&, const auto&) -> TrainingResult {
+        throw std::runtime_error("no optimum");
+      };
+    TransitionLearner learner(*setup.gp, setup.system, BudgetSettings{}, retraining);
+    TransitionLearner reference(*plain.gp, plain.system, BudgetSettings{});
+    std::vector<Transition> stream = random_transitions(setup, 11, 12);
+    if (degenerate_window)  // one transition, measured over and over: one distinct input
+      for (Transition& t : stream) t = stream[0];
+    for (int k = 0; k < 10; ++k) {
+      learner.learn(stream[k].state, stream[k].input, stream[k].next);
+      reference.learn(stream[k].state, stream[k].input, stream[k].next);
+    }
+    ASSERT_EQ(learner.retraining().started, 1);
+    learner.wait_for_retraining();
+    learner.learn(stream[10].state, stream[10].input, stream[10].next);
+    reference.learn(stream[10].state, stream[10].input, stream[10].next);
+    EXPECT_EQ(learner.retraining().failed, 1);
+    EXPECT_EQ(learner.retraining().swapped, 0);
+    const std::string why = degenerate_window ? "needed" : "output 0: no optimum";
+    EXPECT_NE(learner.retraining_failure().find(why), std::string::npos)
+        << learner.retraining_failure();
+    expect_same_model(*setup.gp, *plain.gp);
+  }
+}
+
+// A job during which more transitions arrive than the window holds cannot re-offer them all:
+// it is discarded and the model is what a learner without re-training has; the next job,
+// started at once, is swapped in. The trainer waits for the test, so the order is fixed.
+TEST(OnlineLoop, RetrainingOutrunByTheStreamIsDiscarded) {
+  LearningVanDerPol setup(0), plain(0);
+  std::atomic<bool> release{false};
+  RetrainingSettings retraining;
+  retraining.period = 10;
+  retraining.window = 10;
+  retraining.trainer = [&release, training = retraining.training](const auto& inputs,
+                                                                  const auto& targets) {
+    while (!release.load()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    return train_hyperparameters(inputs, targets, training);
+  };
+  TransitionLearner learner(*setup.gp, setup.system, BudgetSettings{}, retraining);
+  TransitionLearner reference(*plain.gp, plain.system, BudgetSettings{});
+  const std::vector<Transition> stream = random_transitions(setup, 23, 13);
+  for (int k = 0; k < 21; ++k) {  // the job starts at the 10th; 11 more arrive during it
+    learner.learn(stream[k].state, stream[k].input, stream[k].next);
+    reference.learn(stream[k].state, stream[k].input, stream[k].next);
+  }
+  EXPECT_EQ(learner.retraining().started, 1);
+  release = true;
+  learner.wait_for_retraining();
+  learner.learn(stream[21].state, stream[21].input, stream[21].next);
+  reference.learn(stream[21].state, stream[21].input, stream[21].next);
+  EXPECT_EQ(learner.retraining().discarded, 1);
+  EXPECT_EQ(learner.retraining().swapped, 0);
+  EXPECT_EQ(learner.retraining().started, 2);
+  expect_same_model(*setup.gp, *plain.gp);
+  learner.wait_for_retraining();
+  learner.learn(stream[22].state, stream[22].input, stream[22].next);
+  EXPECT_EQ(learner.retraining().swapped, 1);
+  EXPECT_EQ(learner.retraining().reoffered, 1);
+}
+
+// Setup-time misuse names the setting.
+TEST(OnlineLoop, RetrainingSettingsAreChecked) {
+  LearningVanDerPol setup(0);
+  RetrainingSettings bad;
+  bad.period = 5;
+  bad.window = 1;
+  try {
+    TransitionLearner learner(*setup.gp, setup.system, BudgetSettings{}, bad);
+    FAIL() << "a window of 1 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("RetrainingSettings::window"), std::string::npos);
+  }
+  bad.period = -1;
+  EXPECT_THROW(TransitionLearner(*setup.gp, setup.system, BudgetSettings{}, bad),
                std::invalid_argument);
 }
 

@@ -480,22 +480,27 @@ class BudgetedGpOutput {
   template <typename Derived>
   SampleStatus offer(const Eigen::MatrixBase<Derived>& w, double y) {
     ++counters_.offered;
-    if (!w.allFinite() || !std::isfinite(y)) return count(SampleStatus::not_finite);
-    const double s = output_.scaling().output_scale;
-    const double latent = output_.variance(w, Noise::exclude, work_);
-    const double predictive = latent + s * s * output_.hyperparameters().noise_variance();
-    const double error = std::abs(y - output_.mean(w)) / std::sqrt(predictive);
-    if (error > settings_.outlier_threshold) return count(SampleStatus::outlier);
-    const double prior = s * s * output_.hyperparameters().signal_variance();
-    if (!(latent > settings_.variance_threshold * prior) && !(error > settings_.error_threshold))
-      return count(SampleStatus::not_informative);
-    if (output_.add(w, y) != OnlineStatus::success)
-      return count(SampleStatus::not_positive_definite);
-    if (output_.size() > settings_.budget) {
-      output_.remove(least_useful(output_.size() - 1));
-      ++counters_.evicted;
-    }
-    return count(SampleStatus::admitted);
+    const Outcome outcome = judge(w, y);
+    if (outcome.evicted) ++counters_.evicted;
+    return count(outcome.status);
+  }
+
+  /// As offer(), for a sample this output was offered before and which is judged again, e.g.
+  /// after its hyperparameters changed (TransitionLearner's re-training): the counters, which
+  /// count what the stream offered, stay as they are.
+  template <typename Derived>
+  SampleStatus reoffer(const Eigen::MatrixBase<Derived>& w, double y) {
+    return judge(w, y).status;
+  }
+
+  /// Exchanges the learned output (dictionary, factorisation, hyperparameters, scaling) with
+  /// `other`'s; each keeps its own settings and counters. This is how a re-trained output,
+  /// built elsewhere, takes over between control steps: O(1), the storage is exchanged, never
+  /// allocates. Both must have the same budget (the storage sizes travel with the outputs).
+  void swap_output(BudgetedGpOutput& other) noexcept {
+    eigen_assert(settings_.budget == other.settings_.budget &&
+                 "BudgetedGpOutput::swap_output: the budgets differ");
+    std::swap(output_, other.output_);
   }
 
   /// The index (0-based) of the point the eviction criterion picks among the current ones:
@@ -519,6 +524,29 @@ class BudgetedGpOutput {
     if (!(s.outlier_threshold >= 0))
       throw std::invalid_argument("BudgetSettings::outlier_threshold must be >= 0");
     return s;
+  }
+
+  struct Outcome {
+    SampleStatus status;
+    bool evicted = false;  // a point left to keep the budget
+  };
+
+  // The admission policy of the class comment, without counting.
+  template <typename Derived>
+  Outcome judge(const Eigen::MatrixBase<Derived>& w, double y) {
+    if (!w.allFinite() || !std::isfinite(y)) return {SampleStatus::not_finite};
+    const double s = output_.scaling().output_scale;
+    const double latent = output_.variance(w, Noise::exclude, work_);
+    const double predictive = latent + s * s * output_.hyperparameters().noise_variance();
+    const double error = std::abs(y - output_.mean(w)) / std::sqrt(predictive);
+    if (error > settings_.outlier_threshold) return {SampleStatus::outlier};
+    const double prior = s * s * output_.hyperparameters().signal_variance();
+    if (!(latent > settings_.variance_threshold * prior) && !(error > settings_.error_threshold))
+      return {SampleStatus::not_informative};
+    if (output_.add(w, y) != OnlineStatus::success) return {SampleStatus::not_positive_definite};
+    if (output_.size() <= settings_.budget) return {SampleStatus::admitted};
+    output_.remove(least_useful(output_.size() - 1));
+    return {SampleStatus::admitted, true};
   }
 
   // argmax over the first n points of [K⁻¹]ττ (the first on a tie); −1 for n = 0.
