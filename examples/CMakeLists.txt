@@ -1,7 +1,7 @@
 # The examples: each is a program a user runs (the README's first command runs Van der Pol),
 # a library with its setup so that a shortened closed loop runs in ctest, and a full run
 # labelled `heavy` (outside the default test presets): gpmpc_add_example() in common/ builds
-# these for Van der Pol, QArm and the pendulum.
+# these for Van der Pol, its online-learning variant, QArm and the pendulum.
 if(GPMPC_BUILD_TESTS)
   find_package(GTest REQUIRED)  # imported targets are directory-scoped: tests/ has its own
   include(GoogleTest)
@@ -21,5 +21,6 @@ if(NOT GPMPC_WITH_IPOPT)
   return()
 endif()
 add_subdirectory(vanderpol)
+add_subdirectory(online)  # learning in the loop, on the Van der Pol library
 add_subdirectory(qarm)
 add_subdirectory(pendulum)
