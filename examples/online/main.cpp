@@ -129,11 +129,19 @@ int run(const fs::path& out, const online::Settings& settings, bool plots) {
             << " s), Np = " << settings.vanderpol.horizon
             << " (times per input; the online row's include its update)\n";
   print_summary_table(std::cout, summary);
-  std::cout << "\nmax |r - x| per period (first / last):\n";
-  for (const auto& r : summary.runs)
+  std::cout << "\nper period, first / last: max |r - x|, rms |r - x|; friction error max "
+               "|mu - gd| over the velocities visited:\n";
+  for (const auto& r : summary.runs) {
+    const auto& e = r.extra;
     std::cout << "  " << std::left << std::setw(14) << r.name << std::right
-              << r.extra.at("tracking_error_max_first_period") << " / "
-              << r.extra.at("tracking_error_max_last_period") << '\n';
+              << e.at("tracking_error_max_first_period") << " / "
+              << e.at("tracking_error_max_last_period") << ", "
+              << e.at("tracking_error_rms_first_period") << " / "
+              << e.at("tracking_error_rms_last_period") << "; friction error ";
+    if (e.count("friction_error_max_start"))
+      std::cout << e.at("friction_error_max_start") << " -> ";
+    std::cout << e.at("friction_error_max") << '\n';
+  }
   const auto& x = learning.run.extra;
   std::cout << "online GP: dictionary " << x.at("dictionary_size_start") << " -> "
             << x.at("dictionary_size_final") << " points (budget " << x.at("dictionary_budget")

@@ -70,13 +70,34 @@ PeriodErrors period_errors(const ClosedLoopLog& log, const MatrixXd& output_matr
     throw std::invalid_argument("period_errors: C, the states and the references disagree");
   if (steps_per_period < 1 || steps_per_period > n)
     throw std::invalid_argument("period_errors: a period must have 1 to N steps");
-  auto max_error = [&](Index begin, Index end) {
-    double e = 0;
-    for (Index k = std::max<Index>(begin, 0); k < std::min(end, n); ++k)
-      e = std::max(e, (log.references.col(k) - c * log.states.col(k)).cwiseAbs().maxCoeff());
+  struct Errors {
+    double max = 0, rms = 0;
+  };
+  auto errors = [&](Index begin, Index end) {
+    Errors e;
+    for (Index k = begin; k < end; ++k) {
+      const double ek = (log.references.col(k) - c * log.states.col(k)).cwiseAbs().maxCoeff();
+      e.max = std::max(e.max, ek);
+      e.rms += ek * ek;
+    }
+    e.rms = std::sqrt(e.rms / double(end - begin));
     return e;
   };
-  return {max_error(0, steps_per_period), max_error(n - steps_per_period, n)};
+  const Errors first = errors(0, steps_per_period), last = errors(n - steps_per_period, n);
+  return {first.max, last.max, first.rms, last.rms};
+}
+
+double friction_error_max(const GpOutput& gp, double v_min, double v_max) {
+  if (!(std::isfinite(v_min) && std::isfinite(v_max) && v_min <= v_max))
+    throw std::invalid_argument("friction_error_max: need finite v_min <= v_max");
+  const Index points = static_cast<Index>(std::ceil((v_max - v_min) / 0.01)) + 1;
+  VectorXd w(1);
+  double e = 0;
+  for (Index i = 0; i < points; ++i) {
+    w[0] = i + 1 < points ? v_min + 0.01 * double(i) : v_max;
+    e = std::max(e, std::abs(gp.mean(w) - vanderpol::friction(w[0])));
+  }
+  return e;
 }
 
 namespace {
@@ -91,6 +112,13 @@ void add_period_errors(ControllerRun& run, const Settings& settings) {
   const PeriodErrors e = period_errors(run.result.log, MatrixXd(), steps_per_period(settings));
   run.extra["tracking_error_max_first_period"] = e.first;
   run.extra["tracking_error_max_last_period"] = e.last;
+  run.extra["tracking_error_rms_first_period"] = e.first_rms;
+  run.extra["tracking_error_rms_last_period"] = e.last_rms;
+}
+
+// The friction error of `gp` over the velocities the run visited.
+double visited_friction_error(const GpOutput& gp, const ClosedLoopLog& log) {
+  return friction_error_max(gp, log.states.row(1).minCoeff(), log.states.row(1).maxCoeff());
 }
 
 }  // namespace
@@ -106,6 +134,7 @@ ControllerRun run_offline(const Settings& settings, const ProgressCallback& prog
   ControllerRun run = vanderpol::run_controller(kOfflineName, problem, s, progress);
   run.offline_time_s = offline_s;
   add_period_errors(run, settings);
+  run.extra["friction_error_max"] = visited_friction_error(gp->output(0), run.result.log);
   return run;
 }
 
@@ -202,6 +231,9 @@ OnlineRun run_online(const Settings& settings, const ProgressCallback& progress,
   }
   const SampleCounters& c = learner.output(0).counters();
   auto& extra = out.run.extra;
+  extra["friction_error_max_start"] =
+      visited_friction_error(out.snapshots.front().gp, out.run.result.log);
+  extra["friction_error_max"] = visited_friction_error(gp->output(0), out.run.result.log);
   extra["dictionary_size_start"] = double(out.start.velocity.size());
   extra["dictionary_size_final"] = double(gp->output(0).size());
   extra["dictionary_budget"] = double(settings.budget.budget);

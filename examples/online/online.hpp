@@ -76,9 +76,11 @@ vanderpol::TrainingData start_data(const Settings& settings);
 /// measurements as outliers. The floor is the noise the samples are known to have.
 GpModel fit_start_model(const vanderpol::TrainingData& data, const Settings& settings);
 
-/// The max tracking error ‖r(k) − C x(k)‖∞ over the first and over the last period.
+/// The tracking error e(k) = ‖r(k) − C x(k)‖∞ over the first and over the last period: its
+/// maximum and its root mean square.
 struct PeriodErrors {
-  double first = 0, last = 0;
+  double first = 0, last = 0;          ///< max e(k)
+  double first_rms = 0, last_rms = 0;  ///< sqrt(mean e(k)²)
 };
 /// \param output_matrix C (ny × nx); empty means C = I.
 /// \throws std::invalid_argument if C does not match the log, or unless
@@ -86,8 +88,14 @@ struct PeriodErrors {
 PeriodErrors period_errors(const ClosedLoopLog& log, const MatrixXd& output_matrix,
                            Index steps_per_period);
 
+/// max |μ(v) − gd(v)| of a friction GP against the true friction over v ∈ [v_min, v_max]
+/// (a grid of step 0.01 with both ends), e.g. the velocities a run visited.
+/// \throws std::invalid_argument unless v_min ≤ v_max, both finite.
+double friction_error_max(const GpOutput& gp, double v_min, double v_max);
+
 /// The offline row: the Van der Pol example's LPV-EM on its 30-sample GP, over the run.
-/// `offline_time_s` is the data and fit time; `extra` holds both period errors.
+/// `offline_time_s` is the data and fit time; `extra` holds both period errors (max and rms)
+/// and the GP's friction_error_max() over the velocities of the run.
 ControllerRun run_offline(const Settings& settings, const ProgressCallback& progress = {});
 
 /// The online GP as the controller used it at one step (after that step's update).

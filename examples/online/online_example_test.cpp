@@ -26,6 +26,8 @@ TEST(OnlineExample, PeriodErrorsAreTheMaximaOverTheFirstAndTheLastPeriod) {
   const PeriodErrors e = period_errors(log, MatrixXd(), period);
   EXPECT_EQ(e.first, 0.5);
   EXPECT_EQ(e.last, 0.75);
+  EXPECT_DOUBLE_EQ(e.first_rms, std::sqrt((0.25 + 0.0625) / 4));
+  EXPECT_DOUBLE_EQ(e.last_rms, std::sqrt((0.5625 + 0.015625) / 4));
   // With C = (0 1) only the velocity is tracked (a reference of one row).
   ClosedLoopLog velocity = log;
   velocity.references = MatrixXd::Zero(1, n);
@@ -37,6 +39,16 @@ TEST(OnlineExample, PeriodErrorsAreTheMaximaOverTheFirstAndTheLastPeriod) {
   EXPECT_THROW(period_errors(log, c, period), std::invalid_argument);  // 2 reference rows
   EXPECT_THROW(period_errors(log, MatrixXd(), 0), std::invalid_argument);
   EXPECT_THROW(period_errors(log, MatrixXd(), n + 1), std::invalid_argument);
+}
+
+TEST(OnlineExample, FrictionErrorIsTheLargestOnTheGrid) {
+  // A GP with no points is its prior: mean 0, so the error is max |gd| over the range; gd is
+  // odd and increasing in |v| beyond the Stribeck dip (the grid includes v = 3 exactly).
+  const GpOutput prior(SeArdHyperparameters{1.0, VectorXd::Constant(1, 0.5), 0.1},
+                       RowMatrixX<double>(0, 1), VectorXd(0));
+  EXPECT_EQ(friction_error_max(prior, 2.0, 3.0), std::abs(vanderpol::friction(3.0)));
+  EXPECT_EQ(friction_error_max(prior, -1.0, -1.0), std::abs(vanderpol::friction(-1.0)));
+  EXPECT_THROW(friction_error_max(prior, 1.0, 0.0), std::invalid_argument);
 }
 
 TEST(OnlineExample, PeriodsAndSnapshots) {
