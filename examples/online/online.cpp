@@ -196,6 +196,7 @@ OnlineRun run_online(const Settings& settings, const ProgressCallback& progress,
         out.update_time_s[i] = update_s;
         out.dictionary_size[i] = gp->output(0).size();
         out.counters[i] = learner.output(0).counters();
+        // A copy allocates: at a few steps, outside the timed part.
         if (std::find(snapshot_at.begin(), snapshot_at.end(), k) != snapshot_at.end())
           out.snapshots.push_back({k, gp->output(0)});
 
