@@ -449,7 +449,8 @@ TEST(OnlineLoop, RetrainingThatFailsKeepsTheModelAndSaysWhy) {
 
 // A job during which more transitions arrive than the window holds cannot re-offer them all:
 // it is discarded and the model is what a learner without re-training has; the next job,
-// started at once, is swapped in. The trainer waits for the test, so the order is fixed.
+// started at once, is swapped in. The trainer waits for the test, so the order is fixed; while
+// it waits, learn(), the start of the job included, makes no allocation.
 TEST(OnlineLoop, RetrainingOutrunByTheStreamIsDiscarded) {
   LearningVanDerPol setup(0), plain(0);
   std::atomic<bool> release{false};
@@ -465,7 +466,9 @@ TEST(OnlineLoop, RetrainingOutrunByTheStreamIsDiscarded) {
   TransitionLearner reference(*plain.gp, plain.system, BudgetSettings{});
   const std::vector<Transition> stream = random_transitions(setup, 23, 13);
   for (int k = 0; k < 21; ++k) {  // the job starts at the 10th; 11 more arrive during it
+    NoAllocationScope scope;      // the worker waits in the trainer: only learn() counts
     learner.learn(stream[k].state, stream[k].input, stream[k].next);
+    ASSERT_EQ(scope.stop(), 0) << "learn() " << k + 1 << " allocated";
     reference.learn(stream[k].state, stream[k].input, stream[k].next);
   }
   EXPECT_EQ(learner.retraining().started, 1);

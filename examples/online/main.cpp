@@ -99,7 +99,9 @@ int run(const fs::path& out, const online::Settings& settings, bool plots) {
             << " samples, sigma_g = " << std::sqrt(hyper.signal_variance())
             << ", lengthscale = " << hyper.lengthscales[0]
             << ", sigma_v = " << std::sqrt(hyper.noise_variance())
-            << " (fixed from then on), budget " << settings.budget.budget << " points\n";
+            << (settings.retraining.period > 0 ? " (re-trained in the background)"
+                                               : " (fixed from then on)")
+            << ", budget " << settings.budget.budget << " points\n";
 
   // The offline model for the friction plot: the same fit run_offline() made.
   const auto& v = settings.vanderpol;
@@ -192,6 +194,14 @@ int main(int argc, char** argv) {
   app.add_option("--outlier-threshold", settings.budget.outlier_threshold,
                  "reject a sample whose error exceeds this many predictive standard deviations")
       ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--retrain-period", settings.retraining.period,
+                 "steps between re-trainings of the hyperparameters in the background (0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--retrain-window", settings.retraining.window,
+                 "recent transitions a re-training uses")
+      ->check(CLI::Range(Index(2), Index(100000)))
       ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   CLI11_PARSE(app, argc, argv);

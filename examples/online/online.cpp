@@ -162,7 +162,7 @@ OnlineRun run_online(const Settings& settings, const ProgressCallback& progress,
   const GpSystem system = vanderpol::make_system(gp, s.sampling_period);
   // Before the controller: the learner reserves the model for `budget` points, and the
   // controller's evaluators size their buffers for the capacity they see when built.
-  TransitionLearner learner(*gp, system, settings.budget);
+  TransitionLearner learner(*gp, system, settings.budget, settings.retraining);
   const MpcProblem problem = vanderpol::make_problem(system, s);
   LpvMpc lpv(problem, vanderpol::lpv_settings(s, kOfflineName));
   out.run.offline_time_s = seconds_since(start);
@@ -250,6 +250,14 @@ OnlineRun run_online(const Settings& settings, const ProgressCallback& progress,
   extra["samples_outliers"] = double(c.outliers);
   extra["samples_not_finite"] = double(c.not_finite);
   extra["samples_refused"] = double(c.refused);
+  if (settings.retraining.period > 0) {
+    const RetrainingCounters& r = learner.retraining();
+    extra["retraining_started"] = double(r.started);
+    extra["retraining_swapped"] = double(r.swapped);
+    extra["retraining_failed"] = double(r.failed);
+    extra["retraining_discarded"] = double(r.discarded);
+    extra["retraining_reoffered"] = double(r.reoffered);
+  }
   return out;
 }
 

@@ -55,6 +55,9 @@ struct Settings {
   /// Floor of the start fit's noise σv (fit_start_model()): the samples' noise, √0.36.
   double start_noise_std = 0.6;
   BudgetSettings budget = default_budget();
+  /// The learner's re-training of the hyperparameters in the background (off by default:
+  /// period 0); `--retrain-period` turns it on.
+  RetrainingSettings retraining;
 };
 
 /// Steps of one reference period, T / Ts (350 at Ts = 0.02 s).

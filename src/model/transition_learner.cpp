@@ -12,6 +12,11 @@
 
 #include "gpmpc/gp/fit.hpp"
 
+#ifdef __linux__
+#include <sys/resource.h>
+#include <unistd.h>
+#endif
+
 namespace gpmpc {
 
 namespace detail {
@@ -157,6 +162,11 @@ class RetrainingWorker {
   }
 
   void run() {
+#ifdef __linux__
+    // The lowest priority: on a machine with fewer free cores than threads the worker yields
+    // to the control loop instead of preempting it (on Linux, nice applies per thread).
+    setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), 19);
+#endif
     for (;;) {
       std::unique_lock<std::mutex> lock(mutex_);
       // The learner notifies without the mutex, so a notification can come between the check
