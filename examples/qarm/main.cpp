@@ -109,6 +109,9 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
     std::cout << "LPV-EM accelerated mean control cycle "
               << 1e3 * acc->result.metrics.cycle_time_mean_s
               << " ms (target <= 100 ms, real time at Ts = 0.1 s).\n";
+  if (const ControllerRun* rti = summary.find("LPV-EM-RTI"))
+    std::cout << "LPV-EM-RTI (one QP per step) mean control cycle "
+              << 1e3 * rti->result.metrics.cycle_time_mean_s << " ms.\n";
   write_summary_json((out / "summary.json").string(), summary);
   std::cout << "\nsummary: " << (out / "summary.json").string()
             << "\ntrajectories: " << (out / "<controller>.csv").string()
@@ -125,7 +128,7 @@ int main(int argc, char** argv) {
   std::string out = "qarm-results";
   qarm::Settings settings;
   Index& steps = settings.steps;
-  std::string controllers = "LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc";
+  std::string controllers = "LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc,LPV-EM-RTI";
   bool no_plots = false;
   qarm::DataSettings data;
   qarm::GpFitSettings fit;
@@ -134,7 +137,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(Index(1), Index(100000)))
       ->capture_default_str();
   app.add_option("-c,--controllers", controllers,
-                 "comma-separated subset of LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc")
+                 "comma-separated subset of LTI-Oracle,LTI,NL-Taylor,LPV-EM,LPV-EM-acc,"
+                 "LPV-EM-RTI")
       ->capture_default_str();
   app.add_option("--samples", data.samples, "training samples N")
       ->check(CLI::Range(Index(100), Index(100000)))
@@ -152,7 +156,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--joint-limits", settings.joint_limits,
                "add the arm's position limits as soft state chance constraints (px = "
-               "--state-probability) in NL-Taylor, LPV-EM and LPV-EM-acc, deterministic in the "
+               "--state-probability) in NL-Taylor and the LPV-EM rows, deterministic in the "
                "LTI rows; without it the paper's setup (no state constraints)");
   app.add_option("--state-probability", settings.state_probability,
                  "px of the joint limits with --joint-limits")

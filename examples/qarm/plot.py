@@ -100,12 +100,13 @@ def predictions(out, names):
 
 def main():
     out = sys.argv[1] if len(sys.argv) > 1 else "qarm-results"
-    names = [n for n in ["LTI-Oracle", "LTI", "NL-Taylor", "LPV-EM", "LPV-EM-acc"]
+    names = [n for n in ["LTI-Oracle", "LTI", "NL-Taylor", "LPV-EM", "LPV-EM-acc", "LPV-EM-RTI"]
              if os.path.exists(os.path.join(out, n + "_end_effector.csv"))]
     end_effector_paths(out, [n for n in names if n in ("NL-Taylor", "LPV-EM", "LTI")] or names)
     for n in ("LPV-EM", "LPV-EM-acc"):
         scheduling(out, n)
-    predictions(out, [n for n in names if n in ("NL-Taylor", "LPV-EM", "LPV-EM-acc")])
+    predictions(out, [n for n in names
+                      if n in ("NL-Taylor", "LPV-EM", "LPV-EM-acc", "LPV-EM-RTI")])
 
 
 if __name__ == "__main__":

@@ -117,8 +117,8 @@ Eigen::VectorXd initial_state() { return VectorXd::Zero(kStates); }
 // Controllers.
 
 const std::vector<std::string>& controller_names() {
-  static const std::vector<std::string> names = {"LTI-Oracle", "LTI", "NL-Taylor", "LPV-EM",
-                                                 "LPV-EM-acc"};
+  static const std::vector<std::string> names = {"LTI-Oracle", "LTI",        "NL-Taylor",
+                                                 "LPV-EM",     "LPV-EM-acc", "LPV-EM-RTI"};
   return names;
 }
 
@@ -148,14 +148,18 @@ Prediction predict(const GpSystem& system, MomentMethod method, const VectorXd& 
 
 }  // namespace
 
-LpvSettings lpv_settings(const Settings& s, bool accelerated, bool single_qp) {
+LpvSettings lpv_settings(const Settings& s, const std::string& name) {
+  const bool lti = name == "LTI-Oracle" || name == "LTI";
+  const bool single_qp = lti || name == "LPV-EM-RTI";
+  if (!lti && name != "LPV-EM" && name != "LPV-EM-acc" && name != "LPV-EM-RTI")
+    throw std::invalid_argument("lpv_settings: '" + name + "' is not an LPV controller");
   LpvSettings l;
   l.method = MomentMethod::exact;
   l.scheduling_tolerance = s.scheduling_tolerance;
   l.max_iterations = single_qp ? 1 : s.max_iterations;
-  l.acceleration_iterations = accelerated ? s.acceleration_iterations : 0;
+  l.acceleration_iterations = name == "LPV-EM-acc" ? s.acceleration_iterations : 0;
   l.acceleration_tolerance = s.acceleration_tolerance;
-  l.em_mean_gradient = !single_qp && s.em_mean_gradient;
+  l.em_mean_gradient = !lti && s.em_mean_gradient;
   return l;
 }
 
@@ -204,7 +208,7 @@ QarmRun run_controller(const std::string& name, const GpSystem& gp_system,
     out.run.result = run_closed_loop(plant, controller, reference, x0, loop);
     return out;
   }
-  const LpvSettings lpv_options = lpv_settings(s, name == "LPV-EM-acc", lti);
+  const LpvSettings lpv_options = lpv_settings(s, name);
   // The default QP solver: Riccati where the mean gradient makes A(p) change, else condensing.
   LpvMpc lpv(problem, lpv_options);
   const Controller controller = [&](Index k, const VectorXd& x, const Eigen::MatrixXd& r) {

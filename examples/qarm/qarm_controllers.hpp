@@ -76,9 +76,12 @@ struct JointLimitViolation {
 /// Over every logged state x(k) of the run.
 JointLimitViolation joint_limit_violation(const ClosedLoopLog& log);
 
-/// Algorithm 1's settings: LPV-EM (accelerated: LPV-EM-acc); single_qp: one QP per step with
-/// the embedding (14) (the LTI controllers).
-LpvSettings lpv_settings(const Settings& settings, bool accelerated, bool single_qp);
+/// Algorithm 1's settings of the LPV controller `name`: "LPV-EM" (up to nloop QPs),
+/// "LPV-EM-acc" (with the acceleration (31)), "LPV-EM-RTI" (the real-time iteration: one QP
+/// per step from the shifted plan, the paper's Remark 2), "LTI-Oracle" and "LTI" (one QP
+/// with the embedding (14) of the nominal model).
+/// \throws std::invalid_argument if `name` is not one of them.
+LpvSettings lpv_settings(const Settings& settings, const std::string& name);
 
 /// NL-Taylor's settings: Ipopt on (22) with Taylor moments, the Hessian, iteration limit and
 /// print level of `settings`, tolerance 1e-6.
@@ -103,7 +106,7 @@ Eigen::VectorXd initial_state();
 
 /// The controllers, in the order of the paper's Table 1.
 const std::vector<std::string>& controller_names();
-// LTI-Oracle, LTI, NL-Taylor, LPV-EM, LPV-EM-acc
+// LTI-Oracle, LTI, NL-Taylor, LPV-EM, LPV-EM-acc, LPV-EM-RTI
 
 /// What an LPV run recorded beyond the closed-loop log: per step the scheduling difference
 /// (29) of each iteration and whether it was accelerated (31) (Fig. 4).

@@ -64,7 +64,7 @@ TEST(QarmFaults, LpvEmAccFallsBackWithinBoundsAndRecovers) {
   MpcProblem problem = make_problem(system, s);
   const VectorXd lower = VectorXd::Constant(kJoints, -s.input_bound),
                  upper = VectorXd::Constant(kJoints, s.input_bound);
-  const LpvSettings base = lpv_settings(s, /*accelerated=*/true, /*single_qp=*/false);
+  const LpvSettings base = lpv_settings(s, "LPV-EM-acc");
   LpvSettings limited = base;
   limited.qp.max_iterations = 0;
 

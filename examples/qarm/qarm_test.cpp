@@ -192,7 +192,7 @@ TEST(QarmClosedLoop, LpvColdStartDoesNotFallBack) {
   const MpcProblem problem = make_problem(gp, s);
   for (const bool accelerated : {false, true})
     for (const ColdStart start : {ColdStart::rest, ColdStart::nominal_plan}) {
-      LpvSettings settings = lpv_settings(s, accelerated, /*single_qp=*/false);
+      LpvSettings settings = lpv_settings(s, accelerated ? "LPV-EM-acc" : "LPV-EM");
       settings.cold_start = start;
       LpvMpc lpv(problem, settings);
       const LpvResult& r = lpv.step(initial_state(), first_reference(s.horizon));
@@ -218,7 +218,7 @@ TEST(QarmClosedLoop, NominalPlanStartOfTheLtiModelIsItsFixedPoint) {
   s.input_probability = 0.5;
   const GpSystem lti = make_system(nullptr);
   const MpcProblem problem = make_problem(lti, s);
-  LpvSettings settings = lpv_settings(s, false, /*single_qp=*/false);
+  LpvSettings settings = lpv_settings(s, "LPV-EM");
   LpvMpc rest(problem, settings);
   settings.cold_start = ColdStart::nominal_plan;
   LpvMpc nominal(problem, settings);

@@ -1,6 +1,7 @@
 // The Van der Pol example (the paper's §5.2): fits the friction GP, runs LPV-EM, NL-EM,
-// NL-Taylor and LPV-Taylor in the same closed loop, prints the comparison, and writes
-// summary.json, CSV trajectories, the model file and the plots into the output folder.
+// NL-Taylor, LPV-Taylor, LPV-EM-14 and LPV-EM-RTI in the same closed loop, prints the
+// comparison, and writes summary.json, CSV trajectories, the model file and the plots into the
+// output folder.
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <filesystem>
@@ -100,7 +101,7 @@ int main(int argc, char** argv) {
   std::string out = "vanderpol-results";
   Index steps = 700;
   Index horizon = vanderpol::Settings{}.horizon;
-  std::string controllers = "LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14";
+  std::string controllers = "LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14,LPV-EM-RTI";
   bool no_plots = false, variance_cost = false;
   app.add_option("-o,--out", out, "output folder (created)")->capture_default_str();
   app.add_option("-n,--steps", steps, "closed-loop steps of 0.02 s")
@@ -110,7 +111,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(Index(1), Index(1000)))
       ->capture_default_str();
   app.add_option("-c,--controllers", controllers,
-                 "comma-separated subset of LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14")
+                 "comma-separated subset of LPV-EM,NL-EM,NL-Taylor,LPV-Taylor,LPV-EM-14,"
+                 "LPV-EM-RTI")
       ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   app.add_flag("--variance-cost", variance_cost,

@@ -85,8 +85,8 @@ MpcProblem make_problem(const GpSystem& system, const Settings& settings) {
 }
 
 const std::vector<std::string>& controller_names() {
-  static const std::vector<std::string> names = {"LPV-EM", "NL-EM", "NL-Taylor", "LPV-Taylor",
-                                                 "LPV-EM-14"};
+  static const std::vector<std::string> names = {"LPV-EM",     "NL-EM",     "NL-Taylor",
+                                                 "LPV-Taylor", "LPV-EM-14", "LPV-EM-RTI"};
   return names;
 }
 
@@ -111,12 +111,14 @@ LpvSettings lpv_settings(const Settings& s, const std::string& name) {
   LpvSettings l;
   l.method = name == "LPV-Taylor" ? MomentMethod::taylor : MomentMethod::exact;
   l.scheduling_tolerance = s.scheduling_tolerance;
-  l.max_iterations = s.max_iterations;
+  // LPV-EM-RTI is the real-time iteration (the paper's Remark 2): one QP per step, from the
+  // previous step's plan shifted by one stage.
+  l.max_iterations = name == "LPV-EM-RTI" ? 1 : s.max_iterations;
   l.acceleration_iterations = s.acceleration_iterations;
   l.acceleration_tolerance = s.acceleration_tolerance;
   // LPV-EM puts the exact mean's gradient into A(p) (Newton on the mean dynamics, 2–3 QPs);
   // LPV-EM-14 is the paper's embedding (14), A = ∂f/∂w, kept as a row for comparison.
-  l.em_mean_gradient = name == "LPV-EM";
+  l.em_mean_gradient = name == "LPV-EM" || name == "LPV-EM-RTI";
   return l;
 }
 
@@ -133,7 +135,7 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
                              const Settings& settings, const ProgressCallback& progress) {
   ControllerRun run;
   run.name = name;
-  if (name == "LPV-EM" || name == "LPV-Taylor" || name == "LPV-EM-14") {
+  if (name == "LPV-EM" || name == "LPV-Taylor" || name == "LPV-EM-14" || name == "LPV-EM-RTI") {
     const LpvSettings lpv_options = lpv_settings(settings, name);
     // f is nonlinear, so A(p) changes at every iteration: the default QP solver is then the
     // Riccati recursion (default_qp_solver()).
@@ -144,7 +146,8 @@ ControllerRun run_controller(const std::string& name, const MpcProblem& problem,
     run.result = run_loop(make_controller(nmpc), settings, progress);
   } else {
     throw std::invalid_argument("unknown controller '" + name +
-                                "' (choose from LPV-EM, NL-EM, NL-Taylor, LPV-Taylor, LPV-EM-14)");
+                                "' (choose from LPV-EM, NL-EM, NL-Taylor, LPV-Taylor, LPV-EM-14, "
+                                "LPV-EM-RTI)");
   }
   return run;
 }

@@ -79,7 +79,8 @@ GpSystem make_system(std::shared_ptr<const GpModel> gp, double ts);
 /// The GP-MPC problem of §5.2: Q = q I2, R, K = 0, no constraints, trace terms as set.
 MpcProblem make_problem(const GpSystem& system, const Settings& settings);
 
-/// Algorithm 1's settings of the LPV controller `name` ("LPV-EM", "LPV-Taylor", "LPV-EM-14").
+/// Algorithm 1's settings of the LPV controller `name` ("LPV-EM", "LPV-Taylor", "LPV-EM-14",
+/// "LPV-EM-RTI").
 LpvSettings lpv_settings(const Settings& settings, const std::string& name);
 
 /// Ipopt's settings of the NMPC controller `name` ("NL-EM", "NL-Taylor").
@@ -87,7 +88,8 @@ NmpcSettings nmpc_settings(const Settings& settings, const std::string& name);
 
 /// The controllers this example compares, in the order they are run and reported.
 /// LPV-EM (Algorithm 1 with the exact mean's gradient in A(p)), NL-EM, NL-Taylor, LPV-Taylor,
-/// LPV-EM-14 (Algorithm 1 with the paper's embedding (14)).
+/// LPV-EM-14 (Algorithm 1 with the paper's embedding (14)), LPV-EM-RTI (LPV-EM's QP once per
+/// step: the real-time iteration of the paper's Remark 2).
 const std::vector<std::string>& controller_names();
 
 /// Runs controller `name` (one of controller_names()) in closed loop on the plant.

@@ -144,6 +144,27 @@ TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
             0.01 * input_range);
 }
 
+// The real-time iteration (one QP per step from the shifted plan, the paper's Remark 2) tracks
+// as LPV-EM does. 200 steps (4 s) take the loop through the reference's fastest part twice;
+// an RTI that applied the shifted plan whenever its QP step raised the merit drifted off the
+// reference from about step 150 on (error > 0.2 by step 160). 10 % is the examples' target for
+// the row.
+TEST(VanDerPolExample, ShortClosedLoopRealTimeIterationTracksAsLpvEm) {
+  Settings settings;
+  settings.steps = 200;
+  const TrainingData data =
+      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
+  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
+                                      settings.sampling_period);
+  const MpcProblem problem = make_problem(system, settings);
+  const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
+  const ControllerRun rti = run_controller("LPV-EM-RTI", problem, settings);
+  EXPECT_EQ(rti.result.metrics.controller_failures, 0);
+  for (int iterations : rti.result.log.iterations) ASSERT_EQ(iterations, 1);
+  EXPECT_LE(rti.result.metrics.tracking_error_max,
+            1.1 * lpv.result.metrics.tracking_error_max);
+}
+
 // A 4 s horizon (Np = 200, four times the example's): LPV-EM converges on at least 99 % of the
 // steps and tracks within 10 % of NL-EM. NL-EM at Np = 200 is slow, so the CI-sized test
 // compares with NL-EM at the example's Np = 50; the heavy test runs both at Np = 200.

@@ -647,7 +647,10 @@ void LpvMpc::accept_step(const LineSearchStep& step, Iterate& it) {
   // The change the full step would have made, to first order.
   it.previous_difference = step.difference / step.alpha;
   const bool fixed_point = step.difference < step.alpha * settings_.scheduling_tolerance;
-  if (step.merit < it.best_merit || fixed_point) {
+  // The real-time iteration (one QP per step) continues across steps through the shifted plan:
+  // keeping a plan of smaller merit instead of its accepted iterate would stop it there.
+  const bool real_time_iteration = settings_.max_iterations == 1;
+  if (step.merit < it.best_merit || fixed_point || real_time_iteration) {
     it.best_merit = step.merit;
     best_plan_ = plan_;
     it.trajectory_is_best = true;

@@ -29,7 +29,11 @@ enum class ColdStart {
 struct LpvSettings {
   MomentMethod method = MomentMethod::exact;  ///< LPV-EM (exact) or LPV-Taylor.
   double scheduling_tolerance = 1e-3;  ///< [εp] stop when max_i ‖p_new(i) − p(i)‖∞ < εp (29).
-  int max_iterations = 10;             ///< [nloop] QPs per control step; 1 is Remark 2's mode.
+  /// [nloop] QPs per control step. 1 is the real-time iteration of Remark 2: one QP per step
+  /// from the shifted plan, whose accepted step is applied and carried to the next step even
+  /// where its merit is above the shifted plan's (with more iterations the plan of smallest
+  /// merit is applied).
+  int max_iterations = 10;
   int acceleration_iterations = 0;  ///< [nacc] early iterations that may schedule on μ̂x (31).
   double acceleration_tolerance = 1e-3;  ///< [εacc] accelerate while max_i ‖μx − μ̂x‖² ≥ εacc (32).
   /// LPV-EM only: add the gradient of the exact mean, ∂μEM/∂μw = Gᵀ S, to A(p). By Stein's
