@@ -161,8 +161,7 @@ TEST(VanDerPolExample, ShortClosedLoopRealTimeIterationTracksAsLpvEm) {
   const ControllerRun rti = run_controller("LPV-EM-RTI", problem, settings);
   EXPECT_EQ(rti.result.metrics.controller_failures, 0);
   for (int iterations : rti.result.log.iterations) ASSERT_EQ(iterations, 1);
-  EXPECT_LE(rti.result.metrics.tracking_error_max,
-            1.1 * lpv.result.metrics.tracking_error_max);
+  EXPECT_LE(rti.result.metrics.tracking_error_max, 1.1 * lpv.result.metrics.tracking_error_max);
 }
 
 // A 4 s horizon (Np = 200, four times the example's): LPV-EM converges on at least 99 % of the
