@@ -3,7 +3,7 @@
 cmake_minimum_required(VERSION 3.25)
 project(gpmpc_downstream LANGUAGES CXX)
 
-option(DOWNSTREAM_WITH_IPOPT "Also build the programs that need gpmpc's ipopt component" OFF)
+option(DOWNSTREAM_WITH_IPOPT "Ask for gpmpc's ipopt component too" OFF)
 
 if(DOWNSTREAM_WITH_IPOPT)
   find_package(gpmpc CONFIG REQUIRED COMPONENTS ipopt)
@@ -20,7 +20,6 @@ function(downstream_program name source)
   add_test(NAME ${name} COMMAND ${name})
 endfunction()
 
+# gpmpc::ipopt is used from outside by the pendulum example, which run_downstream.cmake builds
+# as a project of its own against the same prefix (its NL-EM row is the NMPC reference).
 downstream_program(downstream main.cpp gpmpc::gpmpc)
-if(DOWNSTREAM_WITH_IPOPT)
-  downstream_program(downstream_nmpc nmpc.cpp gpmpc::ipopt)
-endif()
