@@ -1,8 +1,52 @@
 find_package(benchmark REQUIRED)
 
-add_executable(moments_benchmark moments_benchmark.cpp)
+add_executable(moments_benchmark moments_benchmark.cpp moments_floor_kernels.cpp)
 target_link_libraries(moments_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
 target_include_directories(moments_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# The floor of BM_ExactMomentsFloor at wider ISAs than the build's: the same kernels compiled
+# with -mavx2 -mfma and with -mavx512f -mavx512dq, called only when __builtin_cpu_supports says
+# the CPU runs them. Eigen picks its packet width from the compiler's flags, not from target
+# attributes, hence whole translation units with their own flags; and each is a shared library
+# of hidden visibility, because in one link the same Eigen template instantiations compiled
+# for different ISAs would be merged, and the evaluator could end up running (or crashing on)
+# the AVX-512 copy.
+find_library(GPMPC_LIBMVEC mvec)
+set(floor_isas)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set(floor_isas AVX2 AVX512)
+endif()
+set(floor_flags_AVX2 -mavx2 -mfma)
+# GCC 12's avx512fintrin.h trips its own -Wmaybe-uninitialized (_mm256_undefined_pd, inlined
+# into Eigen's reductions); nothing of ours is uninitialised.
+set(floor_flags_AVX512 -mavx512f -mavx512dq -mavx2 -mfma
+    $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
+foreach(isa IN LISTS floor_isas)
+  string(TOLOWER ${isa} name)
+  add_library(moments_floor_${name} SHARED moments_floor_kernels.cpp)
+  target_compile_options(moments_floor_${name} PRIVATE ${floor_flags_${isa}})
+  # The alignment libgpmpc exports, as the evaluator would be compiled at this ISA.
+  target_compile_definitions(moments_floor_${name} PRIVATE GPMPC_FLOOR_ISA_${isa}
+                             EIGEN_MAX_ALIGN_BYTES=32)
+  target_include_directories(moments_floor_${name} PRIVATE ${PROJECT_SOURCE_DIR}/include)
+  target_link_libraries(moments_floor_${name} PRIVATE Eigen3::Eigen gpmpc_warnings)
+  set_target_properties(moments_floor_${name} PROPERTIES CXX_VISIBILITY_PRESET hidden
+                        VISIBILITY_INLINES_HIDDEN ON)
+  target_link_libraries(moments_benchmark PRIVATE moments_floor_${name})
+  target_compile_definitions(moments_benchmark PRIVATE GPMPC_FLOOR_HAS_${isa})
+endforeach()
+# glibc's vector exp, compared with the Cody–Waite kernel at each ISA.
+if(GPMPC_LIBMVEC AND floor_isas)
+  set(floor_targets moments_benchmark)
+  foreach(isa IN LISTS floor_isas)
+    string(TOLOWER moments_floor_${isa} target)
+    list(APPEND floor_targets ${target})
+  endforeach()
+  foreach(target IN LISTS floor_targets)
+    target_compile_definitions(${target} PRIVATE GPMPC_FLOOR_HAS_LIBMVEC)
+    target_link_libraries(${target} PRIVATE ${GPMPC_LIBMVEC})
+  endforeach()
+endif()
 
 add_executable(training_benchmark training_benchmark.cpp)
 target_link_libraries(training_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)

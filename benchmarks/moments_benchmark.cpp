@@ -1,12 +1,21 @@
 // Moments of a GP at an uncertain input (method.md §3), at the examples' sizes: QArm-sized,
 // 3 outputs, D = 10, dictionaries of 200/30/100 points (Sec. 5.1.3), a random full-rank Σw;
 // Van der Pol-sized, 1 output, D = 1, 30 points (Sec. 5.2), as in every stage of LPV-EM.
+// BM_ExactMomentsFloor sets one QArm-sized evaluation beside its floor on this CPU
+// (docs/performance.md, "The floor of the exact moments").
 // Run: moments_benchmark --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "gpmpc/moments/evaluator.hpp"
+#include "moments_floor.hpp"
 #include "support/random_models.hpp"
 
 namespace {
@@ -69,9 +78,230 @@ void BM_ExactMomentsVanderpolSized(benchmark::State& state) {
   run(state, vanderpol_sized(), MomentMethod::exact);
 }
 
+// ---------------------------------------------------------------------------------------------
+// The floor of one exact evaluation: its exponentials by the fastest vectorised exp of this
+// CPU and its depth-D products by Eigen compiled for this CPU's widest ISA, with nothing else
+// (no exponent assembly, reductions, checks or per-output set-up).
+//
+// Counted from detail/exact_moments.hpp and detail/panel_pair_reduction.hpp (the GEMM-panel
+// path, D > small_dim_max), for nz outputs of Ni points in D dimensions:
+//   exponentials: (10a) one qτ per dictionary point, Σi Ni; (10f) for i = j the lower triangle
+//     of Qii with its diagonal (Qii symmetric), Ni(Ni + 1)/2, and for i < j all of Qij, Ni Nj.
+//     D does not enter; the flat small-D path exponentiates the same entries.
+//   products (depth D; 2 flops per multiply–add): per output the triangular solve L⁻¹ζi,
+//     D² Ni; per pair (Hii − Λi⁻¹)ζi, Hij ζj and, for i ≠ j, (Hjj − Λj⁻¹)ζj, each
+//     2 D² N; and ζiᵀ(Hij ζj), built in column panels of width P: 2 D Ni Nj for i ≠ j,
+//     for i = j 2 D Σ_panels (Ni − c0) nc (every row from the panel's first column down, so
+//     the upper part of each diagonal block too: more than the lower triangle's
+//     2 D Ni(Ni + 1)/2).
+//   Not counted, not in the floor: the reductions sum(Qii ∘ Wi) and βiᵀQijβj (depth N, one
+//   multiply–add per Q entry) and the O(D³) per-pair factorisations.
+double exact_moment_exps(const std::vector<Index>& sizes) {
+  double e = 0;
+  for (std::size_t i = 0; i < sizes.size(); ++i) {
+    const double ni = double(sizes[i]);
+    e += ni + ni * (ni + 1) / 2;
+    for (std::size_t j = i + 1; j < sizes.size(); ++j) e += ni * double(sizes[j]);
+  }
+  return e;
+}
+
+double exact_moment_flops(const std::vector<Index>& sizes, Index dim, Index panel) {
+  const double d = double(dim);
+  double f = 0;
+  for (Index n : sizes) f += d * d * double(n);
+  for (std::size_t i = 0; i < sizes.size(); ++i)
+    for (std::size_t j = i; j < sizes.size(); ++j) {
+      const Index ni = sizes[i], nj = sizes[j];
+      if (i == j) {
+        f += 2 * (2 * d * d * double(ni));
+        for (Index c0 = 0; c0 < ni; c0 += panel)
+          f += 2 * d * double(ni - c0) * double(std::min(panel, ni - c0));
+      } else {
+        f += 2 * d * d * double(ni + 2 * nj) + 2 * d * double(ni) * double(nj);
+      }
+    }
+  return f;
+}
+
+enum class FloorIsa { best, baseline, avx2, avx512 };
+
+// The floor kernels of `isa` if this build has them and this CPU runs them, else nullptr;
+// best: those of the widest such ISA.
+const gpmpc_floor::Kernels* floor_kernels(FloorIsa isa) {
+  if (isa == FloorIsa::best) {
+    for (FloorIsa i : {FloorIsa::avx512, FloorIsa::avx2})
+      if (const gpmpc_floor::Kernels* k = floor_kernels(i)) return k;
+    return gpmpc_floor_kernels_baseline();
+  }
+#if defined(GPMPC_FLOOR_HAS_AVX512)
+  if (isa == FloorIsa::avx512 && __builtin_cpu_supports("avx512f") &&
+      __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("fma"))
+    return gpmpc_floor_kernels_avx512();
+#endif
+#if defined(GPMPC_FLOOR_HAS_AVX2)
+  if (isa == FloorIsa::avx2 && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    return gpmpc_floor_kernels_avx2();
+#endif
+  return isa == FloorIsa::baseline ? gpmpc_floor_kernels_baseline() : nullptr;
+}
+
+// Wall-clock time: ~40 ns a reading here, where the thread's CPU time costs ~1.4 µs (a system
+// call in this VM), too much beside a 20 µs part. Preemption on a shared machine lengthens
+// each part in proportion to its duration, so the ratio of the means stays fair; the ratio of
+// the fastest iterations is reported too.
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Largest relative error of exp against std::exp on [-40, 1] (the arguments of (10f) are
+// bounded above by log(σi²σj²)), so that the floor is timed on a correct kernel.
+double exp_error(void (*exp)(const double*, double*, std::ptrdiff_t)) {
+  std::vector<double> x(1003), y(x.size());
+  for (std::size_t k = 0; k < x.size(); ++k) x[k] = -40.0 + 41.0 * double(k) / double(x.size());
+  exp(x.data(), y.data(), std::ptrdiff_t(x.size()));
+  double err = 0;
+  for (std::size_t k = 0; k < x.size(); ++k)
+    err = std::max(err, std::abs(y[k] - std::exp(x[k])) / std::exp(x[k]));
+  return err;
+}
+
+/// One exact evaluation (as BM_ExactMoments) and its floor, timed in the same loop: the
+/// floor's exponentials in runs of 2048 (L1-resident, as the evaluator's panel columns are),
+/// by the faster of the Cody–Waite kernel and libmvec, and its products (counted above).
+/// The reported time is the floor's; floor_ratio = evaluator / floor. `best` is the floor
+/// proper (the widest ISA this CPU runs); the others show what each ISA gives.
+void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
+  const Problem& p = qarm_sized();
+  std::vector<Index> sizes;
+  for (Index i = 0; i < p.model.output_dim(); ++i) sizes.push_back(p.model.output(i).size());
+  const Index dim = p.model.input_dim();
+  const Index panel = MomentEvaluator::panel_width;
+  const double exps = exact_moment_exps(sizes);
+  const double flops = exact_moment_flops(sizes, dim, panel);
+
+  const gpmpc_floor::Kernels* kernels = floor_kernels(isa);
+  if (kernels == nullptr) {
+    state.SkipWithError("this ISA is not built or not supported by this CPU");
+    return;
+  }
+  const gpmpc_floor::Kernels& k = *kernels;
+  std::vector<std::ptrdiff_t> plan_sizes(sizes.begin(), sizes.end());
+  void* plan = k.products_create(dim, plan_sizes.data(), std::ptrdiff_t(sizes.size()), panel);
+  if (k.products_flops(plan) != flops) {
+    k.products_destroy(plan);
+    state.SkipWithError("the floor's products do not match the counted flops");
+    return;
+  }
+  for (auto* f : {k.exp, k.exp_libmvec})
+    if (f != nullptr && !(exp_error(f) <= 4 * std::numeric_limits<double>::epsilon())) {
+      k.products_destroy(plan);
+      state.SkipWithError("a floor exp kernel is inaccurate");
+      return;
+    }
+
+  constexpr std::ptrdiff_t run = 2048;
+  std::vector<double> x(run), y(run);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-12.0, 1.0);
+  for (double& v : x) v = u(rng);
+  const auto n_exps = std::ptrdiff_t(exps);
+  auto exp_all = [&](void (*f)(const double*, double*, std::ptrdiff_t)) {
+    for (std::ptrdiff_t done = 0; done < n_exps; done += run) {
+      f(x.data(), y.data(), std::min(run, n_exps - done));
+      benchmark::DoNotOptimize(y.data());
+      benchmark::ClobberMemory();
+    }
+  };
+
+  // The faster exp, chosen once before the loop so that every iteration's floor uses the same.
+  bool mvec_faster = false;
+  if (k.exp_libmvec != nullptr) {
+    double kernel = 1e30, mvec = 1e30;
+    for (int r = 0; r < 50; ++r) {
+      const double t0 = now_seconds();
+      exp_all(k.exp);
+      const double t1 = now_seconds();
+      exp_all(k.exp_libmvec);
+      kernel = std::min(kernel, t1 - t0);
+      mvec = std::min(mvec, now_seconds() - t1);
+    }
+    mvec_faster = mvec < kernel;
+  }
+
+  MomentEvaluator ev(p.model);
+  Moments out = ev.make_result();
+  double t_eval = 0, t_exp = 0, t_mvec = 0, t_prod = 0, t_whole = 0;
+  double best_eval = 1e30, best_exp = 1e30, best_mvec = 1e30, best_prod = 1e30;
+  for (auto _ : state) {
+    const double t0 = now_seconds();
+    const MomentStatus s = ev.evaluate(MomentMethod::exact, p.mean, p.cov, out);
+    benchmark::DoNotOptimize(s);
+    benchmark::DoNotOptimize(out.cov.data());
+    benchmark::ClobberMemory();
+    const double t1 = now_seconds();
+    exp_all(k.exp);
+    const double t2 = now_seconds();
+    if (k.exp_libmvec != nullptr) exp_all(k.exp_libmvec);
+    const double t3 = now_seconds();
+    benchmark::DoNotOptimize(k.products_run(plan));
+    const double t4 = now_seconds();
+    t_eval += t1 - t0;
+    t_exp += t2 - t1;
+    t_mvec += t3 - t2;
+    t_prod += t4 - t3;
+    best_eval = std::min(best_eval, t1 - t0);
+    best_exp = std::min(best_exp, t2 - t1);
+    best_mvec = std::min(best_mvec, t3 - t2);
+    best_prod = std::min(best_prod, t4 - t3);
+    benchmark::DoNotOptimize(k.whole_gemm_run(plan));
+    t_whole += now_seconds() - t4;
+    state.SetIterationTime((mvec_faster ? t3 - t2 : t2 - t1) + (t4 - t3));
+  }
+  const double whole_flops = k.whole_gemm_flops(plan);
+  k.products_destroy(plan);
+  if (ev.evaluate(MomentMethod::exact, p.mean, p.cov, out) != MomentStatus::success) {
+    state.SkipWithError("evaluation failed");
+    return;
+  }
+
+  const double n = double(state.iterations());
+  const double exp_mean = (mvec_faster ? t_mvec : t_exp) / n, prod_mean = t_prod / n;
+  const double eval_mean = t_eval / n, floor_mean = exp_mean + prod_mean;
+  const double floor_best = (mvec_faster ? best_mvec : best_exp) + best_prod;
+  auto us = [](double seconds) { return benchmark::Counter(1e6 * seconds); };
+  state.counters["exps"] = exps;
+  state.counters["flops"] = flops;
+  state.counters["evaluator_us"] = us(eval_mean);
+  state.counters["exp_us"] = us(exp_mean);
+  state.counters["exp_kernel_us"] = us(t_exp / n);
+  if (k.exp_libmvec != nullptr) state.counters["exp_libmvec_us"] = us(t_mvec / n);
+  state.counters["exp_ns_per_double"] = 1e9 * exp_mean / exps;
+  state.counters["products_us"] = us(prod_mean);
+  state.counters["products_gflops"] = 1e-9 * flops / prod_mean;
+  state.counters["whole_gemm_gflops"] = 1e-9 * whole_flops * n / t_whole;
+  state.counters["floor_us"] = us(floor_mean);
+  state.counters["floor_ratio"] = eval_mean / floor_mean;
+  // The same from each part's fastest iteration: what a quiet machine would show.
+  state.counters["floor_ratio_best"] = best_eval / floor_best;
+  state.SetLabel(std::string(k.isa) + (mvec_faster ? ", exp: libmvec" : ", exp: Cody-Waite"));
+}
+
 BENCHMARK(BM_ExactMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_TaylorMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MeanEquivalentMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ExactMomentsVanderpolSized)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsFloor, best, FloorIsa::best)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsFloor, baseline, FloorIsa::baseline)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsFloor, avx2, FloorIsa::avx2)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsFloor, avx512, FloorIsa::avx512)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
