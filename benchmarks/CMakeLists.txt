@@ -8,12 +8,13 @@ target_include_directories(moments_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests
 # with -mavx2 -mfma and with -mavx512f -mavx512dq, called only when __builtin_cpu_supports says
 # the CPU runs them. Eigen picks its packet width from the compiler's flags, not from target
 # attributes, hence whole translation units with their own flags; and each is a shared library
-# of hidden visibility, because in one link the same Eigen template instantiations compiled
-# for different ISAs would be merged, and the evaluator could end up running (or crashing on)
-# the AVX-512 copy.
+# exporting its entry point alone (moments_floor.map), because in one link the same Eigen
+# template instantiations compiled for different ISAs would be merged, and the evaluator could
+# end up running (or crashing on) the AVX-512 copy.
 find_library(GPMPC_LIBMVEC mvec)
 set(floor_isas)
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64"
+   AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(floor_isas AVX2 AVX512)
 endif()
 set(floor_flags_AVX2 -mavx2 -mfma)
@@ -31,7 +32,10 @@ foreach(isa IN LISTS floor_isas)
   target_include_directories(moments_floor_${name} PRIVATE ${PROJECT_SOURCE_DIR}/include)
   target_link_libraries(moments_floor_${name} PRIVATE Eigen3::Eigen gpmpc_warnings)
   set_target_properties(moments_floor_${name} PROPERTIES CXX_VISIBILITY_PRESET hidden
-                        VISIBILITY_INLINES_HIDDEN ON)
+                        VISIBILITY_INLINES_HIDDEN ON
+                        LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/moments_floor.map)
+  target_link_options(moments_floor_${name} PRIVATE
+                      -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/moments_floor.map)
   target_link_libraries(moments_benchmark PRIVATE moments_floor_${name})
   target_compile_definitions(moments_benchmark PRIVATE GPMPC_FLOOR_HAS_${isa})
 endforeach()
