@@ -282,7 +282,7 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
   state.counters["whole_gemm_gflops"] = 1e-9 * whole_flops * n / t_whole;
   state.counters["floor_us"] = us(floor_mean);
   state.counters["floor_ratio"] = eval_mean / floor_mean;
-  // The same from each part's fastest iteration: what a quiet machine would show.
+  // The same from each part's fastest iteration, less sensitive to preemption.
   state.counters["floor_ratio_best"] = best_eval / floor_best;
   state.SetLabel(std::string(k.isa) + (mvec_faster ? ", exp: libmvec" : ", exp: Cody-Waite"));
 }
