@@ -94,8 +94,9 @@ void BM_ExactMomentsVanderpolSized(benchmark::State& state) {
 //     for i = j 2 D Σ_panels (Ni − c0) nc (every row from the panel's first column down, so
 //     the upper part of each diagonal block too: more than the lower triangle's
 //     2 D Ni(Ni + 1)/2).
-//   Not counted, not in the floor: the reductions sum(Qii ∘ Wi) and βiᵀQijβj (depth N, one
-//   multiply–add per Q entry) and the O(D³) per-pair factorisations.
+//   Not counted, not in the floor: the reductions sum(Qii ∘ Wi) and βiᵀQijβj (one
+//   multiply–add per Q entry, depth N), the O(D N) column sums ζτᵀ(·)ζτ of the row and column
+//   terms and the norms and ζ(βq) of (10a, d), and the O(D³) per-pair factorisations.
 double exact_moment_exps(const std::vector<Index>& sizes) {
   double e = 0;
   for (std::size_t i = 0; i < sizes.size(); ++i) {
