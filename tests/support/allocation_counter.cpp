@@ -10,7 +10,8 @@
 
 // Allocation counter for the no-allocation test. Eigen allocates with std::malloc, the standard
 // library with operator new: count both. malloc is interposed through glibc's __libc_* entry
-// points except under AddressSanitizer, which owns malloc (there only operator new is counted).
+// points except under AddressSanitizer or ThreadSanitizer, which own malloc (there only
+// operator new is counted).
 namespace {
 std::atomic<bool> g_count_allocations{false};
 std::atomic<long> g_allocations{0};
@@ -19,7 +20,7 @@ void note_allocation() {
 }
 }  // namespace
 
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 #define GPMPC_TEST_COUNTS_MALLOC 1
 extern "C" {
 void* __libc_malloc(std::size_t);

@@ -1,7 +1,7 @@
 /// \file
 /// Counting heap allocations in tests: Eigen allocates with std::malloc, the standard library
-/// with operator new, and both are counted (malloc except under AddressSanitizer, which owns
-/// it). Link the test with the `gpmpc_allocation_counter` library.
+/// with operator new, and both are counted (malloc except under AddressSanitizer or
+/// ThreadSanitizer, which own it). Link the test with the `gpmpc_allocation_counter` library.
 #pragma once
 
 namespace gpmpc::test {
@@ -9,7 +9,8 @@ namespace gpmpc::test {
 void start_counting_allocations();
 /// The number of allocations since start_counting_allocations().
 long stop_counting_allocations();
-/// Whether malloc itself is counted (false under AddressSanitizer: then only operator new).
+/// Whether malloc itself is counted (false under AddressSanitizer or ThreadSanitizer: then
+/// only operator new).
 bool allocation_counter_sees_malloc();
 
 /// The number of heap allocations made while `f()` runs.
