@@ -15,6 +15,14 @@
 namespace gpmpc::examples::vanderpol {
 namespace {
 
+// The example's prediction model, with the GP fitted on the example's own data set.
+GpSystem example_system(const Settings& settings) {
+  const TrainingData data =
+      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
+  return make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
+                     settings.sampling_period);
+}
+
 TEST(VanDerPolExample, FrictionOpposesMotionAndIsOdd) {
   for (double v : {0.01, 0.1, 0.4, 1.0, 3.0}) {
     EXPECT_LT(friction(v), 0.0) << v;
@@ -58,10 +66,7 @@ TEST(VanDerPolExample, LpvEmWithTheMeanGradientConvergesToTheNlEmSolution) {
   // both solved tightly: the plans differ only through that O(Σx) term. The paper's
   // embedding (14) also freezes the GP's dependence on μx and stops measurably farther away.
   Settings settings;
-  const TrainingData data =
-      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
-  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
-                                      settings.sampling_period);
+  const GpSystem system = example_system(settings);
   const MpcProblem problem = make_problem(system, settings);
   MatrixXd reference(2, settings.horizon);
   for (Index i = 0; i < settings.horizon; ++i)
@@ -110,10 +115,7 @@ TEST(VanDerPolExample, LpvEmWithTheMeanGradientConvergesToTheNlEmSolution) {
 TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
   Settings settings;
   settings.steps = 100;
-  const TrainingData data =
-      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
-  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
-                                      settings.sampling_period);
+  const GpSystem system = example_system(settings);
   const MpcProblem problem = make_problem(system, settings);
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
   const ControllerRun nl = run_controller("NL-EM", problem, settings);
@@ -152,10 +154,7 @@ TEST(VanDerPolExample, ShortClosedLoopLpvEmTracksAndAgreesWithNlEm) {
 TEST(VanDerPolExample, ShortClosedLoopRealTimeIterationTracksAsLpvEm) {
   Settings settings;
   settings.steps = 200;
-  const TrainingData data =
-      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
-  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
-                                      settings.sampling_period);
+  const GpSystem system = example_system(settings);
   const MpcProblem problem = make_problem(system, settings);
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
   const ControllerRun rti = run_controller("LPV-EM-RTI", problem, settings);
@@ -171,10 +170,7 @@ void expect_long_horizon_lpv_em_converges_and_tracks_like_nl_em(Index steps, Ind
   Settings settings;
   settings.horizon = 200;
   settings.steps = steps;
-  const TrainingData data =
-      make_training_data(settings.training_points, settings.noise_variance, settings.seed);
-  const GpSystem system = make_system(std::make_shared<const GpModel>(fit_friction_model(data)),
-                                      settings.sampling_period);
+  const GpSystem system = example_system(settings);
   const MpcProblem problem = make_problem(system, settings);
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
   Settings nl_settings = settings;
