@@ -96,7 +96,9 @@ class TransitionLearner {
   ///         max(2, retraining.training.min_points).
   TransitionLearner(GpModel& model, const GpSystem& system, const BudgetSettings& settings,
                     const RetrainingSettings& retraining = {});
-  ~TransitionLearner();  // stops and joins the re-training thread, if any
+  /// Stops the re-training thread, if any; a job in flight is finished first, so this may take
+  /// as long as one training.
+  ~TransitionLearner();
   TransitionLearner(TransitionLearner&&) noexcept;
   TransitionLearner& operator=(TransitionLearner&&) noexcept;
 
