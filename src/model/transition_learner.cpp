@@ -21,6 +21,13 @@ namespace gpmpc {
 
 namespace detail {
 
+namespace {
+/// The fewest transitions a re-training job can train on.
+Index fewest_training_points(const RetrainingSettings& s) {
+  return std::max<Index>(2, s.training.min_points);
+}
+}  // namespace
+
 /// The background half of TransitionLearner's re-training. The learner's thread owns every
 /// buffer while the job state is idle, finished or failed; the worker thread owns the job's
 /// buffers (the snapshots, the fresh outputs, the message) while it is running. The state is
@@ -84,7 +91,8 @@ class RetrainingWorker {
       failure.swap(failure_);
     }
     state_.store(State::idle, std::memory_order_relaxed);
-    if (since_start_ >= settings_.period && window_size() >= min_points()) start(outputs, counters);
+    if (since_start_ >= settings_.period && window_size() >= fewest_training_points(settings_))
+      start(outputs, counters);
   }
 
   void wait() const {
@@ -108,7 +116,6 @@ class RetrainingWorker {
   };
 
   Index window_size() const { return std::min<Index>(recorded_, settings_.window); }
-  Index min_points() const { return std::max<Index>(2, settings_.training.min_points); }
 
   // Copies every output's dictionary and trusted window samples (oldest first) into the
   // job's buffers and hands them to the worker.
@@ -238,7 +245,7 @@ GpModel& checked(GpModel& model, const GpSystem& system) {
 
 void validate(const RetrainingSettings& s) {
   if (s.period < 0) throw std::invalid_argument("RetrainingSettings::period must be >= 0");
-  const Index least = std::max<Index>(2, s.training.min_points);
+  const Index least = detail::fewest_training_points(s);
   if (s.period > 0 && s.window < least)
     throw std::invalid_argument("RetrainingSettings::window is " + std::to_string(s.window) +
                                 " but training needs at least " + std::to_string(least) +
