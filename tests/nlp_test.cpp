@@ -41,6 +41,14 @@ void expect_derivatives_match_central_differences(GpMpcNlp& nlp, const VectorXd&
       EXPECT_NEAR(jac(r, k), fd_g[r], 1e-6 * (1 + std::abs(fd_g[r])))
           << "constraint row " << r << ", variable " << k;
   }
+  // ∂g/∂U is block lower triangular, exactly: the Ipopt program declares only the entries of
+  // the rows of stage block i (state rows of stage i+1, input rows of stage i) in the columns
+  // of μu(0..i).
+  const Index nu = nlp.problem().system().input_dim();
+  const Index rows_per_stage = nlp.num_constraints() / nlp.problem().horizon();
+  for (Index r = 0; r < g.size(); ++r)
+    for (Index k = (r / rows_per_stage + 1) * nu; k < u.size(); ++k)
+      EXPECT_EQ(jac(r, k), 0.0) << "constraint row " << r << ", variable " << k;
   // The value of evaluate() is the propagated cost.
   double again = 0;
   nlp.evaluate(u, again);

@@ -40,6 +40,12 @@ constexpr double kIpoptInfinity = 1e19;  // Ipopt's default nlp_upper_bound_inf
 /// Soft state constraints (MpcProblem::state_penalty()) add one slack σ ≥ 0 per state row and
 /// stage after U: the row reads g_r(U) − σ ≤ upper_r and the cost gains ρ1 σ + ½ρ2 σ², the
 /// exact-penalty problem the LPV-MPC's QPs solve (qp/soft_lifting.hpp).
+///
+/// Only the structural nonzeros are declared. ∂g/∂U is block lower triangular: the rows of
+/// stage block i (the state rows of stage i+1, the input rows of stage i) depend on
+/// μu(0..i) alone. A slack enters its own row of g and its own diagonal entry of the Hessian.
+/// Declared dense, every slack column would fill every row and the Hessian's slack block,
+/// and the KKT system Ipopt factorises at each iteration would grow with their square.
 class IpoptProgram : public Ipopt::TNLP {
  public:
   IpoptProgram(GpMpcNlp& nlp, const VectorXd& start, NmpcHessian hessian)
@@ -49,6 +55,8 @@ class IpoptProgram : public Ipopt::TNLP {
       if (!(upper_[r] < kIpoptInfinity)) upper_[r] = kIpoptInfinity;
     const MpcProblem& p = nlp.problem();
     nu_total_ = nlp.num_variables();
+    stage_inputs_ = p.system().input_dim();
+    stage_rows_ = nlp.num_constraints() / p.horizon();
     if (p.state_penalty() && p.state_constraints()) {
       const Index rows = p.state_constraints()->rows();
       const Index per_stage = rows + (p.input_constraints() ? p.input_constraints()->rows() : 0);
@@ -84,11 +92,17 @@ class IpoptProgram : public Ipopt::TNLP {
 
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
                     Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
-    n = Ipopt::Index(nu_total_ + Index(slack_row_.size()));
+    const Index slacks = Index(slack_row_.size());
+    n = Ipopt::Index(nu_total_ + slacks);
     m = Ipopt::Index(nlp_.num_constraints());
-    nnz_jac_g = n * m;  // dense: stage i's rows depend on all earlier inputs
-    // Gauss–Newton: the dense lower triangle; L-BFGS: none.
-    nnz_h_lag = hessian_ == NmpcHessian::gauss_newton ? n * (n + 1) / 2 : 0;
+    Index jacobian_entries = slacks;
+    for (Index r = 0; r < m; ++r) jacobian_entries += causal_columns(r);
+    nnz_jac_g = Ipopt::Index(jacobian_entries);
+    // Gauss–Newton: the dense lower triangle of the inputs' block and the slacks' diagonal;
+    // L-BFGS: none.
+    nnz_h_lag = hessian_ == NmpcHessian::gauss_newton
+                    ? Ipopt::Index(nu_total_ * (nu_total_ + 1) / 2 + slacks)
+                    : 0;
     index_style = C_STYLE;
     return true;
   }
@@ -134,18 +148,22 @@ class IpoptProgram : public Ipopt::TNLP {
   }
   bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Index,
                   Ipopt::Index* rows, Ipopt::Index* cols, Ipopt::Number* values) override {
+    // Row by row: the causal input columns, then the row's slack if it has one.
     if (!values) {
       Ipopt::Index e = 0;
-      for (Ipopt::Index r = 0; r < m; ++r)
-        for (Ipopt::Index c = 0; c < n; ++c, ++e) rows[e] = r, cols[e] = c;
+      for (Ipopt::Index r = 0; r < m; ++r) {
+        for (Index c = 0; c < causal_columns(r); ++c, ++e) rows[e] = r, cols[e] = Ipopt::Index(c);
+        if (const Index t = row_slack_[std::size_t(r)]; t >= 0)
+          rows[e] = r, cols[e] = Ipopt::Index(nu_total_ + t), ++e;
+      }
       return true;
     }
     if (!update(n, x, new_x, /*derivatives=*/true)) return false;
     Ipopt::Index e = 0;
-    for (Ipopt::Index r = 0; r < m; ++r)
-      for (Ipopt::Index c = 0; c < n; ++c, ++e)
-        values[e] = c < nu_total_ ? jacobian_(r, c)
-                                  : (row_slack_[std::size_t(r)] == c - nu_total_ ? -1.0 : 0.0);
+    for (Ipopt::Index r = 0; r < m; ++r) {
+      for (Index c = 0; c < causal_columns(r); ++c, ++e) values[e] = jacobian_(r, c);
+      if (row_slack_[std::size_t(r)] >= 0) values[e++] = -1.0;
+    }
     return true;
   }
 
@@ -155,24 +173,21 @@ class IpoptProgram : public Ipopt::TNLP {
               Ipopt::Index, const Ipopt::Number*, bool, Ipopt::Index, Ipopt::Index* rows,
               Ipopt::Index* cols, Ipopt::Number* values) override {
     if (hessian_ != NmpcHessian::gauss_newton) return false;
+    // The inputs' lower triangle row by row, then the slacks' diagonal.
     if (!values) {
       Ipopt::Index e = 0;
-      for (Ipopt::Index r = 0; r < n; ++r)
-        for (Ipopt::Index c = 0; c <= r; ++c, ++e) rows[e] = r, cols[e] = c;
+      for (Index r = 0; r < nu_total_; ++r)
+        for (Index c = 0; c <= r; ++c, ++e) rows[e] = Ipopt::Index(r), cols[e] = Ipopt::Index(c);
+      for (Index r = nu_total_; r < n; ++r, ++e) rows[e] = cols[e] = Ipopt::Index(r);
       return true;
     }
     if (!update(n, x, new_x, /*derivatives=*/true)) return false;
     nlp_.gauss_newton_hessian(hessian_matrix_);
     Ipopt::Index e = 0;
-    for (Ipopt::Index r = 0; r < n; ++r)
-      for (Ipopt::Index c = 0; c <= r; ++c, ++e) {
-        double h = 0;
-        if (r < nu_total_)
-          h = hessian_matrix_(r, c);
-        else if (r == c)
-          h = slack_quadratic_[std::size_t(r - nu_total_)];
-        values[e] = obj_factor * h;
-      }
+    for (Index r = 0; r < nu_total_; ++r)
+      for (Index c = 0; c <= r; ++c, ++e) values[e] = obj_factor * hessian_matrix_(r, c);
+    for (Index r = nu_total_; r < n; ++r, ++e)
+      values[e] = obj_factor * slack_quadratic_[std::size_t(r - nu_total_)];
     return true;
   }
 
@@ -190,6 +205,9 @@ class IpoptProgram : public Ipopt::TNLP {
   Ipopt::SolverReturn solver_return_ = Ipopt::INTERNAL_ERROR;
 
  private:
+  // The input columns row r of g depends on: those of μu(0..i) for its stage block i.
+  Index causal_columns(Index r) const { return (r / stage_rows_ + 1) * stage_inputs_; }
+
   // Values (f, g) at a point are computed on the first request, derivatives (∇f, ∂g, and
   // with them the sensitivities the Hessian uses) only when Ipopt asks for them: a trial
   // point the line search rejects costs one propagation, not the AD sweep.
@@ -214,6 +232,7 @@ class IpoptProgram : public Ipopt::TNLP {
   GpMpcNlp& nlp_;
   VectorXd start_, upper_, point_, gradient_, g_;
   Index nu_total_ = 0;                        // Np·nu input variables; the slacks follow
+  Index stage_inputs_ = 0, stage_rows_ = 0;   // nu; rows of g per stage block
   std::vector<Index> slack_row_, row_slack_;  // slack → its row of g, row → its slack or −1
   std::vector<double> slack_linear_, slack_quadratic_;
   NmpcHessian hessian_;
