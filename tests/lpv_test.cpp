@@ -33,12 +33,45 @@ TEST(LpvMpc, LinearModelFirstQpIsTheLtiMpcAndTheSecondConfirms) {
   EXPECT_GT(r.scheduling_difference[0], settings.scheduling_tolerance);
   EXPECT_LT(r.scheduling_difference[1], 1e-12);
   EXPECT_LT((flat(r.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
-  // With nloop = 1 (Remark 2) the single QP already gives the same plan.
+  // With nloop = 1 (Remark 2), also at the cold step, the single QP already gives the plan.
   settings.max_iterations = 1;
+  settings.cold_start_iterations = 1;
   LpvMpc once(c.problem, settings);
   const LpvResult& r1 = once.step(c.x0, c.reference);
   EXPECT_EQ(r1.status, LpvStatus::not_converged);
   EXPECT_LT((flat(r1.plan) - c.lq_solution()).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+// The real-time iteration's cold step (no plan to shift: the first step, or after reset())
+// iterates as a step of cold_start_iterations QPs does, bit for bit; a step from the shifted
+// plan runs one QP.
+TEST(LpvMpc, RealTimeIterationIteratesItsColdStepAndRunsOneQpFromAShiftedPlan) {
+  VanDerPolSetup vdp(11, 10);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference = MatrixXd::Zero(2, 10);
+  for (Index i = 0; i < 10; ++i) reference(0, i) = 0.4 * std::sin(0.5 * double(i));
+  LpvSettings full;
+  full.max_iterations = 10;
+  LpvSettings rti = full;
+  rti.max_iterations = 1;
+  rti.cold_start_iterations = full.max_iterations;
+  LpvMpc iterated(vdp.problem, full), real_time(vdp.problem, rti);
+  const LpvResult cold = iterated.step(x0, reference);
+  ASSERT_GT(cold.iterations, 1);          // else the test shows nothing
+  for (int pass = 0; pass < 2; ++pass) {  // the first step, then again after reset()
+    const LpvResult& first = real_time.step(x0, reference);
+    EXPECT_EQ(first.iterations, cold.iterations) << "pass " << pass;
+    EXPECT_EQ(first.status, cold.status) << "pass " << pass;
+    EXPECT_EQ(first.plan, cold.plan) << "pass " << pass;
+    EXPECT_EQ(real_time.step(x0, reference).iterations, 1) << "pass " << pass;
+    real_time.reset();
+  }
+  // cold_start_iterations = 1: the cold step runs one QP too.
+  rti.cold_start_iterations = 1;
+  LpvMpc single(vdp.problem, rti);
+  EXPECT_EQ(single.step(x0, reference).iterations, 1);
+  rti.cold_start_iterations = -1;
+  EXPECT_THROW(LpvMpc(vdp.problem, rti), std::invalid_argument);
 }
 
 // The time budget, on a clock injected by the test that advances 1 ms at every reading, so that
@@ -51,6 +84,7 @@ TEST(LpvMpc, TimeBudgetStopsTheIterationAndAppliesTheBestPlanSoFar) {
   double ticks = 0;
   LpvSettings settings;
   settings.scheduling_tolerance = 1e-300;  // never converges: every step runs to its limit
+  settings.cold_start_iterations = 0;      // every step is cold: its limit is max_iterations
   settings.clock = [&ticks] { return ticks += 1e-3; };
   auto run = [&](int max_iterations, double budget) {
     LpvSettings s = settings;

@@ -80,8 +80,11 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
     qarm::write_end_effector_csv(out / (name + "_end_effector.csv"), r.run.result.log);
     if (!r.scheduling.difference.empty() && name.rfind("LPV", 0) == 0)
       qarm::write_scheduling_csv(out / (name + "_scheduling.csv"), r.scheduling);
-    if (r.first_prediction.input_mean.size() > 0)
+    if (r.first_prediction.input_mean.size() > 0) {
       qarm::write_prediction_csv(out / (name + "_prediction.csv"), r.first_prediction);
+      r.run.extra["first_prediction_limit_margin"] =
+          qarm::prediction_limit_margin(r.first_prediction, 2);
+    }
     summary.runs.push_back(r.run);
     runs.push_back(std::move(r));
   }
@@ -96,9 +99,13 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   else
     std::cout << "(not constrained)";
   std::cout << ": measured states outside them, max excursion rad\n";
-  for (const auto& r : summary.runs)
+  for (const auto& r : summary.runs) {
     std::cout << "  " << r.name << ": " << r.extra.at("constraint_violation_steps") << " steps, "
-              << r.extra.at("constraint_violation_max") << '\n';
+              << r.extra.at("constraint_violation_max");
+    if (const auto m = r.extra.find("first_prediction_limit_margin"); m != r.extra.end())
+      std::cout << "; prediction at k = 0 (mean ± 2σ) inside them by " << m->second << " rad";
+    std::cout << '\n';
+  }
   const ControllerRun* acc = summary.find("LPV-EM-acc");
   const ControllerRun* nl = summary.find("NL-Taylor");
   if (acc && nl)

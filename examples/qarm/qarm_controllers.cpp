@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "gpmpc/mpc/lqr.hpp"
@@ -100,6 +101,17 @@ JointLimitViolation joint_limit_violation(const ClosedLoopLog& log) {
   return v;
 }
 
+double prediction_limit_margin(const Prediction& p, double sigmas) {
+  const JointLimits lim = joint_limits();
+  double margin = std::numeric_limits<double>::infinity();
+  for (Index i = 0; i < p.state_mean.cols(); ++i) {
+    const Vector4d q = p.state_mean.col(i).head<4>(), band = sigmas * p.state_std.col(i).head<4>();
+    margin =
+        std::min({margin, (q - band - lim.lower).minCoeff(), (lim.upper - q - band).minCoeff()});
+  }
+  return margin;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Reference.
 
@@ -157,6 +169,9 @@ LpvSettings lpv_settings(const Settings& s, const std::string& name) {
   l.method = MomentMethod::exact;
   l.scheduling_tolerance = s.scheduling_tolerance;
   l.max_iterations = single_qp ? 1 : s.max_iterations;
+  // The LTI model is linear: its first QP is its plan. The RTI's first step iterates to
+  // convergence, as it has no converged plan to shift.
+  l.cold_start_iterations = lti ? 1 : s.max_iterations;
   l.acceleration_iterations = name == "LPV-EM-acc" ? s.acceleration_iterations : 0;
   l.acceleration_tolerance = s.acceleration_tolerance;
   l.em_mean_gradient = !lti && s.em_mean_gradient;

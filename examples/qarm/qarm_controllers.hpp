@@ -123,6 +123,11 @@ struct Prediction {
   Eigen::MatrixXd input_std;   ///< 4 × Np, sqrt of diag KΣxKᵀ
 };
 
+/// How far inside the joints' position limits a prediction keeps its ±`sigmas` σ band: the
+/// smallest distance, over stages and joints, of μq ± sigmas·σq to the nearer limit, rad
+/// (negative: that far outside). +∞ for an empty prediction.
+double prediction_limit_margin(const Prediction& p, double sigmas);
+
 /// One controller's closed loop with its extra records.
 struct QarmRun {
   ControllerRun run;

@@ -254,16 +254,23 @@ TEST(QarmModel, JointLimitConstraintsAreThePositionLimits) {
   const JointLimitViolation v = joint_limit_violation(log);
   EXPECT_EQ(v.steps, 2);
   EXPECT_NEAR(v.maximum, 0.5, 1e-12);
+  // A prediction's ±2σ margin: q2 at 0.1 below its upper limit with σ = 0.2 is 0.3 outside.
+  Prediction pred;
+  pred.state_mean = Eigen::MatrixXd::Zero(kStates, 2);
+  pred.state_std = Eigen::MatrixXd::Zero(kStates, 2);
+  pred.state_mean(1, 1) = lim.upper[1] - 0.1;
+  pred.state_std(1, 1) = 0.2;
+  EXPECT_NEAR(prediction_limit_margin(pred, 2), -0.3, 1e-12);
+  EXPECT_NEAR(prediction_limit_margin(pred, 0), 0.1, 1e-12);
 }
 
-// --joint-limits at the paper's pu: LPV-EM-acc and LTI over the short loop, NL-Taylor (Ipopt,
-// slow) over its cold step and the first warm ones. No step falls back, the arm stays inside its
-// limits, and the GP controllers' predictions at k = 0 keep the joints within the limits at ±2σ
-// (the tightening of px = 0.95 over 8 rows is 2.5σ where the back-off is not capped).
+// --joint-limits at the paper's pu: LPV-EM-acc, LPV-EM-RTI and LTI over the short loop,
+// NL-Taylor (Ipopt, slow) over its cold step and the first warm ones. No step falls back, the arm
+// stays inside its limits, and the GP controllers' predictions at k = 0 keep the joints within the
+// limits at ±2σ (the tightening of px = 0.95 over 8 rows is 2.5σ where the back-off is not capped).
 TEST(QarmClosedLoop, JointLimitsHoldWithoutFallback) {
   const GpSystem gp = make_system(quick_model()), lti = make_system(nullptr);
-  const JointLimits lim = joint_limits();
-  for (const std::string name : {"LPV-EM-acc", "NL-Taylor", "LTI"}) {
+  for (const std::string name : {"LPV-EM-acc", "LPV-EM-RTI", "NL-Taylor", "LTI"}) {
     SCOPED_TRACE(name);
     Settings s;
     s.steps = name == "NL-Taylor" ? 10 : 30;
@@ -273,11 +280,7 @@ TEST(QarmClosedLoop, JointLimitsHoldWithoutFallback) {
     EXPECT_EQ(joint_limit_violation(run.run.result.log).steps, 0);
     const Prediction& p = run.first_prediction;
     EXPECT_EQ(p.state_mean.cols(), name == "LTI" ? 0 : s.horizon + 1);
-    for (Index i = 0; i < p.state_mean.cols(); ++i) {
-      const Vector4d q = p.state_mean.col(i).head<4>(), sd = p.state_std.col(i).head<4>();
-      EXPECT_TRUE(((q - 2 * sd - lim.lower).array() >= 0).all()) << "stage " << i;
-      EXPECT_TRUE(((lim.upper - q - 2 * sd).array() >= 0).all()) << "stage " << i;
-    }
+    EXPECT_GE(prediction_limit_margin(p, 2), 0);
   }
 }
 

@@ -112,8 +112,10 @@ LpvSettings lpv_settings(const Settings& s, const std::string& name) {
   l.method = name == "LPV-Taylor" ? MomentMethod::taylor : MomentMethod::exact;
   l.scheduling_tolerance = s.scheduling_tolerance;
   // LPV-EM-RTI is the real-time iteration (the paper's Remark 2): one QP per step, from the
-  // previous step's plan shifted by one stage.
+  // previous step's plan shifted by one stage; the first step, without such a plan, iterates
+  // to convergence.
   l.max_iterations = name == "LPV-EM-RTI" ? 1 : s.max_iterations;
+  l.cold_start_iterations = s.max_iterations;
   l.acceleration_iterations = s.acceleration_iterations;
   l.acceleration_tolerance = s.acceleration_tolerance;
   // LPV-EM puts the exact mean's gradient into A(p) (Newton on the mean dynamics, 2–3 QPs);

@@ -159,7 +159,11 @@ TEST(VanDerPolExample, ShortClosedLoopRealTimeIterationTracksAsLpvEm) {
   const ControllerRun lpv = run_controller("LPV-EM", problem, settings);
   const ControllerRun rti = run_controller("LPV-EM-RTI", problem, settings);
   EXPECT_EQ(rti.result.metrics.controller_failures, 0);
-  for (int iterations : rti.result.log.iterations) ASSERT_EQ(iterations, 1);
+  // The cold first step iterates (its rest scheduling is not a converged plan), then one QP.
+  const std::vector<int>& iterations = rti.result.log.iterations;
+  EXPECT_GT(iterations.front(), 1);
+  EXPECT_LE(iterations.front(), settings.max_iterations);
+  for (std::size_t k = 1; k < iterations.size(); ++k) ASSERT_EQ(iterations[k], 1) << "step " << k;
   EXPECT_LE(rti.result.metrics.tracking_error_max, 1.1 * lpv.result.metrics.tracking_error_max);
 }
 

@@ -1,6 +1,7 @@
 // Iterated LPV-MPC, Algorithm 1 of the paper (eq. (23)–(32)).
 #include "gpmpc/mpc/lpv_mpc.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -34,6 +35,8 @@ struct RowSplit {
 void check_settings(const LpvSettings& settings) {
   if (settings.max_iterations < 1)
     throw std::invalid_argument("LPV-MPC: max_iterations (nloop) must be >= 1");
+  if (settings.cold_start_iterations < 0)
+    throw std::invalid_argument("LPV-MPC: cold_start_iterations must be >= 0");
   if (settings.acceleration_iterations < 0)
     throw std::invalid_argument("LPV-MPC: acceleration_iterations (nacc) must be >= 0");
   if (!(settings.scheduling_tolerance > 0))
@@ -132,9 +135,11 @@ void LpvMpc::size_workspace() {
   weighted_error_.setZero(c.rows());
   weighted_input_.setZero(nu);
   if (sys.has_gp()) gp_jacobian_.setZero(sys.gp_output_dim(), nx + nu);
-  result_.scheduling_difference.reserve(std::size_t(settings_.max_iterations));
-  result_.accelerated.reserve(std::size_t(settings_.max_iterations));
-  result_.step_length.reserve(std::size_t(settings_.max_iterations));
+  const auto iterations =
+      std::size_t(std::max(settings_.max_iterations, settings_.cold_start_iterations));
+  result_.scheduling_difference.reserve(iterations);
+  result_.accelerated.reserve(iterations);
+  result_.step_length.reserve(iterations);
   result_.plan.setZero(nu, np);
   result_.input.setZero(nu);
   result_.chance_level_capped.assign(std::size_t(np + 1), false);
@@ -534,6 +539,9 @@ LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& ref
   // doing nothing; on a long horizon the first linearisation at rest can otherwise predict a
   // plan whose simulation diverges. The scheduling stays (28).
   Iterate it;
+  it.max_iterations = simulated
+                          ? settings_.max_iterations
+                          : std::max(settings_.max_iterations, settings_.cold_start_iterations);
   it.trajectory_is_best = simulated || propagate_plan();
   it.current_merit = it.trajectory_is_best ? merit(reference) : kInf;
   // The scheduling change a full step must stay below to be accepted without a merit
@@ -649,7 +657,7 @@ void LpvMpc::accept_step(const LineSearchStep& step, Iterate& it) {
   const bool fixed_point = step.difference < step.alpha * settings_.scheduling_tolerance;
   // The real-time iteration (one QP per step) continues across steps through the shifted plan:
   // keeping a plan of smaller merit instead of its accepted iterate would stop it there.
-  const bool real_time_iteration = settings_.max_iterations == 1;
+  const bool real_time_iteration = it.max_iterations == 1;
   if (step.merit < it.best_merit || fixed_point || real_time_iteration) {
     it.best_merit = step.merit;
     best_plan_ = plan_;
@@ -725,7 +733,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
   Iterate it = initial_scheduling(reference);
   result_.status = LpvStatus::not_converged;
   double iteration_start = start;
-  for (int l = 1; l <= settings_.max_iterations; ++l) {
+  for (int l = 1; l <= it.max_iterations; ++l) {
     // The budget: the next iteration is taken to last as long as the last one did.
     const double t_now = now();
     if (l > 1 && (t_now - start) + (t_now - iteration_start) > settings_.time_budget_s) {

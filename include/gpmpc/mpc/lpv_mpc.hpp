@@ -58,6 +58,12 @@ struct LpvSettings {
   double constraint_penalty = 1e4;
   /// The start of a step without a plan (docs/mpc.md says when nominal_plan helps).
   ColdStart cold_start = ColdStart::rest;
+  /// [nloop of a cold step] A step without a plan to shift (the first one, after reset(), or
+  /// when the shifted plan's simulation fails) runs up to max(max_iterations,
+  /// cold_start_iterations) QPs. Its start, (28) or the nominal plan, is not the shifted plan
+  /// of a converged step, so the real-time iteration's single QP would apply the plan of the
+  /// first linearisation; the cold step iterates to convergence instead.
+  int cold_start_iterations = 10;
   /// A control step's time budget in seconds (∞: none). The first QP always runs; a further
   /// iteration does not start when the time spent so far plus the last iteration's duration
   /// would pass the budget: the best plan by merit is applied and the status is `deadline`.
@@ -213,6 +219,7 @@ class LpvMpc {
     bool trajectory_is_best = false;  // trajectory_ simulates best_plan_
     bool rest_scheduling = false;     // the scheduling is (28), not a simulation
     bool warm = false;                // the solver holds an active set to start from
+    int max_iterations = 0;           // this step's nloop (a cold step's may be larger)
   };
   // An accepted step length (0: none), the merit and scheduling change (29) of its simulation.
   struct LineSearchStep {
