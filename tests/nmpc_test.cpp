@@ -1,10 +1,12 @@
 // The Ipopt NMPC reference (22): the LQ solution, KKT conditions with active bounds, the GP
-// problem, warm start, and safe fallbacks on failure or bad input.
+// problem, warm start and its initial barrier, and safe fallbacks on failure or bad input.
 #include "gpmpc/mpc/nmpc.hpp"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <limits>
+#include <stdexcept>
 
 #include "gpmpc/mpc/nlp.hpp"
 #include "support/mpc_setups.hpp"
@@ -106,6 +108,38 @@ TEST(Nmpc, GpProblemConvergesToAFeasibleBetterPlanAndWarmStarts) {
     ASSERT_EQ(again.status, NmpcStatus::success);
     EXPECT_LE(again.iterations, first.iterations);
     EXPECT_LT((again.plan - first.plan).cwiseAbs().maxCoeff(), 1e-4);
+  }
+}
+
+// With the Gauss–Newton Hessian Ipopt's barrier is monotone from NmpcSettings::initial_barrier:
+// restarted from its own solution, the default small barrier stays near it and converges in
+// fewer iterations than Ipopt's own default 0.1, which first moves the iterate away from the
+// constraints. (With the limited-memory Hessian Ipopt adapts the barrier itself.)
+TEST(Nmpc, SmallInitialBarrierKeepsAWarmStartNearTheSolution) {
+  VanDerPolSetup setup(11, 10);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  MatrixXd reference(2, 10);
+  for (Index i = 0; i < 10; ++i) reference.col(i) << 1.0, 0.0;
+  auto restart_iterations = [&](double initial_barrier) {
+    NmpcSettings s;
+    s.method = MomentMethod::taylor;
+    s.hessian = NmpcHessian::gauss_newton;
+    s.initial_barrier = initial_barrier;
+    s.tolerance = 1e-6;  // the QArm example's
+    NmpcController nmpc(setup.problem, s);
+    const NmpcResult first = nmpc.step(x0, reference);
+    EXPECT_EQ(first.status, NmpcStatus::success) << first.solver_message;
+    nmpc.set_initial_plan(first.plan);
+    const NmpcResult again = nmpc.step(x0, reference);
+    EXPECT_EQ(again.status, NmpcStatus::success) << again.solver_message;
+    EXPECT_LT((again.plan - first.plan).cwiseAbs().maxCoeff(), 1e-4);
+    return again.iterations;
+  };
+  EXPECT_LT(restart_iterations(NmpcSettings{}.initial_barrier), restart_iterations(0.1));
+  for (double bad : {0.0, -1e-3, std::numeric_limits<double>::quiet_NaN()}) {
+    NmpcSettings s;
+    s.initial_barrier = bad;
+    EXPECT_THROW(NmpcController(setup.problem, s), std::invalid_argument) << bad;
   }
 }
 

@@ -355,6 +355,8 @@ struct NmpcController::Impl {
   }
 
   void configure() {
+    if (!(settings.initial_barrier > 0 && std::isfinite(settings.initial_barrier)))
+      throw std::invalid_argument("NmpcController: initial_barrier (Ipopt's mu_init) must be > 0");
     app->Options()->SetStringValue(
         "hessian_approximation",
         settings.hessian == NmpcHessian::gauss_newton ? "exact" : "limited-memory");
@@ -363,6 +365,7 @@ struct NmpcController::Impl {
     app->Options()->SetIntegerValue("print_level", settings.print_level);
     app->Options()->SetNumericValue("tol", settings.tolerance);
     app->Options()->SetNumericValue("max_cpu_time", settings.max_cpu_time_s);
+    app->Options()->SetNumericValue("mu_init", settings.initial_barrier);
     for (const auto& [k, v] : settings.string_options) app->Options()->SetStringValue(k, v);
     for (const auto& [k, v] : settings.integer_options) app->Options()->SetIntegerValue(k, v);
     for (const auto& [k, v] : settings.numeric_options) app->Options()->SetNumericValue(k, v);

@@ -34,6 +34,11 @@ struct NmpcSettings {
   double max_cpu_time_s = 1e6;                        ///< Ipopt's `max_cpu_time`.
   int print_level = 0;                                ///< Ipopt's `print_level` (0: silent).
   NmpcHessian hessian = NmpcHessian::limited_memory;  ///< No exact Hessian is provided.
+  /// Ipopt's `mu_init`, the barrier parameter of the first iteration. Every step but the first
+  /// starts from the shifted plan, close to its solution; Ipopt's default 0.1 first pushes
+  /// that iterate away from the constraints it meets and then has to find them again (with
+  /// the QArm's soft joint limits, hundreds of iterations and steps at the iteration limit).
+  double initial_barrier = 1e-3;
   std::map<std::string, std::string> string_options;
   std::map<std::string, int> integer_options;
   std::map<std::string, double> numeric_options;
