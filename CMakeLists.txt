@@ -99,6 +99,30 @@ set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc
 target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11::CLI11 gpmpc_warnings)
 
 # ---------------------------------------------------------------------------------------------
+# The Python package (python/, docs/python.md): built when pybind11 is found. Debian's
+# interpreter first: numpy, scikit-learn and pytest are installed for it, not for a python3
+# that may come first on PATH (pyenv, conda).
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python interpreter of the gpmpc module")
+endif()
+find_package(Python 3.8 COMPONENTS Interpreter Development.Module)
+if(Python_FOUND)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 2.6 CONFIG QUIET)
+endif()
+option(GPMPC_BUILD_PYTHON "Build the Python package gpmpc (pybind11; Debian: pybind11-dev)"
+       ${pybind11_FOUND})
+if(GPMPC_BUILD_PYTHON AND NOT pybind11_FOUND)
+  message(FATAL_ERROR "GPMPC_BUILD_PYTHON is ON but pybind11 (with Python ${Python_VERSION}) is "
+    "not found (Debian: pybind11-dev python3-dev). Install it, or configure with "
+    "-DGPMPC_BUILD_PYTHON=OFF.")
+endif()
+set(GPMPC_PYTHON_INSTALL_DIR
+    "lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/site-packages" CACHE STRING
+    "Where the package gpmpc is installed, relative to the prefix (add it to PYTHONPATH)")
+message(STATUS "gpmpc: Python package (GPMPC_BUILD_PYTHON): ${GPMPC_BUILD_PYTHON}")
+
+# ---------------------------------------------------------------------------------------------
 # Installation, the CMake package (components: ipopt) and the pkg-config files.
 set(GPMPC_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gpmpc)
 set(GPMPC_INSTALLED_LIBRARIES gpmpc)
@@ -147,6 +171,9 @@ if(GPMPC_BUILD_BENCHMARKS)
 endif()
 if(GPMPC_BUILD_EXAMPLES)
   add_subdirectory(examples)
+endif()
+if(GPMPC_BUILD_PYTHON)
+  add_subdirectory(python)  # after the examples: its tests run the Van der Pol program
 endif()
 if(GPMPC_BUILD_FUZZERS)
   enable_testing()

@@ -4,8 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v clang-format-14 >/dev/null || { echo "check-format: clang-format-14 not found (scripts/install-deps.sh installs it)" >&2; exit 1; }
-mapfile -t files < <(git ls-files -- include src tests examples benchmarks fuzz 2>/dev/null | grep -E '\.(hpp|cpp|h)$' ||
-                     find include src tests examples benchmarks fuzz -name '*.[ch]pp' -o -name '*.h')
+mapfile -t files < <(git ls-files -- include src tests examples benchmarks fuzz python 2>/dev/null | grep -E '\.(hpp|cpp|h)$' ||
+                     find include src tests examples benchmarks fuzz python -name '*.[ch]pp' -o -name '*.h')
 bad=()
 for f in "${files[@]}"; do
   clang-format-14 --dry-run --Werror "$f" >/dev/null 2>&1 || bad+=("$f")

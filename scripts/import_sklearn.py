@@ -184,6 +184,13 @@ def convert(pickle_path):
     regressors = loaded if isinstance(loaded, list) else [loaded]
     if not regressors:
         raise InputError(f"'{pickle_path}' holds an empty list")
+    return convert_regressors(regressors)
+
+
+def convert_regressors(regressors):
+    """The gpmpc.gp/1 text of a non-empty list of fitted regressors (also gpmpc.from_sklearn)."""
+    if not regressors:
+        raise InputError("no regressor to convert (an empty list)")
     input_dim, outputs, kernels = None, [], []
     for i, gpr in enumerate(regressors):
         input_dim, outs = regressor_outputs(gpr, i, input_dim)

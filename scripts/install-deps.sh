@@ -17,6 +17,8 @@ packages=(
   libopenblas-dev        # LAPACK for the O(N^3) factorisations of training
   python3 python3-matplotlib python3-numpy  # plotting scripts of the examples
   python3-sklearn        # scripts/import_sklearn.py (scikit-learn GP models) and its test
+  pybind11-dev python3-pybind11 python3-dev  # the Python package gpmpc (python/, docs/python.md)
+  python3-pytest         # the Python package's tests (ctest python_*)
   gawk                   # data generation in the quickstart script
   liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
   clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes of the fuzz preset (fuzz/)

@@ -1,0 +1,46 @@
+# The Python package gpmpc: the native module gpmpc._gpmpc (pybind11) beside the package's
+# Python files, laid out as an importable package in the build tree
+# (PYTHONPATH=BUILD_DIR/python) and installed into GPMPC_PYTHON_INSTALL_DIR under the prefix
+# (docs/python.md). One translation unit per component, compiled in parallel; none includes
+# the AD or NMPC code.
+set(GPMPC_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/gpmpc)
+
+pybind11_add_module(gpmpc_python MODULE NO_EXTRAS
+  src/module.cpp
+  src/common.cpp
+  src/models.cpp
+  src/moments.cpp
+  src/qp.cpp
+  src/dynamics.cpp
+  src/mpc.cpp
+  src/sim.cpp
+)
+target_link_libraries(gpmpc_python PRIVATE gpmpc gpmpc_warnings)
+# The module's numbers are those of the library: the same Eigen alignment and flags.
+file(RELATIVE_PATH GPMPC_PYTHON_TO_LIBDIR
+     ${CMAKE_INSTALL_PREFIX}/${GPMPC_PYTHON_INSTALL_DIR}/gpmpc
+     ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR})
+set_target_properties(gpmpc_python PROPERTIES
+  OUTPUT_NAME _gpmpc
+  LIBRARY_OUTPUT_DIRECTORY ${GPMPC_PYTHON_PACKAGE_DIR}
+  # The installed module finds the installed libgpmpc wherever the prefix is.
+  INSTALL_RPATH "$ORIGIN/${GPMPC_PYTHON_TO_LIBDIR}")
+
+# The package's Python files, copied at configure time (re-copied when they change). The
+# scikit-learn conversion is the import script itself, so the two cannot drift apart.
+set(GPMPC_PYTHON_FILES gpmpc/__init__.py gpmpc/_gpmpc.pyi gpmpc/py.typed)
+set(GPMPC_PYTHON_BUILD_FILES "")
+foreach(file IN LISTS GPMPC_PYTHON_FILES)
+  configure_file(${file} ${PROJECT_BINARY_DIR}/python/${file} COPYONLY)
+  list(APPEND GPMPC_PYTHON_BUILD_FILES ${PROJECT_BINARY_DIR}/python/${file})
+endforeach()
+configure_file(${PROJECT_SOURCE_DIR}/scripts/import_sklearn.py
+               ${GPMPC_PYTHON_PACKAGE_DIR}/_import_sklearn.py COPYONLY)
+list(APPEND GPMPC_PYTHON_BUILD_FILES ${GPMPC_PYTHON_PACKAGE_DIR}/_import_sklearn.py)
+
+install(TARGETS gpmpc_python LIBRARY DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
+install(FILES ${GPMPC_PYTHON_BUILD_FILES} DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
+
+if(GPMPC_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()
