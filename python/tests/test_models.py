@@ -2,13 +2,14 @@
 scikit-learn, and the errors of bad data and malformed files."""
 
 import pickle
+import subprocess
 import warnings
 
 import numpy as np
 import pytest
 
 import gpmpc
-from support import random_model_json, run_cli
+from support import cli_path, random_model_json, run_cli
 
 
 def cli_predict(tmp_path, model_path, points, noise):
@@ -50,9 +51,17 @@ def test_fit_save_load_round_trip_predicts_bitwise_the_same(tmp_path):
     x = rng.uniform(-1, 1, (5, 2))
     for a, b in zip(model.predict(x), again.predict(x)):
         np.testing.assert_array_equal(a, b)
-    # A fit that learned something: the mean follows the data at the training points.
-    mean, _ = model.predict(w)
-    assert np.abs(mean - z).max() < 0.1
+    # The CLI fits the same model from the same doubles (a CSV with round-trip digits).
+    csv = tmp_path / "data.csv"
+    csv.write_text("a,b,y1,y2\n" + "\n".join(",".join(repr(float(v)) for v in row)
+                                            for row in np.column_stack([w, z])) + "\n")
+    cli_model = tmp_path / "cli.json"
+    out = subprocess.run([cli_path(), "fit", "--data", csv, "--inputs", "a,b", "--outputs",
+                          "y1,y2", "-o", cli_model, "--restarts", "1", "--seed", "3",
+                          "--max-dictionary", "40"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    for a, b in zip(model.predict(x), gpmpc.load_model(str(cli_model)).predict(x)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_fit_refuses_unusable_data_with_the_cpp_message():

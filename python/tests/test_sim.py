@@ -44,7 +44,7 @@ def test_a_python_controller_runs_in_closed_loop_and_is_logged():
 
 
 def test_a_reference_array_equals_the_reference_function():
-    columns = np.sin(0.1 * np.arange(40))[None, :]
+    columns = np.array([[math.sin(0.1 * k) for k in range(40)]])
     controller = lambda k, x, window: ((window[0, 0] - x[0]) / TS,)
     a = integrator_loop(controller, reference=columns).log.states
     b = integrator_loop(controller).log.states
