@@ -31,9 +31,9 @@ def f(x, u):  # (48): the explicit Euler step of the nominal model
     return (p + TS * v, v + TS * ((1.0 - p * p) * v - p + u.item(0)))
 
 
-def jac(x, u):  # [df/dx df/du]
+def jac(x, u):  # [df/dx df/du], as rows (an array works too; tuples are the cheapest)
     p, v = x.tolist()
-    return np.array([[1.0, TS, 0.0], [TS * (-2.0 * p * v - 1.0), 1.0 + TS * (1.0 - p * p), TS]])
+    return ((1.0, TS, 0.0), (TS * (-2.0 * p * v - 1.0), 1.0 + TS * (1.0 - p * p), TS))
 
 
 def reference(k):

@@ -17,6 +17,29 @@ std::string dims_text(Index rows, Index cols) {
 
 bool fits(Index actual, Index expected) { return expected < 0 || actual == expected; }
 
+// Whether `value` is a tuple or a list of `size` items.
+bool is_sequence_of(const py::handle& value, Index size) {
+  return (PyTuple_Check(value.ptr()) || PyList_Check(value.ptr())) &&
+         Index(PySequence_Fast_GET_SIZE(value.ptr())) == size;
+}
+
+// The items of a tuple or list of out.size() numbers into `out`; false, with the conversion's
+// exception pending, at an item that is not a number.
+template <typename Out>
+bool read_floats(const py::handle& sequence, Out&& out) {
+  PyObject** items = PySequence_Fast_ITEMS(sequence.ptr());
+  for (Index i = 0; i < out.size(); ++i) {
+    const double v = PyFloat_AsDouble(items[i]);
+    if (v == -1.0 && PyErr_Occurred()) {
+      py::error_already_set error;
+      CallbackError::store(error);
+      return false;
+    }
+    out[i] = v;
+  }
+  return true;
+}
+
 }  // namespace
 
 std::string shape_text(const py::array& a) {
@@ -115,22 +138,7 @@ bool read_vector_result(const py::handle& value, Index size, const char* what,
                         Eigen::Ref<VectorXd> out) {
   // A tuple or list of floats (the cheapest thing for a Python function to build) is read
   // item by item; anything else through numpy.
-  if (PyTuple_Check(value.ptr()) || PyList_Check(value.ptr())) {
-    const Index n = Index(PySequence_Fast_GET_SIZE(value.ptr()));
-    if (n == size) {
-      PyObject** items = PySequence_Fast_ITEMS(value.ptr());
-      for (Index i = 0; i < n; ++i) {
-        const double v = PyFloat_AsDouble(items[i]);
-        if (v == -1.0 && PyErr_Occurred()) {
-          py::error_already_set error;
-          CallbackError::store(error);
-          return false;
-        }
-        out[i] = v;
-      }
-      return true;
-    }
-  }
+  if (is_sequence_of(value, size)) return read_floats(value, out);
   Array array;
   try {
     array = py::reinterpret_borrow<py::object>(value).cast<Array>();
@@ -156,6 +164,18 @@ bool read_vector_result(const py::handle& value, Index size, const char* what,
 
 bool read_matrix_result(const py::handle& value, Index rows, Index cols, const char* what,
                         Eigen::Ref<MatrixXd> out) {
+  // Rows as tuples or lists of floats, read item by item as read_vector_result does.
+  if (is_sequence_of(value, rows)) {
+    PyObject** row_items = PySequence_Fast_ITEMS(value.ptr());
+    bool rows_are_sequences = true;
+    for (Index i = 0; i < rows && rows_are_sequences; ++i)
+      rows_are_sequences = is_sequence_of(row_items[i], cols);
+    if (rows_are_sequences) {
+      for (Index i = 0; i < rows; ++i)
+        if (!read_floats(row_items[i], out.row(i))) return false;
+      return true;
+    }
+  }
   Array array;
   try {
     array = py::reinterpret_borrow<py::object>(value).cast<Array>();

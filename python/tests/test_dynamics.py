@@ -44,10 +44,15 @@ def test_the_jacobian_is_the_given_one_or_central_differences():
 def test_callbacks_may_return_lists_tuples_and_any_layout():
     fortran = gpmpc.NominalDynamics(3, 2, lambda x, u: f(x, u).tolist(),
                                     lambda x, u: np.asfortranarray(jac(x, u)))
+    rows = gpmpc.NominalDynamics(3, 2, lambda x, u: tuple(f(x, u)),
+                                 lambda x, u: tuple(tuple(r) for r in jac(x, u)))
     x, u = np.array([0.1, 0.2, 0.3]), np.array([1.0, 2.0])
-    value, j = fortran.linearize(x, u)
-    np.testing.assert_array_equal(value, f(x, u))
-    np.testing.assert_array_equal(j, jac(x, u))
+    for dynamics in (fortran, rows):
+        value, j = dynamics.linearize(x, u)
+        np.testing.assert_array_equal(value, f(x, u))
+        np.testing.assert_array_equal(j, jac(x, u))
+    with pytest.raises(ValueError, match=r"jac\(x, u\) returned shape \(3, 4\)"):
+        gpmpc.NominalDynamics(3, 2, f, lambda x, u: ((0.0,) * 4,) * 3).linearize(x, u)
 
 
 def test_a_raising_callback_propagates_its_exception():
