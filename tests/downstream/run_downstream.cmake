@@ -7,7 +7,9 @@
 #     the installed gpmpc cannot give: a component that does not exist, ipopt when it was not
 #     built, an incompatible version;
 #  3. compiles and runs pkgconfig/main.cpp with nothing but `pkg-config --cflags --libs gpmpc`;
-#  4. runs the installed command-line tool.
+#  4. runs the installed command-line tool;
+#  5. with the Python package (-DPYTHON=interpreter -DPYTHON_DIR=its directory under the
+#     prefix), imports it from the prefix and checks that it runs on the installed libgpmpc.
 # Run by ctest (test downstream_find_package).
 foreach(var SOURCE_DIR BINARY_DIR WORK_DIR LIBDIR CXX_COMPILER WITH_IPOPT VERSION)
   if(NOT DEFINED ${var})
@@ -108,3 +110,21 @@ endif()
 
 # 4. The installed command-line tool runs from the prefix too.
 run(${prefix}/bin/gpmpc --version)
+
+# 5. The installed Python package imports from the prefix alone and loads the prefix's library.
+if(PYTHON)
+  set(check [=[
+import sys, gpmpc
+prefix = sys.argv[1]
+assert gpmpc._gpmpc.__file__.startswith(prefix), gpmpc._gpmpc.__file__
+libraries = {line.split()[-1] for line in open("/proc/self/maps") if "libgpmpc" in line}
+assert libraries and all(path.startswith(prefix) for path in libraries), libraries
+model = gpmpc.GpModel.from_json('{"format": "gpmpc.gp/1", "input_dim": 1, "outputs": [{"kernel": '
+    '"se_ard", "signal_std": 1, "lengthscales": [1], "noise_std": 0.1, "inputs": [[0]], "targets": [1]}]}')
+mean, variance = model.predict([[0.0]])
+assert abs(mean[0, 0] - 1 / 1.01) < 1e-12, mean
+print("installed gpmpc", gpmpc.__version__, "imports from", gpmpc.__file__)
+]=])
+  run(${CMAKE_COMMAND} -E env PYTHONPATH=${prefix}/${PYTHON_DIR} PYTHONDONTWRITEBYTECODE=1
+      ${PYTHON} -c "${check}" ${prefix})
+endif()
