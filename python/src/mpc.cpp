@@ -143,7 +143,12 @@ is reset (its next step starts without a plan).)doc")
              return std::make_unique<PyLpvMpc>(problem, settings.value_or(LpvSettings{}));
            }),
            py::arg("problem"), py::arg("settings") = py::none(), py::keep_alive<1, 2>())
-      .def("step", &PyLpvMpc::step, py::arg("x"), py::arg("reference"))
+      .def("step", &PyLpvMpc::step, py::arg("x"), py::arg("reference"), R"doc(
+One control step at the measured state x (nx) for the reference r(k+1..k+Np) (ny x Np,
+column i-1 = r(k+i)). Returns the LpvResult: input, plan, iterations, status and the times
+(qp_time_s, simulation_time_s, total_time_s). A failure is its status (the input is still
+finite and in the box); an exception of a Python callback propagates and resets the
+controller; arguments of the wrong shape raise ValueError.)doc")
       .def(
           "reset", [](PyLpvMpc& l) { l.controller().reset(); },
           "Forgets the plan: the next step starts from (28).")
