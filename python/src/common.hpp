@@ -15,7 +15,7 @@
 #include "gpmpc/fwd.hpp"
 
 namespace gpmpc {
-class LpvMpc;
+class Controller;
 }
 
 namespace gpmpc::python {
@@ -105,9 +105,11 @@ bool read_matrix_result(const py::handle& value, Index rows, Index cols, const c
 /// A new numpy array holding a copy of `v` (callback arguments: the callee may keep it).
 py::array_t<double> copy_to_array(const Eigen::Ref<const VectorXd>& v);
 
-/// The C++ controller of a Python LpvMpc object (for the closed-loop runner).
-/// \throws py::cast_error if `lpv` is not one.
-LpvMpc& lpv_controller(py::handle lpv);
+/// The closed-loop Controller that runs the C++ step of a Python LpvMpc object (defined with
+/// LpvMpc, so that the closed loop's translation unit does not compile the controller's
+/// headers).
+/// \throws py::cast_error if `lpv` is not an LpvMpc.
+Controller lpv_loop_controller(py::handle lpv);
 
 // The components, each bound in its own translation unit.
 void bind_models(py::module_& m);

@@ -6,6 +6,7 @@
 
 #include "common.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/sim/lpv_mpc_adapter.hpp"
 #include "settings.hpp"
 
 namespace gpmpc::python {
@@ -89,7 +90,9 @@ py::dict trajectory_dict(const Trajectory& t) {
 
 }  // namespace
 
-LpvMpc& lpv_controller(py::handle lpv) { return lpv.cast<PyLpvMpc&>().controller(); }
+Controller lpv_loop_controller(py::handle lpv) {
+  return make_controller(lpv.cast<PyLpvMpc&>().controller());
+}
 
 void bind_mpc(py::module_& m) {
   py::enum_<ColdStart>(m, "ColdStart", "How a control step without a plan starts.")

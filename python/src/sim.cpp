@@ -6,7 +6,6 @@
 
 #include "common.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
-#include "gpmpc/sim/lpv_mpc_adapter.hpp"
 
 namespace gpmpc::python {
 namespace {
@@ -35,7 +34,7 @@ ZohPlant make_plant(Index nx, Index nu, py::function rhs, double ts, int substep
 // callable (k, x, window) → u.
 Controller make_loop_controller(const py::object& controller, Index nu) {
   if (py::hasattr(controller, "step") && py::hasattr(controller, "prediction"))
-    return make_controller(lpv_controller(controller));
+    return lpv_loop_controller(controller);
   if (!PyCallable_Check(controller.ptr()))
     throw py::type_error("controller must be an LpvMpc or a callable (k, x, reference) -> u");
   py::function step = controller;
