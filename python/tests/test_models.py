@@ -98,8 +98,12 @@ def test_predict_refuses_wrong_sizes_and_nan():
         model.predict([[0.0, np.nan]])
 
 
-sklearn = pytest.importorskip("sklearn.gaussian_process")
-kernels = pytest.importorskip("sklearn.gaussian_process.kernels")
+try:
+    from sklearn import gaussian_process as sklearn
+    from sklearn.gaussian_process import kernels
+except ImportError:  # the tests above run without scikit-learn, the ones below are skipped
+    sklearn = None
+needs_sklearn = pytest.mark.skipif(sklearn is None, reason="scikit-learn is not installed")
 
 
 def fitted_regressor(rng, kernel, normalize_y, columns=1):
@@ -112,6 +116,7 @@ def fitted_regressor(rng, kernel, normalize_y, columns=1):
         return gpr.fit(x, y if columns > 1 else y[:, 0])
 
 
+@needs_sklearn
 def test_from_sklearn_predicts_as_sklearn_and_as_the_import_script(tmp_path):
     rng = np.random.default_rng(6)
     k = kernels.ConstantKernel(1.0) * kernels.RBF([1.0, 1.0]) + kernels.WhiteKernel(0.01)
@@ -140,6 +145,7 @@ def test_from_sklearn_predicts_as_sklearn_and_as_the_import_script(tmp_path):
     assert single.output_dim == 1
 
 
+@needs_sklearn
 def test_from_sklearn_names_an_unsupported_kernel():
     gpr = fitted_regressor(np.random.default_rng(7), kernels.Matern(), False)
     with pytest.raises(ValueError, match="unsupported kernel Matern"):
