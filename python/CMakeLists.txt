@@ -11,6 +11,7 @@ pybind11_add_module(gpmpc_python MODULE NO_EXTRAS
   src/models.cpp
   src/moments.cpp
   src/qp.cpp
+  src/stage_qp.cpp
   src/dynamics.cpp
   src/mpc.cpp
   src/sim.cpp

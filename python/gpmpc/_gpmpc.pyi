@@ -123,6 +123,70 @@ class DenseQpSolver:
     @property
     def m(self) -> int: ...
 
+class QpStage:
+    A: Array
+    B: Array
+    c: Array
+    Q: Array
+    R: Array
+    S: Array
+    q: Array
+    r: Array
+    D: Array
+    E: Array
+    lower: Array
+    upper: Array
+    u_lower: Array
+    u_upper: Array
+    x_lower: Array
+    x_upper: Array
+    soft_linear: Array
+    soft_quadratic: Array
+
+class QpTerminalStage:
+    Q: Array
+    q: Array
+    D: Array
+    lower: Array
+    upper: Array
+    x_lower: Array
+    x_upper: Array
+    soft_linear: Array
+    soft_quadratic: Array
+
+class StageQp:
+    def __init__(self, nx: int, nu: int, horizon: int) -> None: ...
+    @property
+    def nx(self) -> int: ...
+    @property
+    def nu(self) -> int: ...
+    x0: Array
+    @property
+    def horizon(self) -> int: ...
+    def stage(self, i: int) -> QpStage: ...
+    terminal: QpTerminalStage
+    def validate(self) -> None: ...
+
+class StageQpSolution:
+    status: QpStatus
+    u: Array
+    x: Array
+    objective: float
+    iterations: int
+    slack: Array
+    max_slack: float
+
+class StageQpSolver:
+    def setup(self, qp: StageQp, settings: Optional[QpSettings] = None) -> None: ...
+    def update(self, qp: StageQp, matrices: bool = True) -> None: ...
+    def solve(self, warm: bool = False) -> StageQpSolution: ...
+
+class RiccatiSolver(StageQpSolver):
+    def __init__(self) -> None: ...
+
+class CondensingSolver(StageQpSolver):
+    def __init__(self) -> None: ...
+
 class NominalDynamics:
     def __init__(self, nx: int, nu: int, f: VectorFunction,
                  jac: Optional[VectorFunction] = None) -> None: ...

@@ -117,6 +117,7 @@ void bind_moments(py::module_& m);
 void bind_dynamics(py::module_& m);
 void bind_mpc(py::module_& m);
 void bind_qp(py::module_& m);
+void bind_stage_qp(py::module_& m);
 void bind_sim(py::module_& m);
 
 }  // namespace gpmpc::python

@@ -9,6 +9,7 @@ PYBIND11_MODULE(_gpmpc, m) {
   bind_models(m);
   bind_moments(m);
   bind_qp(m);
+  bind_stage_qp(m);
   bind_dynamics(m);
   bind_mpc(m);
   bind_sim(m);
