@@ -9,6 +9,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <optional>
 #include <string>
 #include <type_traits>
 
@@ -85,8 +86,6 @@ decltype(auto) with_callbacks(Body&& body) {
       CallbackError::raise_if_pending();
       return result;
     }
-  } catch (py::error_already_set&) {
-    throw;
   } catch (...) {
     CallbackError::raise_if_pending();
     throw;
@@ -105,11 +104,10 @@ bool read_matrix_result(const py::handle& value, Index rows, Index cols, const c
 /// A new numpy array holding a copy of `v` (callback arguments: the callee may keep it).
 py::array_t<double> copy_to_array(const Eigen::Ref<const VectorXd>& v);
 
-/// The closed-loop Controller that runs the C++ step of a Python LpvMpc object (defined with
-/// LpvMpc, so that the closed loop's translation unit does not compile the controller's
-/// headers).
-/// \throws py::cast_error if `lpv` is not an LpvMpc.
-Controller lpv_loop_controller(py::handle lpv);
+/// The closed-loop Controller that runs the C++ step of `controller` if it is a Python LpvMpc,
+/// else empty (defined with LpvMpc, so that the closed loop's translation unit does not
+/// compile the controller's headers).
+std::optional<Controller> lpv_loop_controller(py::handle controller);
 
 // The components, each bound in its own translation unit.
 void bind_models(py::module_& m);

@@ -90,8 +90,9 @@ py::dict trajectory_dict(const Trajectory& t) {
 
 }  // namespace
 
-Controller lpv_loop_controller(py::handle lpv) {
-  return make_controller(lpv.cast<PyLpvMpc&>().controller());
+std::optional<Controller> lpv_loop_controller(py::handle controller) {
+  if (!py::isinstance<PyLpvMpc>(controller)) return std::nullopt;
+  return make_controller(controller.cast<PyLpvMpc&>().controller());
 }
 
 void bind_mpc(py::module_& m) {

@@ -33,8 +33,7 @@ ZohPlant make_plant(Index nx, Index nu, py::function rhs, double ts, int substep
 // The controller of a closed loop: an LpvMpc (the C++ step, its horizon and C), or a Python
 // callable (k, x, window) → u.
 Controller make_loop_controller(const py::object& controller, Index nu) {
-  if (py::hasattr(controller, "step") && py::hasattr(controller, "prediction"))
-    return lpv_loop_controller(controller);
+  if (std::optional<Controller> lpv = lpv_loop_controller(controller)) return std::move(*lpv);
   if (!PyCallable_Check(controller.ptr()))
     throw py::type_error("controller must be an LpvMpc or a callable (k, x, reference) -> u");
   py::function step = controller;

@@ -23,9 +23,8 @@ function(gpmpc_add_python_test name)
     COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
             ${CMAKE_CURRENT_SOURCE_DIR}/test_${name}.py
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
-  # pytest exits 5 when every test was skipped (scikit-learn or the example missing).
   set_tests_properties(python_${name} PROPERTIES ENVIRONMENT "${GPMPC_PYTHON_TEST_ENV}"
-    SKIP_RETURN_CODE 5 TIMEOUT 300 ${ARGN})
+    TIMEOUT 300 ${ARGN})
 endfunction()
 
 gpmpc_add_python_test(models)
@@ -35,4 +34,7 @@ gpmpc_add_python_test(lpv)
 gpmpc_add_python_test(qp)
 gpmpc_add_python_test(stage_qp)
 gpmpc_add_python_test(sim)
-gpmpc_add_python_test(vanderpol)
+# The C++ Van der Pol program is built with the examples and Ipopt only.
+if(TARGET vanderpol)
+  gpmpc_add_python_test(vanderpol)
+endif()
