@@ -34,7 +34,6 @@ gpmpc_add_python_test(lpv)
 gpmpc_add_python_test(qp)
 gpmpc_add_python_test(stage_qp)
 gpmpc_add_python_test(sim)
-# The C++ Van der Pol program is built with the examples and Ipopt only.
-if(TARGET vanderpol)
-  gpmpc_add_python_test(vanderpol)
-endif()
+# Its comparison with the C++ program is skipped where that is not built (no examples or no
+# Ipopt); the example's own closed loop runs everywhere.
+gpmpc_add_python_test(vanderpol)

@@ -1,7 +1,7 @@
 """examples/python/vanderpol.py reproduces the LPV-EM row of the C++ example
 (examples/vanderpol): on the model the C++ program fitted (its seed and settings), the
 Python loop with Python f, jac and plant reaches the same max tracking error to 1e-6 and the
-same iterations."""
+same iterations; and the example's own fit (numpy's samples) tracks the reference."""
 
 import importlib.util
 import json
@@ -38,3 +38,12 @@ def test_the_python_lpv_em_row_is_the_cpp_one(tmp_path):
     assert abs(metrics.tracking_error_max - row["tracking_error_max"]) <= 1e-6
     assert metrics.iterations_mean == pytest.approx(row["iterations_mean"], abs=1e-9)
     assert metrics.controller_failures == row["controller_failures"] == 0
+
+
+def test_the_example_tracks_with_the_friction_it_fits_itself():
+    example = load_example()
+    model = example.fit_friction()
+    assert model.input_dim == 1 and model.output(0)["dictionary_size"] == 30
+    metrics = example.run(model, 150).metrics  # through the reference's first fast part
+    # The C++ example's tests ask the same of every controller (vanderpol_test).
+    assert metrics.tracking_error_max < 0.1 and metrics.controller_failures == 0
