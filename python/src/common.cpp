@@ -132,8 +132,6 @@ void CallbackError::raise_if_pending() {
   throw error;
 }
 
-void CallbackError::clear() { pending_error.reset(); }
-
 bool read_vector_result(const py::handle& value, Index size, const char* what,
                         Eigen::Ref<VectorXd> out) {
   // A tuple or list of floats (the cheapest thing for a Python function to build) is read

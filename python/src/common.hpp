@@ -68,8 +68,6 @@ class CallbackError {
   static void store_value_error(const std::string& message);
   /// Raises the pending exception, if any, and clears the slot.
   static void raise_if_pending();
-  /// Clears the slot without raising (a call that handles the error itself).
-  static void clear();
 };
 
 /// Runs `body` (C++ code that may call Python callbacks) and raises the callback exception
