@@ -52,8 +52,14 @@ const Problem& vanderpol_sized() {
   return p;
 }
 
-void run(benchmark::State& state, const Problem& p, MomentMethod method) {
+void run(benchmark::State& state, const Problem& p, MomentMethod method,
+         SimdPath path = widest_simd_path()) {
+  if (!simd_path_supported(path)) {
+    state.SkipWithError("this CPU does not run this SimdPath");
+    return;
+  }
   MomentEvaluator ev(p.model);
+  ev.set_simd_path(path);
   Moments out = ev.make_result();
   for (auto _ : state) {
     const MomentStatus s = ev.evaluate(method, p.mean, p.cov, out);
@@ -67,6 +73,10 @@ void run(benchmark::State& state, const Problem& p, MomentMethod method) {
 
 /// Exact moments, eq. (10a)–(10h).
 void BM_ExactMoments(benchmark::State& state) { run(state, qarm_sized(), MomentMethod::exact); }
+/// The same on one SimdPath of the kernels.
+void BM_ExactMomentsPath(benchmark::State& state, SimdPath path) {
+  run(state, qarm_sized(), MomentMethod::exact, path);
+}
 /// First-order Taylor moments, eq. (9).
 void BM_TaylorMoments(benchmark::State& state) { run(state, qarm_sized(), MomentMethod::taylor); }
 /// Mean equivalence: posterior mean and variance at μw.
@@ -127,6 +137,21 @@ double exact_moment_flops(const std::vector<Index>& sizes, Index dim, Index pane
 
 enum class FloorIsa { best, baseline, avx2, avx512 };
 
+// The evaluator's kernels for the floor of `isa`.
+SimdPath evaluator_path(FloorIsa isa) {
+  switch (isa) {
+    case FloorIsa::baseline:
+      return SimdPath::baseline;
+    case FloorIsa::avx2:
+      return SimdPath::avx2;
+    case FloorIsa::avx512:
+      return SimdPath::avx512;
+    case FloorIsa::best:
+      break;
+  }
+  return widest_simd_path();
+}
+
 // The floor kernels of `isa` if this build has them and this CPU runs them, else nullptr;
 // best: those of the widest such ISA.
 const gpmpc_floor::Kernels* floor_kernels(FloorIsa isa) {
@@ -167,9 +192,9 @@ double exp_error(void (*exp)(const double*, double*, std::ptrdiff_t)) {
   return err;
 }
 
-/// One exact evaluation (as BM_ExactMoments) and its floor, timed in the same loop: the
-/// floor's exponentials in runs of 2048 (L1-resident, as the evaluator's panel columns are),
-/// by the faster of the Cody–Waite kernel and libmvec, and its products (counted above).
+/// One exact evaluation (as BM_ExactMoments, its kernels at the SimdPath of the ISA) and its
+/// floor, timed in the same loop: the floor's exponentials in runs of 2048 (L1-resident), by
+/// the fastest of the Cody–Waite kernel, libmvec and SLEEF, and its products (counted above).
 /// The reported time is the floor's; floor_ratio = evaluator / floor. `best` is the floor
 /// proper (the widest ISA this CPU runs); the others show what each ISA gives.
 void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
@@ -194,7 +219,7 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
     state.SkipWithError("the floor's products do not match the counted flops");
     return;
   }
-  for (auto* f : {k.exp, k.exp_libmvec})
+  for (auto* f : {k.exp, k.exp_libmvec, k.exp_sleef})
     if (f != nullptr && !(exp_error(f) <= 4 * std::numeric_limits<double>::epsilon())) {
       k.products_destroy(plan);
       state.SkipWithError("a floor exp kernel is inaccurate");
@@ -215,25 +240,34 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
     }
   };
 
-  // The faster exp, chosen once before the loop so that every iteration's floor uses the same.
-  bool mvec_faster = false;
-  if (k.exp_libmvec != nullptr) {
-    double kernel = 1e30, mvec = 1e30;
-    for (int r = 0; r < 50; ++r) {
-      const double t0 = now_seconds();
-      exp_all(k.exp);
-      const double t1 = now_seconds();
-      exp_all(k.exp_libmvec);
-      kernel = std::min(kernel, t1 - t0);
-      mvec = std::min(mvec, now_seconds() - t1);
-    }
-    mvec_faster = mvec < kernel;
+  // Every exp of this ISA, each timed in every iteration; the floor takes the fastest, chosen
+  // once before the loop so that every iteration's floor uses the same.
+  struct ExpCandidate {
+    const char* name;
+    void (*exp)(const double*, double*, std::ptrdiff_t);
+    double total = 0, best = 1e30;
+  };
+  std::vector<ExpCandidate> candidates = {{"Cody-Waite", k.exp}};
+  if (k.exp_libmvec != nullptr) candidates.push_back({"libmvec", k.exp_libmvec});
+  if (k.exp_sleef != nullptr) candidates.push_back({"SLEEF", k.exp_sleef});
+  std::size_t fastest = 0;
+  {
+    std::vector<double> warm(candidates.size(), 1e30);
+    for (int r = 0; r < 50; ++r)
+      for (std::size_t c = 0; c < candidates.size(); ++c) {
+        const double t0 = now_seconds();
+        exp_all(candidates[c].exp);
+        warm[c] = std::min(warm[c], now_seconds() - t0);
+      }
+    fastest = std::size_t(std::min_element(warm.begin(), warm.end()) - warm.begin());
   }
 
+  const SimdPath path = evaluator_path(isa);
   MomentEvaluator ev(p.model);
+  ev.set_simd_path(path);
   Moments out = ev.make_result();
-  double t_eval = 0, t_exp = 0, t_mvec = 0, t_prod = 0, t_whole = 0;
-  double best_eval = 1e30, best_exp = 1e30, best_mvec = 1e30, best_prod = 1e30;
+  double t_eval = 0, t_prod = 0, t_whole = 0;
+  double best_eval = 1e30, best_prod = 1e30;
   for (auto _ : state) {
     const double t0 = now_seconds();
     const MomentStatus s = ev.evaluate(MomentMethod::exact, p.mean, p.cov, out);
@@ -241,23 +275,25 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
     benchmark::DoNotOptimize(out.cov.data());
     benchmark::ClobberMemory();
     const double t1 = now_seconds();
-    exp_all(k.exp);
-    const double t2 = now_seconds();
-    if (k.exp_libmvec != nullptr) exp_all(k.exp_libmvec);
+    double t_fastest = 0;
+    for (std::size_t c = 0; c < candidates.size(); ++c) {
+      const double e0 = now_seconds();
+      exp_all(candidates[c].exp);
+      const double e = now_seconds() - e0;
+      candidates[c].total += e;
+      candidates[c].best = std::min(candidates[c].best, e);
+      if (c == fastest) t_fastest = e;
+    }
     const double t3 = now_seconds();
     benchmark::DoNotOptimize(k.products_run(plan));
     const double t4 = now_seconds();
     t_eval += t1 - t0;
-    t_exp += t2 - t1;
-    t_mvec += t3 - t2;
     t_prod += t4 - t3;
     best_eval = std::min(best_eval, t1 - t0);
-    best_exp = std::min(best_exp, t2 - t1);
-    best_mvec = std::min(best_mvec, t3 - t2);
     best_prod = std::min(best_prod, t4 - t3);
     benchmark::DoNotOptimize(k.whole_gemm_run(plan));
     t_whole += now_seconds() - t4;
-    state.SetIterationTime((mvec_faster ? t3 - t2 : t2 - t1) + (t4 - t3));
+    state.SetIterationTime(t_fastest + (t4 - t3));
   }
   const double whole_flops = k.whole_gemm_flops(plan);
   k.products_destroy(plan);
@@ -267,16 +303,18 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
   }
 
   const double n = double(state.iterations());
-  const double exp_mean = (mvec_faster ? t_mvec : t_exp) / n, prod_mean = t_prod / n;
+  const double exp_mean = candidates[fastest].total / n, prod_mean = t_prod / n;
   const double eval_mean = t_eval / n, floor_mean = exp_mean + prod_mean;
-  const double floor_best = (mvec_faster ? best_mvec : best_exp) + best_prod;
+  const double floor_best = candidates[fastest].best + best_prod;
   auto us = [](double seconds) { return benchmark::Counter(1e6 * seconds); };
   state.counters["exps"] = exps;
   state.counters["flops"] = flops;
   state.counters["evaluator_us"] = us(eval_mean);
   state.counters["exp_us"] = us(exp_mean);
-  state.counters["exp_kernel_us"] = us(t_exp / n);
-  if (k.exp_libmvec != nullptr) state.counters["exp_libmvec_us"] = us(t_mvec / n);
+  for (const ExpCandidate& c : candidates) {
+    const std::string name = c.exp == k.exp ? "kernel" : c.exp == k.exp_sleef ? "sleef" : "libmvec";
+    state.counters["exp_" + name + "_us"] = us(c.total / n);
+  }
   state.counters["exp_ns_per_double"] = 1e9 * exp_mean / exps;
   state.counters["products_us"] = us(prod_mean);
   state.counters["products_gflops"] = 1e-9 * flops / prod_mean;
@@ -285,10 +323,14 @@ void BM_ExactMomentsFloor(benchmark::State& state, FloorIsa isa) {
   state.counters["floor_ratio"] = eval_mean / floor_mean;
   // The same from each part's fastest iteration, less sensitive to preemption.
   state.counters["floor_ratio_best"] = best_eval / floor_best;
-  state.SetLabel(std::string(k.isa) + (mvec_faster ? ", exp: libmvec" : ", exp: Cody-Waite"));
+  state.SetLabel(std::string(k.isa) + ", exp: " + candidates[fastest].name +
+                 ", evaluator: " + to_string(path));
 }
 
 BENCHMARK(BM_ExactMoments)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsPath, baseline, SimdPath::baseline)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsPath, avx2, SimdPath::avx2)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsPath, avx512, SimdPath::avx512)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_TaylorMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MeanEquivalentMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ExactMomentsVanderpolSized)->Unit(benchmark::kMicrosecond);

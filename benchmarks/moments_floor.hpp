@@ -17,6 +17,9 @@ struct Kernels {
   void (*exp)(const double* x, double* y, std::ptrdiff_t n);
   /// The same by glibc's libmvec at this ISA, or nullptr where it is not available.
   void (*exp_libmvec)(const double* x, double* y, std::ptrdiff_t n);
+  /// The same by SLEEF's 1-ulp exp at this ISA (Sleef_expd{2,4,8}_u10{sse2,avx2,avx512f}), or
+  /// nullptr where it is not available.
+  void (*exp_sleef)(const double* x, double* y, std::ptrdiff_t n);
   /// A workspace holding random operands of the products of one evaluation on nz outputs of
   /// sizes[0..nz) points in dim dimensions, with Qij built in column panels of panel_width.
   void* (*products_create)(std::ptrdiff_t dim, const std::ptrdiff_t* sizes, std::ptrdiff_t nz,

@@ -12,6 +12,10 @@
 #include "gpmpc/moments/vector_exp.hpp"
 #include "moments_floor.hpp"
 
+#if defined(GPMPC_FLOOR_HAS_SLEEF) && GPMPC_X86_SIMD
+#include <sleef.h>
+#endif
+
 #if defined(GPMPC_FLOOR_ISA_AVX512)
 #if !defined(__AVX512F__) || !defined(__AVX512DQ__) || !defined(__FMA__)
 #error "GPMPC_FLOOR_ISA_AVX512 needs -mavx512f -mavx512dq -mfma"
@@ -31,7 +35,7 @@
 #define GPMPC_FLOOR_STR2(x) #x
 #define GPMPC_FLOOR_STR(x) GPMPC_FLOOR_STR2(x)
 
-#if defined(GPMPC_FLOOR_HAS_LIBMVEC) && GPMPC_X86_EXP
+#if defined(GPMPC_FLOOR_HAS_LIBMVEC) && GPMPC_X86_SIMD
 // glibc's vector exp (x86_64 vector function ABI: b = SSE2, d = AVX2, e = AVX-512).
 extern "C" __m128d _ZGVbN2v_exp(__m128d);
 #if defined(GPMPC_FLOOR_ISA_AVX2) || defined(GPMPC_FLOOR_ISA_AVX512)
@@ -48,32 +52,8 @@ using Index = Eigen::Index;
 using Matrix = Eigen::MatrixXd;
 
 #if defined(GPMPC_FLOOR_ISA_AVX512)
-// The algorithm of vector_exp.hpp on eight lanes: clamp, Cody–Waite reduction
-// x = k ln2 + r, the same degree-12 polynomial by Estrin's scheme, and 2^k applied by scalef
-// (AVX-512F has it; no integer exponent arithmetic needed).
-inline __m512d exp8(__m512d x) {
-  using namespace gpmpc::detail;
-  const __m512d xc =
-      _mm512_min_pd(_mm512_max_pd(x, _mm512_set1_pd(kExpLowest)), _mm512_set1_pd(kExpHighest));
-  const __m512d k = _mm512_roundscale_pd(_mm512_mul_pd(xc, _mm512_set1_pd(kLog2e)),
-                                         _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m512d r = _mm512_fnmadd_pd(k, _mm512_set1_pd(kLn2High), xc);
-  r = _mm512_fnmadd_pd(k, _mm512_set1_pd(kLn2Low), r);
-  const __m512d r2 = _mm512_mul_pd(r, r), r4 = _mm512_mul_pd(r2, r2), r8 = _mm512_mul_pd(r4, r4);
-  auto c = [](double v) { return _mm512_set1_pd(v); };
-  const __m512d p01 = _mm512_add_pd(r, c(1.0));
-  const __m512d p23 = _mm512_fmadd_pd(r, c(1.0 / 6), c(1.0 / 2));
-  const __m512d p45 = _mm512_fmadd_pd(r, c(1.0 / 120), c(1.0 / 24));
-  const __m512d p67 = _mm512_fmadd_pd(r, c(1.0 / 5040), c(1.0 / 720));
-  const __m512d p89 = _mm512_fmadd_pd(r, c(1.0 / 362880), c(1.0 / 40320));
-  const __m512d p1011 = _mm512_fmadd_pd(r, c(1.0 / 39916800), c(1.0 / 3628800));
-  const __m512d p0_3 = _mm512_fmadd_pd(r2, p23, p01);
-  const __m512d p4_7 = _mm512_fmadd_pd(r2, p67, p45);
-  const __m512d p8_11 = _mm512_fmadd_pd(r2, p1011, p89);
-  const __m512d p8_12 = _mm512_fmadd_pd(r4, c(1.0 / 479001600), p8_11);
-  const __m512d p0_7 = _mm512_fmadd_pd(r4, p4_7, p0_3);
-  return _mm512_scalef_pd(_mm512_fmadd_pd(r8, p8_12, p0_7), k);
-}
+// vector_exp.hpp's AVX-512F kernel (the evaluator's).
+inline __m512d exp8(__m512d x) { return gpmpc::detail::exp_avx512(x); }
 
 // Two independent vectors per iteration for ILP; the tail by one masked vector.
 template <typename Exp8>
@@ -98,8 +78,14 @@ void exp_libmvec(const double* x, double* y, std::ptrdiff_t n) {
 }
 #define GPMPC_FLOOR_LIBMVEC exp_libmvec
 #endif
+#if defined(GPMPC_FLOOR_HAS_SLEEF)
+void exp_sleef(const double* x, double* y, std::ptrdiff_t n) {
+  exp_loop(x, y, n, [](__m512d v) { return Sleef_expd8_u10avx512f(v); });
+}
+#define GPMPC_FLOOR_SLEEF exp_sleef
+#endif
 
-#elif GPMPC_X86_EXP
+#elif GPMPC_X86_SIMD
 // AVX2 + FMA or SSE2: vector_exp.hpp's own kernels, four or two lanes, two vectors per
 // iteration, the tail through one padded vector.
 #if defined(GPMPC_FLOOR_ISA_AVX2)
@@ -111,6 +97,9 @@ inline Packet exp_packet(Packet v) { return gpmpc::detail::exp_avx2(v); }
 #if defined(GPMPC_FLOOR_HAS_LIBMVEC)
 inline Packet exp_packet_libmvec(Packet v) { return _ZGVdN4v_exp(v); }
 #endif
+#if defined(GPMPC_FLOOR_HAS_SLEEF)
+inline Packet exp_packet_sleef(Packet v) { return Sleef_expd4_u10avx2(v); }
+#endif
 #else
 using Packet = __m128d;
 constexpr std::ptrdiff_t lanes = 2;
@@ -119,6 +108,9 @@ inline void store(double* p, Packet v) { _mm_storeu_pd(p, v); }
 inline Packet exp_packet(Packet v) { return gpmpc::detail::exp_sse2(v); }
 #if defined(GPMPC_FLOOR_HAS_LIBMVEC)
 inline Packet exp_packet_libmvec(Packet v) { return _ZGVbN2v_exp(v); }
+#endif
+#if defined(GPMPC_FLOOR_HAS_SLEEF)
+inline Packet exp_packet_sleef(Packet v) { return Sleef_expd2_u10sse2(v); }
 #endif
 #endif
 
@@ -148,6 +140,12 @@ void exp_libmvec(const double* x, double* y, std::ptrdiff_t n) {
 }
 #define GPMPC_FLOOR_LIBMVEC exp_libmvec
 #endif
+#if defined(GPMPC_FLOOR_HAS_SLEEF)
+void exp_sleef(const double* x, double* y, std::ptrdiff_t n) {
+  exp_loop(x, y, n, [](Packet v) { return exp_packet_sleef(v); });
+}
+#define GPMPC_FLOOR_SLEEF exp_sleef
+#endif
 
 #else
 // Off x86-64: Eigen's vectorised exp, with the same clamp.
@@ -161,6 +159,9 @@ void exp_kernel(const double* x, double* y, std::ptrdiff_t n) {
 
 #if !defined(GPMPC_FLOOR_LIBMVEC)
 #define GPMPC_FLOOR_LIBMVEC nullptr
+#endif
+#if !defined(GPMPC_FLOOR_SLEEF)
+#define GPMPC_FLOOR_SLEEF nullptr
 #endif
 
 // The depth-D products of one exact evaluation on the GEMM-panel path, with the shapes and
@@ -286,6 +287,7 @@ double whole_gemm_flops(const void* plan) {
 const gpmpc_floor::Kernels kernels = {GPMPC_FLOOR_STR(GPMPC_FLOOR_NAME),
                                       exp_kernel,
                                       GPMPC_FLOOR_LIBMVEC,
+                                      GPMPC_FLOOR_SLEEF,
                                       products_create,
                                       products_run,
                                       products_flops,

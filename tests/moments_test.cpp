@@ -928,19 +928,18 @@ TEST(ExactMoments, SmallDimensionPathMatchesThePanelPath) {
 }
 
 // The SIMD exponentials of (10f) against std::exp: relative error ≤ 4ε over the clamped range
-// (the kernels claim 2.2ε), every tail length, and the clamp itself. Both x86 kernels are
-// checked where the CPU runs them, whichever one exp_of_sum_inplace picks.
+// (the kernels claim 2.2ε), every tail length, and the clamp itself: the kernel of every
+// SimdPath the CPU runs (SSE2 for the baseline on x86-64).
 TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> arg(detail::kExpLowest, detail::kExpHighest);
   std::uniform_real_distribution<double> small(-5.0, 5.0);
-  using Kernel = void (*)(double*, const double*, double, Index);
-  std::vector<std::pair<const char*, Kernel>> kernels = {{"dispatch", &detail::exp_of_sum_inplace}};
-#if GPMPC_X86_EXP
-  kernels.push_back({"sse2", &detail::exp_of_sum_sse2<true>});
-  if (detail::cpu_has_avx2_fma()) kernels.push_back({"avx2", &detail::exp_of_sum_avx2<true>});
-#endif
-  for (const auto& [name, kernel] : kernels) {
+  for (const SimdPath path : {SimdPath::baseline, SimdPath::avx2, SimdPath::avx512}) {
+    if (!simd_path_supported(path)) continue;
+    const char* name = to_string(path);
+    auto kernel = [path](double* e, const double* row, double c, Index n) {
+      detail::exp_of_sum_inplace(e, row, c, n, path);
+    };
     for (Index n = 0; n <= 67; ++n) {
       std::vector<double> e(static_cast<std::size_t>(n)), row(e.size()), x(e.size());
       for (std::size_t i = 0; i < e.size(); ++i) {
@@ -962,11 +961,11 @@ TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
     EXPECT_TRUE(std::isfinite(clamped[1])) << name;
     EXPECT_GT(clamped[2], 0.0) << name;
     EXPECT_EQ(clamped[3], 1.0) << name;
+    double shifted[5] = {0, 1, 2, 3, 4};
+    detail::exp_shifted_inplace(shifted, -1.0, 5, path);
+    for (int i = 0; i < 5; ++i)
+      EXPECT_NEAR(shifted[i], std::exp(i - 1.0), 4 * kEps * std::exp(i - 1.0)) << name;
   }
-  double shifted[5] = {0, 1, 2, 3, 4};
-  detail::exp_shifted_inplace(shifted, -1.0, 5);
-  for (int i = 0; i < 5; ++i)
-    EXPECT_NEAR(shifted[i], std::exp(i - 1.0), 4 * kEps * std::exp(i - 1.0));
 }
 
 // ---------------------------------------------------------------------------------------------

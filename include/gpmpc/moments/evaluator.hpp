@@ -25,6 +25,7 @@
 #include "gpmpc/moments/detail/scalar_ops.hpp"
 #include "gpmpc/moments/moments.hpp"
 #include "gpmpc/moments/psd_projection.hpp"
+#include "gpmpc/moments/simd_path.hpp"
 
 namespace gpmpc {
 
@@ -146,6 +147,14 @@ class MomentEvaluatorTpl {
 
   /// A result sized for this model: mean nz, cov nz × nz, cross_cov and cross_gain D × nz.
   Result make_result() const { return Result(dim_, nz_); }
+  /// The instruction set of the exact moments' kernels for Scalar = double (eq. (10a),
+  /// (10f,g)): by default the widest this CPU supports (widest_simd_path()). The paths agree to
+  /// within rounding (docs/performance.md, "The SIMD paths"); setting one is for tests and
+  /// benchmarks. AD scalars always take the portable path.
+  /// \throws std::invalid_argument if this CPU does not support `path`.
+  void set_simd_path(SimdPath path) { exact_.set_path(path); }
+  /// The instruction set of the exact moments' kernels.
+  SimdPath simd_path() const { return exact_.path(); }
   /// Whether σv,i² is added to Σz,ii.
   Noise noise() const { return noise_; }
   /// The model the evaluator refers to.

@@ -7,14 +7,12 @@
 #include <Eigen/Core>
 #include <cmath>
 
-#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
-#include <immintrin.h>
-#define GPMPC_X86_EXP 1
-#else
-#define GPMPC_X86_EXP 0
-#endif
-
 #include "gpmpc/fwd.hpp"
+#include "gpmpc/moments/simd_path.hpp"
+
+#if GPMPC_X86_SIMD
+#include <immintrin.h>
+#endif
 
 namespace gpmpc::detail {
 
@@ -24,12 +22,12 @@ namespace gpmpc::detail {
 inline constexpr double kExpLowest = -708.0;
 inline constexpr double kExpHighest = 709.0;
 
-#if GPMPC_X86_EXP
-// Both kernels use Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
+#if GPMPC_X86_SIMD
+// The kernels use Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
 // 1.5·2⁵² trick so that 2^k is built with 64-bit integer adds and shifts (SSE2 has no
 // double → int64 conversion, which is why Eigen's generic pexp is slow there), and the
 // degree-12 Taylor polynomial of e^r by Estrin's scheme (short dependency chains). Relative
-// error ≤ 2.2 ε on [kExpLowest, kExpHighest]; tests/moments_test.cpp checks both.
+// error ≤ 2.2 ε on [kExpLowest, kExpHighest]; tests/moments_test.cpp checks each kernel.
 inline constexpr double kExpMagic = 6755399441055744.0;             // 1.5 · 2⁵²
 inline constexpr long long kExpBias = 1023 - 0x4338000000000000LL;  // bits(magic) → 2^k
 inline constexpr double kLog2e = 1.4426950408889634074;
@@ -86,14 +84,19 @@ inline void exp_of_sum_sse2(double* e, const double* row, double c, Index n) {
   if (i < n) e[i] = _mm_cvtsd_f64(exp_sse2(_mm_set1_pd(e[i] + (WithRow ? row[i] : 0.0) + c)));
 }
 
-// The AVX2 + FMA kernels are compiled for those extensions whatever the build's -march and
-// only called when the CPU has them (exp_of_sum_inplace asks once). They pass __m256d only
-// between themselves, so GCC's note that such a signature's ABI differs without AVX is moot.
+// The AVX2 + FMA and AVX-512F kernels are compiled for those extensions whatever the build's
+// -march and only called on a SimdPath the CPU supports. They pass vectors only between
+// themselves, so GCC's note that such a signature's ABI differs without AVX is moot.
 #if !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
+// GCC 12's AVX-512 intrinsics pass an uninitialised vector as the unused merge source of
+// unmasked operations (_mm512_undefined_pd), which -Wall reports once they are inlined here.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
 #define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
+#define GPMPC_AVX512 __attribute__((target("avx512f,avx2,fma")))
 
 /// exp of four doubles with AVX2 and FMA: the same algorithm on twice the lanes, with fused
 /// multiply–adds.
@@ -155,34 +158,87 @@ GPMPC_AVX2_FMA inline void exp_of_sum_avx2(double* e, const double* row, double 
   }
 }
 
+/// exp of eight doubles with AVX-512F: the same reduction and polynomial, with k rounded by
+/// roundscale and 2^k applied by scalef (no integer exponent arithmetic).
+GPMPC_AVX512 inline __m512d exp_avx512(__m512d x) {
+  const __m512d xc =
+      _mm512_min_pd(_mm512_max_pd(x, _mm512_set1_pd(kExpLowest)), _mm512_set1_pd(kExpHighest));
+  const __m512d k = _mm512_roundscale_pd(_mm512_mul_pd(xc, _mm512_set1_pd(kLog2e)),
+                                         _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512d r = _mm512_fnmadd_pd(k, _mm512_set1_pd(kLn2High), xc);
+  r = _mm512_fnmadd_pd(k, _mm512_set1_pd(kLn2Low), r);
+  const __m512d r2 = _mm512_mul_pd(r, r), r4 = _mm512_mul_pd(r2, r2), r8 = _mm512_mul_pd(r4, r4);
+  const __m512d p01 = _mm512_add_pd(r, _mm512_set1_pd(1.0));
+  const __m512d p23 = _mm512_fmadd_pd(r, _mm512_set1_pd(1.0 / 6), _mm512_set1_pd(1.0 / 2));
+  const __m512d p45 = _mm512_fmadd_pd(r, _mm512_set1_pd(1.0 / 120), _mm512_set1_pd(1.0 / 24));
+  const __m512d p67 = _mm512_fmadd_pd(r, _mm512_set1_pd(1.0 / 5040), _mm512_set1_pd(1.0 / 720));
+  const __m512d p89 = _mm512_fmadd_pd(r, _mm512_set1_pd(1.0 / 362880), _mm512_set1_pd(1.0 / 40320));
+  const __m512d p1011 =
+      _mm512_fmadd_pd(r, _mm512_set1_pd(1.0 / 39916800), _mm512_set1_pd(1.0 / 3628800));
+  const __m512d p0_3 = _mm512_fmadd_pd(r2, p23, p01);
+  const __m512d p4_7 = _mm512_fmadd_pd(r2, p67, p45);
+  const __m512d p8_11 = _mm512_fmadd_pd(r2, p1011, p89);
+  const __m512d p8_12 = _mm512_fmadd_pd(r4, _mm512_set1_pd(1.0 / 479001600), p8_11);
+  const __m512d p0_7 = _mm512_fmadd_pd(r4, p4_7, p0_3);
+  return _mm512_scalef_pd(_mm512_fmadd_pd(r8, p8_12, p0_7), k);
+}
+
+/// exp(e[i..i+7] + row[i..i+7] + c) in the lanes of mask m (0 elsewhere), AVX-512F.
+template <bool WithRow>
+GPMPC_AVX512 inline __m512d exp_of_sum_avx512_at(const double* e, const double* row, __m512d c,
+                                                 __mmask8 m, Index i) {
+  const __m512d x = _mm512_maskz_loadu_pd(m, e + i);
+  if constexpr (WithRow)
+    return exp_avx512(_mm512_add_pd(_mm512_add_pd(x, _mm512_maskz_loadu_pd(m, row + i)), c));
+  else
+    return exp_avx512(_mm512_add_pd(x, c));
+}
+
+/// e[i] ← exp(e[i] + row[i] + c) (without row[i] if !WithRow), AVX-512F; the tail by one
+/// masked vector.
+template <bool WithRow>
+GPMPC_AVX512 inline void exp_of_sum_avx512(double* e, const double* row, double c, Index n) {
+  const __m512d cc = _mm512_set1_pd(c);
+  const __mmask8 all = 0xFF;
+  Index i = 0;
+  for (; i + 16 <= n; i += 16) {  // two independent vectors per iteration for ILP
+    const __m512d a = exp_of_sum_avx512_at<WithRow>(e, row, cc, all, i);
+    const __m512d b = exp_of_sum_avx512_at<WithRow>(e, row, cc, all, i + 8);
+    _mm512_storeu_pd(e + i, a);
+    _mm512_storeu_pd(e + i + 8, b);
+  }
+  for (; i < n; i += 8) {
+    const __mmask8 m = n - i >= 8 ? all : static_cast<__mmask8>((1u << (n - i)) - 1);
+    _mm512_mask_storeu_pd(e + i, m, exp_of_sum_avx512_at<WithRow>(e, row, cc, m, i));
+  }
+}
+
 #undef GPMPC_AVX2_FMA
+#undef GPMPC_AVX512
 #if !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
-
-/// Whether this CPU (and OS) runs AVX2 and FMA, asked once.
-inline bool cpu_has_avx2_fma() {
-#if defined(__AVX2__) && defined(__FMA__)
-  return true;
-#else
-  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return has;
-#endif
-}
-#endif  // GPMPC_X86_EXP
+#endif  // GPMPC_X86_SIMD
 
 /// e[i] ← exp(e[i] + row[i] + c) for 0 ≤ i < n: one fused pass (the row and column terms of
 /// (10f) are added inside the exponent, so nothing overflows), arguments clamped to
-/// [kExpLowest, kExpHighest]. Does not allocate. On x86-64 the AVX2 + FMA kernel when the CPU
-/// has it, else the SSE2 one, whatever the build's -march (the library ships for the
-/// baseline); elsewhere Eigen's vectorised exp.
-inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) {
-#if GPMPC_X86_EXP
-  if (cpu_has_avx2_fma())
-    exp_of_sum_avx2<true>(e, row, c, n);
-  else
-    exp_of_sum_sse2<true>(e, row, c, n);
+/// [kExpLowest, kExpHighest]. Does not allocate. On x86-64 the kernel of `path` (which the CPU
+/// must support: simd_path_supported), SSE2 for the baseline, whatever the build's -march (the
+/// library ships for the x86-64 baseline); elsewhere Eigen's vectorised exp.
+inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n,
+                               SimdPath path = widest_simd_path()) {
+#if GPMPC_X86_SIMD
+  switch (path) {
+    case SimdPath::avx512:
+      return exp_of_sum_avx512<true>(e, row, c, n);
+    case SimdPath::avx2:
+      return exp_of_sum_avx2<true>(e, row, c, n);
+    case SimdPath::baseline:
+      break;
+  }
+  exp_of_sum_sse2<true>(e, row, c, n);
 #else
+  (void)path;
   Eigen::Map<Eigen::ArrayXd> m(e, n);
   m = (m + Eigen::Map<const Eigen::ArrayXd>(row, n) + c).max(kExpLowest).min(kExpHighest).exp();
 #endif
@@ -190,13 +246,19 @@ inline void exp_of_sum_inplace(double* e, const double* row, double c, Index n) 
 
 /// e[i] ← exp(e[i] + c) for 0 ≤ i < n, with the same kernels and clamp as
 /// exp_of_sum_inplace.
-inline void exp_shifted_inplace(double* e, double c, Index n) {
-#if GPMPC_X86_EXP
-  if (cpu_has_avx2_fma())
-    exp_of_sum_avx2<false>(e, nullptr, c, n);
-  else
-    exp_of_sum_sse2<false>(e, nullptr, c, n);
+inline void exp_shifted_inplace(double* e, double c, Index n, SimdPath path = widest_simd_path()) {
+#if GPMPC_X86_SIMD
+  switch (path) {
+    case SimdPath::avx512:
+      return exp_of_sum_avx512<false>(e, nullptr, c, n);
+    case SimdPath::avx2:
+      return exp_of_sum_avx2<false>(e, nullptr, c, n);
+    case SimdPath::baseline:
+      break;
+  }
+  exp_of_sum_sse2<false>(e, nullptr, c, n);
 #else
+  (void)path;
   Eigen::Map<Eigen::ArrayXd> m(e, n);
   m = (m + c).max(kExpLowest).min(kExpHighest).exp();
 #endif

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <cstddef>
 #include <optional>
+#include <stdexcept>
+#include <string>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -16,9 +18,11 @@
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/detail/flat_pair_reduction.hpp"
+#include "gpmpc/moments/detail/panel_kernels.hpp"
 #include "gpmpc/moments/detail/panel_pair_reduction.hpp"
 #include "gpmpc/moments/detail/scalar_ops.hpp"
 #include "gpmpc/moments/moments.hpp"
+#include "gpmpc/moments/simd_path.hpp"
 #include "gpmpc/moments/vector_exp.hpp"
 
 namespace gpmpc::detail {
@@ -29,7 +33,8 @@ namespace gpmpc::detail {
 /// Wi = Ki⁻¹ − βiβiᵀ of eq. (10b) — into storage sized for the model's capacities, and sizes
 /// every workspace; evaluate() does not allocate for Scalar = double. refresh() recomputes the
 /// precomputed terms after the model was rewritten in place, without allocation while its
-/// dictionaries stay within the capacities seen at construction.
+/// dictionaries stay within the capacities seen at construction. For double the kernels run at
+/// a SimdPath, the widest the CPU supports unless set_path() chose another.
 template <typename Scalar>
 class ExactMomentsTpl {
  public:
@@ -42,7 +47,7 @@ class ExactMomentsTpl {
       : model_(&model),
         dim_(model.input_dim()),
         capacity_(model.max_capacity()),
-        panels_(capacity_),
+        panels_(dim_, capacity_),
         output_(dim_, capacity_),
         pair_(dim_, capacity_) {
     const Index nz = model.output_dim();
@@ -61,7 +66,7 @@ class ExactMomentsTpl {
   void refresh() {
     if (model_->max_capacity() > capacity_) {
       capacity_ = model_->max_capacity();
-      panels_ = PanelPairReductionTpl<Scalar>(capacity_);
+      panels_ = PanelPairReductionTpl<Scalar>(dim_, capacity_);
       output_ = OutputWorkspace(dim_, capacity_);
       pair_ = PairWorkspace(dim_, capacity_);
     }
@@ -74,6 +79,17 @@ class ExactMomentsTpl {
       if (flat_) flat_->refresh(*model_, variance_weights());
     }
   }
+
+  /// The kernels' instruction set (double only; AD scalars take the portable path).
+  /// \throws std::invalid_argument if this CPU does not support `path`.
+  void set_path(SimdPath path) {
+    if (!simd_path_supported(path))
+      throw std::invalid_argument(std::string("MomentEvaluator: this CPU does not run SimdPath::") +
+                                  to_string(path));
+    path_ = path;
+  }
+  /// The kernels' instruction set.
+  SimdPath path() const { return path_; }
 
   /// μz, Σz, Σwz and G of (10) at (mean, input_cov), input_cov = Σw symmetric and nonzero,
   /// into `out` (sized D × nz). Σz is symmetric up to rounding only.
@@ -123,6 +139,10 @@ class ExactMomentsTpl {
     Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
     Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N in the leading block
     Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by output_moments()
+    // For double: the dictionary, ζ and β in SIMD rows (padded_rows(capacity) rows, zero-padded).
+    MatrixXd inputs_rows;  // xτ, padded N × D
+    MatrixXd zeta_rows;    // ζτ, padded N × D, set by output_moments() on a SIMD path
+    VectorXd beta;         // β, padded N
   };
   // What (10f,g) needs of the pair (i, j ≥ i) that does not depend on (μw, Σw).
   struct PairTerms {
@@ -154,6 +174,7 @@ class ExactMomentsTpl {
           g(Matrix::Zero(dim, dim)),
           self_form(Matrix::Zero(dim, dim)),
           cross_form(Matrix::Zero(dim, dim)),
+          other_self_form(Matrix::Zero(dim, dim)),
           self_form_zeta(Matrix::Zero(dim, n_max)),
           cross_zeta(Matrix::Zero(dim, n_max)),
           row(Vector::Zero(n_max)),
@@ -164,6 +185,7 @@ class ExactMomentsTpl {
     Matrix g;                  // G = M⁻¹(DΣwD), symmetrised
     Matrix self_form;          // Hii − Λi⁻¹ (or Hjj − Λj⁻¹)
     Matrix cross_form;         // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹
+    Matrix other_self_form;    // Hjj − Λj⁻¹, for the SIMD paths
     Matrix self_form_zeta;     // (Hii − Λi⁻¹)ζ, D × max N
     Matrix cross_zeta;         // Hij ζj, D × max N
     Vector row, col;           // the exponent's terms in τ and in τ', max N
@@ -186,6 +208,11 @@ class ExactMomentsTpl {
     t.inputs_t = Matrix::Zero(dim_, o.capacity());
     t.w = Matrix::Zero(o.capacity(), o.capacity());
     t.zeta_t = Matrix::Zero(dim_, o.capacity());
+    if constexpr (std::is_same_v<Scalar, double>) {
+      t.inputs_rows = MatrixXd::Zero(padded_rows(o.capacity()), dim_);
+      t.zeta_rows = MatrixXd::Zero(padded_rows(o.capacity()), dim_);
+      t.beta = VectorXd::Zero(padded_rows(o.capacity()));
+    }
     return t;
   }
   PairTerms sized_pair_terms(Index i, Index j) const {
@@ -219,6 +246,12 @@ class ExactMomentsTpl {
     const Index n = o.size();
     t.size = n;
     t.inputs_t.leftCols(n) = o.inputs().transpose();
+    if constexpr (std::is_same_v<Scalar, double>) {
+      t.inputs_rows.setZero();
+      t.inputs_rows.topRows(n) = o.inputs();
+      t.beta.setZero();
+      t.beta.head(n) = o.beta();
+    }
     // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
     const auto inverse = o.gram_inverse();
     const auto beta = o.beta();
@@ -248,6 +281,13 @@ class ExactMomentsTpl {
     auto zeta_t = t.zeta_t.leftCols(n);
     zeta_t = t.inputs_t.leftCols(n);
     zeta_t.colwise() -= mean;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (simd_pairs()) {
+        auto rows = t.zeta_rows.topRows(padded_rows(n));
+        rows = t.inputs_rows.topRows(padded_rows(n));
+        rows.rowwise() -= mean.transpose();
+      }
+    }
     if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
@@ -272,7 +312,7 @@ class ExactMomentsTpl {
     auto beta_q = ws.beta_q.head(n);
     if constexpr (std::is_same_v<Scalar, double>) {
       beta_q = -0.5 * y.colwise().squaredNorm().transpose();
-      exp_shifted_inplace(beta_q.data(), log_c, n);
+      exp_shifted_inplace(beta_q.data(), log_c, n, path_);
     } else {
       beta_q = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
     }
@@ -313,30 +353,64 @@ class ExactMomentsTpl {
     // Exponent of (10f) = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of (10h) expanded:
     // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹, row(τ) = log(σi²σj²) − ½log det M + ½ζτᵀ(Hii − Λi⁻¹)ζτ,
     // col(τ') = ½ζτ'ᵀ(Hjj − Λj⁻¹)ζτ'. Every Q entry is ≤ σi²σj², so the sum does not overflow.
+    const Scalar log_c = p.log_signal - half_log_det_m;
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (simd_pairs()) {
+        result = simd_pair_reduction(p, a, b, log_c);
+        return true;
+      }
+    }
     half_quadratic_form(p.s_i, a, ws.row.head(ni));
     if (p.i == p.j)
       ws.col.head(ni) = ws.row.head(ni);
     else
       half_quadratic_form(p.s_j, b, ws.col.head(nj));
-    const Scalar log_c = p.log_signal - half_log_det_m;
     ws.row.head(ni) = ws.row.head(ni).array() + log_c;
-    for (Index c = 0; c < dim_; ++c)
-      for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
     auto hz = ws.cross_zeta.leftCols(nj);
     multiply_into(hz, ws.cross_form, zeta(b));
 
     if constexpr (std::is_same_v<Scalar, double>) {
       if (flat_) {
-        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col);
+        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col, path_);
         return true;
       }
     }
     if (p.i == p.j)
-      result = panels_.same_output(zeta(a), hz, ws.row, ws.col, variance_weight(a));
+      result = panels_.same_output(path_, zeta(a), hz, ws.row, ws.col, variance_weight(a));
     else
-      result = panels_.cross_output(zeta(a), hz, ws.row, ws.col, model_->output(p.i).beta(),
+      result = panels_.cross_output(path_, zeta(a), hz, ws.row, ws.col, model_->output(p.i).beta(),
                                     model_->output(p.j).beta());
     return true;
+  }
+
+  // Whether (10f,g) take the fused SIMD tiles: double, D > small_dim_max, a SIMD path.
+  bool simd_pairs() const { return !flat_ && path_ != SimdPath::baseline; }
+
+  // (10f,g) for the pair p = (i, j) by the SIMD tiles, from log c of (10f) and Hij in
+  // cross_form.
+  double simd_pair_reduction(const PairTerms& p, const OutputTerms& a, const OutputTerms& b,
+                             double log_c) {
+    PairWorkspace& ws = pair_;
+    self_form(p.s_i, a, ws.self_form);
+    const SimdRows zeta_i = simd_rows(a);
+    if (p.i == p.j)
+      return panels_.same_output(path_, zeta_i, ws.self_form, ws.cross_form, log_c,
+                                 variance_weight(a));
+    self_form(p.s_j, b, ws.other_self_form);
+    return panels_.cross_output(path_, zeta_i, simd_rows(b), ws.self_form, ws.other_self_form,
+                                ws.cross_form, log_c, a.beta.data(), b.beta.data());
+  }
+  static SimdRows simd_rows(const OutputTerms& t) {
+    return {t.zeta_rows.data(), t.zeta_rows.rows(), t.size};
+  }
+
+  // S G S − Λ⁻¹ for output t, S = diag(s), into `form` (D × D).
+  void self_form(const Vector& s, const OutputTerms& t, Matrix& form) const {
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r) form(r, c) = s[r] * pair_.g(r, c) * s[c];
+    form.diagonal() -= t.inv_lambda;
   }
 
   // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
@@ -344,9 +418,7 @@ class ExactMomentsTpl {
     PairWorkspace& ws = pair_;
     const Index n = t.size;
     const auto z = zeta(t);
-    for (Index c = 0; c < dim_; ++c)
-      for (Index r = 0; r < dim_; ++r) ws.self_form(r, c) = s[r] * ws.g(r, c) * s[c];
-    ws.self_form.diagonal() -= t.inv_lambda;
+    self_form(s, t, ws.self_form);
     auto pz = ws.self_form_zeta.leftCols(n);
     multiply_into(pz, ws.self_form, z);
     if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
@@ -389,6 +461,7 @@ class ExactMomentsTpl {
   std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
   std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only
   PanelPairReductionTpl<Scalar> panels_;   // every other case
+  SimdPath path_ = std::is_same_v<Scalar, double> ? widest_simd_path() : SimdPath::baseline;
   OutputWorkspace output_;
   PairWorkspace pair_;
 };

@@ -1,0 +1,321 @@
+/// \file
+/// The SIMD kernels of the exact moments' pair reduction (10f,g) for double on x86-64, at
+/// AVX2 + FMA (four lanes) and AVX-512F (eight lanes), chosen at run time (SimdPath): the
+/// exponent of each Qij entry, its exponential and its weighted sum are computed in registers,
+/// tile by tile, with no panel stored. Eigen picks its packet width from the compiler's flags,
+/// not from target attributes (and Eigen code compiled at two widths in one program would
+/// break the one-definition rule), hence intrinsics under target attributes here.
+#pragma once
+
+#include <algorithm>
+
+#include "gpmpc/fwd.hpp"
+#include "gpmpc/moments/simd_path.hpp"
+#include "gpmpc/moments/vector_exp.hpp"
+
+namespace gpmpc::detail {
+
+/// Rows of every SIMD layout below are padded to a multiple of this (the widest path's lanes).
+inline constexpr Index simd_row_padding = 8;
+
+/// n rounded up to a multiple of simd_row_padding.
+constexpr Index padded_rows(Index n) {
+  return (n + simd_row_padding - 1) / simd_row_padding * simd_row_padding;
+}
+
+/// A D-column matrix over one output's dictionary points in SIMD rows: entry (τ, d) at
+/// data[d·stride + τ], so that consecutive points τ are consecutive lanes; rows from `size` to
+/// padded_rows(size) are readable (their values only ever meet zero weights).
+struct SimdRows {
+  const double* data;
+  Index stride;  // ≥ padded_rows(size)
+  Index size;    // N
+};
+
+/// What the kernels of one output pair (i, j) read: ζi and ζj in SIMD rows, the exponent's
+/// terms row(τ) (with log c of (10f)) and col(τ'), and cross = (Hij ζj)ᵀ in SIMD rows
+/// (entry (τ', d) = (Hij ζj)(d, τ')); the exponent of Qij(τ, τ') is
+/// row(τ) + col(τ') + Σ_d ζi(τ, d) · cross(τ', d).
+struct PairOperands {
+  SimdRows zeta_i, zeta_j;
+  const double* row;  // padded_rows(Ni)
+  const double* col;  // padded_rows(Nj)
+  SimdRows cross;
+  Index dim;
+};
+
+#if GPMPC_X86_SIMD
+#if !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+// GCC 12's AVX-512 intrinsics pass an uninitialised vector as the unused merge source of
+// unmasked operations (_mm512_undefined_pd), which -Wall reports once they are inlined here.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
+#define GPMPC_AVX512 __attribute__((target("avx512f,avx2,fma")))
+
+// ---------------------------------------------------------------------------------------------
+// AVX-512F: tiles of 8 points τ (one vector) × 8 points τ'.
+
+/// term[τ] = shift + ½ ζτᵀ F ζτ for every (padded) row τ of z, F = form (D × D, column-major).
+GPMPC_AVX512 inline void half_quadratic_form_avx512(const SimdRows& z, const double* form,
+                                                    Index dim, double shift, double* term) {
+  for (Index r = 0; r < z.size; r += 8) {
+    __m512d sum = _mm512_setzero_pd();
+    for (Index e = 0; e < dim; ++e) {
+      __m512d fz = _mm512_setzero_pd();  // (F ζτ)_e = Σ_d F(e, d) ζτ,d
+      for (Index d = 0; d < dim; ++d)
+        fz = _mm512_fmadd_pd(_mm512_set1_pd(form[d * dim + e]),
+                             _mm512_loadu_pd(z.data + d * z.stride + r), fz);
+      sum = _mm512_fmadd_pd(fz, _mm512_loadu_pd(z.data + e * z.stride + r), sum);
+    }
+    _mm512_storeu_pd(term + r, _mm512_fmadd_pd(sum, _mm512_set1_pd(0.5), _mm512_set1_pd(shift)));
+  }
+}
+
+/// out(τ, e) = Σ_d H(e, d) z(τ, d) for every (padded) row τ: (H ζ)ᵀ in SIMD rows of `stride`.
+GPMPC_AVX512 inline void form_times_rows_avx512(const SimdRows& z, const double* form, Index dim,
+                                                double* out, Index stride) {
+  for (Index r = 0; r < z.size; r += 8)
+    for (Index e = 0; e < dim; ++e) {
+      __m512d acc = _mm512_setzero_pd();
+      for (Index d = 0; d < dim; ++d)
+        acc = _mm512_fmadd_pd(_mm512_set1_pd(form[d * dim + e]),
+                              _mm512_loadu_pd(z.data + d * z.stride + r), acc);
+      _mm512_storeu_pd(out + e * stride + r, acc);
+    }
+}
+
+/// q[k] = Qij(r..r+7, c + k) for k < 8: exponents, then exponentials, in registers.
+GPMPC_AVX512 inline void q_tile_avx512(const PairOperands& p, Index r, Index c, __m512d (&q)[8]) {
+  const __m512d row = _mm512_loadu_pd(p.row + r);
+  for (int k = 0; k < 8; ++k) q[k] = _mm512_add_pd(row, _mm512_set1_pd(p.col[c + k]));
+  for (Index d = 0; d < p.dim; ++d) {
+    const __m512d z = _mm512_loadu_pd(p.zeta_i.data + d * p.zeta_i.stride + r);
+    const double* x = p.cross.data + d * p.cross.stride + c;
+    for (int k = 0; k < 8; ++k) q[k] = _mm512_fmadd_pd(z, _mm512_set1_pd(x[k]), q[k]);
+  }
+  for (int k = 0; k < 8; ++k) q[k] = exp_avx512(q[k]);
+}
+
+/// The lanes of a vector at row r of n rows that hold a row.
+GPMPC_AVX512 inline __mmask8 row_mask_avx512(Index r, Index n) {
+  return n - r >= 8 ? __mmask8(0xFF) : static_cast<__mmask8>((1u << (n - r)) - 1);
+}
+
+/// sum(Qii ∘ Wi), W column-major with `w_stride`. Tiles on and below the diagonal only: a
+/// diagonal tile (square, both triangles) counts once, a tile below it twice.
+GPMPC_AVX512 inline double same_output_avx512(const PairOperands& p, const double* w,
+                                              Index w_stride) {
+  const Index n = p.zeta_i.size;
+  __m512d diagonal = _mm512_setzero_pd(), below = _mm512_setzero_pd();
+  for (Index c = 0; c < n; c += 8) {
+    const Index nc = std::min<Index>(8, n - c);
+    __m512d column_sum = _mm512_setzero_pd();
+    for (Index r = c; r < n; r += 8) {
+      __m512d q[8];
+      q_tile_avx512(p, r, c, q);
+      const __mmask8 m = row_mask_avx512(r, n);
+      __m512d even = _mm512_setzero_pd(), odd = _mm512_setzero_pd();
+      for (int k = 0; k < 8; k += 2) {
+        if (k < nc)
+          even = _mm512_fmadd_pd(q[k], _mm512_maskz_loadu_pd(m, w + (c + k) * w_stride + r), even);
+        if (k + 1 < nc)
+          odd = _mm512_fmadd_pd(q[k + 1], _mm512_maskz_loadu_pd(m, w + (c + k + 1) * w_stride + r),
+                                odd);
+      }
+      if (r == c)
+        diagonal = _mm512_add_pd(diagonal, _mm512_add_pd(even, odd));
+      else
+        column_sum = _mm512_add_pd(column_sum, _mm512_add_pd(even, odd));
+    }
+    below = _mm512_add_pd(below, column_sum);
+  }
+  return _mm512_reduce_add_pd(diagonal) + 2 * _mm512_reduce_add_pd(below);
+}
+
+/// βiᵀ Qij βj with βi, βj zero-padded to padded_rows(Ni), padded_rows(Nj).
+GPMPC_AVX512 inline double cross_output_avx512(const PairOperands& p, const double* beta_i,
+                                               const double* beta_j) {
+  const Index ni = p.zeta_i.size, nj = p.zeta_j.size;
+  __m512d total = _mm512_setzero_pd();
+  for (Index c = 0; c < nj; c += 8) {
+    __m512d column_sum = _mm512_setzero_pd();
+    for (Index r = 0; r < ni; r += 8) {
+      __m512d q[8];
+      q_tile_avx512(p, r, c, q);
+      __m512d even = _mm512_mul_pd(q[0], _mm512_set1_pd(beta_j[c]));
+      __m512d odd = _mm512_mul_pd(q[1], _mm512_set1_pd(beta_j[c + 1]));
+      for (int k = 2; k < 8; k += 2) {
+        even = _mm512_fmadd_pd(q[k], _mm512_set1_pd(beta_j[c + k]), even);
+        odd = _mm512_fmadd_pd(q[k + 1], _mm512_set1_pd(beta_j[c + k + 1]), odd);
+      }
+      column_sum =
+          _mm512_fmadd_pd(_mm512_add_pd(even, odd), _mm512_loadu_pd(beta_i + r), column_sum);
+    }
+    total = _mm512_add_pd(total, column_sum);
+  }
+  return _mm512_reduce_add_pd(total);
+}
+
+// ---------------------------------------------------------------------------------------------
+// AVX2 + FMA: the same on tiles of 4 × 4.
+
+GPMPC_AVX2_FMA inline double horizontal_sum_avx2(__m256d v) {
+  const __m128d s = _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
+  return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+}
+
+GPMPC_AVX2_FMA inline void half_quadratic_form_avx2(const SimdRows& z, const double* form,
+                                                    Index dim, double shift, double* term) {
+  for (Index r = 0; r < z.size; r += 4) {
+    __m256d sum = _mm256_setzero_pd();
+    for (Index e = 0; e < dim; ++e) {
+      __m256d fz = _mm256_setzero_pd();
+      for (Index d = 0; d < dim; ++d)
+        fz = _mm256_fmadd_pd(_mm256_set1_pd(form[d * dim + e]),
+                             _mm256_loadu_pd(z.data + d * z.stride + r), fz);
+      sum = _mm256_fmadd_pd(fz, _mm256_loadu_pd(z.data + e * z.stride + r), sum);
+    }
+    _mm256_storeu_pd(term + r, _mm256_fmadd_pd(sum, _mm256_set1_pd(0.5), _mm256_set1_pd(shift)));
+  }
+}
+
+GPMPC_AVX2_FMA inline void form_times_rows_avx2(const SimdRows& z, const double* form, Index dim,
+                                                double* out, Index stride) {
+  for (Index r = 0; r < z.size; r += 4)
+    for (Index e = 0; e < dim; ++e) {
+      __m256d acc = _mm256_setzero_pd();
+      for (Index d = 0; d < dim; ++d)
+        acc = _mm256_fmadd_pd(_mm256_set1_pd(form[d * dim + e]),
+                              _mm256_loadu_pd(z.data + d * z.stride + r), acc);
+      _mm256_storeu_pd(out + e * stride + r, acc);
+    }
+}
+
+GPMPC_AVX2_FMA inline void q_tile_avx2(const PairOperands& p, Index r, Index c, __m256d (&q)[4]) {
+  const __m256d row = _mm256_loadu_pd(p.row + r);
+  for (int k = 0; k < 4; ++k) q[k] = _mm256_add_pd(row, _mm256_set1_pd(p.col[c + k]));
+  for (Index d = 0; d < p.dim; ++d) {
+    const __m256d z = _mm256_loadu_pd(p.zeta_i.data + d * p.zeta_i.stride + r);
+    const double* x = p.cross.data + d * p.cross.stride + c;
+    for (int k = 0; k < 4; ++k) q[k] = _mm256_fmadd_pd(z, _mm256_set1_pd(x[k]), q[k]);
+  }
+  for (int k = 0; k < 4; ++k) q[k] = exp_avx2(q[k]);
+}
+
+/// W(r..r+3, column), the rows at or beyond n read as 0.
+GPMPC_AVX2_FMA inline __m256d load_rows_avx2(const double* column, Index r, Index n) {
+  if (n - r >= 4) return _mm256_loadu_pd(column + r);
+  const __m256i lane = _mm256_set_epi64x(3, 2, 1, 0);
+  const __m256i mask = _mm256_cmpgt_epi64(_mm256_set1_epi64x(n - r), lane);
+  return _mm256_maskload_pd(column + r, mask);
+}
+
+GPMPC_AVX2_FMA inline double same_output_avx2(const PairOperands& p, const double* w,
+                                              Index w_stride) {
+  const Index n = p.zeta_i.size;
+  __m256d diagonal = _mm256_setzero_pd(), below = _mm256_setzero_pd();
+  for (Index c = 0; c < n; c += 4) {
+    const Index nc = std::min<Index>(4, n - c);
+    __m256d column_sum = _mm256_setzero_pd();
+    for (Index r = c; r < n; r += 4) {
+      __m256d q[4];
+      q_tile_avx2(p, r, c, q);
+      __m256d even = _mm256_setzero_pd(), odd = _mm256_setzero_pd();
+      for (int k = 0; k < 4; k += 2) {
+        if (k < nc)
+          even = _mm256_fmadd_pd(q[k], load_rows_avx2(w + (c + k) * w_stride, r, n), even);
+        if (k + 1 < nc)
+          odd = _mm256_fmadd_pd(q[k + 1], load_rows_avx2(w + (c + k + 1) * w_stride, r, n), odd);
+      }
+      if (r == c)
+        diagonal = _mm256_add_pd(diagonal, _mm256_add_pd(even, odd));
+      else
+        column_sum = _mm256_add_pd(column_sum, _mm256_add_pd(even, odd));
+    }
+    below = _mm256_add_pd(below, column_sum);
+  }
+  return horizontal_sum_avx2(diagonal) + 2 * horizontal_sum_avx2(below);
+}
+
+GPMPC_AVX2_FMA inline double cross_output_avx2(const PairOperands& p, const double* beta_i,
+                                               const double* beta_j) {
+  const Index ni = p.zeta_i.size, nj = p.zeta_j.size;
+  __m256d total = _mm256_setzero_pd();
+  for (Index c = 0; c < nj; c += 4) {
+    __m256d column_sum = _mm256_setzero_pd();
+    for (Index r = 0; r < ni; r += 4) {
+      __m256d q[4];
+      q_tile_avx2(p, r, c, q);
+      const __m256d even = _mm256_fmadd_pd(q[2], _mm256_set1_pd(beta_j[c + 2]),
+                                           _mm256_mul_pd(q[0], _mm256_set1_pd(beta_j[c])));
+      const __m256d odd = _mm256_fmadd_pd(q[3], _mm256_set1_pd(beta_j[c + 3]),
+                                          _mm256_mul_pd(q[1], _mm256_set1_pd(beta_j[c + 1])));
+      column_sum =
+          _mm256_fmadd_pd(_mm256_add_pd(even, odd), _mm256_loadu_pd(beta_i + r), column_sum);
+    }
+    total = _mm256_add_pd(total, column_sum);
+  }
+  return horizontal_sum_avx2(total);
+}
+
+#undef GPMPC_AVX2_FMA
+#undef GPMPC_AVX512
+#if !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+#endif  // GPMPC_X86_SIMD
+
+// ---------------------------------------------------------------------------------------------
+// Dispatch on a SimdPath other than baseline (which the CPU must support).
+
+/// term[τ] = shift + ½ ζτᵀ F ζτ for every padded row of z.
+inline void half_quadratic_form(SimdPath path, const SimdRows& z, const double* form, Index dim,
+                                double shift, double* term) {
+#if GPMPC_X86_SIMD
+  if (path == SimdPath::avx512) return half_quadratic_form_avx512(z, form, dim, shift, term);
+  half_quadratic_form_avx2(z, form, dim, shift, term);
+#else
+  (void)path, (void)z, (void)form, (void)dim, (void)shift, (void)term;
+#endif
+}
+
+/// (H ζ)ᵀ in SIMD rows of `stride`, for every padded row of z.
+inline void form_times_rows(SimdPath path, const SimdRows& z, const double* form, Index dim,
+                            double* out, Index stride) {
+#if GPMPC_X86_SIMD
+  if (path == SimdPath::avx512) return form_times_rows_avx512(z, form, dim, out, stride);
+  form_times_rows_avx2(z, form, dim, out, stride);
+#else
+  (void)path, (void)z, (void)form, (void)dim, (void)out, (void)stride;
+#endif
+}
+
+/// sum(Qii ∘ Wi), (10b).
+inline double same_output_sum(SimdPath path, const PairOperands& p, const double* w,
+                              Index w_stride) {
+#if GPMPC_X86_SIMD
+  if (path == SimdPath::avx512) return same_output_avx512(p, w, w_stride);
+  return same_output_avx2(p, w, w_stride);
+#else
+  (void)path, (void)p, (void)w, (void)w_stride;
+  return 0;
+#endif
+}
+
+/// βiᵀ Qij βj, (10c), with zero-padded β.
+inline double cross_output_sum(SimdPath path, const PairOperands& p, const double* beta_i,
+                               const double* beta_j) {
+#if GPMPC_X86_SIMD
+  if (path == SimdPath::avx512) return cross_output_avx512(p, beta_i, beta_j);
+  return cross_output_avx2(p, beta_i, beta_j);
+#else
+  (void)path, (void)p, (void)beta_i, (void)beta_j;
+  return 0;
+#endif
+}
+
+}  // namespace gpmpc::detail
