@@ -11,6 +11,7 @@ packages=(
   libsuitesparse-dev     # sparse factorisations for the sparse QP solver
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev       # benchmarks
+  libsleef-dev           # SLEEF's vector exp, compared with ours in moments_benchmark (optional)
   nlohmann-json3-dev     # model files (gpmpc.gp/1) and JSON output
   libcli11-dev           # command-line parsing of the gpmpc tool
   liblbfgspp-dev         # L-BFGS for marginal-likelihood training

@@ -1,7 +1,8 @@
 /// \file
 /// Exact moment matching for the SE kernel at Σw ≠ 0, eq. (10a)–(10h): the per-output terms
 /// (10a,d,e), the geometry of each output pair and the dispatch of (10f,g) to the flat
-/// (small-D, double) or the GEMM-panel reduction (MomentEvaluatorTpl).
+/// (small-D, double) or the panel reduction — fused SIMD tiles for double on an AVX2 or AVX-512
+/// SimdPath, GEMM panels otherwise (MomentEvaluatorTpl).
 #pragma once
 
 #include <Eigen/Cholesky>
