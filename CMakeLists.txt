@@ -90,13 +90,40 @@ if(GPMPC_WITH_IPOPT)
 endif()
 
 # ---------------------------------------------------------------------------------------------
+# The dual active-set solver for general sparse QPs, H factorised by SuiteSparse's CHOLMOD: a
+# compiled library so that users need no SuiteSparse headers. Optional, as Ipopt: without
+# CHOLMOD everything else builds (the CLI then offers the dense and Riccati solvers only).
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+find_package(CHOLMOD QUIET)
+option(GPMPC_WITH_CHOLMOD
+  "Build the sparse QP solver on CHOLMOD (library gpmpc::cholmod, package component cholmod)"
+  ${CHOLMOD_FOUND})
+if(GPMPC_WITH_CHOLMOD AND NOT CHOLMOD_FOUND)
+  message(FATAL_ERROR "GPMPC_WITH_CHOLMOD is ON but CHOLMOD was not found (cholmod.h, "
+    "libcholmod; Debian: libsuitesparse-dev). Install it, or configure with "
+    "-DGPMPC_WITH_CHOLMOD=OFF to build gpmpc without the sparse QP solver.")
+endif()
+message(STATUS "gpmpc: CHOLMOD sparse QP solver (GPMPC_WITH_CHOLMOD): ${GPMPC_WITH_CHOLMOD}")
+if(GPMPC_WITH_CHOLMOD)
+  add_library(gpmpc_cholmod src/qp/cholmod_solver.cpp)
+  add_library(gpmpc::cholmod ALIAS gpmpc_cholmod)
+  target_link_libraries(gpmpc_cholmod PUBLIC gpmpc PRIVATE CHOLMOD::CHOLMOD gpmpc_warnings)
+  set_target_properties(gpmpc_cholmod PROPERTIES EXPORT_NAME cholmod POSITION_INDEPENDENT_CODE ON
+    INSTALL_RPATH "$ORIGIN")
+endif()
+
+# ---------------------------------------------------------------------------------------------
 # The command-line tool.
 find_package(CLI11 REQUIRED)
-add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp)
+add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp src/cli/qp_solve.cpp)
 # Installed binaries find the installed libgpmpc next to them, wherever the prefix is.
 set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc
   INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 target_link_libraries(gpmpc_cli PRIVATE gpmpc nlohmann_json::nlohmann_json CLI11::CLI11 gpmpc_warnings)
+if(GPMPC_WITH_CHOLMOD)
+  target_link_libraries(gpmpc_cli PRIVATE gpmpc_cholmod)
+  target_compile_definitions(gpmpc_cli PRIVATE GPMPC_WITH_CHOLMOD)
+endif()
 
 # ---------------------------------------------------------------------------------------------
 # Installation, the CMake package (components: ipopt) and the pkg-config files.
@@ -105,21 +132,27 @@ set(GPMPC_INSTALLED_LIBRARIES gpmpc)
 if(GPMPC_WITH_IPOPT)
   list(APPEND GPMPC_INSTALLED_LIBRARIES gpmpc_ipopt)
 endif()
+if(GPMPC_WITH_CHOLMOD)
+  list(APPEND GPMPC_INSTALLED_LIBRARIES gpmpc_cholmod)
+endif()
 install(TARGETS ${GPMPC_INSTALLED_LIBRARIES} EXPORT gpmpcTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS gpmpc_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # The NMPC headers declare what only libgpmpc_ipopt defines: installed with it, or not at all.
-set(GPMPC_IPOPT_HEADERS mpc/nmpc.hpp sim/nmpc_controller_adapter.hpp)
-if(GPMPC_WITH_IPOPT)
-  install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-else()
-  set(excluded "")
-  foreach(header IN LISTS GPMPC_IPOPT_HEADERS)
-    list(APPEND excluded PATTERN ${header} EXCLUDE)  # PATTERN matches the end of the path
-  endforeach()
-  install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} ${excluded})
+# So does the CHOLMOD solver's header with libgpmpc_cholmod.
+set(GPMPC_OPTIONAL_HEADERS "")
+if(NOT GPMPC_WITH_IPOPT)
+  list(APPEND GPMPC_OPTIONAL_HEADERS mpc/nmpc.hpp sim/nmpc_controller_adapter.hpp)
 endif()
+if(NOT GPMPC_WITH_CHOLMOD)
+  list(APPEND GPMPC_OPTIONAL_HEADERS qp/cholmod/solver.hpp qp/cholmod/stage_solver.hpp)
+endif()
+set(excluded "")
+foreach(header IN LISTS GPMPC_OPTIONAL_HEADERS)
+  list(APPEND excluded PATTERN ${header} EXCLUDE)  # PATTERN matches the end of the path
+endforeach()
+install(DIRECTORY include/gpmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} ${excluded})
 install(FILES ${PROJECT_BINARY_DIR}/include/gpmpc/version.hpp
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/gpmpc)
 install(EXPORT gpmpcTargets NAMESPACE gpmpc:: DESTINATION ${GPMPC_CMAKE_DIR})
@@ -135,6 +168,9 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
   COMPATIBILITY ${GPMPC_VERSION_COMPATIBILITY})
 install(FILES ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake ${PROJECT_BINARY_DIR}/gpmpcConfigVersion.cmake
   DESTINATION ${GPMPC_CMAKE_DIR})
+# A static libgpmpc_cholmod needs CHOLMOD at the user's link: the package finds it with the same
+# module.
+install(FILES cmake/FindCHOLMOD.cmake DESTINATION ${GPMPC_CMAKE_DIR})
 include(cmake/pkg-config.cmake)
 
 # ---------------------------------------------------------------------------------------------

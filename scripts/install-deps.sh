@@ -8,7 +8,7 @@ packages=(
   libeigen3-dev          # linear algebra (the numerics are Eigen templates)
   libboost-dev           # Boost.Math (header-only): the normal quantile of the chance constraints
   coinor-libipopt-dev    # NMPC reference solver (NL-Taylor, NL-EM); optional: GPMPC_WITH_IPOPT
-  libsuitesparse-dev     # sparse factorisations for the sparse QP solver
+  libsuitesparse-dev     # CHOLMOD: the sparse QP solver gpmpc::cholmod; optional: GPMPC_WITH_CHOLMOD
   libgtest-dev libgmock-dev  # unit tests
   libbenchmark-dev       # benchmarks
   nlohmann-json3-dev     # model files (gpmpc.gp/1) and JSON output

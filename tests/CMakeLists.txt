@@ -39,6 +39,9 @@ target_link_libraries(model_file_test PRIVATE nlohmann_json::nlohmann_json)
 target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE GPMPC_CLI_PATH="$<TARGET_FILE:gpmpc_cli>")
 add_dependencies(cli_test gpmpc_cli)
+if(GPMPC_WITH_CHOLMOD)
+  target_compile_definitions(cli_test PRIVATE GPMPC_CLI_HAS_SPARSE)
+endif()
 
 # The C++ sources are formatted with clang-format-14 and the tree's .clang-format.
 add_test(NAME clang_format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
@@ -87,6 +90,7 @@ if(GPMPC_TEST_DOWNSTREAM)
       -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
       -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
       -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWITH_IPOPT=${GPMPC_WITH_IPOPT}
+      -DWITH_CHOLMOD=${GPMPC_WITH_CHOLMOD}
       -DVERSION=${PROJECT_VERSION}
       -P ${CMAKE_CURRENT_SOURCE_DIR}/downstream/run_downstream.cmake)
   set_tests_properties(downstream_find_package PROPERTIES TIMEOUT 900)
@@ -99,6 +103,10 @@ gpmpc_add_test(qp_sparse_test)
 gpmpc_add_test(stage_qp_solver_test)
 target_link_libraries(stage_qp_solver_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(qp_file_test)
+if(GPMPC_WITH_CHOLMOD)
+  gpmpc_add_test(qp_cholmod_test)
+  target_link_libraries(qp_cholmod_test PRIVATE gpmpc::cholmod gpmpc_allocation_counter)
+endif()
 gpmpc_add_test(residual_data_test)
 target_link_libraries(residual_data_test PRIVATE gpmpc_allocation_counter)
 gpmpc_add_test(lqr_test)
@@ -117,4 +125,8 @@ if(GPMPC_WITH_IPOPT)
   target_link_libraries(sim_nmpc_test PRIVATE gpmpc::ipopt)
   gpmpc_add_test(qp_ipopt_test)
   target_link_libraries(qp_ipopt_test PRIVATE PkgConfig::IPOPT)
+  if(GPMPC_WITH_CHOLMOD)
+    target_link_libraries(qp_ipopt_test PRIVATE gpmpc::cholmod)
+    target_compile_definitions(qp_ipopt_test PRIVATE GPMPC_WITH_CHOLMOD)
+  endif()
 endif()

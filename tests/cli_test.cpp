@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -18,7 +19,12 @@
 
 #include "gpmpc/gp/model_file.hpp"
 #include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/dense/stage_solver.hpp"
+#include "gpmpc/qp/qp_file.hpp"
+#include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "gpmpc/version.hpp"
+#include "support/random_qp.hpp"
 
 #ifndef GPMPC_CLI_PATH
 #error "GPMPC_CLI_PATH must name the gpmpc executable"
@@ -143,7 +149,7 @@ GpModel* Cli::model_ = nullptr;
 // ---------------------------------------------------------------------------------------------
 
 TEST_F(Cli, HelpOfEverySubcommandExitsZero) {
-  for (const std::string sub : {"", "fit ", "predict ", "moments "}) {
+  for (const std::string sub : {"", "fit ", "predict ", "moments ", "qp solve "}) {
     const Outcome r = gpmpc(sub + "--help");
     EXPECT_EQ(r.status, 0) << sub;
     EXPECT_NE(r.out.find("Usage: gpmpc " + sub), std::string::npos) << r.out;
@@ -659,6 +665,140 @@ TEST_F(Cli, FitJsonReportAndProgress) {
   EXPECT_EQ(plain.err, "");
   EXPECT_NE(plain.out.find("fitted 2 outputs on 45 points"), std::string::npos) << plain.out;
   EXPECT_NE(plain.out.find("(5 repeated rows merged)"), std::string::npos) << plain.out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// gpmpc qp solve
+
+// The printed x as a vector.
+VectorXd printed_x(const json& j) {
+  const std::vector<double> x = j.at("x").get<std::vector<double>>();
+  return Eigen::Map<const VectorXd>(x.data(), Index(x.size()));
+}
+
+TEST_F(Cli, QpSolveOfADenseFileIsTheLibrarysSolveBitwise) {
+  std::mt19937_64 rng(11);
+  qp::save_qp(test::random_known_qp(rng, 12, 8).qp, (dir_ / "dense.qp").string());
+  const qp::dense::Qp problem = qp::load_dense_qp((dir_ / "dense.qp").string());
+  qp::dense::Solver solver(problem);
+  ASSERT_EQ(solver.solve(), qp::Status::optimal);
+  const Outcome r = gpmpc("qp solve dense.qp");
+  ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j.at("status"), "optimal");
+  EXPECT_EQ(j.at("iterations"), solver.result().iterations);
+  EXPECT_PRED_FORMAT2(BitwiseEqual, j.at("objective").get<double>(), solver.result().objective);
+  const VectorXd x = printed_x(j);
+  ASSERT_EQ(x.size(), problem.n());
+  for (Index k = 0; k < x.size(); ++k)
+    EXPECT_PRED_FORMAT2(BitwiseEqual, x[k], solver.result().x[k]);
+  EXPECT_GE(j.at("time_s").get<double>(), 0.0);
+  // Its active set, given back, is a warm start that needs one iteration.
+  const Outcome warm = gpmpc("qp solve dense.qp --warm " + j.at("active").get<std::string>());
+  ASSERT_EQ(warm.status, 0) << fingerprint(warm.err);
+  EXPECT_EQ(json::parse(warm.out).at("iterations"), 1);
+#ifdef GPMPC_CLI_HAS_SPARSE
+  const Outcome sparse = gpmpc("qp solve dense.qp --solver sparse");
+  ASSERT_EQ(sparse.status, 0) << fingerprint(sparse.err);
+  EXPECT_LE((printed_x(json::parse(sparse.out)) - solver.result().x).cwiseAbs().maxCoeff(),
+            1e-9 * (1.0 + solver.result().x.cwiseAbs().maxCoeff()));
+#endif
+}
+
+TEST_F(Cli, QpSolveOfAStageFileWithEachSolver) {
+  std::mt19937_64 rng(12);
+  test::RandomStageSettings o;
+  o.cross_term = false;  // the multiple-shooting Hessian is then definite too
+  qp::save_qp(test::random_stage_qp(rng, 3, 2, 10, o), (dir_ / "stage.qp").string());
+  const qp::StageQp problem = qp::load_stage_qp((dir_ / "stage.qp").string());
+  qp::RiccatiSolver riccati;
+  qp::CondensingSolver condensing;
+  riccati.setup(problem);
+  condensing.setup(problem);
+  ASSERT_EQ(riccati.solve(), qp::Status::optimal);
+  ASSERT_EQ(condensing.solve(), qp::Status::optimal);
+  const struct {
+    std::string args;
+    const qp::StageSolution* bitwise;  // the library's solve it must equal bit for bit
+  } cases[] = {{"", &riccati.solution()},
+               {" --solver riccati", &riccati.solution()},
+               {" --solver dense", &condensing.solution()}
+#ifdef GPMPC_CLI_HAS_SPARSE
+               ,
+               {" --solver sparse", nullptr}
+#endif
+  };
+  for (const auto& c : cases) {
+    const Outcome r = gpmpc("qp solve stage.qp" + c.args);
+    ASSERT_EQ(r.status, 0) << c.args << " " << fingerprint(r.err);
+    const json j = json::parse(r.out);
+    EXPECT_EQ(j.at("status"), "optimal") << c.args;
+    const VectorXd u = printed_x(j);
+    ASSERT_EQ(u.size(), problem.horizon() * problem.nu) << c.args;
+    const VectorXd& expected = riccati.solution().u;
+    if (c.bitwise != nullptr)
+      for (Index k = 0; k < u.size(); ++k)
+        EXPECT_PRED_FORMAT2(BitwiseEqual, u[k], c.bitwise->u[k]) << c.args;
+    EXPECT_LE((u - expected).cwiseAbs().maxCoeff(), 1e-7 * (1.0 + expected.cwiseAbs().maxCoeff()))
+        << c.args;
+    const Outcome warm =
+        gpmpc("qp solve stage.qp" + c.args + " --warm " + j.at("active").get<std::string>());
+    ASSERT_EQ(warm.status, 0) << c.args << " " << fingerprint(warm.err);
+    EXPECT_EQ(json::parse(warm.out).at("iterations"), 1) << c.args;
+  }
+}
+
+TEST_F(Cli, QpSolveReportsInfeasibleAndNonConvexQpsWithStatusZero) {
+  qp::dense::Qp infeasible = qp::dense::Qp::sized(2, 2);
+  infeasible.A << 1, 1, 1, 1;
+  infeasible.upper[0] = -1;
+  infeasible.lower[1] = 1;
+  qp::save_qp(infeasible, (dir_ / "infeasible.qp").string());
+  qp::dense::Qp indefinite = qp::dense::Qp::sized(2, 0);
+  indefinite.H << 1, 2, 2, 1;
+  qp::save_qp(indefinite, (dir_ / "indefinite.qp").string());
+  std::vector<std::string> solvers = {"dense"};
+#ifdef GPMPC_CLI_HAS_SPARSE
+  solvers.push_back("sparse");
+#endif
+  for (const std::string& solver : solvers) {
+    const Outcome a = gpmpc("qp solve infeasible.qp --solver " + solver);
+    EXPECT_EQ(a.status, 0) << solver << " " << fingerprint(a.err);
+    EXPECT_EQ(json::parse(a.out).at("status"), "infeasible") << solver;
+    const Outcome b = gpmpc("qp solve indefinite.qp --solver " + solver);
+    EXPECT_EQ(b.status, 0) << solver << " " << fingerprint(b.err);
+    EXPECT_EQ(json::parse(b.out).at("status"), "not_convex") << solver;
+  }
+}
+
+TEST_F(Cli, QpSolveErrorsNameTheProblemWithStatusTwo) {
+  qp::dense::Qp small = qp::dense::Qp::sized(2, 1);
+  qp::save_qp(small, (dir_ / "small.qp").string());
+  std::string broken = qp::to_text(small);
+  broken.replace(broken.find("f 2\n0 0"), 8, "f 2\n0 x");
+  write(dir_ / "broken.qp", broken);
+  write(dir_ / "neither.qp", "# a comment\ngpmpc.qp/1 banded\n");
+  const struct {
+    std::string args, expected;
+  } cases[] = {
+      {"qp solve broken.qp", "broken.qp: qp file line 10: expected a number (f), found 'x'"},
+      {"qp solve neither.qp",
+       "neither.qp: qp file line 2: expected 'gpmpc.qp/1 dense' or 'gpmpc.qp/1 stage', found "
+       "'gpmpc.qp/1 banded'"},
+      {"qp solve missing.qp", "cannot open QP file 'missing.qp'"},
+      {"qp solve small.qp --solver riccati", "--solver riccati does not take a dense QP file"},
+      {"qp solve small.qp --solver simplex", "--solver: unknown solver 'simplex'"},
+      {"qp solve small.qp --warm ./.", "--warm: expected 2 characters of .lu, '/', 1 characters"},
+      {"qp solve small.qp --warm ./.", "--warm: character 2 is 'x'"},
+      {"qp", "subcommand is required"},
+  };
+  for (const auto& c : cases) {
+    const Outcome r = gpmpc(c.args);
+    EXPECT_EQ(r.status, 2) << c.args;
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_EQ(r.out, "") << c.args;
+  }
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
-// The bundled QP solver against a second, independent solver: Ipopt (interior point, exact
-// Hessian) on the same dense QPs, including condensed stage-structured ones.
+// The bundled QP solvers against a second, independent solver: Ipopt (interior point, exact
+// Hessian) on the same QPs: dense ones, condensed stage-structured ones and (with CHOLMOD)
+// random sparse ones with equality and inequality rows and multiple-shooting ones with
+// input-rate rows.
 #include <gtest/gtest.h>
 
 #include <IpIpoptApplication.hpp>
@@ -10,6 +12,10 @@
 #include "gpmpc/qp/qp.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/random_qp.hpp"
+#ifdef GPMPC_WITH_CHOLMOD
+#include "gpmpc/qp/cholmod/solver.hpp"
+#include "gpmpc/qp/multiple_shooting.hpp"
+#endif
 
 namespace gpmpc {
 namespace {
@@ -266,6 +272,46 @@ TEST(QpVersusIpopt, StageSolversReportAnInfeasibleHardQp) {
   condenser.setup(hard, condensed);
   EXPECT_EQ(solve_with_ipopt(condensed).status, Ipopt::Infeasible_Problem_Detected);
 }
+
+#ifdef GPMPC_WITH_CHOLMOD
+// Random sparse QPs with many equality rows (p_equality 0.2) besides active inequalities.
+TEST(QpVersusIpopt, SparseQpsWithEqualityAndInequalityRowsAgree) {
+  std::mt19937_64 rng(81);
+  test::KnownQpSettings o;
+  o.p_equality = 0.2;
+  for (auto [n, m] : {std::pair<Index, Index>{60, 30}, {150, 80}, {300, 150}}) {
+    const test::KnownSparseQp known = test::random_known_sparse_qp(rng, n, m, 4, 2, o);
+    qp::cholmod::Solver solver(known.qp);
+    ASSERT_EQ(solver.solve(), qp::Status::optimal) << n << "x" << m;
+    const qp::dense::Qp dense = known.qp.to_dense();
+    const IpoptAnswer ip = solve_with_ipopt(dense);
+    ASSERT_EQ(ip.status, Ipopt::Solve_Succeeded) << n << "x" << m;
+    EXPECT_LT((solver.result().x - ip.x).cwiseAbs().maxCoeff(), 1e-6) << n << "x" << m;
+    EXPECT_LT((solver.result().x - known.x).cwiseAbs().maxCoeff(), 1e-8) << n << "x" << m;
+    const double obj = constant_free_objective(dense, solver.result().x);
+    EXPECT_NEAR(obj, ip.objective, 1e-8 * (1 + std::abs(obj)));
+  }
+}
+
+// The multiple-shooting QArm problem with input-rate rows (dynamics as equalities, rows that
+// couple stages): both solvers on the same sparse QP.
+TEST(QpVersusIpopt, MultipleShootingWithRateRowsAgrees) {
+  std::mt19937_64 rng(82);
+  const qp::StageQp stage = test::qarm_stage_qp(rng, 15);
+  qp::RateLimits rates;
+  rates.delta = VectorXd::Constant(stage.nu, 2.0);
+  rates.u_previous = VectorXd::Zero(stage.nu);
+  const qp::cholmod::Qp ms = qp::multiple_shooting_qp(stage, rates);
+  qp::cholmod::Solver solver(ms);
+  ASSERT_EQ(solver.solve(), qp::Status::optimal);
+  const qp::dense::Qp dense = ms.to_dense();
+  const IpoptAnswer ip = solve_with_ipopt(dense);
+  ASSERT_EQ(ip.status, Ipopt::Solve_Succeeded);
+  EXPECT_LT((solver.result().x - ip.x).cwiseAbs().maxCoeff(), 1e-6);
+  const double obj = constant_free_objective(dense, solver.result().x);
+  EXPECT_NEAR(obj, ip.objective, 1e-8 * (1 + std::abs(obj)));
+}
+#endif
 
 }  // namespace
 }  // namespace gpmpc

@@ -23,6 +23,7 @@
 #include "gpmpc/gp/model_file.hpp"
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/version.hpp"
+#include "qp_solve.hpp"
 
 namespace {
 
@@ -489,12 +490,33 @@ int main(int argc, char** argv) {
   moments_cmd->add_flag("--noise", moments.noise,
                         "Add each output's noise variance to the diagonal of cov");
 
+  gpmpc::cli::QpSolveArgs qp_solve;
+  CLI::App* qp_cmd = app.add_subcommand("qp", "Quadratic programs in gpmpc.qp/1 files.");
+  qp_cmd->require_subcommand(1);
+  CLI::App* qp_solve_cmd = qp_cmd->add_subcommand(
+      "solve",
+      "Solve a gpmpc.qp/1 file (dense or stage form); prints status, iterations, objective, x "
+      "(for a stage file the inputs u0..u(Np-1)), time_s and the active set as JSON.");
+  qp_solve_cmd->add_option("file", qp_solve.file, "QP file (gpmpc.qp/1; - for stdin)")
+      ->type_name("FILE.qp")
+      ->required();
+  qp_solve_cmd
+      ->add_option("--solver", qp_solve.solver,
+                   std::string(gpmpc::cli::kQpSolvers) +
+                       " (default: dense for a dense file, riccati for a stage file)")
+      ->type_name("NAME");
+  qp_solve_cmd
+      ->add_option("--warm", qp_solve.warm,
+                   "Warm-start active set, as the \"active\" of an earlier solve with the same "
+                   "solver: a character per bound, '/', a character per row (. l u)")
+      ->type_name("ACTIVE");
+
   // CLI11 would call an unknown subcommand an unexpected argument after "a subcommand is
   // required"; name it instead.
   const auto named = [&](CLI::App* sub) { return sub->check_name(argv[1]); };
   if (argc > 1 && argv[1][0] != '-' && app.get_subcommands(named).empty()) {
     report(std::string("unknown subcommand '") + argv[1] +
-           "' (expected fit, predict or moments; see 'gpmpc --help')");
+           "' (expected fit, predict, moments or qp; see 'gpmpc --help')");
     return kExitInput;
   }
 
@@ -513,6 +535,7 @@ int main(int argc, char** argv) {
     if (*fit_cmd) return run_fit(fit);
     if (*predict_cmd) return run_predict(predict);
     if (*moments_cmd) return run_moments(moments);
+    if (*qp_solve_cmd) return gpmpc::cli::run_qp_solve(qp_solve);
   } catch (const InputError& e) {
     report(e.what());
     return kExitInput;

@@ -1,15 +1,16 @@
 # Installs gpmpc into a fresh prefix, then, against that prefix only:
 #  1. configures, builds and runs (ctest) the user project project/ with find_package(gpmpc
-#     CONFIG REQUIRED), asking for COMPONENTS ipopt when gpmpc was built with Ipopt;
+#     CONFIG REQUIRED), asking for COMPONENTS ipopt (cholmod) when gpmpc was built with Ipopt
+#     (CHOLMOD);
 #     With Ipopt, also the pendulum example (examples/pendulum/) as an outside project, built
 #     and run as a user who copied it would;
 #  2. checks that find_package accepts the same MAJOR.MINOR and refuses, with a message, what
-#     the installed gpmpc cannot give: a component that does not exist, ipopt when it was not
-#     built, an incompatible version;
+#     the installed gpmpc cannot give: a component that does not exist, ipopt or cholmod when it
+#     was not built, an incompatible version;
 #  3. compiles and runs pkgconfig/main.cpp with nothing but `pkg-config --cflags --libs gpmpc`;
 #  4. runs the installed command-line tool.
 # Run by ctest (test downstream_find_package).
-foreach(var SOURCE_DIR BINARY_DIR WORK_DIR LIBDIR CXX_COMPILER WITH_IPOPT VERSION)
+foreach(var SOURCE_DIR BINARY_DIR WORK_DIR LIBDIR CXX_COMPILER WITH_IPOPT WITH_CHOLMOD VERSION)
   if(NOT DEFINED ${var})
     message(FATAL_ERROR "run_downstream.cmake needs -D${var}=...")
   endif()
@@ -51,7 +52,7 @@ run(${CMAKE_COMMAND} --install ${BINARY_DIR} --prefix ${prefix})
 run(${CMAKE_COMMAND} -S ${here}/project -B ${WORK_DIR}/build
     -DCMAKE_PREFIX_PATH=${prefix} -DCMAKE_BUILD_TYPE=${BUILD_TYPE}
     -DCMAKE_CXX_COMPILER=${CXX_COMPILER} "-DCMAKE_CXX_COMPILER_LAUNCHER=${CXX_LAUNCHER}"
-    -DDOWNSTREAM_WITH_IPOPT=${WITH_IPOPT}
+    -DDOWNSTREAM_WITH_IPOPT=${WITH_IPOPT} -DDOWNSTREAM_WITH_CHOLMOD=${WITH_CHOLMOD}
     "-DCMAKE_CXX_FLAGS=${CXX_FLAGS}" "-DCMAKE_EXE_LINKER_FLAGS=${LINKER_FLAGS}")
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build --parallel 2)
 run(${CMAKE_COMMAND} -E chdir ${WORK_DIR}/build ${CMAKE_CTEST_COMMAND} --output-on-failure)
@@ -69,6 +70,9 @@ endif()
 expect_refusal("gpmpc has no component 'nmpc'" CONFIG REQUIRED COMPONENTS nmpc)
 if(NOT WITH_IPOPT)
   expect_refusal("Component 'ipopt' was not built" CONFIG REQUIRED COMPONENTS ipopt)
+endif()
+if(NOT WITH_CHOLMOD)
+  expect_refusal("Component 'cholmod' was not built" CONFIG REQUIRED COMPONENTS cholmod)
 endif()
 # Until 1.0 only the same MAJOR.MINOR is compatible (SameMinorVersion): 0.1.x refuses 0.0 as
 # well as 0.2, which SameMajorVersion would accept.

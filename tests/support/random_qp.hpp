@@ -1,8 +1,8 @@
 /// \file
 /// Random QP generators shared by qp_test and qp_benchmark (header-only, fixed seeds chosen
 /// by the caller, no GoogleTest needed):
-///  - dense QPs with a known KKT point, built backwards from a chosen solution and active set
-///    (so degenerate, redundant and "many active" cases are exact by construction);
+///  - dense and sparse QPs with a known KKT point, built backwards from a chosen solution and
+///    active set (so degenerate, redundant and "many active" cases are exact by construction);
 ///  - random stage-structured QPs feasible by construction;
 ///  - the QArm-size benchmark problem (4 double integrators, Np = 50, box inputs).
 #pragma once
@@ -11,6 +11,7 @@
 #include <cmath>
 #include <random>
 
+#include "gpmpc/qp/cholmod/model.hpp"
 #include "gpmpc/qp/dense/model.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
@@ -54,6 +55,40 @@ struct KnownQp {
   VectorXd y_rows;    ///< m
 };
 
+/// Decides one two-sided constraint of a known-solution QP with value v at the solution: its
+/// bounds (lo, up) and multiplier y, as KnownQpSettings says.
+inline void decide_constraint(std::mt19937_64& rng, const KnownQpSettings& o, double v, double& lo,
+                              double& up, double& y) {
+  std::uniform_real_distribution<double> u01(0.0, 1.0), usym(-1.0, 1.0);
+  const double r = u01(rng);
+  const double gap_lo = 0.1 + u01(rng), gap_up = 0.1 + u01(rng);
+  lo = u01(rng) < o.p_infinite ? -qp_inf : v - gap_lo;
+  up = u01(rng) < o.p_infinite ? qp_inf : v + gap_up;
+  y = 0.0;
+  double c = o.p_upper;
+  if (r < c) {
+    up = v;
+    y = 0.1 + u01(rng);
+    return;
+  }
+  if (r < (c += o.p_lower)) {
+    lo = v;
+    y = -(0.1 + u01(rng));
+    return;
+  }
+  if (r < (c += o.p_weak)) {
+    if (u01(rng) < 0.5)
+      up = v;
+    else
+      lo = v;
+    return;
+  }
+  if (r < (c += o.p_equality)) {
+    lo = up = v;
+    y = usym(rng);
+  }
+}
+
 /// Builds a QP backwards from x*, multipliers and an active pattern: f = −(Hx* + Āᵀy).
 inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
                                const KnownQpSettings& o = {}) {
@@ -67,35 +102,8 @@ inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
   for (Index i = 0; i < n; ++i) k.x[i] = usym(rng);
   k.y_bounds.setZero(n);
   k.y_rows.setZero(m);
-  // Decide one two-sided constraint with value v: returns (lower, upper, y).
   auto decide = [&](double v, double& lo, double& up, double& y) {
-    const double r = u01(rng);
-    const double gap_lo = 0.1 + u01(rng), gap_up = 0.1 + u01(rng);
-    lo = u01(rng) < o.p_infinite ? -qp_inf : v - gap_lo;
-    up = u01(rng) < o.p_infinite ? qp_inf : v + gap_up;
-    y = 0.0;
-    double c = o.p_upper;
-    if (r < c) {
-      up = v;
-      y = 0.1 + u01(rng);
-      return;
-    }
-    if (r < (c += o.p_lower)) {
-      lo = v;
-      y = -(0.1 + u01(rng));
-      return;
-    }
-    if (r < (c += o.p_weak)) {
-      if (u01(rng) < 0.5)
-        up = v;
-      else
-        lo = v;
-      return;
-    }
-    if (r < (c += o.p_equality)) {
-      lo = up = v;
-      y = usym(rng);
-    }
+    decide_constraint(rng, o, v, lo, up, y);
   };
   for (Index i = 0; i < n; ++i) decide(k.x[i], d.lb[i], d.ub[i], k.y_bounds[i]);
   for (Index i = 0; i < m; ++i) {
@@ -111,6 +119,50 @@ inline KnownQp random_known_qp(std::mt19937_64& rng, Index n, Index m,
     d.upper[to] = d.upper[from];
     k.y_rows[to] = 0.0;
   }
+  d.f = -(d.H * k.x + d.A.transpose() * k.y_rows + k.y_bounds);
+  return k;
+}
+
+/// A sparse QP and its KKT point (the unique solution: H ≻ 0).
+struct KnownSparseQp {
+  qp::cholmod::Qp qp;
+  VectorXd x, y_bounds, y_rows;  ///< as KnownQp
+};
+
+/// random_known_qp() with sparse data: H = BᵀB/per_column + h_shift·I with `per_column` random
+/// entries per column of B (plus the diagonal), A with `per_row` random entries per row.
+inline KnownSparseQp random_known_sparse_qp(std::mt19937_64& rng, Index n, Index m, Index per_row,
+                                            Index per_column, const KnownQpSettings& o = {}) {
+  std::uniform_real_distribution<double> usym(-1.0, 1.0);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::uniform_int_distribution<Index> column(0, n - 1);
+  std::vector<Eigen::Triplet<double, int>> t;
+  for (Index j = 0; j < n; ++j) {
+    t.emplace_back(static_cast<int>(j), static_cast<int>(j), n01(rng));
+    for (Index e = 0; e < per_column; ++e)
+      t.emplace_back(static_cast<int>(column(rng)), static_cast<int>(j), n01(rng));
+  }
+  qp::cholmod::SparseMatrix B(n, n), I(n, n);
+  B.setFromTriplets(t.begin(), t.end());
+  I.setIdentity();
+  KnownSparseQp k;
+  qp::cholmod::Qp& d = k.qp;
+  d = qp::cholmod::Qp::sized(n, m);
+  d.H = qp::cholmod::SparseMatrix(B.transpose() * B) / static_cast<double>(per_column + 1) +
+        o.h_shift * I;
+  t.clear();
+  for (Index i = 0; i < m; ++i)
+    for (Index e = 0; e < per_row; ++e)
+      t.emplace_back(static_cast<int>(i), static_cast<int>(column(rng)), n01(rng));
+  d.A.setFromTriplets(t.begin(), t.end());
+  k.x.resize(n);
+  for (Index i = 0; i < n; ++i) k.x[i] = usym(rng);
+  k.y_bounds.setZero(n);
+  k.y_rows.setZero(m);
+  for (Index i = 0; i < n; ++i) decide_constraint(rng, o, k.x[i], d.lb[i], d.ub[i], k.y_bounds[i]);
+  const VectorXd Ax = d.A * k.x;
+  for (Index i = 0; i < m; ++i)
+    decide_constraint(rng, o, Ax[i], d.lower[i], d.upper[i], k.y_rows[i]);
   d.f = -(d.H * k.x + d.A.transpose() * k.y_rows + k.y_bounds);
   return k;
 }

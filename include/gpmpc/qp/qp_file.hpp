@@ -331,6 +331,23 @@ inline std::string to_text(const StageQp& qp) {
   return out;
 }
 
+/// The two forms of a `gpmpc.qp/1` file.
+enum class QpFileForm { dense, stage };
+
+/// The form `text` declares on its first line that is not blank or a comment.
+/// \throws std::invalid_argument "qp file line N: expected 'gpmpc.qp/1 dense' or …".
+inline QpFileForm qp_file_form(const std::string& text) {
+  file_detail::Reader r(text);
+  const char* expected = "'gpmpc.qp/1 dense' or 'gpmpc.qp/1 stage'";
+  const auto t = r.next(expected);
+  if (t.size() == 2 && t[0] == "gpmpc.qp/1" && t[1] == "dense") return QpFileForm::dense;
+  if (t.size() == 2 && t[0] == "gpmpc.qp/1" && t[1] == "stage") return QpFileForm::stage;
+  std::string found;
+  for (const std::string& token : t) found += (found.empty() ? "" : " ") + token;
+  file_detail::Reader::fail(r.line(),
+                            std::string("expected ") + expected + ", found '" + found + "'");
+}
+
 /// Parses `gpmpc.qp/1 dense` text. \throws std::invalid_argument with the line number.
 inline dense::Qp dense_qp_from_text(const std::string& text) {
   file_detail::Reader r(text);

@@ -1,0 +1,156 @@
+/// \file
+/// The general sparse QP: min ½xᵀHx + fᵀx + constant  s.t.  lower ≤ A x ≤ upper,  lb ≤ x ≤ ub,
+/// with H and A sparse. The dense QP of qp/dense/model.hpp with sparse matrices: the input of
+/// the CHOLMOD-based dual active-set solver (qp/cholmod/solver.hpp), e.g. the multiple-shooting
+/// form of an MPC QP (qp/multiple_shooting.hpp), whose rows may couple any stages.
+#pragma once
+
+#include <Eigen/SparseCore>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/dense/model.hpp"
+
+namespace gpmpc::qp::cholmod {
+
+/// Column-major sparse matrix with int indices (CHOLMOD's int interface reads its arrays).
+using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+
+/// Sparse QP with n variables and m general two-sided rows. Infinite bounds (±qp::infinity)
+/// mean "no bound"; lower == upper makes an equality row.
+struct Qp {
+  SparseMatrix H;  ///< n×n, symmetric, both triangles stored; positive definite, or not_convex.
+  VectorXd f;      ///< n, linear cost.
+  SparseMatrix A;  ///< m×n, general constraint rows.
+  VectorXd lower;  ///< m, lower bounds of A x (−∞ allowed).
+  VectorXd upper;  ///< m, upper bounds of A x (+∞ allowed).
+  VectorXd lb;     ///< n, lower bounds of x (−∞ allowed).
+  VectorXd ub;     ///< n, upper bounds of x (+∞ allowed).
+  double constant = 0.0;  ///< Objective offset.
+
+  Index n() const { return H.rows(); }
+  Index m() const { return A.rows(); }
+
+  /// An n-variable, m-row problem with H = I, all other data zero and all bounds infinite.
+  static Qp sized(Index n, Index m) {
+    Qp qp;
+    qp.H.resize(n, n);
+    qp.H.setIdentity();
+    qp.f = VectorXd::Zero(n);
+    qp.A.resize(m, n);
+    qp.lower = VectorXd::Constant(m, -infinity);
+    qp.upper = VectorXd::Constant(m, infinity);
+    qp.lb = VectorXd::Constant(n, -infinity);
+    qp.ub = VectorXd::Constant(n, infinity);
+    return qp;
+  }
+
+  /// The sparse copy of a dense QP (its exact zeros are not stored).
+  static Qp from_dense(const dense::Qp& d) {
+    Qp qp;
+    qp.H = d.H.sparseView(0.0, 0.0);
+    qp.f = d.f;
+    qp.A = d.A.sparseView(0.0, 0.0);
+    qp.A.conservativeResize(d.m(), d.n());  // a 0-row A keeps n columns
+    qp.lower = d.lower;
+    qp.upper = d.upper;
+    qp.lb = d.lb;
+    qp.ub = d.ub;
+    qp.constant = d.constant;
+    return qp;
+  }
+
+  /// The dense copy (for the dense solver and the tests' references).
+  dense::Qp to_dense() const {
+    dense::Qp d;
+    d.H = MatrixXd(H);
+    d.f = f;
+    d.A = MatrixXd(A);
+    d.lower = lower;
+    d.upper = upper;
+    d.lb = lb;
+    d.ub = ub;
+    d.constant = constant;
+    return d;
+  }
+
+  /// Whether the matrix data are valid: H square and symmetric (within 1e-10 relative to its
+  /// largest entry), A of n columns, no NaN/Inf stored in H or A. Does not allocate or throw.
+  bool has_valid_matrices() const { return matrix_problem() == nullptr; }
+
+  /// Whether the vector data fit n and m and hold no NaN (±∞ allowed in the bounds, not in
+  /// f). Does not allocate or throw.
+  bool has_valid_vectors() const {
+    const Index n_ = n(), m_ = m();
+    if (f.size() != n_ || lower.size() != m_ || upper.size() != m_ || lb.size() != n_ ||
+        ub.size() != n_)
+      return false;
+    return f.allFinite() && !lower.hasNaN() && !upper.hasNaN() && !lb.hasNaN() && !ub.hasNaN() &&
+           !std::isnan(constant);
+  }
+
+  /// Checks the matrix data as has_valid_matrices() does.
+  /// \throws std::invalid_argument naming the field.
+  void validate_matrices() const {
+    if (const char* what = matrix_problem()) fail(what);
+  }
+
+  /// Checks the vector data as has_valid_vectors() does. lower > upper is not an error here
+  /// (the solver reports Status::infeasible).
+  /// \throws std::invalid_argument naming the field.
+  void validate_vectors() const {
+    if (has_valid_vectors()) return;
+    check_vector("f", f, n(), false);
+    check_vector("lower", lower, m(), true);
+    check_vector("upper", upper, m(), true);
+    check_vector("lb", lb, n(), true);
+    check_vector("ub", ub, n(), true);
+    if (std::isnan(constant)) fail("constant is NaN");
+  }
+
+  /// validate_matrices() and validate_vectors().
+  void validate() const {
+    validate_matrices();
+    validate_vectors();
+  }
+
+ private:
+  [[noreturn]] static void fail(const std::string& what) {
+    throw std::invalid_argument("sparse QP: " + what);
+  }
+  static void check_vector(const char* field, const VectorXd& v, Index expected, bool inf_ok) {
+    if (v.size() != expected)
+      fail(std::string(field) + " has size " + std::to_string(v.size()) + ", expected " +
+           std::to_string(expected));
+    for (Index k = 0; k < v.size(); ++k)
+      if (std::isnan(v[k]) || (!inf_ok && std::isinf(v[k])))
+        fail(std::string(field) + " has a " + (inf_ok ? "NaN" : "NaN or infinite entry") +
+             " at index " + std::to_string(k));
+  }
+
+  /// What is wrong with H or A, or nullptr. Symmetry is checked entry by entry through the
+  /// column-major storage of H (H(j, i) is found by a binary search of column i).
+  const char* matrix_problem() const {
+    const Index n_ = n();
+    if (H.cols() != n_) return "H is not square";
+    if (A.cols() != n_) return "A does not have n columns";
+    double scale = 1.0;
+    for (Index j = 0; j < n_; ++j)
+      for (SparseMatrix::InnerIterator it(H, j); it; ++it) {
+        if (!std::isfinite(it.value())) return "H has a NaN or infinite entry";
+        scale = std::max(scale, 1.0 + std::abs(it.value()));
+      }
+    for (Index j = 0; j < A.outerSize(); ++j)
+      for (SparseMatrix::InnerIterator it(A, j); it; ++it)
+        if (!std::isfinite(it.value())) return "A has a NaN or infinite entry";
+    for (Index j = 0; j < n_; ++j)
+      for (SparseMatrix::InnerIterator it(H, j); it; ++it)
+        if (std::abs(it.value() - H.coeff(j, it.row())) > 1e-10 * scale)
+          return "H is not symmetric";
+    return nullptr;
+  }
+};
+
+}  // namespace gpmpc::qp::cholmod

@@ -1,0 +1,242 @@
+/// \file
+/// The multiple-shooting form of a stage-structured QP (qp/stage_qp.hpp) as a general sparse QP
+/// (qp/cholmod/model.hpp): states and inputs are the variables, the dynamics are equality rows,
+/// and rows may couple any stages, such as input-rate limits |u_{i+1} − u_i| ≤ δ, which the
+/// condensing and Riccati solvers do not take.
+///
+/// Variables, stage-major: z = (u₀, x₁, u₁, x₂, …, u_{Np−1}, x_N) (x₀ is given, not a
+/// variable). Rows, in this order: for each stage i the nx dynamics rows
+/// x_{i+1} − Aᵢxᵢ − Bᵢuᵢ = cᵢ (at i = 0 the right-hand side is c₀ + A₀x₀) and its polytopic rows
+/// (at i = 0 with D₀x₀ moved into the bounds); the terminal polytope; then the rate rows.
+/// Input and state bounds are the bounds of the variables. The cost keeps its stage terms; the
+/// terms in x₀ alone go into the constant, so the objective is the stage-wise cost of
+/// StageSolution::objective.
+///
+/// The dual active-set solver needs H ≻ 0: every stage block [Qᵢ Sᵢᵀ; Sᵢ Rᵢ] (i ≥ 1), R₀ and
+/// Q_N positive definite. That is stronger than the condensed Hessian being positive definite
+/// (Q ⪰ 0 suffices there): with a singular Qᵢ the solver reports not_convex.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "gpmpc/qp/cholmod/model.hpp"
+#include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/stage_qp.hpp"
+
+namespace gpmpc::qp {
+
+/// Input-rate limits |u_{i+1}[c] − u_i[c]| ≤ delta[c] for i = 0 … Np−2 (one two-sided row per
+/// pair of stages and limited component) and, if u_previous is given, |u₀[c] − u_previous[c]| ≤
+/// delta[c] (the input applied last, a row on u₀ alone).
+struct RateLimits {
+  VectorXd delta;       ///< nu, ≥ 0; +∞: that component is not limited. Empty: no limits.
+  VectorXd u_previous;  ///< nu, or empty: no limit on the first step.
+};
+
+/// Where the variables and rows of a stage QP (nx, nu, Np) sit in its multiple-shooting form.
+struct MultipleShootingLayout {
+  Index nx = 0, nu = 0, horizon = 0;
+
+  /// Offset of u_i in z, i < Np.
+  Index input(Index i) const { return i * (nx + nu); }
+  /// Offset of x_i in z, 1 ≤ i ≤ Np.
+  Index state(Index i) const { return (i - 1) * (nx + nu) + nu; }
+  /// Number of variables Np·(nx + nu).
+  Index variables() const { return horizon * (nx + nu); }
+};
+
+/// Number of rate rows `rates` adds to a problem of horizon Np.
+inline Index rate_rows(const RateLimits& rates, Index horizon) {
+  Index limited = 0;
+  for (Index c = 0; c < rates.delta.size(); ++c) limited += std::isfinite(rates.delta[c]) ? 1 : 0;
+  const Index pairs = std::max<Index>(horizon - 1, 0) + (rates.u_previous.size() > 0 ? 1 : 0);
+  return limited * pairs;
+}
+
+/// Checks `rates` for a problem with nu inputs.
+/// \throws std::invalid_argument naming the field.
+inline void validate(const RateLimits& rates, Index nu) {
+  if (rates.delta.size() != 0 && rates.delta.size() != nu)
+    throw std::invalid_argument("rate limits: delta has size " +
+                                std::to_string(rates.delta.size()) +
+                                ", expected nu = " + std::to_string(nu));
+  if (rates.u_previous.size() != 0 && (rates.u_previous.size() != nu || rates.delta.size() == 0))
+    throw std::invalid_argument("rate limits: u_previous needs delta and size nu = " +
+                                std::to_string(nu));
+  for (Index c = 0; c < rates.delta.size(); ++c)
+    if (!(rates.delta[c] >= 0.0))
+      throw std::invalid_argument("rate limits: delta[" + std::to_string(c) +
+                                  "] is negative or NaN");
+  if (!rates.u_previous.allFinite())
+    throw std::invalid_argument("rate limits: u_previous is not finite");
+}
+
+/// The layout of qp's multiple-shooting form.
+inline MultipleShootingLayout multiple_shooting_layout(const StageQp& qp) {
+  return {qp.nx, qp.nu, qp.horizon()};
+}
+
+/// Number of rows of qp's multiple-shooting form with the rate rows of `rates`.
+inline Index multiple_shooting_rows(const StageQp& qp, const RateLimits& rates) {
+  Index m = qp.nx * qp.horizon() + qp.terminal.D.rows() + rate_rows(rates, qp.horizon());
+  for (const Stage& s : qp.stages) m += s.D.rows();
+  return m;
+}
+
+namespace multiple_shooting_detail {
+
+/// Stores every entry of the block M (zeros too: the sparsity pattern depends on the sizes
+/// only, so new matrices of the same sizes keep it, as the solver's Change::all requires).
+inline void add_block(std::vector<Eigen::Triplet<double, int>>& t, Index row, Index col,
+                      const MatrixXd& M, double scale = 1.0) {
+  for (Index j = 0; j < M.cols(); ++j)
+    for (Index i = 0; i < M.rows(); ++i)
+      t.emplace_back(static_cast<int>(row + i), static_cast<int>(col + j), scale * M(i, j));
+}
+
+/// vᵀMv without a temporary.
+inline double quadratic_form(const MatrixXd& M, const VectorXd& v) {
+  double s = 0.0;
+  for (Index j = 0; j < M.cols(); ++j) s += v[j] * M.col(j).dot(v);
+  return s;
+}
+
+}  // namespace multiple_shooting_detail
+
+/// Writes the vector data of qp's multiple-shooting form (f, constant, the row and variable
+/// bounds) into `out`, which has its sizes (from multiple_shooting_qp()). Does not allocate or
+/// throw; qp and rates must have the structure `out` was built for.
+inline void multiple_shooting_vectors(const StageQp& qp, const RateLimits& rates,
+                                      cholmod::Qp& out) {
+  using multiple_shooting_detail::quadratic_form;
+  const Index nx = qp.nx, nu = qp.nu, N = qp.horizon();
+  const MultipleShootingLayout z = multiple_shooting_layout(qp);
+  const VectorXd& x0 = qp.x0;
+  out.constant = 0.0;
+  Index row = 0;
+  for (Index i = 0; i < N; ++i) {
+    const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    const Index u = z.input(i), x_next = z.state(i + 1);
+    out.f.segment(u, nu) = s.r;
+    if (i == 0) {
+      // The terms in x₀ are constant or linear in u₀.
+      out.constant += 0.5 * quadratic_form(s.Q, x0) + s.q.dot(x0);
+      if (s.S.size() != 0) out.f.segment(u, nu).noalias() += s.S * x0;
+    } else {
+      out.f.segment(z.state(i), nx) = s.q;
+    }
+    out.lb.segment(u, nu) = s.u_lower;
+    out.ub.segment(u, nu) = s.u_upper;
+    const bool last = i + 1 == N;
+    const Stage& next = qp.stages[static_cast<std::size_t>(last ? i : i + 1)];
+    out.lb.segment(x_next, nx) = last ? qp.terminal.x_lower : next.x_lower;
+    out.ub.segment(x_next, nx) = last ? qp.terminal.x_upper : next.x_upper;
+    // Dynamics: x_{i+1} − A xᵢ − B uᵢ = c (+ A x₀ at i = 0).
+    out.lower.segment(row, nx) = s.c;
+    if (i == 0) out.lower.segment(row, nx).noalias() += s.A * x0;
+    out.upper.segment(row, nx) = out.lower.segment(row, nx);
+    row += nx;
+    // Polytopic rows D xᵢ + E uᵢ (at i = 0, D x₀ shifts the bounds).
+    const Index nc = s.D.rows();
+    out.lower.segment(row, nc) = s.lower;
+    out.upper.segment(row, nc) = s.upper;
+    if (i == 0) {
+      out.lower.segment(row, nc).noalias() -= s.D * x0;
+      out.upper.segment(row, nc).noalias() -= s.D * x0;
+    }
+    row += nc;
+  }
+  out.f.segment(z.state(N), nx) = qp.terminal.q;
+  const Index nt = qp.terminal.D.rows();
+  out.lower.segment(row, nt) = qp.terminal.lower;
+  out.upper.segment(row, nt) = qp.terminal.upper;
+  row += nt;
+  for (Index c = 0; c < rates.delta.size(); ++c) {
+    const double delta = rates.delta[c];
+    if (!std::isfinite(delta)) continue;
+    if (rates.u_previous.size() != 0) {
+      out.lower[row] = rates.u_previous[c] - delta;
+      out.upper[row++] = rates.u_previous[c] + delta;
+    }
+    for (Index i = 0; i + 1 < N; ++i) {
+      out.lower[row] = -delta;
+      out.upper[row++] = delta;
+    }
+  }
+}
+
+/// The multiple-shooting form of `qp` with the rate rows of `rates` (see the file comment).
+/// Allocates. \throws std::invalid_argument if qp is invalid (StageQp::validate()), has soft
+/// rows (lift them first: qp/soft_lifting.hpp), or `rates` is malformed (validate()).
+inline cholmod::Qp multiple_shooting_qp(const StageQp& qp, const RateLimits& rates = {}) {
+  using multiple_shooting_detail::add_block;
+  qp.validate();
+  if (qp.has_soft_rows())
+    throw std::invalid_argument(
+        "multiple shooting: soft rows must be lifted first "
+        "(qp/soft_lifting.hpp)");
+  validate(rates, qp.nu);
+  const Index nx = qp.nx, N = qp.horizon();
+  const MultipleShootingLayout z = multiple_shooting_layout(qp);
+  const Index n = z.variables(), m = multiple_shooting_rows(qp, rates);
+  std::vector<Eigen::Triplet<double, int>> h, a;
+  Index row = 0;
+  for (Index i = 0; i < N; ++i) {
+    const Stage& s = qp.stages[static_cast<std::size_t>(i)];
+    const Index u = z.input(i), x_next = z.state(i + 1);
+    add_block(h, u, u, s.R);
+    if (i > 0) {
+      const Index x = z.state(i);
+      add_block(h, x, x, s.Q);
+      if (s.S.size() != 0) {
+        add_block(h, u, x, s.S);
+        add_block(h, x, u, s.S.transpose());
+      }
+    }
+    for (Index k = 0; k < nx; ++k)
+      a.emplace_back(static_cast<int>(row + k), static_cast<int>(x_next + k), 1.0);
+    add_block(a, row, u, s.B, -1.0);
+    if (i > 0) add_block(a, row, z.state(i), s.A, -1.0);
+    row += nx;
+    add_block(a, row, u, s.E);
+    if (i > 0) add_block(a, row, z.state(i), s.D);
+    row += s.D.rows();
+  }
+  add_block(h, z.state(N), z.state(N), qp.terminal.Q);
+  add_block(a, row, z.state(N), qp.terminal.D);
+  row += qp.terminal.D.rows();
+  for (Index c = 0; c < rates.delta.size(); ++c) {
+    if (!std::isfinite(rates.delta[c])) continue;
+    if (rates.u_previous.size() != 0)
+      a.emplace_back(static_cast<int>(row++), static_cast<int>(z.input(0) + c), 1.0);
+    for (Index i = 0; i + 1 < N; ++i, ++row) {
+      a.emplace_back(static_cast<int>(row), static_cast<int>(z.input(i + 1) + c), 1.0);
+      a.emplace_back(static_cast<int>(row), static_cast<int>(z.input(i) + c), -1.0);
+    }
+  }
+  cholmod::Qp out = cholmod::Qp::sized(n, m);
+  out.H.setFromTriplets(h.begin(), h.end());
+  out.A.setFromTriplets(a.begin(), a.end());
+  multiple_shooting_vectors(qp, rates, out);
+  return out;
+}
+
+/// The stage trajectories of a multiple-shooting solution z: X (nx × (Np+1), column 0 = x₀),
+/// U (nu × Np). Does not allocate if X and U have those sizes.
+inline void multiple_shooting_trajectories(const StageQp& qp, const VectorXd& z, MatrixXd& X,
+                                           MatrixXd& U) {
+  const MultipleShootingLayout layout = multiple_shooting_layout(qp);
+  X.resize(qp.nx, qp.horizon() + 1);
+  U.resize(qp.nu, qp.horizon());
+  X.col(0) = qp.x0;
+  for (Index i = 0; i < qp.horizon(); ++i) {
+    U.col(i) = z.segment(layout.input(i), qp.nu);
+    X.col(i + 1) = z.segment(layout.state(i + 1), qp.nx);
+  }
+}
+
+}  // namespace gpmpc::qp
