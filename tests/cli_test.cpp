@@ -736,9 +736,10 @@ TEST_F(Cli, QpSolveOfAStageFileWithEachSolver) {
     const VectorXd u = printed_x(j);
     ASSERT_EQ(u.size(), problem.horizon() * problem.nu) << c.args;
     const VectorXd& expected = riccati.solution().u;
-    if (c.bitwise != nullptr)
+    if (c.bitwise != nullptr) {
       for (Index k = 0; k < u.size(); ++k)
         EXPECT_PRED_FORMAT2(BitwiseEqual, u[k], c.bitwise->u[k]) << c.args;
+    }
     EXPECT_LE((u - expected).cwiseAbs().maxCoeff(), 1e-7 * (1.0 + expected.cwiseAbs().maxCoeff()))
         << c.args;
     const Outcome warm =
@@ -775,7 +776,7 @@ TEST_F(Cli, QpSolveErrorsNameTheProblemWithStatusTwo) {
   qp::dense::Qp small = qp::dense::Qp::sized(2, 1);
   qp::save_qp(small, (dir_ / "small.qp").string());
   std::string broken = qp::to_text(small);
-  broken.replace(broken.find("f 2\n0 0"), 8, "f 2\n0 x");
+  broken.replace(broken.find("f 2\n0 0"), 7, "f 2\n0 x");
   write(dir_ / "broken.qp", broken);
   write(dir_ / "neither.qp", "# a comment\ngpmpc.qp/1 banded\n");
   const struct {
@@ -789,7 +790,7 @@ TEST_F(Cli, QpSolveErrorsNameTheProblemWithStatusTwo) {
       {"qp solve small.qp --solver riccati", "--solver riccati does not take a dense QP file"},
       {"qp solve small.qp --solver simplex", "--solver: unknown solver 'simplex'"},
       {"qp solve small.qp --warm ./.", "--warm: expected 2 characters of .lu, '/', 1 characters"},
-      {"qp solve small.qp --warm ./.", "--warm: character 2 is 'x'"},
+      {"qp solve small.qp --warm .x/.", "--warm: character 2 is 'x'"},
       {"qp", "subcommand is required"},
   };
   for (const auto& c : cases) {

@@ -104,13 +104,14 @@ struct IpoptAnswer {
   double objective;
 };
 
-IpoptAnswer solve_with_ipopt(const qp::dense::Qp& qp) {
+IpoptAnswer solve_with_ipopt(const qp::dense::Qp& qp, double tol = 1e-14) {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
   app->Options()->SetStringValue("sb", "yes");
   app->Options()->SetIntegerValue("print_level", 0);
   // Weakly active constraints (zero multiplier) sit at distance ~sqrt(μ) from their bound in
-  // an interior-point solution: tol 1e-14 puts that at 1e-7, below the 1e-6 checked below.
-  app->Options()->SetNumericValue("tol", 1e-14);
+  // an interior-point solution: the default tol 1e-14 puts that at 1e-7, below the 1e-6
+  // checked below.
+  app->Options()->SetNumericValue("tol", tol);
   // Ipopt relaxes bounds by 1e-8 and accepts 1e-4 constraint violation by default: an
   // objective below the true optimum. Solve the original problem to full accuracy.
   app->Options()->SetNumericValue("bound_relax_factor", 0.0);
@@ -305,7 +306,9 @@ TEST(QpVersusIpopt, MultipleShootingWithRateRowsAgrees) {
   qp::cholmod::Solver solver(ms);
   ASSERT_EQ(solver.solve(), qp::Status::optimal);
   const qp::dense::Qp dense = ms.to_dense();
-  const IpoptAnswer ip = solve_with_ipopt(dense);
+  // At tol 1e-14 Ipopt stops on a too small search direction (the QArm's weights span 1e-2 to
+  // 1e3); 1e-10 is reached, and leaves weakly active constraints within ~1e-5·scale.
+  const IpoptAnswer ip = solve_with_ipopt(dense, 1e-10);
   ASSERT_EQ(ip.status, Ipopt::Solve_Succeeded);
   EXPECT_LT((solver.result().x - ip.x).cwiseAbs().maxCoeff(), 1e-6);
   const double obj = constant_free_objective(dense, solver.result().x);

@@ -43,6 +43,7 @@ class CondensingSolver final : public StageQpSolver {
     solution_.u.setZero(problem.horizon() * problem.nu);
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
     solution_.slack.setZero(lifting_.slack_count());
+    solution_.active = solver_.result().active;  // sized, as RiccatiSolver's: a warm start's shape
   }
   void update(const StageQp& problem, Change what) override {
     if (lifting_.active() && !lifting_.update(problem, what)) {
