@@ -8,6 +8,7 @@
 #include <benchmark/benchmark.h>
 
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "gpmpc/qp/condensing.hpp"
@@ -33,7 +34,9 @@ template <class SolverT>
 void update_and_solve(benchmark::State& state, const std::vector<StageQp>& variants, Change what,
                       bool warm, SolverT solver = SolverT()) {
   solver.setup(variants[0]);
-  if (solver.solve() != Status::optimal) throw std::runtime_error("benchmark QP not solved");
+  if (const Status s = solver.solve(); s != Status::optimal)
+    throw std::runtime_error(std::string("benchmark QP not solved: ") + to_string(s) + " after " +
+                             std::to_string(solver.solution().iterations) + " iterations");
   ActiveSet previous = solver.solution().active;
   std::size_t v = 0;
   long iterations = 0, active = 0, solves = 0;

@@ -4,6 +4,11 @@
 // Riccati and condensing solvers on stage QPs, and the dense solver on condensed problems with
 // the rate rows written in the inputs; warm starts, statuses, and what allocates after setup.
 // Ipopt on random sparse QPs: qp_ipopt_test.cpp.
+
+// clang-format off
+#include "support/eigen_no_malloc.hpp"  // must precede every Eigen include
+// clang-format on
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -16,7 +21,6 @@
 #include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/multiple_shooting.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
-#include "support/eigen_no_malloc.hpp"  // first: before any Eigen header
 #include "support/no_allocation_scope.hpp"
 #include "support/qp_checks.hpp"
 #include "support/random_qp.hpp"

@@ -46,6 +46,12 @@ class MultipleShootingSolver final : public StageQpSolver {
     solution_.active = solver_.result().active;
     lifted_u_.setZero(hard.horizon() * hard.nu);
     x0_ = qp.x0;
+    dynamics_ = solution_.active;
+    for (Index i = 0, row = 0; i < hard.horizon(); ++i) {
+      for (Index k = 0; k < hard.nx; ++k)
+        dynamics_.rows[static_cast<std::size_t>(row + k)] = Side::upper;
+      row += hard.nx + hard.stages[static_cast<std::size_t>(i)].D.rows();
+    }
     // What update() hands the sparse solver for data it cannot take: vectors of the wrong size.
     refused_ = cholmod::Qp::sized(sparse_.n(), 0);
     refused_.f.resize(0);
@@ -77,7 +83,10 @@ class MultipleShootingSolver final : public StageQpSolver {
     lifted_rates_.u_previous.head(rates_.u_previous.size()) = rates_.u_previous;
   }
 
-  Status solve() override { return finish(solver_.solve()); }
+  /// Solves from the dynamics rows: every feasible point has them active, and an equality
+  /// entering the active set at the start costs its Gram column only, not an iteration each
+  /// (with its solve for the constraint values). Does not allocate.
+  Status solve() override { return finish(solver_.solve(dynamics_)); }
   Status solve(const ActiveSet& warm) override { return finish(solver_.solve(warm)); }
   const StageSolution& solution() const override { return solution_; }
 
@@ -135,6 +144,7 @@ class MultipleShootingSolver final : public StageQpSolver {
   StageSolution solution_;
   VectorXd lifted_u_;  ///< Np·(nu + ns), the inputs of the (lifted) problem
   VectorXd x0_;
+  ActiveSet dynamics_;  ///< the dynamics rows active (the start of solve())
 };
 
 }  // namespace gpmpc::qp

@@ -20,6 +20,9 @@
 ///   Adding a constraint linearly dependent on W (zero pivot) moves λ along the null-space
 ///   direction p (G̃ p = 0, x unchanged) until an active multiplier hits 0 and drops it; if no
 ///   multiplier blocks, the dual is unbounded and the primal is infeasible.
+///   An equality (lower = upper: an equality row, a fixed variable) keeps a multiplier of either
+///   sign once active and is never dropped, so a warm start with it at the "wrong" side costs
+///   nothing.
 #pragma once
 
 #include <Eigen/Cholesky>

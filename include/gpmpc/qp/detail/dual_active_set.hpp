@@ -18,6 +18,12 @@
 /// Constraint indices k ∈ [0, n) are the bounds on the variables (ActiveSet::bounds), k ∈
 /// [n, nc) the general rows (ActiveSet::rows). Nothing here allocates after resize().
 ///
+/// Equalities (lower = upper) are Goldfarb–Idnani's: once active, never dropped, with a
+/// multiplier of either sign (the side they entered at is only a label, normalised at the end so
+/// that λ ≥ 0 in the result). Otherwise every equality whose multiplier turns out negative would
+/// be dropped and re-added at its other side — twice the iterations of a warm start with the
+/// dynamics rows of a multiple-shooting QP, O(q²) each.
+///
 /// Decoupled bounds (Settings::implicit_decoupled_bounds; the backend declares them with
 /// add_decoupled()): a variable x_k whose Hessian row is zero off the diagonal and that appears
 /// in at most two general rows (its companions, which use no other decoupled variable), such as
@@ -200,7 +206,8 @@ class DualActiveSet {
         remove(b, blocking);
         continue;
       }
-      lam_.head(q_) = lam_star_.head(q_).cwiseMax(0.0);
+      for (Index c = 0; c < q_; ++c)
+        lam_[c] = is_equality(active(c)) ? lam_star_[c] : std::max(lam_star_[c], 0.0);
       b.constraint_values(v);
       hold_implicit(v);
       Side s = Side::inactive;
@@ -266,7 +273,27 @@ class DualActiveSet {
 
   Status finish(int iterations, Status status) {
     iterations_ = iterations;
+    normalize_equality_sides();
     return status;
+  }
+
+  /// Whether constraint k is an equality (lower = upper): once active it stays active, and its
+  /// multiplier is free in sign (Goldfarb–Idnani's equalities), so it is never dropped.
+  bool is_equality(Index k) const { return lower[k] == upper[k]; }
+
+  /// Every active equality with λ < 0 moves to its other side with −λ (the same constraint and
+  /// signed multiplier), so that the result reads as every other active set: λ ≥ 0, y > 0 at
+  /// the upper side. Flipping sₖ negates row and column k of G̃_W: in its LDLᵀ factor the
+  /// entries of row and column k of L, D unchanged.
+  void normalize_equality_sides() {
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = active(c);
+      if (!(lam_[c] < 0.0) || !is_equality(k)) continue;
+      side_[static_cast<std::size_t>(k)] = side(k) == Side::upper ? Side::lower : Side::upper;
+      lam_[c] = -lam_[c];
+      Lt_.col(c).head(c) *= -1.0;
+      Lt_.row(c).segment(c + 1, q_ - c - 1) *= -1.0;
+    }
   }
 
   /// append_one() of constraint k; if k is a companion of a bound held implicitly (and
@@ -357,15 +384,15 @@ class DualActiveSet {
     }
   }
 
-  /// Position of the first multiplier that reaches 0 on the way from λ to λ* (step alpha), or
-  /// −1 if λ* ≥ 0 within the dual tolerance.
+  /// Position of the first multiplier of an inequality that reaches 0 on the way from λ to λ*
+  /// (step alpha), or −1 if λ* ≥ 0 within the dual tolerance (equalities: any sign).
   Index blocking_multiplier(const Settings& settings, double& alpha) const {
     double lam_max = 0.0;
     for (Index c = 0; c < q_; ++c) lam_max = std::max(lam_max, lam_star_[c]);
     const double neg_tol = -settings.dual_tolerance * (1.0 + lam_max);
     Index blocking = -1;
     for (Index c = 0; c < q_; ++c) {
-      if (lam_star_[c] >= neg_tol) continue;
+      if (lam_star_[c] >= neg_tol || is_equality(active(c))) continue;
       const double a = lam_[c] / (lam_[c] - lam_star_[c]);  // λ + a(λ* − λ) hits 0
       if (blocking < 0 || a < alpha) {
         alpha = a;
@@ -376,8 +403,10 @@ class DualActiveSet {
   }
 
   /// The pending constraint depends on the active ones: move λ along the null-space direction
-  /// p (p_W = −L⁻ᵀl, p_pending = 1; x unchanged) until an active multiplier reaches 0, drop
-  /// it and retry the pending one. False if nothing blocks: the dual is unbounded.
+  /// p (p_W = −L⁻ᵀl, p_pending = 1; x unchanged) until an active inequality's multiplier
+  /// reaches 0, drop it and retry the pending one. False if nothing blocks: the dual is
+  /// unbounded (the pending constraint depends on active equalities alone, or the iteration's
+  /// inequalities cannot give way): the primal is infeasible.
   template <class B>
   bool step_null_space(B& b, Index& pending, Side pending_side, double& pending_lam,
                        const Settings& settings) {
@@ -389,7 +418,7 @@ class DualActiveSet {
     Index blocking = -1;
     double alpha = 0.0;
     for (Index c = 0; c < q_; ++c) {
-      if (!(p_[c] < 0.0)) continue;
+      if (!(p_[c] < 0.0) || is_equality(active(c))) continue;
       const double a = lam_[c] / -p_[c];
       if (blocking < 0 || a < alpha) {
         alpha = a;
@@ -397,7 +426,10 @@ class DualActiveSet {
       }
     }
     if (blocking < 0) return false;
-    for (Index c = 0; c < q_; ++c) lam_[c] = std::max(0.0, lam_[c] + alpha * p_[c]);
+    for (Index c = 0; c < q_; ++c) {
+      const double moved = lam_[c] + alpha * p_[c];
+      lam_[c] = is_equality(active(c)) ? moved : std::max(0.0, moved);
+    }
     pending_lam += alpha;
     remove(b, blocking);
     // The pending row's decoupled bound entered the factor at its first attempt; if this step
