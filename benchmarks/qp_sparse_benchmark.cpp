@@ -9,6 +9,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "gpmpc/qp/condensing.hpp"
@@ -18,6 +19,7 @@
 #include "qp_problems.hpp"
 #ifdef GPMPC_WITH_CHOLMOD
 #include "gpmpc/qp/cholmod/stage_solver.hpp"
+#include "support/random_qp.hpp"
 #endif
 
 namespace {
@@ -231,6 +233,45 @@ void BM_QarmRateLimitedCondensed(benchmark::State& state) {
   state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
   state.counters["active"] = static_cast<double>(active) / static_cast<double>(solves);
 }
+
+/// A general sparse QP without stage structure (test::random_known_sparse_qp: 4 entries per row
+/// of A, H = BᵀB/3 + 0.1·I with 2 off-diagonal entries per column of B; m = n/2 rows, 2 % of the
+/// bounds and rows active at each side, 1 % equalities): setup (factorisation) + cold solve,
+/// dense::Solver on the same data as dense matrices against cholmod::Solver.
+template <class SolverT>
+void BM_RandomSparseQpSetupAndSolve(benchmark::State& state) {
+  std::mt19937_64 rng(2026);
+  test::KnownQpSettings o;
+  o.p_upper = o.p_lower = 0.02;
+  o.p_weak = 0.0;
+  o.p_equality = 0.01;
+  const Index n = state.range(0);
+  const test::KnownSparseQp known = test::random_known_sparse_qp(rng, n, n / 2, 4, 2, o);
+  const auto problem = [&] {
+    if constexpr (std::is_same_v<SolverT, dense::Solver>)
+      return known.qp.to_dense();
+    else
+      return known.qp;
+  }();
+  long iterations = 0, solves = 0;
+  for (auto _ : state) {
+    SolverT solver(problem);
+    if (solver.solve() != Status::optimal) state.SkipWithError("not optimal");
+    iterations += solver.result().iterations;
+    ++solves;
+    benchmark::DoNotOptimize(solver.result().x.data());
+  }
+  state.counters["iters"] = static_cast<double>(iterations) / static_cast<double>(solves);
+}
+BENCHMARK_TEMPLATE(BM_RandomSparseQpSetupAndSolve, dense::Solver)
+    ->Arg(200)
+    ->Arg(1000)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_TEMPLATE(BM_RandomSparseQpSetupAndSolve, cholmod::Solver)
+    ->Arg(200)
+    ->Arg(1000)
+    ->Arg(3000)
+    ->Unit(benchmark::kMicrosecond);
 
 // Args: Np, warm (1) or cold (0).
 BENCHMARK(BM_QarmRateLimitedCondensed)
