@@ -132,23 +132,34 @@ void CallbackError::raise_if_pending() {
   throw error;
 }
 
+namespace {
+
+// A callback's result as a numpy array of doubles; on failure the error is stored for the
+// caller (a Python exception as it is, a wrong type as a ValueError naming `expected`).
+bool cast_result(const py::handle& value, const char* what, const std::string& expected,
+                 Array& array) {
+  try {
+    array = py::reinterpret_borrow<py::object>(value).cast<Array>();
+    return true;
+  } catch (py::error_already_set& error) {
+    CallbackError::store(error);
+  } catch (const py::cast_error&) {
+    CallbackError::store_value_error(std::string(what) + " returned a " +
+                                     std::string(py::str(value.get_type().attr("__name__"))) +
+                                     ", expected " + expected);
+  }
+  return false;
+}
+
+}  // namespace
+
 bool read_vector_result(const py::handle& value, Index size, const char* what,
                         Eigen::Ref<VectorXd> out) {
   // A tuple or list of floats (the cheapest thing for a Python function to build) is read
   // item by item; anything else through numpy.
   if (is_sequence_of(value, size)) return read_floats(value, out);
   Array array;
-  try {
-    array = py::reinterpret_borrow<py::object>(value).cast<Array>();
-  } catch (py::error_already_set& error) {
-    CallbackError::store(error);
-    return false;
-  } catch (const py::cast_error&) {
-    CallbackError::store_value_error(std::string(what) + " returned a " +
-                                     std::string(py::str(value.get_type().attr("__name__"))) +
-                                     ", expected " + std::to_string(size) + " numbers");
-    return false;
-  }
+  if (!cast_result(value, what, std::to_string(size) + " numbers", array)) return false;
   const bool vector_shape = array.ndim() == 1 || (array.ndim() == 2 && array.shape(1) == 1);
   if (!vector_shape || array.shape(0) != size) {
     CallbackError::store_value_error(std::string(what) + " returned shape " + shape_text(array) +
@@ -175,18 +186,9 @@ bool read_matrix_result(const py::handle& value, Index rows, Index cols, const c
     }
   }
   Array array;
-  try {
-    array = py::reinterpret_borrow<py::object>(value).cast<Array>();
-  } catch (py::error_already_set& error) {
-    CallbackError::store(error);
-    return false;
-  } catch (const py::cast_error&) {
-    CallbackError::store_value_error(std::string(what) + " returned a " +
-                                     std::string(py::str(value.get_type().attr("__name__"))) +
-                                     ", expected a " + std::to_string(rows) + " x " +
-                                     std::to_string(cols) + " array");
-    return false;
-  }
+  const std::string expected =
+      "a " + std::to_string(rows) + " x " + std::to_string(cols) + " array";
+  if (!cast_result(value, what, expected, array)) return false;
   if (array.ndim() != 2 || array.shape(0) != rows || array.shape(1) != cols) {
     CallbackError::store_value_error(std::string(what) + " returned shape " + shape_text(array) +
                                      ", expected (" + std::to_string(rows) + ", " +

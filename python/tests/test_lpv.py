@@ -140,6 +140,10 @@ def test_settings_fields_are_attributes_and_keywords():
         gpmpc.LpvSettings(max_iteration=3)
     with pytest.raises(ValueError, match="unknown moment method"):
         gpmpc.LpvSettings(method="newton")
+    # One QP per step; the first step, without a plan to shift, iterates (cold_start_iterations).
     lpv = controller(max_iterations=1)
     assert lpv.settings.max_iterations == 1
+    assert lpv.step(X0, reference()).iterations > 1
+    assert lpv.step(X0, reference()).iterations == 1
+    lpv = controller(max_iterations=1, cold_start_iterations=1)
     assert lpv.step(X0, reference()).iterations == 1

@@ -75,7 +75,7 @@ class Solver::Impl {
     if (factor_ == nullptr) throw std::runtime_error("CHOLMOD analysis failed (out of memory?)");
     const Index nc = n_ + m_;
     das_.resize(nc, n_);
-    Gw_.setZero(n_ + 1, n_ + 1);
+    gram_.resize(n_ + 1);
     f_.setZero(n_);
     rhs_.setZero(n_);
     w_.setZero(n_);
@@ -310,7 +310,7 @@ class Solver::Impl {
 
   // Backend of the dual iteration (qp/detail/dual_active_set.hpp). A Gram column is one solve
   // w = H⁻¹āₖ and the values of the active constraints at w; the active set's Gram matrix is
-  // kept (Gw_), as in the Riccati solver, since there is no precomputed one to read.
+  // kept (gram_), as in the Riccati solver, since there is no precomputed one to read.
   void gram_column(Index k, VectorXd& col, double& gkk) {
     w_.setZero();
     add_constraint(k, 1.0, w_);
@@ -318,16 +318,9 @@ class Solver::Impl {
     for (Index c = 0; c < das_.size(); ++c) col[c] = value_at(das_.active(c), w_);
     gkk = value_at(k, w_);
   }
-  double gram(Index t, Index c) const { return Gw_(t, c); }
-  void appended(Index q, const VectorXd& col, double gkk) {
-    Gw_.col(q).head(q) = col.head(q);
-    Gw_.row(q).head(q) = col.head(q).transpose();
-    Gw_(q, q) = gkk;
-  }
-  void removed(Index r, Index q) {
-    for (Index c = r; c + 1 < q; ++c) Gw_.col(c).head(q) = Gw_.col(c + 1).head(q);
-    for (Index c = r; c + 1 < q; ++c) Gw_.row(c).head(q - 1) = Gw_.row(c + 1).head(q - 1);
-  }
+  double gram(Index t, Index c) const { return gram_(t, c); }
+  void appended(Index q, const VectorXd& col, double gkk) { gram_.append(q, col, gkk); }
+  void removed(Index r, Index q) { gram_.remove(r, q); }
 
   /// v = Ā x(λ) for the active set without the bounds held implicitly (the iteration moves
   /// those): one solve and one product with A (none at λ = 0).
@@ -380,17 +373,7 @@ class Solver::Impl {
     Result& r = result_;
     r.status = status;
     r.iterations = das_.iterations();
-    std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
-    std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
-    for (Index c = 0; c < das_.size(); ++c) {
-      const Index k = das_.active(c);
-      if (k < n_)
-        r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
-      else
-        r.active.rows[static_cast<std::size_t>(k - n_)] = das_.side(k);
-    }
-    das_.for_each_implicit(
-        [&r](Index k, Side s, double) { r.active.bounds[static_cast<std::size_t>(k)] = s; });
+    das_.write_active_set(r.active);
     primal();
     das_.refine(*this, settings_);
     // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.
@@ -417,7 +400,7 @@ class Solver::Impl {
   VectorXd w_;    ///< n, H⁻¹āₖ of the last Gram column
   VectorXd x_;    ///< n, x(λ) of the last constraint_values(), and x_u
   detail::DualActiveSet das_;
-  MatrixXd Gw_;  ///< Gram matrix of the active set, in factor order
+  detail::ActiveGram gram_;  ///< Gram matrix of the active set
   Result result_;
 };
 

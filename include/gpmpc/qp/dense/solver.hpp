@@ -264,17 +264,7 @@ class Solver {
     Result& r = result_;
     r.status = status;
     r.iterations = das_.iterations();
-    std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
-    std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
-    for (Index c = 0; c < das_.size(); ++c) {
-      const Index k = das_.active(c);
-      if (k < n_)
-        r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
-      else
-        r.active.rows[static_cast<std::size_t>(k - n_)] = das_.side(k);
-    }
-    das_.for_each_implicit(
-        [&r](Index k, Side s, double) { r.active.bounds[static_cast<std::size_t>(k)] = s; });
+    das_.write_active_set(r.active);
     primal();
     das_.refine(*this, settings_);
     // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.

@@ -1,10 +1,10 @@
 /// \file
 /// Internal: the dual active-set iteration (Goldfarb–Idnani in the DAQP form) shared by
-/// dense::Solver (qp/dense/solver.hpp) and sparse::Solver (qp/sparse/solver.hpp). It holds the
-/// active set W, the LDLᵀ factor of its signed Gram matrix G̃_W, the multipliers λ ≥ 0 and the
-/// bounds of all constraints, and runs the loop of adds and drops. The two solvers differ only
-/// in where a Gram entry aⱼᵀH⁻¹aₖ and the constraint values at x(λ) come from, which they
-/// supply as a backend `B` with
+/// dense::Solver (qp/dense/solver.hpp), sparse::Solver (qp/sparse/solver.hpp) and
+/// cholmod::Solver (qp/cholmod/solver.hpp). It holds the active set W, the LDLᵀ factor of its
+/// signed Gram matrix G̃_W, the multipliers λ ≥ 0 and the bounds of all constraints, and runs
+/// the loop of adds and drops. The solvers differ only in where a Gram entry aⱼᵀH⁻¹aₖ and the
+/// constraint values at x(λ) come from, which they supply as a backend `B` with
 ///
 ///   void gram_column(Index k, VectorXd& col, double& gkk);
 ///                                // col[c] = a_{active(c)}ᵀH⁻¹aₖ for c < size(), gkk = aₖᵀH⁻¹aₖ
@@ -51,6 +51,31 @@ namespace gpmpc::qp::detail {
 
 /// +1 for the upper side, −1 for the lower: the signed constraint is sₖaₖ.
 inline double sign(Side s) { return s == Side::upper ? 1.0 : -1.0; }
+
+/// The Gram matrix of the active set in factor order, for a backend that cannot re-read its
+/// entries from a precomputed matrix (the Riccati and CHOLMOD solvers, whose aⱼᵀH⁻¹aₖ each
+/// cost a solve): gram(), appended() and removed() of the backend interface, on storage sized
+/// once.
+class ActiveGram {
+ public:
+  /// Room for `max_active` constraints. Allocates.
+  void resize(Index max_active) { g_.setZero(max_active, max_active); }
+  double operator()(Index t, Index c) const { return g_(t, c); }
+  /// aₖ entered at position q: col holds its entries with the q earlier ones, gkk = aₖᵀH⁻¹aₖ.
+  void append(Index q, const VectorXd& col, double gkk) {
+    g_.col(q).head(q) = col.head(q);
+    g_.row(q).head(q) = col.head(q).transpose();
+    g_(q, q) = gkk;
+  }
+  /// Position r of q leaves.
+  void remove(Index r, Index q) {
+    for (Index c = r; c + 1 < q; ++c) g_.col(c).head(q) = g_.col(c + 1).head(q);
+    for (Index c = r; c + 1 < q; ++c) g_.row(c).head(q - 1) = g_.row(c + 1).head(q - 1);
+  }
+
+ private:
+  MatrixXd g_;
+};
 
 /// Active set, factor, multipliers and iteration of the dual method (see the file comment).
 class DualActiveSet {
@@ -139,6 +164,22 @@ class DualActiveSet {
   void for_each_implicit(F&& f) const {
     for (const DecoupledBound& d : decoupled_)
       if (implicit(d)) f(d.bound, d.violated, implicit_multiplier(d));
+  }
+
+  /// The result's active set: the factor's constraints and the bounds held implicitly, k < n
+  /// as bounds and the others as rows. `out` has the sizes n and nc − n (no allocation).
+  void write_active_set(ActiveSet& out) const {
+    std::fill(out.bounds.begin(), out.bounds.end(), Side::inactive);
+    std::fill(out.rows.begin(), out.rows.end(), Side::inactive);
+    for (Index c = 0; c < q_; ++c) {
+      const Index k = active(c);
+      if (k < n_)
+        out.bounds[static_cast<std::size_t>(k)] = side(k);
+      else
+        out.rows[static_cast<std::size_t>(k - n_)] = side(k);
+    }
+    for_each_implicit(
+        [&out](Index k, Side s, double) { out.bounds[static_cast<std::size_t>(k)] = s; });
   }
 
   /// Whether some lower > upper (the problem is infeasible without iterating).

@@ -96,7 +96,7 @@ class Solver {
     Uh_.setZero(nu_, N_);
     GX_.setZero(nx_, N_ + 1);
     GU_.setZero(nu_, N_);
-    Gw_.setZero(n_ + 1, n_ + 1);
+    gram_.resize(n_ + 1);
     das_.resize(nc_, n_);
     first_row_.assign(Ns + 1, -1);
     for (Index k = nc_ - 1; k >= map_.bounds(); --k)
@@ -366,22 +366,16 @@ class Solver {
 
   // Backend of the dual iteration (qp/detail/dual_active_set.hpp). A Gram column is one
   // homogeneous Riccati solve with the gradient −aₖ; the Gram matrix of the active set is kept
-  // (Gw_), since its entries cannot be re-read from a precomputed matrix as in the dense solver.
+  // (gram_), since its entries cannot be re-read from a precomputed matrix as in the dense
+  // solver.
   void gram_column(Index k, VectorXd& col, double& gkk) {
     solve_unit(k);
     for (Index c = 0; c < das_.size(); ++c) col[c] = map_.value(qp_, das_.active(c), Xh_, Uh_);
     gkk = map_.value(qp_, k, Xh_, Uh_);
   }
-  double gram(Index t, Index c) const { return Gw_(t, c); }
-  void appended(Index q, const VectorXd& col, double gkk) {
-    Gw_.col(q).head(q) = col.head(q);
-    Gw_.row(q).head(q) = col.head(q).transpose();
-    Gw_(q, q) = gkk;
-  }
-  void removed(Index r, Index q) {
-    for (Index c = r; c + 1 < q; ++c) Gw_.col(c).head(q) = Gw_.col(c + 1).head(q);
-    for (Index c = r; c + 1 < q; ++c) Gw_.row(c).head(q - 1) = Gw_.row(c + 1).head(q - 1);
-  }
+  double gram(Index t, Index c) const { return gram_(t, c); }
+  void appended(Index q, const VectorXd& col, double gkk) { gram_.append(q, col, gkk); }
+  void removed(Index r, Index q) { gram_.remove(r, q); }
   /// v = the values of all constraints at z(λ) of the active set (the dual iteration moves the
   /// bounds held implicitly): one Riccati solve (none at λ = 0).
   void constraint_values(VectorXd& v) {
@@ -425,29 +419,18 @@ class Solver {
     Result& r = result_;
     r.status = status;
     r.iterations = das_.iterations();
-    std::fill(r.active.bounds.begin(), r.active.bounds.end(), Side::inactive);
-    std::fill(r.active.rows.begin(), r.active.rows.end(), Side::inactive);
     const Index nb = map_.bounds();
     // The values of the iteration leave out the bounds held implicitly.
     if (!das_.values_current() || das_.uses_decoupled()) primal();
     das_.refine(*this, settings_);
+    das_.write_active_set(r.active);
     r.y_bounds.setZero();
     r.y_rows.setZero();
     for (Index c = 0; c < das_.size(); ++c) {
       const Index k = das_.active(c);
-      const double y = das_.signed_multiplier(c);
-      if (k < nb) {
-        r.y_bounds[k] = y;
-        r.active.bounds[static_cast<std::size_t>(k)] = das_.side(k);
-      } else {
-        r.y_rows[k - nb] = y;
-        r.active.rows[static_cast<std::size_t>(k - nb)] = das_.side(k);
-      }
+      (k < nb ? r.y_bounds[k] : r.y_rows[k - nb]) = das_.signed_multiplier(c);
     }
-    das_.for_each_implicit([&r](Index k, Side s, double y) {
-      r.y_bounds[k] = y;
-      r.active.bounds[static_cast<std::size_t>(k)] = s;
-    });
+    das_.for_each_implicit([&r](Index k, Side, double y) { r.y_bounds[k] = y; });
     r.u = U_;
     r.x = X_;
     r.objective = objective();
@@ -490,7 +473,7 @@ class Solver {
   MatrixXd kk_, X_, U_, Xh_, Uh_, GX_, GU_;
   // Dual active-set state, over nc_ = Np·nu + m constraints.
   detail::DualActiveSet das_;
-  MatrixXd Gw_;                   ///< Gram matrix of the active set, in factor order
+  detail::ActiveGram gram_;       ///< Gram matrix of the active set
   std::vector<Index> first_row_;  ///< per stage, the constraint index of its first polytopic row
   Result result_;
 };
