@@ -1,8 +1,8 @@
 # The Python package gpmpc: the native module gpmpc._gpmpc (pybind11) beside the package's
 # Python files, laid out as an importable package in the build tree
 # (PYTHONPATH=BUILD_DIR/python) and installed into GPMPC_PYTHON_INSTALL_DIR under the prefix
-# (docs/python.md). One translation unit per component, compiled in parallel; none includes
-# the AD or NMPC code.
+# (docs/python.md). One translation unit per component, compiled in parallel; none but the
+# NMPC's instantiates the AD code.
 set(GPMPC_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/gpmpc)
 
 pybind11_add_module(gpmpc_python MODULE NO_EXTRAS
@@ -17,6 +17,17 @@ pybind11_add_module(gpmpc_python MODULE NO_EXTRAS
   src/sim.cpp
 )
 target_link_libraries(gpmpc_python PRIVATE gpmpc gpmpc_warnings)
+# The NMPC differentiates f in the AD scalars, which Python dynamics do not have: the module
+# offers it with the example systems, whose f is compiled in C++. Their static libraries go
+# into the module, so they are built position-independent.
+if(TARGET gpmpc_vanderpol)
+  target_sources(gpmpc_python PRIVATE src/nmpc.cpp src/examples.cpp)
+  target_link_libraries(gpmpc_python PRIVATE gpmpc_vanderpol)
+  # On module.cpp alone: the other translation units stay as in a build without Ipopt.
+  set_source_files_properties(src/module.cpp PROPERTIES COMPILE_DEFINITIONS GPMPC_PYTHON_WITH_NMPC)
+  set_target_properties(gpmpc_vanderpol gpmpc_example_common PROPERTIES
+                        POSITION_INDEPENDENT_CODE ON)
+endif()
 # The module's numbers are those of the library: the same Eigen alignment and flags.
 file(RELATIVE_PATH GPMPC_PYTHON_TO_LIBDIR
      ${CMAKE_INSTALL_PREFIX}/${GPMPC_PYTHON_INSTALL_DIR}/gpmpc
@@ -41,6 +52,13 @@ list(APPEND GPMPC_PYTHON_BUILD_FILES ${GPMPC_PYTHON_PACKAGE_DIR}/_import_sklearn
 
 install(TARGETS gpmpc_python LIBRARY DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
 install(FILES ${GPMPC_PYTHON_BUILD_FILES} DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
+# gpmpc.examples: its modules raise ImportError when the module has no NMPC (no Ipopt).
+set(GPMPC_PYTHON_EXAMPLE_FILES gpmpc/examples/__init__.py gpmpc/examples/vanderpol.py)
+foreach(file IN LISTS GPMPC_PYTHON_EXAMPLE_FILES)
+  configure_file(${file} ${PROJECT_BINARY_DIR}/python/${file} COPYONLY)
+  install(FILES ${PROJECT_BINARY_DIR}/python/${file}
+          DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc/examples)
+endforeach()
 
 if(GPMPC_BUILD_TESTS)
   add_subdirectory(tests)

@@ -6,6 +6,7 @@ nominal dynamics and the plant. docs/python.md is the guide; every class and fun
 docstring, and gpmpc/_gpmpc.pyi the types.
 """
 
+from . import _gpmpc
 from ._gpmpc import (
     ClosedLoopLog,
     ClosedLoopMetrics,
@@ -42,6 +43,11 @@ from ._gpmpc import (
     load_model,
     run_closed_loop,
 )
+
+# The Ipopt NMPC, in a module built with Ipopt: it runs on the C++ example systems'
+# dynamics (gpmpc.examples), which are compiled for its AD scalars.
+if hasattr(_gpmpc, "NmpcController"):
+    from ._gpmpc import NmpcController, NmpcHessian, NmpcResult, NmpcSettings, NmpcStatus
 
 
 def from_sklearn(regressors):

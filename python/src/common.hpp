@@ -115,5 +115,8 @@ void bind_mpc(py::module_& m);
 void bind_qp(py::module_& m);
 void bind_stage_qp(py::module_& m);
 void bind_sim(py::module_& m);
+// With Ipopt only (GPMPC_PYTHON_WITH_NMPC): the NMPC and the example systems it runs on.
+void bind_nmpc(py::module_& m);
+void bind_examples(py::module_& m);
 
 }  // namespace gpmpc::python

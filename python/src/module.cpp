@@ -13,4 +13,8 @@ PYBIND11_MODULE(_gpmpc, m) {
   bind_dynamics(m);
   bind_mpc(m);
   bind_sim(m);
+#ifdef GPMPC_PYTHON_WITH_NMPC
+  bind_nmpc(m);
+  bind_examples(m);
+#endif
 }

@@ -37,3 +37,6 @@ gpmpc_add_python_test(sim)
 # Its comparison with the C++ program is skipped where that is not built (no examples or no
 # Ipopt); the example's own closed loop runs everywhere.
 gpmpc_add_python_test(vanderpol)
+# The Ipopt NMPC on the Van der Pol system against the C++ program's rows (skipped without
+# Ipopt, the comparison also where the program is not built).
+gpmpc_add_python_test(nmpc)
