@@ -53,7 +53,8 @@ list(APPEND GPMPC_PYTHON_BUILD_FILES ${GPMPC_PYTHON_PACKAGE_DIR}/_import_sklearn
 install(TARGETS gpmpc_python LIBRARY DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
 install(FILES ${GPMPC_PYTHON_BUILD_FILES} DESTINATION ${GPMPC_PYTHON_INSTALL_DIR}/gpmpc)
 # gpmpc.examples: its modules raise ImportError when the module has no NMPC (no Ipopt).
-set(GPMPC_PYTHON_EXAMPLE_FILES gpmpc/examples/__init__.py gpmpc/examples/vanderpol.py)
+set(GPMPC_PYTHON_EXAMPLE_FILES gpmpc/examples/__init__.py gpmpc/examples/vanderpol.py
+  gpmpc/examples/vanderpol.pyi)
 foreach(file IN LISTS GPMPC_PYTHON_EXAMPLE_FILES)
   configure_file(${file} ${PROJECT_BINARY_DIR}/python/${file} COPYONLY)
   install(FILES ${PROJECT_BINARY_DIR}/python/${file}

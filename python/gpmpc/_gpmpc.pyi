@@ -294,6 +294,53 @@ class LpvMpc:
     @property
     def settings(self) -> LpvSettings: ...
 
+# The Ipopt NMPC: in a module built with Ipopt only, for dynamics compiled in C++ (the
+# example systems of gpmpc.examples); dynamics from Python callables raise ValueError.
+class NmpcHessian(Enum):
+    limited_memory = 0
+    gauss_newton = 1
+
+class NmpcStatus(Enum):
+    success = 0
+    acceptable = 1
+    max_iterations = 2
+    infeasible = 3
+    solver_failed = 4
+    invalid_input = 5
+
+class NmpcSettings:
+    method: MomentMethod  # also set from 'exact' or 'taylor'
+    max_iterations: int
+    tolerance: float
+    max_cpu_time_s: float
+    print_level: int
+    hessian: NmpcHessian
+    initial_barrier: float
+    string_options: dict[str, str]
+    integer_options: dict[str, int]
+    numeric_options: dict[str, float]
+    def __init__(self, **fields: Any) -> None: ...
+
+class NmpcResult:
+    status: NmpcStatus
+    solver_message: str
+    input: Array
+    plan: Array
+    cost: float
+    iterations: int
+    total_time_s: float
+    used_fallback: bool
+    max_slack: float
+    chance_level_capped: list[bool]
+
+class NmpcController:
+    def __init__(self, problem: MpcProblem, settings: Optional[NmpcSettings] = None) -> None: ...
+    def step(self, x: ArrayLike, reference: ArrayLike) -> NmpcResult: ...
+    def set_initial_plan(self, plan: ArrayLike) -> None: ...
+    def reset(self) -> None: ...
+    @property
+    def problem(self) -> MpcProblem: ...
+
 class ZohPlant:
     def __init__(self, nx: int, nu: int, rhs: Callable[[float, Array, Array], ArrayLike],
                  ts: float, substeps: int = 10) -> None: ...
