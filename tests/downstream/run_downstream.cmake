@@ -120,6 +120,9 @@ if(PYTHON)
   set(check [=[
 import sys, gpmpc
 prefix = sys.argv[1]
+if hasattr(gpmpc, "NmpcController"):  # with Ipopt: the example system the NMPC runs on
+    from gpmpc.examples import vanderpol
+    assert vanderpol.Settings().horizon == 50 and gpmpc.NmpcSettings().max_iterations == 200
 assert gpmpc._gpmpc.__file__.startswith(prefix), gpmpc._gpmpc.__file__
 libraries = {line.split()[-1] for line in open("/proc/self/maps") if "libgpmpc" in line}
 assert libraries and all(path.startswith(prefix) for path in libraries), libraries

@@ -14,8 +14,9 @@ from .. import _gpmpc
 
 _native = getattr(getattr(_gpmpc, "examples", None), "vanderpol", None)
 if _native is None:
-    raise ImportError("gpmpc.examples.vanderpol needs gpmpc built with Ipopt "
-                      "(GPMPC_WITH_IPOPT=ON, Debian: coinor-libipopt-dev)")
+    raise ImportError("gpmpc.examples.vanderpol needs gpmpc built with Ipopt and the examples "
+                      "(GPMPC_WITH_IPOPT=ON, GPMPC_BUILD_EXAMPLES=ON; Debian: "
+                      "coinor-libipopt-dev)")
 
 Settings = _native.Settings
 friction = _native.friction
