@@ -23,8 +23,9 @@ target_link_libraries(gpmpc_python PRIVATE gpmpc gpmpc_warnings)
 if(TARGET gpmpc_vanderpol)
   target_sources(gpmpc_python PRIVATE src/nmpc.cpp src/examples.cpp)
   target_link_libraries(gpmpc_python PRIVATE gpmpc_vanderpol)
-  # On module.cpp alone: the other translation units stay as in a build without Ipopt.
-  set_source_files_properties(src/module.cpp PROPERTIES COMPILE_DEFINITIONS GPMPC_PYTHON_WITH_NMPC)
+  # On the two that call into the NMPC's: the others stay as in a build without Ipopt.
+  set_source_files_properties(src/module.cpp src/sim.cpp PROPERTIES
+                              COMPILE_DEFINITIONS GPMPC_PYTHON_WITH_NMPC)
   set_target_properties(gpmpc_vanderpol gpmpc_example_common PROPERTIES
                         POSITION_INDEPENDENT_CODE ON)
 endif()

@@ -389,7 +389,7 @@ class ClosedLoopResult:
     log: ClosedLoopLog
     metrics: ClosedLoopMetrics
 
-ControllerLike = Union[LpvMpc, Callable[[int, Array, Array], ArrayLike]]
+ControllerLike = Union[LpvMpc, NmpcController, Callable[[int, Array, Array], ArrayLike]]
 ReferenceLike = Union[Callable[[int], ArrayLike], ArrayLike]
 
 def run_closed_loop(plant: ZohPlant, controller: ControllerLike, reference: ReferenceLike,

@@ -106,6 +106,8 @@ py::array_t<double> copy_to_array(const Eigen::Ref<const VectorXd>& v);
 /// else empty (defined with LpvMpc, so that the closed loop's translation unit does not
 /// compile the controller's headers).
 std::optional<Controller> lpv_loop_controller(py::handle controller);
+/// The same for a Python NmpcController (with Ipopt only, GPMPC_PYTHON_WITH_NMPC).
+std::optional<Controller> nmpc_loop_controller(py::handle controller);
 
 // The components, each bound in its own translation unit.
 void bind_models(py::module_& m);

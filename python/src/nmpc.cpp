@@ -12,6 +12,7 @@
 #include <string>
 
 #include "common.hpp"
+#include "gpmpc/sim/nmpc_controller_adapter.hpp"
 #include "settings.hpp"
 
 namespace gpmpc::python {
@@ -92,6 +93,11 @@ class PyNmpcController {
 };
 
 }  // namespace
+
+std::optional<Controller> nmpc_loop_controller(py::handle controller) {
+  if (!py::isinstance<PyNmpcController>(controller)) return std::nullopt;
+  return make_controller(controller.cast<PyNmpcController&>().controller());
+}
 
 void bind_nmpc(py::module_& m) {
   py::enum_<NmpcHessian>(m, "NmpcHessian", "How Ipopt gets the Hessian of the Lagrangian.")

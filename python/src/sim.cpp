@@ -30,12 +30,16 @@ ZohPlant make_plant(Index nx, Index nu, py::function rhs, double ts, int substep
   return ZohPlant(nx, nu, std::move(dynamics), ts, substeps);
 }
 
-// The controller of a closed loop: an LpvMpc (the C++ step, its horizon and C), or a Python
-// callable (k, x, window) → u.
+// The controller of a closed loop: an LpvMpc or an NmpcController (the C++ step, its horizon
+// and C), or a Python callable (k, x, window) → u.
 Controller make_loop_controller(const py::object& controller, Index nu) {
   if (std::optional<Controller> lpv = lpv_loop_controller(controller)) return std::move(*lpv);
+#ifdef GPMPC_PYTHON_WITH_NMPC
+  if (std::optional<Controller> nmpc = nmpc_loop_controller(controller)) return std::move(*nmpc);
+#endif
   if (!PyCallable_Check(controller.ptr()))
-    throw py::type_error("controller must be an LpvMpc or a callable (k, x, reference) -> u");
+    throw py::type_error(
+        "controller must be an LpvMpc, an NmpcController or a callable (k, x, reference) -> u");
   py::function step = controller;
   return Controller([step, nu](Index k, const VectorXd& x, const MatrixXd& window) {
     ControllerOutput o;
@@ -164,7 +168,8 @@ over one sampling period ts and integrates by `substeps` classic RK4 steps.)doc"
       py::arg("initial_input") = py::none(), R"doc(
 Runs `steps` control steps of `controller` on `plant` (a ZohPlant) from x0.
 
-controller is an LpvMpc (its C++ step runs; horizon and C are its problem's) or a callable
+controller is an LpvMpc or an NmpcController (its C++ step runs; horizon and C are its
+problem's) or a callable
 (k, x, reference_window) -> u, which needs horizon=Np. reference is a callable k -> r(k)
 (ny entries) or an array whose column k is r(k) (at least steps + Np + 1 columns). Inputs
 that are not finite are held as in C++ (log.rejected). An exception raised by any callback

@@ -86,6 +86,17 @@ def test_the_python_loop_reproduces_the_cpp_row(row, settings, problem, cpp_rows
     assert run.metrics.controller_failures == 0
 
 
+def test_run_closed_loop_steps_the_nmpc_in_cpp(settings, problem, cpp_rows):
+    nmpc = gpmpc.NmpcController(problem, vanderpol.nmpc_settings(settings, "NL-Taylor"))
+    ts = settings.sampling_period
+    run = gpmpc.run_closed_loop(vanderpol.plant(ts), nmpc, lambda k: vanderpol.reference(ts * k),
+                                vanderpol.reference(0.0), settings.steps)
+    cpp = cpp_rows["NL-Taylor"]
+    np.testing.assert_array_equal(run.log.states, np.vstack([cpp["x1"], cpp["x2"]]))
+    np.testing.assert_array_equal(run.log.inputs[0], cpp["u1"])
+    np.testing.assert_array_equal(run.log.iterations, cpp["iterations"])
+
+
 def test_a_step_reports_what_the_nmpc_did(settings, problem):
     nmpc = gpmpc.NmpcController(problem, vanderpol.nmpc_settings(settings, "NL-Taylor"))
     ts = settings.sampling_period
