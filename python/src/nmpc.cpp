@@ -40,8 +40,8 @@ SettingsFields<NmpcSettings> nmpc_fields() {
 // an AD scalar). f from Python has only its double version: its AD versions throw
 // std::logic_error without calling Python. One linearisation in an AD scalar at the origin,
 // the way the NMPC's derivatives run f, finds that out at setup, before Ipopt would meet it
-// inside a solve (as a failed step). A C++ f is a pure function of (x, u): the probe has no
-// effect on it.
+// inside a solve (as a failed step). A C++ f is evaluated once more, at setup; a C++ f that
+// throws a std::logic_error there is refused the same way, with its own message.
 void require_automatic_derivatives(const MpcProblem& problem) {
   const NominalDynamics& f = problem.system().nominal();
   const Index nx = f.state_dim(), nu = f.input_dim();
