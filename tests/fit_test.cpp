@@ -365,6 +365,30 @@ TEST(CheckPriorFarFromData, AcceptsAFittedModelAndRefusesDegenerateOnes) {
 // ---------------------------------------------------------------------------------------------
 // Report and progress.
 
+// Per-output dictionary sizes: exact with a zero threshold, each output its own; and the
+// dictionary of a size is the greedy choice's first points, as fit_output with that max_size.
+TEST(FitDictionarySizes, EachOutputGetsItsOwnSize) {
+  const RowMatrixX<double> x = uniform_inputs(80, 2, 5);
+  MatrixXd y(x.rows(), 2);
+  y.col(0) = smooth_targets(x, 0.05, 6);
+  y.col(1) = smooth_targets(x, 0.05, 7).array().square().matrix();
+  FitSettings options;
+  options.dictionary.variance_threshold = 0;
+  options.dictionary_sizes = {12, 5};
+  const GpModel model = fit_model(x, y, options);
+  EXPECT_EQ(model.output(0).size(), 12);
+  EXPECT_EQ(model.output(1).size(), 5);
+  FitSettings single = options;
+  single.dictionary_sizes.clear();
+  single.dictionary.max_size = 5;
+  const GpOutput alone = fit_output(x, y.col(1), single);
+  EXPECT_EQ(alone.inputs(), model.output(1).inputs());
+  options.dictionary_sizes = {12};
+  expect_invalid([&] { fit_model(x, y, options); }, "dictionary_sizes has 1 entries");
+  options.dictionary_sizes = {12, 0};
+  expect_invalid([&] { fit_model(x, y, options); }, "dictionary_sizes[1] must be >= 1");
+}
+
 TEST(FitReport, HasOneEntryPerOutputAndProgressBracketsEach) {
   const RepeatedData d = repeated_rows(22);
   MatrixXd y(d.x.rows(), 2);

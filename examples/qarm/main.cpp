@@ -150,6 +150,11 @@ int main(int argc, char** argv) {
   app.add_option("--samples", data.samples, "training samples N")
       ->check(CLI::Range(Index(100), Index(100000)))
       ->capture_default_str();
+  app.add_option("--dictionary-threshold", fit.variance_threshold,
+                 "stop each dictionary where the posterior variance falls below this fraction "
+                 "of the prior's (0: the paper's 200, 30, 100 points; 1e-2: 200, 11, 8)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   app.add_option("--training-points", fit.training_points,
                  "subset of the samples for the hyperparameters")
       ->check(CLI::Range(Index(50), Index(100000)))

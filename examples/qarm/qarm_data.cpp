@@ -152,7 +152,7 @@ GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options) {
   fit.training.max_points = options.training_points;
   fit.training.min_noise_ratio = options.noise_floor;
   fit.dictionary.variance_threshold = options.variance_threshold;
-  fit.dictionary.max_size = options.max_dictionary;
+  fit.dictionary_sizes.assign(options.dictionary_sizes.begin(), options.dictionary_sizes.end());
   return fit_model(data.gp_inputs, data.gp_targets, fit);
 }
 

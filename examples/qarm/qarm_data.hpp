@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <array>
 #include <cstdint>
 
 #include "gpmpc/gp/gp_model.hpp"
@@ -44,9 +45,12 @@ TrainingData generate_training_data(const DataSettings& options = {});
 
 /// Hyperparameter and dictionary options of the three GPs.
 struct GpFitSettings {
-  Index training_points = 1000;      ///< subset for the marginal likelihood (seeded)
-  double variance_threshold = 1e-2;  ///< dictionary: stop below this fraction of σg²
-  Index max_dictionary = 200;
+  Index training_points = 1000;  ///< subset for the marginal likelihood (seeded)
+  /// Dictionary points of the base, shoulder and elbow GPs: the paper's sizes.
+  std::array<Index, 3> dictionary_sizes{200, 30, 100};
+  /// Stop a dictionary early where the largest posterior variance over the data falls below
+  /// this fraction of σg² (0: the sizes above exactly; 1e-2 gives 200, 11, 8 points).
+  double variance_threshold = 0;
   /// σv ≥ noise_floor · std(z̃): the targets are noise-free, and without a floor the
   /// likelihood drives σv to zero, leaving Kᵢ so ill-conditioned that βᵢ = Kᵢ⁻¹Zᵢ and the
   /// exact variance (10b) (a difference of large terms) are dominated by rounding.

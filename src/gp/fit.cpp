@@ -80,15 +80,25 @@ GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
   if (targets.rows() != inputs.rows())
     throw std::invalid_argument("inputs has " + std::to_string(inputs.rows()) +
                                 " rows but targets has " + std::to_string(targets.rows()));
+  const std::vector<Index>& sizes = settings.dictionary_sizes;
+  if (!sizes.empty() && Index(sizes.size()) != targets.cols())
+    throw std::invalid_argument("dictionary_sizes has " + std::to_string(sizes.size()) +
+                                " entries but targets has " + std::to_string(targets.cols()) +
+                                " outputs");
+  for (std::size_t i = 0; i < sizes.size(); ++i)
+    if (sizes[i] < 1)
+      throw std::invalid_argument("dictionary_sizes[" + std::to_string(i) + "] must be >= 1");
   // Once for all outputs, so that an error about the inputs names no output.
   check_training_inputs(inputs, settings.training);
   if (report) report->outputs.clear();
   std::vector<GpOutput> outputs;
+  FitSettings output_settings = settings;
   for (Index i = 0; i < targets.cols(); ++i) {
     if (settings.progress) settings.progress({FitProgress::Stage::started, i, targets.cols()});
+    if (!sizes.empty()) output_settings.dictionary.max_size = sizes[std::size_t(i)];
     OutputFitReport output_report;
     try {
-      outputs.push_back(fit_output(inputs, targets.col(i), settings, &output_report));
+      outputs.push_back(fit_output(inputs, targets.col(i), output_settings, &output_report));
     } catch (const TrainingDataError& e) {
       // An input is at fault for every output alike; a target is this output's.
       if (e.role() == TrainingDataError::Role::input) throw;

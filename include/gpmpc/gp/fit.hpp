@@ -45,6 +45,11 @@ struct FitProgress {
 struct FitSettings {
   TrainingSettings training;
   DictionarySettings dictionary;
+  /// fit_model() only: output i's dictionary takes at most dictionary_sizes[i] points instead
+  /// of dictionary.max_size (one entry per output; empty: max_size for every output). With
+  /// dictionary.variance_threshold = 0 the sizes are exact (if the data has as many distinct
+  /// points).
+  std::vector<Index> dictionary_sizes;
   /// Called by fit_model() as each output starts and finishes (setup time, never in a
   /// real-time path); empty: not called.
   std::function<void(const FitProgress&)> progress;
