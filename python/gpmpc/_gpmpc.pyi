@@ -29,7 +29,8 @@ def fit_model(W: ArrayLike, Z: ArrayLike, *, max_iterations: int = ..., restarts
               gradient_tolerance: float = ..., min_points: int = ...,
               min_signal_ratio: float = ..., min_signal_std: float = ...,
               min_lengthscale_ratio: float = ..., max_lengthscale_ratio: float = ...,
-              variance_threshold: float = ..., max_dictionary_size: int = ...) -> GpModel: ...
+              variance_threshold: float = ..., max_dictionary_size: int = ...,
+              dictionary_sizes: Sequence[int] = ...) -> GpModel: ...
 
 class MomentMethod(Enum):
     exact = ...

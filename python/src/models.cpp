@@ -40,9 +40,14 @@ FitSettings fit_settings(const py::kwargs& options) {
   const SettingsFields<DictionarySettings> dictionary = dictionary_fields();
   for (const auto& [key, value] : options) {
     const std::string name = py::str(key);
+    if (name == "dictionary_sizes") {  // FitSettings' own field: one size per output
+      s.dictionary_sizes = from_python<std::vector<Index>>(value);
+      continue;
+    }
     if (!training.set(s.training, name, value) && !dictionary.set(s.dictionary, name, value))
       throw py::type_error("fit_model() got an unexpected keyword argument '" + name +
-                           "' (options: " + training.names() + ", " + dictionary.names() + ")");
+                           "' (options: " + training.names() + ", " + dictionary.names() +
+                           ", dictionary_sizes)");
   }
   return s;
 }
@@ -173,8 +178,9 @@ hyperparameters by marginal likelihood, then a dictionary by maximum posterior v
 Options (keywords, defaults of TrainingSettings and DictionarySettings): max_iterations,
 restarts, seed, max_points, min_noise_ratio, gradient_tolerance, min_points,
 min_signal_ratio, min_signal_std, min_lengthscale_ratio, max_lengthscale_ratio,
-variance_threshold, max_dictionary_size. Data no GP can be fitted to raise ValueError naming
-the cause and the column.)doc");
+variance_threshold, max_dictionary_size; and dictionary_sizes, a list of one dictionary size
+per output (exact with variance_threshold=0). Data no GP can be fitted to raise ValueError
+naming the cause and the column.)doc");
 }
 
 }  // namespace gpmpc::python

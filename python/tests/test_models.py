@@ -64,6 +64,16 @@ def test_fit_save_load_round_trip_predicts_bitwise_the_same(tmp_path):
         np.testing.assert_array_equal(a, b)
 
 
+def test_fit_gives_each_output_its_own_dictionary_size():
+    rng = np.random.default_rng(4)
+    w = rng.uniform(-1, 1, (50, 2))
+    z = np.column_stack([np.sin(3 * w[:, 0]), np.cos(2 * w[:, 1]) * w[:, 0]])
+    model = gpmpc.fit_model(w, z, variance_threshold=0, dictionary_sizes=[9, 4])
+    assert [model.output(i)["dictionary_size"] for i in range(2)] == [9, 4]
+    with pytest.raises(ValueError, match="dictionary_sizes has 1 entries"):
+        gpmpc.fit_model(w, z, dictionary_sizes=[9])
+
+
 def test_fit_refuses_unusable_data_with_the_cpp_message():
     rng = np.random.default_rng(3)
     w = np.column_stack([rng.normal(size=20), np.full(20, 2.5)])
