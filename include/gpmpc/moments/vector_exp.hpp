@@ -84,19 +84,7 @@ inline void exp_of_sum_sse2(double* e, const double* row, double c, Index n) {
   if (i < n) e[i] = _mm_cvtsd_f64(exp_sse2(_mm_set1_pd(e[i] + (WithRow ? row[i] : 0.0) + c)));
 }
 
-// The AVX2 + FMA and AVX-512F kernels are compiled for those extensions whatever the build's
-// -march and only called on a SimdPath the CPU supports. They pass vectors only between
-// themselves, so GCC's note that such a signature's ABI differs without AVX is moot.
-#if !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wpsabi"
-// GCC 12's AVX-512 intrinsics pass an uninitialised vector as the unused merge source of
-// unmasked operations (_mm512_undefined_pd), which -Wall reports once they are inlined here.
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
-#define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
-#define GPMPC_AVX512 __attribute__((target("avx512f,avx2,fma")))
+GPMPC_SIMD_KERNELS_BEGIN
 
 /// exp of four doubles with AVX2 and FMA: the same algorithm on twice the lanes, with fused
 /// multiply–adds.
@@ -213,11 +201,7 @@ GPMPC_AVX512 inline void exp_of_sum_avx512(double* e, const double* row, double 
   }
 }
 
-#undef GPMPC_AVX2_FMA
-#undef GPMPC_AVX512
-#if !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
+GPMPC_SIMD_KERNELS_END
 #endif  // GPMPC_X86_SIMD
 
 /// e[i] ← exp(e[i] + row[i] + c) for 0 ≤ i < n: one fused pass (the row and column terms of

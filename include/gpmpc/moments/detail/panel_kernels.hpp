@@ -45,16 +45,7 @@ struct PairOperands {
 };
 
 #if GPMPC_X86_SIMD
-#if !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wpsabi"
-// GCC 12's AVX-512 intrinsics pass an uninitialised vector as the unused merge source of
-// unmasked operations (_mm512_undefined_pd), which -Wall reports once they are inlined here.
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
-#define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
-#define GPMPC_AVX512 __attribute__((target("avx512f,avx2,fma")))
+GPMPC_SIMD_KERNELS_BEGIN
 
 // ---------------------------------------------------------------------------------------------
 // AVX-512F: tiles of 8 points τ (one vector) × 8 points τ'.
@@ -262,11 +253,7 @@ GPMPC_AVX2_FMA inline double cross_output_avx2(const PairOperands& p, const doub
   return horizontal_sum_avx2(total);
 }
 
-#undef GPMPC_AVX2_FMA
-#undef GPMPC_AVX512
-#if !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
+GPMPC_SIMD_KERNELS_END
 #endif  // GPMPC_X86_SIMD
 
 // ---------------------------------------------------------------------------------------------
