@@ -74,6 +74,41 @@ TEST(LpvMpc, RealTimeIterationIteratesItsColdStepAndRunsOneQpFromAShiftedPlan) {
   EXPECT_THROW(LpvMpc(vdp.problem, rti), std::invalid_argument);
 }
 
+// A real-time iteration's step from the shifted plan applies the QP's plan unsimulated: its
+// prediction is the simulation (12) of the shifted plan at the measured state, which the QP was
+// built on, checked against a Propagator of its own.
+TEST(LpvMpc, RealTimeIterationAppliesTheQpPlanAndPredictsTheShiftedPlan) {
+  VanDerPolSetup vdp(11, 10);
+  const VectorXd x0 = (VectorXd(2) << 0.5, -0.3).finished();
+  const VectorXd x1 = (VectorXd(2) << 0.45, -0.2).finished();
+  MatrixXd reference = MatrixXd::Zero(2, 10);
+  for (Index i = 0; i < 10; ++i) reference(0, i) = 0.4 * std::sin(0.5 * double(i));
+  LpvSettings rti;
+  rti.max_iterations = 1;
+  LpvMpc lpv(vdp.problem, rti);
+  const MatrixXd cold_plan = lpv.step(x0, reference).plan;
+  const LpvResult& r = lpv.step(x1, reference);
+  ASSERT_EQ(r.iterations, 1);
+  const VectorXd& qp_u = lpv.solver().solution().u;
+  EXPECT_EQ(flat(r.plan), qp_u);
+  EXPECT_TRUE(r.scheduling_difference.empty());
+  ASSERT_EQ(r.step_length.size(), 1u);
+  EXPECT_EQ(r.step_length[0], 1.0);
+
+  MatrixXd shifted(cold_plan.rows(), cold_plan.cols());
+  shifted.leftCols(9) = cold_plan.rightCols(9);
+  shifted.col(9) = cold_plan.col(9);
+  Propagator propagator(vdp.system, 10);
+  Trajectory expected = propagator.make_trajectory();
+  ASSERT_EQ(propagator.propagate(rti.method, x1, shifted, expected), PropagationStatus::success);
+  const Trajectory& predicted = lpv.prediction();
+  for (std::size_t i = 0; i <= 10; ++i) {
+    EXPECT_LT((predicted.state_mean[i] - expected.state_mean[i]).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LT((predicted.state_cov[i] - expected.state_cov[i]).cwiseAbs().maxCoeff(), 1e-12);
+  }
+  EXPECT_GT((r.plan - shifted).cwiseAbs().maxCoeff(), 1e-6);  // else the test shows nothing
+}
+
 // The time budget, on a clock injected by the test that advances 1 ms at every reading, so that
 // durations count the step's timer readings: deterministic, independent of the machine.
 TEST(LpvMpc, TimeBudgetStopsTheIterationAndAppliesTheBestPlanSoFar) {

@@ -551,6 +551,7 @@ LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& ref
   // of the iteration.
   it.previous_difference = simulated ? kInf : -1;
   it.rest_scheduling = !simulated;
+  it.real_time_iteration = simulated && settings_.max_iterations == 1;
   result_.simulation_time_s += (now() - t);
   if (!simulated && settings_.cold_start == ColdStart::nominal_plan)
     start_from_nominal_plan(reference, it);
@@ -665,6 +666,15 @@ void LpvMpc::accept_step(const LineSearchStep& step, Iterate& it) {
   }
 }
 
+// The real-time iteration's QP step is accepted whole, as the first full step of a warm start
+// always is (it contracts), so simulating its plan here would only repeat the next step's work:
+// that step simulates the shifted plan from the measured state (30). The applied plan is the
+// QP's; trajectory_ stays the simulation of the plan the QP was built on.
+void LpvMpc::apply_qp_plan_unsimulated() {
+  best_plan_ = qp_plan_;
+  result_.step_length.push_back(1);
+}
+
 // (29)–(32): the next scheduling from the accepted simulation, or from the QP's prediction
 // while that is far from the simulation (the acceleration (31)). Returns the scheduling change.
 double LpvMpc::update_scheduling(const LineSearchStep& step, int iteration) {
@@ -703,7 +713,7 @@ const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference
   LpvResult& r = result_;
   plan_ = best_plan_;
   r.merit = it.best_merit;
-  if (!it.trajectory_is_best) {
+  if (!it.trajectory_is_best && !it.real_time_iteration) {
     const double t = now();
     if (propagate_plan()) r.merit = merit(reference);
     r.simulation_time_s += (now() - t);
@@ -742,6 +752,10 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
     }
     iteration_start = t_now;
     if (!solve_frozen_qp(reference, it)) break;
+    if (it.real_time_iteration) {
+      apply_qp_plan_unsimulated();
+      break;
+    }
     const double t = now();
     const LineSearchStep step = line_search(reference, it);
     if (step.alpha == 0) {

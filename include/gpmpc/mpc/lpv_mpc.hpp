@@ -30,9 +30,11 @@ struct LpvSettings {
   MomentMethod method = MomentMethod::exact;  ///< LPV-EM (exact) or LPV-Taylor.
   double scheduling_tolerance = 1e-3;  ///< [εp] stop when max_i ‖p_new(i) − p(i)‖∞ < εp (29).
   /// [nloop] QPs per control step. 1 is the real-time iteration of Remark 2: one QP per step
-  /// from the shifted plan, whose accepted step is applied and carried to the next step even
-  /// where its merit is above the shifted plan's (with more iterations the plan of smallest
-  /// merit is applied).
+  /// from the shifted plan, whose full step is applied and carried to the next step (with more
+  /// iterations the plan of smallest merit is applied). Its plan is not simulated in the step:
+  /// that simulation, from the next measured state, is the next step's initial scheduling (30),
+  /// so a step propagates (12) once; prediction() and LpvResult::merit are then those of the
+  /// shifted plan the QP was built on.
   int max_iterations = 10;
   int acceleration_iterations = 0;  ///< [nacc] early iterations that may schedule on μ̂x (31).
   double acceleration_tolerance = 1e-3;  ///< [εacc] accelerate while max_i ‖μx − μ̂x‖² ≥ εacc (32).
@@ -116,14 +118,18 @@ struct LpvResult {
   /// Of the last QP solved (not_convex: its Hessian was not positive definite); not_set_up
   /// if no QP was solved in this step.
   qp::Status qp_status = qp::Status::not_set_up;
-  VectorXd input;                             ///< u(k) = μu(0).
-  MatrixXd plan;                              ///< μu(0..Np−1), nu × Np.
-  int iterations = 0;                         ///< QPs solved in this step.
-  std::vector<double> scheduling_difference;  ///< max_i ‖p_new(i) − p(i)‖∞ of each iteration.
-  std::vector<bool> accelerated;              ///< Whether iteration l scheduled on the QP's μ̂x.
+  VectorXd input;      ///< u(k) = μu(0).
+  MatrixXd plan;       ///< μu(0..Np−1), nu × Np.
+  int iterations = 0;  ///< QPs solved in this step.
+  /// max_i ‖p_new(i) − p(i)‖∞ of each iteration that simulated its plan (a real-time
+  /// iteration's QP step does not: LpvSettings::max_iterations).
+  std::vector<double> scheduling_difference;
+  std::vector<bool> accelerated;  ///< Whether iteration l scheduled on the QP's μ̂x.
   /// The step length α accepted at iteration l (0: every trial was rejected).
   std::vector<double> step_length;
-  double merit = 0;  ///< Of the applied plan's simulation (+∞ if it could not be simulated).
+  /// Of the applied plan's simulation (+∞ if it could not be simulated); of the shifted plan's
+  /// after a real-time iteration's QP step (LpvSettings::max_iterations).
+  double merit = 0;
   /// The step started from the nominal model's plan (ColdStart::nominal_plan, accepted by its
   /// merit); its QP is not counted in `iterations`.
   bool nominal_start = false;
@@ -201,7 +207,8 @@ class LpvMpc {
   /// \throws std::invalid_argument on a wrong size or a non-finite entry.
   void set_plan(const Eigen::Ref<const MatrixXd>& plan);
 
-  /// The propagated prediction (12) of the applied plan at the last step.
+  /// The propagated prediction (12) of the applied plan at the last step; after a real-time
+  /// iteration's QP step, of the shifted plan the QP was built on (LpvSettings::max_iterations).
   const Trajectory& prediction() const { return trajectory_; }
   /// The QP of the last iteration (e.g. to write it with qp/qp_file.hpp and replay it).
   const qp::StageQp& last_qp() const { return qp_; }
@@ -219,7 +226,9 @@ class LpvMpc {
     bool trajectory_is_best = false;  // trajectory_ simulates best_plan_
     bool rest_scheduling = false;     // the scheduling is (28), not a simulation
     bool warm = false;                // the solver holds an active set to start from
-    int max_iterations = 0;           // this step's nloop (a cold step's may be larger)
+    // One QP from the shifted plan (nloop = 1), whose plan is applied without a simulation.
+    bool real_time_iteration = false;
+    int max_iterations = 0;  // this step's nloop (a cold step's may be larger)
   };
   // An accepted step length (0: none), the merit and scheduling change (29) of its simulation.
   struct LineSearchStep {
@@ -246,6 +255,7 @@ class LpvMpc {
   LineSearchStep line_search(const Eigen::Ref<const MatrixXd>& reference, Iterate& it);
   bool leave_rest_scheduling(const LineSearchStep& step, Iterate& it);
   void accept_step(const LineSearchStep& step, Iterate& it);
+  void apply_qp_plan_unsimulated();
   double update_scheduling(const LineSearchStep& step, int iteration);
   const LpvResult& finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
                                double start);
