@@ -5,10 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
+
+#include "gpmpc/gp/se_ard_kernel.hpp"
 
 namespace gpmpc {
 namespace {
@@ -261,6 +265,24 @@ struct RepeatedData {
   Index distinct = 0;
 };
 
+// How far two evaluations of the log marginal likelihood (4) on the same rows may differ by
+// rounding alone, e.g. the merged-duplicates form against the dense one, or LAPACK with another
+// thread count: to first order a backward error ‖δK‖ ≤ n·ε·‖K‖ of the Cholesky factor moves
+// log det K by at most n·ε·κ(K)·n and yᵀK⁻¹y by n·ε·κ(K)·yᵀK⁻¹y (κ the condition number).
+double likelihood_rounding_bound(const RowMatrixX<double>& x, const VectorXd& y,
+                                 const SeArdHyperparameters& hyper) {
+  const Index n = x.rows();
+  MatrixXd k(n, n);
+  for (Index i = 0; i < n; ++i)
+    for (Index j = 0; j < n; ++j) k(i, j) = se_ard_kernel(hyper, x.row(i), x.row(j));
+  k.diagonal().array() += hyper.noise_std * hyper.noise_std;
+  const Eigen::SelfAdjointEigenSolver<MatrixXd> eig(k);
+  const double kappa = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
+  const double data_fit = y.dot(k.llt().solve(y));
+  const double eps = std::numeric_limits<double>::epsilon();
+  return double(n) * eps * kappa * (double(n) + data_fit);
+}
+
 // 40 distinct points, each logged 1 to 4 times with fresh noise, rows shuffled.
 RepeatedData repeated_rows(std::uint64_t seed) {
   const RowMatrixX<double> points = uniform_inputs(40, 2, seed);
@@ -289,7 +311,8 @@ TEST(FitDegenerate, DuplicatedRowsAreMergedWithTheLikelihoodOfAllRows) {
   EXPECT_EQ(r.points_used, d.distinct);
   VectorXd gradient;
   const double dense = log_marginal_likelihood(d.x, d.y, r.hyperparameters, &gradient);
-  EXPECT_NEAR(r.log_marginal_likelihood, dense, 1e-9 * std::abs(dense));
+  EXPECT_NEAR(r.log_marginal_likelihood, dense,
+              likelihood_rounding_bound(d.x, d.y, r.hyperparameters));
   for (Index j = 0; j < gradient.size(); ++j)
     EXPECT_LE(std::abs(gradient[j]), 1e-5 * double(n)) << "log-parameter " << j;
   // The noise is learned from the repeated rows: close to the 0.1 it was drawn with.
@@ -421,7 +444,7 @@ TEST(FitReport, HasOneEntryPerOutputAndProgressBracketsEach) {
     EXPECT_GT(r.evaluations, 0);
     EXPECT_NEAR(r.log_marginal_likelihood,
                 log_marginal_likelihood(d.x, y.col(i), r.hyperparameters),
-                1e-9 * std::abs(r.log_marginal_likelihood));
+                likelihood_rounding_bound(d.x, y.col(i), r.hyperparameters));
   }
 }
 
