@@ -243,29 +243,40 @@ class GpOutputTpl {
 
   // Rewrites this output as `source` (cast to Scalar) in place: no allocation when the
   // capacity holds source.size() points and the input dimensions agree (else the storage
-  // grows). Entries past the dictionary are left as they were: the views never show them.
+  // grows).
   template <typename OtherScalar>
   void assign(const GpOutputTpl<OtherScalar>& source) {
     if (source.size() > capacity() || source.input_dim() != input_dim()) {
       *this = source.template cast<Scalar>();
       return;
     }
-    const Index n = source.size();
-    hyper_.signal_std = source.hyper_.signal_std;
-    hyper_.noise_std = source.hyper_.noise_std;
-    for (Index d = 0; d < input_dim(); ++d) hyper_.lengthscales[d] = source.hyper_.lengthscales[d];
-    scaling_.prior_mean = source.scaling_.prior_mean;
-    scaling_.output_scale = source.scaling_.output_scale;
+    overwrite(source.hyper_, source.scaling_, source.size(), source.inputs_, source.targets_,
+              source.beta_, source.chol_lower_, source.gram_inverse_);
+  }
+
+  // Rewrites this output in place as the posterior of the first n rows of `inputs` (with their
+  // targets, β, and the leading n × n blocks of L and K⁻¹), converted to Scalar. The capacity
+  // must hold n and the input dimensions agree; does not allocate. Entries past the dictionary
+  // are left as they were: the views never show them.
+  template <typename S, typename Inputs, typename Vec, typename Mat>
+  void overwrite(const SeArdHyperparametersTpl<S>& hyper, const OutputScalingTpl<S>& scaling,
+                 Index n, const Inputs& inputs, const Vec& targets, const Vec& beta,
+                 const Mat& chol_lower, const Mat& gram_inverse) {
+    hyper_.signal_std = hyper.signal_std;
+    hyper_.noise_std = hyper.noise_std;
+    for (Index d = 0; d < input_dim(); ++d) hyper_.lengthscales[d] = hyper.lengthscales[d];
+    scaling_.prior_mean = scaling.prior_mean;
+    scaling_.output_scale = scaling.output_scale;
     size_ = n;
     for (Index t = 0; t < n; ++t) {
-      for (Index d = 0; d < input_dim(); ++d) inputs_(t, d) = source.inputs_(t, d);
-      targets_[t] = source.targets_[t];
-      beta_[t] = source.beta_[t];
+      for (Index d = 0; d < input_dim(); ++d) inputs_(t, d) = inputs(t, d);
+      targets_[t] = targets[t];
+      beta_[t] = beta[t];
     }
     for (Index c = 0; c < n; ++c)
       for (Index r = 0; r < n; ++r) {
-        chol_lower_(r, c) = source.chol_lower_(r, c);
-        gram_inverse_(r, c) = source.gram_inverse_(r, c);
+        chol_lower_(r, c) = chol_lower(r, c);
+        gram_inverse_(r, c) = gram_inverse(r, c);
       }
   }
 

@@ -253,18 +253,8 @@ class OnlineGpOutput {
     GpOutput& out = model.outputs_[static_cast<std::size_t>(output)];
     eigen_assert(out.input_dim() == input_dim() && "OnlineGpOutput::copy_to: input dimension");
     if (out.capacity() < size_) return OnlineStatus::dictionary_full;
-    const Index n = size_;
-    out.hyper_.signal_std = hyper_.signal_std;
-    out.hyper_.noise_std = hyper_.noise_std;
-    out.hyper_.lengthscales = hyper_.lengthscales;
-    out.scaling_ = scaling_;
-    out.size_ = n;
-    out.inputs_.topRows(n) = inputs_.topRows(n);
-    out.targets_.head(n) = targets_.head(n);
-    out.beta_.head(n) = beta_.head(n);
-    out.chol_lower_.topLeftCorner(n, n) = chol_.topLeftCorner(n, n);
     mirror_gram_inverse();
-    out.gram_inverse_.topLeftCorner(n, n) = gram_inverse_.topLeftCorner(n, n);
+    out.overwrite(hyper_, scaling_, size_, inputs_, targets_, beta_, chol_, gram_inverse_);
     ++model.revision_;
     return OnlineStatus::success;
   }
