@@ -448,26 +448,6 @@ qp::Status LpvMpc::solve_qp(bool warm) {
   return warm ? solver_->solve(solver_->solution().active) : solver_->solve();
 }
 
-bool LpvMpc::try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
-                              double& nominal_merit) {
-  // The scheduling is (28) with Σx = 0, so the constraints are not tightened.
-  double t = now();
-  const bool built = build_qp(reference, /*nominal_only=*/true);
-  const qp::Status qs = built ? solve_qp(/*warm=*/false) : qp::Status::invalid_data;
-  result_.qp_time_s += (now() - t);
-  if (qs != qp::Status::optimal) return false;
-  t = now();
-  const qp::StageSolution& sol = solver_->solution();
-  plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), plan_.rows(), plan_.cols());
-  clip_to_box(plan_, input_box_lower_, input_box_upper_);
-  nominal_merit = propagate_plan() ? merit(reference) : kInf;
-  result_.simulation_time_s += (now() - t);
-  if (nominal_merit < zero_merit) return true;
-  plan_.setZero();
-  clip_to_box(plan_, input_box_lower_, input_box_upper_);
-  return false;
-}
-
 void LpvMpc::schedule_on_simulation() {
   const Index np = problem_->horizon();
   for (Index i = 0; i <= np; ++i) {
@@ -559,20 +539,31 @@ LpvMpc::Iterate LpvMpc::initial_scheduling(const Eigen::Ref<const MatrixXd>& ref
   return it;
 }
 
+// ColdStart::nominal_plan: the nominal model's plan at the rest scheduling (28), whose Σx = 0
+// leaves the constraints untightened, replaces the zero plan if its simulation's merit is
+// lower; the iteration then starts from it as from a warm start, scheduled on its simulation.
 void LpvMpc::start_from_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, Iterate& it) {
-  double nominal_merit = kInf;
-  if (try_nominal_plan(reference, it.current_merit, nominal_merit)) {
-    // Start from the nominal plan as from a warm start: scheduled on its simulation.
+  double t = now();
+  const bool built = build_qp(reference, /*nominal_only=*/true);
+  const qp::Status qs = built ? solve_qp(/*warm=*/false) : qp::Status::invalid_data;
+  result_.qp_time_s += (now() - t);
+  if (qs != qp::Status::optimal) return;  // trajectory_ still simulates the zero plan
+  t = now();
+  const qp::StageSolution& sol = solver_->solution();
+  plan_ = Eigen::Map<const MatrixXd>(sol.u.data(), plan_.rows(), plan_.cols());
+  clip_to_box(plan_, input_box_lower_, input_box_upper_);
+  const double nominal_merit = propagate_plan() ? merit(reference) : kInf;
+  if (nominal_merit < it.current_merit) {
     result_.nominal_start = it.trajectory_is_best = true;
     it.rest_scheduling = false;
     it.current_merit = nominal_merit;
     best_plan_ = plan_;
     schedule_on_simulation();
-  } else if (it.trajectory_is_best) {
-    const double t = now();  // trajectory_ simulates the zero plan again
-    it.trajectory_is_best = propagate_plan();
-    result_.simulation_time_s += (now() - t);
+  } else {
+    plan_ = best_plan_;  // the zero plan, clipped, whose simulation trajectory_ was
+    it.trajectory_is_best = it.trajectory_is_best && propagate_plan();
   }
+  result_.simulation_time_s += (now() - t);
 }
 
 // (27) at the frozen scheduling; its solution in qp_plan_.

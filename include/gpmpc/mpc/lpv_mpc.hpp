@@ -272,11 +272,6 @@ class LpvMpc {
   bool qp_is_finite() const;
   // Sets up or updates the solver with qp_ and solves it (warm: from the last active set).
   qp::Status solve_qp(bool warm);
-  // The nominal model's plan at the rest scheduling (28), simulated; true if its merit
-  // (`nominal_merit`) beats `zero_merit`: then trajectory_ simulates plan_ = that plan; else
-  // plan_ is the zero plan (clipped) again and trajectory_ is another plan's.
-  bool try_nominal_plan(const Eigen::Ref<const MatrixXd>& reference, double zero_merit,
-                        double& nominal_merit);
 
   // The scheduling: from the simulation trajectory_, at rest (28), or one stage's data at it.
   void schedule_on_simulation();
