@@ -12,6 +12,7 @@
 
 #include "gpmpc/qp/common.hpp"
 #include "gpmpc/qp/dense/model.hpp"
+#include "gpmpc/qp/detail/model_vectors.hpp"
 
 namespace gpmpc::qp::cholmod {
 
@@ -82,14 +83,7 @@ struct Qp {
 
   /// Whether the vector data fit n and m and hold no NaN (±∞ allowed in the bounds, not in
   /// f). Does not allocate or throw.
-  bool has_valid_vectors() const {
-    const Index n_ = n(), m_ = m();
-    if (f.size() != n_ || lower.size() != m_ || upper.size() != m_ || lb.size() != n_ ||
-        ub.size() != n_)
-      return false;
-    return f.allFinite() && !lower.hasNaN() && !upper.hasNaN() && !lb.hasNaN() && !ub.hasNaN() &&
-           !std::isnan(constant);
-  }
+  bool has_valid_vectors() const { return detail::has_valid_vectors(*this); }
 
   /// Checks the matrix data as has_valid_matrices() does.
   /// \throws std::invalid_argument naming the field.
@@ -100,15 +94,7 @@ struct Qp {
   /// Checks the vector data as has_valid_vectors() does. lower > upper is not an error here
   /// (the solver reports Status::infeasible).
   /// \throws std::invalid_argument naming the field.
-  void validate_vectors() const {
-    if (has_valid_vectors()) return;
-    check_vector("f", f, n(), false);
-    check_vector("lower", lower, m(), true);
-    check_vector("upper", upper, m(), true);
-    check_vector("lb", lb, n(), true);
-    check_vector("ub", ub, n(), true);
-    if (std::isnan(constant)) fail("constant is NaN");
-  }
+  void validate_vectors() const { detail::validate_vectors(*this, "sparse QP"); }
 
   /// validate_matrices() and validate_vectors().
   void validate() const {
@@ -120,16 +106,6 @@ struct Qp {
   [[noreturn]] static void fail(const std::string& what) {
     throw std::invalid_argument("sparse QP: " + what);
   }
-  static void check_vector(const char* field, const VectorXd& v, Index expected, bool inf_ok) {
-    if (v.size() != expected)
-      fail(std::string(field) + " has size " + std::to_string(v.size()) + ", expected " +
-           std::to_string(expected));
-    for (Index k = 0; k < v.size(); ++k)
-      if (std::isnan(v[k]) || (!inf_ok && std::isinf(v[k])))
-        fail(std::string(field) + " has a " + (inf_ok ? "NaN" : "NaN or infinite entry") +
-             " at index " + std::to_string(k));
-  }
-
   /// What is wrong with H or A, or nullptr. Symmetry is checked entry by entry through the
   /// column-major storage of H (H(j, i) is found by a binary search of column i).
   const char* matrix_problem() const {

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/detail/model_vectors.hpp"
 
 namespace gpmpc::qp::dense {
 
@@ -53,14 +54,7 @@ struct Qp {
 
   /// Whether the vector data fit n and m and hold no NaN (±∞ allowed in the bounds, not in
   /// f). Does not allocate or throw.
-  bool has_valid_vectors() const {
-    const Index n_ = n(), m_ = m();
-    if (f.size() != n_ || lower.size() != m_ || upper.size() != m_ || lb.size() != n_ ||
-        ub.size() != n_)
-      return false;
-    return f.allFinite() && !lower.hasNaN() && !upper.hasNaN() && !lb.hasNaN() && !ub.hasNaN() &&
-           !std::isnan(constant);
-  }
+  bool has_valid_vectors() const { return detail::has_valid_vectors(*this); }
 
   /// Checks the matrix data as has_valid_matrices() does.
   /// \throws std::invalid_argument naming the field.
@@ -81,21 +75,7 @@ struct Qp {
   /// it makes the problem infeasible, which the solver reports as Status::infeasible. Does not
   /// allocate unless it throws.
   /// \throws std::invalid_argument naming the field.
-  void validate_vectors() const {
-    if (has_valid_vectors()) return;
-    const Index n_ = n(), m_ = m();
-    check_size("f", f, n_);
-    check_size("lower", lower, m_);
-    check_size("upper", upper, m_);
-    check_size("lb", lb, n_);
-    check_size("ub", ub, n_);
-    if (!f.allFinite()) fail("f", "has a NaN or infinite entry");
-    check_no_nan("lower", lower);
-    check_no_nan("upper", upper);
-    check_no_nan("lb", lb);
-    check_no_nan("ub", ub);
-    if (std::isnan(constant)) fail("constant", "is NaN");
-  }
+  void validate_vectors() const { detail::validate_vectors(*this, "dense QP"); }
 
   /// validate_matrices() and validate_vectors().
   void validate() const {
@@ -109,15 +89,6 @@ struct Qp {
   }
   static std::string dims(const MatrixXd& M) {
     return std::to_string(M.rows()) + "×" + std::to_string(M.cols());
-  }
-  static void check_size(const char* field, const VectorXd& v, Index expected) {
-    if (v.size() != expected)
-      fail(field,
-           "has size " + std::to_string(v.size()) + ", expected " + std::to_string(expected));
-  }
-  static void check_no_nan(const char* field, const VectorXd& v) {
-    for (Index k = 0; k < v.size(); ++k)
-      if (std::isnan(v[k])) fail(field, "has a NaN at index " + std::to_string(k));
   }
 };
 
