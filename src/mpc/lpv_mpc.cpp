@@ -92,6 +92,10 @@ bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& s
 
 std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
                                                      const LpvSettings& settings) {
+  if (problem.has_input_rate_limits())
+    throw std::invalid_argument(
+        "LPV-MPC: the problem has input-rate limits, which only qp::MultipleShootingSolver "
+        "(qp/cholmod/stage_solver.hpp, library gpmpc::cholmod) takes: pass one to LpvMpc");
   if (scheduling_changes_dynamics(problem, settings)) return std::make_unique<qp::RiccatiSolver>();
   return std::make_unique<qp::CondensingSolver>();
 }
@@ -106,6 +110,64 @@ LpvMpc::LpvMpc(const MpcProblem& problem, LpvSettings settings,
   size_workspace();
   split_constraint_rows();
   set_up_qp_structure();
+  set_up_rate_limits();
+}
+
+// The solver solves the problem's QP: its rate limits, or none (a MultipleShootingSolver built
+// with limits for another problem gets them replaced). The first move is free until an input
+// has been applied; its rows stay, so the QP's structure never changes.
+void LpvMpc::set_up_rate_limits() {
+  if (problem_->has_input_rate_limits()) {
+    rates_.delta = problem_->input_rate_limits();
+    rates_.u_previous.setZero(problem_->system().input_dim());
+    rates_.first_move_free = true;
+  }
+  if (!solver_->set_rate_limits(rates_))
+    throw std::invalid_argument(
+        "LPV-MPC: the QP solver does not take the problem's input-rate limits (the condensing "
+        "and Riccati solvers solve rows within one stage only; qp::MultipleShootingSolver "
+        "takes them)");
+}
+
+void LpvMpc::set_previous_input(const Eigen::Ref<const VectorXd>& input) {
+  const Index nu = problem_->system().input_dim();
+  if (input.size() != nu)
+    throw std::invalid_argument("LPV-MPC: the previous input must have size nu = " +
+                                std::to_string(nu));
+  if (!input.allFinite()) throw std::invalid_argument("LPV-MPC: the previous input is not finite");
+  if (rates_.u_previous.size() != 0) rates_.u_previous = input;
+  has_previous_input_ = true;
+}
+
+// u(k−1) of this step for the first move's rows. Does not allocate.
+void LpvMpc::update_rate_limits() {
+  if (rates_.delta.size() == 0) return;
+  rates_.first_move_free = !has_previous_input_;
+  solver_->set_rate_limits(rates_);  // the rows of setup(): always taken
+}
+
+// Σ_i Σ_c max(0, |μu(i)[c] − μu(i−1)[c]| − δ[c]), with μu(−1) = u(k−1) when it is known.
+double LpvMpc::rate_violation() const {
+  if (rates_.delta.size() == 0) return 0;
+  const Index np = problem_->horizon();
+  double violation = 0;
+  for (Index i = has_previous_input_ ? 0 : 1; i < np; ++i) {
+    const VectorXd& u = trajectory_.input_mean[std::size_t(i)];
+    const VectorXd& before = i == 0 ? rates_.u_previous : trajectory_.input_mean[std::size_t(i - 1)];
+    for (Index c = 0; c < u.size(); ++c)
+      violation += std::max(0.0, std::abs(u[c] - before[c]) - rates_.delta[c]);
+  }
+  return violation;
+}
+
+void LpvMpc::limit_applied_input(VectorXd& input) {
+  if (rates_.delta.size() != 0 && has_previous_input_) {
+    input = input.cwiseMax(rates_.u_previous - rates_.delta);
+    input = input.cwiseMin(rates_.u_previous + rates_.delta);
+  }
+  clip_to_box(input, input_box_lower_, input_box_upper_);
+  if (rates_.u_previous.size() != 0) rates_.u_previous = input;
+  has_previous_input_ = true;
 }
 
 void LpvMpc::size_workspace() {
@@ -310,7 +372,7 @@ double LpvMpc::constraint_violation() {
         violation += std::max(0.0, in->polytope().normals.row(j).dot(trajectory_.input_mean[si]) -
                                        in->tightened_bound(j, input_cov_));
     }
-  return violation;
+  return violation + rate_violation();
 }
 
 bool LpvMpc::propagate_plan() {
@@ -495,6 +557,7 @@ const LpvResult& LpvMpc::hold_shifted_plan(double start) {
   r.plan = plan_;
   clip_to_box(r.plan, input_box_lower_, input_box_upper_);
   r.input = r.plan.col(0);
+  limit_applied_input(r.input);
   r.total_time_s = (now() - start);
   return r;
 }
@@ -713,7 +776,7 @@ const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference
   shift_next_ = true;
   r.plan = best_plan_;
   r.input = r.plan.col(0);
-  clip_to_box(r.input, input_box_lower_, input_box_upper_);
+  limit_applied_input(r.input);
   r.total_time_s = (now() - start);
   return r;
 }
@@ -730,6 +793,7 @@ const LpvResult& LpvMpc::step(const Eigen::Ref<const VectorXd>& state,
                      reference.cols() == problem_->horizon() && reference.allFinite();
   if (!valid) return hold_shifted_plan(start);
   x0_ = state;
+  update_rate_limits();
 
   Iterate it = initial_scheduling(reference);
   result_.status = LpvStatus::not_converged;

@@ -112,13 +112,15 @@ inline const char* to_string(LpvStatus s) {
   return "unknown";
 }
 
-/// One control step's outcome. `input` is always finite and inside the input box.
+/// One control step's outcome. `input` is always finite and inside the input box, and with
+/// input-rate limits (MpcProblem::set_input_rate_limits()) within δ of the input applied at the
+/// previous step wherever the box allows it (see LpvMpc).
 struct LpvResult {
   LpvStatus status = LpvStatus::invalid_input;
   /// Of the last QP solved (not_convex: its Hessian was not positive definite); not_set_up
   /// if no QP was solved in this step.
   qp::Status qp_status = qp::Status::not_set_up;
-  VectorXd input;      ///< u(k) = μu(0).
+  VectorXd input;      ///< u(k) = μu(0), limited as said above.
   MatrixXd plan;       ///< μu(0..Np−1), nu × Np.
   int iterations = 0;  ///< QPs solved in this step.
   /// max_i ‖p_new(i) − p(i)‖∞ of each iteration that simulated its plan (a real-time
@@ -155,6 +157,9 @@ bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& s
 /// O(Np) where condensing costs O(Np²)–O(Np³); condensing + the dense dual active set
 /// (qp::CondensingSolver) otherwise, where only vectors change between iterations. Both solve
 /// the same QP; the choice is about speed (docs/qp.md).
+/// \throws std::invalid_argument if the problem has input-rate limits: the solver that takes
+///         them, qp::MultipleShootingSolver (qp/cholmod/stage_solver.hpp), lives in the
+///         optional library gpmpc::cholmod, which gpmpc does not link: pass it to LpvMpc.
 std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
                                                      const LpvSettings& settings);
 
@@ -184,12 +189,28 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// smallest merit. Stopping on (29) with α < 1 needs the change below α·εp, so that a short step
 /// does not pass for convergence.
 ///
-/// Setup sizes everything; step() does not allocate, with either QP solver and whether or
-/// not A(p) changes between iterations (tests/realtime_allocation_test.cpp).
+/// Input-rate limits (MpcProblem::set_input_rate_limits()) are rows of the QP on μu, the first
+/// move's relative to the input applied last (kept by the controller; unknown after reset(),
+/// then the first move is free; set_previous_input() overrides it). They need a QP solver
+/// that takes rows across stages (qp::MultipleShootingSolver). The merit's ℓ1 penalty includes
+/// their violations, so line-search blends, the zero plan of a cold start and fallback plans
+/// are judged with them, and the applied input is projected onto them and the input box:
+/// componentwise into [u(k−1) − δ, u(k−1) + δ], then into the box. That meets both whenever
+/// they intersect, which they do if u(k−1) lies in the box (δ ≥ 0). A u(k−1) set outside the
+/// box farther than δ makes the QP infeasible: the step ends qp_failed (qp_status infeasible)
+/// and applies the box point nearest to the rate interval — the box wins, being physical.
+///
+/// Setup sizes everything; step() does not allocate, with the condensing and Riccati solvers
+/// whether or not A(p) changes between iterations, with MultipleShootingSolver while A(p) stays
+/// constant (its Change::all refactorises inside CHOLMOD, which allocates;
+/// tests/realtime_allocation_test.cpp).
 class LpvMpc {
  public:
   /// \param problem kept by reference (must outlive the controller).
-  /// \param solver  the QP solver; null: default_qp_solver(problem, settings).
+  /// \param solver  the QP solver; null: default_qp_solver(problem, settings). It is given
+  ///                the problem's input-rate limits (none: it solves the problem without).
+  /// \throws std::invalid_argument on invalid settings, or if the problem has input-rate limits
+  ///         and the solver does not take them (the condensing and Riccati solvers).
   explicit LpvMpc(const MpcProblem& problem, LpvSettings settings = {},
                   std::unique_ptr<qp::StageQpSolver> solver = nullptr);
 
@@ -197,11 +218,18 @@ class LpvMpc {
   const LpvResult& step(const Eigen::Ref<const VectorXd>& state,
                         const Eigen::Ref<const MatrixXd>& reference);
 
-  /// Forgets the previous plan: the next step starts from (28).
+  /// Forgets the previous plan and the input applied last: the next step starts from (28), its
+  /// first move not rate-limited.
   void reset() {
     has_plan_ = false;
     shift_next_ = false;
+    has_previous_input_ = false;
   }
+  /// Sets the input u(k−1) applied last, which the next step's first move is rate-limited
+  /// against (e.g. after a manual override, or the plant's input at start-up). It may lie
+  /// outside the input box (see the class comment). Does not allocate.
+  /// \throws std::invalid_argument on a wrong size or a non-finite entry.
+  void set_previous_input(const Eigen::Ref<const VectorXd>& input);
   /// Sets the plan (nu × Np) the next step starts from, unshifted: its scheduling is the
   /// simulation of this plan from the measured state.
   /// \throws std::invalid_argument on a wrong size or a non-finite entry.
@@ -286,6 +314,13 @@ class LpvMpc {
   double constraint_violation();
   bool propagate_plan();
 
+  // Input-rate limits: handed to the solver at construction and with u(k−1) at each step.
+  void set_up_rate_limits();
+  void update_rate_limits();
+  double rate_violation() const;  // ℓ1, of the plan trajectory_ simulates
+  // Projects the applied input onto the rate limits and the box; records it as u(k−1).
+  void limit_applied_input(VectorXd& input);
+
   const MpcProblem* problem_;
   LpvSettings settings_;
   std::unique_ptr<qp::StageQpSolver> solver_;
@@ -300,6 +335,9 @@ class LpvMpc {
   bool matrices_changed_ = false;  // A or B differ from the previous QP's
   bool has_plan_ = false;
   bool shift_next_ = false;  // shift (30) the plan at the next step
+  // The QP's rate limits (empty without), u_previous = u(k−1) when has_previous_input_.
+  qp::RateLimits rates_;
+  bool has_previous_input_ = false;
   MatrixXd plan_, best_plan_, base_plan_, qp_plan_;
   VectorXd x0_, input_box_lower_, input_box_upper_;
   VectorXd scratch_mean_, output_error_, weighted_error_, weighted_input_;

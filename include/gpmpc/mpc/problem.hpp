@@ -5,6 +5,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <optional>
+#include <stdexcept>
+#include <string>
 
 #include "gpmpc/model/propagation.hpp"
 #include "gpmpc/mpc/chance_constraints.hpp"
@@ -61,6 +63,30 @@ class MpcProblem {
     return *this;
   }
 
+  /// Input-rate limits |μu(i+1)[c] − μu(i)[c]| ≤ δ[c], i = 0..Np−2, on the planned mean
+  /// inputs, and on the first move |μu(0)[c] − u(k−1)[c]| ≤ δ[c] relative to the input applied
+  /// at the previous control step (LpvMpc keeps it; the first step after a reset is free).
+  /// Since u(k) = μu(0) at the measured state, every applied change |u(k) − u(k−1)| ≤ δ holds
+  /// exactly. The predicted realised inputs u(i) = μu(i) − K(x(i) − μx(i)), i ≥ 1, are not
+  /// limited: the ancillary feedback moves them as it moves them around the input chance
+  /// constraints, and the limits are not tightened (no back-off for K Σx Kᵀ).
+  /// \param delta nu entries δ[c] ≥ 0 in the input's units per control step; +∞: component c is
+  ///        not limited (all +∞: no limits).
+  /// 	hrows std::invalid_argument on a wrong size, a negative or NaN entry.
+  MpcProblem& set_input_rate_limits(VectorXd delta) {
+    const Index nu = system_->input_dim();
+    if (delta.size() != nu)
+      throw std::invalid_argument("MpcProblem: input rate limits must have size nu = " +
+                                  std::to_string(nu) + ", got " + std::to_string(delta.size()));
+    for (Index c = 0; c < nu; ++c)
+      if (!(delta[c] >= 0))
+        throw std::invalid_argument("MpcProblem: input rate limit " + std::to_string(c) +
+                                    " must be >= 0 (+infinity: unlimited), got " +
+                                    std::to_string(delta[c]));
+    rate_limits_ = std::move(delta);
+    return *this;
+  }
+
   const GpSystem& system() const { return *system_; }
   Index horizon() const { return horizon_; }
   const MatrixXd& state_weight() const { return q_; }  ///< Q
@@ -70,6 +96,12 @@ class MpcProblem {
   const std::optional<ChanceConstraint>& input_constraints() const { return input_; }
   /// The exact-penalty weights of soft state constraints; empty when they are hard.
   const std::optional<SoftPenalty>& state_penalty() const { return state_penalty_; }
+  /// δ of set_input_rate_limits() (nu), or empty when none was set.
+  const VectorXd& input_rate_limits() const { return rate_limits_; }
+  /// Whether some input component is rate-limited (a finite δ).
+  bool has_input_rate_limits() const {
+    return rate_limits_.array().isFinite().any();
+  }
 
   /// Checks a reference r(1..Np) (ny × Np, column i−1 = r(i)).
   /// \throws std::invalid_argument on a wrong size or a NaN/Inf entry.
@@ -124,6 +156,7 @@ class MpcProblem {
   bool variance_cost_ = true;
   std::optional<ChanceConstraint> state_, input_;
   std::optional<SoftPenalty> state_penalty_;
+  VectorXd rate_limits_;
 };
 
 }  // namespace gpmpc

@@ -7,7 +7,10 @@
 /// Variables, stage-major: z = (u₀, x₁, u₁, x₂, …, u_{Np−1}, x_N) (x₀ is given, not a
 /// variable). Rows, in this order: for each stage i the nx dynamics rows
 /// x_{i+1} − Aᵢxᵢ − Bᵢuᵢ = cᵢ (at i = 0 the right-hand side is c₀ + A₀x₀) and its polytopic rows
-/// (at i = 0 with D₀x₀ moved into the bounds); the terminal polytope; then the rate rows.
+/// (at i = 0 with D₀x₀ moved into the bounds); the terminal polytope; then the rate rows
+/// (qp/rate_limits.hpp), for each limited component its first-move row (with u_previous; ±∞
+/// bounds when the first move is free, which the dual active set never activates) and its
+/// Np − 1 rows on consecutive stages.
 /// Input and state bounds are the bounds of the variables. The cost keeps its stage terms; the
 /// terms in x₀ alone go into the constant, so the objective is the stage-wise cost of
 /// StageSolution::objective.
@@ -25,17 +28,10 @@
 
 #include "gpmpc/qp/cholmod/model.hpp"
 #include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/rate_limits.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
 namespace gpmpc::qp {
-
-/// Input-rate limits |u_{i+1}[c] − u_i[c]| ≤ delta[c] for i = 0 … Np−2 (one two-sided row per
-/// pair of stages and limited component) and, if u_previous is given, |u₀[c] − u_previous[c]| ≤
-/// delta[c] (the input applied last, a row on u₀ alone).
-struct RateLimits {
-  VectorXd delta;       ///< nu, ≥ 0; +∞: that component is not limited. Empty: no limits.
-  VectorXd u_previous;  ///< nu, or empty: no limit on the first step.
-};
 
 /// Where the variables and rows of a stage QP (nx, nu, Np) sit in its multiple-shooting form.
 struct MultipleShootingLayout {
@@ -48,32 +44,6 @@ struct MultipleShootingLayout {
   /// Number of variables Np·(nx + nu).
   Index variables() const { return horizon * (nx + nu); }
 };
-
-/// Number of rate rows `rates` adds to a problem of horizon Np.
-inline Index rate_rows(const RateLimits& rates, Index horizon) {
-  Index limited = 0;
-  for (Index c = 0; c < rates.delta.size(); ++c) limited += std::isfinite(rates.delta[c]) ? 1 : 0;
-  const Index pairs = std::max<Index>(horizon - 1, 0) + (rates.u_previous.size() > 0 ? 1 : 0);
-  return limited * pairs;
-}
-
-/// Checks `rates` for a problem with nu inputs.
-/// \throws std::invalid_argument naming the field.
-inline void validate(const RateLimits& rates, Index nu) {
-  if (rates.delta.size() != 0 && rates.delta.size() != nu)
-    throw std::invalid_argument("rate limits: delta has size " +
-                                std::to_string(rates.delta.size()) +
-                                ", expected nu = " + std::to_string(nu));
-  if (rates.u_previous.size() != 0 && (rates.u_previous.size() != nu || rates.delta.size() == 0))
-    throw std::invalid_argument("rate limits: u_previous needs delta and size nu = " +
-                                std::to_string(nu));
-  for (Index c = 0; c < rates.delta.size(); ++c)
-    if (!(rates.delta[c] >= 0.0))
-      throw std::invalid_argument("rate limits: delta[" + std::to_string(c) +
-                                  "] is negative or NaN");
-  if (!rates.u_previous.allFinite())
-    throw std::invalid_argument("rate limits: u_previous is not finite");
-}
 
 /// The layout of qp's multiple-shooting form.
 inline MultipleShootingLayout multiple_shooting_layout(const StageQp& qp) {
@@ -159,8 +129,8 @@ inline void multiple_shooting_vectors(const StageQp& qp, const RateLimits& rates
     const double delta = rates.delta[c];
     if (!std::isfinite(delta)) continue;
     if (rates.u_previous.size() != 0) {
-      out.lower[row] = rates.u_previous[c] - delta;
-      out.upper[row++] = rates.u_previous[c] + delta;
+      out.lower[row] = rates.first_move_free ? -infinity : rates.u_previous[c] - delta;
+      out.upper[row++] = rates.first_move_free ? infinity : rates.u_previous[c] + delta;
     }
     for (Index i = 0; i + 1 < N; ++i) {
       out.lower[row] = -delta;

@@ -11,6 +11,7 @@
 #pragma once
 
 #include "gpmpc/qp/common.hpp"
+#include "gpmpc/qp/rate_limits.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
 namespace gpmpc::qp {
@@ -49,6 +50,13 @@ class StageQpSolver {
   virtual Status solve(const ActiveSet& warm) = 0;
   /// The last solution.
   virtual const StageSolution& solution() const = 0;
+  /// Input-rate limits on the problems it solves, rows that couple stages (qp/rate_limits.hpp).
+  /// Before setup() any limits (setup() validates them); after it, new values with the rows of
+  /// setup()'s (same_rate_rows()), which the next update() takes, without allocating. Returns
+  /// false and keeps its limits if it cannot take these: the condensing and Riccati solvers
+  /// solve rows within a stage only, so they take no limits (limits_any() false) and nothing
+  /// else; MultipleShootingSolver (qp/cholmod/stage_solver.hpp) takes them. Does not throw.
+  virtual bool set_rate_limits(const RateLimits& rates) { return !limits_any(rates); }
 };
 
 }  // namespace gpmpc::qp

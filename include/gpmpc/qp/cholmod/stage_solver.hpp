@@ -27,7 +27,8 @@ namespace gpmpc::qp {
 class MultipleShootingSolver final : public StageQpSolver {
  public:
   MultipleShootingSolver() = default;
-  /// A solver whose problems carry the rate rows of `rates` (validated at setup()).
+  /// A solver whose problems carry the rate rows of `rates` (validated at setup()), as
+  /// set_rate_limits(rates) before setup().
   explicit MultipleShootingSolver(RateLimits rates) : rates_(std::move(rates)) {}
 
   void setup(const StageQp& qp, const Settings& settings = {}) override {
@@ -55,6 +56,7 @@ class MultipleShootingSolver final : public StageQpSolver {
     // What update() hands the sparse solver for data it cannot take: vectors of the wrong size.
     refused_ = cholmod::Qp::sized(sparse_.n(), 0);
     refused_.f.resize(0);
+    set_up_ = true;
   }
 
   /// As StageQpSolver::update(). The rate limits' values (set_rate_limits()) are vector data.
@@ -74,14 +76,27 @@ class MultipleShootingSolver final : public StageQpSolver {
     solver_.update(sparse_, what);
   }
 
-  /// New values of the rate limits of the constructor (same sizes and the same limited
-  /// components; the next update() takes them). Does not allocate.
-  void set_rate_limits(const RateLimits& rates) {
+  /// The rate limits of the problems it solves (StageQpSolver::set_rate_limits()): before
+  /// setup() any (they replace the constructor's; setup() validates them), after it values with
+  /// the rows of setup() (the next update() takes them). Returns false and keeps its limits for
+  /// other rows or invalid values (rate_limits_problem()). Does not allocate after setup().
+  bool set_rate_limits(const RateLimits& rates) override {
+    if (!set_up_) {
+      rates_ = rates;
+      return true;
+    }
+    if (!same_rate_rows(rates_, rates) || rate_limits_problem(rates, rates_.delta.size()))
+      return false;
     rates_.delta = rates.delta;
     rates_.u_previous = rates.u_previous;
+    rates_.first_move_free = rates.first_move_free;
     lifted_rates_.delta.head(rates_.delta.size()) = rates_.delta;
     lifted_rates_.u_previous.head(rates_.u_previous.size()) = rates_.u_previous;
+    lifted_rates_.first_move_free = rates_.first_move_free;
+    return true;
   }
+  /// The rate limits of the problems it solves.
+  const RateLimits& rate_limits() const { return rates_; }
 
   /// Solves from the dynamics rows: every feasible point has them active, and an equality
   /// entering the active set at the start costs its Gram column only, not an iteration each
@@ -106,6 +121,7 @@ class MultipleShootingSolver final : public StageQpSolver {
     if (rates_.u_previous.size() == 0) return;
     lifted_rates_.u_previous = VectorXd::Zero(nw);
     lifted_rates_.u_previous.head(nu) = rates_.u_previous;
+    lifted_rates_.first_move_free = rates_.first_move_free;
   }
 
   /// Whether `hard` is valid and has the sizes of setup(), so that its multiple-shooting data
@@ -137,6 +153,7 @@ class MultipleShootingSolver final : public StageQpSolver {
   Index horizon() const { return solution_.x.cols() - 1; }
 
   RateLimits rates_, lifted_rates_;
+  bool set_up_ = false;  ///< setup() fixed the rate rows
   SoftLifting lifting_;
   cholmod::Qp sparse_;   ///< the multiple-shooting QP handed to the solver
   cholmod::Qp refused_;  ///< what the solver is handed for data it cannot take
