@@ -8,6 +8,7 @@
 // Run with --benchmark_repetitions=5 --benchmark_report_aggregates_only=true.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -17,6 +18,9 @@
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/mpc/lqr.hpp"
 #include "gpmpc/mpc/nlp.hpp"
+#ifdef GPMPC_WITH_CHOLMOD
+#include "gpmpc/qp/cholmod/stage_solver.hpp"
+#endif
 #include "support/mpc_setups.hpp"
 #include "support/random_models.hpp"
 
@@ -98,16 +102,20 @@ struct VanDerPolProblem {
 
 /// Runs state.iterations() closed-loop steps of LPV-EM from x0 and reports the per-step
 /// means: total, QP and simulation time, iterations, and the per-iteration QP/simulation time;
-/// and the number of steps that ended at nloop without converging.
+/// the number of steps that ended at nloop without converging, and the largest change of the
+/// applied input between steps.
+/// `solver`: the QP solver (null: the default one).
 template <typename P>
-void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings, VectorXd x) {
-  LpvMpc lpv(p.problem, settings);
+void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& settings, VectorXd x,
+                       std::unique_ptr<qp::StageQpSolver> solver = nullptr) {
+  LpvMpc lpv(p.problem, settings, std::move(solver));
   const GpSystem& sys = p.system;
   const Index np = p.problem.horizon(), ny = sys.output_dim();
   MatrixXd window(ny, np);
   VectorXd xn(sys.state_dim());
   Index k = 0;
-  double total = 0, qp = 0, sim = 0;
+  double total = 0, qp = 0, sim = 0, max_input_change = 0;
+  VectorXd u_before = VectorXd::Zero(sys.input_dim());
   long iterations = 0, steps = 0, failures = 0, not_converged = 0;
   std::string first_failure;
   for (auto _ : state) {
@@ -122,6 +130,9 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
     sim += r.simulation_time_s;
     iterations += r.iterations;
     ++steps;
+    if (k > 0)
+      max_input_change = std::max(max_input_change, (r.input - u_before).cwiseAbs().maxCoeff());
+    u_before = r.input;
     sys.nominal().evaluate(x, r.input, xn);  // the plant: the nominal model
     x.swap(xn);
     ++k;
@@ -137,6 +148,7 @@ void closed_loop_steps(benchmark::State& state, P& p, const LpvSettings& setting
   state.counters["sim_s"] = sim / n;
   state.counters["iterations"] = double(iterations) / n;
   state.counters["not_converged"] = double(not_converged);
+  state.counters["max_input_change"] = max_input_change;  // max_k ‖u(k) − u(k−1)‖∞
   state.counters["qp_per_iteration_s"] = qp / double(iterations);
   state.counters["sim_per_iteration_s"] = sim / double(iterations);
   state.counters["total_per_iteration_s"] = total / double(iterations);
@@ -162,6 +174,28 @@ void BM_VanDerPolLpvEmStep(benchmark::State& state) {
   closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
 }
 BENCHMARK(BM_VanDerPolLpvEmStep)->Iterations(200)->Unit(benchmark::kMicrosecond);
+
+#ifdef GPMPC_WITH_CHOLMOD
+/// What input-rate limits cost: the step of BM_VanDerPolLpvEmStep with the multiple-shooting
+/// solver, the one that takes them; arg 0: without limits (the solver alone), 1: with |Δu| ≤ 0.3
+/// (the unlimited loop's largest change is 0.92: see the counter max_input_change). (The QArm's
+/// cost weights the joint angles only: its stage Hessians are singular, which the multiple-shooting
+/// solver does not take.)
+void BM_VanDerPolLpvEmStepMultipleShooting(benchmark::State& state) {
+  VanDerPolProblem p;
+  if (state.range(0) != 0) p.problem.set_input_rate_limits(VectorXd::Constant(1, 0.3));
+  LpvSettings s;
+  s.max_iterations = 10;
+  s.acceleration_iterations = 5;
+  closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished(),
+                    std::make_unique<qp::MultipleShootingSolver>());
+}
+BENCHMARK(BM_VanDerPolLpvEmStepMultipleShooting)
+    ->Arg(0)
+    ->Arg(1)
+    ->Iterations(200)
+    ->Unit(benchmark::kMicrosecond);
+#endif
 
 /// How a step's cost grows: the Van der Pol LPV-EM step of BM_VanDerPolLpvEmStep against the
 /// horizon Np (first argument, m = 20) and the dictionary size m (second argument, Np = 50).

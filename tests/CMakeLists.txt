@@ -120,6 +120,10 @@ gpmpc_add_test(lqr_test)
 # The whole real-time path (moments, propagation, warm QP solves, LPV steps) without allocation.
 gpmpc_add_test(realtime_allocation_test)
 target_link_libraries(realtime_allocation_test PRIVATE gpmpc_allocation_counter)
+if(GPMPC_WITH_CHOLMOD)
+  target_link_libraries(realtime_allocation_test PRIVATE gpmpc::cholmod)
+  target_compile_definitions(realtime_allocation_test PRIVATE GPMPC_WITH_CHOLMOD)
+endif()
 
 # What needs Ipopt (GPMPC_WITH_IPOPT): the NMPC reference, LPV-MPC and the closed-loop runner
 # compared with it, and the bundled QP solvers against Ipopt on the same problems.

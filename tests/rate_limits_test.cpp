@@ -122,7 +122,8 @@ TEST(RateLimitedLpvMpc, FirstMoveIsFreeUntilAnInputIsAppliedAndAfterReset) {
   // Then the input it applied does, at a new state.
   const VectorXd applied = VectorXd::Constant(1, limited[0]);
   c.x0 << 0.2, 0.6;
-  const VectorXd free_there = c.reference_plan(VectorXd()), limited_there = c.reference_plan(applied);
+  const VectorXd free_there = c.reference_plan(VectorXd()),
+                 limited_there = c.reference_plan(applied);
   ASSERT_GT(std::abs(free_there[0] - limited_there[0]), 1e-3);
   EXPECT_LE(plan_error(limited_there), 1e-7);
   // reset() forgets it: the first move is free again.
@@ -146,6 +147,11 @@ TEST(RateLimitedLpvMpc, PreviousInputOutsideTheBoxGivesTheNearestFeasibleInput) 
   EXPECT_EQ(far.status, LpvStatus::qp_failed);
   EXPECT_EQ(far.qp_status, qp::Status::infeasible);
   EXPECT_EQ(far.input[0], c.box);
+  // The applied plan is the zero plan of the cold start: its merit carries the ℓ1 penalty of
+  // its first move, |0 − 2| − δ.
+  EXPECT_EQ(far.plan.cwiseAbs().maxCoeff(), 0.0);
+  const double penalty = LpvSettings{}.constraint_penalty * (2.0 - c.delta);
+  EXPECT_NEAR(far.merit, c.problem.cost(lpv.prediction(), c.reference) + penalty, 1e-9 * penalty);
 }
 
 // A fallback (here the held plan of an invalid measurement) is projected onto the rate limit.
@@ -173,8 +179,8 @@ TEST(RateLimitedLpvMpc, ClosedLoopAppliesChangesWithinTheLimit) {
   const VectorXd u0 = VectorXd::Zero(1);
   VanDerPolLoop unlimited_loop;
   LpvMpc unlimited(unlimited_loop.setup.problem);
-  const ClosedLoopResult free_run = run_closed_loop(unlimited_loop.plant, make_controller(unlimited),
-                                                    VanDerPolLoop::reference, x0, s);
+  const ClosedLoopResult free_run = run_closed_loop(
+      unlimited_loop.plant, make_controller(unlimited), VanDerPolLoop::reference, x0, s);
   EXPECT_GT(largest_change(free_run.log.inputs, u0), 3 * delta);
 
   VanDerPolLoop loop;
@@ -192,8 +198,7 @@ TEST(RateLimitedLpvMpc, ClosedLoopAppliesChangesWithinTheLimit) {
 TEST(RateLimitedLpvMpc, SetupErrorsNameTheProblem) {
   LinearCase c;
   EXPECT_THROW(c.problem.set_input_rate_limits(VectorXd::Constant(2, 1.0)), std::invalid_argument);
-  EXPECT_THROW(c.problem.set_input_rate_limits(VectorXd::Constant(1, -0.1)),
-               std::invalid_argument);
+  EXPECT_THROW(c.problem.set_input_rate_limits(VectorXd::Constant(1, -0.1)), std::invalid_argument);
   EXPECT_THROW(c.problem.set_input_rate_limits(VectorXd::Constant(1, std::nan(""))),
                std::invalid_argument);
   c.problem.set_input_rate_limits(VectorXd::Constant(1, kInf));  // unlimited: no limits
@@ -209,8 +214,7 @@ TEST(RateLimitedLpvMpc, SetupErrorsNameTheProblem) {
   }
   EXPECT_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::CondensingSolver>()),
                std::invalid_argument);
-  EXPECT_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::RiccatiSolver>()),
-               std::invalid_argument);
+  EXPECT_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::RiccatiSolver>()), std::invalid_argument);
   LpvMpc lpv(c.problem, {}, multiple_shooting());
   EXPECT_THROW(lpv.set_previous_input(VectorXd::Zero(2)), std::invalid_argument);
   EXPECT_THROW(lpv.set_previous_input(VectorXd::Constant(1, kInf)), std::invalid_argument);

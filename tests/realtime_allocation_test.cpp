@@ -27,6 +27,9 @@
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
 #include "gpmpc/qp/dense/stage_solver.hpp"
+#ifdef GPMPC_WITH_CHOLMOD
+#include "gpmpc/qp/cholmod/stage_solver.hpp"
+#endif
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/mpc_setups.hpp"
@@ -230,35 +233,62 @@ std::vector<long> lpv_steps(LpvMpc& lpv, VectorXd x, const MatrixXd& reference, 
   return counts;
 }
 
-// Linear f with a GP (LPV-EM): A and B stay constant, so the default dense solver only
-// re-condenses vectors.
-TEST(RealTimeAllocation, LpvIterationLinearModelDenseSolver) {
-  std::mt19937_64 rng(4);
-  const MatrixXd a = (MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished();
-  const MatrixXd b = (MatrixXd(2, 1) << 0.005, 0.1).finished();
-  auto gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 2, {25}));
-  MatrixXd s = MatrixXd::Zero(2, 3);
-  s(0, 1) = 1;
-  s(1, 2) = 1;
-  GpSystem system(test::linear_dynamics(a, b), gp, (MatrixXd(2, 1) << 0.0, 0.1).finished(), s);
-  system.set_feedback_gain((MatrixXd(1, 2) << 0.5, 0.8).finished());
-  MpcProblem problem(system, 20);
-  problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
-  problem.set_input_constraints(Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)),
-                                0.95);
-  problem.set_state_constraints(Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)),
-                                0.9);
+// Linear f with a GP (LPV-EM): A and B stay constant, so a QP update takes vectors only.
+struct LinearGpProblem {
+  LinearGpProblem() {
+    problem.set_weights(MatrixXd::Identity(2, 2) * 10, MatrixXd::Identity(1, 1) * 0.1);
+    problem.set_input_constraints(
+        Polytope::box(VectorXd::Constant(1, -1), VectorXd::Constant(1, 1)), 0.95);
+    problem.set_state_constraints(
+        Polytope::box(VectorXd::Constant(2, -3), VectorXd::Constant(2, 3)), 0.9);
+    reference.row(0).setConstant(0.5);
+  }
+  static GpSystem make_system() {
+    std::mt19937_64 rng(4);
+    const MatrixXd a = (MatrixXd(2, 2) << 1.0, 0.1, 0.0, 1.0).finished();
+    const MatrixXd b = (MatrixXd(2, 1) << 0.005, 0.1).finished();
+    auto gp = std::make_shared<const GpModel>(test::random_gp_model(rng, 2, {25}));
+    MatrixXd s = MatrixXd::Zero(2, 3);
+    s(0, 1) = 1;
+    s(1, 2) = 1;
+    GpSystem system(test::linear_dynamics(a, b), gp, (MatrixXd(2, 1) << 0.0, 0.1).finished(), s);
+    system.set_feedback_gain((MatrixXd(1, 2) << 0.5, 0.8).finished());
+    return system;
+  }
+  GpSystem system = make_system();
+  MpcProblem problem{system, 20};
   MatrixXd reference = MatrixXd::Zero(2, 20);
-  reference.row(0).setConstant(0.5);
+};
+
+// The default dense solver only re-condenses vectors.
+TEST(RealTimeAllocation, LpvIterationLinearModelDenseSolver) {
+  LinearGpProblem linear;
   for (int max_iterations : {1, 10}) {  // one LPV iteration per step, and a full step
     LpvSettings settings;
     settings.max_iterations = max_iterations;
-    LpvMpc lpv(problem, settings);
-    EXPECT_EQ(lpv_steps(lpv, (VectorXd(2) << -0.2, 0.1).finished(), reference, 3),
+    LpvMpc lpv(linear.problem, settings);
+    EXPECT_EQ(lpv_steps(lpv, (VectorXd(2) << -0.2, 0.1).finished(), linear.reference, 3),
               std::vector<long>(3, 0))
         << "max_iterations " << max_iterations;
   }
 }
+
+#ifdef GPMPC_WITH_CHOLMOD
+// With input-rate limits through the multiple-shooting solver: the previous input and the
+// vectors are updated in place (its Change::all, for A(p) changing, allocates in CHOLMOD).
+TEST(RealTimeAllocation, LpvIterationLinearModelWithRateLimits) {
+  LinearGpProblem linear;
+  linear.problem.set_input_rate_limits(VectorXd::Constant(1, 0.05));
+  for (int max_iterations : {1, 10}) {
+    LpvSettings settings;
+    settings.max_iterations = max_iterations;
+    LpvMpc lpv(linear.problem, settings, std::make_unique<qp::MultipleShootingSolver>());
+    EXPECT_EQ(lpv_steps(lpv, (VectorXd(2) << -0.2, 0.1).finished(), linear.reference, 3),
+              std::vector<long>(3, 0))
+        << "max_iterations " << max_iterations;
+  }
+}
+#endif
 
 // Nonlinear Van der Pol with a 2-output GP: A(p) changes every iteration (LPV-EM with the
 // exact mean's gradient, LPV-EM as in the paper, LPV-Taylor), with either QP solver.

@@ -153,7 +153,8 @@ double LpvMpc::rate_violation() const {
   double violation = 0;
   for (Index i = has_previous_input_ ? 0 : 1; i < np; ++i) {
     const VectorXd& u = trajectory_.input_mean[std::size_t(i)];
-    const VectorXd& before = i == 0 ? rates_.u_previous : trajectory_.input_mean[std::size_t(i - 1)];
+    const VectorXd& before =
+        i == 0 ? rates_.u_previous : trajectory_.input_mean[std::size_t(i - 1)];
     for (Index c = 0; c < u.size(); ++c)
       violation += std::max(0.0, std::abs(u[c] - before[c]) - rates_.delta[c]);
   }

@@ -99,9 +99,7 @@ class MpcProblem {
   /// δ of set_input_rate_limits() (nu), or empty when none was set.
   const VectorXd& input_rate_limits() const { return rate_limits_; }
   /// Whether some input component is rate-limited (a finite δ).
-  bool has_input_rate_limits() const {
-    return rate_limits_.array().isFinite().any();
-  }
+  bool has_input_rate_limits() const { return rate_limits_.array().isFinite().any(); }
 
   /// Checks a reference r(1..Np) (ny × Np, column i−1 = r(i)).
   /// \throws std::invalid_argument on a wrong size or a NaN/Inf entry.

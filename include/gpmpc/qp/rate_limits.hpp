@@ -44,8 +44,7 @@ inline Index rate_rows(const RateLimits& rates, Index horizon) {
 /// Whether `b` has the rows of `a`: the same limited components and first-move rows (the
 /// values of δ, u_previous and first_move_free may differ). Does not allocate.
 inline bool same_rate_rows(const RateLimits& a, const RateLimits& b) {
-  if (a.delta.size() != b.delta.size() || a.u_previous.size() != b.u_previous.size())
-    return false;
+  if (a.delta.size() != b.delta.size() || a.u_previous.size() != b.u_previous.size()) return false;
   for (Index c = 0; c < a.delta.size(); ++c)
     if (std::isfinite(a.delta[c]) != std::isfinite(b.delta[c])) return false;
   return true;
@@ -68,8 +67,8 @@ inline const char* rate_limits_problem(const RateLimits& rates, Index nu) {
 /// \throws std::invalid_argument naming the field.
 inline void validate(const RateLimits& rates, Index nu) {
   if (const char* what = rate_limits_problem(rates, nu))
-    throw std::invalid_argument(std::string("rate limits: ") + what + " (nu = " +
-                                std::to_string(nu) + ")");
+    throw std::invalid_argument(std::string("rate limits: ") + what +
+                                " (nu = " + std::to_string(nu) + ")");
 }
 
 }  // namespace gpmpc::qp
