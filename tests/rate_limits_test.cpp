@@ -12,6 +12,9 @@
 #include <stdexcept>
 
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#ifdef GPMPC_WITH_IPOPT
+#include "gpmpc/mpc/nmpc.hpp"
+#endif
 #include "gpmpc/qp/cholmod/solver.hpp"
 #include "gpmpc/qp/cholmod/stage_solver.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
@@ -223,6 +226,16 @@ TEST(RateLimitedLpvMpc, SetupErrorsNameTheProblem) {
   const LpvResult& r = lpv.step(c.x0, c.reference);
   EXPECT_LE((r.plan.array() - 0.25).abs().maxCoeff(), 1e-9);
 }
+
+#ifdef GPMPC_WITH_IPOPT
+// The NMPC reference's program (22) has no rate rows: it refuses the problem, not ignores it.
+TEST(RateLimitedLpvMpc, NmpcReferenceRefusesRateLimitedProblems) {
+  LinearCase c;
+  EXPECT_NO_THROW(NmpcController(c.problem));
+  c.problem.set_input_rate_limits(VectorXd::Constant(1, 0.1));
+  EXPECT_THROW(NmpcController(c.problem), std::invalid_argument);
+}
+#endif
 
 // A MultipleShootingSolver given to a problem without limits solves that problem (its own
 // limits are replaced), as the Condensing solver does.

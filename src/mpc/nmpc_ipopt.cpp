@@ -340,6 +340,11 @@ struct NmpcController::Impl {
         settings(std::move(s)),
         nlp(p, settings.method),
         app(IpoptApplicationFactory()) {
+    // A constraint of the problem that the NLP (22) leaves out would be ignored silently.
+    if (p.has_input_rate_limits())
+      throw std::invalid_argument(
+          "NmpcController: the problem has input-rate limits, which the NMPC reference does not "
+          "take (LpvMpc with qp::MultipleShootingSolver does)");
     const GpSystem& sys = p.system();
     nu = sys.input_dim();
     np = p.horizon();

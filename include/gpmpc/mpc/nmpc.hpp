@@ -82,6 +82,8 @@ struct NmpcResult {
 class NmpcController {
  public:
   /// \param problem kept by reference (must outlive the controller).
+  /// \throws std::invalid_argument on invalid settings, or if the problem has input-rate
+  ///         limits (MpcProblem::set_input_rate_limits()), which (22) does not include.
   explicit NmpcController(const MpcProblem& problem, NmpcSettings settings = {});
   ~NmpcController();
   NmpcController(const NmpcController&) = delete;
