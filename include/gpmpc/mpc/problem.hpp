@@ -72,7 +72,7 @@ class MpcProblem {
   /// constraints, and the limits are not tightened (no back-off for K Σx Kᵀ).
   /// \param delta nu entries δ[c] ≥ 0 in the input's units per control step; +∞: component c is
   ///        not limited (all +∞: no limits).
-  /// 	hrows std::invalid_argument on a wrong size, a negative or NaN entry.
+  /// \throws std::invalid_argument on a wrong size, a negative or NaN entry.
   MpcProblem& set_input_rate_limits(VectorXd delta) {
     const Index nu = system_->input_dim();
     if (delta.size() != nu)
