@@ -173,7 +173,8 @@ TEST(RateLimitedLpvMpc, HeldPlanOfAnInvalidMeasurementIsProjectedOntoTheRateLimi
 }
 
 // The Van der Pol loop (nonlinear, GP): every applied change within δ, from the plant's
-// initial input on; the unlimited loop's largest change is several δ.
+// initial input on, iterated and as the real-time iteration; the unlimited loop's largest
+// change is several δ.
 TEST(RateLimitedLpvMpc, ClosedLoopAppliesChangesWithinTheLimit) {
   const double delta = 0.15;
   ClosedLoopSettings s;
@@ -186,16 +187,21 @@ TEST(RateLimitedLpvMpc, ClosedLoopAppliesChangesWithinTheLimit) {
       unlimited_loop.plant, make_controller(unlimited), VanDerPolLoop::reference, x0, s);
   EXPECT_GT(largest_change(free_run.log.inputs, u0), 3 * delta);
 
-  VanDerPolLoop loop;
-  loop.setup.problem.set_input_rate_limits(VectorXd::Constant(1, delta));
-  LpvMpc lpv(loop.setup.problem, {}, multiple_shooting());
-  lpv.set_previous_input(u0);
-  const ClosedLoopResult run =
-      run_closed_loop(loop.plant, make_controller(lpv), VanDerPolLoop::reference, x0, s);
-  ASSERT_TRUE(run.log.completed);
-  EXPECT_LE(largest_change(run.log.inputs, u0), delta * (1 + 1e-12));
-  EXPECT_LE(run.log.inputs.cwiseAbs().maxCoeff(), 3.0);
-  EXPECT_EQ(run.metrics.controller_failures, 0);
+  LpvSettings real_time_iteration;
+  real_time_iteration.max_iterations = 1;  // one QP per step from the shifted plan
+  for (const LpvSettings& settings : {LpvSettings{}, real_time_iteration}) {
+    VanDerPolLoop loop;
+    loop.setup.problem.set_input_rate_limits(VectorXd::Constant(1, delta));
+    LpvMpc lpv(loop.setup.problem, settings, multiple_shooting());
+    lpv.set_previous_input(u0);
+    const ClosedLoopResult run =
+        run_closed_loop(loop.plant, make_controller(lpv), VanDerPolLoop::reference, x0, s);
+    ASSERT_TRUE(run.log.completed);
+    EXPECT_LE(largest_change(run.log.inputs, u0), delta * (1 + 1e-12))
+        << "nloop " << settings.max_iterations;
+    EXPECT_LE(run.log.inputs.cwiseAbs().maxCoeff(), 3.0);
+    EXPECT_EQ(run.metrics.controller_failures, 0);
+  }
 }
 
 TEST(RateLimitedLpvMpc, SetupErrorsNameTheProblem) {
