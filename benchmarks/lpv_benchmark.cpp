@@ -175,6 +175,29 @@ void BM_VanDerPolLpvEmStep(benchmark::State& state) {
 }
 BENCHMARK(BM_VanDerPolLpvEmStep)->Iterations(200)->Unit(benchmark::kMicrosecond);
 
+/// What input-rate limits cost with the default solver of a rate-limited problem (condensing,
+/// the rate rows on U): the steps of BM_VanDerPolLpvEmStep (arg 0) and BM_QarmLpvEmStep without
+/// state constraints (arg 1), with |Δu| ≤ 0.3 and |Δu| ≤ 1.5 per step, against the Riccati
+/// default of the same problems without limits in the plain benchmarks.
+void BM_LpvEmStepRateLimited(benchmark::State& state) {
+  LpvSettings s;
+  if (state.range(0) == 0) {
+    VanDerPolProblem p;
+    p.problem.set_input_rate_limits(VectorXd::Constant(1, 0.3));
+    s.max_iterations = 10;
+    s.acceleration_iterations = 5;
+    closed_loop_steps(state, p, s, (VectorXd(2) << 0.0, 1.0).finished());
+  } else {
+    QarmProblem p(false);
+    p.problem.set_input_rate_limits(VectorXd::Constant(4, 1.5));
+    s.max_iterations = 20;
+    s.acceleration_iterations = 10;
+    closed_loop_steps(state, p, s, VectorXd::Zero(8));
+  }
+}
+BENCHMARK(BM_LpvEmStepRateLimited)->Arg(0)->Iterations(200)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LpvEmStepRateLimited)->Arg(1)->Iterations(30)->Unit(benchmark::kMillisecond);
+
 #ifdef GPMPC_WITH_CHOLMOD
 /// What input-rate limits cost: the step of BM_VanDerPolLpvEmStep with the multiple-shooting
 /// solver, the one that takes them; arg 0: without limits (the solver alone), 1: with |Δu| ≤ 0.3

@@ -1,8 +1,9 @@
-// Input-rate limits from MpcProblem through LPV-MPC to the multiple-shooting solver: the plan
-// against the dense solver on the condensed problem built independently (the batch form of a
-// linear system) with the rate rows written in the inputs; a free first move as no row (the
-// dual active set with infinite row bounds); a closed loop whose applied changes stay within δ
-// where the unlimited loop's do not; the projection of fallback inputs; setup errors.
+// Input-rate limits from MpcProblem through LPV-MPC to the condensing and multiple-shooting
+// solvers: the plan against the dense solver on the condensed problem built independently (the
+// batch form of a linear system) with the rate rows written in the inputs; the two solvers
+// against each other on random stage QPs; a free first move as no row (the dual active set
+// with infinite row bounds); a closed loop whose applied changes stay within δ where the
+// unlimited loop's do not; the projection of fallback inputs; setup errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -39,6 +40,12 @@ VectorXd flat(const MatrixXd& m) { return Eigen::Map<const VectorXd>(m.data(), m
 
 std::unique_ptr<qp::StageQpSolver> multiple_shooting() {
   return std::make_unique<qp::MultipleShootingSolver>();
+}
+
+// The stage solvers that take rate rows: condensing (the default, null) and multiple shooting.
+constexpr const char* kRateSolvers[] = {"condensing (default)", "multiple shooting"};
+std::unique_ptr<qp::StageQpSolver> rate_solver(int kind) {
+  return kind == 0 ? nullptr : multiple_shooting();
 }
 
 /// The largest |u(k)[c] − u(k−1)[c]| of the columns of `inputs`, with u(−1) = `before`.
@@ -87,120 +94,135 @@ struct RateLimitedLinearCase : LinearCase {
 };
 
 TEST(RateLimitedLpvMpc, PlanIsTheCondensedQpWithTheRateRowsInTheInputs) {
-  RateLimitedLinearCase c(0.05);
-  // Without the limits the plan moves faster than δ (so the rows are binding).
-  RateLimitedLinearCase free_case(kInf);
-  LpvMpc unlimited(free_case.problem);
-  EXPECT_GT(largest_change(unlimited.step(c.x0, c.reference).plan, VectorXd::Constant(1, 0.1)),
-            4 * c.delta);
+  for (int kind : {0, 1}) {
+    SCOPED_TRACE(kRateSolvers[kind]);
+    RateLimitedLinearCase c(0.05);
+    // Without the limits the plan moves faster than δ (so the rows are binding).
+    RateLimitedLinearCase free_case(kInf);
+    LpvMpc unlimited(free_case.problem);
+    EXPECT_GT(largest_change(unlimited.step(c.x0, c.reference).plan, VectorXd::Constant(1, 0.1)),
+              4 * c.delta);
 
-  LpvMpc lpv(c.problem, {}, multiple_shooting());
-  lpv.set_previous_input(VectorXd::Constant(1, 0.1));
-  const LpvResult& r = lpv.step(c.x0, c.reference);
-  ASSERT_EQ(r.status, LpvStatus::converged);
-  const VectorXd expected = c.reference_plan(VectorXd::Constant(1, 0.1));
-  const double tol = 1e-7 * (1 + expected.cwiseAbs().maxCoeff());
-  EXPECT_LE((flat(r.plan) - expected).cwiseAbs().maxCoeff(), tol);
-  EXPECT_LE(largest_change(r.plan, VectorXd::Constant(1, 0.1)), c.delta + 1e-9);
-  EXPECT_NEAR(r.input[0], expected[0], tol);
-  // The plan is the QP's (the merit's rate penalty is zero on it): its merit is its cost (20).
-  EXPECT_NEAR(r.merit, c.problem.cost(lpv.prediction(), c.reference), 1e-9 * (1 + r.merit));
+    LpvMpc lpv(c.problem, {}, rate_solver(kind));
+    lpv.set_previous_input(VectorXd::Constant(1, 0.1));
+    const LpvResult& r = lpv.step(c.x0, c.reference);
+    ASSERT_EQ(r.status, LpvStatus::converged);
+    const VectorXd expected = c.reference_plan(VectorXd::Constant(1, 0.1));
+    const double tol = 1e-7 * (1 + expected.cwiseAbs().maxCoeff());
+    EXPECT_LE((flat(r.plan) - expected).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE(largest_change(r.plan, VectorXd::Constant(1, 0.1)), c.delta + 1e-9);
+    EXPECT_NEAR(r.input[0], expected[0], tol);
+    // The plan is the QP's (the merit's rate penalty is zero on it): its merit is its cost (20).
+    EXPECT_NEAR(r.merit, c.problem.cost(lpv.prediction(), c.reference), 1e-9 * (1 + r.merit));
+  }
 }
 
 TEST(RateLimitedLpvMpc, FirstMoveIsFreeUntilAnInputIsAppliedAndAfterReset) {
-  RateLimitedLinearCase c(0.05);
-  LpvMpc lpv(c.problem, {}, multiple_shooting());
-  auto plan_error = [&](const VectorXd& expected) {
-    return (flat(lpv.step(c.x0, c.reference).plan) - expected).cwiseAbs().maxCoeff();
-  };
-  const VectorXd free_plan = c.reference_plan(VectorXd());
-  ASSERT_GT(std::abs(free_plan[0]), 2 * c.delta);  // not limited against a zero input either
-  EXPECT_LE(plan_error(free_plan), 1e-7);
-  // A previous input set by the user limits the next first move.
-  const VectorXd previous = VectorXd::Constant(1, free_plan[0] > 0 ? free_plan[0] - 0.3 : 0.3);
-  const VectorXd limited = c.reference_plan(previous);
-  ASSERT_GT(std::abs(limited[0] - free_plan[0]), 0.1);
-  lpv.set_previous_input(previous);
-  EXPECT_LE(plan_error(limited), 1e-7);
-  // Then the input it applied does, at a new state.
-  const VectorXd applied = VectorXd::Constant(1, limited[0]);
-  c.x0 << 0.2, 0.6;
-  const VectorXd free_there = c.reference_plan(VectorXd()),
-                 limited_there = c.reference_plan(applied);
-  ASSERT_GT(std::abs(free_there[0] - limited_there[0]), 1e-3);
-  EXPECT_LE(plan_error(limited_there), 1e-7);
-  // reset() forgets it: the first move is free again.
-  lpv.reset();
-  EXPECT_LE(plan_error(free_there), 1e-7);
+  for (int kind : {0, 1}) {
+    SCOPED_TRACE(kRateSolvers[kind]);
+    RateLimitedLinearCase c(0.05);
+    LpvMpc lpv(c.problem, {}, rate_solver(kind));
+    auto plan_error = [&](const VectorXd& expected) {
+      return (flat(lpv.step(c.x0, c.reference).plan) - expected).cwiseAbs().maxCoeff();
+    };
+    const VectorXd free_plan = c.reference_plan(VectorXd());
+    ASSERT_GT(std::abs(free_plan[0]), 2 * c.delta);  // not limited against a zero input either
+    EXPECT_LE(plan_error(free_plan), 1e-7);
+    // A previous input set by the user limits the next first move.
+    const VectorXd previous = VectorXd::Constant(1, free_plan[0] > 0 ? free_plan[0] - 0.3 : 0.3);
+    const VectorXd limited = c.reference_plan(previous);
+    ASSERT_GT(std::abs(limited[0] - free_plan[0]), 0.1);
+    lpv.set_previous_input(previous);
+    EXPECT_LE(plan_error(limited), 1e-7);
+    // Then the input it applied does, at a new state.
+    const VectorXd applied = VectorXd::Constant(1, limited[0]);
+    c.x0 << 0.2, 0.6;
+    const VectorXd free_there = c.reference_plan(VectorXd()),
+                   limited_there = c.reference_plan(applied);
+    ASSERT_GT(std::abs(free_there[0] - limited_there[0]), 1e-3);
+    EXPECT_LE(plan_error(limited_there), 1e-7);
+    // reset() forgets it: the first move is free again.
+    lpv.reset();
+    EXPECT_LE(plan_error(free_there), 1e-7);
+  }
 }
 
 // A u(k−1) outside the box: within δ of it the QP still has a box point; farther, the QP is
 // infeasible and the nearest box point is applied.
 TEST(RateLimitedLpvMpc, PreviousInputOutsideTheBoxGivesTheNearestFeasibleInput) {
-  RateLimitedLinearCase c(0.05);
-  LpvMpc lpv(c.problem, {}, multiple_shooting());
-  lpv.set_previous_input(VectorXd::Constant(1, 0.62));
-  const LpvResult& near = lpv.step(c.x0, c.reference);
-  EXPECT_EQ(near.status, LpvStatus::converged);
-  EXPECT_LE(near.input[0], c.box);
-  EXPECT_LE(std::abs(near.input[0] - 0.62), c.delta + 1e-9);
-  lpv.reset();
-  lpv.set_previous_input(VectorXd::Constant(1, 2.0));
-  const LpvResult& far = lpv.step(c.x0, c.reference);
-  EXPECT_EQ(far.status, LpvStatus::qp_failed);
-  EXPECT_EQ(far.qp_status, qp::Status::infeasible);
-  EXPECT_EQ(far.input[0], c.box);
-  // The applied plan is the zero plan of the cold start: its merit carries the ℓ1 penalty of
-  // its first move, |0 − 2| − δ.
-  EXPECT_EQ(far.plan.cwiseAbs().maxCoeff(), 0.0);
-  const double penalty = LpvSettings{}.constraint_penalty * (2.0 - c.delta);
-  EXPECT_NEAR(far.merit, c.problem.cost(lpv.prediction(), c.reference) + penalty, 1e-9 * penalty);
+  for (int kind : {0, 1}) {
+    SCOPED_TRACE(kRateSolvers[kind]);
+    RateLimitedLinearCase c(0.05);
+    LpvMpc lpv(c.problem, {}, rate_solver(kind));
+    lpv.set_previous_input(VectorXd::Constant(1, 0.62));
+    const LpvResult& near = lpv.step(c.x0, c.reference);
+    EXPECT_EQ(near.status, LpvStatus::converged);
+    EXPECT_LE(near.input[0], c.box);
+    EXPECT_LE(std::abs(near.input[0] - 0.62), c.delta + 1e-9);
+    lpv.reset();
+    lpv.set_previous_input(VectorXd::Constant(1, 2.0));
+    const LpvResult& far = lpv.step(c.x0, c.reference);
+    EXPECT_EQ(far.status, LpvStatus::qp_failed);
+    EXPECT_EQ(far.qp_status, qp::Status::infeasible);
+    EXPECT_EQ(far.input[0], c.box);
+    // The applied plan is the zero plan of the cold start: its merit carries the ℓ1 penalty of
+    // its first move, |0 − 2| − δ.
+    EXPECT_EQ(far.plan.cwiseAbs().maxCoeff(), 0.0);
+    const double penalty = LpvSettings{}.constraint_penalty * (2.0 - c.delta);
+    EXPECT_NEAR(far.merit, c.problem.cost(lpv.prediction(), c.reference) + penalty, 1e-9 * penalty);
+  }
 }
 
 // A fallback (here the held plan of an invalid measurement) is projected onto the rate limit.
 TEST(RateLimitedLpvMpc, HeldPlanOfAnInvalidMeasurementIsProjectedOntoTheRateLimit) {
-  RateLimitedLinearCase c(0.05);
-  LpvMpc lpv(c.problem, {}, multiple_shooting());
-  const double applied = lpv.step(c.x0, c.reference).input[0];
-  const double previous = applied > 0 ? applied - 0.3 : applied + 0.3;
-  lpv.set_previous_input(VectorXd::Constant(1, previous));
-  VectorXd bad = c.x0;
-  bad[0] = std::nan("");
-  const LpvResult& held = lpv.step(bad, c.reference);
-  EXPECT_EQ(held.status, LpvStatus::invalid_input);
-  EXPECT_NEAR(std::abs(held.input[0] - previous), c.delta, 1e-12);
-  EXPECT_LE(std::abs(held.input[0]), c.box);
+  for (int kind : {0, 1}) {
+    SCOPED_TRACE(kRateSolvers[kind]);
+    RateLimitedLinearCase c(0.05);
+    LpvMpc lpv(c.problem, {}, rate_solver(kind));
+    const double applied = lpv.step(c.x0, c.reference).input[0];
+    const double previous = applied > 0 ? applied - 0.3 : applied + 0.3;
+    lpv.set_previous_input(VectorXd::Constant(1, previous));
+    VectorXd bad = c.x0;
+    bad[0] = std::nan("");
+    const LpvResult& held = lpv.step(bad, c.reference);
+    EXPECT_EQ(held.status, LpvStatus::invalid_input);
+    EXPECT_NEAR(std::abs(held.input[0] - previous), c.delta, 1e-12);
+    EXPECT_LE(std::abs(held.input[0]), c.box);
+  }
 }
 
 // The Van der Pol loop (nonlinear, GP): every applied change within δ, from the plant's
 // initial input on, iterated and as the real-time iteration; the unlimited loop's largest
 // change is several δ.
 TEST(RateLimitedLpvMpc, ClosedLoopAppliesChangesWithinTheLimit) {
-  const double delta = 0.15;
-  ClosedLoopSettings s;
-  s.steps = 40;
-  const VectorXd x0 = (VectorXd(2) << 0.8, -0.4).finished();
-  const VectorXd u0 = VectorXd::Zero(1);
-  VanDerPolLoop unlimited_loop;
-  LpvMpc unlimited(unlimited_loop.setup.problem);
-  const ClosedLoopResult free_run = run_closed_loop(
-      unlimited_loop.plant, make_controller(unlimited), VanDerPolLoop::reference, x0, s);
-  EXPECT_GT(largest_change(free_run.log.inputs, u0), 3 * delta);
+  for (int kind : {0, 1}) {
+    SCOPED_TRACE(kRateSolvers[kind]);
+    const double delta = 0.15;
+    ClosedLoopSettings s;
+    s.steps = 40;
+    const VectorXd x0 = (VectorXd(2) << 0.8, -0.4).finished();
+    const VectorXd u0 = VectorXd::Zero(1);
+    VanDerPolLoop unlimited_loop;
+    LpvMpc unlimited(unlimited_loop.setup.problem);
+    const ClosedLoopResult free_run = run_closed_loop(
+        unlimited_loop.plant, make_controller(unlimited), VanDerPolLoop::reference, x0, s);
+    EXPECT_GT(largest_change(free_run.log.inputs, u0), 3 * delta);
 
-  LpvSettings real_time_iteration;
-  real_time_iteration.max_iterations = 1;  // one QP per step from the shifted plan
-  for (const LpvSettings& settings : {LpvSettings{}, real_time_iteration}) {
-    VanDerPolLoop loop;
-    loop.setup.problem.set_input_rate_limits(VectorXd::Constant(1, delta));
-    LpvMpc lpv(loop.setup.problem, settings, multiple_shooting());
-    lpv.set_previous_input(u0);
-    const ClosedLoopResult run =
-        run_closed_loop(loop.plant, make_controller(lpv), VanDerPolLoop::reference, x0, s);
-    ASSERT_TRUE(run.log.completed);
-    EXPECT_LE(largest_change(run.log.inputs, u0), delta * (1 + 1e-12))
-        << "nloop " << settings.max_iterations;
-    EXPECT_LE(run.log.inputs.cwiseAbs().maxCoeff(), 3.0);
-    EXPECT_EQ(run.metrics.controller_failures, 0);
+    LpvSettings real_time_iteration;
+    real_time_iteration.max_iterations = 1;  // one QP per step from the shifted plan
+    for (const LpvSettings& settings : {LpvSettings{}, real_time_iteration}) {
+      VanDerPolLoop loop;
+      loop.setup.problem.set_input_rate_limits(VectorXd::Constant(1, delta));
+      LpvMpc lpv(loop.setup.problem, settings, rate_solver(kind));
+      lpv.set_previous_input(u0);
+      const ClosedLoopResult run =
+          run_closed_loop(loop.plant, make_controller(lpv), VanDerPolLoop::reference, x0, s);
+      ASSERT_TRUE(run.log.completed);
+      EXPECT_LE(largest_change(run.log.inputs, u0), delta * (1 + 1e-12))
+          << "nloop " << settings.max_iterations;
+      EXPECT_LE(run.log.inputs.cwiseAbs().maxCoeff(), 3.0);
+      EXPECT_EQ(run.metrics.controller_failures, 0);
+    }
   }
 }
 
@@ -215,15 +237,14 @@ TEST(RateLimitedLpvMpc, SetupErrorsNameTheProblem) {
   EXPECT_NO_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::CondensingSolver>()));
   c.problem.set_input_rate_limits(VectorXd::Constant(1, 0.0));  // δ = 0: constant input
   EXPECT_TRUE(c.problem.has_input_rate_limits());
+  EXPECT_NO_THROW(LpvMpc(c.problem));  // the default: the condensing solver
+  EXPECT_NO_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::CondensingSolver>()));
   try {
-    LpvMpc lpv(c.problem);
-    ADD_FAILURE() << "the default solver cannot take rate limits";
+    LpvMpc lpv(c.problem, {}, std::make_unique<qp::RiccatiSolver>());
+    ADD_FAILURE() << "the Riccati solver cannot take rate limits";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("rate limits"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::CondensingSolver>()),
-               std::invalid_argument);
-  EXPECT_THROW(LpvMpc(c.problem, {}, std::make_unique<qp::RiccatiSolver>()), std::invalid_argument);
   LpvMpc lpv(c.problem, {}, multiple_shooting());
   EXPECT_THROW(lpv.set_previous_input(VectorXd::Zero(2)), std::invalid_argument);
   EXPECT_THROW(lpv.set_previous_input(VectorXd::Constant(1, kInf)), std::invalid_argument);
@@ -278,6 +299,38 @@ TEST(RateLimitRows, FreeFirstMoveSolvesAsNoFirstMoveRow) {
   }
 }
 
+// A solver that takes rate rows: any limits before setup(); after it new values of the same
+// rows only (taken by the next update, as by a fresh solver set up with them), never other
+// rows or a NaN; malformed limits are a setup error.
+template <typename Solver>
+void expect_takes_rate_values(const qp::StageQp& p, const qp::RateLimits& limits) {
+  Solver solver;
+  EXPECT_TRUE(solver.set_rate_limits(limits));
+  solver.setup(p);
+  ASSERT_EQ(solver.solve(), qp::Status::optimal);
+  qp::RateLimits other_rows = limits;
+  other_rows.delta[0] = kInf;
+  EXPECT_FALSE(solver.set_rate_limits(other_rows));
+  qp::RateLimits nan_delta = limits;
+  nan_delta.delta[1] = std::nan("");
+  EXPECT_FALSE(solver.set_rate_limits(nan_delta));
+  qp::RateLimits freed = limits;
+  freed.first_move_free = true;
+  freed.delta *= 0.5;
+  EXPECT_TRUE(solver.set_rate_limits(freed));
+  solver.update(p, qp::Change::vectors);
+  ASSERT_EQ(solver.solve(), qp::Status::optimal);
+  Solver fresh;
+  ASSERT_TRUE(fresh.set_rate_limits(freed));
+  fresh.setup(p);
+  ASSERT_EQ(fresh.solve(), qp::Status::optimal);
+  EXPECT_LE(inf_norm(solver.solution().u - fresh.solution().u),
+            1e-9 * (1 + inf_norm(fresh.solution().u)));
+  Solver malformed;
+  ASSERT_TRUE(malformed.set_rate_limits(qp::RateLimits{VectorXd(), VectorXd(), true}));
+  EXPECT_THROW(malformed.setup(p), std::invalid_argument);
+}
+
 TEST(RateLimitRows, SolversTakeTheRowsTheyCanSolve) {
   std::mt19937_64 rng(710);
   const qp::StageQp p = qarm_stage_qp(rng, 10);
@@ -286,36 +339,48 @@ TEST(RateLimitRows, SolversTakeTheRowsTheyCanSolve) {
   limits.u_previous = VectorXd::Zero(p.nu);
   qp::RateLimits none;
   none.delta = VectorXd::Constant(p.nu, kInf);
-  std::unique_ptr<qp::StageQpSolver> stage_local[] = {std::make_unique<qp::CondensingSolver>(),
-                                                      std::make_unique<qp::RiccatiSolver>()};
-  for (const auto& solver : stage_local) {
-    EXPECT_FALSE(solver->set_rate_limits(limits));
-    EXPECT_TRUE(solver->set_rate_limits(none));
-    EXPECT_TRUE(solver->set_rate_limits({}));
+  qp::RiccatiSolver riccati;
+  EXPECT_FALSE(riccati.set_rate_limits(limits));
+  EXPECT_TRUE(riccati.set_rate_limits(none));
+  EXPECT_TRUE(riccati.set_rate_limits({}));
+  expect_takes_rate_values<qp::CondensingSolver>(p, limits);
+  expect_takes_rate_values<qp::MultipleShootingSolver>(p, limits);
+}
+
+// The condensing and multiple-shooting solvers on the same rate-limited stage QPs, soft rows
+// among them (whose slacks are not limited): the same solution, two different forms of the QP.
+TEST(RateLimitRows, CondensingAndMultipleShootingAgree) {
+  for (int seed = 0; seed < 4; ++seed) {
+    std::mt19937_64 rng(720 + seed);
+    qp::StageQp p = qarm_stage_qp(rng, 15);
+    if (seed % 2 == 1)  // soft polytopic rows
+      for (qp::Stage& st : p.stages)
+        if (st.D.rows() > 0) {
+          st.soft_linear = VectorXd::Constant(st.D.rows(), 5.0);
+          st.soft_quadratic = VectorXd::Constant(st.D.rows(), 1.0);
+        }
+    qp::RateLimits limits;
+    limits.delta = VectorXd::Constant(p.nu, 0.4);
+    limits.delta[0] = kInf;  // one component unlimited
+    limits.u_previous = VectorXd::Constant(p.nu, 0.2);
+    qp::CondensingSolver condensing;
+    qp::MultipleShootingSolver ms;
+    ASSERT_TRUE(condensing.set_rate_limits(limits));
+    ASSERT_TRUE(ms.set_rate_limits(limits));
+    condensing.setup(p);
+    ms.setup(p);
+    ASSERT_EQ(condensing.solve(), qp::Status::optimal) << "seed " << seed;
+    ASSERT_EQ(ms.solve(), qp::Status::optimal) << "seed " << seed;
+    const VectorXd& u = condensing.solution().u;
+    EXPECT_LE(inf_norm(u - ms.solution().u), 1e-7 * (1 + inf_norm(u))) << "seed " << seed;
+    EXPECT_NEAR(condensing.solution().objective, ms.solution().objective,
+                1e-7 * (1 + std::abs(ms.solution().objective)));
+    // The rows bind: the unlimited solution moves faster somewhere.
+    qp::CondensingSolver free;
+    free.setup(p);
+    ASSERT_EQ(free.solve(), qp::Status::optimal);
+    EXPECT_GT(inf_norm(free.solution().u - u), 1e-3) << "seed " << seed;
   }
-  qp::MultipleShootingSolver ms;
-  EXPECT_TRUE(ms.set_rate_limits(limits));
-  ms.setup(p);
-  ASSERT_EQ(ms.solve(), qp::Status::optimal);
-  // After setup: new values of the same rows only, taken by the next update.
-  qp::RateLimits other_rows = limits;
-  other_rows.delta[0] = kInf;
-  EXPECT_FALSE(ms.set_rate_limits(other_rows));
-  qp::RateLimits nan_delta = limits;
-  nan_delta.delta[1] = std::nan("");
-  EXPECT_FALSE(ms.set_rate_limits(nan_delta));
-  qp::RateLimits freed = limits;
-  freed.first_move_free = true;
-  EXPECT_TRUE(ms.set_rate_limits(freed));
-  ms.update(p, qp::Change::vectors);
-  ASSERT_EQ(ms.solve(), qp::Status::optimal);
-  qp::MultipleShootingSolver fresh(freed);
-  fresh.setup(p);
-  ASSERT_EQ(fresh.solve(), qp::Status::optimal);
-  EXPECT_LE(inf_norm(ms.solution().u - fresh.solution().u),
-            1e-9 * (1 + inf_norm(fresh.solution().u)));
-  EXPECT_THROW(qp::MultipleShootingSolver(qp::RateLimits{VectorXd(), VectorXd(), true}).setup(p),
-               std::invalid_argument);
 }
 
 }  // namespace

@@ -290,6 +290,30 @@ TEST(RealTimeAllocation, LpvIterationLinearModelWithRateLimits) {
 }
 #endif
 
+// The default solver of a rate-limited problem (condensing, the rate rows on U), also on the
+// nonlinear Van der Pol whose A(p) changes every iteration.
+TEST(RealTimeAllocation, LpvIterationWithRateLimitsOnTheDefaultSolver) {
+  LinearGpProblem linear;
+  linear.problem.set_input_rate_limits(VectorXd::Constant(1, 0.05));
+  test::VanDerPolSetup vdp(11, 15);
+  vdp.problem.set_input_rate_limits(VectorXd::Constant(1, 0.2));
+  MatrixXd vdp_reference = MatrixXd::Zero(2, 15);
+  vdp_reference.row(0).setConstant(0.3);
+  for (int max_iterations : {1, 10}) {
+    LpvSettings settings;
+    settings.max_iterations = max_iterations;
+    settings.em_mean_gradient = true;
+    LpvMpc lpv(linear.problem, settings);
+    EXPECT_EQ(lpv_steps(lpv, (VectorXd(2) << -0.2, 0.1).finished(), linear.reference, 3),
+              std::vector<long>(3, 0))
+        << "linear, max_iterations " << max_iterations;
+    LpvMpc nonlinear(vdp.problem, settings);
+    EXPECT_EQ(lpv_steps(nonlinear, (VectorXd(2) << 0.5, -0.2).finished(), vdp_reference, 3),
+              std::vector<long>(3, 0))
+        << "Van der Pol, max_iterations " << max_iterations;
+  }
+}
+
 // Nonlinear Van der Pol with a 2-output GP: A(p) changes every iteration (LPV-EM with the
 // exact mean's gradient, LPV-EM as in the paper, LPV-Taylor), with either QP solver.
 struct LpvCase {

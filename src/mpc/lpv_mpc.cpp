@@ -92,10 +92,8 @@ bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& s
 
 std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
                                                      const LpvSettings& settings) {
-  if (problem.has_input_rate_limits())
-    throw std::invalid_argument(
-        "LPV-MPC: the problem has input-rate limits, which only qp::MultipleShootingSolver "
-        "(qp/cholmod/stage_solver.hpp, library gpmpc::cholmod) takes: pass one to LpvMpc");
+  // Rate rows couple stages: the Riccati recursion does not take them, condensing does.
+  if (problem.has_input_rate_limits()) return std::make_unique<qp::CondensingSolver>();
   if (scheduling_changes_dynamics(problem, settings)) return std::make_unique<qp::RiccatiSolver>();
   return std::make_unique<qp::CondensingSolver>();
 }
@@ -124,9 +122,9 @@ void LpvMpc::set_up_rate_limits() {
   }
   if (!solver_->set_rate_limits(rates_))
     throw std::invalid_argument(
-        "LPV-MPC: the QP solver does not take the problem's input-rate limits (the condensing "
-        "and Riccati solvers solve rows within one stage only; qp::MultipleShootingSolver "
-        "takes them)");
+        "LPV-MPC: the QP solver does not take the problem's input-rate limits (the Riccati "
+        "solver solves rows within one stage only; qp::CondensingSolver and "
+        "qp::MultipleShootingSolver take them)");
 }
 
 void LpvMpc::set_previous_input(const Eigen::Ref<const VectorXd>& input) {

@@ -156,10 +156,8 @@ bool scheduling_changes_dynamics(const MpcProblem& problem, const LpvSettings& s
 /// (qp::RiccatiSolver) when the dynamics change with the scheduling, since it takes new A, B in
 /// O(Np) where condensing costs O(Np²)–O(Np³); condensing + the dense dual active set
 /// (qp::CondensingSolver) otherwise, where only vectors change between iterations. Both solve
-/// the same QP; the choice is about speed (docs/qp.md).
-/// \throws std::invalid_argument if the problem has input-rate limits: the solver that takes
-///         them, qp::MultipleShootingSolver (qp/cholmod/stage_solver.hpp), lives in the
-///         optional library gpmpc::cholmod, which gpmpc does not link: pass it to LpvMpc.
+/// the same QP; the choice is about speed (docs/qp.md). With input-rate limits, which couple
+/// stages and which the Riccati recursion does not take, always the condensing solver.
 std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
                                                      const LpvSettings& settings);
 
@@ -192,7 +190,8 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// Input-rate limits (MpcProblem::set_input_rate_limits()) are rows of the QP on μu, the first
 /// move's relative to the input applied last (kept by the controller; unknown after reset(),
 /// then the first move is free; set_previous_input() overrides it). They need a QP solver
-/// that takes rows across stages (qp::MultipleShootingSolver). The merit's ℓ1 penalty includes
+/// that takes rows across stages (qp::CondensingSolver, the default then, or
+/// qp::MultipleShootingSolver of gpmpc::cholmod). The merit's ℓ1 penalty includes
 /// their violations, so line-search blends, the zero plan of a cold start and fallback plans
 /// are judged with them, and the applied input is projected onto them and the input box:
 /// componentwise into [u(k−1) − δ, u(k−1) + δ], then into the box. That meets both whenever
@@ -210,7 +209,7 @@ class LpvMpc {
   /// \param solver  the QP solver; null: default_qp_solver(problem, settings). It is given
   ///                the problem's input-rate limits (none: it solves the problem without).
   /// \throws std::invalid_argument on invalid settings, or if the problem has input-rate limits
-  ///         and the solver does not take them (the condensing and Riccati solvers).
+  ///         and the solver does not take them (qp::RiccatiSolver).
   explicit LpvMpc(const MpcProblem& problem, LpvSettings settings = {},
                   std::unique_ptr<qp::StageQpSolver> solver = nullptr);
 

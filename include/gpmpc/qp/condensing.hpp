@@ -16,8 +16,10 @@
 ///
 /// Condensed row order: for each stage i the nc_i polytopic rows, then one row per state
 /// component of stage i (i ≥ 1) with a finite x_lower or x_upper; then the terminal polytopic
-/// rows and the finite terminal state-bound components. Which state bounds are finite is part
-/// of the structure fixed by setup()/update_matrices().
+/// rows and the finite terminal state-bound components; then the input-rate rows of setup()'s
+/// RateLimits (qp/rate_limits.hpp, for_each_rate_entry()), rows on U alone. Which state bounds
+/// are finite and which input components are rate-limited is part of the structure fixed by
+/// setup().
 #pragma once
 
 #include <algorithm>
@@ -27,6 +29,7 @@
 #include <vector>
 
 #include "gpmpc/qp/dense/model.hpp"
+#include "gpmpc/qp/rate_limits.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 
 namespace gpmpc::qp {
@@ -34,10 +37,11 @@ namespace gpmpc::qp {
 /// Condensing workspace for one problem structure (Np, nx, nu, nc_i, finite state bounds).
 class Condenser {
  public:
-  /// Validates `qp`, sizes the workspace and `out`, and condenses everything.
-  /// \throws std::invalid_argument from StageQp::validate().
-  void setup(const StageQp& qp, dense::Qp& out) {
+  /// Validates `qp` and `rates`, sizes the workspace and `out`, and condenses everything.
+  /// \throws std::invalid_argument from StageQp::validate() or validate(rates, nu).
+  void setup(const StageQp& qp, dense::Qp& out, const RateLimits& rates = {}) {
     qp.validate();
+    validate(rates, qp.nu);
     if (qp.has_soft_rows())
       throw std::invalid_argument(
           "condensing: soft rows are solved through CondensingSolver (qp/soft_lifting.hpp)");
@@ -69,7 +73,9 @@ class Condenser {
         }
       }
     }
-    m_ = rows;
+    rates_ = rates;
+    rate_row_ = rows;
+    m_ = rows + rate_rows(rates_, N_);
     const Index n = N_ * nu_;
     Gamma_.setZero(N_ * nx_, n);
     Y_.resize(nx_, nu_);
@@ -146,6 +152,9 @@ class Condenser {
       const Index i = xrow_stage_[t], k = xrow_comp_[t], r = xrow_row_[t];
       for (Index j = 0; j < i; ++j) out.A.block(r, j * nu, 1, nu) = gamma(i, j).row(k);
     }
+    for_each_rate_entry(rates_, N, [&](Index r, Index stage, Index c, double coefficient) {
+      out.A(rate_row_ + r, stage * nu + c) = coefficient;
+    });
     return update_vectors(qp, out);
   }
 
@@ -218,8 +227,24 @@ class Condenser {
       out.lower[r] = xl[k] - Xbar_(k, i);
       out.upper[r] = xu[k] - Xbar_(k, i);
     }
+    const Index nr = m_ - rate_row_;
+    write_rate_bounds(rates_, N, out.lower.segment(rate_row_, nr),
+                      out.upper.segment(rate_row_, nr));
     return true;
   }
+
+  /// New values of setup()'s rate limits (the same rows: same_rate_rows()), which the next
+  /// update_vectors() writes. Does not allocate.
+  /// \returns false, keeping the limits, for limits with other rows or invalid values.
+  bool set_rate_values(const RateLimits& rates) {
+    if (!same_rate_rows(rates_, rates) || rate_limits_problem(rates, nu_)) return false;
+    rates_.delta = rates.delta;
+    rates_.u_previous = rates.u_previous;
+    rates_.first_move_free = rates.first_move_free;
+    return true;
+  }
+  /// First condensed row of the rate rows (they run to rows()).
+  Index rate_row() const { return rate_row_; }
 
   /// Number of condensed general rows m.
   Index rows() const { return m_; }
@@ -256,6 +281,8 @@ class Condenser {
   }
 
   Index nx_ = 0, nu_ = 0, N_ = 0, m_ = 0;
+  Index rate_row_ = 0;  ///< first rate row
+  RateLimits rates_;
   bool is_set_up_ = false;
   std::vector<Index> nc_, row_offset_;
   std::vector<Index> xrow_stage_, xrow_comp_, xrow_row_;

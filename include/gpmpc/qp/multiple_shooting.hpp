@@ -125,18 +125,8 @@ inline void multiple_shooting_vectors(const StageQp& qp, const RateLimits& rates
   out.lower.segment(row, nt) = qp.terminal.lower;
   out.upper.segment(row, nt) = qp.terminal.upper;
   row += nt;
-  for (Index c = 0; c < rates.delta.size(); ++c) {
-    const double delta = rates.delta[c];
-    if (!std::isfinite(delta)) continue;
-    if (rates.u_previous.size() != 0) {
-      out.lower[row] = rates.first_move_free ? -infinity : rates.u_previous[c] - delta;
-      out.upper[row++] = rates.first_move_free ? infinity : rates.u_previous[c] + delta;
-    }
-    for (Index i = 0; i + 1 < N; ++i) {
-      out.lower[row] = -delta;
-      out.upper[row++] = delta;
-    }
-  }
+  const Index nr = rate_rows(rates, N);
+  write_rate_bounds(rates, N, out.lower.segment(row, nr), out.upper.segment(row, nr));
 }
 
 /// The multiple-shooting form of `qp` with the rate rows of `rates` (see the file comment).
@@ -179,15 +169,9 @@ inline cholmod::Qp multiple_shooting_qp(const StageQp& qp, const RateLimits& rat
   add_block(h, z.state(N), z.state(N), qp.terminal.Q);
   add_block(a, row, z.state(N), qp.terminal.D);
   row += qp.terminal.D.rows();
-  for (Index c = 0; c < rates.delta.size(); ++c) {
-    if (!std::isfinite(rates.delta[c])) continue;
-    if (rates.u_previous.size() != 0)
-      a.emplace_back(static_cast<int>(row++), static_cast<int>(z.input(0) + c), 1.0);
-    for (Index i = 0; i + 1 < N; ++i, ++row) {
-      a.emplace_back(static_cast<int>(row), static_cast<int>(z.input(i + 1) + c), 1.0);
-      a.emplace_back(static_cast<int>(row), static_cast<int>(z.input(i) + c), -1.0);
-    }
-  }
+  for_each_rate_entry(rates, N, [&](Index r, Index stage, Index c, double coefficient) {
+    a.emplace_back(static_cast<int>(row + r), static_cast<int>(z.input(stage) + c), coefficient);
+  });
   cholmod::Qp out = cholmod::Qp::sized(n, m);
   out.H.setFromTriplets(h.begin(), h.end());
   out.A.setFromTriplets(a.begin(), a.end());

@@ -63,6 +63,66 @@ inline const char* rate_limits_problem(const RateLimits& rates, Index nu) {
   return nullptr;
 }
 
+/// The rows of `rates` on a problem of horizon Np, in the order every form that takes them
+/// appends them (qp/multiple_shooting.hpp, qp/condensing.hpp): for each limited component c its
+/// first-move row (with u_previous) and then its Np − 1 rows on consecutive stages. Calls
+/// entry(row, stage, c, ±1) for each nonzero: row counts from 0 over the rate rows, and the
+/// entry multiplies u_stage[c]. Does not allocate.
+template <typename Entry>
+void for_each_rate_entry(const RateLimits& rates, Index horizon, Entry&& entry) {
+  Index row = 0;
+  for (Index c = 0; c < rates.delta.size(); ++c) {
+    if (!std::isfinite(rates.delta[c])) continue;
+    if (rates.u_previous.size() != 0) entry(row++, Index(0), c, 1.0);
+    for (Index i = 0; i + 1 < horizon; ++i, ++row) {
+      entry(row, i + 1, c, 1.0);
+      entry(row, i, c, -1.0);
+    }
+  }
+}
+
+/// Writes the bounds of the rows of for_each_rate_entry() into lower and upper (rate_rows()
+/// entries each): ±δ on consecutive stages, u_previous ± δ on the first move (±∞ when it is
+/// free). Does not allocate.
+template <typename Lower, typename Upper>
+void write_rate_bounds(const RateLimits& rates, Index horizon, Lower&& lower, Upper&& upper) {
+  Index row = 0;
+  for (Index c = 0; c < rates.delta.size(); ++c) {
+    const double delta = rates.delta[c];
+    if (!std::isfinite(delta)) continue;
+    if (rates.u_previous.size() != 0) {
+      lower[row] = rates.first_move_free ? -infinity : rates.u_previous[c] - delta;
+      upper[row++] = rates.first_move_free ? infinity : rates.u_previous[c] + delta;
+    }
+    for (Index i = 0; i + 1 < horizon; ++i, ++row) {
+      lower[row] = -delta;
+      upper[row] = delta;
+    }
+  }
+}
+
+/// `rates` on the lifted inputs (u, σ) of a problem with soft rows (qp/soft_lifting.hpp), nw ≥
+/// nu per stage: the slacks are not limited. Allocates.
+inline RateLimits lift_rate_limits(const RateLimits& rates, Index nw) {
+  RateLimits lifted;
+  if (rates.delta.size() == 0) return lifted;
+  lifted.delta = VectorXd::Constant(nw, infinity);
+  lifted.delta.head(rates.delta.size()) = rates.delta;
+  lifted.first_move_free = rates.first_move_free;
+  if (rates.u_previous.size() == 0) return lifted;
+  lifted.u_previous = VectorXd::Zero(nw);
+  lifted.u_previous.head(rates.u_previous.size()) = rates.u_previous;
+  return lifted;
+}
+
+/// Copies the values of `rates` into `lifted`, lift_rate_limits() of limits with the same
+/// rows. Does not allocate.
+inline void assign_lifted_values(const RateLimits& rates, RateLimits& lifted) {
+  lifted.delta.head(rates.delta.size()) = rates.delta;
+  lifted.u_previous.head(rates.u_previous.size()) = rates.u_previous;
+  lifted.first_move_free = rates.first_move_free;
+}
+
 /// Checks `rates` for a problem with nu inputs.
 /// \throws std::invalid_argument naming the field.
 inline void validate(const RateLimits& rates, Index nu) {

@@ -53,9 +53,10 @@ class StageQpSolver {
   /// Input-rate limits on the problems it solves, rows that couple stages (qp/rate_limits.hpp).
   /// Before setup() any limits (setup() validates them); after it, new values with the rows of
   /// setup()'s (same_rate_rows()), which the next update() takes, without allocating. Returns
-  /// false and keeps its limits if it cannot take these: the condensing and Riccati solvers
-  /// solve rows within a stage only, so they take no limits (limits_any() false) and nothing
-  /// else; MultipleShootingSolver (qp/cholmod/stage_solver.hpp) takes them. Does not throw.
+  /// false and keeps its limits if it cannot take these: the Riccati recursion solves rows
+  /// within a stage only, so RiccatiSolver takes no limits (limits_any() false) and nothing
+  /// else; CondensingSolver (rows on the condensed inputs) and MultipleShootingSolver
+  /// (qp/cholmod/stage_solver.hpp) take them. Does not throw.
   virtual bool set_rate_limits(const RateLimits& rates) { return !limits_any(rates); }
 };
 

@@ -90,9 +90,7 @@ class MultipleShootingSolver final : public StageQpSolver {
     rates_.delta = rates.delta;
     rates_.u_previous = rates.u_previous;
     rates_.first_move_free = rates.first_move_free;
-    lifted_rates_.delta.head(rates_.delta.size()) = rates_.delta;
-    lifted_rates_.u_previous.head(rates_.u_previous.size()) = rates_.u_previous;
-    lifted_rates_.first_move_free = rates_.first_move_free;
+    assign_lifted_values(rates_, lifted_rates_);
     return true;
   }
   /// The rate limits of the problems it solves.
@@ -113,15 +111,7 @@ class MultipleShootingSolver final : public StageQpSolver {
  private:
   /// The rate limits on the lifted inputs (u, σ): the slacks are not limited.
   void lift_rates(Index nu) {
-    const Index nw = lifting_.active() ? lifting_.lifted().nu : nu;
-    lifted_rates_ = RateLimits{};
-    if (rates_.delta.size() == 0) return;
-    lifted_rates_.delta = VectorXd::Constant(nw, infinity);
-    lifted_rates_.delta.head(nu) = rates_.delta;
-    if (rates_.u_previous.size() == 0) return;
-    lifted_rates_.u_previous = VectorXd::Zero(nw);
-    lifted_rates_.u_previous.head(nu) = rates_.u_previous;
-    lifted_rates_.first_move_free = rates_.first_move_free;
+    lifted_rates_ = lift_rate_limits(rates_, lifting_.active() ? lifting_.lifted().nu : nu);
   }
 
   /// Whether `hard` is valid and has the sizes of setup(), so that its multiple-shooting data

@@ -9,6 +9,7 @@
 #include "gpmpc/qp/dense/model.hpp"
 #include "gpmpc/qp/dense/results.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
+#include "gpmpc/qp/rate_limits.hpp"
 #include "gpmpc/qp/soft_lifting.hpp"
 #include "gpmpc/qp/stage_qp.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
@@ -19,12 +20,18 @@ namespace gpmpc::qp {
 /// SoftLifting). Change::vectors costs the vector re-condensing and one Cholesky solve;
 /// Change::all re-condenses H and A and refactorises in the storage of setup(). Neither
 /// allocates. Like every solver in qp/, it keeps a copy of the data it takes.
+///
+/// Input-rate limits (set_rate_limits()) are rows on U in the condensed problem, after its
+/// other rows (qp/condensing.hpp), so its active set's `rows` end with them; the slacks of soft
+/// rows are not limited.
 class CondensingSolver final : public StageQpSolver {
  public:
   void setup(const StageQp& problem, const Settings& settings = {}) override {
     lifting_.setup(problem);  // throws on malformed stage data
+    validate(rates_, problem.nu);
     const StageQp& qp = lifting_.active() ? lifting_.lifted() : problem;
-    condenser_.setup(qp, dense_);
+    lifted_rates_ = lift_rate_limits(rates_, qp.nu);
+    condenser_.setup(qp, dense_, lifted_rates_);
     Settings used = settings;
     // The slacks are decoupled variables (qp/soft_lifting.hpp): held outside the factor.
     if (lifting_.active()) used.implicit_decoupled_bounds = true;
@@ -44,7 +51,26 @@ class CondensingSolver final : public StageQpSolver {
     solution_.x.setZero(qp.nx, qp.horizon() + 1);
     solution_.slack.setZero(lifting_.slack_count());
     solution_.active = solver_.result().active;  // sized, as RiccatiSolver's: a warm start's shape
+    set_up_ = true;
   }
+  /// As StageQpSolver::set_rate_limits(): before setup() any limits (setup() validates them),
+  /// after it values with the rows of setup()'s, which the next update() takes. Does not
+  /// allocate after setup().
+  bool set_rate_limits(const RateLimits& rates) override {
+    if (!set_up_) {
+      rates_ = rates;
+      return true;
+    }
+    if (!same_rate_rows(rates_, rates) || rate_limits_problem(rates, rates_.delta.size()))
+      return false;
+    rates_.delta = rates.delta;
+    rates_.u_previous = rates.u_previous;
+    rates_.first_move_free = rates.first_move_free;
+    assign_lifted_values(rates_, lifted_rates_);
+    return condenser_.set_rate_values(lifted_rates_);
+  }
+  /// The rate limits of the problems it solves.
+  const RateLimits& rate_limits() const { return rates_; }
   void update(const StageQp& problem, Change what) override {
     if (lifting_.active() && !lifting_.update(problem, what)) {
       vectors_fit_ = false;
@@ -109,6 +135,8 @@ class CondensingSolver final : public StageQpSolver {
     return status;
   }
 
+  RateLimits rates_, lifted_rates_;  ///< as set, and on the lifted inputs (u, σ)
+  bool set_up_ = false;              ///< setup() fixed the rate rows
   SoftLifting lifting_;
   Condenser condenser_;
   dense::Qp dense_;

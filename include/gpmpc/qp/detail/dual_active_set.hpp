@@ -43,6 +43,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "gpmpc/qp/common.hpp"
@@ -537,6 +538,13 @@ class DualActiveSet {
     return true;
   }
 
+  /// By how much a constraint value passes `bound` (`excess` = its signed distance beyond it),
+  /// relative to 1 + |bound|; −∞ for an infinite bound, which no finite value passes.
+  static double scaled_excess(double excess, double bound) {
+    return std::isfinite(bound) ? excess / (1.0 + std::abs(bound))
+                                : -std::numeric_limits<double>::infinity();
+  }
+
   /// Most violated inactive, not ignored constraint (violation scaled by 1 + |bound|), or −1.
   Index most_violated(const Settings& settings, Side& s) const {
     Index best = -1;
@@ -544,8 +552,8 @@ class DualActiveSet {
     for (Index k = 0; k < nc_; ++k) {
       const std::size_t ks = static_cast<std::size_t>(k);
       if (side_[ks] != Side::inactive || ignored_[ks]) continue;
-      const double up = (v[k] - upper[k]) / (1.0 + std::abs(upper[k]));
-      const double lo = (lower[k] - v[k]) / (1.0 + std::abs(lower[k]));
+      const double up = scaled_excess(v[k] - upper[k], upper[k]);
+      const double lo = scaled_excess(lower[k] - v[k], lower[k]);
       if (up > settings.primal_tolerance && up > worst) {
         worst = up;
         best = k;
@@ -565,8 +573,8 @@ class DualActiveSet {
   bool ignored_violated(const Settings& settings) const {
     for (Index k = 0; k < nc_; ++k) {
       if (!ignored_[static_cast<std::size_t>(k)]) continue;
-      const double up = (v[k] - upper[k]) / (1.0 + std::abs(upper[k]));
-      const double lo = (lower[k] - v[k]) / (1.0 + std::abs(lower[k]));
+      const double up = scaled_excess(v[k] - upper[k], upper[k]);
+      const double lo = scaled_excess(lower[k] - v[k], lower[k]);
       if (std::max(up, lo) > settings.ignored_violation_factor * settings.primal_tolerance)
         return true;
     }
