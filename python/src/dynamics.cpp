@@ -256,6 +256,14 @@ reference to its system (kept alive). Configure it before building a controller 
       .def("set_input_constraints", &MpcProblem::set_input_constraints, py::arg("polytope"),
            py::arg("probability"), py::return_value_policy::reference_internal,
            "P(polytope holds for u(i)) >= probability, i = 0..Np-1.")
+      .def(
+          "set_input_rate_limits",
+          [](MpcProblem& p, const Array& delta) -> MpcProblem& {
+            return p.set_input_rate_limits(to_vector(delta, "delta", p.system().input_dim()));
+          },
+          py::arg("delta"), py::return_value_policy::reference_internal,
+          "|mu_u(i+1) - mu_u(i)| <= delta and |u(k) - u(k-1)| <= delta (nu entries >= 0, inf: "
+          "unlimited); LpvMpc keeps u(k-1) (LpvMpc.set_previous_input sets it).")
       .def_property_readonly("horizon", &MpcProblem::horizon, "Np")
       .def_property_readonly("system", &MpcProblem::system,
                              py::return_value_policy::reference_internal);

@@ -157,7 +157,15 @@ finite and in the box); an exception of a Python callback propagates and resets 
 controller; arguments of the wrong shape raise ValueError.)doc")
       .def(
           "reset", [](PyLpvMpc& l) { l.controller().reset(); },
-          "Forgets the plan: the next step starts from (28).")
+          "Forgets the plan and the input applied last: the next step starts from (28), its "
+          "first move not rate-limited.")
+      .def(
+          "set_previous_input",
+          [](PyLpvMpc& l, const Array& u) {
+            l.controller().set_previous_input(
+                to_vector(u, "u", l.controller().problem().system().input_dim()));
+          },
+          py::arg("u"), "The input u(k-1) applied last, for the next first move's rate limit.")
       .def(
           "set_plan",
           [](PyLpvMpc& l, const Array& plan) {

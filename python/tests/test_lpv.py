@@ -42,7 +42,7 @@ class Dynamics:
 MODEL = gpmpc.GpModel.from_json(random_model_json(np.random.default_rng(3), 1, [12]))
 
 
-def controller(dynamics=None, input_box=None, **settings):
+def controller(dynamics=None, input_box=None, rate_limit=None, **settings):
     dynamics = dynamics or Dynamics()
     nominal = gpmpc.NominalDynamics(2, 1, dynamics.f, dynamics.jac)
     system = gpmpc.GpSystem(nominal, MODEL, bd=[[0.0], [TS]], selection=[[0.0, 1.0, 0.0]])
@@ -50,6 +50,8 @@ def controller(dynamics=None, input_box=None, **settings):
     problem.set_weights(np.diag([100.0, 1.0]), [[0.1]]).set_variance_cost(False)
     if input_box is not None:
         problem.set_input_constraints(gpmpc.Polytope.box([-input_box], [input_box]), 0.95)
+    if rate_limit is not None:
+        problem.set_input_rate_limits([rate_limit])
     return gpmpc.LpvMpc(problem, gpmpc.LpvSettings(em_mean_gradient=True, **settings))
 
 
@@ -147,3 +149,24 @@ def test_settings_fields_are_attributes_and_keywords():
     assert lpv.step(X0, reference()).iterations == 1
     lpv = controller(max_iterations=1, cold_start_iterations=1)
     assert lpv.step(X0, reference()).iterations == 1
+
+
+def test_rate_limits_bound_every_applied_change():
+    x = np.array([1.0, 0.0])
+
+    def largest_change(lpv, u_before):
+        changes = []
+        for k in range(8):
+            u = lpv.step(x, reference(k)).input[0]
+            changes.append(abs(u - u_before))
+            u_before = u
+        return max(changes)
+
+    assert largest_change(controller(), 0.0) > 0.3  # else the limit shows nothing
+    lpv = controller(rate_limit=0.1)
+    lpv.set_previous_input([0.0])
+    assert largest_change(lpv, 0.0) <= 0.1 * (1 + 1e-12)
+    with pytest.raises(ValueError, match="must be >= 0"):
+        controller(rate_limit=-1.0)
+    with pytest.raises(ValueError, match="u"):
+        lpv.set_previous_input([0.0, 1.0])
