@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -26,6 +27,7 @@
 #include "gpmpc/moments/moments.hpp"
 #include "gpmpc/moments/psd_projection.hpp"
 #include "gpmpc/moments/simd_path.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc {
 
@@ -155,6 +157,24 @@ class MomentEvaluatorTpl {
   void set_simd_path(SimdPath path) { exact_.set_path(path); }
   /// The instruction set of the exact moments' kernels.
   SimdPath simd_path() const { return exact_.path(); }
+  /// Threads that share the exact moments' pair reductions (Scalar = double, D >
+  /// small_dim_max): the caller of evaluate() and the pool's workers reduce fixed chunks of
+  /// columns of each Qij, added in a fixed order, so the moments are bitwise those of the
+  /// single-threaded evaluator (no pool, the default) on every SimdPath. Small problems (fewer
+  /// than detail::PairChunks::parallel_entries_min Q entries) stay on the caller; the other
+  /// methods and D ≤ small_dim_max ignore the pool. The pool serves one evaluate() at a time
+  /// (a second, concurrent one runs on its own caller): share it among the evaluators of one
+  /// thread, e.g. a controller's propagators (GpSystem::set_moment_threads). nullptr returns to
+  /// the caller alone. Allocates a workspace per thread; evaluate() still does not allocate.
+  /// \throws std::invalid_argument if Scalar is not double and `pool` is not null.
+  void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
+    if (pool && !std::is_same_v<Scalar, double>)
+      throw std::invalid_argument(
+          "MomentEvaluator: a thread pool serves the double-precision evaluator only");
+    exact_.set_thread_pool(std::move(pool));
+  }
+  /// The pool of set_thread_pool(), or nullptr (single-threaded).
+  const std::shared_ptr<ThreadPool>& thread_pool() const { return exact_.thread_pool(); }
   /// Whether σv,i² is added to Σz,ii.
   Noise noise() const { return noise_; }
   /// The model the evaluator refers to.

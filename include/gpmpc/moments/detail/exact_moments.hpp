@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 #include <cmath>
 #include <cstddef>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -19,12 +20,14 @@
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/detail/flat_pair_reduction.hpp"
+#include "gpmpc/moments/detail/pair_chunks.hpp"
 #include "gpmpc/moments/detail/panel_kernels.hpp"
 #include "gpmpc/moments/detail/panel_pair_reduction.hpp"
 #include "gpmpc/moments/detail/scalar_ops.hpp"
 #include "gpmpc/moments/moments.hpp"
 #include "gpmpc/moments/simd_path.hpp"
 #include "gpmpc/moments/vector_exp.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc::detail {
 
@@ -35,7 +38,9 @@ namespace gpmpc::detail {
 /// every workspace; evaluate() does not allocate for Scalar = double. refresh() recomputes the
 /// precomputed terms after the model was rewritten in place, without allocation while its
 /// dictionaries stay within the capacities seen at construction. For double the kernels run at
-/// a SimdPath, the widest the CPU supports unless set_path() chose another.
+/// a SimdPath, the widest the CPU supports unless set_path() chose another; for double with
+/// D > small_dim_max the pair reductions are cut into the fixed chunks of PairChunks, which a
+/// ThreadPool (set_thread_pool()) shares out without changing a bit of the result.
 template <typename Scalar>
 class ExactMomentsTpl {
  public:
@@ -48,17 +53,23 @@ class ExactMomentsTpl {
       : model_(&model),
         dim_(model.input_dim()),
         capacity_(model.max_capacity()),
-        panels_(dim_, capacity_),
+        panels_(capacity_),
         output_(dim_, capacity_),
         pair_(dim_, capacity_) {
     const Index nz = model.output_dim();
     for (Index i = 0; i < nz; ++i) outputs_.push_back(sized_output_terms(model.output(i)));
     for (Index i = 0; i < nz; ++i)
       for (Index j = i; j < nz; ++j) pairs_.push_back(sized_pair_terms(i, j));
-    refresh_terms();
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (dim_ <= small_dim_max) flat_.emplace(model, variance_weights());
+      if (dim_ <= small_dim_max) {
+        refresh_terms();
+        flat_.emplace(model, variance_weights());
+        return;
+      }
+      size_chunks();
+      thread_buffers_.assign(1, PanelBuffers(capacity_));
     }
+    refresh_terms();
   }
 
   /// Recomputes every precomputed term from the model (rewritten in place: GpModelTpl's
@@ -67,13 +78,24 @@ class ExactMomentsTpl {
   void refresh() {
     if (model_->max_capacity() > capacity_) {
       capacity_ = model_->max_capacity();
-      panels_ = PanelPairReductionTpl<Scalar>(dim_, capacity_);
+      panels_ = PanelPairReductionTpl<Scalar>(capacity_);
       output_ = OutputWorkspace(dim_, capacity_);
       pair_ = PairWorkspace(dim_, capacity_);
     }
+    bool grown = false;
     for (Index i = 0; i < model_->output_dim(); ++i) {
       OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
-      if (model_->output(i).size() > t.w.rows()) t = sized_output_terms(model_->output(i));
+      if (model_->output(i).size() > t.w.rows()) {
+        t = sized_output_terms(model_->output(i));
+        grown = true;
+      }
+    }
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (grown && chunks_) {
+        for (PairTerms& p : pairs_) p = sized_pair_terms(p.i, p.j);
+        size_chunks();
+        for (PanelBuffers& b : thread_buffers_) b = PanelBuffers(capacity_);
+      }
     }
     refresh_terms();
     if constexpr (std::is_same_v<Scalar, double>) {
@@ -92,6 +114,22 @@ class ExactMomentsTpl {
   /// The kernels' instruction set.
   SimdPath path() const { return path_; }
 
+  /// The threads that share out the chunks of the pair reductions (double, D >
+  /// small_dim_max; elsewhere the pool is kept but not used), or none (nullptr): the caller
+  /// alone. Sizes a workspace per thread.
+  void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (chunks_) {
+        const int threads = pool ? pool->thread_count() : 1;
+        thread_buffers_.assign(static_cast<std::size_t>(threads), PanelBuffers(capacity_));
+        Eigen::initParallel();  // Eigen's cache-size constants, before two threads read them
+      }
+    }
+    pool_ = std::move(pool);
+  }
+  /// The pool of set_thread_pool(), or nullptr.
+  const std::shared_ptr<ThreadPool>& thread_pool() const { return pool_; }
+
   /// μz, Σz, Σwz and G of (10) at (mean, input_cov), input_cov = Σw symmetric and nonzero,
   /// into `out` (sized D × nz). Σz is symmetric up to rounding only.
   /// \returns success, or covariance_not_psd if Σw + Λi or M = Λij^{1/2}ΣwΛij^{1/2} + I is not
@@ -103,10 +141,19 @@ class ExactMomentsTpl {
     }
     for (Index i = 0; i < model_->output_dim(); ++i)
       if (!output_moments(i, mean, input_cov, out)) return MomentStatus::covariance_not_psd;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (chunks_) {
+        const MomentStatus status = reduce_pairs_in_chunks(input_cov);
+        if (status != MomentStatus::success) return status;
+      }
+    }
     for (std::size_t k = 0; k < pairs_.size(); ++k) {
       const PairTerms& p = pairs_[k];
       Scalar s(0);
-      if (!pair_reduction(Index(k), p, input_cov, s)) return MomentStatus::covariance_not_psd;
+      if (chunked())
+        s = pair_sums_[Index(k)];
+      else if (!pair_reduction(Index(k), p, input_cov, s))
+        return MomentStatus::covariance_not_psd;
       const Index i = p.i, j = p.j;
       Scalar mm = out.mean[i];
       mm *= out.mean[j];
@@ -151,6 +198,11 @@ class ExactMomentsTpl {
     Vector d;            // Λij^{1/2} = (Λi⁻¹ + Λj⁻¹)^{1/2}
     Vector s_i, s_j;     // Λi⁻¹Λij^{-1/2}, Λj⁻¹Λij^{-1/2}
     Scalar log_signal;   // log(σg,i² σg,j²)
+    // For double with D > small_dim_max, set by prepare_pair(): the exponent of (10f),
+    // row(τ) + col(τ') + ζτᵀ Hij ζτ', that every chunk of the pair reads.
+    VectorXd row, col;    // row(τ) with log c, padded Ni; col(τ'), padded Nj
+    MatrixXd cross_rows;  // SIMD paths: (Hij ζj)ᵀ in SIMD rows, padded Nj × D
+    MatrixXd cross;       // baseline: Hij ζj, D × Nj
   };
   // Workspace of output_moments().
   struct OutputWorkspace {
@@ -223,13 +275,38 @@ class ExactMomentsTpl {
     p.d = Vector::Zero(dim_);
     p.s_i = Vector::Zero(dim_);
     p.s_j = Vector::Zero(dim_);
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (dim_ > small_dim_max) {
+        const Index ni = model_->output(i).capacity(), nj = model_->output(j).capacity();
+        p.row = VectorXd::Zero(padded_rows(ni));
+        p.col = VectorXd::Zero(padded_rows(nj));
+        p.cross_rows = MatrixXd::Zero(padded_rows(nj), dim_);
+        p.cross = MatrixXd::Zero(dim_, nj);
+      }
+    }
     return p;
+  }
+
+  // The chunks of every pair, for the outputs' capacities (double, D > small_dim_max).
+  void size_chunks() {
+    const auto pairs = static_cast<Index>(pairs_.size());
+    chunks_.emplace(pairs, [this](Index k) {
+      return model_->output(pairs_[static_cast<std::size_t>(k)].j).capacity();
+    });
+    pair_sums_ = VectorXd::Zero(pairs);
   }
 
   void refresh_terms() {
     for (Index i = 0; i < model_->output_dim(); ++i)
       refresh_output_terms(model_->output(i), outputs_[static_cast<std::size_t>(i)]);
     for (PairTerms& p : pairs_) refresh_pair_terms(p);
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (chunks_)
+        chunks_->rebuild(static_cast<Index>(pairs_.size()), [this](Index k) {
+          const PairTerms& p = pairs_[static_cast<std::size_t>(k)];
+          return PairChunks::PairShape{output(p.i).size, output(p.j).size, p.i == p.j};
+        });
+    }
   }
 
   void refresh_output_terms(const GpOutputTpl<Scalar>& o, OutputTerms& t) const {
@@ -327,16 +404,10 @@ class ExactMomentsTpl {
     return true;
   }
 
-  // (10f,g) for one output pair, into `result`: sum(Qii ∘ Wi) for i = j, βiᵀQijβj otherwise.
+  // Hij of the pair p into pair_.cross_form, G into pair_.g and log c of (10f) into log_c.
   // False if M is not positive definite.
-  bool pair_reduction(Index pair, const PairTerms& p, const Matrix& input_cov, Scalar& result) {
-    const OutputTerms& a = output(p.i);
-    const OutputTerms& b = output(p.j);
+  bool pair_forms(const PairTerms& p, const Matrix& input_cov, Scalar& log_c) {
     PairWorkspace& ws = pair_;
-    const Index ni = a.size, nj = b.size;
-    result = Scalar(0);
-    if (ni == 0 || nj == 0) return true;  // Qij has no entry
-
     // Symmetric forms with D = Λij^{1/2}, M = DΣwD + I (SPD): det Rij = det M and
     // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed.
     for (Index c = 0; c < dim_; ++c)
@@ -354,15 +425,24 @@ class ExactMomentsTpl {
     // Exponent of (10f) = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of (10h) expanded:
     // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹, row(τ) = log(σi²σj²) − ½log det M + ½ζτᵀ(Hii − Λi⁻¹)ζτ,
     // col(τ') = ½ζτ'ᵀ(Hjj − Λj⁻¹)ζτ'. Every Q entry is ≤ σi²σj², so the sum does not overflow.
-    const Scalar log_c = p.log_signal - half_log_det_m;
+    log_c = p.log_signal - half_log_det_m;
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
-    if constexpr (std::is_same_v<Scalar, double>) {
-      if (simd_pairs()) {
-        result = simd_pair_reduction(p, a, b, log_c);
-        return true;
-      }
-    }
+    return true;
+  }
+
+  // (10f,g) for one output pair in one piece (AD scalars, and double with D ≤ small_dim_max),
+  // into `result`: sum(Qii ∘ Wi) for i = j, βiᵀQijβj otherwise. False if M is not positive
+  // definite.
+  bool pair_reduction(Index pair, const PairTerms& p, const Matrix& input_cov, Scalar& result) {
+    const OutputTerms& a = output(p.i);
+    const OutputTerms& b = output(p.j);
+    PairWorkspace& ws = pair_;
+    const Index ni = a.size, nj = b.size;
+    result = Scalar(0);
+    if (ni == 0 || nj == 0) return true;  // Qij has no entry
+    Scalar log_c;
+    if (!pair_forms(p, input_cov, log_c)) return false;
     half_quadratic_form(p.s_i, a, ws.row.head(ni));
     if (p.i == p.j)
       ws.col.head(ni) = ws.row.head(ni);
@@ -386,23 +466,93 @@ class ExactMomentsTpl {
     return true;
   }
 
-  // Whether (10f,g) take the fused SIMD tiles: double, D > small_dim_max, a SIMD path.
-  bool simd_pairs() const { return !flat_ && path_ != SimdPath::baseline; }
-
-  // (10f,g) for the pair p = (i, j) by the SIMD tiles, from log c of (10f) and Hij in
-  // cross_form.
-  double simd_pair_reduction(const PairTerms& p, const OutputTerms& a, const OutputTerms& b,
-                             double log_c) {
-    PairWorkspace& ws = pair_;
-    self_form(p.s_i, a, ws.self_form);
-    const SimdRows zeta_i = simd_rows(a);
-    if (p.i == p.j)
-      return panels_.same_output(path_, zeta_i, ws.self_form, ws.cross_form, log_c,
-                                 variance_weight(a));
-    self_form(p.s_j, b, ws.other_self_form);
-    return panels_.cross_output(path_, zeta_i, simd_rows(b), ws.self_form, ws.other_self_form,
-                                ws.cross_form, log_c, a.beta.data(), b.beta.data());
+  // Whether the pairs are reduced in the chunks of chunks_: double, D > small_dim_max.
+  bool chunked() const {
+    if constexpr (std::is_same_v<Scalar, double>)
+      return chunks_.has_value();
+    else
+      return false;
   }
+  // Whether (10f,g) take the fused SIMD tiles: double, D > small_dim_max, a SIMD path.
+  bool simd_pairs() const { return chunked() && path_ != SimdPath::baseline; }
+
+  // (10f,g) for every pair into pair_sums_, chunk by chunk (on the pool if there is one).
+  MomentStatus reduce_pairs_in_chunks(const Matrix& input_cov) {
+    for (PairTerms& p : pairs_)
+      if (!prepare_pair(p, input_cov)) return MomentStatus::covariance_not_psd;
+    auto reduce_chunk = [this](Index pair, Index c_begin, Index c_end, int thread) {
+      return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end, thread);
+    };
+    if (!chunks_->reduce(pool_.get(), reduce_chunk, pair_sums_))
+      return MomentStatus::numerical_failure;
+    return MomentStatus::success;
+  }
+
+  // The exponent of (10f) for the pair p into p.row, p.col and p.cross (or p.cross_rows on a
+  // SIMD path). False if M is not positive definite.
+  bool prepare_pair(PairTerms& p, const Matrix& input_cov) {
+    const OutputTerms& a = output(p.i);
+    const OutputTerms& b = output(p.j);
+    PairWorkspace& ws = pair_;
+    const Index ni = a.size, nj = b.size;
+    if (ni == 0 || nj == 0) return true;  // Qij has no entry
+    double log_c;
+    if (!pair_forms(p, input_cov, log_c)) return false;
+    if (!simd_pairs()) {
+      half_quadratic_form(p.s_i, a, p.row.head(ni));
+      if (p.i == p.j)
+        p.col.head(ni) = p.row.head(ni);
+      else
+        half_quadratic_form(p.s_j, b, p.col.head(nj));
+      p.row.head(ni).array() += log_c;
+      auto hz = p.cross.leftCols(nj);
+      multiply_into(hz, ws.cross_form, zeta(b));
+      return true;
+    }
+    // With i = j: col(τ) = ½ζτᵀ(Hii − Λi⁻¹)ζτ and row = col + log c.
+    self_form(p.s_i, a, ws.self_form);
+    if (p.i == p.j) {
+      const Index padded = padded_rows(ni);
+      detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, 0.0,
+                                  p.col.data());
+      p.row.head(padded) = p.col.head(padded).array() + log_c;
+    } else {
+      detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, log_c,
+                                  p.row.data());
+      self_form(p.s_j, b, ws.other_self_form);
+      detail::half_quadratic_form(path_, simd_rows(b), ws.other_self_form.data(), dim_, 0.0,
+                                  p.col.data());
+    }
+    form_times_rows(path_, simd_rows(b), ws.cross_form.data(), dim_, p.cross_rows.data(),
+                    p.cross_rows.rows());
+    return true;
+  }
+
+  // The part of the pair p's reduction in the columns [c_begin, c_end) of Qij, after
+  // prepare_pair(p), in the workspace of `thread`: reads p and the outputs' terms only.
+  double chunk_sum(const PairTerms& p, Index c_begin, Index c_end, int thread) {
+    const OutputTerms& a = output(p.i);
+    const OutputTerms& b = output(p.j);
+    if (simd_pairs()) {
+      const PairOperands operands{simd_rows(a),
+                                  simd_rows(b),
+                                  p.row.data(),
+                                  p.col.data(),
+                                  {p.cross_rows.data(), p.cross_rows.rows(), b.size},
+                                  dim_};
+      if (p.i == p.j)
+        return same_output_sum(path_, operands, a.w.data(), a.w.outerStride(), c_begin, c_end);
+      return cross_output_sum(path_, operands, a.beta.data(), b.beta.data(), c_begin, c_end);
+    }
+    PanelBuffers& buffers = thread_buffers_[static_cast<std::size_t>(thread)];
+    if (p.i == p.j)
+      return Panels::same_output_columns(path_, zeta(a), p.cross.leftCols(a.size), p.row, p.col,
+                                         variance_weight(a), c_begin, c_end, buffers);
+    return Panels::cross_output_columns(path_, zeta(a), p.cross.leftCols(b.size), p.row, p.col,
+                                        model_->output(p.i).beta(), model_->output(p.j).beta(),
+                                        c_begin, c_end, buffers);
+  }
+
   static SimdRows simd_rows(const OutputTerms& t) {
     return {t.zeta_rows.data(), t.zeta_rows.rows(), t.size};
   }
@@ -459,9 +609,17 @@ class ExactMomentsTpl {
   Index dim_;
   Index capacity_;  // the largest dictionary the workspaces hold
   std::vector<OutputTerms> outputs_;
-  std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
+  std::vector<PairTerms> pairs_;  // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
+  using Panels = PanelPairReductionTpl<Scalar>;
+  using PanelBuffers = typename Panels::Buffers;
   std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only
-  PanelPairReductionTpl<Scalar> panels_;   // every other case
+  Panels panels_;                          // AD scalars
+  // Double with D > small_dim_max: the chunks of the pair reductions, their pair sums, the
+  // threads that share them out and a panel workspace per thread (for the baseline path).
+  std::optional<PairChunks> chunks_;
+  VectorXd pair_sums_;
+  std::shared_ptr<ThreadPool> pool_;
+  std::vector<PanelBuffers> thread_buffers_;
   SimdPath path_ = std::is_same_v<Scalar, double> ? widest_simd_path() : SimdPath::baseline;
   OutputWorkspace output_;
   PairWorkspace pair_;

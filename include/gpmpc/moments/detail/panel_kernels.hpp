@@ -96,13 +96,14 @@ GPMPC_AVX512 inline __mmask8 row_mask_avx512(Index r, Index n) {
   return n - r >= 8 ? __mmask8(0xFF) : static_cast<__mmask8>((1u << (n - r)) - 1);
 }
 
-/// sum(Qii ∘ Wi), W column-major with `w_stride`. Tiles on and below the diagonal only: a
-/// diagonal tile (square, both triangles) counts once, a tile below it twice.
+/// The part of sum(Qii ∘ Wi) in the columns [c_begin, c_end) of Qii (c_begin a multiple of 8),
+/// W column-major with `w_stride`. Tiles on and below the diagonal only: a diagonal tile
+/// (square, both triangles) counts once, a tile below it twice.
 GPMPC_AVX512 inline double same_output_avx512(const PairOperands& p, const double* w,
-                                              Index w_stride) {
+                                              Index w_stride, Index c_begin, Index c_end) {
   const Index n = p.zeta_i.size;
   __m512d diagonal = _mm512_setzero_pd(), below = _mm512_setzero_pd();
-  for (Index c = 0; c < n; c += 8) {
+  for (Index c = c_begin; c < c_end; c += 8) {
     const Index nc = std::min<Index>(8, n - c);
     __m512d column_sum = _mm512_setzero_pd();
     for (Index r = c; r < n; r += 8) {
@@ -127,12 +128,13 @@ GPMPC_AVX512 inline double same_output_avx512(const PairOperands& p, const doubl
   return _mm512_reduce_add_pd(diagonal) + 2 * _mm512_reduce_add_pd(below);
 }
 
-/// βiᵀ Qij βj with βi, βj zero-padded to padded_rows(Ni), padded_rows(Nj).
+/// The part of βiᵀ Qij βj in the columns [c_begin, c_end) of Qij (c_begin a multiple of 8),
+/// with βi, βj zero-padded to padded_rows(Ni), padded_rows(Nj).
 GPMPC_AVX512 inline double cross_output_avx512(const PairOperands& p, const double* beta_i,
-                                               const double* beta_j) {
-  const Index ni = p.zeta_i.size, nj = p.zeta_j.size;
+                                               const double* beta_j, Index c_begin, Index c_end) {
+  const Index ni = p.zeta_i.size;
   __m512d total = _mm512_setzero_pd();
-  for (Index c = 0; c < nj; c += 8) {
+  for (Index c = c_begin; c < c_end; c += 8) {
     __m512d column_sum = _mm512_setzero_pd();
     for (Index r = 0; r < ni; r += 8) {
       __m512d q[8];
@@ -206,10 +208,10 @@ GPMPC_AVX2_FMA inline __m256d load_rows_avx2(const double* column, Index r, Inde
 }
 
 GPMPC_AVX2_FMA inline double same_output_avx2(const PairOperands& p, const double* w,
-                                              Index w_stride) {
+                                              Index w_stride, Index c_begin, Index c_end) {
   const Index n = p.zeta_i.size;
   __m256d diagonal = _mm256_setzero_pd(), below = _mm256_setzero_pd();
-  for (Index c = 0; c < n; c += 4) {
+  for (Index c = c_begin; c < c_end; c += 4) {
     const Index nc = std::min<Index>(4, n - c);
     __m256d column_sum = _mm256_setzero_pd();
     for (Index r = c; r < n; r += 4) {
@@ -233,10 +235,10 @@ GPMPC_AVX2_FMA inline double same_output_avx2(const PairOperands& p, const doubl
 }
 
 GPMPC_AVX2_FMA inline double cross_output_avx2(const PairOperands& p, const double* beta_i,
-                                               const double* beta_j) {
-  const Index ni = p.zeta_i.size, nj = p.zeta_j.size;
+                                               const double* beta_j, Index c_begin, Index c_end) {
+  const Index ni = p.zeta_i.size;
   __m256d total = _mm256_setzero_pd();
-  for (Index c = 0; c < nj; c += 4) {
+  for (Index c = c_begin; c < c_end; c += 4) {
     __m256d column_sum = _mm256_setzero_pd();
     for (Index r = 0; r < ni; r += 4) {
       __m256d q[4];
@@ -281,26 +283,28 @@ inline void form_times_rows(SimdPath path, const SimdRows& z, const double* form
 #endif
 }
 
-/// sum(Qii ∘ Wi), (10b).
-inline double same_output_sum(SimdPath path, const PairOperands& p, const double* w,
-                              Index w_stride) {
+/// The part of sum(Qii ∘ Wi), (10b), in the columns [c_begin, c_end) of Qii, c_begin a
+/// multiple of simd_row_padding and c_end ≤ Ni.
+inline double same_output_sum(SimdPath path, const PairOperands& p, const double* w, Index w_stride,
+                              Index c_begin, Index c_end) {
 #if GPMPC_X86_SIMD
-  if (path == SimdPath::avx512) return same_output_avx512(p, w, w_stride);
-  return same_output_avx2(p, w, w_stride);
+  if (path == SimdPath::avx512) return same_output_avx512(p, w, w_stride, c_begin, c_end);
+  return same_output_avx2(p, w, w_stride, c_begin, c_end);
 #else
-  (void)path, (void)p, (void)w, (void)w_stride;
+  (void)path, (void)p, (void)w, (void)w_stride, (void)c_begin, (void)c_end;
   return 0;
 #endif
 }
 
-/// βiᵀ Qij βj, (10c), with zero-padded β.
+/// The part of βiᵀ Qij βj, (10c), in the columns [c_begin, c_end) of Qij, with zero-padded β,
+/// c_begin a multiple of simd_row_padding and c_end ≤ Nj.
 inline double cross_output_sum(SimdPath path, const PairOperands& p, const double* beta_i,
-                               const double* beta_j) {
+                               const double* beta_j, Index c_begin, Index c_end) {
 #if GPMPC_X86_SIMD
-  if (path == SimdPath::avx512) return cross_output_avx512(p, beta_i, beta_j);
-  return cross_output_avx2(p, beta_i, beta_j);
+  if (path == SimdPath::avx512) return cross_output_avx512(p, beta_i, beta_j, c_begin, c_end);
+  return cross_output_avx2(p, beta_i, beta_j, c_begin, c_end);
 #else
-  (void)path, (void)p, (void)beta_i, (void)beta_j;
+  (void)path, (void)p, (void)beta_i, (void)beta_j, (void)c_begin, (void)c_end;
   return 0;
 #endif
 }

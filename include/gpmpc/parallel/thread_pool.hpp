@@ -1,0 +1,200 @@
+/// \file
+/// ThreadPool: persistent worker threads that share out the items of one call among themselves
+/// and the caller, without allocation, for the real-time paths (the exact moments'
+/// reductions, MomentEvaluatorTpl::set_thread_pool).
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <type_traits>
+#include <vector>
+
+#include "gpmpc/fwd.hpp"
+
+namespace gpmpc {
+
+/// A fixed set of threads that runs `task(item, thread)` for every item of a call to
+/// for_each(), the calling thread taking part. Built for tasks of tens of microseconds: the
+/// workers are created once, wait for the next call by spinning for `spin` and only then
+/// sleep on a condition variable, and a call neither allocates nor blocks on a lock (unless a
+/// worker sleeps, when it is woken by one notify).
+///
+/// Which thread runs an item depends on timing; what it computes must not. Determinism is the
+/// caller's contract: each item writes only its own result slot (the thread index selects a
+/// scratch workspace), and the caller combines the slots in a fixed order after for_each().
+/// Then results are bitwise the same for every thread count, and a worker that is late or
+/// preempted only leaves more items to the others.
+///
+/// One call at a time: a for_each() issued while another is running (from a second thread)
+/// runs all its items on its own caller, with thread index 0. Exceptions never leave a worker:
+/// a task that throws makes for_each() return false once every item has run.
+class ThreadPool {
+ public:
+  /// How long an idle worker spins before it sleeps, by default: longer than the gaps between
+  /// the evaluations of one propagation, short enough not to hold a core between control
+  /// cycles.
+  static constexpr std::chrono::microseconds default_spin{200};
+
+  /// Starts threads − 1 workers (the caller of for_each() is the other).
+  /// \param threads  ≥ 1; 1 runs every item on the caller.
+  /// \param spin     how long an idle worker polls for work before it sleeps (≥ 0).
+  /// \throws std::invalid_argument if threads < 1 or spin < 0.
+  explicit ThreadPool(int threads, std::chrono::microseconds spin = default_spin)
+      : spin_(checked_spin(spin)) {
+    if (threads < 1)
+      throw std::invalid_argument("ThreadPool: threads must be >= 1, got " +
+                                  std::to_string(threads));
+    workers_.reserve(static_cast<std::size_t>(threads - 1));
+    for (int t = 1; t < threads; ++t) workers_.emplace_back([this, t] { work(t); });
+  }
+
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+  /// Stops and joins the workers (after the call in progress, if any).
+  ~ThreadPool() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_.store(true, std::memory_order_seq_cst);
+    }
+    wake_.notify_all();
+    for (std::thread& w : workers_) w.join();
+  }
+
+  /// The threads that run items: the workers and the caller.
+  int thread_count() const { return static_cast<int>(workers_.size()) + 1; }
+
+  /// Runs task(item, thread) for every item in [0, count), each exactly once, on the caller
+  /// (thread 0) and the workers (1 … thread_count() − 1); returns when all have finished.
+  /// Items are handed out in increasing order: put the longest first.
+  /// \returns false if a task threw (the other items still ran).
+  template <typename Task>
+  bool for_each(Index count, Task&& task) {
+    using Stored = std::remove_reference_t<Task>;
+    return run(count, &invoke<Stored>, const_cast<void*>(static_cast<const void*>(&task)));
+  }
+
+ private:
+  using Trampoline = bool (*)(void*, Index, int);
+  static constexpr std::uint64_t next_mask = 0xffffffffu;
+
+  template <typename Task>
+  static bool invoke(void* task, Index item, int thread) noexcept {
+    try {
+      (*static_cast<Task*>(task))(item, thread);
+      return true;
+    } catch (...) {
+      return false;
+    }
+  }
+
+  static std::chrono::microseconds checked_spin(std::chrono::microseconds spin) {
+    if (spin.count() < 0)
+      throw std::invalid_argument("ThreadPool: the spin time must be >= 0, got " +
+                                  std::to_string(spin.count()) + " us");
+    return spin;
+  }
+
+  static void pause() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#else
+    std::this_thread::yield();
+#endif
+  }
+
+  bool run(Index count, Trampoline fn, void* task) {
+    if (count <= 0) return true;
+    if (workers_.empty() || count == 1 || static_cast<std::uint64_t>(count) > next_mask ||
+        busy_.exchange(true, std::memory_order_acquire))
+      return run_on_caller(count, fn, task);
+    job_fn_.store(fn, std::memory_order_relaxed);
+    job_task_.store(task, std::memory_order_relaxed);
+    failed_.store(false, std::memory_order_relaxed);
+    remaining_.store(count, std::memory_order_relaxed);
+    // The claim word: the item count above, the next unclaimed item below. Publishing it
+    // (release) publishes the job; a claim is a compare-exchange on it, so an item is claimed
+    // once, and only from the job whose word the claimer changed.
+    state_.store(static_cast<std::uint64_t>(count) << 32, std::memory_order_seq_cst);
+    if (sleeping_.load(std::memory_order_seq_cst) > 0) {
+      { std::lock_guard<std::mutex> lock(mutex_); }
+      wake_.notify_all();
+    }
+    claim_and_run(0);
+    while (remaining_.load(std::memory_order_acquire) != 0) pause();
+    const bool ok = !failed_.load(std::memory_order_relaxed);
+    busy_.store(false, std::memory_order_release);
+    return ok;
+  }
+
+  static bool run_on_caller(Index count, Trampoline fn, void* task) {
+    bool ok = true;
+    for (Index item = 0; item < count; ++item) ok = fn(task, item, 0) && ok;
+    return ok;
+  }
+
+  static bool has_unclaimed(std::uint64_t state) { return (state & next_mask) < (state >> 32); }
+
+  void claim_and_run(int thread) {
+    std::uint64_t s = state_.load(std::memory_order_acquire);
+    while (has_unclaimed(s)) {
+      if (!state_.compare_exchange_weak(s, s + 1, std::memory_order_acq_rel,
+                                        std::memory_order_acquire))
+        continue;
+      // The job cannot change before this item is counted off below.
+      const Trampoline fn = job_fn_.load(std::memory_order_relaxed);
+      void* task = job_task_.load(std::memory_order_relaxed);
+      if (!fn(task, static_cast<Index>(s & next_mask), thread))
+        failed_.store(true, std::memory_order_relaxed);
+      remaining_.fetch_sub(1, std::memory_order_acq_rel);
+      s = state_.load(std::memory_order_acquire);
+    }
+  }
+
+  void work(int thread) {
+    while (wait_for_work()) claim_and_run(thread);
+  }
+
+  // Spins for spin_, then sleeps, until there is an unclaimed item (true) or the pool stops.
+  bool wait_for_work() {
+    using Clock = std::chrono::steady_clock;
+    const Clock::time_point deadline = Clock::now() + spin_;
+    for (unsigned polls = 1;; ++polls) {
+      if (stop_.load(std::memory_order_relaxed)) return false;
+      if (has_unclaimed(state_.load(std::memory_order_acquire))) return true;
+      pause();
+      if (polls % 64 == 0 && Clock::now() >= deadline) break;
+    }
+    // The caller publishes, then reads sleeping_; this worker counts itself, then reads the
+    // claim word (all sequentially consistent): one of the two sees the other.
+    std::unique_lock<std::mutex> lock(mutex_);
+    sleeping_.fetch_add(1, std::memory_order_seq_cst);
+    wake_.wait(lock, [this] {
+      return stop_.load(std::memory_order_seq_cst) ||
+             has_unclaimed(state_.load(std::memory_order_seq_cst));
+    });
+    sleeping_.fetch_sub(1, std::memory_order_seq_cst);
+    return !stop_.load(std::memory_order_relaxed);
+  }
+
+  const std::chrono::microseconds spin_;
+  std::vector<std::thread> workers_;
+  std::atomic<std::uint64_t> state_{0};  // (item count << 32) | next unclaimed item
+  std::atomic<Trampoline> job_fn_{nullptr};
+  std::atomic<void*> job_task_{nullptr};
+  std::atomic<Index> remaining_{0};  // items of the current job not yet finished
+  std::atomic<bool> failed_{false};  // a task of the current job threw
+  std::atomic<bool> busy_{false};    // a for_each() is running
+  std::atomic<bool> stop_{false};
+  std::atomic<int> sleeping_{0};
+  std::mutex mutex_;
+  std::condition_variable wake_;
+};
+
+}  // namespace gpmpc
