@@ -2,7 +2,8 @@
 // 3 outputs, D = 10, dictionaries of 200/30/100 points (Sec. 5.1.3), a random full-rank Σw;
 // Van der Pol-sized, 1 output, D = 1, 30 points (Sec. 5.2), as in every stage of LPV-EM.
 // BM_ExactMomentsFloor sets one QArm-sized evaluation beside its floor on this CPU
-// (docs/performance.md, "The floor of the exact moments").
+// (docs/performance.md, "The floor of the exact moments"); BM_ExactMomentsThreads one on a
+// ThreadPool beside the single-threaded evaluator (docs/performance.md, "Threads").
 // Run: moments_benchmark --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 #include "moments_floor.hpp"
 #include "support/random_models.hpp"
 
@@ -86,6 +88,55 @@ void BM_MeanEquivalentMoments(benchmark::State& state) {
 /// Exact moments of the Van der Pol-sized GP.
 void BM_ExactMomentsVanderpolSized(benchmark::State& state) {
   run(state, vanderpol_sized(), MomentMethod::exact);
+}
+
+// Wall-clock time: ~40 ns a reading here, where the thread's CPU time costs ~1.4 µs (a system
+// call in this VM), too much beside a 20 µs part; and a threaded evaluation's CPU time would
+// count the caller's thread only.
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/// Exact moments on a ThreadPool of `threads` (the reported, manual time), with the
+/// single-threaded evaluator timed in the same loop so that both see the same load:
+/// speed_up = single / threaded from the mean times, speed_up_best from the fastest
+/// iterations (less sensitive to preemption on a shared machine). The results are compared
+/// with == once: the pool must change no bit.
+void BM_ExactMomentsThreads(benchmark::State& state, const Problem& (*problem)(), int threads) {
+  const Problem& p = problem();
+  MomentEvaluator single(p.model), threaded(p.model);
+  threaded.set_thread_pool(std::make_shared<ThreadPool>(threads));
+  Moments a = single.make_result(), b = threaded.make_result();
+  double t_single = 0, t_threaded = 0, best_single = 1e30, best_threaded = 1e30;
+  for (auto _ : state) {
+    const double t0 = now_seconds();
+    benchmark::DoNotOptimize(single.evaluate(MomentMethod::exact, p.mean, p.cov, a));
+    benchmark::ClobberMemory();
+    const double t1 = now_seconds();
+    benchmark::DoNotOptimize(threaded.evaluate(MomentMethod::exact, p.mean, p.cov, b));
+    benchmark::ClobberMemory();
+    const double t2 = now_seconds();
+    t_single += t1 - t0;
+    t_threaded += t2 - t1;
+    best_single = std::min(best_single, t1 - t0);
+    best_threaded = std::min(best_threaded, t2 - t1);
+    state.SetIterationTime(t2 - t1);
+  }
+  if (single.evaluate(MomentMethod::exact, p.mean, p.cov, a) != MomentStatus::success ||
+      threaded.evaluate(MomentMethod::exact, p.mean, p.cov, b) != MomentStatus::success) {
+    state.SkipWithError("evaluation failed");
+    return;
+  }
+  if (!(a.mean == b.mean && a.cov == b.cov && a.cross_cov == b.cross_cov &&
+        a.cross_gain == b.cross_gain)) {
+    state.SkipWithError("the threaded moments differ from the single-threaded ones");
+    return;
+  }
+  const double n = double(state.iterations());
+  state.counters["single_us"] = 1e6 * t_single / n;
+  state.counters["speed_up"] = t_single / t_threaded;
+  state.counters["speed_up_best"] = best_single / best_threaded;
+  state.SetLabel(std::to_string(threads) + " threads, " + to_string(single.simd_path()));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -172,13 +223,9 @@ const gpmpc_floor::Kernels* floor_kernels(FloorIsa isa) {
   return isa == FloorIsa::baseline ? gpmpc_floor_kernels_baseline() : nullptr;
 }
 
-// Wall-clock time: ~40 ns a reading here, where the thread's CPU time costs ~1.4 µs (a system
-// call in this VM), too much beside a 20 µs part. Preemption on a shared machine lengthens
-// each part in proportion to its duration, so the ratio of the means stays fair; the ratio of
-// the fastest iterations is reported too.
-double now_seconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+// Preemption on a shared machine lengthens each part of the floor's loop in proportion to its
+// duration, so the ratio of the means stays fair; the ratio of the fastest iterations is
+// reported too (now_seconds(): wall-clock time, as above).
 
 // Largest relative error of exp against std::exp on [-40, 1] (the arguments of (10f) are
 // bounded above by log(σi²σj²)), so that the floor is timed on a correct kernel.
@@ -334,6 +381,12 @@ BENCHMARK_CAPTURE(BM_ExactMomentsPath, avx512, SimdPath::avx512)->Unit(benchmark
 BENCHMARK(BM_TaylorMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MeanEquivalentMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ExactMomentsVanderpolSized)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsThreads, qarm_sized_2, qarm_sized, 2)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_ExactMomentsThreads, vanderpol_sized_2, vanderpol_sized, 2)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_ExactMomentsFloor, best, FloorIsa::best)
     ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);

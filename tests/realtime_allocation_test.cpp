@@ -26,6 +26,7 @@
 #include "gpmpc/model/propagation.hpp"
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/mpc/lpv_mpc.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 #include "gpmpc/qp/dense/stage_solver.hpp"
 #include "gpmpc/qp/sparse/stage_solver.hpp"
 #include "support/allocation_counter.hpp"
@@ -108,6 +109,29 @@ TEST(RealTimeAllocation, MomentsOfEveryMethod) {
       EXPECT_EQ(n, 0) << "method " << static_cast<int>(method) << ", covariance " << c;
       EXPECT_TRUE(out.mean.allFinite() && out.cov.allFinite());
     }
+}
+
+// The QArm-sized GP (D = 10, dictionaries of 200, 30 and 100 points) on a ThreadPool of two
+// threads, every SimdPath this CPU runs: the caller and the worker allocate nothing.
+TEST(RealTimeAllocation, ThreadedExactMoments) {
+  std::mt19937_64 rng(2027);
+  const GpModel model = test::random_gp_model(rng, 10, {200, 30, 100});
+  MomentEvaluator evaluator(model, Noise::include);
+  evaluator.set_thread_pool(std::make_shared<ThreadPool>(2));
+  Moments out = evaluator.make_result();
+  const VectorXd mean = test::random_vector(rng, 10, 1.0);
+  const MatrixXd cov = test::random_covariance(rng, 10, 10, 0.3);
+  for (SimdPath path : {SimdPath::baseline, SimdPath::avx2, SimdPath::avx512}) {
+    if (!simd_path_supported(path)) continue;
+    evaluator.set_simd_path(path);
+    ASSERT_EQ(evaluator.evaluate(MomentMethod::exact, mean, cov, out), MomentStatus::success);
+    MomentStatus status = MomentStatus::numerical_failure;
+    const long n = realtime_allocations([&] {
+      for (int k = 0; k < 20; ++k) status = evaluator.evaluate(MomentMethod::exact, mean, cov, out);
+    });
+    EXPECT_EQ(status, MomentStatus::success);
+    EXPECT_EQ(n, 0) << to_string(path);
+  }
 }
 
 // ---- one horizon propagation (12) ------------------------------------------------------------

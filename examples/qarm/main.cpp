@@ -47,7 +47,7 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
             << model->output(1).size() << ", " << model->output(2).size()
             << " points (paper 200, 30, 100) (" << fit_s << " s)\n";
 
-  const GpSystem gp_system = qarm::make_system(model);
+  const GpSystem gp_system = qarm::make_system(model, settings.threads);
   const GpSystem lti_system = qarm::make_system(nullptr);
   std::vector<qarm::QarmRun> runs;
   Summary summary;
@@ -55,6 +55,7 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   summary.baseline = "LTI-Oracle";
   summary.figures["sampling_period_s"] = qarm::kSamplingPeriod;
   summary.figures["horizon"] = double(settings.horizon);
+  summary.figures["threads"] = double(settings.threads);
   summary.figures["steps"] = double(steps);
   summary.figures["k0"] = double(settings.k0);
   summary.figures["input_probability"] = settings.input_probability;
@@ -186,6 +187,11 @@ int main(int argc, char** argv) {
   app.add_option("--nmpc-print-level", settings.nmpc_print_level,
                  "Ipopt's print_level for NL-Taylor (0 silent, 5 per iteration)")
       ->check(CLI::Range(0, 12));
+  app.add_option("--threads", settings.threads,
+                 "threads sharing the exact moments of the GP predictions (bitwise the "
+                 "single-threaded results; 1: single-threaded)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not run the plotting script");
   CLI11_PARSE(app, argc, argv);
   settings.nmpc_hessian =

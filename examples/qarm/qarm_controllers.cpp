@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "gpmpc/mpc/lqr.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 #include "gpmpc/sim/closed_loop.hpp"
 #include "gpmpc/sim/lpv_mpc_adapter.hpp"
 #include "gpmpc/sim/nmpc_controller_adapter.hpp"
@@ -41,7 +42,7 @@ Eigen::MatrixXd ancillary_gain() {
       .gain;
 }
 
-GpSystem make_system(std::shared_ptr<const GpModel> gp) {
+GpSystem make_system(std::shared_ptr<const GpModel> gp, int threads) {
   Eigen::MatrixXd c = Eigen::MatrixXd::Zero(kJoints, kStates);
   c.leftCols(4).setIdentity();
   if (!gp) {
@@ -55,6 +56,7 @@ GpSystem make_system(std::shared_ptr<const GpModel> gp) {
   GpSystem system(double_integrators(), std::move(gp), zoh_input_matrix().leftCols(kGpOutputs),
                   selection);
   system.set_output_matrix(c).set_feedback_gain(ancillary_gain());
+  if (threads > 1) system.set_moment_thread_pool(std::make_shared<ThreadPool>(threads));
   return system;
 }
 

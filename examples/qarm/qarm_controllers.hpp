@@ -57,6 +57,9 @@ struct Settings {
   /// px of the joint limits. The LTI controllers' Σx is 0: for them the limits are
   /// deterministic.
   double state_probability = 0.95;
+  /// Threads that share the exact moments of the GP system's propagations (make_system(),
+  /// GpSystem::set_moment_thread_pool; bitwise the single-threaded results); 1: none.
+  int threads = 2;
 };
 
 /// The position rows of the joint limits on x = (q, q̇): q_j ≤ upper_j (row 2j) and
@@ -92,8 +95,9 @@ NmpcSettings nmpc_settings(const Settings& settings);
 Eigen::MatrixXd ancillary_gain();
 
 /// The prediction model (41): with `gp` the GP-augmented one, without it x+ = Φx + Γu.
-/// C = [I4 0], K = ancillary_gain().
-GpSystem make_system(std::shared_ptr<const GpModel> gp);
+/// C = [I4 0], K = ancillary_gain(). With `gp` and threads > 1 its exact moments are shared
+/// out on a ThreadPool of that many threads (Settings::threads).
+GpSystem make_system(std::shared_ptr<const GpModel> gp, int threads = 1);
 /// The problem: Q, R, the input box with pu (tightened only where Σx ≠ 0), Np, and with
 /// Settings::joint_limits the soft joint limits with px.
 MpcProblem make_problem(const GpSystem& system, const Settings& settings);

@@ -13,6 +13,7 @@
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/model/moment_source.hpp"
 #include "gpmpc/model/nominal_dynamics.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc {
 
@@ -100,6 +101,20 @@ class GpSystem {
   }
   /// The factory of set_moment_source(); empty: the system's own MomentEvaluator.
   const MomentSourceFactory& moment_source() const { return moment_source_; }
+  /// Threads that share the exact moments in the system's own MomentEvaluator of every
+  /// double-precision propagation built on it afterwards (MomentEvaluator::set_thread_pool:
+  /// bitwise the single-threaded moments); nullptr (the default): single-threaded. The
+  /// propagators share the pool, one evaluation at a time: one pool per controller thread.
+  /// \throws std::invalid_argument if the system has no GP.
+  GpSystem& set_moment_thread_pool(std::shared_ptr<ThreadPool> pool) {
+    if (pool && !has_gp())
+      throw std::invalid_argument(
+          "GpSystem: a moment thread pool needs a GP (the system has none)");
+    moment_thread_pool_ = std::move(pool);
+    return *this;
+  }
+  /// The pool of set_moment_thread_pool(), or nullptr.
+  const std::shared_ptr<ThreadPool>& moment_thread_pool() const { return moment_thread_pool_; }
 
   const NominalDynamics& nominal() const { return nominal_; }
   bool has_gp() const { return static_cast<bool>(gp_); }
@@ -137,6 +152,7 @@ class GpSystem {
   MatrixXd gp_output_matrix_, gp_input_selection_, output_matrix_, feedback_gain_, process_noise_;
   Noise gp_noise_ = Noise::exclude;
   MomentSourceFactory moment_source_;
+  std::shared_ptr<ThreadPool> moment_thread_pool_;
 };
 
 }  // namespace gpmpc

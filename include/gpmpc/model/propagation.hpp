@@ -122,6 +122,7 @@ class PropagatorTpl {
             throw std::invalid_argument("Propagator: the system's moment source factory gave null");
         } else {
           evaluator_.emplace(system.gp(), system.gp_noise());
+          evaluator_->set_thread_pool(system.moment_thread_pool());
         }
       } else {
         gp_cast_.emplace(system.gp().template cast<Scalar>());

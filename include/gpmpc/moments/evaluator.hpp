@@ -164,7 +164,7 @@ class MomentEvaluatorTpl {
   /// than detail::PairChunks::parallel_entries_min Q entries) stay on the caller; the other
   /// methods and D ≤ small_dim_max ignore the pool. The pool serves one evaluate() at a time
   /// (a second, concurrent one runs on its own caller): share it among the evaluators of one
-  /// thread, e.g. a controller's propagators (GpSystem::set_moment_threads). nullptr returns to
+  /// thread, e.g. a controller's propagators (GpSystem::set_moment_thread_pool). nullptr returns to
   /// the caller alone. Allocates a workspace per thread; evaluate() still does not allocate.
   /// \throws std::invalid_argument if Scalar is not double and `pool` is not null.
   void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
