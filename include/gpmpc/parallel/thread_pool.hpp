@@ -101,12 +101,15 @@ class ThreadPool {
     return spin;
   }
 
-  static void pause() {
+  // One poll of a wait: a pause for the first polls (a microsecond or two), then a yield, so
+  // that a caller and a worker that share a core (a loaded machine) hand it to each other
+  // instead of spinning out their time slices.
+  static void relax(unsigned polls) {
 #if defined(__x86_64__) || defined(__i386__)
-    __builtin_ia32_pause();
-#else
-    std::this_thread::yield();
+    if (polls < 256) return __builtin_ia32_pause();
 #endif
+    (void)polls;
+    std::this_thread::yield();
   }
 
   bool run(Index count, Trampoline fn, void* task) {
@@ -127,7 +130,7 @@ class ThreadPool {
       wake_.notify_all();
     }
     claim_and_run(0);
-    while (remaining_.load(std::memory_order_acquire) != 0) pause();
+    for (unsigned polls = 0; remaining_.load(std::memory_order_acquire) != 0; ++polls) relax(polls);
     const bool ok = !failed_.load(std::memory_order_relaxed);
     busy_.store(false, std::memory_order_release);
     return ok;
@@ -168,7 +171,7 @@ class ThreadPool {
     for (unsigned polls = 1;; ++polls) {
       if (stop_.load(std::memory_order_relaxed)) return false;
       if (has_unclaimed(state_.load(std::memory_order_acquire))) return true;
-      pause();
+      relax(polls);
       if (polls % 64 == 0 && Clock::now() >= deadline) break;
     }
     // The caller publishes, then reads sleeping_; this worker counts itself, then reads the

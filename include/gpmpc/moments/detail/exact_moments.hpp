@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <memory>
@@ -67,7 +68,7 @@ class ExactMomentsTpl {
         return;
       }
       size_chunks();
-      thread_buffers_.assign(1, PanelBuffers(capacity_));
+      workspaces_.assign(1, ThreadWorkspace(dim_, capacity_));
     }
     refresh_terms();
   }
@@ -94,7 +95,7 @@ class ExactMomentsTpl {
       if (grown && chunks_) {
         for (PairTerms& p : pairs_) p = sized_pair_terms(p.i, p.j);
         size_chunks();
-        for (PanelBuffers& b : thread_buffers_) b = PanelBuffers(capacity_);
+        for (ThreadWorkspace& w : workspaces_) w = ThreadWorkspace(dim_, capacity_);
       }
     }
     refresh_terms();
@@ -114,14 +115,14 @@ class ExactMomentsTpl {
   /// The kernels' instruction set.
   SimdPath path() const { return path_; }
 
-  /// The threads that share out the chunks of the pair reductions (double, D >
-  /// small_dim_max; elsewhere the pool is kept but not used), or none (nullptr): the caller
-  /// alone. Sizes a workspace per thread.
+  /// The threads that share out the per-output terms, the pairs' exponents and the chunks of
+  /// the pair reductions (double, D > small_dim_max; elsewhere the pool is kept but not
+  /// used), or none (nullptr): the caller alone. Sizes a workspace per thread.
   void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
     if constexpr (std::is_same_v<Scalar, double>) {
       if (chunks_) {
         const int threads = pool ? pool->thread_count() : 1;
-        thread_buffers_.assign(static_cast<std::size_t>(threads), PanelBuffers(capacity_));
+        workspaces_.assign(static_cast<std::size_t>(threads), ThreadWorkspace(dim_, capacity_));
         Eigen::initParallel();  // Eigen's cache-size constants, before two threads read them
       }
     }
@@ -139,14 +140,16 @@ class ExactMomentsTpl {
     if constexpr (std::is_same_v<Scalar, double>) {
       if (flat_) flat_->center(mean);
     }
-    for (Index i = 0; i < model_->output_dim(); ++i)
-      if (!output_moments(i, mean, input_cov, out)) return MomentStatus::covariance_not_psd;
+    for (Index i = 0; i < model_->output_dim(); ++i) center(i, mean);
     if constexpr (std::is_same_v<Scalar, double>) {
       if (chunks_) {
-        const MomentStatus status = reduce_pairs_in_chunks(input_cov);
+        const MomentStatus status = evaluate_in_chunks(input_cov, out);
         if (status != MomentStatus::success) return status;
       }
     }
+    if (!chunked())
+      for (Index i = 0; i < model_->output_dim(); ++i)
+        if (!output_moments(i, input_cov, out, output_)) return MomentStatus::covariance_not_psd;
     for (std::size_t k = 0; k < pairs_.size(); ++k) {
       const PairTerms& p = pairs_[k];
       Scalar s(0);
@@ -173,6 +176,9 @@ class ExactMomentsTpl {
   }
 
  private:
+  using Panels = PanelPairReductionTpl<Scalar>;
+  using PanelBuffers = typename Panels::Buffers;
+
   // What (10) needs of output i that does not depend on (μw, Σw), and its centred dictionary.
   struct OutputTerms {
     Vector lambda;          // Λi = diag(ℓi²)
@@ -186,10 +192,10 @@ class ExactMomentsTpl {
     Index size = 0;       // N; the matrices below have room for the output's capacity
     Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
     Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N in the leading block
-    Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by output_moments()
+    Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by center()
     // For double: the dictionary, ζ and β in SIMD rows (padded_rows(capacity) rows, zero-padded).
     MatrixXd inputs_rows;  // xτ, padded N × D
-    MatrixXd zeta_rows;    // ζτ, padded N × D, set by output_moments() on a SIMD path
+    MatrixXd zeta_rows;    // ζτ, padded N × D, set by center() on a SIMD path
     VectorXd beta;         // β, padded N
   };
   // What (10f,g) needs of the pair (i, j ≥ i) that does not depend on (μw, Σw).
@@ -218,7 +224,7 @@ class ExactMomentsTpl {
     Vector beta_q;                           // βτ qτ of (10a), max N
     Vector gain;                             // (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ, D
   };
-  // Workspace of pair_reduction().
+  // Workspace of pair_forms() and what follows it.
   struct PairWorkspace {
     PairWorkspace(Index dim, Index n_max)
         : scaled_cov(Matrix::Zero(dim, dim)),
@@ -242,6 +248,13 @@ class ExactMomentsTpl {
     Matrix self_form_zeta;     // (Hii − Λi⁻¹)ζ, D × max N
     Matrix cross_zeta;         // Hij ζj, D × max N
     Vector row, col;           // the exponent's terms in τ and in τ', max N
+  };
+  // The workspace of one thread of evaluate_in_chunks().
+  struct ThreadWorkspace {
+    ThreadWorkspace(Index dim, Index n_max) : output(dim, n_max), pair(dim, n_max), panels(n_max) {}
+    OutputWorkspace output;
+    PairWorkspace pair;
+    PanelBuffers panels;
   };
 
   const OutputTerms& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
@@ -294,6 +307,27 @@ class ExactMomentsTpl {
       return model_->output(pairs_[static_cast<std::size_t>(k)].j).capacity();
     });
     pair_sums_ = VectorXd::Zero(pairs);
+    const auto tasks = static_cast<std::size_t>(model_->output_dim() + pairs);
+    setup_order_.assign(tasks, 0);
+    set_up_ok_.assign(tasks, 1);
+  }
+
+  // The steps before the chunks, outputs then pairs, by their cost in dictionary rows of depth
+  // D² (an output's triangular solve and exponentials cost about 3.5 times a pair's row).
+  void order_setup_steps() {
+    const auto nz = static_cast<Index>(outputs_.size());
+    auto cost = [&](Index task) {
+      if (task < nz) return 3.5 * double(output(task).size);
+      const PairTerms& p = pairs_[static_cast<std::size_t>(task - nz)];
+      const Index ni = output(p.i).size, nj = output(p.j).size;
+      if (ni == 0 || nj == 0) return 0.0;
+      return double(p.i == p.j ? 2 * ni : ni + 2 * nj);
+    };
+    for (std::size_t k = 0; k < setup_order_.size(); ++k) setup_order_[k] = Index(k);
+    std::sort(setup_order_.begin(), setup_order_.end(), [&](Index a, Index b) {
+      const double ca = cost(a), cb = cost(b);
+      return ca != cb ? ca > cb : a < b;
+    });
   }
 
   void refresh_terms() {
@@ -301,11 +335,13 @@ class ExactMomentsTpl {
       refresh_output_terms(model_->output(i), outputs_[static_cast<std::size_t>(i)]);
     for (PairTerms& p : pairs_) refresh_pair_terms(p);
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (chunks_)
+      if (chunks_) {
         chunks_->rebuild(static_cast<Index>(pairs_.size()), [this](Index k) {
           const PairTerms& p = pairs_[static_cast<std::size_t>(k)];
           return PairChunks::PairShape{output(p.i).size, output(p.j).size, p.i == p.j};
         });
+        order_setup_steps();
+      }
     }
   }
 
@@ -348,13 +384,9 @@ class ExactMomentsTpl {
     p.log_signal = log(a.signal_variance * b.signal_variance);
   }
 
-  // (10a,d,e) for output i: μg,i, Σwg[:, i] and Gi into `out`, and ζ into zeta_t. False if
-  // Σw + Λi is not positive definite.
-  bool output_moments(Index i, const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
-                      Result& out) {
-    using std::log;
+  // ζ = x − μw of output i into zeta_t (and zeta_rows on a SIMD path).
+  void center(Index i, const Eigen::Ref<const Vector>& mean) {
     OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
-    OutputWorkspace& ws = output_;
     const Index n = t.size;
     auto zeta_t = t.zeta_t.leftCols(n);
     zeta_t = t.inputs_t.leftCols(n);
@@ -366,6 +398,15 @@ class ExactMomentsTpl {
         rows.rowwise() -= mean.transpose();
       }
     }
+  }
+
+  // (10a,d,e) for output i after center(i): μg,i, Σwg[:, i] and Gi into `out`, in `ws`. False
+  // if Σw + Λi is not positive definite.
+  bool output_moments(Index i, const Matrix& input_cov, Result& out, OutputWorkspace& ws) const {
+    using std::log;
+    const OutputTerms& t = output(i);
+    const Index n = t.size;
+    const auto zeta_t = zeta(t);
     if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
@@ -404,10 +445,10 @@ class ExactMomentsTpl {
     return true;
   }
 
-  // Hij of the pair p into pair_.cross_form, G into pair_.g and log c of (10f) into log_c.
-  // False if M is not positive definite.
-  bool pair_forms(const PairTerms& p, const Matrix& input_cov, Scalar& log_c) {
-    PairWorkspace& ws = pair_;
+  // Hij of the pair p into ws.cross_form, G into ws.g and log c of (10f) into log_c. False if
+  // M is not positive definite.
+  bool pair_forms(const PairTerms& p, const Matrix& input_cov, PairWorkspace& ws,
+                  Scalar& log_c) const {
     // Symmetric forms with D = Λij^{1/2}, M = DΣwD + I (SPD): det Rij = det M and
     // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed.
     for (Index c = 0; c < dim_; ++c)
@@ -442,12 +483,12 @@ class ExactMomentsTpl {
     result = Scalar(0);
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
     Scalar log_c;
-    if (!pair_forms(p, input_cov, log_c)) return false;
-    half_quadratic_form(p.s_i, a, ws.row.head(ni));
+    if (!pair_forms(p, input_cov, ws, log_c)) return false;
+    half_quadratic_form(p.s_i, a, ws, ws.row.head(ni));
     if (p.i == p.j)
       ws.col.head(ni) = ws.row.head(ni);
     else
-      half_quadratic_form(p.s_j, b, ws.col.head(nj));
+      half_quadratic_form(p.s_j, b, ws, ws.col.head(nj));
     ws.row.head(ni) = ws.row.head(ni).array() + log_c;
     auto hz = ws.cross_zeta.leftCols(nj);
     multiply_into(hz, ws.cross_form, zeta(b));
@@ -476,41 +517,63 @@ class ExactMomentsTpl {
   // Whether (10f,g) take the fused SIMD tiles: double, D > small_dim_max, a SIMD path.
   bool simd_pairs() const { return chunked() && path_ != SimdPath::baseline; }
 
-  // (10f,g) for every pair into pair_sums_, chunk by chunk (on the pool if there is one).
-  MomentStatus reduce_pairs_in_chunks(const Matrix& input_cov) {
-    for (PairTerms& p : pairs_)
-      if (!prepare_pair(p, input_cov)) return MomentStatus::covariance_not_psd;
-    auto reduce_chunk = [this](Index pair, Index c_begin, Index c_end, int thread) {
-      return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end, thread);
+  // (10a,d,e) of every output and (10f,g) of every pair into pair_sums_ after center(): first
+  // the outputs' terms and the pairs' exponents, then the chunks of the pairs, each step on
+  // the pool if there is one and the pairs are large enough, its items longest first.
+  MomentStatus evaluate_in_chunks(const Matrix& input_cov, Result& out) {
+    ThreadPool* pool = chunks_->worth_sharing() ? pool_.get() : nullptr;
+    const auto nz = static_cast<Index>(outputs_.size());
+    auto set_up = [&](Index item, int thread) {
+      const Index task = setup_order_[static_cast<std::size_t>(item)];
+      ThreadWorkspace& ws = workspaces_[static_cast<std::size_t>(thread)];
+      const bool ok =
+          task < nz ? output_moments(task, input_cov, out, ws.output)
+                    : prepare_pair(pairs_[static_cast<std::size_t>(task - nz)], input_cov, ws.pair);
+      set_up_ok_[static_cast<std::size_t>(task)] = ok;
     };
-    if (!chunks_->reduce(pool_.get(), reduce_chunk, pair_sums_))
+    if (!share(pool, static_cast<Index>(setup_order_.size()), set_up))
       return MomentStatus::numerical_failure;
+    for (const unsigned char ok : set_up_ok_)
+      if (!ok) return MomentStatus::covariance_not_psd;
+    auto reduce_chunk = [this](Index pair, Index c_begin, Index c_end, int thread) {
+      return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end,
+                       workspaces_[static_cast<std::size_t>(thread)].panels);
+    };
+    auto run = [&](Index count, const auto& task) { return share(pool, count, task); };
+    if (!chunks_->reduce(run, reduce_chunk, pair_sums_)) return MomentStatus::numerical_failure;
     return MomentStatus::success;
   }
 
+  // task(item, thread) for every item in [0, count), on `pool` or (nullptr) on this thread.
+  template <typename Task>
+  static bool share(ThreadPool* pool, Index count, const Task& task) {
+    if (pool != nullptr) return pool->for_each(count, task);
+    for (Index item = 0; item < count; ++item) task(item, 0);
+    return true;
+  }
+
   // The exponent of (10f) for the pair p into p.row, p.col and p.cross (or p.cross_rows on a
-  // SIMD path). False if M is not positive definite.
-  bool prepare_pair(PairTerms& p, const Matrix& input_cov) {
+  // SIMD path), in `ws`. False if M is not positive definite.
+  bool prepare_pair(PairTerms& p, const Matrix& input_cov, PairWorkspace& ws) const {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
-    PairWorkspace& ws = pair_;
     const Index ni = a.size, nj = b.size;
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
     double log_c;
-    if (!pair_forms(p, input_cov, log_c)) return false;
+    if (!pair_forms(p, input_cov, ws, log_c)) return false;
     if (!simd_pairs()) {
-      half_quadratic_form(p.s_i, a, p.row.head(ni));
+      half_quadratic_form(p.s_i, a, ws, p.row.head(ni));
       if (p.i == p.j)
         p.col.head(ni) = p.row.head(ni);
       else
-        half_quadratic_form(p.s_j, b, p.col.head(nj));
+        half_quadratic_form(p.s_j, b, ws, p.col.head(nj));
       p.row.head(ni).array() += log_c;
       auto hz = p.cross.leftCols(nj);
       multiply_into(hz, ws.cross_form, zeta(b));
       return true;
     }
     // With i = j: col(τ) = ½ζτᵀ(Hii − Λi⁻¹)ζτ and row = col + log c.
-    self_form(p.s_i, a, ws.self_form);
+    self_form(p.s_i, a, ws.g, ws.self_form);
     if (p.i == p.j) {
       const Index padded = padded_rows(ni);
       detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, 0.0,
@@ -519,7 +582,7 @@ class ExactMomentsTpl {
     } else {
       detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, log_c,
                                   p.row.data());
-      self_form(p.s_j, b, ws.other_self_form);
+      self_form(p.s_j, b, ws.g, ws.other_self_form);
       detail::half_quadratic_form(path_, simd_rows(b), ws.other_self_form.data(), dim_, 0.0,
                                   p.col.data());
     }
@@ -529,8 +592,8 @@ class ExactMomentsTpl {
   }
 
   // The part of the pair p's reduction in the columns [c_begin, c_end) of Qij, after
-  // prepare_pair(p), in the workspace of `thread`: reads p and the outputs' terms only.
-  double chunk_sum(const PairTerms& p, Index c_begin, Index c_end, int thread) {
+  // prepare_pair(p), in `buffers` (the baseline path's): reads p and the outputs' terms only.
+  double chunk_sum(const PairTerms& p, Index c_begin, Index c_end, PanelBuffers& buffers) const {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
     if (simd_pairs()) {
@@ -544,7 +607,6 @@ class ExactMomentsTpl {
         return same_output_sum(path_, operands, a.w.data(), a.w.outerStride(), c_begin, c_end);
       return cross_output_sum(path_, operands, a.beta.data(), b.beta.data(), c_begin, c_end);
     }
-    PanelBuffers& buffers = thread_buffers_[static_cast<std::size_t>(thread)];
     if (p.i == p.j)
       return Panels::same_output_columns(path_, zeta(a), p.cross.leftCols(a.size), p.row, p.col,
                                          variance_weight(a), c_begin, c_end, buffers);
@@ -558,18 +620,18 @@ class ExactMomentsTpl {
   }
 
   // S G S − Λ⁻¹ for output t, S = diag(s), into `form` (D × D).
-  void self_form(const Vector& s, const OutputTerms& t, Matrix& form) const {
+  void self_form(const Vector& s, const OutputTerms& t, const Matrix& g, Matrix& form) const {
     for (Index c = 0; c < dim_; ++c)
-      for (Index r = 0; r < dim_; ++r) form(r, c) = s[r] * pair_.g(r, c) * s[c];
+      for (Index r = 0; r < dim_; ++r) form(r, c) = s[r] * g(r, c) * s[c];
     form.diagonal() -= t.inv_lambda;
   }
 
   // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
-  void half_quadratic_form(const Vector& s, const OutputTerms& t, Eigen::Ref<Vector> term) {
-    PairWorkspace& ws = pair_;
+  void half_quadratic_form(const Vector& s, const OutputTerms& t, PairWorkspace& ws,
+                           Eigen::Ref<Vector> term) const {
     const Index n = t.size;
     const auto z = zeta(t);
-    self_form(s, t, ws.self_form);
+    self_form(s, t, ws.g, ws.self_form);
     auto pz = ws.self_form_zeta.leftCols(n);
     multiply_into(pz, ws.self_form, z);
     if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
@@ -609,17 +671,17 @@ class ExactMomentsTpl {
   Index dim_;
   Index capacity_;  // the largest dictionary the workspaces hold
   std::vector<OutputTerms> outputs_;
-  std::vector<PairTerms> pairs_;  // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
-  using Panels = PanelPairReductionTpl<Scalar>;
-  using PanelBuffers = typename Panels::Buffers;
+  std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
   std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only
   Panels panels_;                          // AD scalars
   // Double with D > small_dim_max: the chunks of the pair reductions, their pair sums, the
   // threads that share them out and a panel workspace per thread (for the baseline path).
   std::optional<PairChunks> chunks_;
   VectorXd pair_sums_;
+  std::vector<Index> setup_order_;        // outputs 0..nz−1, then pairs nz + k, longest first
+  std::vector<unsigned char> set_up_ok_;  // by output, then pair: whether its step succeeded
   std::shared_ptr<ThreadPool> pool_;
-  std::vector<PanelBuffers> thread_buffers_;
+  std::vector<ThreadWorkspace> workspaces_;  // one per thread of the pool (or 1)
   SimdPath path_ = std::is_same_v<Scalar, double> ? widest_simd_path() : SimdPath::baseline;
   OutputWorkspace output_;
   PairWorkspace pair_;

@@ -8,7 +8,6 @@
 #include <vector>
 
 #include "gpmpc/fwd.hpp"
-#include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc::detail {
 
@@ -68,22 +67,20 @@ class PairChunks {
     });
   }
 
-  /// Reduces every chunk, `reduce_chunk(pair, c_begin, c_end, thread)` → its partial sum
-  /// (thread < the pool's thread_count(), or 0 without a pool), on `pool` if there is one and
-  /// the pairs are large enough, and writes pair k's sum into sums[k].
-  /// \returns false if a reduction threw.
-  template <typename ReduceChunk, typename Sums>
-  bool reduce(ThreadPool* pool, const ReduceChunk& reduce_chunk, Sums& sums) {
-    auto run = [&](Index item, int thread) {
+  /// Whether the pairs are large enough to share out (parallel_entries_min).
+  bool worth_sharing() const { return entries_ >= parallel_entries_min; }
+
+  /// Reduces every chunk, `reduce_chunk(pair, c_begin, c_end, thread)` → its partial sum, by
+  /// `run(count, task)`, which calls task(item, thread) for every item in [0, count) (on one
+  /// thread or a ThreadPool's), and writes pair k's sum into sums[k].
+  /// \returns false if `run` did (a reduction threw).
+  template <typename Run, typename ReduceChunk, typename Sums>
+  bool reduce(const Run& run, const ReduceChunk& reduce_chunk, Sums& sums) {
+    auto task = [&](Index item, int thread) {
       const Chunk& c = chunks_[static_cast<std::size_t>(item)];
       partial_[static_cast<std::size_t>(c.slot)] = reduce_chunk(c.pair, c.begin, c.end, thread);
     };
-    const auto count = static_cast<Index>(chunks_.size());
-    bool ok = true;
-    if (pool != nullptr && entries_ >= parallel_entries_min)
-      ok = pool->for_each(count, run);
-    else
-      for (Index item = 0; item < count; ++item) run(item, 0);
+    const bool ok = run(static_cast<Index>(chunks_.size()), task);
     for (std::size_t k = 0; k + 1 < first_.size(); ++k) {
       double sum = 0;
       for (Index s = first_[k]; s < first_[k + 1]; ++s)
