@@ -13,6 +13,8 @@
 #include <vector>
 
 #include "gpmpc/autodiff.hpp"
+#include "gpmpc/model/gp_system.hpp"
+#include "gpmpc/model/propagation.hpp"
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/parallel/thread_pool.hpp"
 #include "support/random_models.hpp"
@@ -204,6 +206,40 @@ TEST(ThreadedMoments, AdEvaluatorRejectsAPool) {
   MomentEvaluatorTpl<AutoDiff> ev(model);
   EXPECT_THROW(ev.set_thread_pool(std::make_shared<ThreadPool>(2)), std::invalid_argument);
   EXPECT_NO_THROW(ev.set_thread_pool(nullptr));
+}
+
+// ---- GpSystem::set_moment_thread_pool ------------------------------------------------------
+
+// x+ = 0.9 x + 0.1 Bu u + Bd g(S w) with nx = 8, nu = 4 and the QArm-sized GP on 10 of the 12
+// entries of w: a propagation on a system with a pool is bitwise that without.
+TEST(ThreadedMoments, PropagationOnASystemWithAPoolIsBitwiseTheSame) {
+  const Index nx = 8, nu = 4, d = 10, horizon = 6;
+  NominalDynamics nominal(nx, nu, [](const auto& x, const auto& u, auto& xn) {
+    for (Index r = 0; r < 8; ++r) xn[r] = 0.9 * x[r] + 0.1 * u[r % 4];
+  });
+  std::mt19937_64 rng(13);
+  auto gp = std::make_shared<const GpModel>(test::random_gp_model(rng, d, {200, 30, 100}));
+  MatrixXd selection = MatrixXd::Zero(d, nx + nu);
+  for (Index k = 0; k < d; ++k) selection(k, k + 1) = 1;
+  const MatrixXd bd = 0.1 * MatrixXd::Ones(nx, 3);
+  GpSystem single(nominal, gp, bd, selection), threaded(nominal, gp, bd, selection);
+  threaded.set_moment_thread_pool(std::make_shared<ThreadPool>(2));
+  EXPECT_THROW(GpSystem(nominal).set_moment_thread_pool(std::make_shared<ThreadPool>(2)),
+               std::invalid_argument);
+
+  Propagator a(single, horizon), b(threaded, horizon);
+  Trajectory ta = a.make_trajectory(), tb = b.make_trajectory();
+  const VectorXd x0 = test::random_vector(rng, nx, 0.5);
+  const MatrixXd cov0 = test::random_covariance(rng, nx, nx, 0.05);
+  const MatrixXd inputs = 0.3 * MatrixXd::Ones(nu, horizon);
+  ASSERT_EQ(a.propagate(MomentMethod::exact, x0, cov0, inputs, ta), PropagationStatus::success);
+  ASSERT_EQ(b.propagate(MomentMethod::exact, x0, cov0, inputs, tb), PropagationStatus::success);
+  for (Index k = 0; k <= horizon; ++k) {
+    const auto s = static_cast<std::size_t>(k);
+    EXPECT_TRUE(ta.state_mean[s] == tb.state_mean[s]) << "stage " << k;
+    EXPECT_TRUE(ta.state_cov[s] == tb.state_cov[s]) << "stage " << k;
+  }
+  EXPECT_GT(ta.state_cov.back().trace(), 0.0);
 }
 
 }  // namespace
