@@ -2,7 +2,8 @@
 // concurrent caller served on its own thread) and the threaded exact moments: bitwise the
 // single-threaded moments (compared with ==) for every SimdPath this CPU runs, several pool
 // sizes and seeds, at the QArm's size and with the corner cases of the chunks (an empty
-// dictionary, dictionaries that are no multiple of a chunk, a model rewritten in place).
+// dictionary, dictionaries that are no multiple of a chunk, a model rewritten in place), and
+// a propagation on a GpSystem with a moment thread pool.
 #include <gtest/gtest.h>
 
 #include <atomic>
