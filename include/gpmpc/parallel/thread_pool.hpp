@@ -51,21 +51,19 @@ class ThreadPool {
       throw std::invalid_argument("ThreadPool: threads must be >= 1, got " +
                                   std::to_string(threads));
     workers_.reserve(static_cast<std::size_t>(threads - 1));
-    for (int t = 1; t < threads; ++t) workers_.emplace_back([this, t] { work(t); });
+    try {
+      for (int t = 1; t < threads; ++t) workers_.emplace_back([this, t] { work(t); });
+    } catch (...) {  // std::system_error: no thread could be started; join the others
+      stop_and_join();
+      throw;
+    }
   }
 
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
 
   /// Stops and joins the workers (after the call in progress, if any).
-  ~ThreadPool() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_.store(true, std::memory_order_seq_cst);
-    }
-    wake_.notify_all();
-    for (std::thread& w : workers_) w.join();
-  }
+  ~ThreadPool() { stop_and_join(); }
 
   /// The threads that run items: the workers and the caller.
   int thread_count() const { return static_cast<int>(workers_.size()) + 1; }
@@ -134,6 +132,15 @@ class ThreadPool {
     const bool ok = !failed_.load(std::memory_order_relaxed);
     busy_.store(false, std::memory_order_release);
     return ok;
+  }
+
+  void stop_and_join() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_.store(true, std::memory_order_seq_cst);
+    }
+    wake_.notify_all();
+    for (std::thread& w : workers_) w.join();
   }
 
   static bool run_on_caller(Index count, Trampoline fn, void* task) {
