@@ -68,7 +68,7 @@ class ExactMomentsTpl {
         return;
       }
       size_chunks();
-      workspaces_.assign(1, ThreadWorkspace(dim_, capacity_));
+      make_workspaces(1);
     }
     refresh_terms();
   }
@@ -95,7 +95,7 @@ class ExactMomentsTpl {
       if (grown && chunks_) {
         for (PairTerms& p : pairs_) p = sized_pair_terms(p.i, p.j);
         size_chunks();
-        for (ThreadWorkspace& w : workspaces_) w = ThreadWorkspace(dim_, capacity_);
+        make_workspaces(workspaces_.size());
       }
     }
     refresh_terms();
@@ -122,7 +122,7 @@ class ExactMomentsTpl {
     if constexpr (std::is_same_v<Scalar, double>) {
       if (chunks_) {
         const int threads = pool ? pool->thread_count() : 1;
-        workspaces_.assign(static_cast<std::size_t>(threads), ThreadWorkspace(dim_, capacity_));
+        make_workspaces(static_cast<std::size_t>(threads));
         Eigen::initParallel();  // Eigen's cache-size constants, before two threads read them
       }
     }
@@ -298,6 +298,14 @@ class ExactMomentsTpl {
       }
     }
     return p;
+  }
+
+  // `count` thread workspaces for the current capacity, built in place: a copied Eigen::LLT
+  // that never factorised would copy its uninitialised status.
+  void make_workspaces(std::size_t count) {
+    workspaces_.clear();
+    workspaces_.reserve(count);
+    for (std::size_t k = 0; k < count; ++k) workspaces_.emplace_back(dim_, capacity_);
   }
 
   // The chunks of every pair, for the outputs' capacities (double, D > small_dim_max).
