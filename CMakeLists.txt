@@ -50,9 +50,10 @@ target_include_directories(gpmpc PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-# Header-only private dependencies stay out of the exported link interface.
-target_link_libraries(gpmpc PUBLIC Eigen3::Eigen Boost::headers
-  PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> LAPACK::LAPACK Threads::Threads)
+# Header-only private dependencies stay out of the exported link interface. Threads is public:
+# the ThreadPool of the public headers (gpmpc/parallel/thread_pool.hpp) starts std::threads.
+target_link_libraries(gpmpc PUBLIC Eigen3::Eigen Boost::headers Threads::Threads
+  PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> LAPACK::LAPACK)
 target_include_directories(gpmpc SYSTEM PRIVATE ${LBFGSPP_INCLUDE_DIR})
 # A library and its users must agree on Eigen's alignment, whatever -march each one uses.
 target_compile_definitions(gpmpc PUBLIC EIGEN_MAX_ALIGN_BYTES=32)
