@@ -123,6 +123,24 @@ inline void assign_lifted_values(const RateLimits& rates, RateLimits& lifted) {
   lifted.first_move_free = rates.first_move_free;
 }
 
+/// What the set_rate_limits() of a solver that takes rate rows does with `given`
+/// (StageQpSolver::set_rate_limits()): before setup they become `rates`; after it only values
+/// of the same rows are taken, into `rates` and its lifted copy `lifted` (lift_rate_limits()),
+/// without allocating. Returns whether `given` was taken.
+inline bool take_rate_limits(const RateLimits& given, bool set_up, RateLimits& rates,
+                             RateLimits& lifted) {
+  if (!set_up) {
+    rates = given;
+    return true;
+  }
+  if (!same_rate_rows(rates, given) || rate_limits_problem(given, rates.delta.size())) return false;
+  rates.delta = given.delta;
+  rates.u_previous = given.u_previous;
+  rates.first_move_free = given.first_move_free;
+  assign_lifted_values(rates, lifted);
+  return true;
+}
+
 /// Checks `rates` for a problem with nu inputs.
 /// \throws std::invalid_argument naming the field.
 inline void validate(const RateLimits& rates, Index nu) {

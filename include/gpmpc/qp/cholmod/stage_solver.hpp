@@ -81,17 +81,7 @@ class MultipleShootingSolver final : public StageQpSolver {
   /// the rows of setup() (the next update() takes them). Returns false and keeps its limits for
   /// other rows or invalid values (rate_limits_problem()). Does not allocate after setup().
   bool set_rate_limits(const RateLimits& rates) override {
-    if (!set_up_) {
-      rates_ = rates;
-      return true;
-    }
-    if (!same_rate_rows(rates_, rates) || rate_limits_problem(rates, rates_.delta.size()))
-      return false;
-    rates_.delta = rates.delta;
-    rates_.u_previous = rates.u_previous;
-    rates_.first_move_free = rates.first_move_free;
-    assign_lifted_values(rates_, lifted_rates_);
-    return true;
+    return take_rate_limits(rates, set_up_, rates_, lifted_rates_);
   }
   /// The rate limits of the problems it solves.
   const RateLimits& rate_limits() const { return rates_; }

@@ -57,17 +57,8 @@ class CondensingSolver final : public StageQpSolver {
   /// after it values with the rows of setup()'s, which the next update() takes. Does not
   /// allocate after setup().
   bool set_rate_limits(const RateLimits& rates) override {
-    if (!set_up_) {
-      rates_ = rates;
-      return true;
-    }
-    if (!same_rate_rows(rates_, rates) || rate_limits_problem(rates, rates_.delta.size()))
-      return false;
-    rates_.delta = rates.delta;
-    rates_.u_previous = rates.u_previous;
-    rates_.first_move_free = rates.first_move_free;
-    assign_lifted_values(rates_, lifted_rates_);
-    return condenser_.set_rate_values(lifted_rates_);
+    if (!take_rate_limits(rates, set_up_, rates_, lifted_rates_)) return false;
+    return !set_up_ || condenser_.set_rate_values(lifted_rates_);
   }
   /// The rate limits of the problems it solves.
   const RateLimits& rate_limits() const { return rates_; }
