@@ -111,7 +111,8 @@ gpmpc_add_test(qp_file_test)
 if(GPMPC_WITH_CHOLMOD)
   gpmpc_add_test(qp_cholmod_test)
   target_link_libraries(qp_cholmod_test PRIVATE gpmpc::cholmod gpmpc_allocation_counter)
-  # Input-rate limits from MpcProblem through LpvMpc to the multiple-shooting solver.
+  # Input-rate limits from MpcProblem through LpvMpc to the condensing and multiple-shooting
+  # solvers (the latter needs CHOLMOD, and the test compares the two).
   gpmpc_add_test(rate_limits_test)
   target_link_libraries(rate_limits_test PRIVATE gpmpc::cholmod)
   if(GPMPC_WITH_IPOPT)
