@@ -344,7 +344,7 @@ struct NmpcController::Impl {
     if (p.has_input_rate_limits())
       throw std::invalid_argument(
           "NmpcController: the problem has input-rate limits, which the NMPC reference does not "
-          "take (LpvMpc with qp::MultipleShootingSolver does)");
+          "take (LpvMpc does)");
     const GpSystem& sys = p.system();
     nu = sys.input_dim();
     np = p.horizon();
