@@ -8,11 +8,13 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "gpmpc/moments/evaluator.hpp"
@@ -97,6 +99,34 @@ double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+/// The time a cache line takes to go from this thread to another and back (ns, the median of
+/// 9 runs of 20 000 round trips): what each exchange between two threads costs on this
+/// machine. On a VM it depends on where the two vCPUs run, and it changes while the VM runs.
+double round_trip_ns() {
+  alignas(64) std::atomic<int> turn{0};
+  constexpr int trips = 20000;
+  std::vector<double> runs;
+  for (int run = 0; run < 9; ++run) {
+    std::thread other([&] {
+      for (int k = 0; k < trips; ++k) {
+        while (turn.load(std::memory_order_acquire) != 1) {
+        }
+        turn.store(0, std::memory_order_release);
+      }
+    });
+    const double t0 = now_seconds();
+    for (int k = 0; k < trips; ++k) {
+      turn.store(1, std::memory_order_release);
+      while (turn.load(std::memory_order_acquire) != 0) {
+      }
+    }
+    runs.push_back((now_seconds() - t0) / trips * 1e9);
+    other.join();
+  }
+  std::nth_element(runs.begin(), runs.begin() + 4, runs.end());
+  return runs[4];
+}
+
 /// Exact moments on a ThreadPool of `threads` (the reported, manual time), with the
 /// single-threaded evaluator timed in the same loop so that both see the same load:
 /// speed_up = single / threaded from the mean times, speed_up_best from the fastest
@@ -136,6 +166,7 @@ void BM_ExactMomentsThreads(benchmark::State& state, const Problem& (*problem)()
   state.counters["single_us"] = 1e6 * t_single / n;
   state.counters["speed_up"] = t_single / t_threaded;
   state.counters["speed_up_best"] = best_single / best_threaded;
+  state.counters["round_trip_ns"] = round_trip_ns();
   state.SetLabel(std::to_string(threads) + " threads, " + to_string(single.simd_path()));
 }
 

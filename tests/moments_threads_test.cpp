@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdint>
 #include <memory>
 #include <random>
 #include <stdexcept>
@@ -64,6 +65,28 @@ TEST(ThreadPool, WorkersTakePart) {
     if (arrived.load() == 2) met.store(true);
   });
   EXPECT_TRUE(met.load()) << "the two items never ran at the same time";
+}
+
+// A thread held up in one item of its lane leaves the rest of that lane to the others: item 1
+// (of the worker's lane, or taken from it by the caller) waits until the lane's other items
+// have run, which only another thread can do.
+TEST(ThreadPool, AHeldUpThreadsLaneIsTakenByTheOthers) {
+  ThreadPool pool(2);
+  constexpr Index count = 21;  // lane 1: items 1, 3, …, 19
+  std::atomic<int> others_done{0};
+  std::atomic<bool> met{false};
+  pool.for_each(count, [&](Index item, int) {
+    if (item % 2 == 0) return;
+    if (item != 1) {
+      others_done.fetch_add(1);
+      return;
+    }
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (others_done.load() < count / 2 - 1 && std::chrono::steady_clock::now() < give_up) {
+    }
+    met.store(others_done.load() == count / 2 - 1);
+  });
+  EXPECT_TRUE(met.load()) << "the held-up lane's other items were not taken";
 }
 
 TEST(ThreadPool, ThrowingTaskIsReportedAndTheOtherItemsRun) {
@@ -224,7 +247,8 @@ TEST(ThreadedMoments, PropagationOnASystemWithAPoolIsBitwiseTheSame) {
   for (Index k = 0; k < d; ++k) selection(k, k + 1) = 1;
   const MatrixXd bd = 0.1 * MatrixXd::Ones(nx, 3);
   GpSystem single(nominal, gp, bd, selection), threaded(nominal, gp, bd, selection);
-  threaded.set_moment_thread_pool(std::make_shared<ThreadPool>(2));
+  const auto pool = std::make_shared<ThreadPool>(2);
+  threaded.set_moment_thread_pool(pool);
   EXPECT_THROW(GpSystem(nominal).set_moment_thread_pool(std::make_shared<ThreadPool>(2)),
                std::invalid_argument);
 
@@ -234,7 +258,11 @@ TEST(ThreadedMoments, PropagationOnASystemWithAPoolIsBitwiseTheSame) {
   const MatrixXd cov0 = test::random_covariance(rng, nx, nx, 0.05);
   const MatrixXd inputs = 0.3 * MatrixXd::Ones(nu, horizon);
   ASSERT_EQ(a.propagate(MomentMethod::exact, x0, cov0, inputs, ta), PropagationStatus::success);
+  const std::uint32_t calls_before = pool->shared_calls();
   ASSERT_EQ(b.propagate(MomentMethod::exact, x0, cov0, inputs, tb), PropagationStatus::success);
+  // The system handed its pool to the propagator's evaluator: two calls per stage (set-up,
+  // chunks) reached the workers.
+  EXPECT_EQ(pool->shared_calls() - calls_before, std::uint32_t(2 * horizon));
   for (Index k = 0; k <= horizon; ++k) {
     const auto s = static_cast<std::size_t>(k);
     EXPECT_TRUE(ta.state_mean[s] == tb.state_mean[s]) << "stage " << k;
