@@ -221,10 +221,13 @@ struct Case {
 };
 
 // QArm-sized, and sizes that leave every tail of the 4- and 8-lane tiles (N mod 8 = 1..7, a
-// single point) at two dimensions above small_dim_max.
+// single point) at two dimensions above small_dim_max and two at or below it (where the
+// baseline path takes the flat layout, the SIMD paths the same tiles).
 const std::vector<Case> kCases = {{"qarm", 10, {200, 30, 100}, 2023},
                                   {"tails", 5, {37, 1, 13, 6}, 5},
-                                  {"tails_d7", 7, {11, 19, 3}, 7}};
+                                  {"tails_d7", 7, {11, 19, 3}, 7},
+                                  {"vanderpol_d1", 1, {30, 1, 13}, 11},
+                                  {"tails_d3", 3, {6, 37, 19}, 13}};
 
 Moments evaluate(const GpModel& model, SimdPath path, const VectorXd& mu, const MatrixXd& cov) {
   MomentEvaluator ev(model);

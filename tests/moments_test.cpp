@@ -887,41 +887,50 @@ TEST(MomentEvaluator, EvaluateDoesNotAllocate) {
 
 // ---------------------------------------------------------------------------------------------
 // Two implementations of (10f,g) must agree: for D ≤ 4 the double evaluator lays the Qij
-// exponents out flat (in runs of at most 4096 entries: the 100-point output's triangle, 5050
-// entries, takes two), while an AD evaluator always takes the GEMM-panel path. Same
-// formulas, different summation order and exp: rounding only. Each Q entry ≤ σi²σj² carries
+// exponents out flat (on the baseline path in runs of at most 4096 entries: the 100-point
+// output's triangle, 5050 entries, takes two; on the SIMD paths column by column in
+// registers, the dictionary sizes leaving every tail of 4 and 8 lanes), while an AD evaluator
+// always takes the GEMM-panel path. Same formulas, different summation order and exp:
+// rounding only. Each Q entry ≤ σi²σj² carries
 // a relative error of ≲ ε·|exponent| (≲ 30ε here) + the exp's few ε, so the sums (10b,c)
 // differ by at most ~100ε · σi²σj² · Σ|weights| (weights Ki⁻¹ − βiβiᵀ or βiβjᵀ), the mean
 // (10a) by ~100ε · σi² · Σ|βi|.
 TEST(ExactMoments, SmallDimensionPathMatchesThePanelPath) {
   using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
-  for (const Index dim : {1, 2, 4}) {
+  for (const Index dim : {1, 2, 3, 4}) {
     std::mt19937_64 rng(90 + static_cast<unsigned>(dim));
-    const GpModel model = random_gp_model(rng, dim, {100, 30, 1});
+    const GpModel model = random_gp_model(rng, dim, {100, 30, 13, 1});
+    const Index nz = model.output_dim();
     const GpModelTpl<AD> model_ad = model.cast<AD>();
     const VectorXd mu = random_vector(rng, dim, 1.0);
     const MatrixXd cov = random_covariance(rng, dim, dim, 0.4);
-    MomentEvaluator ev(model);
     MomentEvaluatorTpl<AD> ev_ad(model_ad);
-    const Moments value = evaluate_or_fail(ev, MomentMethod::exact, mu, cov);
     MomentsTpl<AD> r = ev_ad.make_result();
     ASSERT_EQ(ev_ad.evaluate(MomentMethod::exact, mu.cast<AD>(), cov.cast<AD>(), r),
               MomentStatus::success);
     auto sigma2 = [&](Index i) { return model.output(i).hyperparameters().signal_variance(); };
     auto beta_l1 = [&](Index i) { return model.output(i).beta().lpNorm<1>(); };
-    for (Index i = 0; i < 3; ++i) {
-      const double tol_mean = 100 * kEps * sigma2(i) * beta_l1(i);
-      EXPECT_NEAR(r.mean[i].value(), value.mean[i], tol_mean) << "D " << dim;
-      for (Index d = 0; d < dim; ++d)
-        EXPECT_NEAR(r.cross_cov(d, i).value(), value.cross_cov(d, i), tol_mean * cov.norm());
-      for (Index j = 0; j < 3; ++j) {
-        const auto& o = model.output(i);
-        const double weights =
-            i == j ? (o.gram_inverse() - o.beta() * o.beta().transpose()).lpNorm<1>()
-                   : beta_l1(i) * beta_l1(j);
-        EXPECT_NEAR(r.cov(i, j).value(), value.cov(i, j),
-                    100 * kEps * sigma2(i) * sigma2(j) * weights)
-            << "D " << dim << " cov " << i << j;
+    for (const SimdPath path : {SimdPath::baseline, SimdPath::avx2, SimdPath::avx512}) {
+      if (!simd_path_supported(path)) continue;
+      MomentEvaluator ev(model);
+      ev.set_simd_path(path);
+      const Moments value = evaluate_or_fail(ev, MomentMethod::exact, mu, cov);
+      const std::string where = std::string(to_string(path)) + ", D " + std::to_string(dim);
+      for (Index i = 0; i < nz; ++i) {
+        const double tol_mean = 100 * kEps * sigma2(i) * beta_l1(i);
+        EXPECT_NEAR(r.mean[i].value(), value.mean[i], tol_mean) << where;
+        for (Index d = 0; d < dim; ++d)
+          EXPECT_NEAR(r.cross_cov(d, i).value(), value.cross_cov(d, i), tol_mean * cov.norm())
+              << where;
+        for (Index j = 0; j < nz; ++j) {
+          const auto& o = model.output(i);
+          const double weights =
+              i == j ? (o.gram_inverse() - o.beta() * o.beta().transpose()).lpNorm<1>()
+                     : beta_l1(i) * beta_l1(j);
+          EXPECT_NEAR(r.cov(i, j).value(), value.cov(i, j),
+                      100 * kEps * sigma2(i) * sigma2(j) * weights)
+              << where << " cov " << i << j;
+        }
       }
     }
   }

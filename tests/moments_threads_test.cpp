@@ -182,6 +182,17 @@ TEST(ThreadedMoments, BitwiseSingleThreadedAtQarmSize) {
   }
 }
 
+// Small input dimensions with dictionaries large enough to share (above
+// PairChunks::parallel_entries_min): the SIMD paths' tiles take the pool at every D, the
+// baseline path's flat layout stays on the caller.
+TEST(ThreadedMoments, BitwiseSingleThreadedAtSmallDimensions) {
+  for (const Index dim : {1, 2, 4}) {
+    std::mt19937_64 rng(40 + static_cast<unsigned>(dim));
+    const GpModel model = test::random_gp_model(rng, dim, {150, 60});
+    expect_threads_change_no_bit(model, rng, "D " + std::to_string(dim));
+  }
+}
+
 // Dictionaries of 1, 33 (a chunk and one column), 0 (the prior) and 150 points, with prior
 // means and output scales.
 TEST(ThreadedMoments, BitwiseSingleThreadedWithRaggedAndEmptyDictionaries) {

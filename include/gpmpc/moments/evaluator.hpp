@@ -69,8 +69,9 @@ class MomentEvaluatorTpl {
   /// Columns of Qi,j built, exponentiated and reduced at a time, eq. (10f): Qi,j is never
   /// stored whole, so the working set (N × 32 doubles) stays in L1/L2 cache.
   static constexpr Index panel_width = detail::PanelPairReductionTpl<Scalar>::panel_width;
-  /// Input dimensions up to which plain loops replace Eigen products and (for double) the
-  /// flat small-D layout of (10f) replaces the GEMM panels.
+  /// Input dimensions up to which plain loops replace Eigen products and the Cholesky
+  /// factorisations, and (for double on the baseline SimdPath) the flat small-D layout of (10f)
+  /// replaces the GEMM panels.
   static constexpr Index small_dim_max = detail::small_dim_max;
 
   /// Keeps a reference to `model` (it must outlive the evaluator) and sizes every workspace.
@@ -157,16 +158,17 @@ class MomentEvaluatorTpl {
   void set_simd_path(SimdPath path) { exact_.set_path(path); }
   /// The instruction set of the exact moments' kernels.
   SimdPath simd_path() const { return exact_.path(); }
-  /// Threads that share the exact moments' pair reductions (Scalar = double, D >
-  /// small_dim_max): the caller of evaluate() and the pool's workers reduce fixed chunks of
-  /// columns of each Qij, added in a fixed order, so the moments are bitwise those of the
+  /// Threads that share the exact moments' pair reductions (Scalar = double; on the baseline
+  /// SimdPath D > small_dim_max): the caller of evaluate() and the pool's workers reduce fixed
+  /// chunks of columns of each Qij, added in a fixed order, so the moments are bitwise those of the
   /// single-threaded evaluator (no pool, the default) on every SimdPath. Small problems (fewer
   /// than detail::PairChunks::parallel_entries_min Q entries) stay on the caller; the other
-  /// methods and D ≤ small_dim_max ignore the pool. The pool serves one evaluate() at a time
-  /// (a second, concurrent one runs on its own caller): share it among the evaluators of one
-  /// thread, e.g. a controller's propagators (GpSystem::set_moment_thread_pool). nullptr returns to
-  /// the caller alone. Allocates a workspace per thread; evaluate() still does not allocate.
-  /// \throws std::invalid_argument if Scalar is not double and `pool` is not null.
+  /// methods and the flat layout (baseline path, D ≤ small_dim_max) ignore the pool. The pool
+  /// serves one evaluate() at a time (a second, concurrent one runs on its own caller): share it
+  /// among the evaluators of one thread, e.g. a controller's propagators
+  /// (GpSystem::set_moment_thread_pool). nullptr returns to the caller alone. Allocates a workspace
+  /// per thread; evaluate() still does not allocate. \throws std::invalid_argument if Scalar is not
+  /// double and `pool` is not null.
   void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
     if (pool && !std::is_same_v<Scalar, double>)
       throw std::invalid_argument(

@@ -20,6 +20,7 @@
 #include "gpmpc/autodiff.hpp"
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/moments/detail/cholesky.hpp"
 #include "gpmpc/moments/detail/flat_pair_reduction.hpp"
 #include "gpmpc/moments/detail/pair_chunks.hpp"
 #include "gpmpc/moments/detail/panel_kernels.hpp"
@@ -39,9 +40,10 @@ namespace gpmpc::detail {
 /// every workspace; evaluate() does not allocate for Scalar = double. refresh() recomputes the
 /// precomputed terms after the model was rewritten in place, without allocation while its
 /// dictionaries stay within the capacities seen at construction. For double the kernels run at
-/// a SimdPath, the widest the CPU supports unless set_path() chose another; for double with
-/// D > small_dim_max the pair reductions are cut into the fixed chunks of PairChunks, which a
-/// ThreadPool (set_thread_pool()) shares out without changing a bit of the result.
+/// a SimdPath, the widest the CPU supports unless set_path() chose another; for double the pair
+/// reductions (on the baseline path with D ≤ small_dim_max: the flat layout instead) are cut
+/// into the fixed chunks of PairChunks, which a ThreadPool (set_thread_pool()) shares out
+/// without changing a bit of the result.
 template <typename Scalar>
 class ExactMomentsTpl {
  public:
@@ -62,15 +64,13 @@ class ExactMomentsTpl {
     for (Index i = 0; i < nz; ++i)
       for (Index j = i; j < nz; ++j) pairs_.push_back(sized_pair_terms(i, j));
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (dim_ <= small_dim_max) {
-        refresh_terms();
-        flat_.emplace(model, variance_weights());
-        return;
-      }
       size_chunks();
       make_workspaces(1);
     }
     refresh_terms();
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (dim_ <= small_dim_max) flat_.emplace(model, variance_weights());
+    }
   }
 
   /// Recomputes every precomputed term from the model (rewritten in place: GpModelTpl's
@@ -116,7 +116,7 @@ class ExactMomentsTpl {
   SimdPath path() const { return path_; }
 
   /// The threads that share out the per-output terms, the pairs' exponents and the chunks of
-  /// the pair reductions (double, D > small_dim_max; elsewhere the pool is kept but not
+  /// the pair reductions (double, except the flat layout; elsewhere the pool is kept but not
   /// used), or none (nullptr): the caller alone. Sizes a workspace per thread.
   void set_thread_pool(std::shared_ptr<ThreadPool> pool) {
     if constexpr (std::is_same_v<Scalar, double>) {
@@ -138,11 +138,11 @@ class ExactMomentsTpl {
   MomentStatus evaluate(const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
                         Result& out) {
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (flat_) flat_->center(mean);
+      if (flat()) flat_->center(mean);
     }
     for (Index i = 0; i < model_->output_dim(); ++i) center(i, mean);
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (chunks_) {
+      if (chunked()) {
         const MomentStatus status = evaluate_in_chunks(input_cov, out);
         if (status != MomentStatus::success) return status;
       }
@@ -218,11 +218,11 @@ class ExactMomentsTpl {
           whitened_zeta(Matrix::Zero(dim, n_max)),
           beta_q(Vector::Zero(n_max)),
           gain(Vector::Zero(dim)) {}
-    Matrix cov_plus_lambda;                  // Σw + Λi
-    Eigen::LLT<Matrix> cov_plus_lambda_llt;  // its Cholesky factor L
-    Matrix whitened_zeta;                    // L⁻¹ζ, D × max N
-    Vector beta_q;                           // βτ qτ of (10a), max N
-    Vector gain;                             // (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ, D
+    Matrix cov_plus_lambda;                   // Σw + Λi
+    CholeskyTpl<Scalar> cov_plus_lambda_llt;  // its Cholesky factor L
+    Matrix whitened_zeta;                     // L⁻¹ζ, D × max N
+    Vector beta_q;                            // βτ qτ of (10a), max N
+    Vector gain;                              // (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ, D
   };
   // Workspace of pair_forms() and what follows it.
   struct PairWorkspace {
@@ -238,19 +238,19 @@ class ExactMomentsTpl {
           cross_zeta(Matrix::Zero(dim, n_max)),
           row(Vector::Zero(n_max)),
           col(Vector::Zero(n_max)) {}
-    Matrix scaled_cov;         // DΣwD, D = Λij^{1/2}
-    Matrix m;                  // M = DΣwD + I
-    Eigen::LLT<Matrix> m_llt;  // its Cholesky factor
-    Matrix g;                  // G = M⁻¹(DΣwD), symmetrised
-    Matrix self_form;          // Hii − Λi⁻¹ (or Hjj − Λj⁻¹)
-    Matrix cross_form;         // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹
-    Matrix other_self_form;    // Hjj − Λj⁻¹, for the SIMD paths
-    Matrix self_form_zeta;     // (Hii − Λi⁻¹)ζ, D × max N
-    Matrix cross_zeta;         // Hij ζj, D × max N
-    Vector row, col;           // the exponent's terms in τ and in τ', max N
+    Matrix scaled_cov;          // DΣwD, D = Λij^{1/2}
+    Matrix m;                   // M = DΣwD + I
+    CholeskyTpl<Scalar> m_llt;  // its Cholesky factor
+    Matrix g;                   // G = M⁻¹(DΣwD), symmetrised
+    Matrix self_form;           // Hii − Λi⁻¹ (or Hjj − Λj⁻¹)
+    Matrix cross_form;          // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹
+    Matrix other_self_form;     // Hjj − Λj⁻¹, for the SIMD paths
+    Matrix self_form_zeta;      // (Hii − Λi⁻¹)ζ, D × max N
+    Matrix cross_zeta;          // Hij ζj, D × max N
+    Vector row, col;            // the exponent's terms in τ and in τ', max N
   };
-  // The workspace of one thread of evaluate_in_chunks().
-  struct ThreadWorkspace {
+  // The workspace of one thread of evaluate_in_chunks(), on cache lines of its own.
+  struct alignas(64) ThreadWorkspace {
     ThreadWorkspace(Index dim, Index n_max) : output(dim, n_max), pair(dim, n_max), panels(n_max) {}
     OutputWorkspace output;
     PairWorkspace pair;
@@ -289,13 +289,11 @@ class ExactMomentsTpl {
     p.s_i = Vector::Zero(dim_);
     p.s_j = Vector::Zero(dim_);
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (dim_ > small_dim_max) {
-        const Index ni = model_->output(i).capacity(), nj = model_->output(j).capacity();
-        p.row = VectorXd::Zero(padded_rows(ni));
-        p.col = VectorXd::Zero(padded_rows(nj));
-        p.cross_rows = MatrixXd::Zero(padded_rows(nj), dim_);
-        p.cross = MatrixXd::Zero(dim_, nj);
-      }
+      const Index ni = model_->output(i).capacity(), nj = model_->output(j).capacity();
+      p.row = VectorXd::Zero(padded_rows(ni));
+      p.col = VectorXd::Zero(padded_rows(nj));
+      p.cross_rows = MatrixXd::Zero(padded_rows(nj), dim_);
+      p.cross = MatrixXd::Zero(dim_, nj);
     }
     return p;
   }
@@ -308,7 +306,7 @@ class ExactMomentsTpl {
     for (std::size_t k = 0; k < count; ++k) workspaces_.emplace_back(dim_, capacity_);
   }
 
-  // The chunks of every pair, for the outputs' capacities (double, D > small_dim_max).
+  // The chunks of every pair, for the outputs' capacities (double).
   void size_chunks() {
     const auto pairs = static_cast<Index>(pairs_.size());
     chunks_.emplace(pairs, [this](Index k) {
@@ -317,7 +315,7 @@ class ExactMomentsTpl {
     pair_sums_ = VectorXd::Zero(pairs);
     const auto tasks = static_cast<std::size_t>(model_->output_dim() + pairs);
     setup_order_.assign(tasks, 0);
-    set_up_ok_.assign(tasks, 1);
+    set_up_ok_.resize(tasks);
   }
 
   // The steps before the chunks, outputs then pairs, by their cost in dictionary rows of depth
@@ -426,14 +424,13 @@ class ExactMomentsTpl {
     ws.cov_plus_lambda = input_cov;
     ws.cov_plus_lambda.diagonal() += t.lambda;
     auto& llt = ws.cov_plus_lambda_llt;
-    llt.compute(ws.cov_plus_lambda);
-    if (llt.info() != Eigen::Success) return false;
-    Scalar log_det = llt.matrixLLT().diagonal().array().log().sum();
+    if (!llt.compute(ws.cov_plus_lambda)) return false;
+    Scalar log_det = llt.half_log_det();
     log_det *= Scalar(2);
     log_det -= t.log_det_lambda;
     auto y = ws.whitened_zeta.leftCols(n);
     y = zeta_t;
-    llt.matrixL().solveInPlace(y);
+    llt.solve_lower_in_place(y);
     log_det *= Scalar(0.5);
     const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
     auto beta_q = ws.beta_q.head(n);
@@ -447,7 +444,7 @@ class ExactMomentsTpl {
     out.mean[i] = beta_q.sum();
     // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
     ws.gain.noalias() = zeta_t * beta_q;
-    llt.solveInPlace(ws.gain);
+    llt.solve_in_place(ws.gain);
     out.cross_gain.col(i) = ws.gain;
     out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
     return true;
@@ -463,11 +460,10 @@ class ExactMomentsTpl {
       for (Index r = 0; r < dim_; ++r) ws.scaled_cov(r, c) = p.d[r] * input_cov(r, c) * p.d[c];
     ws.m = ws.scaled_cov;
     ws.m.diagonal().array() += Scalar(1);
-    ws.m_llt.compute(ws.m);
-    if (ws.m_llt.info() != Eigen::Success) return false;
-    const Scalar half_log_det_m = ws.m_llt.matrixLLT().diagonal().array().log().sum();
+    if (!ws.m_llt.compute(ws.m)) return false;
+    const Scalar half_log_det_m = ws.m_llt.half_log_det();
     ws.g = ws.scaled_cov;
-    ws.m_llt.solveInPlace(ws.g);  // symmetric up to rounding
+    ws.m_llt.solve_in_place(ws.g);  // symmetric up to rounding
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < c; ++r) ws.g(r, c) = ws.g(c, r) = half_sum(ws.g(r, c), ws.g(c, r));
 
@@ -502,8 +498,8 @@ class ExactMomentsTpl {
     multiply_into(hz, ws.cross_form, zeta(b));
 
     if constexpr (std::is_same_v<Scalar, double>) {
-      if (flat_) {
-        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col, path_);
+      if (flat()) {
+        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col);
         return true;
       }
     }
@@ -515,14 +511,18 @@ class ExactMomentsTpl {
     return true;
   }
 
-  // Whether the pairs are reduced in the chunks of chunks_: double, D > small_dim_max.
+  // Whether the pairs are reduced in the flat layout of flat_: double on the baseline path with
+  // D ≤ small_dim_max, where the GEMM panels' set-up for depth-D products would cost more than
+  // the products (on a SIMD path the tiles have no set-up and win at every size).
+  bool flat() const { return flat_.has_value() && path_ == SimdPath::baseline; }
+  // Whether the pairs are reduced in the chunks of chunks_: double, unless flat().
   bool chunked() const {
     if constexpr (std::is_same_v<Scalar, double>)
-      return chunks_.has_value();
+      return chunks_.has_value() && !flat();
     else
       return false;
   }
-  // Whether (10f,g) take the fused SIMD tiles: double, D > small_dim_max, a SIMD path.
+  // Whether (10f,g) take the fused SIMD tiles: double on a SIMD path.
   bool simd_pairs() const { return chunked() && path_ != SimdPath::baseline; }
 
   // (10a,d,e) of every output and (10f,g) of every pair into pair_sums_ after center(): first
@@ -537,12 +537,12 @@ class ExactMomentsTpl {
       const bool ok =
           task < nz ? output_moments(task, input_cov, out, ws.output)
                     : prepare_pair(pairs_[static_cast<std::size_t>(task - nz)], input_cov, ws.pair);
-      set_up_ok_[static_cast<std::size_t>(task)] = ok;
+      set_up_ok_[static_cast<std::size_t>(task)].value = ok;
     };
     if (!share(pool, static_cast<Index>(setup_order_.size()), set_up))
       return MomentStatus::numerical_failure;
-    for (const unsigned char ok : set_up_ok_)
-      if (!ok) return MomentStatus::covariance_not_psd;
+    for (const CacheLineSlot<bool>& ok : set_up_ok_)
+      if (!ok.value) return MomentStatus::covariance_not_psd;
     auto reduce_chunk = [this](Index pair, Index c_begin, Index c_end, int thread) {
       return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end,
                        workspaces_[static_cast<std::size_t>(thread)].panels);
@@ -686,8 +686,8 @@ class ExactMomentsTpl {
   // threads that share them out and a panel workspace per thread (for the baseline path).
   std::optional<PairChunks> chunks_;
   VectorXd pair_sums_;
-  std::vector<Index> setup_order_;        // outputs 0..nz−1, then pairs nz + k, longest first
-  std::vector<unsigned char> set_up_ok_;  // by output, then pair: whether its step succeeded
+  std::vector<Index> setup_order_;  // outputs 0..nz−1, then pairs nz + k, longest first
+  std::vector<CacheLineSlot<bool>> set_up_ok_;  // by output, then pair: its step succeeded
   std::shared_ptr<ThreadPool> pool_;
   std::vector<ThreadWorkspace> workspaces_;  // one per thread of the pool (or 1)
   SimdPath path_ = std::is_same_v<Scalar, double> ? widest_simd_path() : SimdPath::baseline;

@@ -1,6 +1,7 @@
 /// \file
 /// The reduction of (10f,g) over one output pair for small input dimensions (D ≤
-/// small_dim_max, double): the flat layout of the exact moments' Qij (MomentEvaluatorTpl).
+/// small_dim_max, double, the baseline SimdPath): the flat layout of the exact moments' Qij
+/// (MomentEvaluatorTpl; the SIMD paths take the fused tiles of panel_kernels.hpp at every D).
 #pragma once
 
 #include <algorithm>
@@ -81,17 +82,18 @@ class FlatPairReduction {
 
   /// sum(Qii ∘ Wi) (i = j) or βiᵀQijβj (i ≠ j) for the pair of index `pair` (constructor
   /// order), from the exponent of (10f) = row[τ] + col[τ'] + ζτᵀ cross[:, τ'], with
-  /// cross = Hij ζj (D × Nj) and row, col of sizes Ni, Nj, exponentials by `path`'s kernel.
+  /// cross = Hij ζj (D × Nj) and row, col of sizes Ni, Nj, exponentials by the baseline
+  /// path's kernel (the SIMD paths take the tiles instead).
   /// After center().
   double reduce(Index pair, Index i, Index j, const Eigen::Ref<const MatrixXd>& cross,
-                const VectorXd& row, const VectorXd& col, SimdPath path) {
+                const VectorXd& row, const VectorXd& col) {
     const MatrixXd& zeta = centered_inputs_[static_cast<std::size_t>(i)];  // first ni rows
     const VectorXd& weights = pair_weights_[static_cast<std::size_t>(pair)];
     const Index ni = sizes_[static_cast<std::size_t>(i)], nj = cross.cols(), dim = zeta.cols();
     double result = 0;
     Index filled = 0, reduced = 0;  // entries waiting in run_; entries already reduced
     auto flush = [&] {
-      exp_shifted_inplace(run_.data(), 0.0, filled, path);
+      exp_shifted_inplace(run_.data(), 0.0, filled, SimdPath::baseline);
       result += run_.head(filled).dot(weights.segment(reduced, filled));
       reduced += filled;
       filled = 0;

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "gpmpc/fwd.hpp"
+#include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc::detail {
 
@@ -39,7 +40,7 @@ class PairChunks {
     Index chunks = 0;
     for (Index k = 0; k < pair_count; ++k) chunks += chunk_count(max_cols(k));
     chunks_.reserve(static_cast<std::size_t>(chunks));
-    partial_.assign(static_cast<std::size_t>(chunks), 0.0);
+    partial_.resize(static_cast<std::size_t>(chunks));
     first_.assign(static_cast<std::size_t>(pair_count) + 1, 0);
   }
 
@@ -78,13 +79,14 @@ class PairChunks {
   bool reduce(const Run& run, const ReduceChunk& reduce_chunk, Sums& sums) {
     auto task = [&](Index item, int thread) {
       const Chunk& c = chunks_[static_cast<std::size_t>(item)];
-      partial_[static_cast<std::size_t>(c.slot)] = reduce_chunk(c.pair, c.begin, c.end, thread);
+      partial_[static_cast<std::size_t>(c.slot)].value =
+          reduce_chunk(c.pair, c.begin, c.end, thread);
     };
     const bool ok = run(static_cast<Index>(chunks_.size()), task);
     for (std::size_t k = 0; k + 1 < first_.size(); ++k) {
       double sum = 0;
       for (Index s = first_[k]; s < first_[k + 1]; ++s)
-        sum += partial_[static_cast<std::size_t>(s)];
+        sum += partial_[static_cast<std::size_t>(s)].value;
       sums[static_cast<Index>(k)] = sum;
     }
     return ok;
@@ -99,10 +101,10 @@ class PairChunks {
 
   static Index chunk_count(Index cols) { return (cols + width - 1) / width; }
 
-  std::vector<Chunk> chunks_;    // longest first
-  std::vector<double> partial_;  // by slot
-  std::vector<Index> first_;     // pair k's slots are [first_[k], first_[k + 1])
-  double entries_ = 0;           // Q entries of all chunks
+  std::vector<Chunk> chunks_;                   // longest first
+  std::vector<CacheLineSlot<double>> partial_;  // by slot
+  std::vector<Index> first_;                    // pair k's slots are [first_[k], first_[k + 1])
+  double entries_ = 0;                          // Q entries of all chunks
 };
 
 }  // namespace gpmpc::detail

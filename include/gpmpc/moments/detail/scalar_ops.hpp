@@ -10,8 +10,9 @@
 
 namespace gpmpc::detail {
 
-/// Input dimensions up to which plain loops replace Eigen products and (for double) the flat
-/// layout of (10f) replaces the GEMM panels (MomentEvaluatorTpl::small_dim_max).
+/// Input dimensions up to which plain loops replace Eigen products and factorisations and (for
+/// double on the baseline SimdPath) the flat layout of (10f) replaces the GEMM panels
+/// (MomentEvaluatorTpl::small_dim_max).
 inline constexpr Index small_dim_max = 4;
 
 /// Whether a scalar is exactly zero, value and (for AD scalars, recursively) every derivative.
