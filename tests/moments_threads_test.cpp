@@ -1,12 +1,15 @@
 // ThreadPool (every item once, on the caller and the workers, a throwing task contained, a
-// concurrent caller served on its own thread) and the threaded exact moments: bitwise the
-// single-threaded moments (compared with ==) for every SimdPath this CPU runs, several pool
-// sizes and seeds, at the QArm's size and with the corner cases of the chunks (an empty
+// concurrent caller served on its own thread), LanePlan and the deal of the pair chunks to the
+// threads (each pair on one thread where the balance allows), and the threaded exact moments:
+// bitwise the single-threaded moments (compared with ==) for every SimdPath this CPU runs, several
+// pool sizes and seeds, at the QArm's size and with the corner cases of the chunks (an empty
 // dictionary, dictionaries that are no multiple of a chunk, a model rewritten in place), and
 // a propagation on a GpSystem with a moment thread pool.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <random>
@@ -17,7 +20,9 @@
 #include "gpmpc/autodiff.hpp"
 #include "gpmpc/model/gp_system.hpp"
 #include "gpmpc/model/propagation.hpp"
+#include "gpmpc/moments/detail/pair_chunks.hpp"
 #include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/parallel/lane_plan.hpp"
 #include "gpmpc/parallel/thread_pool.hpp"
 #include "support/random_models.hpp"
 
@@ -119,6 +124,95 @@ TEST(ThreadPool, ConcurrentCallersEachGetEveryItem) {
 TEST(ThreadPool, RejectsNoThreadsAndNegativeSpin) {
   EXPECT_THROW(ThreadPool(0), std::invalid_argument);
   EXPECT_THROW(ThreadPool(2, std::chrono::microseconds(-1)), std::invalid_argument);
+}
+
+// ---- LanePlan and the deal of the chunks ----------------------------------------------------
+
+// Thread t's k-th item is index k·T + t of the call (the pool's lane t), the shorter lists
+// padded with −1.
+TEST(LanePlan, LaysTheThreadsListsOutAsThePoolsLanes) {
+  LanePlan plan(3, 8);
+  plan.add(0, 10, 5.0);
+  plan.add(1, 11, 1.0);
+  plan.add(1, 12, 1.0);
+  plan.add(2, 13, 3.0);
+  EXPECT_EQ(plan.size(), 4);
+  EXPECT_EQ(plan.least_loaded(), 1);  // loads 5, 2, 3
+  ASSERT_EQ(plan.call_size(), 6);
+  const std::vector<Index> lanes = {10, 11, 13, -1, 12, -1};
+  for (Index k = 0; k < 6; ++k) EXPECT_EQ(plan.item(k), lanes[static_cast<std::size_t>(k)]);
+  plan.clear();
+  EXPECT_EQ(plan.call_size(), 0);
+  plan.add(2, 7, 1.0);
+  ASSERT_EQ(plan.call_size(), 3);
+  EXPECT_EQ(plan.item(0), -1);
+  EXPECT_EQ(plan.item(1), -1);
+  EXPECT_EQ(plan.item(2), 7);
+  EXPECT_THROW(LanePlan(0, 1), std::invalid_argument);
+}
+
+// What each thread reduces when every thread runs just its own lane.
+struct DealtChunks {
+  std::vector<double> load;             // Q entries per thread
+  std::vector<std::vector<int>> pairs;  // the threads of each pair's chunks
+  std::vector<Index> columns;           // columns reduced per pair
+  double largest_chunk = 0;
+};
+
+DealtChunks deal(const std::vector<Index>& sizes, int threads) {
+  using detail::PairChunks;
+  std::vector<PairChunks::PairShape> shapes;
+  for (std::size_t i = 0; i < sizes.size(); ++i)
+    for (std::size_t j = i; j < sizes.size(); ++j) shapes.push_back({sizes[i], sizes[j], i == j});
+  const auto pairs = static_cast<Index>(shapes.size());
+  auto shape = [&](Index k) { return shapes[static_cast<std::size_t>(k)]; };
+  PairChunks chunks(pairs, [&](Index k) { return shape(k).cols; });
+  chunks.rebuild(pairs, shape);
+  chunks.set_threads(threads);
+  DealtChunks dealt{std::vector<double>(static_cast<std::size_t>(threads), 0.0),
+                    std::vector<std::vector<int>>(shapes.size()),
+                    std::vector<Index>(shapes.size(), 0)};
+  auto run_lanes = [&](Index count, const auto& task) {
+    for (Index index = 0; index < count; ++index) task(index, static_cast<int>(index % threads));
+    return true;
+  };
+  auto reduce_chunk = [&](Index pair, Index begin, Index end, int thread) {
+    const PairChunks::PairShape s = shape(pair);
+    const double entries = double(s.same ? s.rows - begin : s.rows) * double(end - begin);
+    dealt.load[static_cast<std::size_t>(thread)] += entries;
+    dealt.largest_chunk = std::max(dealt.largest_chunk, entries);
+    auto& on = dealt.pairs[static_cast<std::size_t>(pair)];
+    if (std::find(on.begin(), on.end(), thread) == on.end()) on.push_back(thread);
+    if (begin == 0) {
+      EXPECT_EQ(thread, chunks.owner(pair)) << "pair " << pair;
+    }
+    dealt.columns[static_cast<std::size_t>(pair)] += end - begin;
+    return 0.0;
+  };
+  Eigen::VectorXd sums(pairs);
+  chunks.reduce(run_lanes, reduce_chunk, sums);
+  for (Index k = 0; k < pairs; ++k)
+    EXPECT_EQ(dealt.columns[static_cast<std::size_t>(k)], shape(k).cols) << "pair " << k;
+  return dealt;
+}
+
+// At the QArm's sizes every thread's share is within a chunk of an even share, and at most
+// T − 1 pairs are split between threads (the rest stay with the thread that builds their
+// exponents); a single pair is split evenly.
+TEST(PairChunks, DealsEachPairToOneThreadWhereTheBalanceAllows) {
+  for (const std::vector<Index>& sizes : std::vector<std::vector<Index>>{{200, 30, 100}, {200}}) {
+    for (const int threads : {1, 2, 3}) {
+      const DealtChunks dealt = deal(sizes, threads);
+      double entries = 0;
+      for (const double l : dealt.load) entries += l;
+      int split = 0;
+      for (const auto& on : dealt.pairs) split += on.size() > 1;
+      for (const double l : dealt.load)
+        EXPECT_LE(std::abs(l - entries / threads), dealt.largest_chunk)
+            << sizes.size() << " outputs, " << threads << " threads";
+      EXPECT_LE(split, threads - 1) << sizes.size() << " outputs, " << threads << " threads";
+    }
+  }
 }
 
 // ---- threaded exact moments ------------------------------------------------------------------
