@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -29,6 +30,7 @@
 #include "gpmpc/moments/moments.hpp"
 #include "gpmpc/moments/simd_path.hpp"
 #include "gpmpc/moments/vector_exp.hpp"
+#include "gpmpc/parallel/lane_plan.hpp"
 #include "gpmpc/parallel/thread_pool.hpp"
 
 namespace gpmpc::detail {
@@ -57,6 +59,7 @@ class ExactMomentsTpl {
         dim_(model.input_dim()),
         capacity_(model.max_capacity()),
         panels_(capacity_),
+        center_(Vector::Zero(model.input_dim())),
         output_(dim_, capacity_),
         pair_(dim_, capacity_) {
     const Index nz = model.output_dim();
@@ -123,6 +126,7 @@ class ExactMomentsTpl {
       if (chunks_) {
         const int threads = pool ? pool->thread_count() : 1;
         make_workspaces(static_cast<std::size_t>(threads));
+        deal_to_threads(threads);
         Eigen::initParallel();  // Eigen's cache-size constants, before two threads read them
       }
     }
@@ -143,13 +147,16 @@ class ExactMomentsTpl {
     for (Index i = 0; i < model_->output_dim(); ++i) center(i, mean);
     if constexpr (std::is_same_v<Scalar, double>) {
       if (chunked()) {
+        center_ = mean;
+        ++evaluation_;
         const MomentStatus status = evaluate_in_chunks(input_cov, out);
         if (status != MomentStatus::success) return status;
       }
     }
     if (!chunked())
       for (Index i = 0; i < model_->output_dim(); ++i)
-        if (!output_moments(i, input_cov, out, output_)) return MomentStatus::covariance_not_psd;
+        if (!output_moments(i, centred(i, 0), input_cov, out, output_))
+          return MomentStatus::covariance_not_psd;
     for (std::size_t k = 0; k < pairs_.size(); ++k) {
       const PairTerms& p = pairs_[k];
       Scalar s(0);
@@ -249,12 +256,27 @@ class ExactMomentsTpl {
     Matrix cross_zeta;          // Hij ζj, D × max N
     Vector row, col;            // the exponent's terms in τ and in τ', max N
   };
+  // ζ of one output as a worker thread centres it for itself (centred()).
+  struct CentredCopy {
+    CentredCopy(Index dim, Index n_max)
+        : cols(Matrix::Zero(dim, n_max)), rows(MatrixXd::Zero(padded_rows(n_max), dim)) {}
+    Matrix cols;                   // ζ, D × max N
+    MatrixXd rows;                 // ζ in SIMD rows, padded max N × D (SIMD paths)
+    std::uint64_t evaluation = 0;  // the evaluation it was centred for (0: none)
+  };
   // The workspace of one thread of evaluate_in_chunks(), on cache lines of its own.
   struct alignas(64) ThreadWorkspace {
-    ThreadWorkspace(Index dim, Index n_max) : output(dim, n_max), pair(dim, n_max), panels(n_max) {}
+    ThreadWorkspace(Index dim, Index n_max, Index outputs)
+        : output(dim, n_max), pair(dim, n_max), panels(n_max), inputs(outputs, {dim, n_max}) {}
     OutputWorkspace output;
     PairWorkspace pair;
     PanelBuffers panels;
+    std::vector<CentredCopy> inputs;  // per output; thread 0 reads the outputs' own instead
+  };
+  // ζ of one output as one thread reads it.
+  struct CentredInputs {
+    typename Matrix::ConstColsBlockXpr cols;  // D × N
+    SimdRows rows;                            // SIMD paths
   };
 
   const OutputTerms& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
@@ -303,7 +325,8 @@ class ExactMomentsTpl {
   void make_workspaces(std::size_t count) {
     workspaces_.clear();
     workspaces_.reserve(count);
-    for (std::size_t k = 0; k < count; ++k) workspaces_.emplace_back(dim_, capacity_);
+    for (std::size_t k = 0; k < count; ++k)
+      workspaces_.emplace_back(dim_, capacity_, k == 0 ? 0 : model_->output_dim());
   }
 
   // The chunks of every pair, for the outputs' capacities (double).
@@ -316,11 +339,22 @@ class ExactMomentsTpl {
     const auto tasks = static_cast<std::size_t>(model_->output_dim() + pairs);
     setup_order_.assign(tasks, 0);
     set_up_ok_.resize(tasks);
+    deal_to_threads(std::max<int>(1, static_cast<int>(workspaces_.size())));
   }
 
-  // The steps before the chunks, outputs then pairs, by their cost in dictionary rows of depth
-  // D² (an output's triangular solve and exponentials cost about 3.5 times a pair's row).
-  void order_setup_steps() {
+  // Plans for `threads` threads: the chunks, then the steps before them. Allocates.
+  void deal_to_threads(int threads) {
+    chunks_->set_threads(threads);
+    setup_plan_ = LanePlan(threads, static_cast<Index>(setup_order_.size()));
+    deal_setup_steps();
+  }
+
+  // The steps before the chunks (outputs, then pairs) dealt to the threads: each pair's step
+  // to the thread that reduces its first chunks (PairChunks::owner), where the exponent's terms
+  // it writes are read next; then the outputs, each to the thread with the least work. Largest
+  // first, by their cost in dictionary rows of depth D² (an output's triangular solve and
+  // exponentials cost about 3.5 times a pair's row).
+  void deal_setup_steps() {
     const auto nz = static_cast<Index>(outputs_.size());
     auto cost = [&](Index task) {
       if (task < nz) return 3.5 * double(output(task).size);
@@ -331,9 +365,15 @@ class ExactMomentsTpl {
     };
     for (std::size_t k = 0; k < setup_order_.size(); ++k) setup_order_[k] = Index(k);
     std::sort(setup_order_.begin(), setup_order_.end(), [&](Index a, Index b) {
+      const bool pa = a >= nz, pb = b >= nz;  // pairs first
       const double ca = cost(a), cb = cost(b);
-      return ca != cb ? ca > cb : a < b;
+      return pa != pb ? pa : ca != cb ? ca > cb : a < b;
     });
+    setup_plan_.clear();
+    for (const Index task : setup_order_) {
+      const int thread = task < nz ? setup_plan_.least_loaded() : chunks_->owner(task - nz);
+      setup_plan_.add(thread, task, cost(task));
+    }
   }
 
   void refresh_terms() {
@@ -346,7 +386,7 @@ class ExactMomentsTpl {
           const PairTerms& p = pairs_[static_cast<std::size_t>(k)];
           return PairChunks::PairShape{output(p.i).size, output(p.j).size, p.i == p.j};
         });
-        order_setup_steps();
+        deal_setup_steps();
       }
     }
   }
@@ -393,26 +433,47 @@ class ExactMomentsTpl {
   // ζ = x − μw of output i into zeta_t (and zeta_rows on a SIMD path).
   void center(Index i, const Eigen::Ref<const Vector>& mean) {
     OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
+    center_into(t, mean, t.zeta_t, t.zeta_rows);
+  }
+  void center_into(const OutputTerms& t, const Eigen::Ref<const Vector>& mean, Matrix& cols,
+                   MatrixXd& rows) const {
     const Index n = t.size;
-    auto zeta_t = t.zeta_t.leftCols(n);
+    auto zeta_t = cols.leftCols(n);
     zeta_t = t.inputs_t.leftCols(n);
     zeta_t.colwise() -= mean;
     if constexpr (std::is_same_v<Scalar, double>) {
       if (simd_pairs()) {
-        auto rows = t.zeta_rows.topRows(padded_rows(n));
-        rows = t.inputs_rows.topRows(padded_rows(n));
-        rows.rowwise() -= mean.transpose();
+        auto r = rows.topRows(padded_rows(n));
+        r = t.inputs_rows.topRows(padded_rows(n));
+        r.rowwise() -= mean.transpose();
       }
     }
   }
 
-  // (10a,d,e) for output i after center(i): μg,i, Σwg[:, i] and Gi into `out`, in `ws`. False
-  // if Σw + Λi is not positive definite.
-  bool output_moments(Index i, const Matrix& input_cov, Result& out, OutputWorkspace& ws) const {
+  // ζ of output i as `thread` reads it after center(): thread 0 (the caller of evaluate())
+  // the output's own, a worker its copy, centred at its first use in each evaluation. A worker
+  // that read the caller's ζ would pull it over from the caller's core at every evaluation,
+  // and the caller's next centring would have to take it back.
+  CentredInputs centred(Index i, int thread) {
+    const OutputTerms& t = output(i);
+    if (thread == 0) return {zeta(t), simd_rows(t)};
+    CentredCopy& c =
+        workspaces_[static_cast<std::size_t>(thread)].inputs[static_cast<std::size_t>(i)];
+    if (c.evaluation != evaluation_) {
+      center_into(t, center_, c.cols, c.rows);
+      c.evaluation = evaluation_;
+    }
+    return {std::as_const(c.cols).leftCols(t.size), {c.rows.data(), c.rows.rows(), t.size}};
+  }
+
+  // (10a,d,e) for output i with its centred inputs z: μg,i, Σwg[:, i] and Gi into `out`, in
+  // `ws`. False if Σw + Λi is not positive definite.
+  bool output_moments(Index i, const CentredInputs& z, const Matrix& input_cov, Result& out,
+                      OutputWorkspace& ws) const {
     using std::log;
     const OutputTerms& t = output(i);
     const Index n = t.size;
-    const auto zeta_t = zeta(t);
+    const auto& zeta_t = z.cols;
     if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
@@ -488,11 +549,11 @@ class ExactMomentsTpl {
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
     Scalar log_c;
     if (!pair_forms(p, input_cov, ws, log_c)) return false;
-    half_quadratic_form(p.s_i, a, ws, ws.row.head(ni));
+    half_quadratic_form(p.s_i, a, zeta(a), ws, ws.row.head(ni));
     if (p.i == p.j)
       ws.col.head(ni) = ws.row.head(ni);
     else
-      half_quadratic_form(p.s_j, b, ws, ws.col.head(nj));
+      half_quadratic_form(p.s_j, b, zeta(b), ws, ws.col.head(nj));
     ws.row.head(ni) = ws.row.head(ni).array() + log_c;
     auto hz = ws.cross_zeta.leftCols(nj);
     multiply_into(hz, ws.cross_form, zeta(b));
@@ -527,25 +588,25 @@ class ExactMomentsTpl {
 
   // (10a,d,e) of every output and (10f,g) of every pair into pair_sums_ after center(): first
   // the outputs' terms and the pairs' exponents, then the chunks of the pairs, each step on
-  // the pool if there is one and the pairs are large enough, its items longest first.
+  // the pool if there is one and the pairs are large enough, its items as the plans dealt them.
   MomentStatus evaluate_in_chunks(const Matrix& input_cov, Result& out) {
     ThreadPool* pool = chunks_->worth_sharing() ? pool_.get() : nullptr;
     const auto nz = static_cast<Index>(outputs_.size());
     auto set_up = [&](Index item, int thread) {
-      const Index task = setup_order_[static_cast<std::size_t>(item)];
+      const Index task = setup_plan_.item(item);
+      if (task < 0) return;
       ThreadWorkspace& ws = workspaces_[static_cast<std::size_t>(thread)];
-      const bool ok =
-          task < nz ? output_moments(task, input_cov, out, ws.output)
-                    : prepare_pair(pairs_[static_cast<std::size_t>(task - nz)], input_cov, ws.pair);
+      const bool ok = task < nz
+                          ? output_moments(task, centred(task, thread), input_cov, out, ws.output)
+                          : prepare_pair(pairs_[static_cast<std::size_t>(task - nz)], input_cov,
+                                         thread, ws.pair);
       set_up_ok_[static_cast<std::size_t>(task)].value = ok;
     };
-    if (!share(pool, static_cast<Index>(setup_order_.size()), set_up))
-      return MomentStatus::numerical_failure;
+    if (!share(pool, setup_plan_.call_size(), set_up)) return MomentStatus::numerical_failure;
     for (const CacheLineSlot<bool>& ok : set_up_ok_)
       if (!ok.value) return MomentStatus::covariance_not_psd;
     auto reduce_chunk = [this](Index pair, Index c_begin, Index c_end, int thread) {
-      return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end,
-                       workspaces_[static_cast<std::size_t>(thread)].panels);
+      return chunk_sum(pairs_[static_cast<std::size_t>(pair)], c_begin, c_end, thread);
     };
     auto run = [&](Index count, const auto& task) { return share(pool, count, task); };
     if (!chunks_->reduce(run, reduce_chunk, pair_sums_)) return MomentStatus::numerical_failure;
@@ -561,52 +622,52 @@ class ExactMomentsTpl {
   }
 
   // The exponent of (10f) for the pair p into p.row, p.col and p.cross (or p.cross_rows on a
-  // SIMD path), in `ws`. False if M is not positive definite.
-  bool prepare_pair(PairTerms& p, const Matrix& input_cov, PairWorkspace& ws) const {
+  // SIMD path), on `thread` in `ws`. False if M is not positive definite.
+  bool prepare_pair(PairTerms& p, const Matrix& input_cov, int thread, PairWorkspace& ws) {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
     const Index ni = a.size, nj = b.size;
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
     double log_c;
     if (!pair_forms(p, input_cov, ws, log_c)) return false;
+    const CentredInputs za = centred(p.i, thread), zb = centred(p.j, thread);
     if (!simd_pairs()) {
-      half_quadratic_form(p.s_i, a, ws, p.row.head(ni));
+      half_quadratic_form(p.s_i, a, za.cols, ws, p.row.head(ni));
       if (p.i == p.j)
         p.col.head(ni) = p.row.head(ni);
       else
-        half_quadratic_form(p.s_j, b, ws, p.col.head(nj));
+        half_quadratic_form(p.s_j, b, zb.cols, ws, p.col.head(nj));
       p.row.head(ni).array() += log_c;
       auto hz = p.cross.leftCols(nj);
-      multiply_into(hz, ws.cross_form, zeta(b));
+      multiply_into(hz, ws.cross_form, zb.cols);
       return true;
     }
     // With i = j: col(τ) = ½ζτᵀ(Hii − Λi⁻¹)ζτ and row = col + log c.
     self_form(p.s_i, a, ws.g, ws.self_form);
     if (p.i == p.j) {
       const Index padded = padded_rows(ni);
-      detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, 0.0,
-                                  p.col.data());
+      detail::half_quadratic_form(path_, za.rows, ws.self_form.data(), dim_, 0.0, p.col.data());
       p.row.head(padded) = p.col.head(padded).array() + log_c;
     } else {
-      detail::half_quadratic_form(path_, simd_rows(a), ws.self_form.data(), dim_, log_c,
-                                  p.row.data());
+      detail::half_quadratic_form(path_, za.rows, ws.self_form.data(), dim_, log_c, p.row.data());
       self_form(p.s_j, b, ws.g, ws.other_self_form);
-      detail::half_quadratic_form(path_, simd_rows(b), ws.other_self_form.data(), dim_, 0.0,
+      detail::half_quadratic_form(path_, zb.rows, ws.other_self_form.data(), dim_, 0.0,
                                   p.col.data());
     }
-    form_times_rows(path_, simd_rows(b), ws.cross_form.data(), dim_, p.cross_rows.data(),
+    form_times_rows(path_, zb.rows, ws.cross_form.data(), dim_, p.cross_rows.data(),
                     p.cross_rows.rows());
     return true;
   }
 
   // The part of the pair p's reduction in the columns [c_begin, c_end) of Qij, after
-  // prepare_pair(p), in `buffers` (the baseline path's): reads p and the outputs' terms only.
-  double chunk_sum(const PairTerms& p, Index c_begin, Index c_end, PanelBuffers& buffers) const {
+  // prepare_pair(p), on `thread`: reads p, the outputs' terms and the thread's workspace only.
+  double chunk_sum(const PairTerms& p, Index c_begin, Index c_end, int thread) {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
+    const CentredInputs za = centred(p.i, thread), zb = centred(p.j, thread);
     if (simd_pairs()) {
-      const PairOperands operands{simd_rows(a),
-                                  simd_rows(b),
+      const PairOperands operands{za.rows,
+                                  zb.rows,
                                   p.row.data(),
                                   p.col.data(),
                                   {p.cross_rows.data(), p.cross_rows.rows(), b.size},
@@ -615,10 +676,11 @@ class ExactMomentsTpl {
         return same_output_sum(path_, operands, a.w.data(), a.w.outerStride(), c_begin, c_end);
       return cross_output_sum(path_, operands, a.beta.data(), b.beta.data(), c_begin, c_end);
     }
+    PanelBuffers& buffers = workspaces_[static_cast<std::size_t>(thread)].panels;
     if (p.i == p.j)
-      return Panels::same_output_columns(path_, zeta(a), p.cross.leftCols(a.size), p.row, p.col,
+      return Panels::same_output_columns(path_, za.cols, p.cross.leftCols(a.size), p.row, p.col,
                                          variance_weight(a), c_begin, c_end, buffers);
-    return Panels::cross_output_columns(path_, zeta(a), p.cross.leftCols(b.size), p.row, p.col,
+    return Panels::cross_output_columns(path_, za.cols, p.cross.leftCols(b.size), p.row, p.col,
                                         model_->output(p.i).beta(), model_->output(p.j).beta(),
                                         c_begin, c_end, buffers);
   }
@@ -635,10 +697,10 @@ class ExactMomentsTpl {
   }
 
   // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
-  void half_quadratic_form(const Vector& s, const OutputTerms& t, PairWorkspace& ws,
+  template <typename Zeta>
+  void half_quadratic_form(const Vector& s, const OutputTerms& t, const Zeta& z, PairWorkspace& ws,
                            Eigen::Ref<Vector> term) const {
     const Index n = t.size;
-    const auto z = zeta(t);
     self_form(s, t, ws.g, ws.self_form);
     auto pz = ws.self_form_zeta.leftCols(n);
     multiply_into(pz, ws.self_form, z);
@@ -686,10 +748,13 @@ class ExactMomentsTpl {
   // threads that share them out and a panel workspace per thread (for the baseline path).
   std::optional<PairChunks> chunks_;
   VectorXd pair_sums_;
-  std::vector<Index> setup_order_;  // outputs 0..nz−1, then pairs nz + k, longest first
+  std::vector<Index> setup_order_;  // scratch of deal_setup_steps()
+  LanePlan setup_plan_;             // outputs 0..nz−1 and pairs nz + k, dealt to the threads
   std::vector<CacheLineSlot<bool>> set_up_ok_;  // by output, then pair: its step succeeded
   std::shared_ptr<ThreadPool> pool_;
   std::vector<ThreadWorkspace> workspaces_;  // one per thread of the pool (or 1)
+  Vector center_;                 // μw of the evaluation in chunks, for the workers' centred()
+  std::uint64_t evaluation_ = 0;  // its number
   SimdPath path_ = std::is_same_v<Scalar, double> ? widest_simd_path() : SimdPath::baseline;
   OutputWorkspace output_;
   PairWorkspace pair_;
