@@ -8,7 +8,6 @@
 /// panels, panel_pair_reduction.hpp).
 #pragma once
 
-#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -20,6 +19,7 @@
 #include "gpmpc/autodiff.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/detail/chained_posterior.hpp"
+#include "gpmpc/moments/detail/cholesky.hpp"
 #include "gpmpc/moments/detail/exact_moments.hpp"
 #include "gpmpc/moments/detail/model_posterior.hpp"
 #include "gpmpc/moments/detail/panel_pair_reduction.hpp"
@@ -88,7 +88,8 @@ class MomentEvaluatorTpl {
         exact_(model),
         input_cov_(Matrix::Zero(dim_, dim_)),
         input_cov_values_(MatrixXd::Zero(dim_, dim_)),
-        input_eig_(dim_),
+        input_shifted_(MatrixXd::Zero(dim_, dim_)),
+        input_llt_(dim_),
         psd_(nz_),
         noise_variance_(nz_),
         posterior_variance_(Vector::Zero(nz_)),
@@ -215,7 +216,7 @@ class MomentEvaluatorTpl {
                                 std::to_string(cov.rows()) + "x" + std::to_string(cov.cols()));
   }
 
-  // Finite, symmetric within 1e-9 (relative), PSD within −1e-9·max(1, ‖Σw‖₂). Leaves the
+  // Finite, symmetric within 1e-9 (relative), PSD within −1e-9·max(1, ‖Σw‖∞). Leaves the
   // symmetrised Σw in input_cov_ (the formulas assume exact symmetry).
   MomentStatus check_input(const Eigen::Ref<const VectorX<Scalar>>& mean,
                            const Eigen::Ref<const MatrixX<Scalar>>& cov) {
@@ -223,14 +224,18 @@ class MomentEvaluatorTpl {
     using std::isfinite;
     for (Index d = 0; d < dim_; ++d)
       if (!isfinite(value_of(mean[d]))) return MomentStatus::input_not_finite;
-    double max_abs = 0, max_asym = 0;
-    for (Index c = 0; c < dim_; ++c)
+    double max_abs = 0, max_asym = 0, norm = 0;  // norm: ‖Σw‖∞, the largest row sum of |Σw|
+    for (Index c = 0; c < dim_; ++c) {
+      double column_sum = 0;  // of column c, = row c's sum up to the asymmetry
       for (Index r = 0; r < dim_; ++r) {
         const double v = value_of(cov(r, c));
         if (!isfinite(v)) return MomentStatus::input_not_finite;
         max_abs = std::max(max_abs, abs(v));
         max_asym = std::max(max_asym, abs(v - value_of(cov(c, r))));
+        column_sum += abs(v);
       }
+      norm = std::max(norm, column_sum);
+    }
     if (max_asym > 1e-9 * max_abs) return MomentStatus::covariance_not_symmetric;
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) {
@@ -247,11 +252,15 @@ class MomentEvaluatorTpl {
           input_cov_is_zero_ = detail::is_exactly_zero(input_cov_(r, c));
     }
     if (max_abs == 0) return MomentStatus::success;
-    input_eig_.compute(input_cov_values_, Eigen::EigenvaluesOnly);
-    if (input_eig_.info() != Eigen::Success) return MomentStatus::numerical_failure;
-    const auto& ev = input_eig_.eigenvalues();  // ascending
-    const double norm = std::max(abs(ev[0]), abs(ev[dim_ - 1]));
-    if (ev[0] < -1e-9 * std::max(1.0, norm)) return MomentStatus::covariance_not_psd;
+    // Beyond ~1e154 the products of Σw's entries that the moments form (ΣwJᵀ, Σw(Σw + Λ)⁻¹ …)
+    // overflow: numerical_failure, as for any input whose moments overflow.
+    if (!isfinite(norm * norm)) return MomentStatus::numerical_failure;
+    // λmin(Σw) ≥ −δ iff Σw + δI is positive semidefinite: a Cholesky factorisation tells
+    // (positive definite, up to rounding at the boundary) for a fraction of the cost of an
+    // eigensolver.
+    input_shifted_ = input_cov_values_;
+    input_shifted_.diagonal().array() += 1e-9 * std::max(1.0, norm);
+    if (!input_llt_.compute(input_shifted_)) return MomentStatus::covariance_not_psd;
     return MomentStatus::success;
   }
 
@@ -309,16 +318,17 @@ class MomentEvaluatorTpl {
   Posterior posterior_;                    // mean equivalence, Taylor, exact at Σw = 0
   detail::ExactMomentsTpl<Scalar> exact_;  // exact at Σw ≠ 0
 
-  Matrix input_cov_;                                   // Σw, symmetrised (set by check_input)
-  MatrixXd input_cov_values_;                          // its values, for the PSD check
-  bool input_cov_is_zero_ = false;                     // Σw = 0 exactly
-  Eigen::SelfAdjointEigenSolver<MatrixXd> input_eig_;  // eigenvalues only: no allocation
-  PsdProjector psd_;                                   // nz × nz
-  Vector noise_variance_;                              // si²σv,i², in the units of z (nz)
-  Vector posterior_variance_;                          // σ²GP,i(μw) (nz)
-  Matrix jacobian_t_;                                  // Jᵀ, D × nz
-  Matrix cov_jacobian_t_;                              // ΣwJᵀ, D × nz
-  std::uint64_t revision_;                             // the model's, as last precomputed
+  Matrix input_cov_;                       // Σw, symmetrised (set by check_input)
+  MatrixXd input_cov_values_;              // its values, for the PSD check
+  MatrixXd input_shifted_;                 // Σw + 1e-9·max(1, ‖Σw‖∞)·I
+  detail::CholeskyTpl<double> input_llt_;  // its factor: whether Σw is PSD
+  bool input_cov_is_zero_ = false;         // Σw = 0 exactly
+  PsdProjector psd_;                       // nz × nz
+  Vector noise_variance_;                  // si²σv,i², in the units of z (nz)
+  Vector posterior_variance_;              // σ²GP,i(μw) (nz)
+  Matrix jacobian_t_;                      // Jᵀ, D × nz
+  Matrix cov_jacobian_t_;                  // ΣwJᵀ, D × nz
+  std::uint64_t revision_;                 // the model's, as last precomputed
 };
 
 }  // namespace gpmpc

@@ -20,7 +20,8 @@ enum class MomentStatus {
   success,                   ///< The result holds the moments.
   input_not_finite,          ///< μw or Σw holds NaN or Inf.
   covariance_not_symmetric,  ///< max|Σw − Σwᵀ| > 1e-9 · max|Σw| (entrywise).
-  covariance_not_psd,  ///< Σw has an eigenvalue below −1e-9 · max(1, ‖Σw‖₂), or it is
+  covariance_not_psd,  ///< Σw + 1e-9 · max(1, ‖Σw‖∞) · I is not positive definite (Σw
+                       ///< has an eigenvalue below about −1e-9 · max(1, ‖Σw‖∞)), or it is
                        ///< so far from PSD at this model's lengthscales that Σw + Λi or
                        ///< Σw(Λi⁻¹ + Λj⁻¹) + I is not positive definite.
   numerical_failure,   ///< Finite, valid input whose moments overflowed (e.g. entries
