@@ -438,14 +438,11 @@ class ExactMomentsTpl {
   void center_into(const OutputTerms& t, const Eigen::Ref<const Vector>& mean, Matrix& cols,
                    MatrixXd& rows) const {
     const Index n = t.size;
-    auto zeta_t = cols.leftCols(n);
-    zeta_t = t.inputs_t.leftCols(n);
-    zeta_t.colwise() -= mean;
+    cols.leftCols(n) = t.inputs_t.leftCols(n).colwise() - mean;
     if constexpr (std::is_same_v<Scalar, double>) {
       if (simd_pairs()) {
-        auto r = rows.topRows(padded_rows(n));
-        r = t.inputs_rows.topRows(padded_rows(n));
-        r.rowwise() -= mean.transpose();
+        const Index padded = padded_rows(n);
+        rows.topRows(padded) = t.inputs_rows.topRows(padded).rowwise() - mean.transpose();
       }
     }
   }
