@@ -162,11 +162,11 @@ Reference reference_moments(const GpModel& model, const VectorXd& mean, const Ma
 // The bound (docs/performance.md). On one path, from the double forms the paths share (the
 // self and cross forms, log c, ζ):
 //   pair sum:  |ŝ − s̃| ≤ (γ_{2D+3} X + 2.2ε + γ_{Ni+Nj+1}) Σ|q||w|
-//   mean:      |μ̂ − μ̃| ≤ (2.2ε + γ_{N+1}) Σ|βq|   (the exponents are shared; only the exp
-//              kernel differs)
+//   mean:      |μ̂ − μ̃| ≤ (2.2ε + γ_{N+1} + (γ_{2D+3} + γ_{4D} κ₂(Σw + Λ)) Y) Σ|βq|   (each
+//              path solves its own whitened norms ½‖L⁻¹ζ‖² from the shared factor L)
 // and from the shared forms to the exact ones, whose Cholesky solves and factorisations carry
-// ≲ γ_{4D} κ₂ of relative error: + γ_{4D} κ₂(M) X Σ|q||w| and + (γ_{2D+3} + γ_{4D} κ₂(Σw + Λ))
-// Y Σ|βq| for the mean. Two paths differ by at most the sum of their bounds.
+// ≲ γ_{4D} κ₂ of relative error: + γ_{4D} κ₂(M) X Σ|q||w|. Two paths differ by at most the sum
+// of their bounds.
 struct Tolerances {
   MatrixXd cov;
   VectorXd mean;
@@ -181,11 +181,11 @@ Tolerances tolerances(const Reference& ref, const GpModel& model, bool against_r
     const OutputReference& o = ref.outputs[std::size_t(i)];
     const double n = double(model.output(i).size());
     const double kappa = double(o.condition);
-    double rel = kExpError + gamma(n + 1);  // the exp and the sum of (10a)
-    if (against_reference)
-      rel += (gamma(2 * d + 3) + gamma(4 * d) * kappa) * double(o.mean_magnitude);
-    else
-      rel *= 2;  // two paths: the same exponents, two exp kernels
+    // The exp and the sum of (10a), and the exponent: each path whitens ζ itself (the SIMD
+    // paths in rows, the baseline by Eigen's triangular solve) from the shared factor.
+    double rel = kExpError + gamma(n + 1) +
+                 (gamma(2 * d + 3) + gamma(4 * d) * kappa) * double(o.mean_magnitude);
+    if (!against_reference) rel *= 2;  // two paths: the sum of their bounds
     t.mean[i] = rel * double(o.mean_terms);
     // (10d): the same relative error on every βq, carried through (Σw + Λi)⁻¹ and Σw, plus
     // the rounding of the sum (depth N) and of the solve and product (depth D, κ₂ amplified).

@@ -48,6 +48,9 @@ class CholeskyTpl {
     return true;
   }
 
+  /// L in the lower triangle, column-major (the upper triangle is not L's).
+  const Matrix& lower() const { return small_ ? l_ : llt_.matrixLLT(); }
+
   /// Σ log L(d, d) = ½ log det A.
   Scalar half_log_det() const {
     using std::log;

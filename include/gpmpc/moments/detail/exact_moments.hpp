@@ -223,12 +223,16 @@ class ExactMomentsTpl {
         : cov_plus_lambda(Matrix::Zero(dim, dim)),
           cov_plus_lambda_llt(dim),
           whitened_zeta(Matrix::Zero(dim, n_max)),
-          beta_q(Vector::Zero(n_max)),
+          whitened_block(Vector::Zero(simd_row_padding * dim)),
+          inverse_diagonal(Vector::Zero(dim)),
+          beta_q(Vector::Zero(padded_rows(n_max))),
           gain(Vector::Zero(dim)) {}
     Matrix cov_plus_lambda;                   // Σw + Λi
     CholeskyTpl<Scalar> cov_plus_lambda_llt;  // its Cholesky factor L
-    Matrix whitened_zeta;                     // L⁻¹ζ, D × max N
-    Vector beta_q;                            // βτ qτ of (10a), max N
+    Matrix whitened_zeta;                     // L⁻¹ζ, D × max N (baseline path)
+    Vector whitened_block;                    // L⁻¹ζ of one SIMD block of rows (SIMD paths)
+    Vector inverse_diagonal;                  // 1 / L(d, d) (SIMD paths)
+    Vector beta_q;                            // βτ qτ of (10a), padded max N
     Vector gain;                              // (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ, D
   };
   // Workspace of pair_forms() and what follows it.
@@ -486,16 +490,26 @@ class ExactMomentsTpl {
     Scalar log_det = llt.half_log_det();
     log_det *= Scalar(2);
     log_det -= t.log_det_lambda;
-    auto y = ws.whitened_zeta.leftCols(n);
-    y = zeta_t;
-    llt.solve_lower_in_place(y);
     log_det *= Scalar(0.5);
     const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
     auto beta_q = ws.beta_q.head(n);
     if constexpr (std::is_same_v<Scalar, double>) {
-      beta_q = -0.5 * y.colwise().squaredNorm().transpose();
+      if (simd_pairs()) {  // the whitened norms in SIMD rows
+        const MatrixXd& l = llt.lower();
+        ws.inverse_diagonal = l.diagonal().cwiseInverse();
+        whitened_half_norm(path_, z.rows, l.data(), l.outerStride(), ws.inverse_diagonal.data(),
+                           dim_, ws.whitened_block.data(), ws.beta_q.data());
+      } else {
+        auto y = ws.whitened_zeta.leftCols(n);
+        y = zeta_t;
+        llt.solve_lower_in_place(y);
+        beta_q = -0.5 * y.colwise().squaredNorm().transpose();
+      }
       exp_shifted_inplace(beta_q.data(), log_c, n, path_);
     } else {
+      auto y = ws.whitened_zeta.leftCols(n);
+      y = zeta_t;
+      llt.solve_lower_in_place(y);
       beta_q = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
     }
     beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ

@@ -66,6 +66,30 @@ GPMPC_AVX512 inline void half_quadratic_form_avx512(const SimdRows& z, const dou
   }
 }
 
+/// term[τ] = −½‖L⁻¹ζτ‖² for every padded row of z: L lower triangular (column-major, leading
+/// dimension `ld`, the upper triangle unread), `inverse_diagonal` its diagonal's reciprocals,
+/// `y` room for 8·dim doubles. Right-looking: once y_d = (L⁻¹ζ)_d is known it is taken off
+/// every later row, so the D updates of a step are independent (a left-looking solve would
+/// chain them).
+GPMPC_AVX512 inline void whitened_half_norm_avx512(const SimdRows& z, const double* l, Index ld,
+                                                   const double* inverse_diagonal, Index dim,
+                                                   double* y, double* term) {
+  for (Index r = 0; r < z.size; r += 8) {
+    for (Index d = 0; d < dim; ++d)
+      _mm512_storeu_pd(y + 8 * d, _mm512_loadu_pd(z.data + d * z.stride + r));
+    __m512d norm = _mm512_setzero_pd();
+    for (Index d = 0; d < dim; ++d) {
+      const __m512d yd =
+          _mm512_mul_pd(_mm512_loadu_pd(y + 8 * d), _mm512_set1_pd(inverse_diagonal[d]));
+      norm = _mm512_fmadd_pd(yd, yd, norm);
+      for (Index e = d + 1; e < dim; ++e)
+        _mm512_storeu_pd(y + 8 * e, _mm512_fnmadd_pd(_mm512_set1_pd(l[d * ld + e]), yd,
+                                                     _mm512_loadu_pd(y + 8 * e)));
+    }
+    _mm512_storeu_pd(term + r, _mm512_mul_pd(norm, _mm512_set1_pd(-0.5)));
+  }
+}
+
 /// out(τ, e) = Σ_d H(e, d) z(τ, d) for every (padded) row τ: (H ζ)ᵀ in SIMD rows of `stride`.
 GPMPC_AVX512 inline void form_times_rows_avx512(const SimdRows& z, const double* form, Index dim,
                                                 double* out, Index stride) {
@@ -176,6 +200,25 @@ GPMPC_AVX2_FMA inline void half_quadratic_form_avx2(const SimdRows& z, const dou
   }
 }
 
+GPMPC_AVX2_FMA inline void whitened_half_norm_avx2(const SimdRows& z, const double* l, Index ld,
+                                                   const double* inverse_diagonal, Index dim,
+                                                   double* y, double* term) {
+  for (Index r = 0; r < z.size; r += 4) {
+    for (Index d = 0; d < dim; ++d)
+      _mm256_storeu_pd(y + 4 * d, _mm256_loadu_pd(z.data + d * z.stride + r));
+    __m256d norm = _mm256_setzero_pd();
+    for (Index d = 0; d < dim; ++d) {
+      const __m256d yd =
+          _mm256_mul_pd(_mm256_loadu_pd(y + 4 * d), _mm256_set1_pd(inverse_diagonal[d]));
+      norm = _mm256_fmadd_pd(yd, yd, norm);
+      for (Index e = d + 1; e < dim; ++e)
+        _mm256_storeu_pd(y + 4 * e, _mm256_fnmadd_pd(_mm256_set1_pd(l[d * ld + e]), yd,
+                                                     _mm256_loadu_pd(y + 4 * e)));
+    }
+    _mm256_storeu_pd(term + r, _mm256_mul_pd(norm, _mm256_set1_pd(-0.5)));
+  }
+}
+
 GPMPC_AVX2_FMA inline void form_times_rows_avx2(const SimdRows& z, const double* form, Index dim,
                                                 double* out, Index stride) {
   for (Index r = 0; r < z.size; r += 4)
@@ -269,6 +312,19 @@ inline void half_quadratic_form(SimdPath path, const SimdRows& z, const double* 
   half_quadratic_form_avx2(z, form, dim, shift, term);
 #else
   (void)path, (void)z, (void)form, (void)dim, (void)shift, (void)term;
+#endif
+}
+
+/// term[τ] = −½‖L⁻¹ζτ‖² for every padded row of z (whitened_half_norm_avx512), `y` room for
+/// simd_row_padding·dim doubles.
+inline void whitened_half_norm(SimdPath path, const SimdRows& z, const double* l, Index ld,
+                               const double* inverse_diagonal, Index dim, double* y, double* term) {
+#if GPMPC_X86_SIMD
+  if (path == SimdPath::avx512)
+    return whitened_half_norm_avx512(z, l, ld, inverse_diagonal, dim, y, term);
+  whitened_half_norm_avx2(z, l, ld, inverse_diagonal, dim, y, term);
+#else
+  (void)path, (void)z, (void)l, (void)ld, (void)inverse_diagonal, (void)dim, (void)y, (void)term;
 #endif
 }
 
