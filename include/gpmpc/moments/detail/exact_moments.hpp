@@ -353,11 +353,11 @@ class ExactMomentsTpl {
     deal_setup_steps();
   }
 
-  // The steps before the chunks (outputs, then pairs) dealt to the threads: each pair's step
-  // to the thread that reduces its first chunks (PairChunks::owner), where the exponent's terms
-  // it writes are read next; then the outputs, each to the thread with the least work. Largest
-  // first, by their cost in dictionary rows of depth D² (an output's triangular solve and
-  // exponentials cost about 3.5 times a pair's row).
+  // The steps before the chunks (the outputs' and the pairs') dealt to the threads: each pair's
+  // step to the thread that reduces its first chunks (PairChunks::owner), where the exponent's
+  // terms it writes are read next; then the outputs, each to the thread with the least work.
+  // Largest first, by their cost in dictionary rows of depth D², an output's row (its whitening
+  // and exponential) weighted 3.5 times a pair's.
   void deal_setup_steps() {
     const auto nz = static_cast<Index>(outputs_.size());
     auto cost = [&](Index task) {
