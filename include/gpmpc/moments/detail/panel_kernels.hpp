@@ -50,17 +50,21 @@ GPMPC_SIMD_KERNELS_BEGIN
 // ---------------------------------------------------------------------------------------------
 // AVX-512F: tiles of 8 points τ (one vector) × 8 points τ'.
 
-/// term[τ] = shift + ½ ζτᵀ F ζτ for every (padded) row τ of z, F = form (D × D, column-major).
+/// term[τ] = shift + ½ ζτᵀ F ζτ for every (padded) row τ of z, F = form (D × D, column-major,
+/// symmetric): ζᵀFζ = Σ_e ζ_e (F_ee ζ_e + 2 Σ_{d<e} F_ed ζ_d), the lower triangle only.
 GPMPC_AVX512 inline void half_quadratic_form_avx512(const SimdRows& z, const double* form,
                                                     Index dim, double shift, double* term) {
   for (Index r = 0; r < z.size; r += 8) {
     __m512d sum = _mm512_setzero_pd();
     for (Index e = 0; e < dim; ++e) {
-      __m512d fz = _mm512_setzero_pd();  // (F ζτ)_e = Σ_d F(e, d) ζτ,d
-      for (Index d = 0; d < dim; ++d)
-        fz = _mm512_fmadd_pd(_mm512_set1_pd(form[d * dim + e]),
-                             _mm512_loadu_pd(z.data + d * z.stride + r), fz);
-      sum = _mm512_fmadd_pd(fz, _mm512_loadu_pd(z.data + e * z.stride + r), sum);
+      const __m512d ze = _mm512_loadu_pd(z.data + e * z.stride + r);
+      __m512d below = _mm512_setzero_pd();  // Σ_{d<e} F(e, d) ζτ,d
+      for (Index d = 0; d < e; ++d)
+        below = _mm512_fmadd_pd(_mm512_set1_pd(form[d * dim + e]),
+                                _mm512_loadu_pd(z.data + d * z.stride + r), below);
+      const __m512d fz =
+          _mm512_fmadd_pd(_mm512_set1_pd(form[e * dim + e]), ze, _mm512_add_pd(below, below));
+      sum = _mm512_fmadd_pd(fz, ze, sum);
     }
     _mm512_storeu_pd(term + r, _mm512_fmadd_pd(sum, _mm512_set1_pd(0.5), _mm512_set1_pd(shift)));
   }
@@ -190,11 +194,14 @@ GPMPC_AVX2_FMA inline void half_quadratic_form_avx2(const SimdRows& z, const dou
   for (Index r = 0; r < z.size; r += 4) {
     __m256d sum = _mm256_setzero_pd();
     for (Index e = 0; e < dim; ++e) {
-      __m256d fz = _mm256_setzero_pd();
-      for (Index d = 0; d < dim; ++d)
-        fz = _mm256_fmadd_pd(_mm256_set1_pd(form[d * dim + e]),
-                             _mm256_loadu_pd(z.data + d * z.stride + r), fz);
-      sum = _mm256_fmadd_pd(fz, _mm256_loadu_pd(z.data + e * z.stride + r), sum);
+      const __m256d ze = _mm256_loadu_pd(z.data + e * z.stride + r);
+      __m256d below = _mm256_setzero_pd();
+      for (Index d = 0; d < e; ++d)
+        below = _mm256_fmadd_pd(_mm256_set1_pd(form[d * dim + e]),
+                                _mm256_loadu_pd(z.data + d * z.stride + r), below);
+      const __m256d fz =
+          _mm256_fmadd_pd(_mm256_set1_pd(form[e * dim + e]), ze, _mm256_add_pd(below, below));
+      sum = _mm256_fmadd_pd(fz, ze, sum);
     }
     _mm256_storeu_pd(term + r, _mm256_fmadd_pd(sum, _mm256_set1_pd(0.5), _mm256_set1_pd(shift)));
   }
@@ -304,7 +311,7 @@ GPMPC_SIMD_KERNELS_END
 // ---------------------------------------------------------------------------------------------
 // Dispatch on a SimdPath other than baseline (which the CPU must support).
 
-/// term[τ] = shift + ½ ζτᵀ F ζτ for every padded row of z.
+/// term[τ] = shift + ½ ζτᵀ F ζτ for every padded row of z, F symmetric.
 inline void half_quadratic_form(SimdPath path, const SimdRows& z, const double* form, Index dim,
                                 double shift, double* term) {
 #if GPMPC_X86_SIMD
