@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
@@ -18,6 +19,7 @@
 #include <vector>
 
 #include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/moments/psd_check.hpp"
 #include "support/allocation_counter.hpp"
 #include "support/random_models.hpp"
 
@@ -627,6 +629,32 @@ TEST(PsdProjector, MatchesEigenDecompositionReference) {
       VectorXd ev = proj.eigenvalues();
       std::sort(ev.data(), ev.data() + n);
       EXPECT_EIGEN_NEAR(ev, es.eigenvalues(), 1e-13 * (1 + a.norm()));
+    }
+  }
+}
+
+// PsdCheck against the eigenvalues it stands for: A = B + t·vvᵀ with B semidefinite (v spans
+// its null space, δ = 1e-9·max(1, ‖B‖∞)) is accepted for t ∈ {0, −δ/10} and refused for
+// t = −10δ: away from the tolerance by more than rounding, at every scale, on both of the
+// Cholesky factor's paths (n ≤ 4 and above).
+TEST(PsdCheck, AgreesWithTheSmallestEigenvalueAwayFromItsTolerance) {
+  std::mt19937_64 rng(67);
+  for (Index n = 1; n <= 12; ++n) {
+    PsdCheck check(n);
+    for (const double scale : {1e-6, 1.0, 1e6}) {
+      const MatrixXd v = test::random_normal_matrix(rng, n, n).householderQr().householderQ();
+      VectorXd eigenvalues =
+          scale * (test::random_normal_matrix(rng, n, 1).cwiseAbs().array() + 0.1);
+      eigenvalues[0] = 0;
+      const MatrixXd b = v * eigenvalues.asDiagonal() * v.transpose();
+      const double delta = PsdCheck::relative_tolerance * std::max(1.0, PsdCheck::infinity_norm(b));
+      EXPECT_DOUBLE_EQ(PsdCheck::infinity_norm(b), b.cwiseAbs().rowwise().sum().maxCoeff());
+      for (const double t : {0.0, -0.1 * delta, -10 * delta}) {
+        MatrixXd a = b + t * v.col(0) * v.col(0).transpose();
+        a = (0.5 * (a + a.transpose())).eval();
+        EXPECT_EQ(check.accepts(a), t > -delta)
+            << "n = " << n << ", scale " << scale << ", t = " << t;
+      }
     }
   }
 }

@@ -2,7 +2,6 @@
 /// Mean–variance propagation of the GP-augmented model along a horizon, eq. (11)–(14).
 #pragma once
 
-#include <Eigen/Cholesky>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -11,6 +10,7 @@
 
 #include "gpmpc/model/gp_system.hpp"
 #include "gpmpc/moments/evaluator.hpp"
+#include "gpmpc/moments/psd_check.hpp"
 
 namespace gpmpc {
 
@@ -20,7 +20,8 @@ enum class PropagationStatus {
   input_not_finite,    ///< x(0), Σ0 or an input holds NaN or Inf.
   moments_failed,      ///< The GP moments were rejected at `failed_stage` (see moment_status).
   state_not_finite,    ///< A propagated mean or covariance overflowed.
-  covariance_not_psd,  ///< Σx(i+1) came out indefinite beyond rounding at `failed_stage`.
+  covariance_not_psd,  ///< Σx(i+1) came out indefinite beyond rounding at `failed_stage`
+                       ///< (PsdCheck: an eigenvalue below about −1e-9·max(1, ‖Σx‖∞)).
 };
 
 /// The enumerator's name, e.g. "moments_failed" (as every status's to_string()).
@@ -111,7 +112,10 @@ class PropagatorTpl {
   /// \param system  kept by reference (must outlive the propagator).
   /// \param horizon Np ≥ 1.
   PropagatorTpl(const GpSystem& system, Index horizon)
-      : system_(&system), horizon_(horizon), linearization_(system.nominal()) {
+      : system_(&system),
+        horizon_(horizon),
+        linearization_(system.nominal()),
+        psd_(system.state_dim()) {
     if (horizon < 1) throw std::invalid_argument("Propagator: horizon must be >= 1");
     const Index nx = system.state_dim(), nu = system.input_dim(), nw = nx + nu;
     if (system.has_gp()) {
@@ -147,8 +151,6 @@ class PropagatorTpl {
     tmp_x_w_.setZero(nx, nw);
     x_.setZero(nx);
     u_.setZero(nu);
-    // Sizes the factorisation's storage (copying an LDLT(n) would read its unset info flag).
-    ldlt_.compute(MatrixXd::Identity(nx, nx));
     cov_value_.setZero(nx, nx);
   }
 
@@ -311,15 +313,13 @@ class PropagatorTpl {
       dst.noalias() += lhs.lazyProduct(rhs);
   }
 
-  // Pivoted LDLᵀ of the values: a semi-definite Σx (the common case: the GP enters only some
-  // states) leaves rounding-level pivots of either sign; only a clearly negative one is an
-  // error. (Eigen flags such pivots as a NumericalIssue, so info() is deliberately not used.)
+  // PsdCheck of the values: a semidefinite Σx (the common case: the GP enters only some
+  // states) has rounding-level eigenvalues of either sign; only a clearly negative one is an
+  // error.
   bool positive_semidefinite(const Matrix& cov) {
     for (Index j = 0; j < cov.cols(); ++j)
       for (Index i = 0; i < cov.rows(); ++i) cov_value_(i, j) = value_of(cov(i, j));
-    ldlt_.compute(cov_value_);
-    const double scale = std::max(1.0, cov_value_.cwiseAbs().maxCoeff());
-    return ldlt_.vectorD().allFinite() && ldlt_.vectorD().minCoeff() >= -1e-9 * scale;
+    return psd_.accepts(cov_value_);
   }
 
   // (M + Mᵀ)/2 in place, without a temporary.
@@ -351,7 +351,7 @@ class PropagatorTpl {
   Vector w_mean_, gp_mean_, x_, u_;
   Matrix cov_w_, tmp_w_x_, tmp_x_w_, gp_cov_, cov_ws_t_, cov_wz_, af_cov_wz_, bd_t_;
   MatrixXd cov_value_;
-  Eigen::LDLT<MatrixXd> ldlt_;
+  PsdCheck psd_;
 };
 
 using Propagator = PropagatorTpl<double>;

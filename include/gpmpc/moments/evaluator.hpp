@@ -19,12 +19,12 @@
 #include "gpmpc/autodiff.hpp"
 #include "gpmpc/gp/gp_model.hpp"
 #include "gpmpc/moments/detail/chained_posterior.hpp"
-#include "gpmpc/moments/detail/cholesky.hpp"
 #include "gpmpc/moments/detail/exact_moments.hpp"
 #include "gpmpc/moments/detail/model_posterior.hpp"
 #include "gpmpc/moments/detail/panel_pair_reduction.hpp"
 #include "gpmpc/moments/detail/scalar_ops.hpp"
 #include "gpmpc/moments/moments.hpp"
+#include "gpmpc/moments/psd_check.hpp"
 #include "gpmpc/moments/psd_projection.hpp"
 #include "gpmpc/moments/simd_path.hpp"
 #include "gpmpc/parallel/thread_pool.hpp"
@@ -88,8 +88,7 @@ class MomentEvaluatorTpl {
         exact_(model),
         input_cov_(Matrix::Zero(dim_, dim_)),
         input_cov_values_(MatrixXd::Zero(dim_, dim_)),
-        input_shifted_(MatrixXd::Zero(dim_, dim_)),
-        input_llt_(dim_),
+        input_psd_(dim_),
         psd_(nz_),
         noise_variance_(nz_),
         posterior_variance_(Vector::Zero(nz_)),
@@ -255,12 +254,7 @@ class MomentEvaluatorTpl {
     // Beyond ~1e154 the products of Σw's entries that the moments form (ΣwJᵀ, Σw(Σw + Λ)⁻¹ …)
     // overflow: numerical_failure, as for any input whose moments overflow.
     if (!isfinite(norm * norm)) return MomentStatus::numerical_failure;
-    // λmin(Σw) ≥ −δ iff Σw + δI is positive semidefinite: a Cholesky factorisation tells
-    // (positive definite, up to rounding at the boundary) for a fraction of the cost of an
-    // eigensolver.
-    input_shifted_ = input_cov_values_;
-    input_shifted_.diagonal().array() += 1e-9 * std::max(1.0, norm);
-    if (!input_llt_.compute(input_shifted_)) return MomentStatus::covariance_not_psd;
+    if (!input_psd_.accepts(input_cov_values_, norm)) return MomentStatus::covariance_not_psd;
     return MomentStatus::success;
   }
 
@@ -318,17 +312,16 @@ class MomentEvaluatorTpl {
   Posterior posterior_;                    // mean equivalence, Taylor, exact at Σw = 0
   detail::ExactMomentsTpl<Scalar> exact_;  // exact at Σw ≠ 0
 
-  Matrix input_cov_;                       // Σw, symmetrised (set by check_input)
-  MatrixXd input_cov_values_;              // its values, for the PSD check
-  MatrixXd input_shifted_;                 // Σw + 1e-9·max(1, ‖Σw‖∞)·I
-  detail::CholeskyTpl<double> input_llt_;  // its factor: whether Σw is PSD
-  bool input_cov_is_zero_ = false;         // Σw = 0 exactly
-  PsdProjector psd_;                       // nz × nz
-  Vector noise_variance_;                  // si²σv,i², in the units of z (nz)
-  Vector posterior_variance_;              // σ²GP,i(μw) (nz)
-  Matrix jacobian_t_;                      // Jᵀ, D × nz
-  Matrix cov_jacobian_t_;                  // ΣwJᵀ, D × nz
-  std::uint64_t revision_;                 // the model's, as last precomputed
+  Matrix input_cov_;                // Σw, symmetrised (set by check_input)
+  MatrixXd input_cov_values_;       // its values, for the PSD check
+  PsdCheck input_psd_;              // whether Σw is PSD
+  bool input_cov_is_zero_ = false;  // Σw = 0 exactly
+  PsdProjector psd_;                // nz × nz
+  Vector noise_variance_;           // si²σv,i², in the units of z (nz)
+  Vector posterior_variance_;       // σ²GP,i(μw) (nz)
+  Matrix jacobian_t_;               // Jᵀ, D × nz
+  Matrix cov_jacobian_t_;           // ΣwJᵀ, D × nz
+  std::uint64_t revision_;          // the model's, as last precomputed
 };
 
 }  // namespace gpmpc
