@@ -493,25 +493,11 @@ class ExactMomentsTpl {
     log_det *= Scalar(0.5);
     const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
     auto beta_q = ws.beta_q.head(n);
-    if constexpr (std::is_same_v<Scalar, double>) {
-      if (simd_pairs()) {  // the whitened norms in SIMD rows
-        const MatrixXd& l = llt.lower();
-        ws.inverse_diagonal = l.diagonal().cwiseInverse();
-        whitened_half_norm(path_, z.rows, l.data(), l.outerStride(), ws.inverse_diagonal.data(),
-                           dim_, ws.whitened_block.data(), ws.beta_q.data());
-      } else {
-        auto y = ws.whitened_zeta.leftCols(n);
-        y = zeta_t;
-        llt.solve_lower_in_place(y);
-        beta_q = -0.5 * y.colwise().squaredNorm().transpose();
-      }
+    whitened_half_norms(z, ws);
+    if constexpr (std::is_same_v<Scalar, double>)
       exp_shifted_inplace(beta_q.data(), log_c, n, path_);
-    } else {
-      auto y = ws.whitened_zeta.leftCols(n);
-      y = zeta_t;
-      llt.solve_lower_in_place(y);
-      beta_q = (log_c - Scalar(0.5) * y.colwise().squaredNorm().transpose().array()).exp();
-    }
+    else
+      beta_q = (beta_q.array() + log_c).exp();
     beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ
     out.mean[i] = beta_q.sum();
     // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
@@ -520,6 +506,25 @@ class ExactMomentsTpl {
     out.cross_gain.col(i) = ws.gain;
     out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
     return true;
+  }
+
+  // −½‖L⁻¹ζτ‖² of (10a) for every τ of the centred inputs z into ws.beta_q, L the factor in
+  // ws.cov_plus_lambda_llt: a block of SIMD rows at a time on a SIMD path.
+  void whitened_half_norms(const CentredInputs& z, OutputWorkspace& ws) const {
+    const auto& llt = ws.cov_plus_lambda_llt;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (simd_pairs()) {
+        const MatrixXd& l = llt.lower();
+        ws.inverse_diagonal = l.diagonal().cwiseInverse();
+        whitened_half_norm(path_, z.rows, l.data(), l.outerStride(), ws.inverse_diagonal.data(),
+                           dim_, ws.whitened_block.data(), ws.beta_q.data());
+        return;
+      }
+    }
+    auto y = ws.whitened_zeta.leftCols(z.cols.cols());
+    y = z.cols;
+    llt.solve_lower_in_place(y);
+    ws.beta_q.head(y.cols()) = Scalar(-0.5) * y.colwise().squaredNorm().transpose();
   }
 
   // Hij of the pair p into ws.cross_form, G into ws.g and log c of (10f) into log_c. False if
