@@ -199,7 +199,7 @@ class ExactMomentsTpl {
     Index size = 0;       // N; the matrices below have room for the output's capacity
     Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
     Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N in the leading block
-    Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by center()
+    Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by center() off the SIMD paths
     // For double: the dictionary, ζ and β in SIMD rows (padded_rows(capacity) rows, zero-padded).
     MatrixXd inputs_rows;  // xτ, padded N × D
     MatrixXd zeta_rows;    // ζτ, padded N × D, set by center() on a SIMD path
@@ -277,9 +277,10 @@ class ExactMomentsTpl {
     PanelBuffers panels;
     std::vector<CentredCopy> inputs;  // per output; thread 0 reads the outputs' own instead
   };
-  // ζ of one output as one thread reads it.
+  // ζ of one output as one thread reads it: in SIMD rows on a SIMD path (the only layout
+  // centred there), in columns otherwise.
   struct CentredInputs {
-    typename Matrix::ConstColsBlockXpr cols;  // D × N
+    typename Matrix::ConstColsBlockXpr cols;  // D × N, baseline and AD
     SimdRows rows;                            // SIMD paths
   };
 
@@ -434,7 +435,7 @@ class ExactMomentsTpl {
     p.log_signal = log(a.signal_variance * b.signal_variance);
   }
 
-  // ζ = x − μw of output i into zeta_t (and zeta_rows on a SIMD path).
+  // ζ = x − μw of output i into zeta_rows on a SIMD path, into zeta_t otherwise.
   void center(Index i, const Eigen::Ref<const Vector>& mean) {
     OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
     center_into(t, mean, t.zeta_t, t.zeta_rows);
@@ -442,13 +443,14 @@ class ExactMomentsTpl {
   void center_into(const OutputTerms& t, const Eigen::Ref<const Vector>& mean, Matrix& cols,
                    MatrixXd& rows) const {
     const Index n = t.size;
-    cols.leftCols(n) = t.inputs_t.leftCols(n).colwise() - mean;
     if constexpr (std::is_same_v<Scalar, double>) {
       if (simd_pairs()) {
         const Index padded = padded_rows(n);
         rows.topRows(padded) = t.inputs_rows.topRows(padded).rowwise() - mean.transpose();
+        return;
       }
     }
+    cols.leftCols(n) = t.inputs_t.leftCols(n).colwise() - mean;
   }
 
   // ζ of output i as `thread` reads it after center(): thread 0 (the caller of evaluate())
@@ -474,7 +476,6 @@ class ExactMomentsTpl {
     using std::log;
     const OutputTerms& t = output(i);
     const Index n = t.size;
-    const auto& zeta_t = z.cols;
     if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
@@ -501,7 +502,7 @@ class ExactMomentsTpl {
     beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ
     out.mean[i] = beta_q.sum();
     // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
-    ws.gain.noalias() = zeta_t * beta_q;
+    weighted_sum(z, beta_q, ws.gain);
     llt.solve_in_place(ws.gain);
     out.cross_gain.col(i) = ws.gain;
     out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
@@ -525,6 +526,20 @@ class ExactMomentsTpl {
     y = z.cols;
     llt.solve_lower_in_place(y);
     ws.beta_q.head(y.cols()) = Scalar(-0.5) * y.colwise().squaredNorm().transpose();
+  }
+
+  // sum = Σ_τ w(τ) ζτ (D) over the centred inputs z, from the layout centred on this path.
+  template <typename Weights>
+  void weighted_sum(const CentredInputs& z, const Weights& w, Vector& sum) const {
+    if constexpr (std::is_same_v<Scalar, double>) {
+      if (simd_pairs()) {
+        const Eigen::Map<const MatrixXd, 0, Eigen::OuterStride<>> rows(
+            z.rows.data, z.rows.size, dim_, Eigen::OuterStride<>(z.rows.stride));
+        sum.noalias() = rows.transpose() * w;
+        return;
+      }
+    }
+    sum.noalias() = z.cols * w;
   }
 
   // Hij of the pair p into ws.cross_form, G into ws.g and log c of (10f) into log_c. False if
