@@ -151,7 +151,6 @@ class PropagatorTpl {
     tmp_x_w_.setZero(nx, nw);
     x_.setZero(nx);
     u_.setZero(nu);
-    cov_value_.setZero(nx, nx);
   }
 
   Index horizon() const { return horizon_; }
@@ -316,11 +315,7 @@ class PropagatorTpl {
   // PsdCheck of the values: a semidefinite Σx (the common case: the GP enters only some
   // states) has rounding-level eigenvalues of either sign; only a clearly negative one is an
   // error.
-  bool positive_semidefinite(const Matrix& cov) {
-    for (Index j = 0; j < cov.cols(); ++j)
-      for (Index i = 0; i < cov.rows(); ++i) cov_value_(i, j) = value_of(cov(i, j));
-    return psd_.accepts(cov_value_);
-  }
+  bool positive_semidefinite(const Matrix& cov) { return psd_.accepts(cov); }
 
   // (M + Mᵀ)/2 in place, without a temporary.
   static void symmetrize(Matrix& m) {
@@ -350,7 +345,6 @@ class PropagatorTpl {
   Matrix selection_, bd_, transform_, process_noise_;
   Vector w_mean_, gp_mean_, x_, u_;
   Matrix cov_w_, tmp_w_x_, tmp_x_w_, gp_cov_, cov_ws_t_, cov_wz_, af_cov_wz_, bd_t_;
-  MatrixXd cov_value_;
   PsdCheck psd_;
 };
 

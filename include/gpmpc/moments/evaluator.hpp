@@ -87,7 +87,6 @@ class MomentEvaluatorTpl {
         posterior_(model),
         exact_(model),
         input_cov_(Matrix::Zero(dim_, dim_)),
-        input_cov_values_(MatrixXd::Zero(dim_, dim_)),
         input_psd_(dim_),
         psd_(nz_),
         noise_variance_(nz_),
@@ -240,7 +239,6 @@ class MomentEvaluatorTpl {
       for (Index r = 0; r < dim_; ++r) {
         const Scalar a = cov(r, c), b = cov(c, r);  // copies: AD may pad derivative vectors
         input_cov_(r, c) = detail::half_sum(a, b);
-        input_cov_values_(r, c) = value_of(input_cov_(r, c));
       }
     // With AD scalars the shortcut Σw = 0 would lose ∂/∂Σw (e.g. ∂μz/∂Σw = ½∇²μ ≠ 0): take it
     // only if the derivatives vanish too; (10) itself is well defined at Σw = 0 (M = I).
@@ -254,7 +252,7 @@ class MomentEvaluatorTpl {
     // Beyond ~1e154 the products of Σw's entries that the moments form (ΣwJᵀ, Σw(Σw + Λ)⁻¹ …)
     // overflow: numerical_failure, as for any input whose moments overflow.
     if (!isfinite(norm * norm)) return MomentStatus::numerical_failure;
-    if (!input_psd_.accepts(input_cov_values_, norm)) return MomentStatus::covariance_not_psd;
+    if (!input_psd_.accepts(input_cov_, norm)) return MomentStatus::covariance_not_psd;
     return MomentStatus::success;
   }
 
@@ -313,7 +311,6 @@ class MomentEvaluatorTpl {
   detail::ExactMomentsTpl<Scalar> exact_;  // exact at Σw ≠ 0
 
   Matrix input_cov_;                // Σw, symmetrised (set by check_input)
-  MatrixXd input_cov_values_;       // its values, for the PSD check
   PsdCheck input_psd_;              // whether Σw is PSD
   bool input_cov_is_zero_ = false;  // Σw = 0 exactly
   PsdProjector psd_;                // nz × nz

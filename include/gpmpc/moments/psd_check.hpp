@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "gpmpc/autodiff.hpp"
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/moments/detail/cholesky.hpp"
 
@@ -32,16 +33,32 @@ class PsdCheck {
   /// ‖a‖∞ of a finite n × n matrix.
   static double infinity_norm(const MatrixXd& a) { return a.cwiseAbs().rowwise().sum().maxCoeff(); }
 
-  /// For a finite symmetric `a` (n × n, its lower triangle read) whose ‖a‖∞ is `norm`.
-  bool accepts(const MatrixXd& a, double norm) {
-    shifted_ = a;
+  /// For a finite symmetric `a` (n × n, double or AD scalars, whose values are tested; its
+  /// lower triangle read) whose ‖a‖∞ is `norm`.
+  template <typename Derived>
+  bool accepts(const Eigen::MatrixBase<Derived>& a, double norm) {
+    copy_values(a);
+    return shifted_has_factor(norm);
+  }
+  /// The same, computing ‖a‖∞.
+  template <typename Derived>
+  bool accepts(const Eigen::MatrixBase<Derived>& a) {
+    copy_values(a);
+    return shifted_has_factor(infinity_norm(shifted_));
+  }
+
+ private:
+  template <typename Derived>
+  void copy_values(const Eigen::MatrixBase<Derived>& a) {
+    for (Index j = 0; j < a.cols(); ++j)
+      for (Index i = 0; i < a.rows(); ++i) shifted_(i, j) = value_of(a(i, j));
+  }
+  // Whether shifted_ (holding A) + δI has a Cholesky factor.
+  bool shifted_has_factor(double norm) {
     shifted_.diagonal().array() += relative_tolerance * std::max(1.0, norm);
     return factor_.compute(shifted_);
   }
-  /// The same, computing ‖a‖∞.
-  bool accepts(const MatrixXd& a) { return accepts(a, infinity_norm(a)); }
 
- private:
   MatrixXd shifted_;                    // A + δI
   detail::CholeskyTpl<double> factor_;  // its factor
 };
