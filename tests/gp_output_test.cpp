@@ -72,6 +72,25 @@ TEST(GpOutput, StoredFactorsAreConsistent) {
   EXPECT_LT((k * gp.gram_inverse() - MatrixXd::Identity(30, 30)).norm(), 1e-8);
 }
 
+// cond₁(K) = ‖K‖₁‖K⁻¹‖₁ against the dense Gram matrix and its LU inverse.
+TEST(GpOutput, GramConditionIsTheOneNormConditionNumberOfK) {
+  for (Index d : {1, 3}) {
+    const GpOutput gp = random_output(25, d, 11 + std::uint64_t(d));
+    const auto& h = gp.hyperparameters();
+    const Index n = gp.size();
+    MatrixXd k(n, n);
+    for (Index i = 0; i < n; ++i)
+      for (Index j = 0; j < n; ++j)
+        k(i, j) = se_ard_kernel(h, gp.inputs().row(i), gp.inputs().row(j)) +
+                  (i == j ? h.noise_variance() : 0.0);
+    const MatrixXd kinv = k.fullPivLu().inverse();
+    const double cond =
+        k.cwiseAbs().colwise().sum().maxCoeff() * kinv.cwiseAbs().colwise().sum().maxCoeff();
+    EXPECT_NEAR(gp.gram_condition(), cond, 1e-6 * cond) << "D = " << d;
+  }
+  EXPECT_EQ(GpOutput().gram_condition(), 1.0);
+}
+
 TEST(GpOutput, GradientMatchesCentralDifferences) {
   const GpOutput gp = random_output(40, 4, 11);
   VectorXd w(4);

@@ -501,6 +501,33 @@ TEST(ModelFile, FuzzFindingsOverflowingModelsAreRefused) {
   EXPECT_NO_THROW(from_json(one_output("1", "1e-8", "[[0], [1e-4]]", "[1, -1]")));
 }
 
+// 40 points in [0, 1] at ℓ = 1 with σv = 1e-6 σg: cond(K) ≈ 40/1e-12, beyond what double
+// precision resolves; refused with the noise floor that brings it under the limit, at which
+// the model loads.
+TEST(ModelFile, IllConditionedGramMatricesAreRefusedWithANoiseFloor) {
+  const auto dense = [](double noise_std) {
+    std::string inputs = "[", targets = "[";
+    for (int t = 0; t < 40; ++t) {
+      inputs += (t ? ", [" : "[") + std::to_string(t / 39.0) + "]";
+      targets += (t ? ", " : "") + std::to_string(std::sin(3.0 * t / 39.0));
+    }
+    return "{\"format\": \"gpmpc.gp/1\", \"input_dim\": 1, \"outputs\": [{\"kernel\": "
+           "\"se_ard\", \"signal_std\": 1, \"lengthscales\": [1], \"noise_std\": " +
+           nlohmann::json(noise_std).dump() + ", \"inputs\": " + inputs +
+           "], \"targets\": " + targets + "]}]}";
+  };
+  const std::string message = message_of(dense(1e-6));
+  EXPECT_EQ(message.rfind("outputs[0]: the Gram matrix K + noise_std^2 I has cond(K) = ", 0), 0u)
+      << message;
+  const std::string floor_text = "raise noise_std to at least ";
+  const std::size_t at = message.find(floor_text);
+  ASSERT_NE(at, std::string::npos) << message;
+  const double floor = std::stod(message.substr(at + floor_text.size()));
+  const GpModel loaded = from_json(dense(floor));
+  EXPECT_LE(loaded.output(0).gram_condition(), kMaxGramCondition);
+  EXPECT_GT(loaded.output(0).gram_condition(), 1e-3 * kMaxGramCondition);  // not far below
+}
+
 TEST(ModelFile, InvalidJsonSaysWhere) {
   // The stray second comma is byte 42 (1-based), column 17 of line 2.
   const std::string text = "{\"format\": \"gpmpc.gp/1\",\n \"input_dim\": 3,,\n}";

@@ -421,23 +421,22 @@ TEST(MomentEvaluator, ResizesAForeignResult) {
 // ---------------------------------------------------------------------------------------------
 // Σz is symmetric PSD for any valid Σw (full rank, rank-deficient, feedback form, zero), for
 // every method. Two copies of one low-noise output make Σz nearly singular: its small
-// eigenvalue E[σ²(w)] is then below the rounding of (10b)–(10c), which leaves negative
-// eigenvalues that the projection must remove (the test checks that it was exercised).
+// eigenvalue is E[σ²(w)] = Σz,00 − Σz,01, below the rounding of (10b)–(10c) where
+// ε·cond(K)·σg²·‖ΣwΛ⁻¹‖ exceeds it (docs/method.md §3), and the projection keeps Σz PSD there.
 struct PsdCase {
   GpModel model;
-  bool must_clip;
 };
 
 std::vector<PsdCase> psd_cases(std::mt19937_64& rng) {
   std::vector<PsdCase> cases;
-  cases.push_back({random_gp_model(rng, 4, {15, 10, 5}), false});
+  cases.push_back({random_gp_model(rng, 4, {15, 10, 5})});
   RandomGpSettings low_noise;
   low_noise.noise_std_min = low_noise.noise_std_max = 1e-3;
   const GpOutput dup4 = test::random_gp_output(rng, 4, 40, low_noise);
-  cases.push_back({GpModel({dup4, dup4, test::random_gp_output(rng, 4, 7)}), false});
+  cases.push_back({GpModel({dup4, dup4, test::random_gp_output(rng, 4, 7)})});
   low_noise.noise_std_min = low_noise.noise_std_max = 1e-4;
   const GpOutput dup1 = test::random_gp_output(rng, 1, 40, low_noise);
-  cases.push_back({GpModel({dup1, dup1}), true});
+  cases.push_back({GpModel({dup1, dup1})});
   return cases;
 }
 
@@ -449,7 +448,6 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
     std::uniform_int_distribution<Index> rank_dist(0, dim);
     MomentEvaluator ev(c.model);
     Moments out = ev.make_result();
-    int singular = 0;
     for (int trial = 0; trial < 150; ++trial) {
       const double scale = std::pow(10.0, log_scale(rng));
       const MatrixXd cov = trial % 3 == 0 && dim > 1
@@ -467,11 +465,7 @@ TEST(MomentEvaluator, OutputCovarianceIsSymmetricPsdForRandomInputs) {
         const double lmin = min_eigenvalue(out.cov);
         EXPECT_GE(lmin, -8.0 * 3 * kEps * norm)
             << "trial " << trial << " method " << static_cast<int>(m);
-        if (m == MomentMethod::exact && std::abs(lmin) <= 8.0 * 3 * kEps * norm) ++singular;
       }
-    }
-    if (c.must_clip) {
-      EXPECT_GT(singular, 10) << "the PSD projection was not exercised";
     }
   }
 }
@@ -565,7 +559,7 @@ TEST(MomentEvaluator, EdgeCaseModelsAndCovariancesGiveFinitePsdMomentsOrAStatus)
           const MomentStatus st = ev.evaluate(m, mu, cov, out);
           const std::string where =
               std::string(em.name) + ", method " + std::to_string(static_cast<int>(m));
-          if (st != MomentStatus::success) {
+          if (!holds_moments(st)) {
             ++statuses;
             EXPECT_TRUE(out.mean.isZero(0) && out.cov.isZero(0) && out.cross_cov.isZero(0))
                 << where;
@@ -1005,6 +999,39 @@ TEST(VectorExp, KernelsMatchStdExpOverTheClampedRange) {
   }
 }
 
+// The SIMD e^x − 1 of Cij = Qij − qiqjᵀ against std::expm1: relative error ≤ 4ε over the
+// clamped range and, what the kernel is for, also for |x| down to 1e-300, where e^x − 1
+// computed from e^x would keep no digit; every tail length, the clamp, and 0 ↦ 0 exactly.
+TEST(VectorExp, Expm1KernelsMatchStdExpm1AlsoNearZero) {
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> arg(detail::kExpLowest, detail::kExpm1Highest);
+  std::uniform_real_distribution<double> log_tiny(-300.0, 0.0);
+  for (const SimdPath path : {SimdPath::baseline, SimdPath::avx2, SimdPath::avx512}) {
+    if (!simd_path_supported(path)) continue;
+    const char* name = to_string(path);
+    for (Index n = 0; n <= 37; ++n) {
+      std::vector<double> e(static_cast<std::size_t>(n)), row(e.size(), 0.0), x(e.size());
+      for (std::size_t i = 0; i < e.size(); ++i) {
+        const double sign = i % 2 == 0 ? 1.0 : -1.0;
+        x[i] = i % 3 == 0 ? arg(rng) : sign * std::pow(10.0, log_tiny(rng));
+        e[i] = x[i];
+      }
+      detail::expm1_of_sum_inplace(e.data(), row.data(), 0.0, n, path);
+      for (std::size_t i = 0; i < e.size(); ++i)
+        ASSERT_NEAR(e[i], std::expm1(x[i]), 4 * kEps * std::abs(std::expm1(x[i])))
+            << name << " n " << n << " x " << x[i];
+    }
+    double clamped[4] = {-1e4, 1e4, 0.0, -0.0};
+    detail::expm1_shifted_inplace(clamped, 0.0, 4, path);
+    EXPECT_EQ(clamped[0], -1.0) << name;
+    EXPECT_NEAR(clamped[1], std::expm1(detail::kExpm1Highest),
+                4 * kEps * std::expm1(detail::kExpm1Highest))
+        << name;
+    EXPECT_EQ(clamped[2], 0.0) << name;
+    EXPECT_EQ(clamped[3], 0.0) << name;
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Automatic differentiation through the exact moments (for the Ipopt reference): the AD
 // derivative of μz, Σz, Σwz w.r.t. μw (and one symmetric direction of Σw) against central
@@ -1176,6 +1203,171 @@ TEST(MomentEvaluator, AutoDiffDerivativeAtZeroCovarianceIsThatOfExactMoments) {
                   1e-6);
   }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Ill-conditioned but legitimate models: dense data, long lengthscales, σv²/σg² from 1e-4 to
+// 1e-10, so cond(K) ≈ N σg²/σv² reaches 1e12. (10b,c) written as σg² − Tr(K⁻¹Q) + βᵀQβ − μ²
+// subtract terms of size σg² with errors of ε·cond(K)·σg² and keep no digit there; the form
+// σg² − qᵀK⁻¹q − sum((Q − qqᵀ) ∘ (K⁻¹ − ββᵀ)) keeps them (docs/method.md §3). Checked on every
+// SIMD path and for an AD scalar against (a) the limit Σw → 0, the posterior at μw, (b) Monte
+// Carlo of the model's own predictive, (c) PSD of Σz.
+struct IllConditionedCase {
+  const char* name;
+  Index dim;
+  Index points;
+  double noise_ratio;  // σv / σg
+  std::uint64_t seed;
+};
+
+void PrintTo(const IllConditionedCase& c, std::ostream* os) { *os << c.name; }
+
+GpModel ill_conditioned_model(const IllConditionedCase& c) {
+  std::mt19937_64 rng(c.seed);
+  RandomGpSettings s;
+  s.signal_std_min = 20, s.signal_std_max = 40;
+  s.lengthscale_min = 1.5, s.lengthscale_max = 3;
+  s.noise_std_min = s.noise_std_max = 30 * c.noise_ratio;
+  const GpOutput a = test::random_gp_output(rng, c.dim, c.points, s);
+  const GpOutput b = test::random_gp_output(rng, c.dim, c.points / 2, s);
+  return GpModel({a, b});
+}
+
+class IllConditionedModel : public ::testing::TestWithParam<IllConditionedCase> {};
+
+std::vector<SimdPath> supported_paths() {
+  std::vector<SimdPath> paths;
+  for (SimdPath p : {SimdPath::baseline, SimdPath::avx2, SimdPath::avx512})
+    if (simd_path_supported(p)) paths.push_back(p);
+  return paths;
+}
+
+// (a) At Σw = 1e-14·I the moments are the first-order (Taylor) ones — the posterior at μw
+// plus JΣwJᵀ — up to the curvature term ½Tr(∇²σ² Σw) = O(σg²‖Σw‖/ℓ²): the variance to 1e-4
+// of itself plus the rounding of the point variance, N ε σg².
+TEST_P(IllConditionedModel, TinyInputCovarianceGivesThePointPosterior) {
+  const IllConditionedCase& c = GetParam();
+  const GpModel model = ill_conditioned_model(c);
+  std::mt19937_64 rng(c.seed + 1);
+  const MatrixXd cov = 1e-14 * MatrixXd::Identity(c.dim, c.dim);
+  for (SimdPath path : supported_paths()) {
+    MomentEvaluator ev(model);
+    ev.set_simd_path(path);
+    Moments out = ev.make_result(), taylor = ev.make_result();
+    for (int trial = 0; trial < 5; ++trial) {
+      const VectorXd mu = random_vector(rng, c.dim, 1.2);
+      ASSERT_EQ(ev.evaluate(MomentMethod::taylor, mu, cov, taylor), MomentStatus::success);
+      ASSERT_EQ(ev.evaluate(MomentMethod::exact, mu, cov, out), MomentStatus::success);
+      for (Index i = 0; i < model.output_dim(); ++i) {
+        const GpOutput& o = model.output(i);
+        const double sg2 = o.hyperparameters().signal_variance();
+        const double ell = o.hyperparameters().lengthscales.minCoeff();
+        const double curvature = 10 * 1e-14 * sg2 / (ell * ell);  // ½Tr(∇²σ² Σw) at most
+        const double tol = 1e-4 * taylor.cov(i, i) + 4 * double(o.size()) * kEps * sg2 + curvature;
+        EXPECT_NEAR(out.cov(i, i), taylor.cov(i, i), tol)
+            << "output " << i << " path " << to_string(path) << " trial " << trial;
+        EXPECT_NEAR(out.mean[i], o.mean(mu), 1e-6 * sg2);
+      }
+      // The constant c0 of r carries an absolute rounding of about D ε, which (10c) turns
+      // into D ε |μ0 μ1| (docs/method.md §3).
+      const double c0_rounding = 8 * double(c.dim) * kEps * std::abs(out.mean[0] * out.mean[1]);
+      EXPECT_NEAR(out.cov(0, 1), taylor.cov(0, 1), 1e-3 * std::abs(taylor.cov(0, 1)) + c0_rounding);
+    }
+  }
+}
+
+// (b), (c) At Σw of 1e-4 to 1e-2 of Λ the moments agree with sampling of w and of the
+// posterior, and Σz is PSD.
+TEST_P(IllConditionedModel, AgreesWithMonteCarloAndIsPsd) {
+  const IllConditionedCase& c = GetParam();
+  const GpModel model = ill_conditioned_model(c);
+  std::mt19937_64 rng(c.seed + 2);
+  int checked = 0, evaluations = 0;
+  for (SimdPath path : supported_paths()) {
+    MomentEvaluator ev(model);
+    ev.set_simd_path(path);
+    Moments out = ev.make_result();
+    for (double sd : {0.03, 0.1, 0.3}) {
+      const VectorXd mu = random_vector(rng, c.dim, 1.0);
+      const MatrixXd cov = random_covariance(rng, c.dim, c.dim, sd);
+      const MomentStatus status = ev.evaluate(MomentMethod::exact, mu, cov, out);
+      ASSERT_TRUE(holds_moments(status)) << to_string(status);
+      const double norm = out.cov.cwiseAbs().rowwise().sum().maxCoeff();
+      EXPECT_GE(min_eigenvalue(out.cov), -8.0 * 2 * kEps * norm);
+      EXPECT_GE(out.cov.diagonal().minCoeff(), 0.0);
+      ++evaluations;
+      if (status == MomentStatus::inaccurate) continue;  // flagged: no value claimed
+      ++checked;
+      std::mt19937_64 sampling(c.seed + 3);
+      const Samples s = sample_moments(model, mu, cov, Noise::exclude, 20000, sampling);
+      EXPECT_EQ(count_monte_carlo_mismatches(s, out, true), 0)
+          << c.name << " path " << to_string(path) << " sd " << sd;
+    }
+  }
+  // σv²/σg² = 1e-10 at these Σw is beyond what the (conservative) bound resolves; above it
+  // at most a quarter of the evaluations may be flagged.
+  if (c.noise_ratio >= 1e-4) {
+    EXPECT_LE(4 * (evaluations - checked), evaluations) << "more than a quarter flagged";
+  }
+  RecordProperty("flagged", evaluations - checked);
+  RecordProperty("evaluations", evaluations);
+}
+
+// The AD path (NL-EM's derivatives) on such a model: its values are the double path's, its
+// derivatives in μw central finite differences of the double path.
+TEST_P(IllConditionedModel, AutoDiffMatchesDoubleAndFiniteDifferences) {
+  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  const IllConditionedCase& c = GetParam();
+  const GpModel model = ill_conditioned_model(c);
+  const GpModelTpl<AD> model_ad = model.cast<AD>();
+  std::mt19937_64 rng(c.seed + 4);
+  const VectorXd mu = random_vector(rng, c.dim, 1.0);
+  const MatrixXd cov = random_covariance(rng, c.dim, c.dim, 0.1);
+  MomentEvaluator ev(model);
+  ev.set_simd_path(SimdPath::baseline);
+  MomentEvaluatorTpl<AD> ev_ad(model_ad);
+  VectorX<AD> mu_ad(c.dim);
+  for (Index d = 0; d < c.dim; ++d) mu_ad[d] = AD(mu[d], c.dim, d);
+  const MatrixX<AD> cov_ad = cov.cast<AD>();
+  MomentsTpl<AD> out_ad = ev_ad.make_result();
+  const MomentStatus status_ad = ev_ad.evaluate(MomentMethod::exact, mu_ad, cov_ad, out_ad);
+  Moments out = ev.make_result(), plus = ev.make_result(), minus = ev.make_result();
+  const MomentStatus status = ev.evaluate(MomentMethod::exact, mu, cov, out);
+  ASSERT_EQ(status_ad, status);  // the same bound on the same values
+  if (status == MomentStatus::inaccurate) return;
+  const double h = 3e-3;
+  int checked = 0;
+  for (Index d = 0; d < c.dim; ++d) {
+    VectorXd up = mu, down = mu;
+    up[d] += h, down[d] -= h;
+    ASSERT_EQ(ev.evaluate(MomentMethod::exact, up, cov, plus), MomentStatus::success);
+    ASSERT_EQ(ev.evaluate(MomentMethod::exact, down, cov, minus), MomentStatus::success);
+    for (Index i = 0; i < model.output_dim(); ++i) {
+      const double v = out.cov(i, i), bound = out.variance_error_bound[i];
+      EXPECT_NEAR(out_ad.variance_error_bound[i], bound, 1e-9 * bound);
+      const double point = 4 * double(model.output(i).size()) * kEps * v;  // the point part
+      EXPECT_NEAR(out_ad.cov(i, i).value(), v, 2 * bound + point);
+      if ((bound + point) / h > 1e-2 * v) continue;  // the difference quotient would be rounding
+      ++checked;
+      const double fd = (plus.cov(i, i) - minus.cov(i, i)) / (2 * h);
+      // Truncation h² v''' ≈ 1e-5 v/ℓ³, and the rounding of the three variances over 2h.
+      EXPECT_NEAR(out_ad.cov(i, i).derivatives()[d], fd,
+                  1e-3 * v + 1e-3 * std::abs(fd) + 2 * (bound + point) / h)
+          << "output " << i << " d " << d;
+    }
+  }
+  if (c.noise_ratio >= 1e-4) {
+    EXPECT_GT(checked, 0);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Families, IllConditionedModel,
+    ::testing::Values(IllConditionedCase{"D1_noise_ratio_1em2", 1, 150, 1e-2, 71},
+                      IllConditionedCase{"D1_noise_ratio_1em4", 1, 150, 1e-4, 72},
+                      IllConditionedCase{"D1_noise_ratio_1em5", 1, 300, 1e-5, 73},
+                      IllConditionedCase{"D3_noise_ratio_1em3", 3, 250, 1e-3, 74},
+                      IllConditionedCase{"D3_noise_ratio_1em5", 3, 250, 1e-5, 75}),
+    [](const ::testing::TestParamInfo<IllConditionedCase>& info) { return info.param.name; });
 
 }  // namespace
 }  // namespace gpmpc

@@ -204,6 +204,47 @@ TEST(Propagation, CovarianceStaysSymmetricPsdOnALongNonlinearHorizon) {
   }
 }
 
+// Stages whose exact moments are not resolved in double precision are propagated and counted:
+// a dense 300-point dictionary with σv = 1e-6 σg (cond(K) ≈ 1e14) flags the stages once Σx
+// has grown, the same system on a well-conditioned GP flags none.
+TEST(Propagation, CountsTheStagesWithInaccurateMoments) {
+  NominalDynamics vdp(2, 1, [](const auto& x, const auto& u, auto& xn) {
+    const double ts = 0.02;
+    xn[0] = x[0] + ts * x[1];
+    xn[1] = x[1] + ts * ((1.0 - x[0] * x[0]) * x[1] - x[0] + u[0]);
+  });
+  MatrixXd s = MatrixXd::Zero(1, 3);
+  s(0, 1) = 1;
+  const Index np = 30;
+  const MatrixXd inputs = MatrixXd::Constant(1, np, 0.5);
+  const MatrixXd cov0 = 0.01 * MatrixXd::Identity(2, 2);
+  std::mt19937_64 rng(12);
+  RandomGpSettings dense;
+  dense.signal_std_min = dense.signal_std_max = 30;
+  dense.lengthscale_min = dense.lengthscale_max = 2;
+  dense.noise_std_min = dense.noise_std_max = 3e-5;
+  for (const bool ill : {true, false}) {
+    RandomGpSettings settings = ill ? dense : RandomGpSettings{};
+    auto gp = std::make_shared<const GpModel>(
+        GpModel({test::random_gp_output(rng, 1, ill ? 300 : 20, settings)}));
+    GpSystem system(vdp, gp, (MatrixXd(2, 1) << 0, 0.02).finished(), s);
+    Propagator propagator(system, np);
+    Trajectory t = propagator.make_trajectory();
+    ASSERT_EQ(
+        propagator.propagate(MomentMethod::exact, VectorXd::Constant(2, 0.4), cov0, inputs, t),
+        PropagationStatus::success);
+    if (ill) {
+      EXPECT_GT(t.inaccurate_stages, 0);
+    } else {
+      EXPECT_EQ(t.inaccurate_stages, 0);
+    }
+    ASSERT_EQ(
+        propagator.propagate(MomentMethod::taylor, VectorXd::Constant(2, 0.4), cov0, inputs, t),
+        PropagationStatus::success);
+    EXPECT_EQ(t.inaccurate_stages, 0);  // the flag is the exact moments'
+  }
+}
+
 // QArm-like structure: the GP's 3 outputs enter 3 of 8 states, so Σx(1) = Bd Σz Bdᵀ has rank 3:
 // singular but valid, and must not be reported as indefinite.
 TEST(Propagation, AcceptsASingularCovariance) {

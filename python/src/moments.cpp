@@ -65,12 +65,13 @@ void bind_moments(py::module_& m) {
       .value("input_not_finite", MomentStatus::input_not_finite)
       .value("covariance_not_symmetric", MomentStatus::covariance_not_symmetric)
       .value("covariance_not_psd", MomentStatus::covariance_not_psd)
-      .value("numerical_failure", MomentStatus::numerical_failure);
+      .value("numerical_failure", MomentStatus::numerical_failure)
+      .value("inaccurate", MomentStatus::inaccurate);
 
   py::class_<MomentResult>(m, "Moments", R"doc(
 The moments of z = g(w) at w ~ N(mean, cov): arrays that view this object's storage (an
 evaluation with out=this object overwrites them). On a status other than success they are
-zero.)doc")
+zero (not for inaccurate, which holds the moments).)doc")
       .def_property_readonly(
           "mean", [](const MomentResult& r) -> const VectorXd& { return r.moments.mean; },
           py::return_value_policy::reference_internal, "E[z], nz.")
@@ -86,7 +87,15 @@ zero.)doc")
           py::return_value_policy::reference_internal,
           "G, D x nz, with Cov(w, z) = cov @ G (for exact moments: the gradient of E[z] in the "
           "mean, transposed).")
-      .def_readonly("status", &MomentResult::status, "success, or why the input was rejected.")
+      .def_property_readonly(
+          "variance_error_bound",
+          [](const MomentResult& r) -> const VectorXd& { return r.moments.variance_error_bound; },
+          py::return_value_policy::reference_internal,
+          "Exact moments: a bound of the rounding of each variance beyond the point "
+          "posterior's, nz (0 for the other methods).")
+      .def_readonly("status", &MomentResult::status,
+                    "success; inaccurate (the moments, but not resolved in double precision); "
+                    "or why the input was rejected.")
       .def("__repr__", [](const MomentResult& r) {
         return std::string("<gpmpc.Moments: ") + to_string(r.status) +
                ", nz = " + std::to_string(r.moments.mean.size()) + ">";

@@ -128,6 +128,7 @@ void bind_mpc(py::module_& m) {
       .def_readonly("merit", &LpvResult::merit)
       .def_readonly("nominal_start", &LpvResult::nominal_start)
       .def_readonly("max_slack", &LpvResult::max_slack)
+      .def_readonly("inaccurate_stages", &LpvResult::inaccurate_stages)
       .def_readonly("chance_level_capped", &LpvResult::chance_level_capped)
       .def_readonly("qp_time_s", &LpvResult::qp_time_s)
       .def_readonly("simulation_time_s", &LpvResult::simulation_time_s)

@@ -97,3 +97,37 @@ def test_wrong_sizes_raise_value_error():
         evaluator.evaluate("exact", [0.0, 0.0], np.eye(3))
     with pytest.raises(ValueError, match="cov must be a 2-D array"):
         evaluator.evaluate("exact", [0.0, 0.0], np.zeros(4))
+
+
+def test_sklearn_import_of_an_ill_conditioned_model_keeps_its_moments():
+    """A scikit-learn fit with normalize_y on dense data with a small noise (cond(K) ~ 1e10):
+    the exact variance tends to the point variance as Sigma -> 0, agrees with sampling of the
+    model's own predictive at a moderate Sigma, and is flagged where it is not resolved."""
+    sklearn = pytest.importorskip("sklearn")  # noqa: F841
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1.5, 1.5, size=(200, 2))
+    y = -2 * x[:, 0] ** 3 - 0.4 * x[:, 1] * np.abs(x[:, 1]) + 0.01 * rng.standard_normal(200)
+    kernel = ConstantKernel(1.0, (1e-3, 1e6)) * RBF([1.0, 1.0], (1e-2, 1e4)) + WhiteKernel(
+        1e-2, (1e-10, 1e1))
+    gp = GaussianProcessRegressor(kernel, normalize_y=True, random_state=0).fit(x, y)
+    model = gpmpc.from_sklearn(gp)
+    assert model.output(0)["gram_condition"] > 1e8  # the case this test is about
+    ev = gpmpc.MomentEvaluator(model, noise=False)
+    mu = np.array([0.3, -0.2])
+    _, point = model.predict(mu[None, :])
+    tiny = ev.evaluate("exact", mu, 1e-12 * np.eye(2))
+    assert tiny.status == gpmpc.MomentStatus.success
+    assert abs(tiny.cov[0, 0] - point[0, 0]) <= 1e-4 * point[0, 0]
+    # At Sigma = 1e-4 I: E[var(w)] + Var[mean(w)] by sampling w (the variance varies little,
+    # the mean's variance dominates). 5 standard errors of the sample variance.
+    sigma = 1e-4 * np.eye(2)
+    moments = ev.evaluate("exact", mu, sigma)
+    assert moments.status == gpmpc.MomentStatus.success
+    w = rng.multivariate_normal(mu, sigma, size=20000)
+    mean, var = model.predict(w)
+    total = var[:, 0].mean() + mean[:, 0].var(ddof=1)
+    se = np.sqrt(2.0 / len(w)) * mean[:, 0].var(ddof=1) + var[:, 0].std() / np.sqrt(len(w))
+    assert abs(moments.cov[0, 0] - total) <= 5 * se

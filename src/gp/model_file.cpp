@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -202,6 +203,23 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
     fail(prefix,
          "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
          "finite in double precision; rescale the targets or increase noise_std");
+  const double condition = out.gram_condition();
+  if (!(condition <= kMaxGramCondition)) {
+    const auto& h = out.hyperparameters();
+    // cond₁(K) ≤ (Nσg² + σv²)·√N/σv² (‖K⁻¹‖₁ ≤ √N‖K⁻¹‖₂ ≤ √N/σv²): at this σv it is below
+    // half the limit.
+    const double n = double(out.size());
+    const double noise_floor =
+        std::sqrt(2 * n * std::sqrt(n) * h.signal_variance() / kMaxGramCondition);
+    std::ostringstream message;
+    message << std::setprecision(3)
+            << "the Gram matrix K + noise_std^2 I has cond(K) = " << condition << ", above the "
+            << kMaxGramCondition
+            << " that double precision resolves (the rounding of the posterior variance "
+               "would reach 1e-3 signal_std^2); raise noise_std to at least "
+            << noise_floor << " or keep fewer points";
+    fail(prefix, message.str());
+  }
   return out;
 }
 

@@ -545,6 +545,7 @@ void LpvMpc::reset_result() {
   r.qp_status = qp::Status::not_set_up;
   r.max_slack = 0;
   r.nominal_start = false;
+  r.inaccurate_stages = 0;
 }
 
 // An invalid measurement or reference: apply the shifted plan, clipped (finite, in the box).
@@ -776,6 +777,7 @@ const LpvResult& LpvMpc::finish_step(const Eigen::Ref<const MatrixXd>& reference
   r.plan = best_plan_;
   r.input = r.plan.col(0);
   limit_applied_input(r.input);
+  r.inaccurate_stages = trajectory_.inaccurate_stages;
   r.total_time_s = (now() - start);
   return r;
 }

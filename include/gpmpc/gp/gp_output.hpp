@@ -16,6 +16,11 @@ namespace gpmpc {
 
 class OnlineGpOutput;
 
+/// The largest cond(K) of a Gram matrix that the model loader accepts (GpOutputTpl::
+/// gram_condition()): beyond it the rounding of the posterior variance, N ε cond(K) σg²,
+/// exceeds about 1e-3 σg² (docs/method.md §3).
+inline constexpr double kMaxGramCondition = 1e13;
+
 /// The affine map from the normalised GP g to an output z = m + s·g, with a constant prior
 /// mean m and an output scale s > 0. The SE-ARD GP g (σg, ℓ, σv and the targets Zτ) lives in
 /// normalised units: the targets are Zτ = (yτ − m)/s for measurements yτ of z. Hence the prior
@@ -151,6 +156,25 @@ class GpOutputTpl {
   auto cholesky_lower() const { return chol_lower_.topLeftCorner(size_, size_); }
   /// K⁻¹, N × N (a view; used by (10b)).
   auto gram_inverse() const { return gram_inverse_.topLeftCorner(size_, size_); }
+
+  /// cond₁(K) = ‖K‖₁‖K⁻¹‖₁ of the Gram matrix K = K_se + σv²I of the dictionary (1 without
+  /// one): the factor by which rounding is amplified in the posterior and its moments
+  /// (docs/method.md §3). N ε cond(K) σg² bounds the rounding of the point variance, and
+  /// model files beyond kMaxGramCondition are refused. O(N²D), for setup and reports.
+  double gram_condition() const {
+    if (size_ == 0) return 1;
+    double k_norm = 0, inverse_norm = 0;
+    for (Index c = 0; c < size_; ++c) {
+      double k_column = 0, inverse_column = 0;
+      for (Index r = 0; r < size_; ++r) {
+        k_column += value_of(se_ard_kernel(hyper_, inputs_.row(r), inputs_.row(c)));
+        inverse_column += std::abs(value_of(gram_inverse_(r, c)));
+      }
+      k_norm = std::max(k_norm, k_column + value_of(hyper_.noise_variance()));
+      inverse_norm = std::max(inverse_norm, inverse_column);
+    }
+    return k_norm * inverse_norm;
+  }
 
   /// k(w) = [σg² exp(−½‖(w − xτ)/ℓ‖²)]τ into `k` (size N), g's kernel. Does not allocate.
   template <typename Derived, typename OutDerived>

@@ -62,6 +62,9 @@ struct TrajectoryTpl {
   PropagationStatus status = PropagationStatus::success;
   Index failed_stage = -1;                             ///< Stage of a failure, else −1.
   MomentStatus moment_status = MomentStatus::success;  ///< Set with moments_failed.
+  /// Stages whose GP moments came back MomentStatus::inaccurate: propagated with them, but
+  /// their variances are not resolved in double precision (docs/method.md §3).
+  Index inaccurate_stages = 0;
 };
 
 using StageLinearization = StageLinearizationTpl<double>;
@@ -196,6 +199,7 @@ class PropagatorTpl {
           ", cov0 empty or nx x nx, and the trajectory come from make_trajectory()");
     out.failed_stage = -1;
     out.moment_status = MomentStatus::success;
+    out.inaccurate_stages = 0;
     if (!all_finite(x0) || !all_finite(inputs) || !all_finite(cov0))
       return fail(out, PropagationStatus::input_not_finite, 0, MomentStatus::success);
     out.state_mean[0] = x0;
@@ -215,6 +219,7 @@ class PropagatorTpl {
           step(method, out.state_mean[si], out.state_cov[si], out.input_mean[si], out.stage[si],
                out.state_mean[si + 1], out.state_cov[si + 1], &moment_status);
       if (s != PropagationStatus::success) return fail(out, s, i, moment_status);
+      if (moment_status == MomentStatus::inaccurate) ++out.inaccurate_stages;
     }
     out.status = PropagationStatus::success;
     return out.status;
@@ -274,7 +279,7 @@ class PropagatorTpl {
     symmetrize(gp_cov_);
     const MomentStatus ms = source.evaluate(method, gp_mean_, gp_cov_, m);
     if (moment_status) *moment_status = ms;
-    if (ms != MomentStatus::success) return false;
+    if (!holds_moments(ms)) return false;
     multiply_add(mean_next, bd_, m.mean);
     multiply(cov_wz_, cov_ws_t_, m.cross_gain);  // Cov(w, z) = Σw Sᵀ G
     multiply(af_cov_wz_, af, cov_wz_);

@@ -113,10 +113,13 @@ class MomentEvaluatorTpl {
     if (model_->revision() != revision_) refresh();
     if (out.mean.size() != nz_ || out.cov.rows() != nz_ || out.cov.cols() != nz_ ||
         out.cross_cov.rows() != dim_ || out.cross_cov.cols() != nz_ ||
-        out.cross_gain.rows() != dim_ || out.cross_gain.cols() != nz_)
+        out.cross_gain.rows() != dim_ || out.cross_gain.cols() != nz_ ||
+        out.variance_error_bound.size() != nz_)
       out.resize(dim_, nz_);
+    out.variance_error_bound.setZero();
 
     MomentStatus status = check_input(mean, cov);
+    bool inaccurate = false;
     if (status == MomentStatus::success) {
       switch (method) {
         case MomentMethod::mean_equivalent:
@@ -132,17 +135,21 @@ class MomentEvaluatorTpl {
             taylor(mean, out);
           else
             status = exact_.evaluate(mean, input_cov_, out);
+          inaccurate = status == MomentStatus::inaccurate;
+          if (inaccurate) status = MomentStatus::success;
           break;
       }
     }
     // Σz is diagonal by construction for mean equivalence and for Σw = 0: nothing to clip.
     const bool full_cov = method != MomentMethod::mean_equivalent && !input_cov_is_zero_;
     if (status == MomentStatus::success) status = finish(out, full_cov);
+    if (status == MomentStatus::success && inaccurate) return MomentStatus::inaccurate;
     if (status != MomentStatus::success) {
       out.mean.setZero();
       out.cov.setZero();
       out.cross_cov.setZero();
       out.cross_gain.setZero();
+      out.variance_error_bound.setZero();
     }
     return status;
   }

@@ -14,8 +14,8 @@ enum class MomentMethod {
   exact             ///< Exact moment matching for the SE kernel, eq. (10a)–(10h).
 };
 
-/// Outcome of one moment evaluation. Anything but `success` leaves the result zeroed (never
-/// NaN). The checks run in this order; the first that fails is reported.
+/// Outcome of one moment evaluation. Anything but `success` and `inaccurate` leaves the
+/// result zeroed (never NaN). The checks run in this order; the first that fails is reported.
 enum class MomentStatus {
   success,                   ///< The result holds the moments.
   input_not_finite,          ///< μw or Σw holds NaN or Inf.
@@ -26,7 +26,24 @@ enum class MomentStatus {
                        ///< Σw(Λi⁻¹ + Λj⁻¹) + I is not positive definite.
   numerical_failure,   ///< Finite, valid input whose moments overflowed (e.g. entries
                        ///< near 1e150 or beyond); the result is zeroed.
+  /// The result holds the exact moments (finite, symmetric PSD), but the bound of their
+  /// rounding beyond the point posterior's (docs/method.md §3: ε·cond(K)·σg²·Tr(ΣwΛ⁻¹) and
+  /// the rounding of the constant of (10f)) exceeds kMomentAccuracyTolerance of a variance
+  /// Σz,ii (MomentsTpl::variance_error_bound), or of √(Σz,ii Σz,jj) for Σz,ij:
+  /// double precision does not resolve them for this model at this Σw (an ill-conditioned
+  /// Gram matrix: dense data, long lengthscales, a small noise). Lower cond(K) — a noise
+  /// floor, fewer points — or read them as such.
+  inaccurate,
 };
+
+/// The fraction of Σz's scale that the rounding bound of the exact moments may reach before
+/// the evaluation reports MomentStatus::inaccurate.
+inline constexpr double kMomentAccuracyTolerance = 0.1;
+
+/// Whether an evaluation that returned `s` holds moments: success, or inaccurate.
+inline bool holds_moments(MomentStatus s) {
+  return s == MomentStatus::success || s == MomentStatus::inaccurate;
+}
 
 /// The enumerator's name, e.g. "covariance_not_psd" (as every status's to_string()).
 inline const char* to_string(MomentStatus s) {
@@ -41,6 +58,8 @@ inline const char* to_string(MomentStatus s) {
       return "covariance_not_psd";
     case MomentStatus::numerical_failure:
       return "numerical_failure";
+    case MomentStatus::inaccurate:
+      return "inaccurate";
   }
   return "unknown";
 }
@@ -56,6 +75,10 @@ struct MomentsTpl {
   /// linear image w = S·v of a Gaussian v, Cov(v, z) = Σv Sᵀ G: no inverse of a (typically
   /// singular) Σw is needed.
   MatrixX<Scalar> cross_gain;
+  /// Exact moments: a bound of the rounding of Σz,ii beyond the point posterior's (docs/
+  /// method.md §3), in the units of z, size nz; 0 for the other methods, whose variance is the
+  /// point posterior's. MomentStatus::inaccurate says it exceeds kMomentAccuracyTolerance·Σz,ii.
+  VectorXd variance_error_bound;
 
   MomentsTpl() = default;
   MomentsTpl(Index nw, Index nz) { resize(nw, nz); }
@@ -64,6 +87,7 @@ struct MomentsTpl {
     cov.setZero(nz, nz);
     cross_cov.setZero(nw, nz);
     cross_gain.setZero(nw, nz);
+    variance_error_bound.setZero(nz);
   }
 };
 

@@ -142,6 +142,10 @@ struct LpvResult {
   /// i ≥ 1) had its back-off capped (ChanceConstraint::backoff_cap) in the last QP built, so
   /// the chance level is not attained there. The QP stays feasible.
   std::vector<bool> chance_level_capped;
+  /// Stages of the applied plan's prediction whose exact moments came back
+  /// MomentStatus::inaccurate (TrajectoryTpl::inaccurate_stages): its variances, and so the
+  /// tightening of its chance constraints, are not resolved in double precision there.
+  Index inaccurate_stages = 0;
   double qp_time_s = 0;          ///< Building, updating and solving the QPs.
   double simulation_time_s = 0;  ///< Propagating (12) and evaluating the scheduling.
   double total_time_s = 0;

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -63,7 +64,11 @@ class ExactMomentsTpl {
         output_(dim_, capacity_),
         pair_(dim_, capacity_) {
     const Index nz = model.output_dim();
-    for (Index i = 0; i < nz; ++i) outputs_.push_back(sized_output_terms(model.output(i)));
+    evaluations_.reserve(static_cast<std::size_t>(nz));
+    for (Index i = 0; i < nz; ++i) {
+      outputs_.push_back(sized_output_terms(model.output(i)));
+      evaluations_.emplace_back(dim_, model.output(i).capacity());
+    }
     for (Index i = 0; i < nz; ++i)
       for (Index j = i; j < nz; ++j) pairs_.push_back(sized_pair_terms(i, j));
     if constexpr (std::is_same_v<Scalar, double>) {
@@ -91,6 +96,7 @@ class ExactMomentsTpl {
       OutputTerms& t = outputs_[static_cast<std::size_t>(i)];
       if (model_->output(i).size() > t.w.rows()) {
         t = sized_output_terms(model_->output(i));
+        evaluations_[static_cast<std::size_t>(i)].size_for(model_->output(i).capacity());
         grown = true;
       }
     }
@@ -137,10 +143,14 @@ class ExactMomentsTpl {
 
   /// μz, Σz, Σwz and G of (10) at (mean, input_cov), input_cov = Σw symmetric and nonzero,
   /// into `out` (sized D × nz). Σz is symmetric up to rounding only.
-  /// \returns success, or covariance_not_psd if Σw + Λi or M = Λij^{1/2}ΣwΛij^{1/2} + I is not
-  ///          positive definite.
+  /// \returns success; inaccurate if the rounding bound of docs/method.md §3 exceeds
+  ///          kMomentAccuracyTolerance of Σz's scale (the result is complete); or
+  ///          covariance_not_psd if Σw + Λi or M = Λij^{1/2}ΣwΛij^{1/2} + I is not positive
+  ///          definite.
   MomentStatus evaluate(const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
                         Result& out) {
+    for (Index i = 0; i < model_->output_dim(); ++i)
+      if (!input_geometry(i, input_cov)) return MomentStatus::covariance_not_psd;
     if constexpr (std::is_same_v<Scalar, double>) {
       if (flat()) flat_->center(mean);
     }
@@ -165,21 +175,18 @@ class ExactMomentsTpl {
       else if (!pair_reduction(Index(k), p, input_cov, s))
         return MomentStatus::covariance_not_psd;
       const Index i = p.i, j = p.j;
-      Scalar mm = out.mean[i];
-      mm *= out.mean[j];
-      if (i == j) {  // (10b), with s = sum(Qii ∘ Wi)
-        Scalar v = output(i).signal_variance;
-        v -= mm;
+      if (i == j) {  // (10b): σg² − qᵀK⁻¹q − sum(Cii ∘ Wi), with s = sum(Cii ∘ Wi)
+        Scalar v = evaluation(i).expected_variance;
         v -= s;
         out.cov(i, i) = v;
-      } else {  // (10c), with s = βiᵀ Qij βj
-        s -= mm;
+      } else {  // (10c): βiᵀ Cij βj = s
         out.cov(i, j) = s;
         out.cov(j, i) = s;
       }
     }
+    const bool resolved = rounding_resolved(out);
     map_scaled_outputs(out);
-    return MomentStatus::success;
+    return resolved ? MomentStatus::success : MomentStatus::inaccurate;
   }
 
  private:
@@ -188,9 +195,10 @@ class ExactMomentsTpl {
 
   // What (10) needs of output i that does not depend on (μw, Σw), and its centred dictionary.
   struct OutputTerms {
-    Vector lambda;          // Λi = diag(ℓi²)
-    Vector inv_lambda;      // Λi⁻¹
-    Scalar log_det_lambda;  // log det Λi
+    Vector lambda;         // Λi = diag(ℓi²)
+    Vector inv_lambda;     // Λi⁻¹
+    Vector inv_ell;        // Λi^{-1/2}
+    double condition = 0;  // an upper bound of cond₂(Ki): (σv² + Nσg²)·‖Ki⁻¹‖₁
     Scalar signal_variance;
     Scalar log_signal_variance;
     Scalar prior_mean;    // mi
@@ -200,17 +208,41 @@ class ExactMomentsTpl {
     Matrix inputs_t;      // D × N dictionary, one point per column (contiguous for GEMM)
     Matrix w;             // Wi = Ki⁻¹ − βiβiᵀ, N × N in the leading block
     Matrix zeta_t;        // ζτ = xτ − μw, D × N, set by center() off the SIMD paths
-    // For double: the dictionary, ζ and β in SIMD rows (padded_rows(capacity) rows, zero-padded).
+    // For double: the dictionary and ζ in SIMD rows (padded_rows(capacity) rows, zero-padded).
     MatrixXd inputs_rows;  // xτ, padded N × D
     MatrixXd zeta_rows;    // ζτ, padded N × D, set by center() on a SIMD path
-    VectorXd beta;         // β, padded N
+  };
+  // What one evaluation computed of output i before the pairs read it: the geometry of Σw at
+  // Λi (by input_geometry(), first), then qi and its terms (by output_moments()).
+  struct OutputEvaluation {
+    // Built in place (evaluations_ is reserved): a copied Eigen::LLT that never factorised
+    // would copy its uninitialised status.
+    OutputEvaluation(Index dim, Index capacity)
+        : m_llt(dim), scaled_cov(Matrix::Zero(dim, dim)), shrink(Matrix::Zero(dim, dim)) {
+      size_for(capacity);
+    }
+    // Storage for a dictionary of up to `capacity` points (zero-padded).
+    void size_for(Index capacity) {
+      q.setZero(padded_rows(capacity));
+      beta_q.setZero(padded_rows(capacity));
+      whitened_q.setZero(capacity);
+    }
+    CholeskyTpl<Scalar> m_llt;  // of Mi = Λi^{-1/2}ΣwΛi^{-1/2} + I
+    Matrix scaled_cov;          // Λi^{-1/2}ΣwΛi^{-1/2}, then Mi⁻¹ of it
+    Matrix shrink;  // Pi = Λi⁻¹ − (Σw + Λi)⁻¹ = Λi⁻¹Σw(Σw + Λi)⁻¹, O(Σw)
+    Scalar half_log_det{0};       // ½ log det Mi = ½ log det(ΣwΛi⁻¹ + I)
+    Vector q;                     // qτ of (10a), zero-padded to padded_rows(capacity)
+    Vector beta_q;                // βτ qτ, zero-padded
+    Vector whitened_q;            // L⁻¹q, L the Cholesky factor of Ki
+    Scalar expected_variance{0};  // σg² − qᵀKi⁻¹q
+    double spread = 0;            // ρ = Tr(ΣwΛi⁻¹), which bounds |r| of (10f) − (10a)
+    double mean_mass = 0;         // Σ|βτ qτ|, the scale of the rounding of μz,i
   };
   // What (10f,g) needs of the pair (i, j ≥ i) that does not depend on (μw, Σw).
   struct PairTerms {
     Index i = 0, j = 0;  // i ≤ j
     Vector d;            // Λij^{1/2} = (Λi⁻¹ + Λj⁻¹)^{1/2}
     Vector s_i, s_j;     // Λi⁻¹Λij^{-1/2}, Λj⁻¹Λij^{-1/2}
-    Scalar log_signal;   // log(σg,i² σg,j²)
     // For double with D > small_dim_max, set by prepare_pair(): the exponent of (10f),
     // row(τ) + col(τ') + ζτᵀ Hij ζτ', that every chunk of the pair reads.
     VectorXd row, col;    // row(τ) with log c, padded Ni; col(τ'), padded Nj
@@ -285,6 +317,10 @@ class ExactMomentsTpl {
   };
 
   const OutputTerms& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
+  const OutputEvaluation& evaluation(Index i) const {
+    return evaluations_[static_cast<std::size_t>(i)];
+  }
+  OutputEvaluation& evaluation(Index i) { return evaluations_[static_cast<std::size_t>(i)]; }
   // The dictionary part of output t's terms: ζ (D × N) and Wi (N × N).
   static auto zeta(const OutputTerms& t) { return t.zeta_t.leftCols(t.size); }
   static auto variance_weight(const OutputTerms& t) { return t.w.topLeftCorner(t.size, t.size); }
@@ -304,7 +340,6 @@ class ExactMomentsTpl {
     if constexpr (std::is_same_v<Scalar, double>) {
       t.inputs_rows = MatrixXd::Zero(padded_rows(o.capacity()), dim_);
       t.zeta_rows = MatrixXd::Zero(padded_rows(o.capacity()), dim_);
-      t.beta = VectorXd::Zero(padded_rows(o.capacity()));
     }
     return t;
   }
@@ -401,8 +436,7 @@ class ExactMomentsTpl {
     const auto& ell = o.hyperparameters().lengthscales;
     t.lambda = ell.cwiseProduct(ell);
     t.inv_lambda = t.lambda.cwiseInverse();
-    t.log_det_lambda = Scalar(0);
-    for (Index d = 0; d < dim_; ++d) t.log_det_lambda += log(t.lambda[d]);
+    t.inv_ell = ell.cwiseInverse();
     t.signal_variance = o.hyperparameters().signal_variance();
     t.log_signal_variance = log(t.signal_variance);
     t.prior_mean = o.prior_mean();
@@ -414,14 +448,53 @@ class ExactMomentsTpl {
     if constexpr (std::is_same_v<Scalar, double>) {
       t.inputs_rows.setZero();
       t.inputs_rows.topRows(n) = o.inputs();
-      t.beta.setZero();
-      t.beta.head(n) = o.beta();
     }
-    // (10b) as one reduction: βᵀQβ − Tr(K⁻¹Q) = −sum(Q ∘ (K⁻¹ − ββᵀ)) for symmetric Q.
+    // (10b)'s Tr(K⁻¹C) − βᵀCβ as one reduction, sum(C ∘ (K⁻¹ − ββᵀ)), for symmetric C.
     const auto inverse = o.gram_inverse();
     const auto beta = o.beta();
-    for (Index c = 0; c < n; ++c)
-      for (Index r = 0; r < n; ++r) t.w(r, c) = inverse(r, c) - beta[r] * beta[c];
+    double inverse_norm = 0;  // ‖K⁻¹‖₁, the largest column sum
+    for (Index c = 0; c < n; ++c) {
+      double column = 0;
+      for (Index r = 0; r < n; ++r) {
+        t.w(r, c) = inverse(r, c) - beta[r] * beta[c];
+        column += std::abs(value_of(inverse(r, c)));
+      }
+      inverse_norm = std::max(inverse_norm, column);
+    }
+    // λmax(K) ≤ σv² + Nσg² (Gershgorin), ‖K⁻¹‖₂ ≤ ‖K⁻¹‖₁ for symmetric K.
+    t.condition =
+        (value_of(o.hyperparameters().noise_variance()) + double(n) * value_of(t.signal_variance)) *
+        inverse_norm;
+  }
+
+  // The rounding bound of every entry of Σz beyond the point posterior's (docs/method.md §3),
+  // in the units of g: that of Σz,ii into out.variance_error_bound; whether each is within
+  // kMomentAccuracyTolerance of its scale, Σz,ii for a variance, √(Σz,ii Σz,jj) for a
+  // covariance.
+  bool rounding_resolved(Result& out) const {
+    constexpr double eps = std::numeric_limits<double>::epsilon();
+    const Index nz = model_->output_dim();
+    const double d = double(dim_);
+    auto variance = [&](Index i) { return std::max(value_of(out.cov(i, i)), 0.0); };
+    bool resolved = true;
+    for (Index i = 0; i < nz; ++i) {
+      const OutputTerms& t = output(i);
+      const OutputEvaluation& e = evaluation(i);
+      const double sg2 = value_of(t.signal_variance), mu = value_of(out.mean[i]);
+      const double bound = eps * (8 * d * (sg2 + mu * mu) + t.condition * sg2 * e.spread);
+      out.variance_error_bound[i] = bound;
+      resolved &= bound <= kMomentAccuracyTolerance * variance(i);
+    }
+    for (Index i = 0; i < nz; ++i)
+      for (Index j = i + 1; j < nz; ++j) {
+        const OutputEvaluation& a = evaluation(i);
+        const OutputEvaluation& b = evaluation(j);
+        const double mu = std::abs(value_of(out.mean[i]) * value_of(out.mean[j]));
+        const double bound =
+            eps * (8 * d * mu + a.mean_mass * b.mean_mass * std::max(a.spread, b.spread));
+        resolved &= bound <= kMomentAccuracyTolerance * std::sqrt(variance(i) * variance(j));
+      }
+    return resolved;
   }
 
   void refresh_pair_terms(PairTerms& p) const {
@@ -432,7 +505,6 @@ class ExactMomentsTpl {
     for (Index d = 0; d < dim_; ++d) p.d[d] = sqrt(a.inv_lambda[d] + b.inv_lambda[d]);
     p.s_i = a.inv_lambda.cwiseQuotient(p.d);
     p.s_j = b.inv_lambda.cwiseQuotient(p.d);
-    p.log_signal = log(a.signal_variance * b.signal_variance);
   }
 
   // ζ = x − μw of output i into zeta_rows on a SIMD path, into zeta_t otherwise.
@@ -469,37 +541,74 @@ class ExactMomentsTpl {
     return {std::as_const(c.cols).leftCols(t.size), {c.rows.data(), c.rows.rows(), t.size}};
   }
 
-  // (10a,d,e) for output i with its centred inputs z: μg,i, Σwg[:, i] and Gi into `out`, in
-  // `ws`. False if Σw + Λi is not positive definite.
-  bool output_moments(Index i, const CentredInputs& z, const Matrix& input_cov, Result& out,
-                      OutputWorkspace& ws) const {
-    using std::log;
+  // The geometry of Σw at output i's lengthscales into evaluation(i), before anything reads
+  // it: Mi = Λi^{-1/2}ΣwΛi^{-1/2} + I, ½ log det Mi and Pi = Λi^{-1/2}Mi⁻¹(Λi^{-1/2}ΣwΛi^{-1/2})
+  // Λi^{-1/2} = Λi⁻¹ − (Σw + Λi)⁻¹, formed without that difference so that it keeps its
+  // relative accuracy as Σw → 0 (it enters r of (10f) − (10a), docs/method.md §3). False if
+  // Mi is not positive definite.
+  bool input_geometry(Index i, const Matrix& input_cov) {
     const OutputTerms& t = output(i);
+    OutputEvaluation& e = evaluation(i);
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r)
+        e.scaled_cov(r, c) = t.inv_ell[r] * input_cov(r, c) * t.inv_ell[c];
+    e.shrink = e.scaled_cov;
+    e.shrink.diagonal().array() += Scalar(1);
+    if (!e.m_llt.compute(e.shrink)) return false;
+    e.half_log_det = e.m_llt.half_log_det();
+    e.spread = 0;
+    for (Index d = 0; d < dim_; ++d) e.spread += value_of(e.scaled_cov(d, d));
+    e.m_llt.solve_in_place(e.scaled_cov);
+    for (Index c = 0; c < dim_; ++c)
+      for (Index r = 0; r < dim_; ++r)
+        e.shrink(r, c) =
+            t.inv_ell[r] * half_sum(e.scaled_cov(r, c), e.scaled_cov(c, r)) * t.inv_ell[c];
+    return true;
+  }
+
+  // (10a,d,e) for output i with its centred inputs z: μg,i, Σwg[:, i] and Gi into `out`, qi,
+  // βi ∘ qi and σg² − qiᵀKi⁻¹qi into evaluation(i), in `ws`. After input_geometry(i). False
+  // if Σw + Λi is not positive definite.
+  bool output_moments(Index i, const CentredInputs& z, const Matrix& input_cov, Result& out,
+                      OutputWorkspace& ws) {
+    const OutputTerms& t = output(i);
+    OutputEvaluation& e = evaluation(i);
     const Index n = t.size;
-    if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0
+    if (n == 0) {  // the prior: E[g] = 0, Cov(w, g) = 0, Var(g) = σg²
       out.mean[i] = Scalar(0);
       out.cross_cov.col(i).setZero();
       out.cross_gain.col(i).setZero();
+      e.expected_variance = t.signal_variance;
+      e.mean_mass = 0;
       return true;
     }
     // (10a,e) with the Cholesky factor of Σw + Λi (SPD even for singular Σw):
-    // det(ΣwΛi⁻¹ + I) = det(Σw + Λi)/det Λi, ζᵀ(Σw + Λi)⁻¹ζ = ‖L⁻¹ζ‖².
+    // det(ΣwΛi⁻¹ + I) = det Mi, ζᵀ(Σw + Λi)⁻¹ζ = ‖L⁻¹ζ‖².
     ws.cov_plus_lambda = input_cov;
     ws.cov_plus_lambda.diagonal() += t.lambda;
     auto& llt = ws.cov_plus_lambda_llt;
     if (!llt.compute(ws.cov_plus_lambda)) return false;
-    Scalar log_det = llt.half_log_det();
-    log_det *= Scalar(2);
-    log_det -= t.log_det_lambda;
-    log_det *= Scalar(0.5);
-    const Scalar log_c = t.log_signal_variance - log_det;  // log of σ² det(·)^(−½)
+    const Scalar log_c = t.log_signal_variance - e.half_log_det;  // log of σ² det(·)^(−½)
     auto beta_q = ws.beta_q.head(n);
     whitened_half_norms(z, ws);
     if constexpr (std::is_same_v<Scalar, double>)
       exp_shifted_inplace(beta_q.data(), log_c, n, path_);
     else
       beta_q = (beta_q.array() + log_c).exp();
-    beta_q.array() *= model_->output(i).beta().array();  // qτ → βτ qτ
+    // qτ, and βτ qτ (the mean's terms) in place, in one pass.
+    const auto beta = model_->output(i).beta();
+    e.mean_mass = 0;
+    for (Index k = 0; k < n; ++k) {
+      e.q[k] = e.whitened_q[k] = beta_q[k];
+      beta_q[k] *= beta[k];
+      e.beta_q[k] = beta_q[k];
+      e.mean_mass += std::abs(value_of(beta_q[k]));
+    }
+    // E[σ²(w)] + Var[μ(w)] = σg² − qᵀK⁻¹q − sum(C ∘ W): the first two terms as the posterior
+    // variance at a point is computed, by a triangular solve (no explicit K⁻¹ meets q).
+    e.expected_variance = t.signal_variance;
+    e.expected_variance -=
+        lower_solve_squared_norm(model_->output(i).cholesky_lower(), e.whitened_q);
     out.mean[i] = beta_q.sum();
     // (10d): Σwz[:, i] = Σw (Σw + Λi)⁻¹ Σ_τ βτ qτ ζτ.
     weighted_sum(z, beta_q, ws.gain);
@@ -507,6 +616,28 @@ class ExactMomentsTpl {
     out.cross_gain.col(i) = ws.gain;
     out.cross_cov.col(i).noalias() = input_cov.lazyProduct(ws.gain);
     return true;
+  }
+
+  // x ← L⁻¹x for the leading N entries of x, L (N × N) lower triangular and column-major,
+  // and returns ‖L⁻¹x‖². Column by column: each step is an axpy down a contiguous column of L
+  // (vectorised for double), and a dictionary of 30 points is solved in less than Eigen's
+  // blocked triangular solve takes to set up.
+  template <typename Lower>
+  static Scalar lower_solve_squared_norm(const Lower& l, Vector& x) {
+    const Index n = l.rows();
+    Scalar norm(0);
+    for (Index k = 0; k < n; ++k) {
+      x[k] /= l(k, k);
+      const Scalar xk = x[k];
+      norm += xk * xk;
+      const Index below = n - k - 1;
+      if constexpr (std::is_same_v<Scalar, double>) {
+        x.segment(k + 1, below).noalias() -= xk * l.col(k).tail(below);
+      } else {
+        for (Index r = k + 1; r < n; ++r) x[r] -= l(r, k) * xk;
+      }
+    }
+    return norm;
   }
 
   // −½‖L⁻¹ζτ‖² of (10a) for every τ of the centred inputs z into ws.beta_q, L the factor in
@@ -547,7 +678,8 @@ class ExactMomentsTpl {
   bool pair_forms(const PairTerms& p, const Matrix& input_cov, PairWorkspace& ws,
                   Scalar& log_c) const {
     // Symmetric forms with D = Λij^{1/2}, M = DΣwD + I (SPD): det Rij = det M and
-    // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed.
+    // Rij⁻¹Σw = D⁻¹GD⁻¹ with G = I − M⁻¹ = M⁻¹(DΣwD), so no inverse of Σw is needed. After
+    // input_geometry() of both outputs.
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) ws.scaled_cov(r, c) = p.d[r] * input_cov(r, c) * p.d[c];
     ws.m = ws.scaled_cov;
@@ -559,18 +691,21 @@ class ExactMomentsTpl {
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < c; ++r) ws.g(r, c) = ws.g(c, r) = half_sum(ws.g(r, c), ws.g(c, r));
 
-    // Exponent of (10f) = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of (10h) expanded:
-    // Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹, row(τ) = log(σi²σj²) − ½log det M + ½ζτᵀ(Hii − Λi⁻¹)ζτ,
-    // col(τ') = ½ζτ'ᵀ(Hjj − Λj⁻¹)ζτ'. Every Q entry is ≤ σi²σj², so the sum does not overflow.
-    log_c = p.log_signal - half_log_det_m;
+    // r = log Qij(τ, τ') − log qiτ − log qjτ' = row(τ) + col(τ') + ζτᵀ Hij ζτ', with ξ of
+    // (10h) expanded and (10a) taken off: Hij = Λi⁻¹ Rij⁻¹Σw Λj⁻¹,
+    // row(τ) = c0 + ½ζτᵀ(Hii − Pi)ζτ, col(τ') = ½ζτ'ᵀ(Hjj − Pj)ζτ', c0 = ½log(det Mi det Mj /
+    // det M); every term is O(Σw), so e^r − 1 keeps its digits where Qij ≈ qiqjᵀ.
+    log_c = evaluation(p.i).half_log_det;
+    log_c += evaluation(p.j).half_log_det;
+    log_c -= half_log_det_m;
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) ws.cross_form(r, c) = p.s_i[r] * ws.g(r, c) * p.s_j[c];
     return true;
   }
 
   // (10f,g) for one output pair in one piece (AD scalars, and double with D ≤ small_dim_max),
-  // into `result`: sum(Qii ∘ Wi) for i = j, βiᵀQijβj otherwise. False if M is not positive
-  // definite.
+  // into `result`: sum(Cii ∘ Wi) for i = j, βiᵀCijβj otherwise, Cij = Qij − qiqjᵀ. After
+  // output_moments() of both outputs. False if M is not positive definite.
   bool pair_reduction(Index pair, const PairTerms& p, const Matrix& input_cov, Scalar& result) {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
@@ -580,26 +715,29 @@ class ExactMomentsTpl {
     if (ni == 0 || nj == 0) return true;  // Qij has no entry
     Scalar log_c;
     if (!pair_forms(p, input_cov, ws, log_c)) return false;
-    half_quadratic_form(p.s_i, a, zeta(a), ws, ws.row.head(ni));
+    half_quadratic_form(p.s_i, p.i, zeta(a), ws, ws.row.head(ni));
     if (p.i == p.j)
       ws.col.head(ni) = ws.row.head(ni);
     else
-      half_quadratic_form(p.s_j, b, zeta(b), ws, ws.col.head(nj));
+      half_quadratic_form(p.s_j, p.j, zeta(b), ws, ws.col.head(nj));
     ws.row.head(ni) = ws.row.head(ni).array() + log_c;
     auto hz = ws.cross_zeta.leftCols(nj);
     multiply_into(hz, ws.cross_form, zeta(b));
 
+    const OutputEvaluation& ea = evaluation(p.i);
+    const OutputEvaluation& eb = evaluation(p.j);
     if constexpr (std::is_same_v<Scalar, double>) {
       if (flat()) {
-        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col);
+        result = flat_->reduce(pair, p.i, p.j, hz, ws.row, ws.col, ea.q.data(), eb.q.data());
         return true;
       }
     }
     if (p.i == p.j)
-      result = panels_.same_output(path_, zeta(a), hz, ws.row, ws.col, variance_weight(a));
+      result = panels_.same_output(path_, zeta(a), hz, ws.row, ws.col, variance_weight(a),
+                                   ea.q.head(ni));
     else
-      result = panels_.cross_output(path_, zeta(a), hz, ws.row, ws.col, model_->output(p.i).beta(),
-                                    model_->output(p.j).beta());
+      result = panels_.cross_output(path_, zeta(a), hz, ws.row, ws.col, ea.beta_q.head(ni),
+                                    eb.beta_q.head(nj));
     return true;
   }
 
@@ -663,25 +801,25 @@ class ExactMomentsTpl {
     if (!pair_forms(p, input_cov, ws, log_c)) return false;
     const CentredInputs za = centred(p.i, thread), zb = centred(p.j, thread);
     if (!simd_pairs()) {
-      half_quadratic_form(p.s_i, a, za.cols, ws, p.row.head(ni));
+      half_quadratic_form(p.s_i, p.i, za.cols, ws, p.row.head(ni));
       if (p.i == p.j)
         p.col.head(ni) = p.row.head(ni);
       else
-        half_quadratic_form(p.s_j, b, zb.cols, ws, p.col.head(nj));
+        half_quadratic_form(p.s_j, p.j, zb.cols, ws, p.col.head(nj));
       p.row.head(ni).array() += log_c;
       auto hz = p.cross.leftCols(nj);
       multiply_into(hz, ws.cross_form, zb.cols);
       return true;
     }
-    // With i = j: col(τ) = ½ζτᵀ(Hii − Λi⁻¹)ζτ and row = col + log c.
-    self_form(p.s_i, a, ws.g, ws.self_form);
+    // With i = j: col(τ) = ½ζτᵀ(Hii − Pi)ζτ and row = col + c0.
+    self_form(p.s_i, p.i, ws.g, ws.self_form);
     if (p.i == p.j) {
       const Index padded = padded_rows(ni);
       detail::half_quadratic_form(path_, za.rows, ws.self_form.data(), dim_, 0.0, p.col.data());
       p.row.head(padded) = p.col.head(padded).array() + log_c;
     } else {
       detail::half_quadratic_form(path_, za.rows, ws.self_form.data(), dim_, log_c, p.row.data());
-      self_form(p.s_j, b, ws.g, ws.other_self_form);
+      self_form(p.s_j, p.j, ws.g, ws.other_self_form);
       detail::half_quadratic_form(path_, zb.rows, ws.other_self_form.data(), dim_, 0.0,
                                   p.col.data());
     }
@@ -696,6 +834,8 @@ class ExactMomentsTpl {
     const OutputTerms& a = output(p.i);
     const OutputTerms& b = output(p.j);
     const CentredInputs za = centred(p.i, thread), zb = centred(p.j, thread);
+    const OutputEvaluation& ea = evaluation(p.i);
+    const OutputEvaluation& eb = evaluation(p.j);
     if (simd_pairs()) {
       const PairOperands operands{za.rows,
                                   zb.rows,
@@ -704,35 +844,37 @@ class ExactMomentsTpl {
                                   {p.cross_rows.data(), p.cross_rows.rows(), b.size},
                                   dim_};
       if (p.i == p.j)
-        return same_output_sum(path_, operands, a.w.data(), a.w.outerStride(), c_begin, c_end);
-      return cross_output_sum(path_, operands, a.beta.data(), b.beta.data(), c_begin, c_end);
+        return same_output_sum(path_, operands, a.w.data(), a.w.outerStride(), ea.q.data(), c_begin,
+                               c_end);
+      return cross_output_sum(path_, operands, ea.beta_q.data(), eb.beta_q.data(), c_begin, c_end);
     }
     PanelBuffers& buffers = workspaces_[static_cast<std::size_t>(thread)].panels;
     if (p.i == p.j)
       return Panels::same_output_columns(path_, za.cols, p.cross.leftCols(a.size), p.row, p.col,
-                                         variance_weight(a), c_begin, c_end, buffers);
+                                         variance_weight(a), ea.q.head(a.size), c_begin, c_end,
+                                         buffers);
     return Panels::cross_output_columns(path_, za.cols, p.cross.leftCols(b.size), p.row, p.col,
-                                        model_->output(p.i).beta(), model_->output(p.j).beta(),
-                                        c_begin, c_end, buffers);
+                                        ea.beta_q.head(a.size), eb.beta_q.head(b.size), c_begin,
+                                        c_end, buffers);
   }
 
   static SimdRows simd_rows(const OutputTerms& t) {
     return {t.zeta_rows.data(), t.zeta_rows.rows(), t.size};
   }
 
-  // S G S − Λ⁻¹ for output t, S = diag(s), into `form` (D × D).
-  void self_form(const Vector& s, const OutputTerms& t, const Matrix& g, Matrix& form) const {
+  // S G S − Pi for output i, S = diag(s), into `form` (D × D).
+  void self_form(const Vector& s, Index i, const Matrix& g, Matrix& form) const {
     for (Index c = 0; c < dim_; ++c)
       for (Index r = 0; r < dim_; ++r) form(r, c) = s[r] * g(r, c) * s[c];
-    form.diagonal() -= t.inv_lambda;
+    form -= evaluation(i).shrink;
   }
 
-  // ½ζτᵀ(S G S − Λ⁻¹)ζτ for every τ of output t, S = diag(s), into `term` (size N).
+  // ½ζτᵀ(S G S − Pi)ζτ for every τ of output i, S = diag(s), into `term` (size N).
   template <typename Zeta>
-  void half_quadratic_form(const Vector& s, const OutputTerms& t, const Zeta& z, PairWorkspace& ws,
+  void half_quadratic_form(const Vector& s, Index i, const Zeta& z, PairWorkspace& ws,
                            Eigen::Ref<Vector> term) const {
-    const Index n = t.size;
-    self_form(s, t, ws.g, ws.self_form);
+    const Index n = output(i).size;
+    self_form(s, i, ws.g, ws.self_form);
     auto pz = ws.self_form_zeta.leftCols(n);
     multiply_into(pz, ws.self_form, z);
     if (dim_ <= small_dim_max) {  // a column-wise reduction of D ≤ 4 rows: plain loops
@@ -765,6 +907,7 @@ class ExactMomentsTpl {
         out.cov(i, j) *= s;
         out.cov(j, i) *= s;
       }
+      out.variance_error_bound[i] *= value_of(s) * value_of(s);
     }
   }
 
@@ -772,9 +915,10 @@ class ExactMomentsTpl {
   Index dim_;
   Index capacity_;  // the largest dictionary the workspaces hold
   std::vector<OutputTerms> outputs_;
-  std::vector<PairTerms> pairs_;           // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
-  std::optional<FlatPairReduction> flat_;  // D ≤ small_dim_max and Scalar = double only
-  Panels panels_;                          // AD scalars
+  std::vector<OutputEvaluation> evaluations_;  // per output, rewritten by every evaluation
+  std::vector<PairTerms> pairs_;               // (i, j ≥ i), i = 0..nz−1, j = i..nz−1
+  std::optional<FlatPairReduction> flat_;      // D ≤ small_dim_max and Scalar = double only
+  Panels panels_;                              // AD scalars
   // Double with D > small_dim_max: the chunks of the pair reductions, their pair sums, the
   // threads that share them out and a panel workspace per thread (for the baseline path).
   std::optional<PairChunks> chunks_;

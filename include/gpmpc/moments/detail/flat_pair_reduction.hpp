@@ -1,7 +1,8 @@
 /// \file
 /// The reduction of (10f,g) over one output pair for small input dimensions (D ≤
-/// small_dim_max, double, the baseline SimdPath): the flat layout of the exact moments' Qij
-/// (MomentEvaluatorTpl; the SIMD paths take the fused tiles of panel_kernels.hpp at every D).
+/// small_dim_max, double, the baseline SimdPath): the flat layout of the exact moments'
+/// Cij = Qij − qiqjᵀ (MomentEvaluatorTpl; the SIMD paths take the fused tiles of
+/// panel_kernels.hpp at every D).
 #pragma once
 
 #include <algorithm>
@@ -15,12 +16,13 @@
 namespace gpmpc::detail {
 
 /// With so short an inner dimension a GEMM panel costs more than the exponentials, and the
-/// columns of Qii's lower triangle are too short to keep a SIMD exp busy. So the exponents of
-/// (10f) are laid out flat — Qii's lower triangle column by column, or Qij whole, the cross
-/// term ζτᵀHijζτ' as D axpys over contiguous ζ columns — exponentiated in long runs, and
-/// reduced by one dot product with the pair's constant weights, stored in the same order:
-/// 2Wi below the diagonal and Wi on it (sum(Qii ∘ Wi), Wi = Ki⁻¹ − βiβiᵀ), or βiβjᵀ column by
-/// column (βiᵀQijβj). Sized at construction; reduce() does not allocate.
+/// columns of Cii's lower triangle are too short to keep a SIMD expm1 busy. So the exponents
+/// r = log Qij − log qi − log qj are laid out flat — Cii's lower triangle column by column, or
+/// Cij whole, the cross term ζτᵀHijζτ' as D axpys over contiguous ζ columns — turned into
+/// e^r − 1 in long runs, scaled by qiτ qjτ' and reduced by one dot product with the pair's
+/// constant weights, stored in the same order: 2Wi below the diagonal and Wi on it
+/// (sum(Cii ∘ Wi), Wi = Ki⁻¹ − βiβiᵀ), or βiβjᵀ column by column (βiᵀCijβj). Sized at
+/// construction; reduce() does not allocate.
 class FlatPairReduction {
  public:
   /// Entries exponentiated per run at most (or the largest dictionary, if longer).
@@ -42,6 +44,7 @@ class FlatPairReduction {
       for (Index j = i; j < nz; ++j)
         pair_weights_.push_back(VectorXd::Zero(weight_count(model, i, j, /*capacity=*/true)));
     run_.setZero(std::max(model.max_capacity(), run_max));
+    scale_.setZero(run_.size());
     refresh(model, variance_weights);
   }
 
@@ -68,7 +71,10 @@ class FlatPairReduction {
           w.setZero(weight_count(model, i, j, false));
         write_weights(model, variance_weights, i, j, w);
       }
-    if (run_.size() < model.max_dictionary_size()) run_.setZero(model.max_dictionary_size());
+    if (run_.size() < model.max_dictionary_size()) {
+      run_.setZero(model.max_dictionary_size());
+      scale_.setZero(run_.size());
+    }
   }
 
   /// ζτᵀ = (xτ − μw)ᵀ of every output: the rows of its centred dictionary.
@@ -80,21 +86,22 @@ class FlatPairReduction {
     }
   }
 
-  /// sum(Qii ∘ Wi) (i = j) or βiᵀQijβj (i ≠ j) for the pair of index `pair` (constructor
-  /// order), from the exponent of (10f) = row[τ] + col[τ'] + ζτᵀ cross[:, τ'], with
-  /// cross = Hij ζj (D × Nj) and row, col of sizes Ni, Nj, exponentials by the baseline
-  /// path's kernel (the SIMD paths take the tiles instead).
-  /// After center().
+  /// sum(Cii ∘ Wi) (i = j) or βiᵀCijβj (i ≠ j) for the pair of index `pair` (constructor
+  /// order), from r = row[τ] + col[τ'] + ζτᵀ cross[:, τ'], with cross = Hij ζj (D × Nj), row,
+  /// col of sizes Ni, Nj and q_i, q_j = qi, qj of (10a); e^r − 1 by the baseline path's kernel
+  /// (the SIMD paths take the tiles instead). After center().
   double reduce(Index pair, Index i, Index j, const Eigen::Ref<const MatrixXd>& cross,
-                const VectorXd& row, const VectorXd& col) {
+                const VectorXd& row, const VectorXd& col, const double* q_i, const double* q_j) {
     const MatrixXd& zeta = centered_inputs_[static_cast<std::size_t>(i)];  // first ni rows
     const VectorXd& weights = pair_weights_[static_cast<std::size_t>(pair)];
     const Index ni = sizes_[static_cast<std::size_t>(i)], nj = cross.cols(), dim = zeta.cols();
     double result = 0;
     Index filled = 0, reduced = 0;  // entries waiting in run_; entries already reduced
     auto flush = [&] {
-      exp_shifted_inplace(run_.data(), 0.0, filled, SimdPath::baseline);
-      result += run_.head(filled).dot(weights.segment(reduced, filled));
+      expm1_shifted_inplace(run_.data(), 0.0, filled, SimdPath::baseline);
+      result += (run_.head(filled).array() * scale_.head(filled).array() *
+                 weights.segment(reduced, filled).array())
+                    .sum();
       reduced += filled;
       filled = 0;
     };
@@ -104,9 +111,12 @@ class FlatPairReduction {
       // Plain loops: a column can be a few entries, where Eigen's per-expression set-up
       // (alignment peeling, size dispatch) costs more than the adds themselves.
       double* __restrict run = run_.data() + filled;
+      double* __restrict scale = scale_.data() + filled;
       const double* __restrict row_first = row.data() + first;
-      const double col_c = col[c];
+      const double* __restrict q_first = q_i + first;
+      const double col_c = col[c], q_c = q_j[c];
       for (Index r = 0; r < len; ++r) run[r] = row_first[r] + col_c;
+      for (Index r = 0; r < len; ++r) scale[r] = q_first[r] * q_c;
       for (Index d = 0; d < dim; ++d) {
         const double h = cross(d, c);
         const double* __restrict z = zeta.col(d).data() + first;
@@ -149,7 +159,8 @@ class FlatPairReduction {
   std::vector<MatrixXd> centered_inputs_;  // ζᵀ = dictionary − 1μwᵀ of each output (as inputs_)
   std::vector<Index> sizes_;               // N of each output
   std::vector<VectorXd> pair_weights_;  // per pair, in the layout of the runs
-  VectorXd run_;                        // exponents of a run, then its Q entries
+  VectorXd run_;                        // exponents r of a run, then e^r − 1
+  VectorXd scale_;                      // qiτ qjτ' of each entry of the run
 };
 
 }  // namespace gpmpc::detail

@@ -1,10 +1,10 @@
 /// \file
 /// The SIMD kernels of the exact moments' pair reduction (10f,g) for double on x86-64, at
 /// AVX2 + FMA (four lanes) and AVX-512F (eight lanes), chosen at run time (SimdPath): the
-/// exponent of each Qij entry, its exponential and its weighted sum are computed in registers,
-/// tile by tile, with no panel stored. Eigen picks its packet width from the compiler's flags,
-/// not from target attributes (and Eigen code compiled at two widths in one program would
-/// break the one-definition rule), hence intrinsics under target attributes here.
+/// exponent r of each entry of Cij = Qij − qiqjᵀ, its e^r − 1 and its weighted sum are
+/// computed in registers, tile by tile, with no panel stored. Eigen picks its packet width from the
+/// compiler's flags, not from target attributes (and Eigen code compiled at two widths in one
+/// program would break the one-definition rule), hence intrinsics under target attributes here.
 #pragma once
 
 #include <algorithm>
@@ -32,10 +32,11 @@ struct SimdRows {
   Index size;    // N
 };
 
-/// What the kernels of one output pair (i, j) read: ζi and ζj in SIMD rows, the exponent's
-/// terms row(τ) (with log c of (10f)) and col(τ'), and cross = (Hij ζj)ᵀ in SIMD rows
-/// (entry (τ', d) = (Hij ζj)(d, τ')); the exponent of Qij(τ, τ') is
-/// row(τ) + col(τ') + Σ_d ζi(τ, d) · cross(τ', d).
+/// What the kernels of one output pair (i, j) read: ζi and ζj in SIMD rows, the terms row(τ)
+/// (with the constant c0) and col(τ') of r(τ, τ') = log Qij(τ, τ') − log qiτ − log qjτ', and
+/// cross = (Hij ζj)ᵀ in SIMD rows (entry (τ', d) = (Hij ζj)(d, τ')):
+/// r = row(τ) + col(τ') + Σ_d ζi(τ, d) · cross(τ', d), and the kernels reduce
+/// Cij(τ, τ') = qiτ qjτ' (e^r − 1) = Qij(τ, τ') − qiτ qjτ' (docs/method.md §3).
 struct PairOperands {
   SimdRows zeta_i, zeta_j;
   const double* row;  // padded_rows(Ni)
@@ -107,7 +108,7 @@ GPMPC_AVX512 inline void form_times_rows_avx512(const SimdRows& z, const double*
     }
 }
 
-/// q[k] = Qij(r..r+7, c + k) for k < 8: exponents, then exponentials, in registers.
+/// q[k] = e^r − 1 of Cij(r..r+7, c + k) for k < 8: exponents, then expm1, in registers.
 GPMPC_AVX512 inline void q_tile_avx512(const PairOperands& p, Index r, Index c, __m512d (&q)[8]) {
   const __m512d row = _mm512_loadu_pd(p.row + r);
   for (int k = 0; k < 8; ++k) q[k] = _mm512_add_pd(row, _mm512_set1_pd(p.col[c + k]));
@@ -116,7 +117,7 @@ GPMPC_AVX512 inline void q_tile_avx512(const PairOperands& p, Index r, Index c, 
     const double* x = p.cross.data + d * p.cross.stride + c;
     for (int k = 0; k < 8; ++k) q[k] = _mm512_fmadd_pd(z, _mm512_set1_pd(x[k]), q[k]);
   }
-  for (int k = 0; k < 8; ++k) q[k] = exp_avx512(q[k]);
+  for (int k = 0; k < 8; ++k) q[k] = expm1_avx512(q[k]);
 }
 
 /// The lanes of a vector at row r of n rows that hold a row.
@@ -124,15 +125,19 @@ GPMPC_AVX512 inline __mmask8 row_mask_avx512(Index r, Index n) {
   return n - r >= 8 ? __mmask8(0xFF) : static_cast<__mmask8>((1u << (n - r)) - 1);
 }
 
-/// The part of sum(Qii ∘ Wi) in the columns [c_begin, c_end) of Qii (c_begin a multiple of 8),
-/// W column-major with `w_stride`. Tiles on and below the diagonal only: a diagonal tile
-/// (square, both triangles) counts once, a tile below it twice.
+/// The part of sum(Cii ∘ Wi) in the columns [c_begin, c_end) of Cii (c_begin a multiple of 8),
+/// W column-major with `w_stride`, q = qi zero-padded to padded_rows(Ni). Tiles on and below
+/// the diagonal only: a diagonal tile (square, both triangles) counts once, a tile below it
+/// twice.
 GPMPC_AVX512 inline double same_output_avx512(const PairOperands& p, const double* w,
-                                              Index w_stride, Index c_begin, Index c_end) {
+                                              Index w_stride, const double* q_i, Index c_begin,
+                                              Index c_end) {
   const Index n = p.zeta_i.size;
   __m512d diagonal = _mm512_setzero_pd(), below = _mm512_setzero_pd();
   for (Index c = c_begin; c < c_end; c += 8) {
     const Index nc = std::min<Index>(8, n - c);
+    __m512d q_col[8];
+    for (int k = 0; k < 8; ++k) q_col[k] = _mm512_set1_pd(q_i[c + k]);
     __m512d column_sum = _mm512_setzero_pd();
     for (Index r = c; r < n; r += 8) {
       __m512d q[8];
@@ -141,23 +146,26 @@ GPMPC_AVX512 inline double same_output_avx512(const PairOperands& p, const doubl
       __m512d even = _mm512_setzero_pd(), odd = _mm512_setzero_pd();
       for (int k = 0; k < 8; k += 2) {
         if (k < nc)
-          even = _mm512_fmadd_pd(q[k], _mm512_maskz_loadu_pd(m, w + (c + k) * w_stride + r), even);
+          even = _mm512_fmadd_pd(_mm512_mul_pd(q[k], q_col[k]),
+                                 _mm512_maskz_loadu_pd(m, w + (c + k) * w_stride + r), even);
         if (k + 1 < nc)
-          odd = _mm512_fmadd_pd(q[k + 1], _mm512_maskz_loadu_pd(m, w + (c + k + 1) * w_stride + r),
-                                odd);
+          odd = _mm512_fmadd_pd(_mm512_mul_pd(q[k + 1], q_col[k + 1]),
+                                _mm512_maskz_loadu_pd(m, w + (c + k + 1) * w_stride + r), odd);
       }
+      const __m512d tile = _mm512_mul_pd(_mm512_add_pd(even, odd), _mm512_loadu_pd(q_i + r));
       if (r == c)
-        diagonal = _mm512_add_pd(diagonal, _mm512_add_pd(even, odd));
+        diagonal = _mm512_add_pd(diagonal, tile);
       else
-        column_sum = _mm512_add_pd(column_sum, _mm512_add_pd(even, odd));
+        column_sum = _mm512_add_pd(column_sum, tile);
     }
     below = _mm512_add_pd(below, column_sum);
   }
   return _mm512_reduce_add_pd(diagonal) + 2 * _mm512_reduce_add_pd(below);
 }
 
-/// The part of βiᵀ Qij βj in the columns [c_begin, c_end) of Qij (c_begin a multiple of 8),
-/// with βi, βj zero-padded to padded_rows(Ni), padded_rows(Nj).
+/// The part of uᵀ Eij v in the columns [c_begin, c_end) of Eij = e^r − 1 (c_begin a multiple
+/// of 8), with u, v zero-padded to padded_rows(Ni), padded_rows(Nj): βiᵀCijβj for u = βi ∘ qi,
+/// v = βj ∘ qj.
 GPMPC_AVX512 inline double cross_output_avx512(const PairOperands& p, const double* beta_i,
                                                const double* beta_j, Index c_begin, Index c_end) {
   const Index ni = p.zeta_i.size;
@@ -246,7 +254,7 @@ GPMPC_AVX2_FMA inline void q_tile_avx2(const PairOperands& p, Index r, Index c, 
     const double* x = p.cross.data + d * p.cross.stride + c;
     for (int k = 0; k < 4; ++k) q[k] = _mm256_fmadd_pd(z, _mm256_set1_pd(x[k]), q[k]);
   }
-  for (int k = 0; k < 4; ++k) q[k] = exp_avx2(q[k]);
+  for (int k = 0; k < 4; ++k) q[k] = expm1_avx2(q[k]);
 }
 
 /// W(r..r+3, column), the rows at or beyond n read as 0.
@@ -258,11 +266,14 @@ GPMPC_AVX2_FMA inline __m256d load_rows_avx2(const double* column, Index r, Inde
 }
 
 GPMPC_AVX2_FMA inline double same_output_avx2(const PairOperands& p, const double* w,
-                                              Index w_stride, Index c_begin, Index c_end) {
+                                              Index w_stride, const double* q_i, Index c_begin,
+                                              Index c_end) {
   const Index n = p.zeta_i.size;
   __m256d diagonal = _mm256_setzero_pd(), below = _mm256_setzero_pd();
   for (Index c = c_begin; c < c_end; c += 4) {
     const Index nc = std::min<Index>(4, n - c);
+    __m256d q_col[4];
+    for (int k = 0; k < 4; ++k) q_col[k] = _mm256_set1_pd(q_i[c + k]);
     __m256d column_sum = _mm256_setzero_pd();
     for (Index r = c; r < n; r += 4) {
       __m256d q[4];
@@ -270,14 +281,17 @@ GPMPC_AVX2_FMA inline double same_output_avx2(const PairOperands& p, const doubl
       __m256d even = _mm256_setzero_pd(), odd = _mm256_setzero_pd();
       for (int k = 0; k < 4; k += 2) {
         if (k < nc)
-          even = _mm256_fmadd_pd(q[k], load_rows_avx2(w + (c + k) * w_stride, r, n), even);
+          even = _mm256_fmadd_pd(_mm256_mul_pd(q[k], q_col[k]),
+                                 load_rows_avx2(w + (c + k) * w_stride, r, n), even);
         if (k + 1 < nc)
-          odd = _mm256_fmadd_pd(q[k + 1], load_rows_avx2(w + (c + k + 1) * w_stride, r, n), odd);
+          odd = _mm256_fmadd_pd(_mm256_mul_pd(q[k + 1], q_col[k + 1]),
+                                load_rows_avx2(w + (c + k + 1) * w_stride, r, n), odd);
       }
+      const __m256d tile = _mm256_mul_pd(_mm256_add_pd(even, odd), _mm256_loadu_pd(q_i + r));
       if (r == c)
-        diagonal = _mm256_add_pd(diagonal, _mm256_add_pd(even, odd));
+        diagonal = _mm256_add_pd(diagonal, tile);
       else
-        column_sum = _mm256_add_pd(column_sum, _mm256_add_pd(even, odd));
+        column_sum = _mm256_add_pd(column_sum, tile);
     }
     below = _mm256_add_pd(below, column_sum);
   }
@@ -346,21 +360,22 @@ inline void form_times_rows(SimdPath path, const SimdRows& z, const double* form
 #endif
 }
 
-/// The part of sum(Qii ∘ Wi), (10b), in the columns [c_begin, c_end) of Qii, c_begin a
-/// multiple of simd_row_padding and c_end ≤ Ni.
+/// The part of sum(Cii ∘ Wi), (10b), in the columns [c_begin, c_end) of Cii, with qi
+/// zero-padded, c_begin a multiple of simd_row_padding and c_end ≤ Ni.
 inline double same_output_sum(SimdPath path, const PairOperands& p, const double* w, Index w_stride,
-                              Index c_begin, Index c_end) {
+                              const double* q_i, Index c_begin, Index c_end) {
 #if GPMPC_X86_SIMD
-  if (path == SimdPath::avx512) return same_output_avx512(p, w, w_stride, c_begin, c_end);
-  return same_output_avx2(p, w, w_stride, c_begin, c_end);
+  if (path == SimdPath::avx512) return same_output_avx512(p, w, w_stride, q_i, c_begin, c_end);
+  return same_output_avx2(p, w, w_stride, q_i, c_begin, c_end);
 #else
-  (void)path, (void)p, (void)w, (void)w_stride, (void)c_begin, (void)c_end;
+  (void)path, (void)p, (void)w, (void)w_stride, (void)q_i, (void)c_begin, (void)c_end;
   return 0;
 #endif
 }
 
-/// The part of βiᵀ Qij βj, (10c), in the columns [c_begin, c_end) of Qij, with zero-padded β,
-/// c_begin a multiple of simd_row_padding and c_end ≤ Nj.
+/// The part of βiᵀ Cij βj, (10c), in the columns [c_begin, c_end) of Cij, with
+/// beta_i = βi ∘ qi and beta_j = βj ∘ qj zero-padded, c_begin a multiple of simd_row_padding
+/// and c_end ≤ Nj.
 inline double cross_output_sum(SimdPath path, const PairOperands& p, const double* beta_i,
                                const double* beta_j, Index c_begin, Index c_end) {
 #if GPMPC_X86_SIMD

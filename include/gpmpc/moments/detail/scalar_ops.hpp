@@ -4,8 +4,11 @@
 /// dimensions.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <type_traits>
 
+#include "gpmpc/autodiff.hpp"
 #include "gpmpc/fwd.hpp"
 
 namespace gpmpc::detail {
@@ -45,6 +48,20 @@ Scalar half_sum(const Scalar& a, const Scalar& b) {
   s += b;
   s *= Scalar(0.5);
   return s;
+}
+
+/// e^x − 1 for double and for (nested) automatic-differentiation scalars, whose Eigen type
+/// has exp but no expm1: the value by std::expm1, the derivatives e^x · dx. Above `highest`
+/// the value is that of `highest` and the derivatives are 0, as the double kernels clamp.
+template <typename S>
+S expm1_of(const S& x, double highest) {
+  if constexpr (std::is_arithmetic_v<S>) {
+    return std::expm1(std::min(x, S(highest)));
+  } else {
+    using std::exp;
+    if (value_of(x) > highest) return S(std::expm1(highest));
+    return S(expm1_of(x.value(), highest), x.derivatives() * exp(x.value()));
+  }
 }
 
 /// dst = lhs · rhs. With a short inner dimension (≤ small_dim_max) Eigen's GEMM, and even its
