@@ -89,3 +89,8 @@ endif()
 add_executable(online_benchmark online_benchmark.cpp)
 target_link_libraries(online_benchmark PRIVATE gpmpc::gpmpc gpmpc_warnings benchmark::benchmark_main)
 target_include_directories(online_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# The dictionary's stop rules on a family of logs: prints the table of docs/fitting.md.
+add_executable(dictionary_rules dictionary_rules.cpp)
+target_link_libraries(dictionary_rules PRIVATE gpmpc::gpmpc gpmpc_warnings)
+target_include_directories(dictionary_rules PRIVATE ${PROJECT_SOURCE_DIR}/tests)

@@ -55,7 +55,9 @@ void BM_SelectDictionary(benchmark::State& state) {
   gpmpc::DictionarySettings options;
   options.max_size = state.range(1);
   options.variance_threshold = 0;
-  for (auto _ : state) benchmark::DoNotOptimize(gpmpc::select_dictionary(data.x, hyper, options));
+  options.reference_size = 1;  // the greedy steps alone; the reference is one O(r³) solve
+  for (auto _ : state)
+    benchmark::DoNotOptimize(gpmpc::select_dictionary(data.x, data.y, hyper, options));
 }
 BENCHMARK(BM_SelectDictionary)->Args({5000, 200})->Unit(benchmark::kMillisecond);
 

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "gpmpc/gp/fit.hpp"
 #include "gpmpc/gp/model_file.hpp"
 #include "gpmpc/moments/evaluator.hpp"
 #include "gpmpc/qp/dense/solver.hpp"
@@ -210,7 +211,8 @@ TEST_F(Cli, MomentsMatchTheEvaluatorBitwise) {
 
       // ordered_json keeps the file's key order: the documented one, not alphabetical.
       const nlohmann::ordered_json j = nlohmann::ordered_json::parse(r.out);
-      ASSERT_EQ(j.size(), 3u) << r.out;
+      ASSERT_EQ(j.size(), 4u) << r.out;
+      EXPECT_EQ(j.at("accurate"), true);
       EXPECT_EQ(j.begin().key(), "mean");
       const Index nz = model_->output_dim();
       ASSERT_EQ(j.at("mean").size(), std::size_t(nz));
@@ -289,6 +291,8 @@ TEST_F(Cli, ErrorsAreOneLineWithStatusTwo) {
        "no_header.csv:1: expected a header row of column names, got numbers"},
       {"fit --data header_only.csv --inputs x --outputs y -o out.json", "no data rows"},
       {fit + "--threshold 2", "--threshold: expected a number in [0, 1], got '2'"},
+      {fit + "--tolerance -1", "--tolerance: expected a number >= 0, got '-1'"},
+      {fit + "--time-budget 0", "--time-budget: expected a number > 0, got '0'"},
       {fit + "--restarts -1", "--restarts: expected an integer >= 0, got '-1'"},
       {fit + "--max-dictionary 0", "--max-dictionary: expected an integer >= 1, got '0'"},
       {fit + "--max-points 1.5", "--max-points: expected an integer >= 1, got '1.5'"},
@@ -665,6 +669,61 @@ TEST_F(Cli, FitJsonReportAndProgress) {
   EXPECT_EQ(plain.err, "");
   EXPECT_NE(plain.out.find("fitted 2 outputs on 45 points"), std::string::npos) << plain.out;
   EXPECT_NE(plain.out.find("(5 repeated rows merged)"), std::string::npos) << plain.out;
+}
+
+// What the dictionary kept: the summary and --json state the library's report for the same
+// doubles, and a dictionary cut short by --max-dictionary gets one warning line on stderr (the
+// fit still succeeds) that names the sparse GP.
+TEST_F(Cli, FitSaysWhatTheDictionaryKeptAndWarnsWhenItLoses) {
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  RowMatrixX<double> x(150, 2);
+  VectorXd y(150);
+  std::ostringstream csv;
+  csv << "p,v,z\n";
+  for (Index i = 0; i < 150; ++i) {
+    x(i, 0) = u(rng);
+    x(i, 1) = u(rng);
+    y[i] = -2 * std::pow(x(i, 0), 3) - 0.4 * x(i, 1) * std::abs(x(i, 1)) + noise(rng);
+    csv << text(x(i, 0)) << "," << text(x(i, 1)) << "," << text(y[i]) << "\n";
+  }
+  write(dir_ / "duffing.csv", csv.str());
+  const std::string fit = "fit --data duffing.csv --inputs p,v --outputs z -o duffing.json ";
+
+  for (const Index cap : {Index(2000), Index(4)}) {
+    SCOPED_TRACE("--max-dictionary " + std::to_string(cap));
+    FitSettings settings;
+    settings.dictionary.max_size = cap;
+    FitReport report;
+    fit_model(x, y, settings, &report);
+    const OutputFitReport& want = report.outputs.at(0);
+    const std::string warning = accuracy_warning(want);
+    EXPECT_EQ(warning.empty(), cap == 2000);
+
+    const Outcome r = gpmpc(fit + "--json --max-dictionary " + std::to_string(cap));
+    ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+    EXPECT_EQ(r.err, warning.empty() ? "" : "gpmpc fit: warning: output 'z': " + warning + "\n");
+    const json o = json::parse(r.out).at("outputs").at(0);
+    EXPECT_EQ(o.at("dictionary_size").get<Index>(), want.dictionary_size);
+    EXPECT_EQ(o.at("dictionary_stop"), to_string(want.dictionary_stop));
+    EXPECT_EQ(o.at("held_out").get<Index>(), want.held_out);
+    EXPECT_EQ(o.at("reference_size").get<Index>(), want.reference_size);
+    EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("rows_rmse").get<double>(), want.rows_rmse);
+    EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("reference_gap").get<double>(), want.reference_gap);
+    EXPECT_PRED_FORMAT2(BitwiseEqual, o.at("reference_std").get<double>(), want.reference_std);
+    if (warning.empty())
+      EXPECT_TRUE(o.at("warning").is_null()) << o;
+    else
+      EXPECT_EQ(o.at("warning"), warning);
+
+    const Outcome plain = gpmpc(fit + "--max-dictionary " + std::to_string(cap));
+    ASSERT_EQ(plain.status, 0) << fingerprint(plain.err);
+    EXPECT_EQ(plain.err, r.err);
+    EXPECT_NE(plain.out.find("RMSE on the rows"), std::string::npos) << plain.out;
+    EXPECT_NE(plain.out.find(std::to_string(want.held_out) + " held-out points"), std::string::npos)
+        << plain.out;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

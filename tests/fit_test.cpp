@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "gpmpc/gp/se_ard_kernel.hpp"
+#include "support/fit_family.hpp"
 
 namespace gpmpc {
 namespace {
@@ -435,6 +436,8 @@ TEST(FitReport, HasOneEntryPerOutputAndProgressBracketsEach) {
     const OutputFitReport& r = report.outputs[std::size_t(i)];
     const GpOutput& o = model.output(i);
     EXPECT_EQ(r.dictionary_size, o.size());
+    EXPECT_EQ(r.gram_condition, o.gram_condition());  // gp_output_test checks it against LU
+    EXPECT_LE(r.gram_condition, kMaxGramCondition);
     EXPECT_EQ(finished_dictionary_sizes.at(std::size_t(i)), o.size());
     EXPECT_EQ(r.hyperparameters.signal_std, o.hyperparameters().signal_std);
     EXPECT_EQ(r.hyperparameters.noise_std, o.hyperparameters().noise_std);
@@ -446,6 +449,141 @@ TEST(FitReport, HasOneEntryPerOutputAndProgressBracketsEach) {
                 log_marginal_likelihood(d.x, y.col(i), r.hyperparameters),
                 likelihood_rounding_bound(d.x, y.col(i), r.hyperparameters));
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The default dictionary against the GP on every point, on logs of the family
+// (tests/support/fit_family.hpp; docs/fitting.md has the whole family's table).
+
+using test::FamilySpec;
+using test::FamilyTarget;
+
+double held_out_rmse(const GpOutput& gp, const test::FamilyLog& log) {
+  double sum = 0;
+  for (Index p = 0; p < log.test_inputs.rows(); ++p)
+    sum += std::pow(gp.mean(log.test_inputs.row(p).transpose()) - log.test_truth[p], 2);
+  return std::sqrt(sum / double(log.test_inputs.rows()));
+}
+
+// The three logs of the measurement that motivated the default: a Duffing residual, a smooth
+// 3-D target and a 1-D trend with a sine, with their absolute noise.
+const std::vector<FamilySpec> kDefaultLogs = {{FamilyTarget::duffing, 2, 200, 0, 0.05, 1},
+                                              {FamilyTarget::smooth, 3, 600, 0, 0.02, 2},
+                                              {FamilyTarget::trend, 1, 400, 0, 0.01, 3}};
+
+// The bound is the default's design target; with these seeds the ratios are 1.00, 1.04 and
+// 0.89, and the former default rule (largest variance below 1e-2 σg²) gave 128, 25 and 82.
+TEST(FitDefaults, HeldOutErrorWithinAQuarterOfTheEveryPointFit) {
+  for (const FamilySpec& spec : kDefaultLogs) {
+    const test::FamilyLog log = make_family_log(spec);
+    SCOPED_TRACE(test::family_name(spec, log));
+    OutputFitReport report;
+    const GpOutput fitted = fit_output(log.inputs, log.targets, {}, &report);
+    FitSettings every_point;
+    every_point.dictionary.accuracy_tolerance = 0;
+    const GpOutput every = fit_output(log.inputs, log.targets, every_point);
+    ASSERT_EQ(every.size(), spec.rows);
+    EXPECT_EQ(report.dictionary_stop, DictionaryStop::conditions);
+    EXPECT_LT(report.dictionary_size, spec.rows);
+    EXPECT_LE(held_out_rmse(fitted, log), 1.25 * held_out_rmse(every, log));
+    EXPECT_FALSE(loses_accuracy(report));
+    EXPECT_EQ(accuracy_warning(report), "");
+  }
+}
+
+// The report's numbers computed directly: the fitted mean at every row, and the GP on every
+// (merged) point against the fitted GP at the points the dictionary left out. A log with
+// repeated rows and noise a tenth of the spread, whose Gram matrix is well enough conditioned
+// for the rounding bound to be small against the numbers checked.
+TEST(FitReport, WhatTheDictionaryKeptAgainstADirectComputation) {
+  test::FamilyLog log = test::make_family_log({FamilyTarget::smooth, 2, 200, 0.1, 0, 4});
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0, log.noise_std);
+  for (Index i = 180; i < 200; ++i) {  // the first 20 inputs logged again, with fresh noise
+    log.inputs.row(i) = log.inputs.row(i - 180);
+    log.targets[i] =
+        test::family_function(FamilyTarget::smooth, log.inputs.row(i).transpose()) + noise(rng);
+  }
+  OutputFitReport report;
+  const GpOutput fitted = fit_output(log.inputs, log.targets, {}, &report);
+  double rows = 0;
+  for (Index i = 0; i < log.inputs.rows(); ++i)
+    rows += std::pow(fitted.mean(log.inputs.row(i).transpose()) - log.targets[i], 2);
+  EXPECT_NEAR(report.rows_rmse, std::sqrt(rows / double(log.inputs.rows())),
+              1e-12 * report.rows_rmse);
+
+  const SeArdHyperparameters& h = report.hyperparameters;
+  const MergedData merged = merge_duplicate_inputs(log.inputs, log.targets);
+  const GpOutput every(h, merged.inputs, merged.targets);
+  double gap = 0, variance = 0;
+  Index held_out = 0;
+  for (Index i = 0; i < merged.inputs.rows(); ++i) {
+    const VectorXd xi = merged.inputs.row(i).transpose();
+    bool in_dictionary = false;
+    for (Index t = 0; t < fitted.size(); ++t)
+      in_dictionary = in_dictionary || fitted.inputs().row(t) == merged.inputs.row(i);
+    if (in_dictionary) continue;
+    gap += std::pow(fitted.mean(xi) - every.mean(xi), 2);
+    variance += every.variance(xi, Noise::exclude);
+    ++held_out;
+  }
+  EXPECT_EQ(report.held_out, held_out);
+  ASSERT_GT(held_out, 0);
+  EXPECT_EQ(merged.inputs.rows(), 180);
+  EXPECT_EQ(report.held_out, merged.inputs.rows() - report.dictionary_size);
+  EXPECT_EQ(report.reference_size, merged.inputs.rows());
+  // Both means are solves with the noisy Gram matrix: rounding of order ε·cond·max|y|.
+  MatrixXd gram(merged.inputs.rows(), merged.inputs.rows());
+  for (Index i = 0; i < gram.rows(); ++i)
+    for (Index j = 0; j < gram.cols(); ++j)
+      gram(i, j) = se_ard_kernel(h, merged.inputs.row(i), merged.inputs.row(j)) +
+                   (i == j ? h.noise_variance() : 0.0);
+  const VectorXd eigenvalues = Eigen::SelfAdjointEigenSolver<MatrixXd>(gram).eigenvalues();
+  const double rounding = 100 * std::numeric_limits<double>::epsilon() *
+                          (eigenvalues.maxCoeff() / eigenvalues.minCoeff()) *
+                          merged.targets.cwiseAbs().maxCoeff();
+  ASSERT_LT(rounding, 1e-3 * report.reference_std);  // else the check below says nothing
+  EXPECT_NEAR(report.reference_gap, std::sqrt(gap / double(held_out)), rounding);
+  EXPECT_NEAR(report.reference_std, std::sqrt(variance / double(held_out)), rounding);
+}
+
+// A dictionary cut short by max_size loses more than the noise explains: the warning says so,
+// and names the sparse GP as the way to use every row.
+TEST(FitReport, WarnsWhenTheDictionaryLosesMoreThanTheNoiseExplains) {
+  const test::FamilyLog log = make_family_log(kDefaultLogs[0]);
+  FitSettings capped;
+  capped.dictionary.max_size = 5;
+  OutputFitReport report;
+  fit_output(log.inputs, log.targets, capped, &report);
+  EXPECT_EQ(report.dictionary_stop, DictionaryStop::max_size);
+  EXPECT_TRUE(loses_accuracy(report));
+  const std::string warning = accuracy_warning(report);
+  EXPECT_NE(warning.find("the dictionary of 5 points loses more than the noise explains"),
+            std::string::npos)
+      << warning;
+  EXPECT_NE(warning.find("stopped at max_size"), std::string::npos) << warning;
+  EXPECT_NE(warning.find("sparse GP on inducing points"), std::string::npos) << warning;
+  EXPECT_EQ(warning.find('\n'), std::string::npos);  // one line
+
+  // Cut short less: within the noise, but above the default's accuracy (half the std).
+  capped.dictionary.max_size = 178;
+  fit_output(log.inputs, log.targets, capped, &report);
+  ASSERT_FALSE(loses_accuracy(report));
+  ASSERT_GT(report.reference_gap, 0.5 * report.reference_std);
+  EXPECT_NE(accuracy_warning(report).find(
+                "the dictionary of 178 points is less accurate than the default asks"),
+            std::string::npos)
+      << accuracy_warning(report);
+  EXPECT_NE(accuracy_warning(report).find("sparse GP on inducing points"), std::string::npos);
+
+  // The former default rule, asked for explicitly: its own conditions let it lose.
+  FitSettings variance_only;
+  variance_only.dictionary.accuracy_tolerance = std::numeric_limits<double>::infinity();
+  variance_only.dictionary.variance_threshold = 1e-2;
+  fit_output(log.inputs, log.targets, variance_only, &report);
+  EXPECT_EQ(report.dictionary_stop, DictionaryStop::conditions);
+  EXPECT_NE(accuracy_warning(report).find("lower accuracy_tolerance"), std::string::npos)
+      << accuracy_warning(report);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -152,6 +153,8 @@ GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options) {
   fit.training.max_points = options.training_points;
   fit.training.min_noise_ratio = options.noise_floor;
   fit.dictionary.variance_threshold = options.variance_threshold;
+  // The variance rule alone, which the example's sizes and results are stated for.
+  fit.dictionary.accuracy_tolerance = std::numeric_limits<double>::infinity();
   fit.dictionary_sizes.assign(options.dictionary_sizes.begin(), options.dictionary_sizes.end());
   return fit_model(data.gp_inputs, data.gp_targets, fit);
 }

@@ -49,7 +49,8 @@ struct GpFitSettings {
   /// Dictionary points of the base, shoulder and elbow GPs: the paper's sizes.
   std::array<Index, 3> dictionary_sizes{200, 30, 100};
   /// Stop a dictionary early where the largest posterior variance over the data falls below
-  /// this fraction of σg² (0: the sizes above exactly; 1e-2 gives 200, 11, 8 points).
+  /// this fraction of σg², by this variance rule alone (no accuracy condition; 0: the sizes
+  /// above exactly; 1e-2 gives 200, 11, 8 points).
   double variance_threshold = 0;
   /// σv ≥ noise_floor · std(z̃): the targets are noise-free, and without a floor the
   /// likelihood drives σv to zero, leaving Kᵢ so ill-conditioned that βᵢ = Kᵢ⁻¹Zᵢ and the

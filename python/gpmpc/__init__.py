@@ -40,6 +40,7 @@ from ._gpmpc import (
     ZohPlant,
     __version__,
     fit_model,
+    fit_model_with_report,
     load_model,
     run_closed_loop,
 )

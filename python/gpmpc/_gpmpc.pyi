@@ -29,8 +29,18 @@ def fit_model(W: ArrayLike, Z: ArrayLike, *, max_iterations: int = ..., restarts
               gradient_tolerance: float = ..., min_points: int = ...,
               min_signal_ratio: float = ..., min_signal_std: float = ...,
               min_lengthscale_ratio: float = ..., max_lengthscale_ratio: float = ...,
-              variance_threshold: float = ..., max_dictionary_size: int = ...,
-              dictionary_sizes: Sequence[int] = ...) -> GpModel: ...
+              accuracy_tolerance: float = ..., variance_threshold: float = ...,
+              max_dictionary_size: int = ..., dictionary_time_budget: float = ...,
+              reference_size: int = ..., dictionary_sizes: Sequence[int] = ...) -> GpModel: ...
+def fit_model_with_report(
+        W: ArrayLike, Z: ArrayLike, *, max_iterations: int = ..., restarts: int = ...,
+        seed: int = ..., max_points: int = ..., min_noise_ratio: float = ...,
+        gradient_tolerance: float = ..., min_points: int = ..., min_signal_ratio: float = ...,
+        min_signal_std: float = ..., min_lengthscale_ratio: float = ...,
+        max_lengthscale_ratio: float = ..., accuracy_tolerance: float = ...,
+        variance_threshold: float = ..., max_dictionary_size: int = ...,
+        dictionary_time_budget: float = ..., reference_size: int = ...,
+        dictionary_sizes: Sequence[int] = ...) -> Tuple[GpModel, list[dict[str, Any]]]: ...
 
 class MomentMethod(Enum):
     exact = ...
@@ -45,6 +55,7 @@ class MomentStatus(Enum):
     covariance_not_symmetric = ...
     covariance_not_psd = ...
     numerical_failure = ...
+    inaccurate = ...
 
 class Moments:
     @property
@@ -55,6 +66,8 @@ class Moments:
     def cross_cov(self) -> Array: ...
     @property
     def cross_gain(self) -> Array: ...
+    @property
+    def variance_error_bound(self) -> Array: ...
     @property
     def status(self) -> MomentStatus: ...
 
@@ -282,6 +295,7 @@ class LpvResult:
     merit: float
     nominal_start: bool
     max_slack: float
+    inaccurate_stages: int
     chance_level_capped: list[bool]
     qp_time_s: float
     simulation_time_s: float

@@ -66,7 +66,42 @@ py::dict output_dict(const GpOutput& o) {
   d["prior_mean"] = o.prior_mean();
   d["output_scale"] = o.output_scale();
   d["dictionary_size"] = o.size();
+  d["gram_condition"] = o.gram_condition();
   return d;
+}
+
+// What fit_model() did for one output, as `gpmpc fit --json` prints it (docs/fitting.md).
+py::dict report_dict(const OutputFitReport& r) {
+  py::dict d;
+  d["signal_std"] = r.hyperparameters.signal_std;
+  d["lengthscales"] = VectorXd(r.hyperparameters.lengthscales);
+  d["noise_std"] = r.hyperparameters.noise_std;
+  d["log_marginal_likelihood"] = r.log_marginal_likelihood;
+  d["points_used"] = r.points_used;
+  d["duplicates_merged"] = r.duplicates_merged;
+  d["dictionary_size"] = r.dictionary_size;
+  d["dictionary_stop"] = to_string(r.dictionary_stop);
+  d["rows_rmse"] = r.rows_rmse;
+  d["held_out"] = r.held_out;
+  d["reference_size"] = r.reference_size;
+  d["reference_gap"] = r.reference_gap;
+  d["reference_std"] = r.reference_std;
+  d["gram_condition"] = r.gram_condition;
+  const std::string warning = accuracy_warning(r);
+  d["warning"] = warning.empty() ? py::object(py::none()) : py::object(py::str(warning));
+  d["signal_std_floor"] = r.signal_std_floor;
+  d["noise_std_floor"] = r.noise_std_floor;
+  return d;
+}
+
+std::pair<RowMatrixX<double>, MatrixXd> fit_data(const Array& inputs, const Array& targets) {
+  RowMatrixX<double> w = to_matrix(inputs, "W");
+  MatrixXd z;
+  if (targets.ndim() == 1)
+    z = to_vector(targets, "Z", w.rows());
+  else
+    z = to_matrix(targets, "Z", w.rows(), -1);
+  return {std::move(w), std::move(z)};
 }
 
 }  // namespace
@@ -89,8 +124,11 @@ SettingsFields<TrainingSettings> training_fields() {
 
 SettingsFields<DictionarySettings> dictionary_fields() {
   SettingsFields<DictionarySettings> f;
-  f.add("variance_threshold", &DictionarySettings::variance_threshold)
-      .add("max_dictionary_size", &DictionarySettings::max_size);
+  f.add("accuracy_tolerance", &DictionarySettings::accuracy_tolerance)
+      .add("variance_threshold", &DictionarySettings::variance_threshold)
+      .add("max_dictionary_size", &DictionarySettings::max_size)
+      .add("dictionary_time_budget", &DictionarySettings::time_budget)
+      .add("reference_size", &DictionarySettings::reference_size);
   return f;
 }
 
@@ -131,7 +169,8 @@ Python; evaluators, systems and controllers built on it keep it alive.)doc")
             return output_dict(model.output(i));
           },
           py::arg("i"),
-          "Output i's hyperparameters, prior mean, output scale and dictionary size (a dict).")
+          "Output i's hyperparameters, prior mean, output scale, dictionary size and "
+          "gram_condition, cond(K) of its Gram matrix (a dict).")
       .def("predict", &predict, py::arg("X"), py::arg("noise") = false, R"doc(
 Posterior mean and variance of every output at the N rows of X (N x D).
 
@@ -162,12 +201,7 @@ Returns (mean, variance), two N x nz arrays. noise=True adds each output's noise
       "fit_model",
       [](const Array& inputs, const Array& targets, const py::kwargs& options) {
         const FitSettings settings = fit_settings(options);
-        const RowMatrixX<double> w = to_matrix(inputs, "W");
-        MatrixXd z;
-        if (targets.ndim() == 1)
-          z = to_vector(targets, "Z", w.rows());
-        else
-          z = to_matrix(targets, "Z", w.rows(), -1);
+        const auto [w, z] = fit_data(inputs, targets);
         return std::make_shared<GpModel>(fit_model(w, z, settings));
       },
       py::arg("W"), py::arg("Z"), R"doc(
@@ -178,9 +212,29 @@ hyperparameters by marginal likelihood, then a dictionary by maximum posterior v
 Options (keywords, defaults of TrainingSettings and DictionarySettings): max_iterations,
 restarts, seed, max_points, min_noise_ratio, gradient_tolerance, min_points,
 min_signal_ratio, min_signal_std, min_lengthscale_ratio, max_lengthscale_ratio,
-variance_threshold, max_dictionary_size; and dictionary_sizes, a list of one dictionary size
-per output (exact with variance_threshold=0). Data no GP can be fitted to raise ValueError
-naming the cause and the column.)doc");
+accuracy_tolerance, variance_threshold, max_dictionary_size, dictionary_time_budget,
+reference_size; and dictionary_sizes, a list of one dictionary size per output (exact with
+variance_threshold=0). Data no GP can be fitted to raise ValueError naming the cause and the
+column. fit_model_with_report() also returns what the fit kept.)doc");
+
+  m.def(
+      "fit_model_with_report",
+      [](const Array& inputs, const Array& targets, const py::kwargs& options) {
+        const FitSettings settings = fit_settings(options);
+        const auto [w, z] = fit_data(inputs, targets);
+        FitReport report;
+        auto model = std::make_shared<GpModel>(fit_model(w, z, settings, &report));
+        py::list outputs;
+        for (const OutputFitReport& r : report.outputs) outputs.append(report_dict(r));
+        return py::make_tuple(model, outputs);
+      },
+      py::arg("W"), py::arg("Z"), R"doc(
+fit_model() with its report: returns (model, reports), one dict per output with the
+hyperparameters, the log marginal likelihood, the dictionary size and why it stopped
+(dictionary_stop), the dictionary's RMSE on the rows (rows_rmse), its RMS gap to the mean of
+the GP on every point over the held-out points (reference_gap, held_out, reference_size), that
+GP's standard deviation there (reference_std), and warning: a line when the dictionary loses
+more than the noise explains, else None (docs/fitting.md).)doc");
 }
 
 }  // namespace gpmpc::python

@@ -1,6 +1,7 @@
 """GpModel from Python: fit, predict against the gpmpc CLI, save/load, from_sklearn against
 scikit-learn, and the errors of bad data and malformed files."""
 
+import json
 import pickle
 import subprocess
 import warnings
@@ -72,6 +73,33 @@ def test_fit_gives_each_output_its_own_dictionary_size():
     assert [model.output(i)["dictionary_size"] for i in range(2)] == [9, 4]
     with pytest.raises(ValueError, match="dictionary_sizes has 1 entries"):
         gpmpc.fit_model(w, z, dictionary_sizes=[9])
+
+
+def test_fit_report_is_the_cli_json_report(tmp_path):
+    rng = np.random.default_rng(5)
+    w = rng.uniform(-2, 2, (120, 2))
+    z = -2 * w[:, 0] ** 3 - 0.4 * w[:, 1] * np.abs(w[:, 1]) + 0.05 * rng.normal(size=120)
+    csv = tmp_path / "duffing.csv"
+    csv.write_text("p,v,z\n" + "\n".join(",".join(repr(float(v)) for v in row)
+                                        for row in np.column_stack([w, z])) + "\n")
+    for options, cli_options in (({}, []), ({"max_dictionary_size": 4}, ["--max-dictionary", "4"])):
+        model, reports = gpmpc.fit_model_with_report(w, z, **options)
+        assert model.to_json() == gpmpc.fit_model(w, z, **options).to_json()
+        out = subprocess.run([cli_path(), "fit", "--data", csv, "--inputs", "p,v", "--outputs",
+                              "z", "-o", tmp_path / "m.json", "--json"] + cli_options,
+                             capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        want = json.loads(out.stdout)["outputs"][0]
+        (report,) = reports
+        for key in ("dictionary_size", "dictionary_stop", "rows_rmse", "held_out",
+                    "reference_size", "reference_gap", "reference_std", "warning"):
+            assert report[key] == want[key], key
+        if options:  # cut short by the cap: the warning, on stderr too, names the sparse GP
+            assert report["dictionary_stop"] == "max_size"
+            assert "sparse GP on inducing points" in report["warning"]
+            assert out.stderr == "gpmpc fit: warning: output 'z': " + report["warning"] + "\n"
+        else:
+            assert report["warning"] is None and out.stderr == ""
 
 
 def test_fit_refuses_unusable_data_with_the_cpp_message():

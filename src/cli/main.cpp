@@ -40,6 +40,8 @@ const char* describe(gpmpc::MomentStatus status) {
       return "input covariance is not positive semi-definite";
     case gpmpc::MomentStatus::numerical_failure:
       return "moments overflowed (input far outside the model's scale)";
+    case gpmpc::MomentStatus::inaccurate:
+      return "moments not resolved in double precision (ill-conditioned model)";
   }
   return "unknown status";
 }
@@ -165,11 +167,22 @@ CLI::Validator non_negative() {
       "");
 }
 
+CLI::Validator positive() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        double v = 0;
+        if (!gpmpc::cli::parse_number(text, v) || !(v > 0))
+          return "expected a number > 0, got '" + text + "'";
+        return {};
+      },
+      "");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Subcommands.
 
 // The fit's report as one JSON object: per output its column, hyperparameters, dictionary
-// size, duplicates merged, floors and log likelihood.
+// size and what it kept, duplicates merged, floors and log likelihood.
 ordered_json fit_report_json(const gpmpc::FitReport& report,
                              const std::vector<std::string>& output_names,
                              const std::vector<std::string>& input_names, Index rows,
@@ -189,6 +202,15 @@ ordered_json fit_report_json(const gpmpc::FitReport& report,
     j["points_used"] = o.points_used;
     j["duplicates_merged"] = o.duplicates_merged;
     j["dictionary_size"] = o.dictionary_size;
+    j["dictionary_stop"] = gpmpc::to_string(o.dictionary_stop);
+    j["rows_rmse"] = o.rows_rmse;
+    j["held_out"] = o.held_out;
+    j["reference_size"] = o.reference_size;
+    j["reference_gap"] = o.reference_gap;
+    j["reference_std"] = o.reference_std;
+    j["gram_condition"] = o.gram_condition;
+    const std::string warning = gpmpc::accuracy_warning(o);
+    j["warning"] = warning.empty() ? ordered_json() : ordered_json(warning);
     j["signal_std_floor"] = o.signal_std_floor;
     j["noise_std_floor"] = o.noise_std_floor;
     result["outputs"].push_back(j);
@@ -266,7 +288,16 @@ int run_fit(const FitArgs& args) {
       summary << (d ? ", " : "") << h.lengthscales[d];
     summary << "], dictionary " << o.dictionary_size << " of " << n << " points";
     if (o.duplicates_merged > 0) summary << " (" << o.duplicates_merged << " repeated rows merged)";
-    summary << "\n";
+    summary << "\n    RMSE on the rows " << o.rows_rmse;
+    if (o.held_out > 0)
+      summary << "; on " << o.held_out << " held-out points " << o.reference_gap
+              << " (RMS) from the mean of the GP on " << o.reference_size
+              << " points, whose std there is " << o.reference_std;
+    summary << "; cond(K) " << o.gram_condition << "\n";
+    // One line per output on stderr, in both modes: a script reading --json sees it too.
+    const std::string warning = gpmpc::accuracy_warning(o);
+    if (!warning.empty())
+      std::cerr << "gpmpc fit: warning: output '" << output_names[k] << "': " << warning << "\n";
   }
 
   try {
@@ -349,13 +380,13 @@ int run_moments(const MomentsArgs& args) {
                                    args.noise ? gpmpc::Noise::include : gpmpc::Noise::exclude);
   gpmpc::Moments moments = evaluator.make_result();
   const gpmpc::MomentStatus status = evaluator.evaluate(method, mean, cov, moments);
-  if (status != gpmpc::MomentStatus::success)
-    throw InputError(std::string("moments: ") + describe(status));
+  if (!gpmpc::holds_moments(status)) throw InputError(std::string("moments: ") + describe(status));
 
   ordered_json result;
   result["mean"] = vector_json(moments.mean);
   result["cov"] = matrix_json(moments.cov);
   result["cross_cov"] = matrix_json(moments.cross_cov);
+  result["accurate"] = status == gpmpc::MomentStatus::success;
   std::cout << result.dump() << "\n";
   return 0;
 }
@@ -409,11 +440,26 @@ int main(int argc, char** argv) {
       ->check(integer_at_least(1))
       ->capture_default_str();
   fit_cmd
+      ->add_option("--tolerance", fit.options.dictionary.accuracy_tolerance,
+                   "Stop adding dictionary points once, over the points left out, the mean "
+                   "squared gap between the dictionary GP's mean and the all-points GP's is at "
+                   "most this multiple of the all-points GP's variance (0: every point up to "
+                   "--max-dictionary)")
+      ->type_name("TOL>=0")
+      ->check(non_negative())
+      ->capture_default_str();
+  fit_cmd
       ->add_option("--threshold", fit.options.dictionary.variance_threshold,
-                   "Stop adding dictionary points when the largest posterior variance is below "
-                   "this fraction of the prior variance")
+                   "And not before the largest posterior variance is below this fraction of the "
+                   "prior variance (1: no such condition; 0: every point up to --max-dictionary)")
       ->type_name("T in [0,1]")
       ->check(fraction())
+      ->capture_default_str();
+  fit_cmd
+      ->add_option("--time-budget", fit.options.dictionary.time_budget,
+                   "Stop adding dictionary points after this many seconds")
+      ->type_name("SECONDS>0")
+      ->check(positive())
       ->capture_default_str();
   fit_cmd
       ->add_option("--restarts", fit.options.training.restarts,
@@ -438,9 +484,10 @@ int main(int argc, char** argv) {
       ->type_name("S>=0")
       ->check(non_negative())
       ->capture_default_str();
-  fit_cmd->add_flag("--json", fit.json,
-                    "Print the fit's report (hyperparameters, dictionary sizes, repeated rows "
-                    "merged, log likelihood per output) as one JSON object instead of the summary");
+  fit_cmd->add_flag(
+      "--json", fit.json,
+      "Print the fit's report (hyperparameters, dictionary sizes and what they kept, "
+      "repeated rows merged, log likelihood per output) as one JSON object instead of the summary");
   fit_cmd->add_flag("--progress", fit.progress,
                     "Show a progress line per output on stderr even when it is not a terminal");
 

@@ -3,6 +3,7 @@
 #include "gpmpc/gp/fit.hpp"
 
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -10,11 +11,37 @@
 namespace gpmpc {
 namespace {
 
-std::string number(double x) {
+std::string number(double x, int digits = 6) {
   std::ostringstream s;
-  s.precision(6);
+  s.precision(digits);
   s << x;
   return s.str();
+}
+
+double rows_rmse(const GpOutput& output, const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                 const Eigen::Ref<const VectorXd>& targets) {
+  double sum = 0;
+  for (Index i = 0; i < inputs.rows(); ++i) {
+    const double r = output.mean(inputs.row(i).transpose()) - targets[i];
+    sum += r * r;
+  }
+  return std::sqrt(sum / double(inputs.rows()));
+}
+
+std::string remedy(const OutputFitReport& r) {
+  switch (r.dictionary_stop) {
+    case DictionaryStop::max_size:
+      return "it stopped at max_size; raise max_size, or use a sparse GP on inducing points "
+             "(not in gpmpc yet), which conditions on every row";
+    case DictionaryStop::time_budget:
+      return "it stopped at the time budget; raise time_budget, or use a sparse GP on inducing "
+             "points (not in gpmpc yet), which conditions on every row";
+    case DictionaryStop::conditions:
+      return "its stop conditions allowed it; lower accuracy_tolerance";
+    case DictionaryStop::all_points:
+      break;
+  }
+  return "it holds every point";
 }
 
 }  // namespace
@@ -45,13 +72,46 @@ double check_prior_far_from_data(const GpOutput& output, double signal_std_floor
   return variance;
 }
 
+bool loses_accuracy(const OutputFitReport& report) {
+  return report.reference_gap > report.reference_std;
+}
+
+// Stopped by the cap or the clock, the dictionary missed its conditions; it is worth a line once
+// it also misses the default accuracy, which the user may have traded away knowingly.
+bool misses_default_accuracy_at_a_limit(const OutputFitReport& r) {
+  const bool at_a_limit = r.dictionary_stop == DictionaryStop::max_size ||
+                          r.dictionary_stop == DictionaryStop::time_budget;
+  const double tolerance = DictionarySettings{}.accuracy_tolerance;
+  return at_a_limit &&
+         r.reference_gap * r.reference_gap > tolerance * r.reference_std * r.reference_std;
+}
+
+std::string gap_numbers(const OutputFitReport& r) {
+  return "on the " + std::to_string(r.held_out) + " points it left out its mean is " +
+         number(r.reference_gap, 3) + " (RMS) from the mean of the GP on " +
+         std::to_string(r.reference_size) + " points, whose own standard deviation there is " +
+         number(r.reference_std, 3);
+}
+
+std::string accuracy_warning(const OutputFitReport& r) {
+  const std::string dictionary =
+      "the dictionary of " + std::to_string(r.dictionary_size) + " points";
+  if (loses_accuracy(r))
+    return dictionary + " loses more than the noise explains: " + gap_numbers(r) + "; " + remedy(r);
+  if (misses_default_accuracy_at_a_limit(r))
+    return dictionary + " is less accurate than the default asks (a gap of at most half that " +
+           "standard deviation): " + gap_numbers(r) + "; " + remedy(r);
+  return {};
+}
+
 GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                     const Eigen::Ref<const VectorXd>& targets, const FitSettings& settings,
                     OutputFitReport* report) {
   const TrainingResult trained = train_hyperparameters(inputs, targets, settings.training);
   const MergedData merged = merge_duplicate_inputs(inputs, targets);
-  const std::vector<Index> rows =
-      select_dictionary(merged.inputs, trained.hyperparameters, settings.dictionary);
+  const DictionarySelection selection = select_dictionary(
+      merged.inputs, merged.targets, trained.hyperparameters, settings.dictionary);
+  const std::vector<Index>& rows = selection.points;
   RowMatrixX<double> dictionary(static_cast<Index>(rows.size()), inputs.cols());
   VectorXd dictionary_targets(dictionary.rows());
   for (Index k = 0; k < dictionary.rows(); ++k) {
@@ -60,6 +120,14 @@ GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
   }
   GpOutput output(trained.hyperparameters, std::move(dictionary), std::move(dictionary_targets));
   const double far_variance = check_prior_far_from_data(output, trained.signal_std_floor);
+  const double condition = output.gram_condition();
+  if (!(condition <= kMaxGramCondition)) {
+    std::ostringstream message;
+    message << std::setprecision(3) << "the dictionary's Gram matrix has cond(K) = " << condition
+            << ", above the " << kMaxGramCondition
+            << " that double precision resolves; raise min_noise_ratio or keep fewer points";
+    throw std::invalid_argument(message.str());
+  }
   if (report) {
     report->hyperparameters = trained.hyperparameters;
     report->log_marginal_likelihood = trained.log_marginal_likelihood;
@@ -67,9 +135,16 @@ GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
     report->points_used = trained.points_used;
     report->duplicates_merged = trained.duplicates_merged;
     report->dictionary_size = output.size();
+    report->dictionary_stop = selection.stop;
+    report->rows_rmse = rows_rmse(output, inputs, targets);
+    report->held_out = selection.left_out;
+    report->reference_size = selection.reference_size;
+    report->reference_gap = selection.gap_rms;
+    report->reference_std = selection.reference_std;
     report->signal_std_floor = trained.signal_std_floor;
     report->noise_std_floor = trained.noise_std_floor;
     report->far_variance = far_variance;
+    report->gram_condition = condition;
   }
   return output;
 }

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "gpmpc/gp/dictionary.hpp"
@@ -20,10 +21,37 @@ struct OutputFitReport {
   Index points_used = 0;                 ///< Distinct points that trained the hyperparameters.
   Index duplicates_merged = 0;           ///< Rows merged into an earlier row with the same inputs.
   Index dictionary_size = 0;             ///< Points the posterior conditions on.
-  double signal_std_floor = 0;           ///< Lower bound of σg (TrainingSettings).
-  double noise_std_floor = 0;            ///< Lower bound of σv (TrainingSettings).
-  double far_variance = 0;  ///< Latent variance at the check's point far from the data.
+  DictionaryStop dictionary_stop = DictionaryStop::all_points;  ///< Why it stopped growing.
+  /// Root mean square, over every row, of the fitted mean minus the row's target.
+  double rows_rmse = 0;
+  /// The held-out subset: the reference's points outside the dictionary (the reference is the
+  /// GP on every distinct point, or on DictionarySettings::reference_size of them).
+  Index held_out = 0;
+  Index reference_size = 0;  ///< Points the reference conditions on.
+  /// Root mean square, over the held-out subset, of the fitted mean minus the reference's.
+  double reference_gap = 0;
+  /// Square root of the reference's mean latent variance over the held-out subset: how far
+  /// the noise leaves the reference's own mean from the truth.
+  double reference_std = 0;
+  double signal_std_floor = 0;  ///< Lower bound of σg (TrainingSettings).
+  double noise_std_floor = 0;   ///< Lower bound of σv (TrainingSettings).
+  double far_variance = 0;      ///< Latent variance at the check's point far from the data.
+  /// cond(K) of the dictionary's Gram matrix (GpOutput::gram_condition()), at most
+  /// kMaxGramCondition (a fit beyond it is refused).
+  double gram_condition = 1;
 };
+
+/// Whether the dictionary loses more than the noise explains: its mean is further from the
+/// reference's (the GP on every point) than the reference's own standard deviation, so that
+/// under the GP model its expected squared error is more than twice the reference's.
+bool loses_accuracy(const OutputFitReport& report);
+
+/// One line saying what the dictionary lost, why it stopped and what to change (for the stops
+/// at max_size or time_budget: a sparse GP on inducing points, which uses every row), when
+/// loses_accuracy() is true, or when a limit stopped the dictionary with a gap above the
+/// default's accuracy condition (more than half the reference's standard deviation); else
+/// empty.
+std::string accuracy_warning(const OutputFitReport& report);
 
 /// What fit_model() did, one entry per output.
 struct FitReport {
@@ -48,7 +76,7 @@ struct FitSettings {
   /// fit_model() only: output i's dictionary takes at most dictionary_sizes[i] points instead
   /// of dictionary.max_size (one entry per output; empty: max_size for every output). With
   /// dictionary.variance_threshold = 0 the sizes are exact (if the data has as many distinct
-  /// points).
+  /// points and the time budget is not spent).
   std::vector<Index> dictionary_sizes;
   /// Called by fit_model() as each output starts and finishes (setup time, never in a
   /// real-time path); empty: not called.
@@ -56,7 +84,8 @@ struct FitSettings {
 };
 
 /// One output: hyperparameters by marginal likelihood (4) on the data with repeated input rows
-/// merged, then a dictionary of the distinct points chosen by maximum posterior variance; the
+/// merged, then a dictionary of the distinct points chosen by maximum posterior variance until
+/// its mean is as accurate as the GP on every point (select_dictionary()); the
 /// returned posterior conditions on the dictionary points only (a merged point carries the
 /// mean of its rows' targets with the noise σv² of one row), and is checked by
 /// check_prior_far_from_data(). If `report` is non-null it receives what the fit did.
