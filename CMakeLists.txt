@@ -40,6 +40,10 @@ add_library(gpmpc
   src/gp/model_file.cpp
   src/model/transition_learner.cpp
   src/mpc/lpv_mpc.cpp
+  src/mpc/lpv/input_limiter.cpp
+  src/mpc/lpv/merit.cpp
+  src/mpc/lpv/qp_builder.cpp
+  src/mpc/lpv/scheduling.cpp
   src/mpc/nlp.cpp
   src/sim/closed_loop.cpp
 )

@@ -9,6 +9,11 @@
 #include <memory>
 #include <vector>
 
+#include "gpmpc/mpc/lpv/input_limiter.hpp"
+#include "gpmpc/mpc/lpv/line_search.hpp"
+#include "gpmpc/mpc/lpv/merit.hpp"
+#include "gpmpc/mpc/lpv/qp_builder.hpp"
+#include "gpmpc/mpc/lpv/scheduling.hpp"
 #include "gpmpc/mpc/problem.hpp"
 #include "gpmpc/qp/stage_solver.hpp"
 
@@ -224,9 +229,8 @@ class LpvMpc {
   /// Forgets the previous plan and the input applied last: the next step starts from (28), its
   /// first move not rate-limited.
   void reset() {
-    has_plan_ = false;
-    shift_next_ = false;
-    has_previous_input_ = false;
+    carried_plan_ = CarriedPlan::none;
+    input_limiter_.forget_previous_input();
   }
   /// Sets the input u(k−1) applied last, which the next step's first move is rate-limited
   /// against (e.g. after a manual override, or the plant's input at start-up). It may lie
@@ -240,7 +244,7 @@ class LpvMpc {
 
   /// The propagated prediction (12) of the applied plan at the last step; after a real-time
   /// iteration's QP step, of the shifted plan the QP was built on (LpvSettings::max_iterations).
-  const Trajectory& prediction() const { return trajectory_; }
+  const Trajectory& prediction() const { return simulation_; }
   /// The QP of the last iteration (e.g. to write it with qp/qp_file.hpp and replay it).
   const qp::StageQp& last_qp() const { return qp_; }
   const LpvSettings& settings() const { return settings_; }
@@ -249,12 +253,18 @@ class LpvMpc {
   const qp::StageQpSolver& solver() const { return *solver_; }
 
  private:
+  // The plan a control step leaves to the next.
+  enum class CarriedPlan {
+    none,     // the first step, or after reset(): start from (28) or the nominal plan
+    as_set,   // set_plan(): start from it as it is
+    applied,  // the plan the last step applied: start from its shift (30)
+  };
   // What one step's iteration carries from one QP to the next.
   struct Iterate {
     double current_merit = 0;         // the merit of the plan the next line search starts from
     double best_merit = 0;            // the smallest merit so far, that of best_plan_
     double previous_difference = 0;   // a full step below this change contracts
-    bool trajectory_is_best = false;  // trajectory_ simulates best_plan_
+    bool simulation_is_best = false;  // simulation_ simulates best_plan_
     bool rest_scheduling = false;     // the scheduling is (28), not a simulation
     bool warm = false;                // the solver holds an active set to start from
     // One QP from the shifted plan (nloop = 1), whose plan is applied without a simulation.
@@ -266,13 +276,6 @@ class LpvMpc {
     double alpha = 0, merit = 0, difference = 0;
     bool simulated_any = false;  // some trial plan's simulation succeeded
   };
-
-  // Construction: the workspace, the constraint rows by kind, the QP's fixed structure.
-  void size_workspace();
-  void split_constraint_rows();
-  void set_up_qp_structure();
-  const ChanceConstraint* input_constraints() const;  // nullptr if none
-  const ChanceConstraint* state_constraints() const;
 
   // Seconds of settings_.clock (or the steady clock): every timer of a step and its budget.
   double now() const;
@@ -291,62 +294,29 @@ class LpvMpc {
   const LpvResult& finish_step(const Eigen::Ref<const MatrixXd>& reference, const Iterate& it,
                                double start);
 
-  // The QP (27): false if the linearisation at the scheduling is not finite (not built).
-  // nominal_only: the dynamics of f alone (no GP term in A or c), for ColdStart::nominal_plan.
-  bool build_qp(const Eigen::Ref<const MatrixXd>& reference, bool nominal_only = false);
-  void linearize_dynamics(bool nominal_only);
-  void set_tracking_cost(const Eigen::Ref<const MatrixXd>& reference);
-  void tighten_constraints();
-  // Each returns whether a back-off of stage i was capped.
-  bool tighten_input_constraints(Index i);
-  bool tighten_state_constraints(Index i);
-  bool qp_is_finite() const;
-  // Sets up or updates the solver with qp_ and solves it (warm: from the last active set).
-  qp::Status solve_qp(bool warm);
-
-  // The scheduling: from the simulation trajectory_, at rest (28), or one stage's data at it.
-  void schedule_on_simulation();
-  void schedule_at_rest();
-  void schedule_stage(Index i);
-  double scheduling_difference() const;
-  // max_i of the change between the scheduling and the simulated trajectory_ (29).
-  double simulation_difference() const;
-  // The merit of trajectory_: (20) + constraint_penalty × ℓ1 violation of (21).
-  double merit(const Eigen::Ref<const MatrixXd>& reference);
-  double tracking_cost(const Eigen::Ref<const MatrixXd>& reference);
-  double constraint_violation();
-  bool propagate_plan();
-
-  // Input-rate limits: handed to the solver at construction and with u(k−1) at each step.
-  void set_up_rate_limits();
-  void update_rate_limits();
-  double rate_violation() const;  // ℓ1, of the plan trajectory_ simulates
-  // Projects the applied input onto the rate limits and the box; records it as u(k−1).
-  void limit_applied_input(VectorXd& input);
+  // The QP (27) at scheduling_, and its solution (warm: from the last active set).
+  LpvQpBuild build_qp(const Eigen::Ref<const MatrixXd>& reference, QpDynamics dynamics);
+  qp::Status solve_qp(const LpvQpBuild& build, bool warm);
+  // simulation_ = (12) of plan_, and its merit.
+  bool simulate_plan();
+  double simulation_merit(const Eigen::Ref<const MatrixXd>& reference);
 
   const MpcProblem* problem_;
   LpvSettings settings_;
   std::unique_ptr<qp::StageQpSolver> solver_;
   Propagator propagator_;
-  Trajectory trajectory_;  // the simulation of the current plan
-  // The scheduling p(i) = (μx(i), μu(i), Σx(i)) and the stage data evaluated at it.
-  std::vector<VectorXd> p_mean_, p_mean_old_, p_input_old_;
-  std::vector<MatrixXd> p_cov_, p_cov_old_;
-  std::vector<StageLinearization> p_stage_;
+  Scheduler scheduler_;
+  LpvQpBuilder qp_builder_;
+  LpvMerit merit_;
+  InputLimiter input_limiter_;
+  LineSearch line_search_;
+  Scheduling scheduling_, previous_scheduling_;
+  Trajectory simulation_;  // of plan_
   qp::StageQp qp_;
-  bool qp_ready_ = false;
-  bool matrices_changed_ = false;  // A or B differ from the previous QP's
-  bool has_plan_ = false;
-  bool shift_next_ = false;  // shift (30) the plan at the next step
-  // The QP's rate limits (empty without), u_previous = u(k−1) when has_previous_input_.
-  qp::RateLimits rates_;
-  bool has_previous_input_ = false;
-  MatrixXd plan_, best_plan_, base_plan_, qp_plan_;
-  VectorXd x0_, input_box_lower_, input_box_upper_;
-  VectorXd scratch_mean_, output_error_, weighted_error_, weighted_input_;
-  MatrixXd output_weight_, input_weight_;  // CᵀQC and KᵀRK: the trace terms of (20)
-  MatrixXd scratch_cov_, a_full_, gp_jacobian_, cost_gain_, k_sigma_, input_cov_;
-  std::vector<Index> state_rows_general_, input_rows_general_;  // non-box polytope rows
+  bool solver_set_up_ = false;
+  CarriedPlan carried_plan_ = CarriedPlan::none;
+  MatrixXd plan_, best_plan_, qp_plan_;  // the iterate, the best by merit, the QP's
+  VectorXd x0_;
   LpvResult result_;
 };
 
