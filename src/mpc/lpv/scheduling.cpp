@@ -25,7 +25,12 @@ Scheduling make_scheduling(const Propagator& propagator) {
   return p;
 }
 
-double scheduling_change(const Scheduling& p, const Scheduling& q) {
+namespace {
+
+// max over i < Np of the change from p to q, read from their state_mean, input_mean and
+// state_cov (a Scheduling or a Trajectory).
+template <typename From, typename To>
+double max_change(const From& p, const To& q) {
   double d = 0;
   for (std::size_t i = 0; i < p.input_mean.size(); ++i) {
     d = std::max(d, (q.state_mean[i] - p.state_mean[i]).cwiseAbs().maxCoeff());
@@ -35,14 +40,12 @@ double scheduling_change(const Scheduling& p, const Scheduling& q) {
   return d;
 }
 
+}  // namespace
+
+double scheduling_change(const Scheduling& p, const Scheduling& q) { return max_change(p, q); }
+
 double scheduling_change(const Scheduling& p, const Trajectory& simulation) {
-  double d = 0;
-  for (std::size_t i = 0; i < p.input_mean.size(); ++i) {
-    d = std::max(d, (simulation.state_mean[i] - p.state_mean[i]).cwiseAbs().maxCoeff());
-    d = std::max(d, (simulation.input_mean[i] - p.input_mean[i]).cwiseAbs().maxCoeff());
-    d = std::max(d, (simulation.state_cov[i] - p.state_cov[i]).cwiseAbs().maxCoeff());
-  }
-  return d;
+  return max_change(p, simulation);
 }
 
 Scheduler::Scheduler(const Propagator& propagator, MomentMethod method)
