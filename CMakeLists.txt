@@ -83,7 +83,7 @@ if(GPMPC_WITH_IPOPT AND NOT IPOPT_FOUND)
 endif()
 message(STATUS "gpmpc: Ipopt NMPC reference (GPMPC_WITH_IPOPT): ${GPMPC_WITH_IPOPT}")
 if(GPMPC_WITH_IPOPT)
-  add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
+  add_library(gpmpc_ipopt src/mpc/nmpc.cpp)
   add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
   target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
   set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON

@@ -1,4 +1,6 @@
 // The Ipopt adapter of the NMPC reference: GpMpcNlp behind Ipopt's TNLP interface.
+#include "gpmpc/mpc/nmpc.hpp"
+
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
@@ -7,7 +9,6 @@
 #include <limits>
 
 #include "gpmpc/mpc/nlp.hpp"
-#include "gpmpc/mpc/nmpc.hpp"
 #include "gpmpc/mpc/plan.hpp"
 
 namespace gpmpc {
