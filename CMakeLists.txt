@@ -31,8 +31,23 @@ find_package(Threads REQUIRED)
 option(BUILD_SHARED_LIBS "Build libgpmpc as a shared library" ON)
 
 # ---------------------------------------------------------------------------------------------
-# The library: templates in include/; training, file I/O, LPV-MPC and the NLP derivatives (its
-# AD instantiations, compiled once) in src/.
+# The library: templates in include/; training, file I/O, LPV-MPC, the NLP derivatives (its
+# AD instantiations, compiled once) and the QP solvers in src/, each src/X.cpp defining what
+# include/gpmpc/X.hpp declares.
+# The compiled QP layer without SuiteSparse; the fuzz build compiles it as well
+# (fuzz/CMakeLists.txt).
+set(GPMPC_QP_SOURCES
+  src/qp/cholmod/model.cpp
+  src/qp/dense/model.cpp
+  src/qp/dense/solver.cpp
+  src/qp/dense/stage_solver.cpp
+  src/qp/detail/dual_active_set.cpp
+  src/qp/qp_file.cpp
+  src/qp/sparse/model.cpp
+  src/qp/sparse/solver.cpp
+  src/qp/sparse/stage_solver.cpp
+)
+list(TRANSFORM GPMPC_QP_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/)
 add_library(gpmpc
   src/gp/training.cpp
   src/gp/dictionary.cpp
@@ -42,6 +57,7 @@ add_library(gpmpc
   src/mpc/lpv_mpc.cpp
   src/mpc/nlp.cpp
   src/sim/closed_loop.cpp
+  ${GPMPC_QP_SOURCES}
 )
 add_library(gpmpc::gpmpc ALIAS gpmpc)
 target_compile_features(gpmpc PUBLIC cxx_std_17)
@@ -91,9 +107,10 @@ if(GPMPC_WITH_IPOPT)
 endif()
 
 # ---------------------------------------------------------------------------------------------
-# The dual active-set solver for general sparse QPs, H factorised by SuiteSparse's CHOLMOD: a
-# compiled library so that users need no SuiteSparse headers. Optional, as Ipopt: without
-# CHOLMOD everything else builds (the CLI then offers the dense and Riccati solvers only).
+# The dual active-set solver for general sparse QPs, H factorised by SuiteSparse's CHOLMOD, and
+# the MultipleShootingSolver on it: a library of its own so that users need no SuiteSparse
+# headers. Optional, as Ipopt: without CHOLMOD everything else builds (the CLI then offers the
+# dense and Riccati solvers only).
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 find_package(CHOLMOD QUIET)
 option(GPMPC_WITH_CHOLMOD
@@ -106,7 +123,7 @@ if(GPMPC_WITH_CHOLMOD AND NOT CHOLMOD_FOUND)
 endif()
 message(STATUS "gpmpc: CHOLMOD sparse QP solver (GPMPC_WITH_CHOLMOD): ${GPMPC_WITH_CHOLMOD}")
 if(GPMPC_WITH_CHOLMOD)
-  add_library(gpmpc_cholmod src/qp/cholmod_solver.cpp)
+  add_library(gpmpc_cholmod src/qp/cholmod/solver.cpp src/qp/cholmod/stage_solver.cpp)
   add_library(gpmpc::cholmod ALIAS gpmpc_cholmod)
   target_link_libraries(gpmpc_cholmod PUBLIC gpmpc PRIVATE CHOLMOD::CHOLMOD gpmpc_warnings)
   set_target_properties(gpmpc_cholmod PROPERTIES EXPORT_NAME cholmod POSITION_INDEPENDENT_CODE ON

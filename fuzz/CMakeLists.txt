@@ -12,8 +12,8 @@ set(GPMPC_FUZZ_SANITIZERS "address,undefined" CACHE STRING
 set(GPMPC_FUZZ_TIME 60 CACHE STRING "Seconds each fuzz test of ctest fuzzes (-max_total_time)")
 set(fuzz_flags -fno-omit-frame-pointer -fno-sanitize-recover=all)
 
-# Only the library sources the readers need, instrumented (the QP reader is header-only).
-add_library(gpmpc_fuzz_io STATIC ${PROJECT_SOURCE_DIR}/src/gp/model_file.cpp)
+# Only the library sources the readers and the QP fuzzer's solvers need, instrumented.
+add_library(gpmpc_fuzz_io STATIC ${PROJECT_SOURCE_DIR}/src/gp/model_file.cpp ${GPMPC_QP_SOURCES})
 target_compile_features(gpmpc_fuzz_io PUBLIC cxx_std_17)
 target_include_directories(gpmpc_fuzz_io PUBLIC
   ${PROJECT_SOURCE_DIR}/include ${PROJECT_BINARY_DIR}/include)

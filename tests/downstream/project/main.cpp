@@ -1,4 +1,5 @@
-// Uses the installed gpmpc: builds a GP, predicts, and computes exact moments.
+// Uses the installed gpmpc: builds a GP, predicts, and computes exact moments; solves a QP
+// read back from its file text with the compiled dense solver.
 #include <cmath>
 #include <gpmpc/gpmpc.hpp>
 #include <iostream>
@@ -30,5 +31,17 @@ int main() {
   const bool ok = std::abs(mean - std::sin(0.3)) < 1e-2 &&
                   std::abs(moments.mean[0] - mean) < 1e-2 && moments.cov(0, 0) > 0 &&
                   moments.cov(0, 0) < 0.02;
-  return ok ? 0 : 1;
+
+  // min ½‖x‖² − x₁ s.t. x₀ + x₁ = 1 has x = (0, 1).
+  qp::dense::Qp qp = qp::dense::Qp::sized(2, 1);
+  qp.f << 0.0, -1.0;
+  qp.A << 1.0, 1.0;
+  qp.lower << 1.0;
+  qp.upper << 1.0;
+  qp::dense::Solver solver(qp::dense_qp_from_text(qp::to_text(qp)));
+  const bool solved = solver.solve() == qp::Status::optimal &&
+                      std::abs(solver.result().x[0]) < 1e-12 &&
+                      std::abs(solver.result().x[1] - 1.0) < 1e-12;
+  std::cout << "dense QP: " << qp::to_string(solver.result().status) << "\n";
+  return ok && solved ? 0 : 1;
 }

@@ -6,9 +6,6 @@
 #pragma once
 
 #include <Eigen/SparseCore>
-#include <cmath>
-#include <stdexcept>
-#include <string>
 
 #include "gpmpc/qp/common.hpp"
 #include "gpmpc/qp/dense/model.hpp"
@@ -35,47 +32,13 @@ struct Qp {
   Index m() const { return A.rows(); }
 
   /// An n-variable, m-row problem with H = I, all other data zero and all bounds infinite.
-  static Qp sized(Index n, Index m) {
-    Qp qp;
-    qp.H.resize(n, n);
-    qp.H.setIdentity();
-    qp.f = VectorXd::Zero(n);
-    qp.A.resize(m, n);
-    qp.lower = VectorXd::Constant(m, -infinity);
-    qp.upper = VectorXd::Constant(m, infinity);
-    qp.lb = VectorXd::Constant(n, -infinity);
-    qp.ub = VectorXd::Constant(n, infinity);
-    return qp;
-  }
+  static Qp sized(Index n, Index m);
 
   /// The sparse copy of a dense QP (its exact zeros are not stored).
-  static Qp from_dense(const dense::Qp& d) {
-    Qp qp;
-    qp.H = d.H.sparseView(0.0, 0.0);
-    qp.f = d.f;
-    qp.A = d.A.sparseView(0.0, 0.0);
-    qp.A.conservativeResize(d.m(), d.n());  // a 0-row A keeps n columns
-    qp.lower = d.lower;
-    qp.upper = d.upper;
-    qp.lb = d.lb;
-    qp.ub = d.ub;
-    qp.constant = d.constant;
-    return qp;
-  }
+  static Qp from_dense(const dense::Qp& d);
 
   /// The dense copy (for the dense solver and the tests' references).
-  dense::Qp to_dense() const {
-    dense::Qp d;
-    d.H = MatrixXd(H);
-    d.f = f;
-    d.A = MatrixXd(A);
-    d.lower = lower;
-    d.upper = upper;
-    d.lb = lb;
-    d.ub = ub;
-    d.constant = constant;
-    return d;
-  }
+  dense::Qp to_dense() const;
 
   /// Whether the matrix data are valid: H square and symmetric (within 1e-10 relative to its
   /// largest entry), A of n columns, no NaN/Inf stored in H or A. Does not allocate or throw.
@@ -87,9 +50,7 @@ struct Qp {
 
   /// Checks the matrix data as has_valid_matrices() does.
   /// \throws std::invalid_argument naming the field.
-  void validate_matrices() const {
-    if (const char* what = matrix_problem()) fail(what);
-  }
+  void validate_matrices() const;
 
   /// Checks the vector data as has_valid_vectors() does. lower > upper is not an error here
   /// (the solver reports Status::infeasible).
@@ -103,30 +64,9 @@ struct Qp {
   }
 
  private:
-  [[noreturn]] static void fail(const std::string& what) {
-    throw std::invalid_argument("sparse QP: " + what);
-  }
   /// What is wrong with H or A, or nullptr. Symmetry is checked entry by entry through the
   /// column-major storage of H (H(j, i) is found by a binary search of column i).
-  const char* matrix_problem() const {
-    const Index n_ = n();
-    if (H.cols() != n_) return "H is not square";
-    if (A.cols() != n_) return "A does not have n columns";
-    double scale = 1.0;
-    for (Index j = 0; j < n_; ++j)
-      for (SparseMatrix::InnerIterator it(H, j); it; ++it) {
-        if (!std::isfinite(it.value())) return "H has a NaN or infinite entry";
-        scale = std::max(scale, 1.0 + std::abs(it.value()));
-      }
-    for (Index j = 0; j < A.outerSize(); ++j)
-      for (SparseMatrix::InnerIterator it(A, j); it; ++it)
-        if (!std::isfinite(it.value())) return "A has a NaN or infinite entry";
-    for (Index j = 0; j < n_; ++j)
-      for (SparseMatrix::InnerIterator it(H, j); it; ++it)
-        if (std::abs(it.value() - H.coeff(j, it.row())) > 1e-10 * scale)
-          return "H is not symmetric";
-    return nullptr;
-  }
+  const char* matrix_problem() const;
 };
 
 }  // namespace gpmpc::qp::cholmod

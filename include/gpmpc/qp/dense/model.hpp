@@ -4,10 +4,6 @@
 /// the dense active-set solver (qp/dense/solver.hpp).
 #pragma once
 
-#include <cmath>
-#include <stdexcept>
-#include <string>
-
 #include "gpmpc/qp/common.hpp"
 #include "gpmpc/qp/detail/model_vectors.hpp"
 
@@ -30,27 +26,11 @@ struct Qp {
   Index m() const { return A.rows(); }
 
   /// An n-variable, m-row problem with H = I, all other data zero and all bounds infinite.
-  static Qp sized(Index n, Index m) {
-    Qp qp;
-    qp.H = MatrixXd::Identity(n, n);
-    qp.f = VectorXd::Zero(n);
-    qp.A = MatrixXd::Zero(m, n);
-    qp.lower = VectorXd::Constant(m, -infinity);
-    qp.upper = VectorXd::Constant(m, infinity);
-    qp.lb = VectorXd::Constant(n, -infinity);
-    qp.ub = VectorXd::Constant(n, infinity);
-    return qp;
-  }
+  static Qp sized(Index n, Index m);
 
   /// Whether the matrix data are valid: H square and symmetric (within 1e-10 relative), A of
   /// n columns (or no row), no NaN/Inf in H, A. Does not allocate or throw.
-  bool has_valid_matrices() const {
-    const Index n_ = n();
-    if (H.cols() != n_ || (A.cols() != n_ && A.rows() > 0)) return false;
-    if (!H.allFinite() || !A.allFinite()) return false;
-    const double scale = 1.0 + H.cwiseAbs().maxCoeff();
-    return n_ == 0 || (H - H.transpose()).cwiseAbs().maxCoeff() <= 1e-10 * scale;
-  }
+  bool has_valid_matrices() const;
 
   /// Whether the vector data fit n and m and hold no NaN (±∞ allowed in the bounds, not in
   /// f). Does not allocate or throw.
@@ -58,18 +38,7 @@ struct Qp {
 
   /// Checks the matrix data as has_valid_matrices() does.
   /// \throws std::invalid_argument naming the field.
-  void validate_matrices() const {
-    if (has_valid_matrices()) return;
-    const Index n_ = n();
-    if (H.cols() != n_) fail("H", "is " + dims(H) + ", expected square");
-    if (A.cols() != n_ && A.rows() > 0)
-      fail("A", "is " + dims(A) + ", expected m×" + std::to_string(n_));
-    if (!H.allFinite()) fail("H", "has a NaN or infinite entry");
-    if (!A.allFinite()) fail("A", "has a NaN or infinite entry");
-    const double scale = 1.0 + H.cwiseAbs().maxCoeff();
-    if (n_ > 0 && ((H - H.transpose()).cwiseAbs().maxCoeff() > 1e-10 * scale))
-      fail("H", "is not symmetric");
-  }
+  void validate_matrices() const;
 
   /// Checks the vector data as has_valid_vectors() does. lower > upper is not an error here:
   /// it makes the problem infeasible, which the solver reports as Status::infeasible. Does not
@@ -81,14 +50,6 @@ struct Qp {
   void validate() const {
     validate_matrices();
     validate_vectors();
-  }
-
- private:
-  [[noreturn]] static void fail(const char* field, const std::string& what) {
-    throw std::invalid_argument(std::string("dense QP: ") + field + " " + what);
-  }
-  static std::string dims(const MatrixXd& M) {
-    return std::to_string(M.rows()) + "×" + std::to_string(M.cols());
   }
 };
 

@@ -60,19 +60,12 @@ inline double sign(Side s) { return s == Side::upper ? 1.0 : -1.0; }
 class ActiveGram {
  public:
   /// Room for `max_active` constraints. Allocates.
-  void resize(Index max_active) { g_.setZero(max_active, max_active); }
+  void resize(Index max_active);
   double operator()(Index t, Index c) const { return g_(t, c); }
   /// aₖ entered at position q: col holds its entries with the q earlier ones, gkk = aₖᵀH⁻¹aₖ.
-  void append(Index q, const VectorXd& col, double gkk) {
-    g_.col(q).head(q) = col.head(q);
-    g_.row(q).head(q) = col.head(q).transpose();
-    g_(q, q) = gkk;
-  }
+  void append(Index q, const VectorXd& col, double gkk);
   /// Position r of q leaves.
-  void remove(Index r, Index q) {
-    for (Index c = r; c + 1 < q; ++c) g_.col(c).head(q) = g_.col(c + 1).head(q);
-    for (Index c = r; c + 1 < q; ++c) g_.row(c).head(q - 1) = g_.row(c + 1).head(q - 1);
-  }
+  void remove(Index r, Index q);
 
  private:
   MatrixXd g_;
@@ -83,77 +76,24 @@ class DualActiveSet {
  public:
   /// Sizes every workspace for nc constraints on n variables (at most n + 1 active: the last
   /// one only tentatively). Allocates.
-  void resize(Index nc, Index n) {
-    n_ = n;
-    nc_ = nc;
-    lower.resize(nc);
-    upper.resize(nc);
-    vu.resize(nc);
-    v.resize(nc);
-    side_.assign(static_cast<std::size_t>(nc), Side::inactive);
-    ignored_.assign(static_cast<std::size_t>(nc), 0);
-    const Index cap = n + 1;
-    decoupled_.clear();
-    decoupled_.reserve(static_cast<std::size_t>(n));
-    decoupled_index_.assign(static_cast<std::size_t>(nc), -1);
-    act_.assign(static_cast<std::size_t>(cap), 0);
-    q_ = 0;
-    Lt_.setZero(cap, cap);
-    for (VectorXd* w : {&D_, &lam_, &lam_star_, &p_, &z_, &lnew_, &gcol_}) w->setZero(cap);
-  }
+  void resize(Index nc, Index n);
 
   VectorXd lower, upper;  ///< nc, bounds of every constraint (±∞: none), set by the solver.
   VectorXd vu;            ///< nc, Ā x_u, the constraint values at the unconstrained minimiser.
   VectorXd v;             ///< nc, Ā x(λ), written by the backend's constraint_values().
 
   /// Forgets the decoupled bounds (before the backend declares those of new matrices).
-  void clear_decoupled() {
-    for (const DecoupledBound& d : decoupled_) {
-      decoupled_index_[static_cast<std::size_t>(d.bound)] = -1;
-      for (int t = 0; t < d.count; ++t) decoupled_index_[static_cast<std::size_t>(d.rows[t])] = -1;
-    }
-    decoupled_.clear();
-  }
+  void clear_decoupled();
 
   /// Declares the bound of variable k < n decoupled (see the file comment): gkk = G_kk =
   /// 1/H_kk, and its companions rows[0..count) (constraint indices ≥ n, count ≤ 2) with the
   /// coefficients a_jk of x_k in them. A companion that is already another one's makes neither
   /// of them decoupled. Does not allocate (capacity n from resize()).
-  void add_decoupled(Index k, double gkk, const Index* rows, const double* coef, int count) {
-    DecoupledBound d;
-    d.bound = k;
-    d.gkk = gkk;
-    d.count = count;
-    for (int t = 0; t < count; ++t) {
-      d.rows[t] = rows[t];
-      d.coef[t] = coef[t];
-      const Index owner = decoupled_index_[static_cast<std::size_t>(rows[t])];
-      if (owner >= 0) {
-        decoupled_[static_cast<std::size_t>(owner)].shared = true;
-        d.shared = true;
-      }
-    }
-    const Index index = static_cast<Index>(decoupled_.size());
-    decoupled_.push_back(d);
-    decoupled_index_[static_cast<std::size_t>(k)] = index;
-    for (int t = 0; t < count; ++t) decoupled_index_[static_cast<std::size_t>(rows[t])] = index;
-  }
+  void add_decoupled(Index k, double gkk, const Index* rows, const double* coef, int count);
 
   /// Removes the declared bounds whose companions turned out to be shared (after the last
   /// add_decoupled()). Does not allocate.
-  void finish_decoupled() {
-    std::size_t kept = 0;
-    for (std::size_t i = 0; i < decoupled_.size(); ++i)
-      if (!decoupled_[i].shared) decoupled_[kept++] = decoupled_[i];
-    decoupled_.resize(kept);  // shrinking keeps the capacity
-    std::fill(decoupled_index_.begin(), decoupled_index_.end(), -1);
-    for (std::size_t i = 0; i < decoupled_.size(); ++i) {
-      const DecoupledBound& d = decoupled_[i];
-      decoupled_index_[static_cast<std::size_t>(d.bound)] = static_cast<Index>(i);
-      for (int t = 0; t < d.count; ++t)
-        decoupled_index_[static_cast<std::size_t>(d.rows[t])] = static_cast<Index>(i);
-    }
-  }
+  void finish_decoupled();
 
   /// Whether the last run() could hold bounds implicitly (some are declared and
   /// Settings::implicit_decoupled_bounds was on).
@@ -169,19 +109,7 @@ class DualActiveSet {
 
   /// The result's active set: the factor's constraints and the bounds held implicitly, k < n
   /// as bounds and the others as rows. `out` has the sizes n and nc − n (no allocation).
-  void write_active_set(ActiveSet& out) const {
-    std::fill(out.bounds.begin(), out.bounds.end(), Side::inactive);
-    std::fill(out.rows.begin(), out.rows.end(), Side::inactive);
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = active(c);
-      if (k < n_)
-        out.bounds[static_cast<std::size_t>(k)] = side(k);
-      else
-        out.rows[static_cast<std::size_t>(k - n_)] = side(k);
-    }
-    for_each_implicit(
-        [&out](Index k, Side s, double) { out.bounds[static_cast<std::size_t>(k)] = s; });
-  }
+  void write_active_set(ActiveSet& out) const;
 
   /// Whether some lower > upper (the problem is infeasible without iterating).
   bool bounds_inconsistent() const { return (lower.array() > upper.array()).any(); }
@@ -302,22 +230,9 @@ class DualActiveSet {
   }
 
  private:
-  void reset() {
-    for (DecoupledBound& d : decoupled_)
-      d.violated = use_decoupled_ ? violated_side(d.bound, vu[d.bound]) : Side::inactive;
-    q_ = 0;
-    cached_ = -1;
-    values_current_ = false;
-    iterations_ = 0;
-    std::fill(side_.begin(), side_.end(), Side::inactive);
-    std::fill(ignored_.begin(), ignored_.end(), 0);
-  }
+  void reset();
 
-  Status finish(int iterations, Status status) {
-    iterations_ = iterations;
-    normalize_equality_sides();
-    return status;
-  }
+  Status finish(int iterations, Status status);
 
   /// Whether constraint k is an equality (lower = upper): once active it stays active, and its
   /// multiplier is free in sign (Goldfarb–Idnani's equalities), so it is never dropped.
@@ -327,16 +242,7 @@ class DualActiveSet {
   /// signed multiplier), so that the result reads as every other active set: λ ≥ 0, y > 0 at
   /// the upper side. Flipping sₖ negates row and column k of G̃_W: in its LDLᵀ factor the
   /// entries of row and column k of L, D unchanged.
-  void normalize_equality_sides() {
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = active(c);
-      if (!(lam_[c] < 0.0) || !is_equality(k)) continue;
-      side_[static_cast<std::size_t>(k)] = side(k) == Side::upper ? Side::lower : Side::upper;
-      lam_[c] = -lam_[c];
-      Lt_.col(c).head(c) *= -1.0;
-      Lt_.row(c).segment(c + 1, q_ - c - 1) *= -1.0;
-    }
-  }
+  void normalize_equality_sides();
 
   /// append_one() of constraint k; if k is a companion of a bound held implicitly (and
   /// enter_implicit), that bound enters the factor first, with its implicit multiplier.
@@ -408,41 +314,14 @@ class DualActiveSet {
   }
 
   /// λ* = G̃_W⁻¹ d̃_W, the multipliers that make every active constraint hold with equality.
-  void solve_multipliers() {
-    for (Index c = 0; c < q_; ++c) {
-      const Index k = active(c);
-      z_[c] = sign(side(k)) * (vu[k] - bound(k, side(k)));
-    }
-    ldl_solve(lam_star_);
-  }
+  void solve_multipliers();
 
   /// out = G̃_W⁻¹ z_ (z_ holds the right-hand side and is overwritten).
-  void ldl_solve(VectorXd& out) {
-    for (Index c = 0; c < q_; ++c) z_[c] -= Lt_.col(c).head(c).dot(z_.head(c));
-    for (Index c = q_ - 1; c >= 0; --c) {
-      double t = z_[c] / D_[c];
-      for (Index r = c + 1; r < q_; ++r) t -= Lt_(c, r) * out[r];
-      out[c] = t;
-    }
-  }
+  void ldl_solve(VectorXd& out);
 
   /// Position of the first multiplier of an inequality that reaches 0 on the way from λ to λ*
   /// (step alpha), or −1 if λ* ≥ 0 within the dual tolerance (equalities: any sign).
-  Index blocking_multiplier(const Settings& settings, double& alpha) const {
-    double lam_max = 0.0;
-    for (Index c = 0; c < q_; ++c) lam_max = std::max(lam_max, lam_star_[c]);
-    const double neg_tol = -settings.dual_tolerance * (1.0 + lam_max);
-    Index blocking = -1;
-    for (Index c = 0; c < q_; ++c) {
-      if (lam_star_[c] >= neg_tol || is_equality(active(c))) continue;
-      const double a = lam_[c] / (lam_[c] - lam_star_[c]);  // λ + a(λ* − λ) hits 0
-      if (blocking < 0 || a < alpha) {
-        alpha = a;
-        blocking = c;
-      }
-    }
-    return blocking;
-  }
+  Index blocking_multiplier(const Settings& settings, double& alpha) const;
 
   /// The pending constraint depends on the active ones: move λ along the null-space direction
   /// p (p_W = −L⁻ᵀl, p_pending = 1; x unchanged) until an active inequality's multiplier
@@ -516,27 +395,11 @@ class DualActiveSet {
 
   /// v (the backend's values at x(λ) of W) with the implicit bounds at their bound: the bound's
   /// value and its companions' move by a_jk·(b_k − x_u,k).
-  void hold_implicit(VectorXd& values) const {
-    for (const DecoupledBound& d : decoupled_) {
-      if (!implicit(d)) continue;
-      const double bk = bound(d.bound, d.violated);
-      const double delta = bk - vu[d.bound];
-      values[d.bound] = bk;
-      for (int t = 0; t < d.count; ++t) values[d.rows[t]] += d.coef[t] * delta;
-    }
-  }
+  void hold_implicit(VectorXd& values) const;
 
   /// Whether the warm start's bound k at side s is left to be held implicitly: x_u violates it
   /// at that side and no companion is in the warm start.
-  bool held_by_warm_start(Index k, Side s, const ActiveSet& warm) const {
-    const Index d = decoupled_index_[static_cast<std::size_t>(k)];
-    if (d < 0) return false;
-    const DecoupledBound& e = decoupled_[static_cast<std::size_t>(d)];
-    if (e.violated != s) return false;
-    for (int t = 0; t < e.count; ++t)
-      if (warm.rows[static_cast<std::size_t>(e.rows[t] - n_)] != Side::inactive) return false;
-    return true;
-  }
+  bool held_by_warm_start(Index k, Side s, const ActiveSet& warm) const;
 
   /// By how much a constraint value passes `bound` (`excess` = its signed distance beyond it),
   /// relative to 1 + |bound|; −∞ for an infinite bound, which no finite value passes.
@@ -546,40 +409,11 @@ class DualActiveSet {
   }
 
   /// Most violated inactive, not ignored constraint (violation scaled by 1 + |bound|), or −1.
-  Index most_violated(const Settings& settings, Side& s) const {
-    Index best = -1;
-    double worst = 0.0;
-    for (Index k = 0; k < nc_; ++k) {
-      const std::size_t ks = static_cast<std::size_t>(k);
-      if (side_[ks] != Side::inactive || ignored_[ks]) continue;
-      const double up = scaled_excess(v[k] - upper[k], upper[k]);
-      const double lo = scaled_excess(lower[k] - v[k], lower[k]);
-      if (up > settings.primal_tolerance && up > worst) {
-        worst = up;
-        best = k;
-        s = Side::upper;
-      }
-      if (lo > settings.primal_tolerance && lo > worst) {
-        worst = lo;
-        best = k;
-        s = Side::lower;
-      }
-    }
-    return best;
-  }
+  Index most_violated(const Settings& settings, Side& s) const;
 
   /// Whether an ignored constraint is violated by more than ignored_violation_factor × the
   /// primal tolerance.
-  bool ignored_violated(const Settings& settings) const {
-    for (Index k = 0; k < nc_; ++k) {
-      if (!ignored_[static_cast<std::size_t>(k)]) continue;
-      const double up = scaled_excess(v[k] - upper[k], upper[k]);
-      const double lo = scaled_excess(lower[k] - v[k], lower[k]);
-      if (std::max(up, lo) > settings.ignored_violation_factor * settings.primal_tolerance)
-        return true;
-    }
-    return false;
-  }
+  bool ignored_violated(const Settings& settings) const;
 
   Index n_ = 0, nc_ = 0;
   double primal_tolerance_ = 0.0;  ///< of the current run()

@@ -9,9 +9,7 @@
 /// finite x_lower or x_upper. Bounds are in stage terms (x_upper, not x_upper − x̄).
 #pragma once
 
-#include <cmath>
 #include <cstdint>
-#include <stdexcept>
 #include <vector>
 
 #include "gpmpc/qp/common.hpp"
@@ -37,54 +35,12 @@ struct Constraint {
 class ConstraintMap {
  public:
   /// Builds the table for the structure of `qp` (assumed validated). Allocates.
-  void setup(const StageQp& qp) {
-    nx_ = qp.nx;
-    nu_ = qp.nu;
-    N_ = qp.horizon();
-    nc_.resize(static_cast<std::size_t>(N_ + 1));
-    list_.clear();
-    for (Index i = 0; i < N_; ++i)
-      for (Index c = 0; c < nu_; ++c) list_.push_back({Kind::input_bound, i, c});
-    for (Index i = 0; i <= N_; ++i) {
-      const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
-      nc_[static_cast<std::size_t>(i)] = nc;
-      for (Index r = 0; r < nc; ++r) list_.push_back({Kind::polytope, i, r});
-      if (i == 0) continue;
-      const VectorXd& xl = x_lower(qp, i);
-      const VectorXd& xu = x_upper(qp, i);
-      for (Index c = 0; c < nx_; ++c)
-        if (std::isfinite(xl[c]) || std::isfinite(xu[c]))
-          list_.push_back({Kind::state_bound, i, c});
-    }
-  }
+  void setup(const StageQp& qp);
 
   /// Whether `qp` has the structure of setup(): nx, nu, horizon, the number of polytopic rows
   /// of every stage, and no state bound that became finite (it would have no constraint; an
   /// infinite one just never becomes active). Neither allocates nor throws.
-  bool has_structure_of_setup(const StageQp& qp) const {
-    if (qp.nx != nx_ || qp.nu != nu_ || qp.horizon() != N_) return false;
-    for (Index i = 0; i <= N_; ++i) {
-      const Index nc = i == N_ ? qp.terminal.D.rows() : stage(qp, i).D.rows();
-      if (nc != nc_[static_cast<std::size_t>(i)]) return false;
-    }
-    std::size_t t = static_cast<std::size_t>(bounds());
-    for (Index i = 1; i <= N_; ++i) {
-      while (t < list_.size() && list_[t].stage < i) ++t;
-      while (t < list_.size() && list_[t].stage == i && list_[t].kind == Kind::polytope) ++t;
-      const VectorXd& xl = x_lower(qp, i);
-      const VectorXd& xu = x_upper(qp, i);
-      for (Index c = 0; c < nx_; ++c) {
-        const bool has = t < list_.size() && list_[t].stage == i &&
-                         list_[t].kind == Kind::state_bound && list_[t].index == c;
-        if (has) {
-          ++t;
-        } else if (std::isfinite(xl[c]) || std::isfinite(xu[c])) {
-          return false;
-        }
-      }
-    }
-    return true;
-  }
+  bool has_structure_of_setup(const StageQp& qp) const;
 
   /// Number of input bounds Np·nu (the `bounds` part of an ActiveSet).
   Index bounds() const { return N_ * nu_; }
@@ -95,27 +51,10 @@ class ConstraintMap {
   const Constraint& operator[](Index k) const { return list_[static_cast<std::size_t>(k)]; }
 
   /// lower/upper (size size()) of every constraint of `qp`. Does not allocate.
-  void read_bounds(const StageQp& qp, VectorXd& lower, VectorXd& upper) const {
-    for (Index k = 0; k < size(); ++k) {
-      const Constraint& c = (*this)[k];
-      switch (c.kind) {
-        case Kind::input_bound:
-          lower[k] = stage(qp, c.stage).u_lower[c.index];
-          upper[k] = stage(qp, c.stage).u_upper[c.index];
-          break;
-        case Kind::polytope:
-          lower[k] = c.stage == N_ ? qp.terminal.lower[c.index] : stage(qp, c.stage).lower[c.index];
-          upper[k] = c.stage == N_ ? qp.terminal.upper[c.index] : stage(qp, c.stage).upper[c.index];
-          break;
-        case Kind::state_bound:
-          lower[k] = x_lower(qp, c.stage)[c.index];
-          upper[k] = x_upper(qp, c.stage)[c.index];
-          break;
-      }
-    }
-  }
+  void read_bounds(const StageQp& qp, VectorXd& lower, VectorXd& upper) const;
 
-  /// aₖᵀz at the trajectory X (nx × (Np+1), column 0 = x₀), U (nu × Np).
+  /// aₖᵀz at the trajectory X (nx × (Np+1), column 0 = x₀), U (nu × Np). Defined here, so
+  /// that it inlines: the dual iteration evaluates every constraint with it.
   double value(const StageQp& qp, Index k, const MatrixXd& X, const MatrixXd& U) const {
     const Constraint& c = (*this)[k];
     switch (c.kind) {
@@ -131,7 +70,8 @@ class ConstraintMap {
     return 0.0;
   }
 
-  /// Adds y·aₖ to the cost gradient (GX nx × (Np+1), GU nu × Np) at stage aₖ acts on.
+  /// Adds y·aₖ to the cost gradient (GX nx × (Np+1), GU nu × Np) at stage aₖ acts on. Defined
+  /// here, so that it inlines: the dual iteration calls it for every active constraint.
   void add_gradient(const StageQp& qp, Index k, double y, MatrixXd& GX, MatrixXd& GU) const {
     const Constraint& c = (*this)[k];
     switch (c.kind) {
@@ -153,7 +93,7 @@ class ConstraintMap {
   }
 
   /// Writes y·aₖ restricted to its stage: gx (nx) the state part, gu (nu) the input part (zero
-  /// at the terminal stage).
+  /// at the terminal stage). Defined here, as value().
   void stage_gradient(const StageQp& qp, Index k, double y, VectorXd& gx, VectorXd& gu) const {
     const Constraint& c = (*this)[k];
     gx.setZero();

@@ -1,4 +1,6 @@
 // The CHOLMOD backend of the dual active-set iteration (qp/cholmod/solver.hpp).
+#include "gpmpc/qp/cholmod/solver.hpp"
+
 #include <cholmod.h>
 
 #include <algorithm>
@@ -7,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "gpmpc/qp/cholmod/solver.hpp"
 #include "gpmpc/qp/detail/dual_active_set.hpp"
+#include "gpmpc/qp/detail/dual_solver_base.hpp"
 
 namespace gpmpc::qp::cholmod {
 
@@ -45,7 +47,7 @@ void for_each_upper(const SparseMatrix& M, Index j, F&& f) {
 
 }  // namespace
 
-class Solver::Impl {
+class Solver::Impl : detail::DualSolverBase<Result> {
  public:
   Impl() {
     cholmod_start(&common_);
@@ -83,10 +85,7 @@ class Solver::Impl {
     y_.setZero(n_);
     result_ = Result{};
     result_.x.setZero(n_);
-    result_.y_bounds.setZero(n_);
-    result_.y_rows.setZero(m_);
-    result_.active.bounds.assign(static_cast<std::size_t>(n_), Side::inactive);
-    result_.active.rows.assign(static_cast<std::size_t>(m_), Side::inactive);
+    size_result(n_, m_);
     is_set_up_ = true;
     matrices_valid_ = vectors_valid_ = true;
     convex_ = factorize(qp);
@@ -103,17 +102,7 @@ class Solver::Impl {
       update_vectors(qp);
   }
 
-  Status solve(const ActiveSet* warm) {
-    if (warm != nullptr && (static_cast<Index>(warm->bounds.size()) != n_ ||
-                            static_cast<Index>(warm->rows.size()) != m_))
-      return refuse(is_set_up_ ? Status::invalid_data : Status::not_set_up);
-    if (!is_set_up_) return refuse(Status::not_set_up);
-    if (!matrices_valid_ || !vectors_valid_) return refuse(Status::invalid_data);
-    if (!convex_) return refuse(Status::not_convex);
-    const Status status = das_.run(*this, warm, settings_);
-    finish(status);
-    return status;
-  }
+  Status solve(const ActiveSet* warm) { return run(*this, warm); }
 
   const Result& result() const { return result_; }
   const Settings& settings() const { return settings_; }
@@ -340,18 +329,8 @@ class Solver::Impl {
 
   /// x = −H⁻¹(f + Āᵀy) for the current λ, y the signed multipliers (with the implicit ones).
   void primal() {
+    write_multipliers();
     Result& r = result_;
-    r.y_bounds.setZero();
-    r.y_rows.setZero();
-    for (Index c = 0; c < das_.size(); ++c) {
-      const Index k = das_.active(c);
-      const double y = das_.signed_multiplier(c);
-      if (k < n_)
-        r.y_bounds[k] = y;
-      else
-        r.y_rows[k - n_] = y;
-    }
-    das_.for_each_implicit([&r](Index k, Side, double y) { r.y_bounds[k] = y; });
     rhs_ = f_ + r.y_bounds;
     rhs_.noalias() += A_.transpose() * r.y_rows;
     r.x = -rhs_;
@@ -362,31 +341,19 @@ class Solver::Impl {
 
   // -- Result ------------------------------------------------------------------------------
 
-  Status refuse(Status status) {
-    result_.status = status;
-    result_.iterations = 0;
-    return status;
-  }
+  friend class detail::DualSolverBase<Result>;  // calls finish()
 
-  /// The result from the active set and λ: x from one solve, refined on the active equalities.
-  void finish(Status status) {
+  /// The rest of the result after the iteration: x from one solve, refined on the active
+  /// equalities, and the objective.
+  void finish() {
     Result& r = result_;
-    r.status = status;
-    r.iterations = das_.iterations();
-    das_.write_active_set(r.active);
     primal();
     das_.refine(*this, settings_);
     // H x = −(f + Āᵀy), so ½xᵀHx = −½xᵀ(f + Āᵀy): no product with H needed.
     r.objective = -0.5 * r.x.dot(rhs_) + f_.dot(r.x) + constant_;
   }
 
-  Settings settings_;
   Index n_ = 0, m_ = 0;
-  bool is_set_up_ = false;
-  // Whether the last matrices and the last vectors offered were taken: refused matrices stay
-  // refused (the vectors were meant for them) until a Change::all update is taken.
-  bool matrices_valid_ = true, vectors_valid_ = true;
-  bool convex_ = true;         ///< the factor holds a positive definite H (x_u is valid)
   SparseMatrix Hup_;           ///< upper triangle of H, the storage CHOLMOD factorises
   SparseMatrix A_;             ///< A by columns
   RowSparseMatrix Arow_;       ///< A by rows
@@ -396,12 +363,10 @@ class Solver::Impl {
   VectorXd y_;                        ///< n, workspace of solve_in_place()
   VectorXd f_;
   double constant_ = 0.0;
-  VectorXd rhs_;  ///< n, f + Āᵀy of the last primal()
-  VectorXd w_;    ///< n, H⁻¹āₖ of the last Gram column
-  VectorXd x_;    ///< n, x(λ) of the last constraint_values(), and x_u
-  detail::DualActiveSet das_;
+  VectorXd rhs_;             ///< n, f + Āᵀy of the last primal()
+  VectorXd w_;               ///< n, H⁻¹āₖ of the last Gram column
+  VectorXd x_;               ///< n, x(λ) of the last constraint_values(), and x_u
   detail::ActiveGram gram_;  ///< Gram matrix of the active set
-  Result result_;
 };
 
 Solver::Solver() : impl_(std::make_unique<Impl>()) {}
