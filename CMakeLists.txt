@@ -32,20 +32,25 @@ option(BUILD_SHARED_LIBS "Build libgpmpc as a shared library" ON)
 
 # ---------------------------------------------------------------------------------------------
 # The library: templates in include/; training, file I/O, LPV-MPC, the NLP derivatives (its
-# AD instantiations, compiled once) and the QP solvers in src/, each src/X.cpp defining what
+# AD instantiations, compiled once) and the QP layer in src/, each src/X.cpp defining what
 # include/gpmpc/X.hpp declares.
-# The compiled QP layer without SuiteSparse; the fuzz build compiles it as well
-# (fuzz/CMakeLists.txt).
+# The QP layer without SuiteSparse; the fuzz build compiles it as well (fuzz/CMakeLists.txt).
 set(GPMPC_QP_SOURCES
   src/qp/cholmod/model.cpp
+  src/qp/common.cpp
+  src/qp/condensing.cpp
   src/qp/dense/model.cpp
   src/qp/dense/solver.cpp
   src/qp/dense/stage_solver.cpp
   src/qp/detail/dual_active_set.cpp
+  src/qp/multiple_shooting.cpp
   src/qp/qp_file.cpp
+  src/qp/rate_limits.cpp
+  src/qp/soft_lifting.cpp
   src/qp/sparse/model.cpp
   src/qp/sparse/solver.cpp
   src/qp/sparse/stage_solver.cpp
+  src/qp/stage_qp.cpp
 )
 list(TRANSFORM GPMPC_QP_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/)
 add_library(gpmpc

@@ -33,23 +33,7 @@ enum class Status {
 };
 
 /// The enumerator's name, e.g. "not_convex" (as every status's to_string()).
-inline const char* to_string(Status s) {
-  switch (s) {
-    case Status::optimal:
-      return "optimal";
-    case Status::infeasible:
-      return "infeasible";
-    case Status::max_iterations:
-      return "max_iterations";
-    case Status::not_set_up:
-      return "not_set_up";
-    case Status::not_convex:
-      return "not_convex";
-    case Status::invalid_data:
-      return "invalid_data";
-  }
-  return "unknown";
-}
+const char* to_string(Status s);
 
 /// What changed since the last setup/update, given to every solver's update(qp, Change).
 enum class Change {
@@ -73,12 +57,7 @@ struct ActiveSet {
   std::vector<Side> rows;    ///< size m
 
   /// Number of active entries (bounds and rows).
-  Index size() const {
-    Index k = 0;
-    for (Side s : bounds) k += s != Side::inactive;
-    for (Side s : rows) k += s != Side::inactive;
-    return k;
-  }
+  Index size() const;
 };
 
 /// Solver settings. The tolerances are relative to the scale of the quantity they test, so a

@@ -5,10 +5,7 @@
 /// form, qp/multiple_shooting.hpp).
 #pragma once
 
-#include <algorithm>
 #include <cmath>
-#include <stdexcept>
-#include <string>
 
 #include "gpmpc/qp/common.hpp"
 
@@ -27,41 +24,17 @@ struct RateLimits {
 };
 
 /// Whether `rates` limits some component (a finite δ).
-inline bool limits_any(const RateLimits& rates) {
-  for (Index c = 0; c < rates.delta.size(); ++c)
-    if (std::isfinite(rates.delta[c])) return true;
-  return false;
-}
+bool limits_any(const RateLimits& rates);
 
 /// Number of rate rows `rates` adds to a problem of horizon Np.
-inline Index rate_rows(const RateLimits& rates, Index horizon) {
-  Index limited = 0;
-  for (Index c = 0; c < rates.delta.size(); ++c) limited += std::isfinite(rates.delta[c]) ? 1 : 0;
-  const Index pairs = std::max<Index>(horizon - 1, 0) + (rates.u_previous.size() > 0 ? 1 : 0);
-  return limited * pairs;
-}
+Index rate_rows(const RateLimits& rates, Index horizon);
 
 /// Whether `b` has the rows of `a`: the same limited components and first-move rows (the
 /// values of δ, u_previous and first_move_free may differ). Does not allocate.
-inline bool same_rate_rows(const RateLimits& a, const RateLimits& b) {
-  if (a.delta.size() != b.delta.size() || a.u_previous.size() != b.u_previous.size()) return false;
-  for (Index c = 0; c < a.delta.size(); ++c)
-    if (std::isfinite(a.delta[c]) != std::isfinite(b.delta[c])) return false;
-  return true;
-}
+bool same_rate_rows(const RateLimits& a, const RateLimits& b);
 
 /// What is wrong with `rates` for a problem with nu inputs, or nullptr. Does not allocate.
-inline const char* rate_limits_problem(const RateLimits& rates, Index nu) {
-  if (rates.delta.size() != 0 && rates.delta.size() != nu) return "delta must have size nu";
-  if (rates.u_previous.size() != 0 && (rates.u_previous.size() != nu || rates.delta.size() == 0))
-    return "u_previous needs delta and size nu";
-  if (rates.first_move_free && rates.u_previous.size() == 0)
-    return "first_move_free needs u_previous (the rows it keeps)";
-  for (Index c = 0; c < rates.delta.size(); ++c)
-    if (!(rates.delta[c] >= 0.0)) return "delta has a negative or NaN entry";
-  if (!rates.u_previous.allFinite()) return "u_previous is not finite";
-  return nullptr;
-}
+const char* rate_limits_problem(const RateLimits& rates, Index nu);
 
 /// The rows of `rates` on a problem of horizon Np, in the order every form that takes them
 /// appends them (qp/multiple_shooting.hpp, qp/condensing.hpp): for each limited component c its
@@ -103,50 +76,20 @@ void write_rate_bounds(const RateLimits& rates, Index horizon, Lower&& lower, Up
 
 /// `rates` on the lifted inputs (u, σ) of a problem with soft rows (qp/soft_lifting.hpp), nw ≥
 /// nu per stage: the slacks are not limited. Allocates.
-inline RateLimits lift_rate_limits(const RateLimits& rates, Index nw) {
-  RateLimits lifted;
-  if (rates.delta.size() == 0) return lifted;
-  lifted.delta = VectorXd::Constant(nw, infinity);
-  lifted.delta.head(rates.delta.size()) = rates.delta;
-  lifted.first_move_free = rates.first_move_free;
-  if (rates.u_previous.size() == 0) return lifted;
-  lifted.u_previous = VectorXd::Zero(nw);
-  lifted.u_previous.head(rates.u_previous.size()) = rates.u_previous;
-  return lifted;
-}
+RateLimits lift_rate_limits(const RateLimits& rates, Index nw);
 
 /// Copies the values of `rates` into `lifted`, lift_rate_limits() of limits with the same
 /// rows. Does not allocate.
-inline void assign_lifted_values(const RateLimits& rates, RateLimits& lifted) {
-  lifted.delta.head(rates.delta.size()) = rates.delta;
-  lifted.u_previous.head(rates.u_previous.size()) = rates.u_previous;
-  lifted.first_move_free = rates.first_move_free;
-}
+void assign_lifted_values(const RateLimits& rates, RateLimits& lifted);
 
 /// What the set_rate_limits() of a solver that takes rate rows does with `given`
 /// (StageQpSolver::set_rate_limits()): before setup they become `rates`; after it only values
 /// of the same rows are taken, into `rates` and its lifted copy `lifted` (lift_rate_limits()),
 /// without allocating. Returns whether `given` was taken.
-inline bool take_rate_limits(const RateLimits& given, bool set_up, RateLimits& rates,
-                             RateLimits& lifted) {
-  if (!set_up) {
-    rates = given;
-    return true;
-  }
-  if (!same_rate_rows(rates, given) || rate_limits_problem(given, rates.delta.size())) return false;
-  rates.delta = given.delta;
-  rates.u_previous = given.u_previous;
-  rates.first_move_free = given.first_move_free;
-  assign_lifted_values(rates, lifted);
-  return true;
-}
+bool take_rate_limits(const RateLimits& given, bool set_up, RateLimits& rates, RateLimits& lifted);
 
 /// Checks `rates` for a problem with nu inputs.
 /// \throws std::invalid_argument naming the field.
-inline void validate(const RateLimits& rates, Index nu) {
-  if (const char* what = rate_limits_problem(rates, nu))
-    throw std::invalid_argument(std::string("rate limits: ") + what +
-                                " (nu = " + std::to_string(nu) + ")");
-}
+void validate(const RateLimits& rates, Index nu);
 
 }  // namespace gpmpc::qp
