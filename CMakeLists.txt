@@ -14,6 +14,8 @@ option(GPMPC_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang only; th
 option(GPMPC_TEST_DOWNSTREAM
        "Add the test downstream_find_package (install, then build user projects against the prefix)" ON)
 option(GPMPC_CHECK_HEADERS "With the tests, compile every public header on its own" ON)
+option(GPMPC_CHECK_DOCS "With the tests, build the API reference (target docs) without a warning"
+       ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -219,6 +221,22 @@ install(FILES ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake ${PROJECT_BINARY_DIR}/gpmp
 # module.
 install(FILES cmake/FindCHOLMOD.cmake DESTINATION ${GPMPC_CMAKE_DIR})
 include(cmake/pkg-config.cmake)
+
+# ---------------------------------------------------------------------------------------------
+# The API reference: Doxygen on the public headers (cmake/Doxyfile.in), written to
+# docs/html/index.html of the build directory. Any warning fails it (GPMPC_CHECK_DOCS runs it
+# as a test).
+find_program(GPMPC_DOXYGEN doxygen DOC "Doxygen, for the target docs (Debian: doxygen)")
+configure_file(cmake/Doxyfile.in ${PROJECT_BINARY_DIR}/Doxyfile @ONLY)
+if(GPMPC_DOXYGEN)
+  add_custom_target(docs COMMAND ${GPMPC_DOXYGEN} ${PROJECT_BINARY_DIR}/Doxyfile
+    WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
+    COMMENT "API reference: ${PROJECT_BINARY_DIR}/docs/html/index.html" VERBATIM)
+else()
+  add_custom_target(docs
+    COMMAND ${CMAKE_COMMAND} -E echo "docs: doxygen not found (scripts/install-deps.sh installs it)"
+    COMMAND ${CMAKE_COMMAND} -E false VERBATIM)
+endif()
 
 # ---------------------------------------------------------------------------------------------
 if(GPMPC_BUILD_TESTS)

@@ -24,6 +24,7 @@ packages=(
   liborocos-kdl-dev      # rigid-body dynamics of the QArm example (H(q), Coriolis, gravity)
   clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes of the fuzz preset (fuzz/)
   clang-format-14        # the formatting check of the C++ sources (ctest test clang_format)
+  doxygen                # the API reference from the public headers (target docs, ctest api_reference)
 )
 
 missing=()

@@ -79,6 +79,13 @@ if(GPMPC_CHECK_HEADERS)
   target_compile_options(gpmpc_header_check PRIVATE -Werror)
 endif()
 
+# The API reference builds and Doxygen has nothing to say: every public name is documented
+# (GPMPC_CHECK_DOCS).
+if(GPMPC_CHECK_DOCS)
+  add_test(NAME api_reference COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target docs)
+  set_tests_properties(api_reference PROPERTIES TIMEOUT 300)
+endif()
+
 # Install into a temporary prefix, then, against it: a user project that uses find_package
 # (with COMPONENTS ipopt when built with Ipopt), requests that must fail to configure with a
 # message (a component that does not exist or was not built, incompatible versions), and a

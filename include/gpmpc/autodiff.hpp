@@ -47,6 +47,7 @@ template <typename S>
 struct is_autodiff : std::false_type {};
 template <typename D>
 struct is_autodiff<Eigen::AutoDiffScalar<D>> : std::true_type {};
+/// is_autodiff<S>::value.
 template <typename S>
 inline constexpr bool is_autodiff_v = is_autodiff<S>::value;
 

@@ -6,18 +6,21 @@
 
 namespace gpmpc {
 
+/// Sizes and indices, Eigen's signed index type (std::ptrdiff_t).
 using Index = Eigen::Index;
 
+/// Dynamic column vector of a scalar type: double, or an automatic-differentiation scalar.
 template <typename Scalar>
 using VectorX = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+/// Dynamic column-major matrix of a scalar type.
 template <typename Scalar>
 using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
 /// Row-major dynamic matrix: one training point per row keeps each point contiguous.
 template <typename Scalar>
 using RowMatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-using VectorXd = VectorX<double>;
-using MatrixXd = MatrixX<double>;
+using VectorXd = VectorX<double>;  ///< Dynamic vector of doubles.
+using MatrixXd = MatrixX<double>;  ///< Dynamic column-major matrix of doubles.
 
 /// Whether the measurement/process noise variance σv² of a GP output is part of a predicted
 /// variance. `exclude` gives the variance of the latent function g (eq. (5) without σv², (10b));
@@ -38,11 +41,11 @@ struct MomentsTpl;
 template <typename Scalar>
 class MomentEvaluatorTpl;
 
-using SeArdHyperparameters = SeArdHyperparametersTpl<double>;
-using OutputScaling = OutputScalingTpl<double>;
-using GpOutput = GpOutputTpl<double>;
-using GpModel = GpModelTpl<double>;
-using Moments = MomentsTpl<double>;
-using MomentEvaluator = MomentEvaluatorTpl<double>;
-
+// The double instantiations, which the API uses; the templates also take AD scalars.
+using SeArdHyperparameters = SeArdHyperparametersTpl<double>;  ///< Kernel hyperparameters.
+using OutputScaling = OutputScalingTpl<double>;                ///< Target offset and scale.
+using GpOutput = GpOutputTpl<double>;                          ///< One GP output.
+using GpModel = GpModelTpl<double>;                            ///< A multi-output GP.
+using Moments = MomentsTpl<double>;                            ///< Moments of z = g(w).
+using MomentEvaluator = MomentEvaluatorTpl<double>;            ///< Computes Moments.
 }  // namespace gpmpc

@@ -2,6 +2,20 @@
 /// The umbrella header of gpmpc: Gaussian-process model predictive control.
 #pragma once
 
+/// \mainpage gpmpc
+/// The public headers under include/gpmpc, `#include <gpmpc/gpmpc.hpp>` for all of them (except
+/// the Ipopt and CHOLMOD parts). In the order a controller uses them:
+///  - gp/: GpModel, fit_model() from logged data, load_model() and save_model();
+///  - moments/: MomentEvaluator, the moments of z = g(w) at a Gaussian w;
+///  - model/: NominalDynamics, the GP-augmented GpSystem and its Propagator;
+///  - qp/: the stage-structured QPs of the namespace gpmpc::qp and their solvers behind
+///    qp::StageQpSolver;
+///  - mpc/: MpcProblem with its ChanceConstraint rows, LpvMpc (Algorithm 1) and, with
+///    gpmpc::ipopt, NmpcController;
+///  - sim/: ZohPlant and run_closed_loop().
+///
+/// The method, the tutorial and the conventions are in the repository's docs/ folder.
+
 #include "gpmpc/fwd.hpp"
 #include "gpmpc/version.hpp"
 

@@ -52,7 +52,7 @@ const char* to_string(DictionaryStop stop);
 /// What select_dictionary() chose, and how far the chosen GP's mean is from the reference's.
 struct DictionarySelection {
   std::vector<Index> points;  ///< Chosen rows of the inputs, in the order chosen.
-  DictionaryStop stop = DictionaryStop::all_points;
+  DictionaryStop stop = DictionaryStop::all_points;  ///< The rule that ended the selection.
   /// Root mean square, over the reference's points left out of the dictionary, of the
   /// dictionary GP's mean minus the reference's (0 if none is left out).
   double gap_rms = 0;

@@ -55,13 +55,14 @@ std::string accuracy_warning(const OutputFitReport& report);
 
 /// What fit_model() did, one entry per output.
 struct FitReport {
-  std::vector<OutputFitReport> outputs;
+  std::vector<OutputFitReport> outputs;  ///< One report per output, in the model's order.
 };
 
 /// Where fit_model() is, for FitSettings::progress.
 struct FitProgress {
   /// An output's fit is about to start, or has finished (then `report` is set).
   enum class Stage { started, finished };
+  /// Whether the output's fit starts or has finished.
   Stage stage = Stage::started;
   Index output = 0;   ///< 0-based index of the output.
   Index outputs = 0;  ///< Number of outputs being fitted.
@@ -71,8 +72,8 @@ struct FitProgress {
 
 /// Settings of fit_model(): training settings, dictionary settings, applied to every output.
 struct FitSettings {
-  TrainingSettings training;
-  DictionarySettings dictionary;
+  TrainingSettings training;      ///< Hyperparameter training of each output.
+  DictionarySettings dictionary;  ///< Dictionary selection of each output.
   /// fit_model() only: output i's dictionary takes at most dictionary_sizes[i] points instead
   /// of dictionary.max_size (one entry per output; empty: max_size for every output). With
   /// dictionary.variance_threshold = 0 the sizes are exact (if the data has as many distinct

@@ -22,8 +22,8 @@ namespace gpmpc {
 template <typename Scalar>
 class GpModelTpl {
  public:
-  using Output = GpOutputTpl<Scalar>;
-  using Vector = VectorX<Scalar>;
+  using Output = GpOutputTpl<Scalar>;  ///< One output of the model.
+  using Vector = VectorX<Scalar>;      ///< Vector of the scalar type.
 
   GpModelTpl() = default;
 
@@ -39,7 +39,9 @@ class GpModelTpl {
 
   Index input_dim() const { return outputs_.empty() ? 0 : outputs_[0].input_dim(); }  ///< D
   Index output_dim() const { return static_cast<Index>(outputs_.size()); }            ///< nz
+  /// Output i < output_dim().
   const Output& output(Index i) const { return outputs_[static_cast<std::size_t>(i)]; }
+  /// All outputs, in order.
   const std::vector<Output>& outputs() const { return outputs_; }
   /// Largest dictionary over the outputs.
   Index max_dictionary_size() const {
@@ -92,6 +94,7 @@ class GpModelTpl {
     for (Index i = 0; i < output_dim(); ++i) out[i] = output(i).mean(w);
   }
 
+  /// The model with its data converted to NewScalar (e.g. an AD scalar).
   template <typename NewScalar>
   GpModelTpl<NewScalar> cast() const {
     std::vector<GpOutputTpl<NewScalar>> outs;

@@ -51,6 +51,7 @@ struct OutputScalingTpl {
                                   "output_scale^2 * (signal_std^2 + noise_std^2) overflows");
   }
 
+  /// The scaling converted to NewScalar.
   template <typename NewScalar>
   OutputScalingTpl<NewScalar> cast() const {
     return {NewScalar(prior_mean), NewScalar(output_scale)};
@@ -77,10 +78,10 @@ struct OutputScalingTpl {
 template <typename Scalar>
 class GpOutputTpl {
  public:
-  using Vector = VectorX<Scalar>;
-  using Matrix = MatrixX<Scalar>;
-  using RowMatrix = RowMatrixX<Scalar>;
-  using Hyperparameters = SeArdHyperparametersTpl<Scalar>;
+  using Vector = VectorX<Scalar>;                           ///< Vector of the scalar type.
+  using Matrix = MatrixX<Scalar>;                           ///< Matrix of the scalar type.
+  using RowMatrix = RowMatrixX<Scalar>;                     ///< One training point per row.
+  using Hyperparameters = SeArdHyperparametersTpl<Scalar>;  ///< Its kernel's parameters.
 
   GpOutputTpl() = default;
 

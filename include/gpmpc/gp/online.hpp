@@ -128,6 +128,7 @@ class OnlineGpOutput {
   /// prediction error r = (y − m)/s − k(w)ᵀβ, L gains the row lᵀ and the pivot √s, K⁻¹ the
   /// blocks of the bordered inverse, β becomes [β − u r/s; r/s]. Does not allocate.
   /// \param w  size D.
+  /// \param y  the measurement of z at w.
   /// \returns success, or why the point was refused (the output is then unchanged).
   template <typename Derived>
   OnlineStatus add(const Eigen::MatrixBase<Derived>& w, double y) {

@@ -19,9 +19,9 @@ struct SeArdHyperparametersTpl {
   VectorX<Scalar> lengthscales;  ///< ℓ ∈ R^D, every entry > 0, in the units of the input.
   Scalar noise_std{0};           ///< σv ≥ 0: standard deviation of the noise on the targets.
 
-  Index input_dim() const { return lengthscales.size(); }
-  Scalar signal_variance() const { return signal_std * signal_std; }
-  Scalar noise_variance() const { return noise_std * noise_std; }
+  Index input_dim() const { return lengthscales.size(); }             ///< D
+  Scalar signal_variance() const { return signal_std * signal_std; }  ///< σg²
+  Scalar noise_variance() const { return noise_std * noise_std; }     ///< σv²
 
   /// Throws std::invalid_argument naming the offending field when a value is not usable.
   /// `where` prefixes the message (e.g. "output 2").
@@ -44,6 +44,7 @@ struct SeArdHyperparametersTpl {
                                     "] must be finite and > 0");
   }
 
+  /// The hyperparameters converted to NewScalar.
   template <typename NewScalar>
   SeArdHyperparametersTpl<NewScalar> cast() const {
     return {NewScalar(signal_std), lengthscales.template cast<NewScalar>(), NewScalar(noise_std)};

@@ -59,6 +59,7 @@ struct TrainingSettings {
 
 /// What train_hyperparameters() found.
 struct TrainingResult {
+  /// The maximiser found.
   SeArdHyperparameters hyperparameters;
   double log_marginal_likelihood = 0;  ///< On the rows of the training subset.
   int evaluations = 0;                 ///< Likelihood evaluations, summed over all starts.
@@ -76,6 +77,8 @@ class TrainingDataError : public std::invalid_argument {
  public:
   /// Which kind of column the error is about.
   enum class Role { input, target };
+  /// The error about column `column` (0-based) of the inputs or targets; `cause` is the rest of
+  /// the sentence.
   TrainingDataError(Role role, Index column, const std::string& cause)
       : std::invalid_argument(std::string(role == Role::input ? "input" : "target") + " column " +
                               std::to_string(column) + " " + cause),

@@ -38,6 +38,7 @@ class GpSystem {
   }
 
   /// A system with a learned term: x+ = f(w) + Bd·g(S·w).
+  /// \param nominal    f.
   /// \param gp         nz ≥ 1 outputs on a D-dimensional input (shared: propagators keep it).
   /// \param bd         Bd, nx × nz.
   /// \param selection  S, D × (nx + nu), so that the GP input is w̃ = S·w.
@@ -116,15 +117,19 @@ class GpSystem {
   /// The pool of set_moment_thread_pool(), or nullptr.
   const std::shared_ptr<ThreadPool>& moment_thread_pool() const { return moment_thread_pool_; }
 
+  /// f
   const NominalDynamics& nominal() const { return nominal_; }
+  /// Whether there is a GP term.
   bool has_gp() const { return static_cast<bool>(gp_); }
   const GpModel& gp() const { return *gp_; }  ///< Precondition: has_gp().
+  /// The shared GP model (null without one).
   const std::shared_ptr<const GpModel>& gp_pointer() const { return gp_; }
   const MatrixXd& gp_output_matrix() const { return gp_output_matrix_; }      ///< Bd
   const MatrixXd& gp_input_selection() const { return gp_input_selection_; }  ///< S
   const MatrixXd& output_matrix() const { return output_matrix_; }            ///< C
   const MatrixXd& feedback_gain() const { return feedback_gain_; }            ///< K
   const MatrixXd& process_noise() const { return process_noise_; }            ///< Σv
+  /// Whether the GP outputs' noise σv,i² enters Σz (set_gp_noise()).
   Noise gp_noise() const { return gp_noise_; }
 
   Index state_dim() const { return nominal_.state_dim(); }             ///< nx

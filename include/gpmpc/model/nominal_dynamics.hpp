@@ -32,6 +32,7 @@ namespace gpmpc {
 /// unless an analytic Jacobian is supplied with set_jacobian().
 class NominalDynamics {
  public:
+  /// f(x, u, x_next) for one scalar type (double or an AD scalar).
   template <typename Scalar>
   using Function =
       std::function<void(const VectorX<Scalar>&, const VectorX<Scalar>&, VectorX<Scalar>&)>;
@@ -56,6 +57,7 @@ class NominalDynamics {
 
   /// Replaces automatic differentiation by an analytic Jacobian [∂f/∂x  ∂f/∂u].
   void set_jacobian(JacobianFunction jacobian) { jacobian_ = std::move(jacobian); }
+  /// Whether set_jacobian() gave an analytic Jacobian.
   bool has_analytic_jacobian() const { return static_cast<bool>(jacobian_); }
 
   Index state_dim() const { return nx_; }  ///< nx
@@ -97,13 +99,14 @@ class NominalDynamics {
 template <typename Scalar>
 class NominalLinearizationTpl {
  public:
-  using Vector = VectorX<Scalar>;
-  using Matrix = MatrixX<Scalar>;
+  using Vector = VectorX<Scalar>;  ///< Vector of the scalar type.
+  using Matrix = MatrixX<Scalar>;  ///< Matrix of the scalar type.
   static_assert(std::is_same_v<Scalar, double> || is_autodiff_v<Scalar>,
                 "NominalLinearizationTpl: Scalar must be double or an AutoDiffScalar");
   /// Jet for the Jacobian in double, Jet2 for value, Jacobian and second derivatives.
   using Seed = std::conditional_t<std::is_same_v<Scalar, double>, Jet, Jet2>;
 
+  /// Linearises `dynamics`, kept by reference (it must outlive this object).
   explicit NominalLinearizationTpl(const NominalDynamics& dynamics)
       : dynamics_(&dynamics),
         x_jet_(dynamics.state_dim()),
@@ -195,6 +198,7 @@ class NominalLinearizationTpl {
   VectorX<Seed> x_jet_, u_jet_, next_jet_;
 };
 
+/// The linearisation in doubles.
 using NominalLinearization = NominalLinearizationTpl<double>;
 
 }  // namespace gpmpc

@@ -59,6 +59,7 @@ struct TrajectoryTpl {
   std::vector<VectorX<Scalar>> input_mean;           ///< μu(i), i = 0..Np−1 (nu each).
   std::vector<StageLinearizationTpl<Scalar>> stage;  ///< i = 0..Np−1.
   Index horizon() const { return static_cast<Index>(input_mean.size()); }  ///< Np
+  /// Whether every stage succeeded.
   PropagationStatus status = PropagationStatus::success;
   Index failed_stage = -1;                             ///< Stage of a failure, else −1.
   MomentStatus moment_status = MomentStatus::success;  ///< Set with moments_failed.
@@ -67,8 +68,8 @@ struct TrajectoryTpl {
   Index inaccurate_stages = 0;
 };
 
-using StageLinearization = StageLinearizationTpl<double>;
-using Trajectory = TrajectoryTpl<double>;
+using StageLinearization = StageLinearizationTpl<double>;  ///< A stage in doubles.
+using Trajectory = TrajectoryTpl<double>;                  ///< A trajectory in doubles.
 
 /// T = [I; −K], (nx + nu) × nx: the deviation of w = (x, u) from (μx, μu) per deviation of x
 /// under the ancillary feedback u = μu − K(x − μx), so that Σw = T Σx Tᵀ (18).
@@ -107,10 +108,10 @@ inline void mean_dynamics_jacobian(const GpSystem& system, const StageLinearizat
 template <typename Scalar>
 class PropagatorTpl {
  public:
-  using Vector = VectorX<Scalar>;
-  using Matrix = MatrixX<Scalar>;
-  using Trajectory = TrajectoryTpl<Scalar>;
-  using Stage = StageLinearizationTpl<Scalar>;
+  using Vector = VectorX<Scalar>;               ///< Vector of the scalar type.
+  using Matrix = MatrixX<Scalar>;               ///< Matrix of the scalar type.
+  using Trajectory = TrajectoryTpl<Scalar>;     ///< What propagate() writes.
+  using Stage = StageLinearizationTpl<Scalar>;  ///< One stage of a Trajectory.
 
   /// \param system  kept by reference (must outlive the propagator).
   /// \param horizon Np ≥ 1.
@@ -156,8 +157,8 @@ class PropagatorTpl {
     u_.setZero(nu);
   }
 
-  Index horizon() const { return horizon_; }
-  const GpSystem& system() const { return *system_; }
+  Index horizon() const { return horizon_; }           ///< Np
+  const GpSystem& system() const { return *system_; }  ///< The system propagated.
 
   /// A stage workspace sized for this system.
   Stage make_stage() const {
@@ -353,6 +354,7 @@ class PropagatorTpl {
   PsdCheck psd_;
 };
 
+/// The propagator in doubles.
 using Propagator = PropagatorTpl<double>;
 
 }  // namespace gpmpc

@@ -99,8 +99,8 @@ class TransitionLearner {
   /// Stops the re-training thread, if any; a job in flight is finished first, so this may take
   /// as long as one training.
   ~TransitionLearner();
-  TransitionLearner(TransitionLearner&&) noexcept;
-  TransitionLearner& operator=(TransitionLearner&&) noexcept;
+  TransitionLearner(TransitionLearner&&) noexcept;             ///< Moves the learner.
+  TransitionLearner& operator=(TransitionLearner&&) noexcept;  ///< Moves the learner.
 
   /// Learns from the transition x(k), u(k) → x(k+1). A transition the map refuses (a NaN or
   /// Inf, a wrong size, f(x, u) not finite) is offered as a non-finite sample, so every output

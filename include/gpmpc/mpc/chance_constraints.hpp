@@ -41,8 +41,8 @@ struct Polytope {
   MatrixXd normals;  ///< Row j is S_jᵀ.
   VectorXd bounds;   ///< s_j.
 
-  Index rows() const { return normals.rows(); }
-  Index dim() const { return normals.cols(); }
+  Index rows() const { return normals.rows(); }  ///< Number of rows.
+  Index dim() const { return normals.cols(); }   ///< Dimension of the constrained vector.
 
   /// The box lower ≤ v ≤ upper as 2·dim rows (±e_k); infinite sides become +∞ bounds.
   /// \throws std::invalid_argument if sizes differ, an entry is NaN or lower_k > upper_k.
@@ -159,7 +159,10 @@ class ChanceConstraint {
   static constexpr double kDefaultMaxBackoffFraction = 0.9;
 
   ChanceConstraint() = default;
+  /// \param polytope the rows S_jᵀ v ≤ s_j, validated on `dim` columns.
   /// \param probability p ∈ (0, 1); p = 1 is not allowed (infinite tightening).
+  /// \param dim the dimension of the constrained vector (nx or nu).
+  /// \param what the name that error messages give the constraint.
   /// \param max_backoff_fraction in (0, 1): the cap of the box rows' back-off, as a fraction of
   ///        the half-width.
   ChanceConstraint(Polytope polytope, double probability, Index dim, const std::string& what,
@@ -178,9 +181,9 @@ class ChanceConstraint {
     compute_backoff_caps(max_backoff_fraction);
   }
 
-  const Polytope& polytope() const { return polytope_; }
-  double probability() const { return probability_; }
-  Index rows() const { return polytope_.rows(); }
+  const Polytope& polytope() const { return polytope_; }  ///< The untightened rows.
+  double probability() const { return probability_; }     ///< p
+  Index rows() const { return polytope_.rows(); }         ///< Number of rows n.
   /// Φ⁻¹(1 − (1 − p)/n).
   double factor() const { return factor_; }
   /// The largest back-off of row j (+∞ for a row that is not a side of a finite box).

@@ -47,19 +47,22 @@ enum class CovarianceDerivatives {
 class GpMpcNlp {
  public:
   /// \param problem kept by reference (must outlive the NLP).
+  /// \param method  the moments of the propagation: exact (NL-EM) or taylor (NL-Taylor).
   GpMpcNlp(const MpcProblem& problem, MomentMethod method);
   ~GpMpcNlp();
-  GpMpcNlp(GpMpcNlp&&) noexcept;
-  GpMpcNlp& operator=(GpMpcNlp&&) noexcept;
+  GpMpcNlp(GpMpcNlp&&) noexcept;             ///< Moves the NLP.
+  GpMpcNlp& operator=(GpMpcNlp&&) noexcept;  ///< Moves the NLP.
 
+  /// Number of variables Np·nu, the mean inputs.
   Index num_variables() const { return np_ * nu_; }
   /// The variables of one stage map, nx + nx(nx+1)/2 + nu.
   Index stage_variables() const { return ns_ + nu_; }
   /// How the stage derivatives with respect to vech Σx are computed (see the class comment).
   CovarianceDerivatives covariance_derivatives() const;
+  /// Number of constraints: the tightened state and input rows of every stage.
   Index num_constraints() const { return np_ * (state_rows_ + input_rows_); }
-  MomentMethod method() const { return method_; }
-  const MpcProblem& problem() const { return *problem_; }
+  MomentMethod method() const { return method_; }          ///< The moments of the propagation.
+  const MpcProblem& problem() const { return *problem_; }  ///< The problem of the constructor.
 
   /// The measured state x(k) and the reference r(k+1..k+Np) (ny × Np).
   /// \throws std::invalid_argument on wrong sizes or non-finite entries.

@@ -29,6 +29,7 @@ enum class NmpcHessian {
 /// (they are applied last, so they override the fields).
 struct NmpcSettings {
   MomentMethod method = MomentMethod::exact;  ///< exact → NL-EM, taylor → NL-Taylor.
+  /// Ipopt's `max_iter`.
   int max_iterations = 200;
   double tolerance = 1e-8;                            ///< Ipopt's `tol`.
   double max_cpu_time_s = 1e6;                        ///< Ipopt's `max_cpu_time`.
@@ -39,9 +40,10 @@ struct NmpcSettings {
   /// that iterate away from the constraints it meets and then has to find them again (with
   /// the QArm's soft joint limits, hundreds of iterations and steps at the iteration limit).
   double initial_barrier = 1e-3;
+  /// Further Ipopt options by name, set after those above (so they override them).
   std::map<std::string, std::string> string_options;
-  std::map<std::string, int> integer_options;
-  std::map<std::string, double> numeric_options;
+  std::map<std::string, int> integer_options;     ///< As string_options, integer-valued.
+  std::map<std::string, double> numeric_options;  ///< As string_options, real-valued.
 };
 
 /// How an NMPC step ended.
@@ -59,6 +61,7 @@ const char* to_string(NmpcStatus status);
 
 /// What one NMPC step produced. `input` is always finite and inside the input box.
 struct NmpcResult {
+  /// How the step's solve ended.
   NmpcStatus status = NmpcStatus::solver_failed;
   std::string solver_message;  ///< Ipopt's own return status, for logs.
   VectorXd input;              ///< u(k) to apply: μu(0) of the plan.
@@ -82,6 +85,7 @@ struct NmpcResult {
 class NmpcController {
  public:
   /// \param problem kept by reference (must outlive the controller).
+  /// \param settings the moments, Ipopt's options and its limits.
   /// \throws std::invalid_argument on invalid settings, or if the problem has input-rate
   ///         limits (MpcProblem::set_input_rate_limits()), which (22) does not include.
   explicit NmpcController(const MpcProblem& problem, NmpcSettings settings = {});

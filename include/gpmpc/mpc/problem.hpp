@@ -21,6 +21,7 @@ namespace gpmpc {
 class MpcProblem {
  public:
   /// \param system kept by reference. Q defaults to I (ny), R to I (nu); no constraints.
+  /// \param horizon Np ≥ 1.
   MpcProblem(const GpSystem& system, Index horizon) : system_(&system), horizon_(horizon) {
     if (horizon < 1) throw std::invalid_argument("MpcProblem: horizon must be >= 1");
     q_ = MatrixXd::Identity(system.output_dim(), system.output_dim());
@@ -87,12 +88,15 @@ class MpcProblem {
     return *this;
   }
 
-  const GpSystem& system() const { return *system_; }
-  Index horizon() const { return horizon_; }
+  const GpSystem& system() const { return *system_; }  ///< The system of the constructor.
+  Index horizon() const { return horizon_; }           ///< Np
   const MatrixXd& state_weight() const { return q_; }  ///< Q
   const MatrixXd& input_weight() const { return r_; }  ///< R
+  /// Whether the cost (20) includes the trace terms of the state covariances.
   bool variance_cost() const { return variance_cost_; }
+  /// The chance constraints on x(i), i = 1..Np, if any.
   const std::optional<ChanceConstraint>& state_constraints() const { return state_; }
+  /// The chance constraints on u(i), i = 0..Np−1, if any.
   const std::optional<ChanceConstraint>& input_constraints() const { return input_; }
   /// The exact-penalty weights of soft state constraints; empty when they are hard.
   const std::optional<SoftPenalty>& state_penalty() const { return state_penalty_; }

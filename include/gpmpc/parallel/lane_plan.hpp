@@ -40,6 +40,7 @@ class LanePlan {
                                   std::to_string(capacity));
   }
 
+  /// Number of threads (lanes) of the plan.
   int threads() const { return threads_; }
 
   /// Removes every item.

@@ -25,7 +25,7 @@ namespace gpmpc {
 /// every write.
 template <typename T>
 struct alignas(64) CacheLineSlot {
-  T value{};
+  T value{};  ///< The slot's value.
 };
 
 /// A fixed set of threads that runs `task(item, thread)` for every item of a call to

@@ -85,13 +85,13 @@ struct Settings {
   /// them is violated by more than ignored_violation_factor · primal_tolerance (relative, as
   /// primal_tolerance), at most ignored_resets times per solve.
   int ignored_resets = 3;
-  double ignored_violation_factor = 100.0;
+  double ignored_violation_factor = 100.0;  ///< See ignored_resets.
   /// Iterative refinement of the active equalities after the iteration (the Gram entries
   /// carry the rounding of H⁻¹): at most refinement_steps steps, each skipped once the largest
   /// relative residual of the active constraints is at most refinement_threshold ·
   /// primal_tolerance.
   int refinement_steps = 2;
-  double refinement_threshold = 1e-3;
+  double refinement_threshold = 1e-3;  ///< See refinement_steps.
   /// Hold the bounds of decoupled variables outside the active-set factor while none of the
   /// rows using them is active (qp/detail/dual_active_set.hpp): a variable whose Hessian row is
   /// zero off the diagonal and that at most two general rows use (which use no other such

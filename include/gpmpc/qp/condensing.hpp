@@ -70,9 +70,9 @@ class Condenser {
   /// Number of condensed state-bound rows; the t-th constrains component
   /// state_bound_component(t) of x at stage state_bound_stage(t), in row state_bound_row(t).
   std::size_t state_bound_count() const { return xrow_stage_.size(); }
-  Index state_bound_row(std::size_t t) const { return xrow_row_[t]; }
-  Index state_bound_stage(std::size_t t) const { return xrow_stage_[t]; }
-  Index state_bound_component(std::size_t t) const { return xrow_comp_[t]; }
+  Index state_bound_row(std::size_t t) const { return xrow_row_[t]; }         ///< Its row.
+  Index state_bound_stage(std::size_t t) const { return xrow_stage_[t]; }     ///< Its stage.
+  Index state_bound_component(std::size_t t) const { return xrow_comp_[t]; }  ///< Its index in x.
   /// First condensed row of the polytopic rows of stage i (i = Np: terminal).
   Index polytope_row(Index i) const { return row_offset_[static_cast<std::size_t>(i)]; }
 

@@ -29,7 +29,9 @@ namespace gpmpc::qp {
 
 /// Where the variables and rows of a stage QP (nx, nu, Np) sit in its multiple-shooting form.
 struct MultipleShootingLayout {
-  Index nx = 0, nu = 0, horizon = 0;
+  Index nx = 0;       ///< States per stage.
+  Index nu = 0;       ///< Inputs per stage.
+  Index horizon = 0;  ///< Np
 
   /// Offset of u_i in z, i < Np.
   Index input(Index i) const { return i * (nx + nu); }

@@ -70,9 +70,9 @@ struct StageQp {
   Index nu = 0;               ///< input dimension.
   VectorXd x0;                ///< nx, the given initial state.
   std::vector<Stage> stages;  ///< Np stages.
-  TerminalStage terminal;
+  TerminalStage terminal;     ///< The cost and constraints on x_N.
 
-  Index horizon() const { return static_cast<Index>(stages.size()); }
+  Index horizon() const { return static_cast<Index>(stages.size()); }  ///< Np
 
   /// Copies the vector data of `other` — x₀, c, q, r and every bound — into this problem,
   /// which must have its sizes: what an update(qp, Change::vectors) takes. Does not allocate.

@@ -18,6 +18,7 @@ namespace gpmpc::qp {
 
 /// Solution of a stage-structured QP, in stage terms.
 struct StageSolution {
+  /// How the last solve ended.
   Status status = Status::not_set_up;
   VectorXd u;              ///< Np·nu, inputs u₀ … u_{Np−1} stacked.
   MatrixXd x;              ///< nx × (Np+1), the predicted states x₀ … x_N (the QP's μ̂x).

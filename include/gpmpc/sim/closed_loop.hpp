@@ -39,6 +39,7 @@ struct ControllerOutput {
 /// other callable converts implicitly, knowing neither.
 class Controller {
  public:
+  /// The step: (k, x(k), reference window) → ControllerOutput.
   using StepFunction =
       std::function<ControllerOutput(Index k, const VectorXd& state, const MatrixXd& reference)>;
 
@@ -49,6 +50,7 @@ class Controller {
                                         std::is_invocable_r_v<ControllerOutput, F&, Index,
                                                               const VectorXd&, const MatrixXd&>>>
   Controller(F step) : step_(std::move(step)) {}  // NOLINT: implicit, as std::function
+  /// \param step          the controller's step.
   /// \param horizon       Np ≥ 1 of the reference window the controller expects.
   /// \param output_matrix C (ny × nx) of the tracked output.
   /// \throws std::invalid_argument if horizon < 1 or C is empty.
@@ -59,9 +61,11 @@ class Controller {
       throw std::invalid_argument("Controller: the output matrix C is empty");
   }
 
+  /// One step at x(k) = state with the reference window (ny × Np).
   ControllerOutput operator()(Index k, const VectorXd& state, const MatrixXd& reference) const {
     return step_(k, state, reference);
   }
+  /// Whether there is a step to call (false when default-constructed).
   explicit operator bool() const { return static_cast<bool>(step_); }
   Index horizon() const { return horizon_; }  ///< Np, or 0 if the controller does not say.
   /// C (ny × nx), or empty if the controller does not say.
@@ -98,52 +102,58 @@ struct ClosedLoopSettings {
 /// Trajectories of a closed-loop run: column k of each matrix is step k = 0..N−1, taken at
 /// t(k) = k·Ts: the measured state x(k), the applied input u(k) and the reference r(k).
 struct ClosedLoopLog {
-  double sampling_period = 0;   ///< Ts
-  VectorXd time;                ///< t(k) = k·Ts
-  MatrixXd states;              ///< x(k), nx × N
-  MatrixXd inputs;              ///< applied u(k), nu × N (always finite)
-  MatrixXd references;          ///< r(k), ny × N
-  VectorXd final_state;         ///< x(N), after the last input
-  std::vector<int> iterations;  ///< per step
-  std::vector<double> qp_time_s, simulation_time_s, total_time_s;  ///< per step
+  double sampling_period = 0;             ///< Ts
+  VectorXd time;                          ///< t(k) = k·Ts
+  MatrixXd states;                        ///< x(k), nx × N
+  MatrixXd inputs;                        ///< applied u(k), nu × N (always finite)
+  MatrixXd references;                    ///< r(k), ny × N
+  VectorXd final_state;                   ///< x(N), after the last input
+  std::vector<int> iterations;            ///< per step
+  std::vector<double> qp_time_s;          ///< per step, the controller's solve
+  std::vector<double> simulation_time_s;  ///< per step, the plant's integration
+  std::vector<double> total_time_s;       ///< per step, the whole cycle
   std::vector<bool> ok;             ///< the controller reported success and its input was applied
   std::vector<bool> rejected;       ///< the controller's input was not finite (or threw): held
   std::vector<bool> converged;      ///< the controller reported convergence (see ControllerOutput)
   std::vector<std::string> status;  ///< the controller's status text (or why it was rejected)
   bool completed = true;            ///< false if the plant state became non-finite (run stopped)
 
-  Index steps() const { return time.size(); }
+  Index steps() const { return time.size(); }  ///< Number of steps recorded.
 };
 
 /// The paper's closed-loop figures (Table 1; §5.2), computed by compute_metrics().
 struct ClosedLoopMetrics {
   /// max over k0 ≤ k < N of ‖r(k) − C x(k)‖∞ (NaN if no step is at or after k0).
   double tracking_error_max = std::numeric_limits<double>::quiet_NaN();
-  double cycle_time_mean_s = 0, cycle_time_max_s = 0;  ///< of total_time_s
+  double cycle_time_mean_s = 0;  ///< mean of total_time_s
+  double cycle_time_max_s = 0;   ///< max of total_time_s
   /// The 99th percentile of total_time_s (nearest rank: the ⌈0.99·n⌉-th smallest), the
   /// cycle a real-time budget has to hold for all but 1 % of the steps.
   double cycle_time_p99_s = 0;
-  double iterations_mean = 0;
-  double iterations_std = 0;  ///< sample standard deviation (N − 1 divisor; 0 for N = 1)
-  double qp_time_mean_s = 0, simulation_time_mean_s = 0;  ///< per step
-  Index steps = 0;
-  Index controller_failures = 0;  ///< steps with ok == false (fallback or rejected)
-  Index rejected_inputs = 0;      ///< steps whose input was held (non-finite output or throw)
+  double iterations_mean = 0;         ///< mean of the iterations per step
+  double iterations_std = 0;          ///< sample standard deviation (N − 1 divisor; 0 for N = 1)
+  double qp_time_mean_s = 0;          ///< mean of qp_time_s
+  double simulation_time_mean_s = 0;  ///< mean of simulation_time_s
+  Index steps = 0;                    ///< N, the steps of the log
+  Index controller_failures = 0;      ///< steps with ok == false (fallback or rejected)
+  Index rejected_inputs = 0;          ///< steps whose input was held (non-finite output or throw)
   /// Steps with ok == true but converged == false (an iteration that stopped at its limit);
   /// fallbacks are counted in controller_failures only.
   Index not_converged_steps = 0;
 };
 
 /// Metrics of a recorded run (all steps, except the tracking error: steps k ≥ k0 only).
+/// \param log the run's record.
 /// \param output_matrix C (ny × nx); empty means C = I.
+/// \param k0 the first step of the tracking error (the transient before it is left out).
 /// \throws std::invalid_argument if C does not match the log.
 ClosedLoopMetrics compute_metrics(const ClosedLoopLog& log, const MatrixXd& output_matrix,
                                   Index k0);
 
 /// A run's log and metrics.
 struct ClosedLoopResult {
-  ClosedLoopLog log;
-  ClosedLoopMetrics metrics;
+  ClosedLoopLog log;          ///< What every step did.
+  ClosedLoopMetrics metrics;  ///< compute_metrics() of the log.
 };
 
 /// Runs N steps: at step k the reference window r(k+1..k+Np) is built from the generator,

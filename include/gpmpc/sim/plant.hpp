@@ -61,7 +61,7 @@ class ZohPlant {
   Index state_dim() const { return nx_; }         ///< nx
   Index input_dim() const { return nu_; }         ///< nu
   double sampling_period() const { return ts_; }  ///< Ts
-  int substeps() const { return substeps_; }
+  int substeps() const { return substeps_; }      ///< RK4 steps per period
 
   /// x_next = x(t + Ts) from x(t) = x with u held over [t, t + Ts).
   /// `x_next` may alias `x`; it is resized to nx if needed (no allocation once sized).

@@ -28,8 +28,8 @@ struct Qp {
   VectorXd ub;     ///< n, upper bounds of x (+∞ allowed).
   double constant = 0.0;  ///< Objective offset.
 
-  Index n() const { return H.rows(); }
-  Index m() const { return A.rows(); }
+  Index n() const { return H.rows(); }  ///< Number of variables.
+  Index m() const { return A.rows(); }  ///< Number of general rows.
 
   /// An n-variable, m-row problem with H = I, all other data zero and all bounds infinite.
   static Qp sized(Index n, Index m);

@@ -49,8 +49,8 @@ class Solver {
   /// Same as setup(qp, settings).
   explicit Solver(const Qp& qp, const Settings& settings = {});
   ~Solver();
-  Solver(Solver&&) noexcept;
-  Solver& operator=(Solver&&) noexcept;
+  Solver(Solver&&) noexcept;             ///< Moves the solver (the moved-from one is empty).
+  Solver& operator=(Solver&&) noexcept;  ///< Moves the solver (the moved-from one is empty).
 
   /// Validates and copies the problem, orders and factorises H (CHOLMOD's analysis and
   /// factorisation) and sizes every workspace for n variables, m rows. An H that is not positive
@@ -79,11 +79,12 @@ class Solver {
 
   /// Result of the last solve.
   const Result& result() const;
+  /// The settings of setup() or set_settings().
   const Settings& settings() const;
   /// Changes the settings without a new setup.
   void set_settings(const Settings& s);
-  Index n() const;
-  Index m() const;
+  Index n() const;  ///< Number of variables of setup().
+  Index m() const;  ///< Number of general rows of setup().
 
  private:
   class Impl;

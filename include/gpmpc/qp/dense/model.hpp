@@ -22,8 +22,8 @@ struct Qp {
   double constant =
       0.0;  ///< Objective offset (condensing puts the cost of the free response here).
 
-  Index n() const { return H.rows(); }
-  Index m() const { return A.rows(); }
+  Index n() const { return H.rows(); }  ///< Number of variables.
+  Index m() const { return A.rows(); }  ///< Number of general rows.
 
   /// An n-variable, m-row problem with H = I, all other data zero and all bounds infinite.
   static Qp sized(Index n, Index m);

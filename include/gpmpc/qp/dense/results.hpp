@@ -13,6 +13,7 @@ namespace gpmpc::qp::dense {
 /// stationarity reads H x + f + Aᵀ y_rows + y_bounds = 0, with y > 0 where the upper side is
 /// active, y < 0 where the lower side is active and y = 0 on inactive constraints.
 struct Result {
+  /// How the last solve ended.
   Status status = Status::not_set_up;
   VectorXd x;              ///< n, primal solution (the last iterate unless status is optimal).
   double objective = 0.0;  ///< ½xᵀHx + fᵀx + constant at x.

@@ -80,11 +80,12 @@ class Solver : private detail::DualSolverBase<Result> {
 
   /// Result of the last solve.
   const Result& result() const { return result_; }
+  /// The settings of setup() or set_settings().
   const Settings& settings() const { return settings_; }
   /// Changes the settings without a new setup.
   void set_settings(const Settings& s) { settings_ = s; }
-  Index n() const { return n_; }
-  Index m() const { return m_; }
+  Index n() const { return n_; }  ///< Number of variables of setup().
+  Index m() const { return m_; }  ///< Number of general rows of setup().
 
  private:
   // update(qp, Change::all).

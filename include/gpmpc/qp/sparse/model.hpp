@@ -26,9 +26,9 @@ enum class Kind : std::int8_t {
 
 /// One inequality constraint lower ≤ aᵀz ≤ upper of the stage QP, a acting on stage `stage`.
 struct Constraint {
-  Kind kind = Kind::input_bound;
-  Index stage = 0;  ///< 0 … Np (Np: terminal)
-  Index index = 0;  ///< input component, polytopic row or state component
+  Kind kind = Kind::input_bound;  ///< What it constrains.
+  Index stage = 0;                ///< 0 … Np (Np: terminal)
+  Index index = 0;                ///< input component, polytopic row or state component
 };
 
 /// Constraint table of one problem structure (Np, nx, nu, nc_i, finite state bounds).
@@ -48,6 +48,7 @@ class ConstraintMap {
   Index rows() const { return size() - bounds(); }
   /// Number of constraints Np·nu + m.
   Index size() const { return static_cast<Index>(list_.size()); }
+  /// Constraint k < size().
   const Constraint& operator[](Index k) const { return list_[static_cast<std::size_t>(k)]; }
 
   /// lower/upper (size size()) of every constraint of `qp`. Does not allocate.

@@ -13,6 +13,7 @@ namespace gpmpc::qp::sparse {
 /// dynamics eliminated, stationarity of the condensed problem reads H U + f + Aᵀ y_rows +
 /// y_bounds = 0 (y > 0 at the upper side, y < 0 at the lower side), as in dense::Result.
 struct Result {
+  /// How the last solve ended.
   Status status = Status::not_set_up;
   MatrixXd u;              ///< nu × Np, inputs (column i = u_i).
   MatrixXd x;              ///< nx × (Np+1), states x₀ … x_N.

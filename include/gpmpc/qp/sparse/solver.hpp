@@ -74,6 +74,7 @@ class Solver : private detail::DualSolverBase<Result> {
 
   /// Result of the last solve.
   const Result& result() const { return result_; }
+  /// The settings of setup() or set_settings().
   const Settings& settings() const { return settings_; }
   /// Changes the settings without a new setup.
   void set_settings(const Settings& s) { settings_ = s; }
