@@ -14,6 +14,8 @@ option(GPMPC_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang only; th
 option(GPMPC_TEST_DOWNSTREAM
        "Add the test downstream_find_package (install, then build user projects against the prefix)" ON)
 option(GPMPC_CHECK_HEADERS "With the tests, compile every public header on its own" ON)
+option(GPMPC_CHECK_DOCS "With the tests, build the API reference (target docs) without a warning"
+       ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -31,8 +33,28 @@ find_package(Threads REQUIRED)
 option(BUILD_SHARED_LIBS "Build libgpmpc as a shared library" ON)
 
 # ---------------------------------------------------------------------------------------------
-# The library: templates in include/; training, file I/O, LPV-MPC and the NLP derivatives (its
-# AD instantiations, compiled once) in src/.
+# The library: templates in include/; training, file I/O, LPV-MPC, the NLP derivatives (its
+# AD instantiations, compiled once) and the QP layer in src/, each src/X.cpp defining what
+# include/gpmpc/X.hpp declares.
+# The QP layer without SuiteSparse; the fuzz build compiles it as well (fuzz/CMakeLists.txt).
+set(GPMPC_QP_SOURCES
+  src/qp/cholmod/model.cpp
+  src/qp/common.cpp
+  src/qp/condensing.cpp
+  src/qp/dense/model.cpp
+  src/qp/dense/solver.cpp
+  src/qp/dense/stage_solver.cpp
+  src/qp/detail/dual_active_set.cpp
+  src/qp/multiple_shooting.cpp
+  src/qp/qp_file.cpp
+  src/qp/rate_limits.cpp
+  src/qp/soft_lifting.cpp
+  src/qp/sparse/model.cpp
+  src/qp/sparse/solver.cpp
+  src/qp/sparse/stage_solver.cpp
+  src/qp/stage_qp.cpp
+)
+list(TRANSFORM GPMPC_QP_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/)
 add_library(gpmpc
   src/gp/training.cpp
   src/gp/dictionary.cpp
@@ -46,6 +68,7 @@ add_library(gpmpc
   src/mpc/lpv/scheduling.cpp
   src/mpc/nlp.cpp
   src/sim/closed_loop.cpp
+  ${GPMPC_QP_SOURCES}
 )
 add_library(gpmpc::gpmpc ALIAS gpmpc)
 target_compile_features(gpmpc PUBLIC cxx_std_17)
@@ -87,7 +110,7 @@ if(GPMPC_WITH_IPOPT AND NOT IPOPT_FOUND)
 endif()
 message(STATUS "gpmpc: Ipopt NMPC reference (GPMPC_WITH_IPOPT): ${GPMPC_WITH_IPOPT}")
 if(GPMPC_WITH_IPOPT)
-  add_library(gpmpc_ipopt src/mpc/nmpc_ipopt.cpp)
+  add_library(gpmpc_ipopt src/mpc/nmpc.cpp)
   add_library(gpmpc::ipopt ALIAS gpmpc_ipopt)
   target_link_libraries(gpmpc_ipopt PUBLIC gpmpc PRIVATE PkgConfig::IPOPT gpmpc_warnings)
   set_target_properties(gpmpc_ipopt PROPERTIES EXPORT_NAME ipopt POSITION_INDEPENDENT_CODE ON
@@ -95,9 +118,10 @@ if(GPMPC_WITH_IPOPT)
 endif()
 
 # ---------------------------------------------------------------------------------------------
-# The dual active-set solver for general sparse QPs, H factorised by SuiteSparse's CHOLMOD: a
-# compiled library so that users need no SuiteSparse headers. Optional, as Ipopt: without
-# CHOLMOD everything else builds (the CLI then offers the dense and Riccati solvers only).
+# The dual active-set solver for general sparse QPs, H factorised by SuiteSparse's CHOLMOD, and
+# the MultipleShootingSolver on it: a library of its own so that users need no SuiteSparse
+# headers. Optional, as Ipopt: without CHOLMOD everything else builds (the CLI then offers the
+# dense and Riccati solvers only).
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 find_package(CHOLMOD QUIET)
 option(GPMPC_WITH_CHOLMOD
@@ -110,7 +134,7 @@ if(GPMPC_WITH_CHOLMOD AND NOT CHOLMOD_FOUND)
 endif()
 message(STATUS "gpmpc: CHOLMOD sparse QP solver (GPMPC_WITH_CHOLMOD): ${GPMPC_WITH_CHOLMOD}")
 if(GPMPC_WITH_CHOLMOD)
-  add_library(gpmpc_cholmod src/qp/cholmod_solver.cpp)
+  add_library(gpmpc_cholmod src/qp/cholmod/solver.cpp src/qp/cholmod/stage_solver.cpp)
   add_library(gpmpc::cholmod ALIAS gpmpc_cholmod)
   target_link_libraries(gpmpc_cholmod PUBLIC gpmpc PRIVATE CHOLMOD::CHOLMOD gpmpc_warnings)
   set_target_properties(gpmpc_cholmod PROPERTIES EXPORT_NAME cholmod POSITION_INDEPENDENT_CODE ON
@@ -201,6 +225,22 @@ install(FILES ${PROJECT_BINARY_DIR}/gpmpcConfig.cmake ${PROJECT_BINARY_DIR}/gpmp
 # module.
 install(FILES cmake/FindCHOLMOD.cmake DESTINATION ${GPMPC_CMAKE_DIR})
 include(cmake/pkg-config.cmake)
+
+# ---------------------------------------------------------------------------------------------
+# The API reference: Doxygen on the public headers (cmake/Doxyfile.in), written to
+# docs/html/index.html of the build directory. Any warning fails it (GPMPC_CHECK_DOCS runs it
+# as a test).
+find_program(GPMPC_DOXYGEN doxygen DOC "Doxygen, for the target docs (Debian: doxygen)")
+configure_file(cmake/Doxyfile.in ${PROJECT_BINARY_DIR}/Doxyfile @ONLY)
+if(GPMPC_DOXYGEN)
+  add_custom_target(docs COMMAND ${GPMPC_DOXYGEN} ${PROJECT_BINARY_DIR}/Doxyfile
+    WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
+    COMMENT "API reference: ${PROJECT_BINARY_DIR}/docs/html/index.html" VERBATIM)
+else()
+  add_custom_target(docs
+    COMMAND ${CMAKE_COMMAND} -E echo "docs: doxygen not found (scripts/install-deps.sh installs it)"
+    COMMAND ${CMAKE_COMMAND} -E false VERBATIM)
+endif()
 
 # ---------------------------------------------------------------------------------------------
 if(GPMPC_BUILD_TESTS)

@@ -9,7 +9,8 @@
 //    malloc too, hence Eigen and the compiled libgpmpc, except under AddressSanitizer, which
 //    owns malloc: there only operator new is counted);
 //  - Eigen's EIGEN_RUNTIME_NO_MALLOC with set_is_malloc_allowed(false): any Eigen heap
-//    allocation in code compiled into this test (the header-only numerics) aborts, in Release
+//    allocation in code compiled into this test (the header-only numerics; the QP layer and
+//    LPV-MPC, compiled in libgpmpc, are left to the counter) aborts, in Release
 //    and under ASan alike (support/eigen_no_malloc.hpp).
 // The sanity tests at the top show that both detectors fire.
 

@@ -61,10 +61,10 @@ namespace gpmpc {
 template <typename Scalar>
 class MomentEvaluatorTpl {
  public:
-  using Vector = VectorX<Scalar>;
-  using Matrix = MatrixX<Scalar>;
-  using Model = GpModelTpl<Scalar>;
-  using Result = MomentsTpl<Scalar>;
+  using Vector = VectorX<Scalar>;     ///< A dynamic vector of the scalar.
+  using Matrix = MatrixX<Scalar>;     ///< A dynamic matrix of the scalar.
+  using Model = GpModelTpl<Scalar>;   ///< The GP model evaluated.
+  using Result = MomentsTpl<Scalar>;  ///< The moments an evaluation writes.
 
   /// Columns of Qi,j built, exponentiated and reduced at a time, eq. (10f): Qi,j is never
   /// stored whole, so the working set (N × 32 doubles) stays in L1/L2 cache.
@@ -99,6 +99,7 @@ class MomentEvaluatorTpl {
 
   /// Moments of z = g(w), w ~ N(mean, cov), by `method`, into `out`.
   ///
+  /// \param method mean equivalence, Taylor or exact moments (see MomentMethod).
   /// \param mean  μw, size D.
   /// \param cov   Σw, D × D, symmetric positive semi-definite (singular is fine: the common
   ///              case Σw = [Σx, −ΣxKᵀ; −KΣx, KΣxKᵀ] is rank-deficient). Σw = 0 gives the

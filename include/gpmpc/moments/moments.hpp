@@ -81,7 +81,9 @@ struct MomentsTpl {
   VectorXd variance_error_bound;
 
   MomentsTpl() = default;
+  /// Zero moments of nz outputs on an nw-dimensional input.
   MomentsTpl(Index nw, Index nz) { resize(nw, nz); }
+  /// Sizes every member for nz outputs on an nw-dimensional input, and zeroes it.
   void resize(Index nw, Index nz) {
     mean.setZero(nz);
     cov.setZero(nz, nz);

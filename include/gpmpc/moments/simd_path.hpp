@@ -4,6 +4,8 @@
 /// the build's -march, so that a library built for the x86-64 baseline runs at the CPU's width.
 #pragma once
 
+/// 1 where the AVX2 and AVX-512 kernels can be compiled (GCC or Clang on x86-64), else 0:
+/// then only the baseline path exists.
 #if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
 #define GPMPC_X86_SIMD 1
 #else

@@ -121,7 +121,7 @@ inline const char* to_string(LpvStatus s) {
 /// input-rate limits (MpcProblem::set_input_rate_limits()) within δ of the input applied at the
 /// previous step wherever the box allows it (see LpvMpc).
 struct LpvResult {
-  LpvStatus status = LpvStatus::invalid_input;
+  LpvStatus status = LpvStatus::invalid_input;  ///< How the step ended (see LpvStatus).
   /// Of the last QP solved (not_convex: its Hessian was not positive definite); not_set_up
   /// if no QP was solved in this step.
   qp::Status qp_status = qp::Status::not_set_up;
@@ -153,7 +153,7 @@ struct LpvResult {
   Index inaccurate_stages = 0;
   double qp_time_s = 0;          ///< Building, updating and solving the QPs.
   double simulation_time_s = 0;  ///< Propagating (12) and evaluating the scheduling.
-  double total_time_s = 0;
+  double total_time_s = 0;       ///< The whole step, from the measured state to the input.
 };
 
 /// Whether A(p) and B(p) of (23) change with the scheduling: when the nominal model f is not
@@ -214,9 +214,10 @@ std::unique_ptr<qp::StageQpSolver> default_qp_solver(const MpcProblem& problem,
 /// tests/realtime_allocation_test.cpp).
 class LpvMpc {
  public:
-  /// \param problem kept by reference (must outlive the controller).
-  /// \param solver  the QP solver; null: default_qp_solver(problem, settings). It is given
-  ///                the problem's input-rate limits (none: it solves the problem without).
+  /// \param problem  kept by reference (must outlive the controller).
+  /// \param settings validated here (see LpvSettings).
+  /// \param solver   the QP solver; null: default_qp_solver(problem, settings). It is given
+  ///                 the problem's input-rate limits (none: it solves the problem without).
   /// \throws std::invalid_argument on invalid settings, or if the problem has input-rate limits
   ///         and the solver does not take them (qp::RiccatiSolver).
   explicit LpvMpc(const MpcProblem& problem, LpvSettings settings = {},
@@ -247,7 +248,9 @@ class LpvMpc {
   const Trajectory& prediction() const { return simulation_; }
   /// The QP of the last iteration (e.g. to write it with qp/qp_file.hpp and replay it).
   const qp::StageQp& last_qp() const { return qp_; }
+  /// The settings the controller was constructed with.
   const LpvSettings& settings() const { return settings_; }
+  /// The problem the controller solves (held by reference).
   const MpcProblem& problem() const { return *problem_; }
   /// The QP solver in use (the one passed in, or the default).
   const qp::StageQpSolver& solver() const { return *solver_; }

@@ -33,23 +33,7 @@ enum class Status {
 };
 
 /// The enumerator's name, e.g. "not_convex" (as every status's to_string()).
-inline const char* to_string(Status s) {
-  switch (s) {
-    case Status::optimal:
-      return "optimal";
-    case Status::infeasible:
-      return "infeasible";
-    case Status::max_iterations:
-      return "max_iterations";
-    case Status::not_set_up:
-      return "not_set_up";
-    case Status::not_convex:
-      return "not_convex";
-    case Status::invalid_data:
-      return "invalid_data";
-  }
-  return "unknown";
-}
+const char* to_string(Status s);
 
 /// What changed since the last setup/update, given to every solver's update(qp, Change).
 enum class Change {
@@ -73,12 +57,7 @@ struct ActiveSet {
   std::vector<Side> rows;    ///< size m
 
   /// Number of active entries (bounds and rows).
-  Index size() const {
-    Index k = 0;
-    for (Side s : bounds) k += s != Side::inactive;
-    for (Side s : rows) k += s != Side::inactive;
-    return k;
-  }
+  Index size() const;
 };
 
 /// Solver settings. The tolerances are relative to the scale of the quantity they test, so a
@@ -106,13 +85,13 @@ struct Settings {
   /// them is violated by more than ignored_violation_factor · primal_tolerance (relative, as
   /// primal_tolerance), at most ignored_resets times per solve.
   int ignored_resets = 3;
-  double ignored_violation_factor = 100.0;
+  double ignored_violation_factor = 100.0;  ///< See ignored_resets.
   /// Iterative refinement of the active equalities after the iteration (the Gram entries
   /// carry the rounding of H⁻¹): at most refinement_steps steps, each skipped once the largest
   /// relative residual of the active constraints is at most refinement_threshold ·
   /// primal_tolerance.
   int refinement_steps = 2;
-  double refinement_threshold = 1e-3;
+  double refinement_threshold = 1e-3;  ///< See refinement_steps.
   /// Hold the bounds of decoupled variables outside the active-set factor while none of the
   /// rows using them is active (qp/detail/dual_active_set.hpp): a variable whose Hessian row is
   /// zero off the diagonal and that at most two general rows use (which use no other such

@@ -18,6 +18,7 @@ namespace gpmpc {
 /// Does not allocate after construction.
 class InputLimiter {
  public:
+  /// Reads the box and the rate limits of `problem` (not kept) and sizes the workspace.
   explicit InputLimiter(const MpcProblem& problem);
 
   /// The box [lower(), upper()] (±∞ where no axis-aligned input row bounds a side).

@@ -41,6 +41,7 @@ double scheduling_change(const Scheduling& p, const Trajectory& simulation);
 class Scheduler {
  public:
   /// \param propagator sizes the workspace (its system's state dimension).
+  /// \param method     the moment method the model is evaluated with at each scheduling.
   Scheduler(const Propagator& propagator, MomentMethod method);
 
   /// (28): p(i) = (x0, 0, 0) at every stage, the model evaluated there.
