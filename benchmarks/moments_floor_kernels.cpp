@@ -53,7 +53,7 @@ using Matrix = Eigen::MatrixXd;
 
 #if defined(GPMPC_FLOOR_ISA_AVX512)
 // vector_exp.hpp's AVX-512F kernel (the evaluator's).
-inline __m512d exp8(__m512d x) { return gpmpc::detail::exp_avx512(x); }
+inline __m512d exp8(__m512d x) { return gpmpc::detail::avx512::exp(x); }
 
 // Two independent vectors per iteration for ILP; the tail by one masked vector.
 template <typename Exp8>
@@ -93,7 +93,7 @@ using Packet = __m256d;
 constexpr std::ptrdiff_t lanes = 4;
 inline Packet load(const double* p) { return _mm256_loadu_pd(p); }
 inline void store(double* p, Packet v) { _mm256_storeu_pd(p, v); }
-inline Packet exp_packet(Packet v) { return gpmpc::detail::exp_avx2(v); }
+inline Packet exp_packet(Packet v) { return gpmpc::detail::avx2::exp(v); }
 #if defined(GPMPC_FLOOR_HAS_LIBMVEC)
 inline Packet exp_packet_libmvec(Packet v) { return _ZGVdN4v_exp(v); }
 #endif
@@ -105,7 +105,7 @@ using Packet = __m128d;
 constexpr std::ptrdiff_t lanes = 2;
 inline Packet load(const double* p) { return _mm_loadu_pd(p); }
 inline void store(double* p, Packet v) { _mm_storeu_pd(p, v); }
-inline Packet exp_packet(Packet v) { return gpmpc::detail::exp_sse2(v); }
+inline Packet exp_packet(Packet v) { return gpmpc::detail::sse2::exp(v); }
 #if defined(GPMPC_FLOOR_HAS_LIBMVEC)
 inline Packet exp_packet_libmvec(Packet v) { return _ZGVbN2v_exp(v); }
 #endif

@@ -13,24 +13,31 @@
 #endif
 
 #if GPMPC_X86_SIMD
-// The AVX2 + FMA and AVX-512F kernels (vector_exp.hpp, detail/panel_kernels.hpp) are compiled
-// for those extensions whatever the build's -march and only called on a SimdPath the CPU
-// supports.
-#define GPMPC_AVX2_FMA __attribute__((target("avx2,fma")))
-#define GPMPC_AVX512 __attribute__((target("avx512f,avx2,fma")))
-// Around the kernels' definitions. They pass vectors only between themselves, so GCC's note
-// that such a signature's ABI differs without AVX is moot; and GCC 12's AVX-512 intrinsics
-// pass an uninitialised vector as the unused merge source of unmasked operations
-// (_mm512_undefined_pd), which -Wall reports once they are inlined.
-#if !defined(__clang__)
-#define GPMPC_SIMD_KERNELS_BEGIN                                               \
+// Around the kernels compiled for AVX2 + FMA and for AVX-512F whatever the build's -march
+// (detail/simd_vector.hpp), which are only called on a SimdPath the CPU supports: every
+// function defined between GPMPC_AVX2_REGION_BEGIN (or GPMPC_AVX512_REGION_BEGIN) and
+// GPMPC_TARGET_REGION_END is compiled for that set. The kernels pass vectors only between
+// themselves, so GCC's note that such a signature's ABI differs without AVX is moot; and
+// GCC 12's AVX-512 intrinsics pass an uninitialised vector as the unused merge source of
+// unmasked operations (_mm512_undefined_pd), which -Wall reports once they are inlined.
+#if defined(__clang__)
+#define GPMPC_AVX2_REGION_BEGIN \
+  _Pragma("clang attribute push(__attribute__((target(\"avx2,fma\"))), apply_to = function)")
+#define GPMPC_AVX512_REGION_BEGIN \
+  _Pragma(                        \
+      "clang attribute push(__attribute__((target(\"avx512f,avx2,fma\"))), apply_to = function)")
+#define GPMPC_TARGET_REGION_END _Pragma("clang attribute pop")
+#else
+#define GPMPC_TARGET_REGION_DIAGNOSTICS                                        \
   _Pragma("GCC diagnostic push") _Pragma("GCC diagnostic ignored \"-Wpsabi\"") \
       _Pragma("GCC diagnostic ignored \"-Wuninitialized\"")                    \
           _Pragma("GCC diagnostic ignored \"-Wmaybe-uninitialized\"")
-#define GPMPC_SIMD_KERNELS_END _Pragma("GCC diagnostic pop")
-#else
-#define GPMPC_SIMD_KERNELS_BEGIN
-#define GPMPC_SIMD_KERNELS_END
+#define GPMPC_AVX2_REGION_BEGIN \
+  GPMPC_TARGET_REGION_DIAGNOSTICS _Pragma("GCC push_options") _Pragma("GCC target(\"avx2,fma\")")
+#define GPMPC_AVX512_REGION_BEGIN                             \
+  GPMPC_TARGET_REGION_DIAGNOSTICS _Pragma("GCC push_options") \
+      _Pragma("GCC target(\"avx512f,avx2,fma\")")
+#define GPMPC_TARGET_REGION_END _Pragma("GCC pop_options") _Pragma("GCC diagnostic pop")
 #endif
 #endif
 
