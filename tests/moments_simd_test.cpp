@@ -10,6 +10,7 @@
 #include <limits>
 #include <random>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #include "gpmpc/moments/evaluator.hpp"
@@ -294,6 +295,35 @@ TEST(SimdPaths, MatchTheBaselineWithinTheRoundingBound) {
       if (c.dim == 10) {
         EXPECT_NE(out.cov, base.cov) << to_string(path);
       }
+    }
+  }
+}
+
+// The two paths of the exact moments on their own, before the evaluator's clean-up of Σz: the
+// fast path at every SimdPath (its flat layout at D ≤ small_dim_max on the baseline, its
+// chunks above, its tiles on AVX2 and AVX-512) against the reference path, which shares only
+// the formula's steps (Eigen's exponentials and triangular solves, GEMM panels).
+TEST(ExactMomentPaths, TheFastPathMatchesTheReferencePathWithinTheRoundingBound) {
+  static_assert(std::is_same_v<detail::ExactMomentsTpl<double>, detail::FastExactMoments>);
+  for (const Case& c : kCases) {
+    std::mt19937_64 rng(c.seed + 200);
+    const GpModel model = random_gp_model(rng, c.dim, c.sizes);
+    const VectorXd mu = random_vector(rng, c.dim, 1.0);
+    const MatrixXd cov = random_covariance(rng, c.dim, c.dim, 0.3);
+    const Tolerances tol = tolerances(reference_moments(model, mu, cov), model, false);
+    detail::ReferenceExactMomentsTpl<double> reference(model);
+    Moments expected(c.dim, model.output_dim());
+    ASSERT_EQ(reference.evaluate(mu, cov, expected), MomentStatus::success) << c.name;
+    for (SimdPath path : kPaths) {
+      if (!simd_path_supported(path)) continue;
+      detail::FastExactMoments fast(model);
+      fast.set_path(path);
+      Moments out(c.dim, model.output_dim());
+      ASSERT_EQ(fast.evaluate(mu, cov, out), MomentStatus::success) << c.name;
+      expect_within(out, expected.cov, expected.mean, expected.cross_cov, tol,
+                    std::string(c.name) + " " + to_string(path));
+      EXPECT_NE(out.cov, expected.cov) << c.name << " " << to_string(path)
+                                       << ": equal to the last bit, the fast path was not taken";
     }
   }
 }
