@@ -35,6 +35,8 @@ struct OutputScalingTpl;
 template <typename Scalar>
 class GpOutputTpl;
 template <typename Scalar>
+struct InducingPosteriorTpl;
+template <typename Scalar>
 class GpModelTpl;
 template <typename Scalar>
 struct MomentsTpl;
@@ -45,6 +47,7 @@ class MomentEvaluatorTpl;
 using SeArdHyperparameters = SeArdHyperparametersTpl<double>;  ///< Kernel hyperparameters.
 using OutputScaling = OutputScalingTpl<double>;                ///< Target offset and scale.
 using GpOutput = GpOutputTpl<double>;                          ///< One GP output.
+using InducingPosterior = InducingPosteriorTpl<double>;        ///< A sparse output's u ~ N(m, S).
 using GpModel = GpModelTpl<double>;                            ///< A multi-output GP.
 using Moments = MomentsTpl<double>;                            ///< Moments of z = g(w).
 using MomentEvaluator = MomentEvaluatorTpl<double>;            ///< Computes Moments.

@@ -127,8 +127,132 @@ OutputScaling read_scaling(const json& j, const std::string& dot,
 
 // Whether a field is written: only when it differs from its default, bit for bit (a prior
 // mean of -0.0 is written), so a model without a prior mean or scale has neither field.
+// An array of `rows` arrays of `cols` finite numbers at `path`.
+RowMatrixX<double> read_rows(const json& j, std::size_t cols, const std::string& path,
+                             const std::string& what) {
+  const json& rows = array(j, path);
+  RowMatrixX<double> x(static_cast<Index>(rows.size()), static_cast<Index>(cols));
+  for (std::size_t t = 0; t < rows.size(); ++t) {
+    const std::string row_path = path + "[" + std::to_string(t) + "]";
+    const json& row = array(rows[t], row_path);
+    expect_size(row, cols, row_path, what);
+    for (std::size_t d = 0; d < cols; ++d)
+      x(static_cast<Index>(t), static_cast<Index>(d)) =
+          finite_number(row[d], row_path + "[" + std::to_string(d) + "]");
+  }
+  return x;
+}
+
+// An array of `n` finite numbers at `path`.
+VectorXd read_vector(const json& j, std::size_t n, const std::string& path,
+                     const std::string& what) {
+  const json& values = array(j, path);
+  expect_size(values, n, path, what);
+  VectorXd v(static_cast<Index>(n));
+  for (std::size_t t = 0; t < n; ++t)
+    v[static_cast<Index>(t)] = finite_number(values[t], path + "[" + std::to_string(t) + "]");
+  return v;
+}
+
+// The inducing form of an output (docs/model-format.md, "Sparse outputs"): U, m and L_S.
+GpOutput read_sparse_output(const json& j, SeArdHyperparameters hyper, const OutputScaling& scaling,
+                            const std::string& dot) {
+  const auto d = static_cast<std::size_t>(hyper.input_dim());
+  RowMatrixX<double> u =
+      read_rows(field(j, "inducing_inputs", dot), d, dot + "inducing_inputs", "input_dim");
+  const auto m = static_cast<std::size_t>(u.rows());
+  if (m == 0) fail(dot + "inducing_inputs", "needs at least one inducing input");
+  InducingPosterior posterior;
+  posterior.mean = read_vector(field(j, "inducing_mean", dot), m, dot + "inducing_mean",
+                               "one per inducing input");
+  const json& factor = array(field(j, "inducing_cov_cholesky", dot), dot + "inducing_cov_cholesky");
+  expect_size(factor, m, dot + "inducing_cov_cholesky", "one row per inducing input");
+  posterior.cov_cholesky =
+      read_rows(factor, m, dot + "inducing_cov_cholesky", "one per inducing input");
+  for (std::size_t r = 0; r < m; ++r) {
+    const std::string path = dot + "inducing_cov_cholesky[" + std::to_string(r) + "]";
+    const double diagonal = posterior.cov_cholesky(Index(r), Index(r));
+    if (!(diagonal >= 0))
+      fail(path + "[" + std::to_string(r) + "]",
+           "the diagonal must be >= 0, got " + describe(diagonal));
+    for (std::size_t c = r + 1; c < m; ++c)
+      if (posterior.cov_cholesky(Index(r), Index(c)) != 0)
+        fail(path + "[" + std::to_string(c) + "]",
+             "must be 0: the factor is lower triangular, got " +
+                 describe(posterior.cov_cholesky(Index(r), Index(c))));
+  }
+  try {
+    return GpOutput(std::move(hyper), std::move(u), std::move(posterior), scaling);
+  } catch (const std::invalid_argument& e) {
+    fail(dot.substr(0, dot.size() - 1), e.what());
+  }
+}
+
+// "key": [rows of m, one per line], at the indentation of an output's fields.
+template <typename Mat>
+void write_rows(std::ostringstream& out, const char* key, const Mat& m) {
+  out << "      " << json(key).dump() << ": [";
+  for (Index t = 0; t < m.rows(); ++t) {
+    out << (t ? ",\n" : "\n") << "        ";
+    write_row(out, m.row(t));
+  }
+  out << (m.rows() ? "\n      ]" : "]");
+}
+
 bool writes_prior_mean(double m) { return m != 0 || std::signbit(m); }
 bool writes_output_scale(double s) { return s != 1; }
+
+// The dictionary form of an output: its inputs and targets.
+GpOutput read_dictionary_output(const json& j, SeArdHyperparameters hyper,
+                                const OutputScaling& scaling, const std::string& dot) {
+  const auto d = static_cast<std::size_t>(hyper.input_dim());
+  RowMatrixX<double> x = read_rows(field(j, "inputs", dot), d, dot + "inputs", "input_dim");
+  VectorXd z = read_vector(field(j, "targets", dot), static_cast<std::size_t>(x.rows()),
+                           dot + "targets", "one per row of inputs");
+  try {
+    return GpOutput(std::move(hyper), std::move(x), std::move(z), scaling);
+  } catch (const std::invalid_argument& e) {
+    // Everything checkable field by field was checked above; what remains is a property of
+    // the output as a whole (a Gram matrix that is not positive definite).
+    fail(dot.substr(0, dot.size() - 1), e.what());
+  }
+}
+
+// The factorisation of a loaded output: finite, and conditioned well enough that double
+// precision resolves its variance.
+void check_factorisation(const GpOutput& out, const std::string& prefix) {
+  // Finite data can still give a factorisation that is not (β = K⁻¹Z overflowing for huge
+  // targets over a nearly singular K): such a model would predict NaN, so it is refused.
+  if (!out.cholesky_lower().allFinite() || !out.beta().allFinite() ||
+      !out.gram_inverse().allFinite())
+    fail(prefix,
+         "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
+         "finite in double precision; rescale the targets or increase noise_std");
+  const double condition = out.gram_condition();
+  if (!(condition <= kMaxGramCondition) && out.sparse()) {
+    std::ostringstream message;
+    message << std::setprecision(3) << "Kuu of the inducing inputs has cond(Kuu) = " << condition
+            << ", above the " << kMaxGramCondition
+            << " that double precision resolves; remove inducing inputs that nearly coincide";
+    fail(prefix, message.str());
+  }
+  if (!(condition <= kMaxGramCondition)) {
+    const auto& h = out.hyperparameters();
+    // cond₁(K) ≤ (Nσg² + σv²)·√N/σv² (‖K⁻¹‖₁ ≤ √N‖K⁻¹‖₂ ≤ √N/σv²): at this σv it is below
+    // half the limit.
+    const double n = double(out.size());
+    const double noise_floor =
+        std::sqrt(2 * n * std::sqrt(n) * h.signal_variance() / kMaxGramCondition);
+    std::ostringstream message;
+    message << std::setprecision(3)
+            << "the Gram matrix K + noise_std^2 I has cond(K) = " << condition << ", above the "
+            << kMaxGramCondition
+            << " that double precision resolves (the rounding of the posterior variance "
+               "would reach 1e-3 signal_std^2); raise noise_std to at least "
+            << noise_floor << " or keep fewer points";
+    fail(prefix, message.str());
+  }
+}
 
 GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
   const std::string prefix = "outputs[" + std::to_string(index) + "]";
@@ -170,56 +294,16 @@ GpOutput read_output(const json& j, Index input_dim, std::size_t index) {
 
   const OutputScaling scaling = read_scaling(j, dot, hyper);
 
-  const json& inputs = array(field(j, "inputs", dot), dot + "inputs");
-  const json& targets = array(field(j, "targets", dot), dot + "targets");
-  const std::size_t n = inputs.size();
-  RowMatrixX<double> x(static_cast<Index>(n), input_dim);
-  for (std::size_t t = 0; t < n; ++t) {
-    const std::string row_path = dot + "inputs[" + std::to_string(t) + "]";
-    const json& row = array(inputs[t], row_path);
-    expect_size(row, d_expected, row_path, "input_dim");
-    for (std::size_t d = 0; d < d_expected; ++d)
-      x(static_cast<Index>(t), static_cast<Index>(d)) =
-          finite_number(row[d], row_path + "[" + std::to_string(d) + "]");
-  }
-  expect_size(targets, n, dot + "targets", "one per row of inputs");
-  VectorXd z(static_cast<Index>(n));
-  for (std::size_t t = 0; t < n; ++t)
-    z[static_cast<Index>(t)] =
-        finite_number(targets[t], dot + "targets[" + std::to_string(t) + "]");
-
   GpOutput out;
-  try {
-    out = GpOutput(std::move(hyper), std::move(x), std::move(z), scaling);
-  } catch (const std::invalid_argument& e) {
-    // Everything checkable field by field was checked above; what remains is a property of
-    // the output as a whole (a Gram matrix that is not positive definite).
-    fail(prefix, e.what());
+  if (j.contains("inducing_inputs")) {
+    for (const char* key : {"inputs", "targets"})
+      if (j.contains(key))
+        fail(dot + key, "a sparse output (inducing_inputs) has no dictionary inputs or targets");
+    out = read_sparse_output(j, std::move(hyper), scaling, dot);
+  } else {
+    out = read_dictionary_output(j, std::move(hyper), scaling, dot);
   }
-  // Finite data can still give a factorisation that is not (β = K⁻¹Z overflowing for huge
-  // targets over a nearly singular K): such a model would predict NaN, so it is refused.
-  if (!out.cholesky_lower().allFinite() || !out.beta().allFinite() ||
-      !out.gram_inverse().allFinite())
-    fail(prefix,
-         "the factorisation of the Gram matrix K (L, beta = K^-1 Z or K^-1) is not "
-         "finite in double precision; rescale the targets or increase noise_std");
-  const double condition = out.gram_condition();
-  if (!(condition <= kMaxGramCondition)) {
-    const auto& h = out.hyperparameters();
-    // cond₁(K) ≤ (Nσg² + σv²)·√N/σv² (‖K⁻¹‖₁ ≤ √N‖K⁻¹‖₂ ≤ √N/σv²): at this σv it is below
-    // half the limit.
-    const double n = double(out.size());
-    const double noise_floor =
-        std::sqrt(2 * n * std::sqrt(n) * h.signal_variance() / kMaxGramCondition);
-    std::ostringstream message;
-    message << std::setprecision(3)
-            << "the Gram matrix K + noise_std^2 I has cond(K) = " << condition << ", above the "
-            << kMaxGramCondition
-            << " that double precision resolves (the rounding of the posterior variance "
-               "would reach 1e-3 signal_std^2); raise noise_std to at least "
-            << noise_floor << " or keep fewer points";
-    fail(prefix, message.str());
-  }
+  check_factorisation(out, prefix);
   return out;
 }
 
@@ -360,13 +444,18 @@ std::string to_json(const GpModel& model) {
       out << "      \"prior_mean\": " << number(o.prior_mean()) << ",\n";
     if (writes_output_scale(o.output_scale()))
       out << "      \"output_scale\": " << number(o.output_scale()) << ",\n";
-    out << "      \"inputs\": [";
-    for (Index t = 0; t < o.size(); ++t) {
-      out << (t ? ",\n" : "\n") << "        ";
-      write_row(out, o.inputs().row(t));
+    if (o.sparse()) {
+      const InducingPosterior posterior = o.inducing_posterior();
+      write_rows(out, "inducing_inputs", o.inputs());
+      out << ",\n      \"inducing_mean\": ";
+      write_row(out, posterior.mean);
+      out << ",\n";
+      write_rows(out, "inducing_cov_cholesky", posterior.cov_cholesky);
+    } else {
+      write_rows(out, "inputs", o.inputs());
+      out << ",\n      \"targets\": ";
+      write_row(out, o.targets());
     }
-    out << (o.size() ? "\n      ],\n" : "],\n") << "      \"targets\": ";
-    write_row(out, o.targets());
     out << "\n    }";
   }
   out << "\n  ]\n}\n";

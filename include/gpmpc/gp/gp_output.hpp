@@ -21,6 +21,21 @@ class OnlineGpOutput;
 /// exceeds about 1e-3 σg² (docs/method.md §3).
 inline constexpr double kMaxGramCondition = 1e13;
 
+/// The jitter of a sparse output's Kuu: Kuu + kInducingJitter·σg²·I is factorised. Inducing
+/// inputs closer than a lengthscale make Kuu singular to rounding; the jitter bounds its
+/// condition number by about M/kInducingJitter, and changes the predictive by O(jitter) relative
+/// (the prior's inducing values are given a variance of jitter·σg² of their own).
+inline constexpr double kInducingJitter = 1e-8;
+
+/// The Gaussian posterior u ~ N(mean, cov_cholesky · cov_choleskyᵀ) of the values u = g(U) of
+/// a sparse GP at its M inducing inputs U, in the normalised units of g: the form VFE, FITC and
+/// SVGP posteriors share (docs/model-format.md, "Sparse outputs").
+template <typename Scalar>
+struct InducingPosteriorTpl {
+  VectorX<Scalar> mean;          ///< m, size M.
+  MatrixX<Scalar> cov_cholesky;  ///< L_S, M × M lower triangular, S = L_S L_Sᵀ.
+};
+
 /// The affine map from the normalised GP g to an output z = m + s·g, with a constant prior
 /// mean m and an output scale s > 0. The SE-ARD GP g (σg, ℓ, σv and the targets Zτ) lives in
 /// normalised units: the targets are Zτ = (yτ − m)/s for measurements yτ of z. Hence the prior
@@ -69,6 +84,14 @@ struct OutputScalingTpl {
 /// gives the same posterior in another scalar type (the data become constants).
 /// A GP with an empty dictionary is the prior: μ = m, σ² = s²σg² (+ s²σv²).
 ///
+/// A sparse output (the second constructor) has M inducing inputs U in place of the dictionary
+/// and the posterior u ~ N(m, S) of its values (InducingPosteriorTpl): μg(w) = k(w)ᵀβ with
+/// β = Kuu⁻¹m, σg²(w) = κ(w,w) − k(w)ᵀQk(w) with Q = Kuu⁻¹ − Kuu⁻¹SKuu⁻¹, k(w) = κ(w, U). Every
+/// consumer reads it through the same accessors: inputs() are U, beta() is β, gram_inverse()
+/// is Q (the weight (10b) of the exact moments) and cholesky_lower() the factor L of
+/// Kuu + kInducingJitter·σg²·I, with σg² − k(w)ᵀQk(w) = σg² − ‖v‖² + ‖Rv‖², v = L⁻¹k(w),
+/// R = inducing_factor() (empty for a full GP).
+///
 /// Storage is sized for a capacity ≥ N, N by default. reserve() enlarges it at setup, so that
 /// OnlineGpOutput::copy_to() can later rewrite the dictionary in place, without allocation, as
 /// long as it holds at most capacity() points (docs/online.md). The accessors of the data
@@ -114,6 +137,52 @@ class GpOutputTpl {
     factorize();
   }
 
+  /// A sparse output on M inducing inputs.
+  /// \param hyper     hyperparameters; validated. σv is the noise of the measurements the
+  ///                  posterior was fitted to (added by Noise::include).
+  /// \param inducing  M × D inducing inputs U, one per row (M ≥ 1).
+  /// \param posterior u ~ N(m, L_S L_Sᵀ): m of size M, L_S M × M lower triangular (the entries
+  ///                  above its diagonal must be 0) with a diagonal ≥ 0.
+  /// \param scaling   prior mean m and output scale s of z = m + s·g; validated.
+  /// \throws std::invalid_argument on sizes that disagree, non-finite data, an L_S that is
+  ///         not lower triangular, or a Kuu that the jitter does not make positive definite.
+  GpOutputTpl(Hyperparameters hyper, RowMatrix inducing, InducingPosteriorTpl<Scalar> posterior,
+              OutputScalingTpl<Scalar> scaling = {})
+      : hyper_(std::move(hyper)),
+        scaling_(std::move(scaling)),
+        inputs_(std::move(inducing)),
+        targets_(std::move(posterior.mean)),
+        inducing_cov_cholesky_(std::move(posterior.cov_cholesky)),
+        sparse_(true) {
+    hyper_.validate();
+    scaling_.validate(value_of(hyper_.signal_variance()) + value_of(hyper_.noise_variance()));
+    const Index m = inputs_.rows();
+    if (m == 0) throw std::invalid_argument("a sparse output needs at least one inducing input");
+    if (inputs_.cols() != hyper_.input_dim())
+      throw std::invalid_argument("inducing inputs have " + std::to_string(inputs_.cols()) +
+                                  " columns but lengthscales has " +
+                                  std::to_string(hyper_.input_dim()) + " entries");
+    if (targets_.size() != m)
+      throw std::invalid_argument("the inducing mean has " + std::to_string(targets_.size()) +
+                                  " entries for " + std::to_string(m) + " inducing inputs");
+    if (inducing_cov_cholesky_.rows() != m || inducing_cov_cholesky_.cols() != m)
+      throw std::invalid_argument("the inducing covariance factor must be " + std::to_string(m) +
+                                  " x " + std::to_string(m));
+    if (!inputs_.allFinite()) throw std::invalid_argument("inducing inputs contain NaN or Inf");
+    if (!targets_.allFinite()) throw std::invalid_argument("the inducing mean contains NaN or Inf");
+    if (!inducing_cov_cholesky_.allFinite())
+      throw std::invalid_argument("the inducing covariance factor contains NaN or Inf");
+    for (Index c = 0; c < m; ++c) {
+      if (value_of(inducing_cov_cholesky_(c, c)) < 0)
+        throw std::invalid_argument("the inducing covariance factor has a negative diagonal entry");
+      for (Index r = 0; r < c; ++r)
+        if (value_of(inducing_cov_cholesky_(r, c)) != 0)
+          throw std::invalid_argument("the inducing covariance factor must be lower triangular");
+    }
+    size_ = m;
+    factorize_inducing();
+  }
+
   /// Enlarges the storage to hold `capacity` points (nothing changes if it already does); the
   /// posterior is unchanged. Allocates: setup only, before the evaluators or propagators that
   /// read this output are built (their buffers are sized for the capacity they see).
@@ -123,6 +192,8 @@ class GpOutputTpl {
       throw std::invalid_argument("GpOutput::reserve: capacity " + std::to_string(capacity) +
                                   " is below the dictionary size " + std::to_string(size_));
     if (capacity <= this->capacity()) return;
+    if (sparse_)
+      throw std::invalid_argument("GpOutput::reserve: a sparse output's inducing inputs are fixed");
     const Index n = size_;
     RowMatrix inputs = RowMatrix::Zero(capacity, input_dim());
     Vector targets = Vector::Zero(capacity), beta = Vector::Zero(capacity);
@@ -155,15 +226,42 @@ class GpOutputTpl {
   auto beta() const { return beta_.head(size_); }        ///< β = K⁻¹Z, N (a view).
   /// L with K = LLᵀ, N × N (a view; zero above the diagonal).
   auto cholesky_lower() const { return chol_lower_.topLeftCorner(size_, size_); }
-  /// K⁻¹, N × N (a view; used by (10b)).
+  /// K⁻¹, N × N (a view; used by (10b)); Q = Kuu⁻¹ − Kuu⁻¹SKuu⁻¹ for a sparse output.
   auto gram_inverse() const { return gram_inverse_.topLeftCorner(size_, size_); }
+  /// Whether the output is sparse: inducing inputs with a posterior of their values.
+  bool sparse() const { return sparse_; }
+  /// A sparse output's posterior u ~ N(m, L_S L_Sᵀ) of its inducing values, as constructed;
+  /// for a full GP the mean is its targets and the factor is empty.
+  InducingPosteriorTpl<Scalar> inducing_posterior() const {
+    return {targets_.head(size_), inducing_cov_cholesky_};
+  }
+  /// R with k(w)ᵀQk(w) = ‖v‖² − ‖Rv‖², v = L⁻¹k(w) (M × M, upper triangular); 0 × 0 for a
+  /// full GP, whose term is absent.
+  const Matrix& inducing_factor() const { return inducing_factor_; }
+  /// ‖R v‖² for v = L⁻¹k(w) (size M): what a sparse output adds back to σg² − ‖v‖² (a full
+  /// GP has no such term: call it for sparse() outputs). O(M²); does not allocate.
+  template <typename Derived>
+  typename Derived::Scalar inducing_correction(const Eigen::MatrixBase<Derived>& v) const {
+    using S = typename Derived::Scalar;
+    S sum(0);
+    if (!sparse_) return sum;
+    for (Index r = 0; r < size_; ++r) {
+      S row(0);
+      for (Index c = r; c < size_; ++c) row += inducing_factor_(r, c) * v[c];
+      sum += row * row;
+    }
+    return sum;
+  }
 
   /// cond₁(K) = ‖K‖₁‖K⁻¹‖₁ of the Gram matrix K = K_se + σv²I of the dictionary (1 without
   /// one): the factor by which rounding is amplified in the posterior and its moments
   /// (docs/method.md §3). N ε cond(K) σg² bounds the rounding of the point variance, and
   /// model files beyond kMaxGramCondition are refused. O(N²D), for setup and reports.
+  /// For a sparse output, cond₁ of Kuu + kInducingJitter·σg²·I, which it factorises.
   double gram_condition() const {
     if (size_ == 0) return 1;
+    const double diagonal = sparse_ ? kInducingJitter * value_of(hyper_.signal_variance())
+                                    : value_of(hyper_.noise_variance());
     double k_norm = 0, inverse_norm = 0;
     for (Index c = 0; c < size_; ++c) {
       double k_column = 0, inverse_column = 0;
@@ -171,11 +269,14 @@ class GpOutputTpl {
         k_column += value_of(se_ard_kernel(hyper_, inputs_.row(r), inputs_.row(c)));
         inverse_column += std::abs(value_of(gram_inverse_(r, c)));
       }
-      k_norm = std::max(k_norm, k_column + value_of(hyper_.noise_variance()));
+      k_norm = std::max(k_norm, k_column + diagonal);
       inverse_norm = std::max(inverse_norm, inverse_column);
     }
-    return k_norm * inverse_norm;
+    return k_norm * (sparse_ ? inducing_inverse_norm_ : inverse_norm);
   }
+  /// ‖(Kuu + kInducingJitter·σg²·I)⁻¹‖₁ of a sparse output, 0 for a full GP: the rounding of
+  /// v = L⁻¹k(w) grows with it where ‖Q‖₁ is smaller.
+  double inducing_inverse_norm() const { return inducing_inverse_norm_; }
 
   /// k(w) = [σg² exp(−½‖(w − xτ)/ℓ‖²)]τ into `k` (size N), g's kernel. Does not allocate.
   template <typename Derived, typename OutDerived>
@@ -227,6 +328,7 @@ class GpOutputTpl {
     kernel_vector(w, v);
     cholesky_lower().template triangularView<Eigen::Lower>().solveInPlace(v);
     S var = S(hyper_.signal_variance()) - v.squaredNorm();
+    if (sparse_) var += inducing_correction(v);
     if (var < S(0)) var = S(0);
     if (noise == Noise::include) var += hyper_.noise_variance();
     Scalar scale = scaling_.output_scale;  // a copy: see scaled_mean()
@@ -254,6 +356,10 @@ class GpOutputTpl {
     out.chol_lower_ = chol_lower_.template cast<NewScalar>();
     out.beta_ = beta_.template cast<NewScalar>();
     out.gram_inverse_ = gram_inverse_.template cast<NewScalar>();
+    out.inducing_cov_cholesky_ = inducing_cov_cholesky_.template cast<NewScalar>();
+    out.inducing_factor_ = inducing_factor_.template cast<NewScalar>();
+    out.inducing_inverse_norm_ = inducing_inverse_norm_;
+    out.sparse_ = sparse_;
     out.size_ = size_;
     return out;
   }
@@ -271,7 +377,8 @@ class GpOutputTpl {
   // grows).
   template <typename OtherScalar>
   void assign(const GpOutputTpl<OtherScalar>& source) {
-    if (source.size() > capacity() || source.input_dim() != input_dim()) {
+    if (source.size() > capacity() || source.input_dim() != input_dim() || source.sparse_ ||
+        sparse_) {
       *this = source.template cast<Scalar>();
       return;
     }
@@ -352,6 +459,43 @@ class GpOutputTpl {
             "large?); rescale the data");
   }
 
+  // A sparse output's factorisation: L of Kuu + jitter, β = Kuu⁻¹m, P = L⁻¹L_S (lower
+  // triangular), R = Pᵀ and Q = Kuu⁻¹ − (L⁻ᵀP)(L⁻ᵀP)ᵀ, by triangular solves.
+  void factorize_inducing() {
+    const Index m = size();
+    Matrix gram(m, m);
+    for (Index i = 0; i < m; ++i) {
+      for (Index j = 0; j < i; ++j)
+        gram(i, j) = gram(j, i) = se_ard_kernel(hyper_, inputs_.row(i), inputs_.row(j));
+      gram(i, i) = hyper_.signal_variance() * Scalar(1 + kInducingJitter);
+    }
+    Eigen::LLT<Matrix> llt(gram);
+    if (llt.info() != Eigen::Success)
+      throw std::invalid_argument(
+          "Kuu of the inducing inputs is not positive definite even with its jitter; remove "
+          "repeated inducing inputs");
+    chol_lower_ = llt.matrixL();
+    beta_ = llt.solve(targets_);
+    Matrix p = chol_lower_.template triangularView<Eigen::Lower>().solve(inducing_cov_cholesky_);
+    inducing_factor_ = p.transpose();
+    Matrix g = chol_lower_.template triangularView<Eigen::Lower>().transpose().solve(p);
+    gram_inverse_ = llt.solve(Matrix::Identity(m, m));
+    inducing_inverse_norm_ = 0;
+    for (Index c = 0; c < m; ++c) {
+      double column = 0;
+      for (Index r = 0; r < m; ++r) column += std::abs(value_of(gram_inverse_(r, c)));
+      inducing_inverse_norm_ = std::max(inducing_inverse_norm_, column);
+    }
+    gram_inverse_ -= g * g.transpose();
+    gram_inverse_ = (Scalar(0.5) * (gram_inverse_ + gram_inverse_.transpose())).eval();
+    if constexpr (std::is_floating_point_v<Scalar>)
+      if (!chol_lower_.allFinite() || !beta_.allFinite() || !gram_inverse_.allFinite() ||
+          !inducing_factor_.allFinite())
+        throw std::invalid_argument(
+            "the factorisation of the inducing posterior is not finite (inducing mean or "
+            "covariance too large?); rescale the data");
+  }
+
   Hyperparameters hyper_;
   OutputScalingTpl<Scalar> scaling_;
   Index size_ = 0;       // N; the storage below holds capacity() ≥ N points
@@ -359,7 +503,12 @@ class GpOutputTpl {
   Vector targets_;       // capacity
   Matrix chol_lower_;    // capacity × capacity, L in the leading N × N block
   Vector beta_;          // capacity
-  Matrix gram_inverse_;  // capacity × capacity, K⁻¹ in the leading N × N block
+  Matrix gram_inverse_;  // capacity × capacity, K⁻¹ (or Q) in the leading N × N block
+  // Sparse outputs only (else empty): L_S of the inducing posterior and R.
+  Matrix inducing_cov_cholesky_;
+  Matrix inducing_factor_;
+  double inducing_inverse_norm_ = 0;
+  bool sparse_ = false;
 };
 
 }  // namespace gpmpc

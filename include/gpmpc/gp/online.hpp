@@ -74,10 +74,14 @@ struct OnlineSettings {
 class OnlineGpOutput {
  public:
   /// Starts from the dictionary and factorisation of `start` (possibly empty: the prior).
-  /// \throws std::invalid_argument if settings.capacity < max(1, start.size()), or min_pivot
-  ///         is not finite and ≥ 0.
+  /// \throws std::invalid_argument if `start` is sparse (its inducing posterior summarises
+  ///         the rows it was fitted to, which a point update cannot revise: refit it), if
+  ///         settings.capacity < max(1, start.size()), or min_pivot is not finite and ≥ 0.
   OnlineGpOutput(const GpOutput& start, const OnlineSettings& settings)
       : settings_(settings), hyper_(start.hyperparameters()), scaling_(start.scaling()) {
+    if (start.sparse())
+      throw std::invalid_argument(
+          "a sparse (inducing-point) output is not updated online; refit it with the new data");
     if (settings.capacity < std::max<Index>(1, start.size()))
       throw std::invalid_argument("OnlineSettings::capacity is " +
                                   std::to_string(settings.capacity) + " but the output has " +

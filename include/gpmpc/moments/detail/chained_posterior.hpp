@@ -51,6 +51,7 @@ class ChainedPosteriorTpl {
       if (v.inputs.rows() < n || v.inv_lambda.size() != dim_) {
         v.inputs.setZero(o.capacity(), dim_);
         v.cholesky_lower.setZero(o.capacity(), o.capacity());
+        v.inducing_factor.setZero(o.sparse() ? o.capacity() : 0, o.sparse() ? o.capacity() : 0);
         v.beta.setZero(o.capacity());
         v.inv_lambda.setZero(dim_);
       }
@@ -58,6 +59,8 @@ class ChainedPosteriorTpl {
       v.inputs.topRows(n) = o.inputs().unaryExpr(value);
       v.cholesky_lower.topLeftCorner(n, n) = o.cholesky_lower().unaryExpr(value);
       v.beta.head(n) = o.beta().unaryExpr(value);
+      v.sparse = o.sparse();
+      if (v.sparse) v.inducing_factor.topLeftCorner(n, n) = o.inducing_factor().unaryExpr(value);
       for (Index d = 0; d < dim_; ++d) v.inv_lambda[d] = value_of(Scalar(1) / (ell[d] * ell[d]));
       v.signal_variance = value_of(o.hyperparameters().signal_variance());
       v.prior_mean = value_of(o.prior_mean());
@@ -92,9 +95,10 @@ class ChainedPosteriorTpl {
   struct OutputValues {
     Index size = 0;  // N
     MatrixXd inputs, cholesky_lower;
+    MatrixXd inducing_factor;  // R of a sparse output (GpOutputTpl::inducing_factor())
     VectorXd beta, inv_lambda;
     double signal_variance = 0, prior_mean = 0, output_scale = 1;
-    bool scaled = false;
+    bool scaled = false, sparse = false;
   };
   // The posterior of one output at a point with its derivatives in the point.
   struct Expansion {
@@ -107,6 +111,8 @@ class ChainedPosteriorTpl {
   // kτ = σg² exp(−½ (xτ − w)ᵀΛ⁻¹(xτ − w)) and cτ = βτkτ,
   //   μ = Σ cτ,  ∇μ = Σ cτ aτ,  ∇²μ = Σ cτ aτaτᵀ − (Σ cτ) Λ⁻¹,
   //   σ² = σg² − ‖L⁻¹k‖²,  ∇σ² = −2 Σ (K⁻¹k)τ kτ aτ   (K = LLᵀ),
+  // for a sparse output σ² = σg² − ‖v‖² + ‖Rv‖² and Qk = L⁻ᵀ(v − RᵀRv) in place of K⁻¹k,
+  // v = L⁻¹k,
   // of the normalised gi, then mapped onto zi = m + s·gi. A variance clamped at 0 against
   // rounding has no gradient.
   void expand(Index i, const Eigen::Ref<const Vector>& w, bool with_hessian) {
@@ -138,11 +144,18 @@ class ChainedPosteriorTpl {
     const auto chol = o.cholesky_lower.topLeftCorner(n, n);
     chol.template triangularView<Eigen::Lower>().solveInPlace(v);  // L⁻¹k
     e.variance = o.signal_variance - v.squaredNorm();
+    if (o.sparse) {
+      const auto r = o.inducing_factor.topLeftCorner(n, n);
+      auto rv = inducing_weights_.head(n);
+      rv.noalias() = r.template triangularView<Eigen::Upper>() * v;
+      e.variance += rv.squaredNorm();
+      v.noalias() -= r.transpose().template triangularView<Eigen::Lower>() * rv;  // v − RᵀRv
+    }
     if (e.variance <= 0) {
       e.variance = 0;
       e.variance_gradient.setZero();
     } else {
-      chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k
+      chol.template triangularView<Eigen::Lower>().transpose().solveInPlace(v);  // K⁻¹k (Qk)
       v.array() *= k.array();
       e.variance_gradient.noalias() = -2.0 * (a.transpose() * v);
     }
@@ -163,6 +176,7 @@ class ChainedPosteriorTpl {
     kernel_.setZero(n_max);
     mean_weights_.setZero(n_max);
     variance_weights_.setZero(n_max);
+    inducing_weights_.setZero(n_max);
   }
 
   // The AD scalar with value `value` and derivatives Σd gradient[d] · (derivatives of w[d]).
@@ -189,6 +203,7 @@ class ChainedPosteriorTpl {
   VectorXd kernel_;            // kτ, max N
   VectorXd mean_weights_;      // cτ = βτkτ, max N
   VectorXd variance_weights_;  // L⁻¹k, then (K⁻¹k)τ kτ, max N
+  VectorXd inducing_weights_;  // Rv of a sparse output, max M
   VectorXd point_;             // the value of w, D
 };
 

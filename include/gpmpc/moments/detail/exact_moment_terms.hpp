@@ -66,6 +66,8 @@ struct OutputTermsTpl {
       }
       inverse_norm = std::max(inverse_norm, column);
     }
+    // A sparse output's v = L⁻¹q is as accurate as (Kuu + jitter)⁻¹ allows (0 otherwise).
+    inverse_norm = std::max(inverse_norm, o.inducing_inverse_norm());
     // λmax(K) ≤ σv² + Nσg² (Gershgorin), ‖K⁻¹‖₂ ≤ ‖K⁻¹‖₁ for symmetric K.
     condition =
         (value_of(o.hyperparameters().noise_variance()) + double(n) * value_of(signal_variance)) *
@@ -276,7 +278,8 @@ Scalar lower_solve_squared_norm(const Lower& l, VectorX<Scalar>& x) {
   return norm;
 }
 
-/// With qτ in ws.beta_q (N entries): qi, βi ∘ qi and σg² − qiᵀKi⁻¹qi into e, μg,i into
+/// With qτ in ws.beta_q (N entries): qi, βi ∘ qi and σg² − qiᵀKi⁻¹qi (σg² − qiᵀQiqi for a
+/// sparse output) into e, μg,i into
 /// out.mean[i]; ws.beta_q becomes βi ∘ qi, the weights of (10d).
 template <typename Scalar>
 void output_mean_terms(Index i, const GpOutputTpl<Scalar>& o, const OutputTermsTpl<Scalar>& t,
@@ -297,6 +300,7 @@ void output_mean_terms(Index i, const GpOutputTpl<Scalar>& o, const OutputTermsT
   // variance at a point is computed, by a triangular solve (no explicit K⁻¹ meets q).
   e.expected_variance = t.signal_variance;
   e.expected_variance -= lower_solve_squared_norm(o.cholesky_lower(), e.whitened_q);
+  if (o.sparse()) e.expected_variance += o.inducing_correction(e.whitened_q.head(n));
   out.mean[i] = beta_q.sum();
 }
 
