@@ -32,6 +32,14 @@ GpOutput output(Index d, Index n, double signal, double noise) {
   return GpOutput(h, x, z);
 }
 
+// A sparse output on m inducing inputs of the same layout, with a diagonal posterior factor.
+GpOutput sparse_output(Index d, Index m, double signal, double noise) {
+  const GpOutput dictionary = output(d, m, signal, noise);
+  InducingPosterior posterior{dictionary.targets(), 0.1 * MatrixXd::Identity(m, m)};
+  posterior.cov_cholesky(m - 1, 0) = 0.02;
+  return GpOutput(dictionary.hyperparameters(), dictionary.inputs(), posterior);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -43,6 +51,8 @@ int main(int argc, char** argv) {
   write(dir + "/model_file/valid-1d.json", to_json(GpModel({output(1, 2, 1.0, 0.1)})));
   write(dir + "/model_file/valid-3d-two-outputs.json",
         to_json(GpModel({output(3, 3, 0.7, 0.01), output(3, 0, 2.0, 0.0)})));
+  write(dir + "/model_file/valid-2d-sparse.json",
+        to_json(GpModel({sparse_output(2, 3, 1.0, 0.1), output(2, 2, 0.5, 0.05)})));
 
   qp::dense::Qp d = qp::dense::Qp::sized(2, 1);
   d.H << 2.0, 0.5, 0.5, 1.0;
