@@ -66,6 +66,7 @@ py::dict output_dict(const GpOutput& o) {
   d["prior_mean"] = o.prior_mean();
   d["output_scale"] = o.output_scale();
   d["dictionary_size"] = o.size();
+  d["sparse"] = o.sparse();
   d["gram_condition"] = o.gram_condition();
   return d;
 }
@@ -169,7 +170,8 @@ Python; evaluators, systems and controllers built on it keep it alive.)doc")
             return output_dict(model.output(i));
           },
           py::arg("i"),
-          "Output i's hyperparameters, prior mean, output scale, dictionary size and "
+          "Output i's hyperparameters, prior mean, output scale, dictionary size, sparse "
+          "(inducing inputs in place of a dictionary) and "
           "gram_condition, cond(K) of its Gram matrix (a dict).")
       .def("predict", &predict, py::arg("X"), py::arg("noise") = false, R"doc(
 Posterior mean and variance of every output at the N rows of X (N x D).

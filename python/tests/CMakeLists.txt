@@ -28,6 +28,7 @@ function(gpmpc_add_python_test name)
 endfunction()
 
 gpmpc_add_python_test(models)
+gpmpc_add_python_test(sparse_models)
 gpmpc_add_python_test(moments)
 gpmpc_add_python_test(dynamics)
 gpmpc_add_python_test(lpv)
