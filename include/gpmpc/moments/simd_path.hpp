@@ -4,6 +4,9 @@
 /// the build's -march, so that a library built for the x86-64 baseline runs at the CPU's width.
 #pragma once
 
+#include <stdexcept>
+#include <string>
+
 /// 1 where the AVX2 and AVX-512 kernels can be compiled (GCC or Clang on x86-64), else 0:
 /// then only the baseline path exists.
 #if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
@@ -78,6 +81,13 @@ inline bool simd_path_supported(SimdPath path) {
 #else
   return path == SimdPath::baseline;
 #endif
+}
+
+/// Throws std::invalid_argument naming `path` if this CPU does not run it.
+inline void require_simd_path(SimdPath path) {
+  if (!simd_path_supported(path))
+    throw std::invalid_argument(std::string("MomentEvaluator: this CPU does not run SimdPath::") +
+                                to_string(path));
 }
 
 /// The widest path this CPU runs, asked once.

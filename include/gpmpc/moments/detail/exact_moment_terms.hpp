@@ -375,6 +375,15 @@ void half_quadratic_form(const VectorX<Scalar>& s, const OutputEvaluationTpl<Sca
   }
 }
 
+/// input_geometry() of every output (`terms`, into `evaluations`): false if one is not
+/// positive definite.
+template <typename Terms, typename Evaluations, typename Matrix>
+bool input_geometries(const Terms& terms, const Matrix& input_cov, Evaluations& evaluations) {
+  for (std::size_t i = 0; i < terms.size(); ++i)
+    if (!input_geometry(terms[i], input_cov, evaluations[i])) return false;
+  return true;
+}
+
 /// Σz of (10b,c) from the reduction s of pair (i, j): σg² − qᵀK⁻¹q − s for i = j, with
 /// s = sum(Cii ∘ Wi), and s = βiᵀ Cij βj otherwise.
 template <typename Scalar>
@@ -446,6 +455,16 @@ void map_scaled_outputs(const Terms& terms, Index dim, MomentsTpl<Scalar>& out) 
     }
     out.variance_error_bound[i] *= value_of(s) * value_of(s);
   }
+}
+
+/// The end of an evaluation with Σz assembled: its rounding bound, then the moments of z from
+/// those of g; success, or inaccurate where the bound exceeds its tolerance.
+template <typename Terms, typename Evaluations, typename Scalar>
+MomentStatus finish(const Terms& terms, const Evaluations& evaluations, Index dim,
+                    MomentsTpl<Scalar>& out) {
+  const bool resolved = rounding_resolved(terms, evaluations, dim, out);
+  map_scaled_outputs(terms, dim, out);
+  return resolved ? MomentStatus::success : MomentStatus::inaccurate;
 }
 
 }  // namespace gpmpc::detail::exact

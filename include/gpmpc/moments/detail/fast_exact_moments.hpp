@@ -92,9 +92,7 @@ class FastExactMoments {
   /// The kernels' instruction set.
   /// \throws std::invalid_argument if this CPU does not support `path`.
   void set_path(SimdPath path) {
-    if (!simd_path_supported(path))
-      throw std::invalid_argument(std::string("MomentEvaluator: this CPU does not run SimdPath::") +
-                                  to_string(path));
+    require_simd_path(path);
     path_ = path;
   }
   /// The kernels' instruction set.
@@ -122,9 +120,8 @@ class FastExactMoments {
   MomentStatus evaluate(const Eigen::Ref<const VectorXd>& mean, const MatrixXd& input_cov,
                         Result& out) {
     const Index nz = model_->output_dim();
-    for (Index i = 0; i < nz; ++i)
-      if (!exact::input_geometry(terms(i), input_cov, evaluation(i)))
-        return MomentStatus::covariance_not_psd;
+    if (!exact::input_geometries(terms_, input_cov, evaluations_))
+      return MomentStatus::covariance_not_psd;
     if (flat()) flat_->center(mean);
     for (Index i = 0; i < nz; ++i) center(i, mean);
     if (flat()) {
@@ -139,9 +136,7 @@ class FastExactMoments {
         exact::assemble_covariance(pairs_[k].i, pairs_[k].j, pair_sums_[Index(k)],
                                    evaluation(pairs_[k].i), out);
     }
-    const bool resolved = exact::rounding_resolved(terms_, evaluations_, dim_, out);
-    exact::map_scaled_outputs(terms_, dim_, out);
-    return resolved ? MomentStatus::success : MomentStatus::inaccurate;
+    return exact::finish(terms_, evaluations_, dim_, out);
   }
 
  private:

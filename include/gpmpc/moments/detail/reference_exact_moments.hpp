@@ -75,9 +75,7 @@ class ReferenceExactMomentsTpl {
   /// Kept for the interface of FastExactMoments; this path computes the same at any.
   /// \throws std::invalid_argument if this CPU does not support `path`.
   void set_path(SimdPath path) {
-    if (!simd_path_supported(path))
-      throw std::invalid_argument(std::string("MomentEvaluator: this CPU does not run SimdPath::") +
-                                  to_string(path));
+    require_simd_path(path);
     path_ = path;
   }
   /// The path of set_path() (baseline by default).
@@ -92,9 +90,8 @@ class ReferenceExactMomentsTpl {
   MomentStatus evaluate(const Eigen::Ref<const Vector>& mean, const Matrix& input_cov,
                         Result& out) {
     const Index nz = model_->output_dim();
-    for (Index i = 0; i < nz; ++i)
-      if (!exact::input_geometry(terms(i), input_cov, evaluation(i)))
-        return MomentStatus::covariance_not_psd;
+    if (!exact::input_geometries(terms_, input_cov, evaluations_))
+      return MomentStatus::covariance_not_psd;
     for (Index i = 0; i < nz; ++i) terms_[static_cast<std::size_t>(i)].center(mean);
     for (Index i = 0; i < nz; ++i)
       if (!output_moments(i, input_cov, out)) return MomentStatus::covariance_not_psd;
@@ -103,9 +100,7 @@ class ReferenceExactMomentsTpl {
       if (!pair_reduction(p, input_cov, s)) return MomentStatus::covariance_not_psd;
       exact::assemble_covariance(p.i, p.j, s, evaluation(p.i), out);
     }
-    const bool resolved = exact::rounding_resolved(terms_, evaluations_, dim_, out);
-    exact::map_scaled_outputs(terms_, dim_, out);
-    return resolved ? MomentStatus::success : MomentStatus::inaccurate;
+    return exact::finish(terms_, evaluations_, dim_, out);
   }
 
  private:
