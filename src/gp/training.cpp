@@ -20,6 +20,8 @@
 #include <utility>
 #include <vector>
 
+#include "training_box.hpp"
+
 extern "C" {
 void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
 void dpotri_(const char* uplo, const int* n, double* a, const int* lda, int* info);
@@ -29,6 +31,39 @@ namespace gpmpc {
 namespace {
 
 constexpr double kLog2Pi = 1.8378770664093454835606594728112;
+
+/// Spread, root mean square and largest magnitude of a column, computed on the column divided
+/// by its largest magnitude so that neither squares of 1e300 nor of 1e-300 leave the doubles.
+struct ColumnScale {
+  double spread = 0, rms = 0, max_abs = 0;
+  bool constant() const { return spread <= kConstantTolerance * max_abs; }
+};
+ColumnScale column_scale(const Eigen::Ref<const VectorXd>& v) {
+  ColumnScale c;
+  c.max_abs = v.size() ? v.cwiseAbs().maxCoeff() : 0.0;
+  if (!(c.max_abs > 0)) return c;
+  const VectorXd u = v / c.max_abs;
+  c.spread = c.max_abs * detail::standard_deviation(u);
+  c.rms = c.max_abs * std::sqrt(u.squaredNorm() / double(u.size()));
+  return c;
+}
+
+std::string number(double x) {
+  std::ostringstream s;
+  s << std::setprecision(6) << x;
+  return s.str();
+}
+
+bool in_supported_range(double spread) {
+  return spread >= kSmallestSpread && spread <= kLargestSpread;
+}
+std::string supported_range() {
+  return "the supported [" + number(kSmallestSpread) + ", " + number(kLargestSpread) + "]";
+}
+
+}  // namespace
+
+namespace detail {
 
 void check_data(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                 const Eigen::Ref<const VectorXd>& targets) {
@@ -55,35 +90,6 @@ VectorXd to_log(const SeArdHyperparameters& h) {
 double standard_deviation(const Eigen::Ref<const VectorXd>& v) {
   if (v.size() < 2) return 0;
   return std::sqrt((v.array() - v.mean()).square().sum() / double(v.size() - 1));
-}
-
-/// Spread, root mean square and largest magnitude of a column, computed on the column divided
-/// by its largest magnitude so that neither squares of 1e300 nor of 1e-300 leave the doubles.
-struct ColumnScale {
-  double spread = 0, rms = 0, max_abs = 0;
-  bool constant() const { return spread <= kConstantTolerance * max_abs; }
-};
-ColumnScale column_scale(const Eigen::Ref<const VectorXd>& v) {
-  ColumnScale c;
-  c.max_abs = v.size() ? v.cwiseAbs().maxCoeff() : 0.0;
-  if (!(c.max_abs > 0)) return c;
-  const VectorXd u = v / c.max_abs;
-  c.spread = c.max_abs * standard_deviation(u);
-  c.rms = c.max_abs * std::sqrt(u.squaredNorm() / double(u.size()));
-  return c;
-}
-
-std::string number(double x) {
-  std::ostringstream s;
-  s << std::setprecision(6) << x;
-  return s.str();
-}
-
-bool in_supported_range(double spread) {
-  return spread >= kSmallestSpread && spread <= kLargestSpread;
-}
-std::string supported_range() {
-  return "the supported [" + number(kSmallestSpread) + ", " + number(kLargestSpread) + "]";
 }
 
 void check_settings(const TrainingSettings& o) {
@@ -132,6 +138,61 @@ VectorXd checked_input_spreads(const MergedData& data, const TrainingSettings& s
   return spreads;
 }
 
+double target_scale(const Eigen::Ref<const VectorXd>& targets, double row_spread,
+                    const TrainingSettings& settings) {
+  const ColumnScale all = column_scale(targets);
+  const double data_scale = all.constant() ? all.rms : all.spread;
+  if (data_scale == 0 && settings.min_signal_std == 0)
+    throw TrainingDataError(TrainingDataError::Role::target, 0,
+                            "is zero in every row: the size of its variation cannot be learned; "
+                            "give a floor for the signal_std (TrainingSettings::min_signal_std)");
+  if (data_scale > kLargestSpread ||
+      (data_scale > 0 && data_scale < kSmallestSpread && settings.min_signal_std == 0))
+    throw TrainingDataError(TrainingDataError::Role::target, 0,
+                            "has a scale (standard deviation, or root mean square if constant) "
+                            "of " +
+                                number(data_scale) + ", outside " + supported_range() +
+                                "; rescale the column");
+  double scale = data_scale;
+  if (!all.constant()) {
+    scale = row_spread;
+    if (!(scale > kConstantTolerance * all.max_abs)) scale = all.spread;
+  }
+  return std::max(scale, settings.min_signal_std);
+}
+
+LogBox log_box(const Eigen::Ref<const VectorXd>& input_spreads, double scale,
+               const TrainingSettings& settings) {
+  const Index d = input_spreads.size();
+  LogBox box;
+  box.signal_floor = std::max(settings.min_signal_std, settings.min_signal_ratio * scale);
+  box.noise_floor = settings.min_noise_ratio * scale;
+  SeArdHyperparameters start{scale, input_spreads, 0.1 * scale};
+  box.lower.resize(d + 2);
+  box.upper.resize(d + 2);
+  for (Index k = 0; k < d; ++k) {
+    box.lower[1 + k] = std::log(settings.min_lengthscale_ratio * input_spreads[k]);
+    box.upper[1 + k] = std::log(settings.max_lengthscale_ratio * input_spreads[k]);
+  }
+  box.lower[0] = std::log(box.signal_floor);
+  box.upper[0] = std::log(1e3 * scale);
+  box.lower[d + 1] = std::log(box.noise_floor);
+  box.upper[d + 1] = std::log(10.0 * scale);
+  box.start = to_log(start).cwiseMax(box.lower).cwiseMin(box.upper);
+  return box;
+}
+
+}  // namespace detail
+
+namespace {
+
+using detail::check_data;
+using detail::check_settings;
+using detail::checked_input_spreads;
+using detail::from_log;
+using detail::standard_deviation;
+using detail::to_log;
+
 /// The training subset: distinct points with their counts and the scatter of their rows.
 struct Subset {
   RowMatrixX<double> x;
@@ -149,32 +210,6 @@ double row_spread(const Subset& s) {
   const double mean = counts.dot(s.y) / double(s.rows);
   const double between = counts.dot((s.y.array() - mean).square().matrix());
   return std::sqrt((between + s.scatter) / double(s.rows - 1));
-}
-
-/// The scale s of the targets (docs/fitting.md): their spread over the subset's rows (over all
-/// rows if the subset's is degenerate), their root mean square if they are constant, raised to
-/// min_signal_std. Refuses a scale that is zero or out of range.
-double target_scale(const Eigen::Ref<const VectorXd>& targets, const Subset& subset,
-                    const TrainingSettings& settings) {
-  const ColumnScale all = column_scale(targets);
-  const double data_scale = all.constant() ? all.rms : all.spread;
-  if (data_scale == 0 && settings.min_signal_std == 0)
-    throw TrainingDataError(TrainingDataError::Role::target, 0,
-                            "is zero in every row: the size of its variation cannot be learned; "
-                            "give a floor for the signal_std (TrainingSettings::min_signal_std)");
-  if (data_scale > kLargestSpread ||
-      (data_scale > 0 && data_scale < kSmallestSpread && settings.min_signal_std == 0))
-    throw TrainingDataError(TrainingDataError::Role::target, 0,
-                            "has a scale (standard deviation, or root mean square if constant) "
-                            "of " +
-                                number(data_scale) + ", outside " + supported_range() +
-                                "; rescale the column");
-  double scale = data_scale;
-  if (!all.constant()) {
-    scale = row_spread(subset);
-    if (!(scale > kConstantTolerance * all.max_abs)) scale = all.spread;
-  }
-  return std::max(scale, settings.min_signal_std);
 }
 
 /// What the rows merged into the points of a data set add to its likelihood: the points' mean
@@ -432,24 +467,18 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
 
   // Data-driven start and box (in log space), relative to the scale s of the targets and to
   // the spread of each input; the noise floor keeps K well conditioned.
-  const double scale = target_scale(targets, sub, settings);
-  const double signal_floor = std::max(settings.min_signal_std, settings.min_signal_ratio * scale);
-  const double noise_floor = settings.min_noise_ratio * scale;
-  SeArdHyperparameters start{scale, VectorXd(d), 0.1 * scale};
-  VectorXd lower(d + 2), upper(d + 2);
+  const double scale = detail::target_scale(targets, row_spread(sub), settings);
+  VectorXd lengthscale_spreads(d);
   for (Index k = 0; k < d; ++k) {
     double s = standard_deviation(sub.x.col(k));
     // A subset on which an input happens to be constant: the spread of all points stands in.
     if (!(s > kConstantTolerance * sub.x.col(k).cwiseAbs().maxCoeff())) s = spreads[k];
-    start.lengthscales[k] = s;
-    lower[1 + k] = std::log(settings.min_lengthscale_ratio * s);
-    upper[1 + k] = std::log(settings.max_lengthscale_ratio * s);
+    lengthscale_spreads[k] = s;
   }
-  lower[0] = std::log(signal_floor);
-  upper[0] = std::log(1e3 * scale);
-  lower[d + 1] = std::log(noise_floor);
-  upper[d + 1] = std::log(10.0 * scale);
-  const VectorXd theta0 = to_log(start).cwiseMax(lower).cwiseMin(upper);
+  const detail::LogBox box = detail::log_box(lengthscale_spreads, scale, settings);
+  const VectorXd& lower = box.lower;
+  const VectorXd& upper = box.upper;
+  const VectorXd& theta0 = box.start;
 
   RepeatedRows repeated{sub.noise_weights, sub.scatter, sub.log_count_sum, sub.rows - m};
   MarginalLikelihood ml(sub.x, sub.y, std::move(repeated));
@@ -465,8 +494,8 @@ TrainingResult train_hyperparameters(const Eigen::Ref<const RowMatrixX<double>>&
   TrainingResult result;
   result.points_used = m;
   result.duplicates_merged = merged.duplicates();
-  result.signal_std_floor = signal_floor;
-  result.noise_std_floor = noise_floor;
+  result.signal_std_floor = box.signal_floor;
+  result.noise_std_floor = box.noise_floor;
   std::normal_distribution<double> normal;
   for (int start_index = 0; start_index <= settings.restarts; ++start_index) {
     VectorXd theta = theta0;
