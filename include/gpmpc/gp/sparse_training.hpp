@@ -1,0 +1,166 @@
+/// \file
+/// Sparse (inducing-point) GP training for one scalar output: the collapsed variational bound
+/// of Titsias (2009, "VFE") and the FITC likelihood of Snelson & Ghahramani (2006), their
+/// analytic gradients, the posterior they define, and L-BFGS-B training on every row.
+///
+/// With N rows X, M ≪ N inducing inputs U (one per row), Kuu = κ(U, U) + jitter, Kuf = κ(U, X)
+/// and Qff = Kfu Kuu⁻¹ Kuf (the Nyström approximation of Kff), both models are Gaussian with
+/// covariance Qff + Λ, Λ = diag(λ):
+///  - VFE: λᵢ = σv², and the bound subtracts tr(Kff − Qff)/(2σv²);
+///  - FITC: λᵢ = κ(xᵢ, xᵢ) − Qff,ᵢᵢ + σv².
+///
+/// Everything is computed through L (Kuu + jitter = LLᵀ), V = L⁻¹Kuf and the Woodbury form
+/// B = I + V Λ⁻¹ Vᵀ = L_B L_Bᵀ, whose eigenvalues are at least 1: no explicit inverse, no
+/// N × N matrix, O(N M²) time. The rows are processed in blocks, so memory is O(M² + block·M)
+/// besides the data.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "gpmpc/gp/se_ard_kernel.hpp"
+#include "gpmpc/gp/training.hpp"
+
+namespace gpmpc {
+
+/// Which inducing-point approximation of the GP.
+enum class SparseApproximation {
+  vfe,   ///< Titsias' variational free energy: the collapsed evidence lower bound.
+  fitc,  ///< Fully independent training conditional: exact prior variance at every row.
+};
+
+/// "vfe" or "fitc".
+const char* to_string(SparseApproximation approximation);
+
+/// The approximation named "vfe" or "fitc".
+/// \throws std::invalid_argument naming the unknown name and the known ones.
+SparseApproximation parse_sparse_approximation(const std::string& name);
+
+/// The jitter added to the diagonal of Kuu, relative to the prior variance: Kuu + ε σg² I with
+/// ε = kInducingJitter. Inducing inputs that nearly coincide (as optimisation may move them)
+/// make Kuu singular to rounding; the jitter bounds cond(Kuu + εσg²I) by 1 + M/ε, which keeps
+/// its Cholesky factorisation well defined for M up to about 1e5. It changes the model by
+/// O(ε σg²) in every covariance, far below any noise variance the training admits (σv² ≥
+/// (1e-3·s)², TrainingSettings::min_noise_ratio). Being relative to σg², it scales with the
+/// kernel, so ∂/∂ log σg of Kuu + jitter is exactly 2(Kuu + jitter).
+inline constexpr double kInducingJitter = 1e-8;
+
+/// The sparse model's objective on all N rows: for `approximation` VFE the collapsed bound
+/// log N(y | 0, Qff + σv²I) − tr(Kff − Qff)/(2σv²) (Titsias 2009), for FITC the log
+/// likelihood log N(y | 0, Qff + diag(Kff − Qff) + σv²I) (Snelson & Ghahramani 2006).
+/// Kuu carries the jitter of kInducingJitter.
+/// \param inputs     N × D, one row per point.
+/// \param targets    N.
+/// \param inducing   M × D inducing inputs U, one per row (M ≥ 1).
+/// \param hyper      hyperparameters; noise_std must be > 0 (Λ is inverted).
+/// \param approximation VFE or FITC.
+/// \param hyper_gradient if non-null, receives ∂/∂ log θ in the order of
+///        log_marginal_likelihood(): (log σg, log ℓ1 … log ℓD, log σv), size D + 2.
+/// \param inducing_gradient if non-null, receives ∂/∂U, M × D.
+/// O(N M² + N M D) time with either gradient or both.
+/// \throws std::invalid_argument on sizes that disagree, empty or non-finite data, invalid
+///         hyperparameters or noise_std = 0; std::runtime_error if Kuu + jitter is not
+///         positive definite to rounding.
+double sparse_log_likelihood(const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                             const Eigen::Ref<const VectorXd>& targets,
+                             const Eigen::Ref<const RowMatrixX<double>>& inducing,
+                             const SeArdHyperparameters& hyper, SparseApproximation approximation,
+                             VectorXd* hyper_gradient = nullptr,
+                             RowMatrixX<double>* inducing_gradient = nullptr);
+
+/// The posterior of the latent function g given all N rows through M inducing inputs, with
+/// Λ = σv²I (VFE) or diag(Kff − Qff) + σv²I (FITC), Kuu including the jitter, and
+/// Σ = (Kuu + Kuf Λ⁻¹ Kfu)⁻¹ = L_uu⁻ᵀ B⁻¹ L_uu⁻¹ the posterior precision's inverse:
+/// μ(w) = k(w)ᵀβ and σ²(w) = κ(w, w) − k(w)ᵀ(Kuu⁻¹ − Σ)k(w), k(w) = κ(U, w) (size M).
+/// It has the form of a GpOutput's (5), with β and variance_weight in place of K⁻¹Z and K⁻¹.
+struct SparsePosterior {
+  SeArdHyperparameters hyperparameters;  ///< The kernel's σg, ℓ and the noise σv.
+  SparseApproximation approximation = SparseApproximation::vfe;  ///< The Λ above.
+  RowMatrixX<double> inducing;  ///< U, M × D, one inducing input per row.
+  /// β = Σ Kuf Λ⁻¹ y = L_uu⁻ᵀ B⁻¹ L_uu⁻¹ Kuf Λ⁻¹ y (M): the mean is μ(w) = k(w)ᵀβ.
+  VectorXd beta;
+  /// L_uu, lower triangular M × M (zero above the diagonal): Kuu + jitter = L_uu L_uuᵀ.
+  MatrixXd chol_inducing;
+  /// L_B, lower triangular M × M (zero above the diagonal): B = I + L_uu⁻¹ Kuf Λ⁻¹ Kfu L_uu⁻ᵀ
+  /// = L_B L_Bᵀ, so σ²(w) = κ(w, w) − ‖L_uu⁻¹k‖² + ‖L_B⁻¹ L_uu⁻¹ k‖².
+  MatrixXd chol_b;
+  /// Q = Kuu⁻¹ − Σ = L_uu⁻ᵀ (I − B⁻¹) L_uu⁻¹ (M × M, symmetric, positive semidefinite), formed
+  /// by triangular solves: σ²(w) = κ(w, w) − k(w)ᵀ Q k(w).
+  MatrixXd variance_weight;
+
+  Index size() const { return inducing.rows(); }  ///< M.
+
+  /// μ(w) = k(w)ᵀβ at one input w (size D). Allocates; for reports and tests.
+  double predict_mean(const Eigen::Ref<const VectorXd>& w) const;
+  /// σ²(w) = κ(w, w) − ‖L_uu⁻¹k‖² + ‖L_B⁻¹L_uu⁻¹k‖², clamped at 0 against rounding, plus σv²
+  /// with Noise::include. Allocates; for reports and tests.
+  double predict_variance(const Eigen::Ref<const VectorXd>& w, Noise noise = Noise::exclude) const;
+};
+
+/// The posterior of the sparse model (SparsePosterior) on all N rows. O(N M² + M³).
+/// \throws as sparse_log_likelihood().
+SparsePosterior sparse_posterior(const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                                 const Eigen::Ref<const VectorXd>& targets,
+                                 const Eigen::Ref<const RowMatrixX<double>>& inducing,
+                                 const SeArdHyperparameters& hyper,
+                                 SparseApproximation approximation);
+
+/// How train_sparse_hyperparameters() chooses the initial inducing inputs.
+enum class InducingInit {
+  /// k-means of the inputs, each column divided by its spread: k-means++ seeding (seeded by
+  /// TrainingSettings::seed), then kmeans_iterations Lloyd steps. The centres follow the
+  /// density of the data.
+  kmeans,
+  /// The greedy maximum-variance dictionary of select_dictionary() on the distinct inputs at
+  /// the start hyperparameters, taking exactly M points: rows of the data, spread out
+  /// evenly over the inputs' range.
+  greedy_dictionary,
+};
+
+/// "kmeans" or "greedy_dictionary".
+const char* to_string(InducingInit init);
+
+/// Settings of train_sparse_hyperparameters().
+struct SparseTrainingSettings {
+  /// The bounds and the optimiser's settings, as for train_hyperparameters(): noise and signal
+  /// floors, the lengthscale box, max_iterations, gradient_tolerance, restarts, seed and
+  /// min_points. max_points does not apply: the sparse model trains on every row.
+  TrainingSettings training;
+  Index inducing = 100;  ///< M, the number of inducing inputs; 1 ≤ M ≤ distinct input rows.
+  SparseApproximation approximation = SparseApproximation::vfe;  ///< The objective.
+  /// Also move the inducing inputs (M·D more parameters, each kept inside the inputs'
+  /// bounding box) rather than only the hyperparameters.
+  bool optimize_inducing = false;
+  /// How the inducing inputs start. k-means is the default: on the 4-D benchmark of
+  /// docs/fitting.md (benchmarks/sparse_fit.cpp, VFE, 20 000 rows) its held-out RMSE at M =
+  /// 50, 100, 200 is 0.083, 0.030, 0.0245 against the greedy dictionary's 0.094, 0.041,
+  /// 0.0243: lower at 50 and 100, the same to 1 % at 200.
+  InducingInit init = InducingInit::kmeans;
+  int kmeans_iterations = 10;  ///< Lloyd iterations of InducingInit::kmeans; ≥ 0.
+};
+
+/// What train_sparse_hyperparameters() found.
+struct SparseTrainingResult {
+  SeArdHyperparameters hyperparameters;  ///< The maximiser found.
+  RowMatrixX<double> inducing;           ///< U, M × D: the initial inputs, or the optimised.
+  double log_likelihood = 0;  ///< The objective (VFE bound or FITC likelihood) at the result.
+  double initial_log_likelihood = 0;  ///< The objective at the start (first start).
+  int evaluations = 0;                ///< Objective evaluations, summed over all starts.
+  double signal_std_floor = 0;        ///< The lower bound σg had.
+  double noise_std_floor = 0;         ///< The lower bound σv had.
+  SparsePosterior posterior;          ///< The posterior at the result.
+};
+
+/// Maximises the VFE bound or the FITC likelihood (sparse_log_likelihood()) on all rows over
+/// the log-hyperparameters, and the inducing inputs if optimize_inducing, with L-BFGS-B from
+/// LBFGSpp, from the data-driven start and in the box of train_hyperparameters() (relative to
+/// the targets' scale and the inputs' spreads). Repeated rows need no merging: no Gram matrix
+/// of the inputs is factorised. O(N M²) per evaluation.
+/// \throws std::invalid_argument on the data and settings train_hyperparameters() refuses
+///         (TrainingDataError on a constant or out-of-range column), on M < 1, M > N, M above
+///         the number of distinct inputs, and on kmeans_iterations < 0.
+SparseTrainingResult train_sparse_hyperparameters(
+    const Eigen::Ref<const RowMatrixX<double>>& inputs, const Eigen::Ref<const VectorXd>& targets,
+    const SparseTrainingSettings& settings = {});
+
+}  // namespace gpmpc
