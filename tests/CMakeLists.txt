@@ -19,6 +19,7 @@ endfunction()
 
 gpmpc_add_test(gp_output_test)
 gpmpc_add_test(training_test)
+gpmpc_add_test(sparse_training_test)
 gpmpc_add_test(fit_test)
 gpmpc_add_test(dictionary_test)
 gpmpc_add_test(moments_test)
