@@ -94,3 +94,8 @@ target_include_directories(online_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 add_executable(dictionary_rules dictionary_rules.cpp)
 target_link_libraries(dictionary_rules PRIVATE gpmpc::gpmpc gpmpc_warnings)
 target_include_directories(dictionary_rules PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# Sparse (inducing-point) GP training on 20 000 rows: fit time and held-out RMSE of VFE and
+# FITC beside the dictionary GP of the same size.
+add_executable(sparse_fit sparse_fit.cpp)
+target_link_libraries(sparse_fit PRIVATE gpmpc::gpmpc gpmpc_warnings)
