@@ -144,11 +144,13 @@ struct SparseTrainingResult {
   SeArdHyperparameters hyperparameters;  ///< The maximiser found.
   RowMatrixX<double> inducing;           ///< U, M × D: the initial inputs, or the optimised.
   double log_likelihood = 0;  ///< The objective (VFE bound or FITC likelihood) at the result.
-  double initial_log_likelihood = 0;  ///< The objective at the start (first start).
-  int evaluations = 0;                ///< Objective evaluations, summed over all starts.
-  double signal_std_floor = 0;        ///< The lower bound σg had.
-  double noise_std_floor = 0;         ///< The lower bound σv had.
-  SparsePosterior posterior;          ///< The posterior at the result.
+  /// The objective at the start of the first start (NaN if Kuu + jitter did not factorise
+  /// there).
+  double initial_log_likelihood = 0;
+  int evaluations = 0;          ///< Objective evaluations, summed over all starts.
+  double signal_std_floor = 0;  ///< The lower bound σg had.
+  double noise_std_floor = 0;   ///< The lower bound σv had.
+  SparsePosterior posterior;    ///< The posterior at the result.
 };
 
 /// Maximises the VFE bound or the FITC likelihood (sparse_log_likelihood()) on all rows over
