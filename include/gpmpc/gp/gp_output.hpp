@@ -21,10 +21,13 @@ class OnlineGpOutput;
 /// exceeds about 1e-3 σg² (docs/method.md §3).
 inline constexpr double kMaxGramCondition = 1e13;
 
-/// The jitter of a sparse output's Kuu: Kuu + kInducingJitter·σg²·I is factorised. Inducing
-/// inputs closer than a lengthscale make Kuu singular to rounding; the jitter bounds its
-/// condition number by about M/kInducingJitter, and changes the predictive by O(jitter) relative
-/// (the prior's inducing values are given a variance of jitter·σg² of their own).
+/// The jitter added to the diagonal of Kuu, relative to the prior variance: Kuu + ε σg² I with
+/// ε = kInducingJitter. Inducing inputs that nearly coincide (as optimisation may move them)
+/// make Kuu singular to rounding; the jitter bounds cond(Kuu + εσg²I) by 1 + M/ε, which keeps
+/// its Cholesky factorisation well defined for M up to about 1e5. It changes the model by
+/// O(ε σg²) in every covariance, far below any noise variance the training admits (σv² ≥
+/// (1e-3·s)², TrainingSettings::min_noise_ratio). Being relative to σg², it scales with the
+/// kernel, so ∂/∂ log σg of Kuu + jitter is exactly 2(Kuu + jitter).
 inline constexpr double kInducingJitter = 1e-8;
 
 /// The Gaussian posterior u ~ N(mean, cov_cholesky · cov_choleskyᵀ) of the values u = g(U) of
