@@ -145,7 +145,7 @@ endif()
 # ---------------------------------------------------------------------------------------------
 # The command-line tool.
 find_package(CLI11 REQUIRED)
-add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp src/cli/qp_solve.cpp)
+add_executable(gpmpc_cli src/cli/main.cpp src/cli/csv.cpp src/cli/fit.cpp src/cli/qp_solve.cpp)
 # Installed binaries find the installed libgpmpc next to them, wherever the prefix is.
 set_target_properties(gpmpc_cli PROPERTIES OUTPUT_NAME gpmpc
   INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")

@@ -560,6 +560,56 @@ TEST_F(Cli, FitWritesAModelThatPredicts) {
                       fitted.output(0).mean(w));
 }
 
+// --sparse fits a sparse GP on every row: the file has the inducing form, predict reads it,
+// and the summary and report say so; the sparse options are refused without --sparse.
+TEST_F(Cli, FitSparseWritesAnInducingModelThatPredicts) {
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  std::ostringstream csv;
+  csv << "x,y\n";
+  for (int k = 0; k < 400; ++k) {
+    const double x = u(rng);
+    csv << text(x) << "," << text(std::sin(x) + noise(rng)) << "\n";
+  }
+  write(dir_ / "sine.csv", csv.str());
+  const Outcome r = gpmpc(
+      "fit --data sine.csv --inputs x --outputs y -o sparse.json --sparse fitc --inducing 15 "
+      "--json");
+  ASSERT_EQ(r.status, 0) << fingerprint(r.err);
+  const json report = json::parse(r.out);
+  EXPECT_EQ(report["outputs"][0]["dictionary_stop"], "inducing_points");
+  EXPECT_EQ(report["outputs"][0]["dictionary_size"], 15);
+  EXPECT_EQ(report["outputs"][0]["points_used"], 400);
+  const GpModel fitted = load_model((dir_ / "sparse.json").string());
+  ASSERT_TRUE(fitted.output(0).sparse());
+  EXPECT_EQ(fitted.output(0).size(), 15);
+  for (const double x : {-2.5, -1.0, 0.0, 0.5, 2.0}) {
+    const Eigen::Matrix<double, 1, 1> w(x);
+    EXPECT_NEAR(fitted.output(0).mean(w), std::sin(x), 0.1) << "x = " << x;
+  }
+  const Outcome p = gpmpc("predict --model sparse.json --at 0.5");
+  ASSERT_EQ(p.status, 0) << fingerprint(p.err);
+  const Eigen::Matrix<double, 1, 1> w(0.5);
+  EXPECT_PRED_FORMAT2(BitwiseEqual, json::parse(p.out)["mean"][0].get<double>(),
+                      fitted.output(0).mean(w));
+  const Outcome summary = gpmpc(
+      "fit --data sine.csv --inputs x --outputs y -o sparse2.json --sparse vfe --inducing 10");
+  ASSERT_EQ(summary.status, 0) << fingerprint(summary.err);
+  EXPECT_NE(summary.out.find("sparse GP on 10 inducing inputs and all 400 points"),
+            std::string::npos)
+      << summary.out;
+
+  const Outcome alone = gpmpc("fit --data sine.csv --inputs x --outputs y -o x.json --inducing 5");
+  EXPECT_EQ(alone.status, 2);
+  EXPECT_NE(alone.err.find("--inducing: only with --sparse"), std::string::npos) << alone.err;
+  const Outcome unknown =
+      gpmpc("fit --data sine.csv --inputs x --outputs y -o x.json --sparse svgp");
+  EXPECT_EQ(unknown.status, 2);
+  EXPECT_NE(unknown.err.find("--sparse: unknown approximation 'svgp'"), std::string::npos)
+      << unknown.err;
+}
+
 // Data a logger really produces but no GP can be fitted to: status 2, one line naming the
 // cause and the CSV column (by its name, not its index), and no model written.
 TEST_F(Cli, DegenerateDataIsRefusedNamingTheColumn) {

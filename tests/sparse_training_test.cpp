@@ -405,6 +405,38 @@ TEST_P(BothApproximations, PosteriorMatchesTheDenseFormulas) {
   }
 }
 
+// The posterior as a sparse GpOutput (the model file's inducing form, u ~ N(m, L_S L_Sᵀ)) predicts
+// what the posterior predicts, and its m and S are Kuu β and L_uu B⁻¹ L_uuᵀ.
+TEST_P(BothApproximations, AsAGpOutputThePosteriorPredictsTheSame) {
+  const Problem p = small_problem();
+  const SparseApproximation a = GetParam();
+  const SparsePosterior post = sparse_posterior(p.x, p.y, p.u, p.hyper, a);
+  const DenseSparse dense = dense_sparse(p.x, p.y, p.u, p.hyper, a);
+  const InducingPosterior inducing = inducing_posterior(post);
+  const Index m = p.u.rows();
+  const MatrixXd kuu = post.chol_inducing * post.chol_inducing.transpose();
+  const MatrixXd b_inverse = (post.chol_b * post.chol_b.transpose()).inverse();
+  const MatrixXd s = post.chol_inducing * b_inverse * post.chol_inducing.transpose();
+  const double relative = kEps * double(m + 1) * (dense.cond_kuu + dense.cond_b);
+  EXPECT_LE((inducing.mean - kuu * post.beta).norm(), relative * (kuu * post.beta).norm());
+  EXPECT_LE((inducing.cov_cholesky * inducing.cov_cholesky.transpose() - s).norm(),
+            relative * s.norm());
+  EXPECT_TRUE(
+      inducing.cov_cholesky.triangularView<Eigen::StrictlyUpper>().toDenseMatrix().isZero(0));
+  EXPECT_TRUE((inducing.cov_cholesky.diagonal().array() >= 0).all());
+  const GpOutput output = to_gp_output(post);
+  ASSERT_TRUE(output.sparse());
+  // Both forms factorise Kuu + jitter and solve with it: they differ by that rounding, amplified
+  // by cond(Kuu), on terms of size σg².
+  const double tolerance = relative * dense.cond_kuu * p.hyper.signal_variance();
+  const RowMatrixX<double> tests = uniform_points(40, 2, 3.5, 37);
+  for (Index t = 0; t < tests.rows(); ++t) {
+    const VectorXd w = tests.row(t).transpose();
+    EXPECT_NEAR(output.mean(w), post.predict_mean(w), tolerance) << "test point " << t;
+    EXPECT_NEAR(output.variance(w), post.predict_variance(w), tolerance) << "test point " << t;
+  }
+}
+
 TEST(SparseApproximationNames, RoundTripAndRefuseUnknownNames) {
   for (const auto a : {SparseApproximation::vfe, SparseApproximation::fitc})
     EXPECT_EQ(parse_sparse_approximation(to_string(a)), a);

@@ -31,7 +31,9 @@ def fit_model(W: ArrayLike, Z: ArrayLike, *, max_iterations: int = ..., restarts
               min_lengthscale_ratio: float = ..., max_lengthscale_ratio: float = ...,
               accuracy_tolerance: float = ..., variance_threshold: float = ...,
               max_dictionary_size: int = ..., dictionary_time_budget: float = ...,
-              reference_size: int = ..., dictionary_sizes: Sequence[int] = ...) -> GpModel: ...
+              reference_size: int = ..., dictionary_sizes: Sequence[int] = ...,
+              sparse: Optional[str] = ..., inducing: int = ...,
+              optimize_inducing: bool = ...) -> GpModel: ...
 def fit_model_with_report(
         W: ArrayLike, Z: ArrayLike, *, max_iterations: int = ..., restarts: int = ...,
         seed: int = ..., max_points: int = ..., min_noise_ratio: float = ...,
@@ -40,7 +42,8 @@ def fit_model_with_report(
         max_lengthscale_ratio: float = ..., accuracy_tolerance: float = ...,
         variance_threshold: float = ..., max_dictionary_size: int = ...,
         dictionary_time_budget: float = ..., reference_size: int = ...,
-        dictionary_sizes: Sequence[int] = ...) -> Tuple[GpModel, list[dict[str, Any]]]: ...
+        dictionary_sizes: Sequence[int] = ..., sparse: Optional[str] = ..., inducing: int = ...,
+        optimize_inducing: bool = ...) -> Tuple[GpModel, list[dict[str, Any]]]: ...
 
 class MomentMethod(Enum):
     exact = ...

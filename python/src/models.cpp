@@ -38,16 +38,40 @@ FitSettings fit_settings(const py::kwargs& options) {
   FitSettings s;
   const SettingsFields<TrainingSettings> training = training_fields();
   const SettingsFields<DictionarySettings> dictionary = dictionary_fields();
+  SparseFitSettings sparse;
+  bool sparse_options = false;  // inducing or optimize_inducing given
   for (const auto& [key, value] : options) {
     const std::string name = py::str(key);
     if (name == "dictionary_sizes") {  // FitSettings' own field: one size per output
       s.dictionary_sizes = from_python<std::vector<Index>>(value);
-      continue;
-    }
-    if (!training.set(s.training, name, value) && !dictionary.set(s.dictionary, name, value))
+    } else if (name == "sparse") {  // None: a dictionary; "vfe" or "fitc": a sparse GP
+      if (!value.is_none()) {
+        try {
+          sparse.approximation = parse_sparse_approximation(from_python<std::string>(value));
+        } catch (const std::invalid_argument& e) {
+          throw py::value_error(std::string("sparse: ") + e.what());
+        }
+        s.sparse = sparse;
+      }
+    } else if (name == "inducing") {
+      sparse.inducing = from_python<Index>(value);
+      if (sparse.inducing < 1) throw py::value_error("inducing must be >= 1");
+      sparse_options = true;
+    } else if (name == "optimize_inducing") {
+      sparse.optimize_inducing = from_python<bool>(value);
+      sparse_options = true;
+    } else if (!training.set(s.training, name, value) &&
+               !dictionary.set(s.dictionary, name, value)) {
       throw py::type_error("fit_model() got an unexpected keyword argument '" + name +
                            "' (options: " + training.names() + ", " + dictionary.names() +
-                           ", dictionary_sizes)");
+                           ", dictionary_sizes, sparse, inducing, optimize_inducing)");
+    }
+  }
+  if (s.sparse) {
+    sparse.approximation = s.sparse->approximation;
+    s.sparse = sparse;
+  } else if (sparse_options) {
+    throw py::value_error("inducing and optimize_inducing need sparse='vfe' or 'fitc'");
   }
   return s;
 }
@@ -216,7 +240,9 @@ restarts, seed, max_points, min_noise_ratio, gradient_tolerance, min_points,
 min_signal_ratio, min_signal_std, min_lengthscale_ratio, max_lengthscale_ratio,
 accuracy_tolerance, variance_threshold, max_dictionary_size, dictionary_time_budget,
 reference_size; and dictionary_sizes, a list of one dictionary size per output (exact with
-variance_threshold=0). Data no GP can be fitted to raise ValueError naming the cause and the
+variance_threshold=0). sparse='vfe' or 'fitc' fits a sparse GP on inducing inputs, trained on
+every row, instead of a dictionary: inducing (M per output, default 100; dictionary_sizes
+sets one per output) and optimize_inducing (also train the inducing inputs). Data no GP can be fitted to raise ValueError naming the cause and the
 column. fit_model_with_report() also returns what the fit kept.)doc");
 
   m.def(

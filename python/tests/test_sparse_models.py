@@ -118,3 +118,27 @@ def test_a_malformed_inducing_form_is_refused_naming_the_field():
                 "kernel": "se_ard", "signal_std": 1, "lengthscales": [1, 1], "noise_std": 0.1,
                 "inducing_inputs": p.u.tolist(), "inducing_mean": [0.0] * 25,
                 "inducing_cov_cholesky": factor.tolist()}]}))
+
+
+def test_fit_model_fits_a_sparse_gp_on_every_row():
+    rng = np.random.default_rng(11)
+    w = rng.uniform(-3, 3, (500, 1))
+    z = np.sin(w[:, 0]) + 0.05 * rng.normal(size=500)
+    model, reports = gpmpc.fit_model_with_report(w, z, sparse="fitc", inducing=12)
+    assert model.output(0)["sparse"] and model.output(0)["dictionary_size"] == 12
+    assert reports[0]["dictionary_stop"] == "inducing_points"
+    assert reports[0]["points_used"] == 500
+    test = np.linspace(-2.5, 2.5, 11)[:, None]
+    mean, _ = model.predict(test)
+    np.testing.assert_allclose(mean[:, 0], np.sin(test[:, 0]), atol=0.1)
+    # The model file keeps the inducing form, and a reload predicts bitwise the same.
+    again = gpmpc.GpModel.from_json(model.to_json())
+    np.testing.assert_array_equal(again.predict(test)[0], mean)
+
+
+def test_fit_model_refuses_sparse_options_without_sparse():
+    w = np.linspace(-1, 1, 30)[:, None]
+    with pytest.raises(ValueError, match="inducing and optimize_inducing need sparse"):
+        gpmpc.fit_model(w, np.sin(w[:, 0]), inducing=5)
+    with pytest.raises(ValueError, match="sparse: "):
+        gpmpc.fit_model(w, np.sin(w[:, 0]), sparse="svgp")

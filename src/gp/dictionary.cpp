@@ -216,6 +216,8 @@ const char* to_string(DictionaryStop stop) {
       return "max_size";
     case DictionaryStop::time_budget:
       return "time_budget";
+    case DictionaryStop::inducing_points:
+      return "inducing_points";
   }
   return "unknown";
 }

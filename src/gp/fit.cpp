@@ -31,11 +31,13 @@ double rows_rmse(const GpOutput& output, const Eigen::Ref<const RowMatrixX<doubl
 std::string remedy(const OutputFitReport& r) {
   switch (r.dictionary_stop) {
     case DictionaryStop::max_size:
-      return "it stopped at max_size; raise max_size, or use a sparse GP on inducing points "
-             "(not in gpmpc yet), which conditions on every row";
+      return "it stopped at max_size; raise max_size, or fit a sparse GP on inducing points "
+             "(FitSettings::sparse, gpmpc fit --sparse), which conditions on every row";
     case DictionaryStop::time_budget:
-      return "it stopped at the time budget; raise time_budget, or use a sparse GP on inducing "
-             "points (not in gpmpc yet), which conditions on every row";
+      return "it stopped at the time budget; raise time_budget, or fit a sparse GP on inducing "
+             "points (FitSettings::sparse, gpmpc fit --sparse), which conditions on every row";
+    case DictionaryStop::inducing_points:
+      return "it is a sparse GP; raise the number of inducing inputs";
     case DictionaryStop::conditions:
       return "its stop conditions allowed it; lower accuracy_tolerance";
     case DictionaryStop::all_points:
@@ -104,9 +106,52 @@ std::string accuracy_warning(const OutputFitReport& r) {
   return {};
 }
 
+namespace {
+
+// The sparse GP of fit_output(): hyperparameters (and optionally the inducing inputs) by the
+// VFE bound or the FITC likelihood on every row, then the checks of a dictionary's output.
+GpOutput fit_sparse_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
+                           const Eigen::Ref<const VectorXd>& targets, const FitSettings& settings,
+                           OutputFitReport* report) {
+  SparseTrainingSettings sparse;
+  sparse.training = settings.training;
+  sparse.inducing = settings.sparse->inducing;
+  sparse.approximation = settings.sparse->approximation;
+  sparse.optimize_inducing = settings.sparse->optimize_inducing;
+  const SparseTrainingResult trained = train_sparse_hyperparameters(inputs, targets, sparse);
+  GpOutput output = to_gp_output(trained.posterior);
+  const double far_variance = check_prior_far_from_data(output, trained.signal_std_floor);
+  const double condition = output.gram_condition();
+  if (!(condition <= kMaxGramCondition)) {
+    std::ostringstream message;
+    message << std::setprecision(3) << "the inducing inputs' Kuu has cond(Kuu) = " << condition
+            << ", above the " << kMaxGramCondition
+            << " that double precision resolves; use fewer inducing inputs";
+    throw std::invalid_argument(message.str());
+  }
+  if (report) {
+    *report = OutputFitReport{};
+    report->hyperparameters = trained.hyperparameters;
+    report->log_marginal_likelihood = trained.log_likelihood;
+    report->evaluations = trained.evaluations;
+    report->points_used = inputs.rows();
+    report->dictionary_size = output.size();
+    report->dictionary_stop = DictionaryStop::inducing_points;
+    report->rows_rmse = rows_rmse(output, inputs, targets);
+    report->signal_std_floor = trained.signal_std_floor;
+    report->noise_std_floor = trained.noise_std_floor;
+    report->far_variance = far_variance;
+    report->gram_condition = condition;
+  }
+  return output;
+}
+
+}  // namespace
+
 GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
                     const Eigen::Ref<const VectorXd>& targets, const FitSettings& settings,
                     OutputFitReport* report) {
+  if (settings.sparse) return fit_sparse_output(inputs, targets, settings, report);
   const TrainingResult trained = train_hyperparameters(inputs, targets, settings.training);
   const MergedData merged = merge_duplicate_inputs(inputs, targets);
   const DictionarySelection selection = select_dictionary(
@@ -170,7 +215,10 @@ GpModel fit_model(const Eigen::Ref<const RowMatrixX<double>>& inputs,
   FitSettings output_settings = settings;
   for (Index i = 0; i < targets.cols(); ++i) {
     if (settings.progress) settings.progress({FitProgress::Stage::started, i, targets.cols()});
-    if (!sizes.empty()) output_settings.dictionary.max_size = sizes[std::size_t(i)];
+    if (!sizes.empty()) {
+      output_settings.dictionary.max_size = sizes[std::size_t(i)];
+      if (settings.sparse) output_settings.sparse->inducing = sizes[std::size_t(i)];
+    }
     OutputFitReport output_report;
     try {
       outputs.push_back(fit_output(inputs, targets.col(i), output_settings, &output_report));

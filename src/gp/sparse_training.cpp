@@ -28,6 +28,7 @@
 // and rank-block updates, an order of magnitude faster than Eigen's portable kernels.
 #include "gpmpc/gp/sparse_training.hpp"
 
+#include <Eigen/QR>
 #include <LBFGSB.h>
 
 #include <algorithm>
@@ -435,6 +436,27 @@ double SparsePosterior::predict_variance(const Eigen::Ref<const VectorXd>& w, No
       std::max(0.0, hyperparameters.signal_variance() - prior_explained + k.squaredNorm());
   if (noise == Noise::include) variance += hyperparameters.noise_variance();
   return variance;
+}
+
+InducingPosterior inducing_posterior(const SparsePosterior& posterior) {
+  const auto l = posterior.chol_inducing.triangularView<Eigen::Lower>();
+  InducingPosterior out;
+  out.mean = l * (l.transpose() * posterior.beta);
+  // S = L_uu B⁻¹ L_uuᵀ = AᵀA with A = L_B⁻¹L_uuᵀ: A = QR gives S = RᵀR, so L_S = Rᵀ with the
+  // signs of R's rows made those of its diagonal (a factor with a diagonal ≥ 0).
+  MatrixXd a = posterior.chol_b.triangularView<Eigen::Lower>().solve(
+      MatrixXd(posterior.chol_inducing.transpose()));
+  const Eigen::HouseholderQR<MatrixXd> qr(a);
+  MatrixXd r = qr.matrixQR().triangularView<Eigen::Upper>();
+  for (Index k = 0; k < r.rows(); ++k)
+    if (r(k, k) < 0) r.row(k) *= -1;
+  out.cov_cholesky = r.transpose();
+  return out;
+}
+
+GpOutput to_gp_output(const SparsePosterior& posterior, const OutputScaling& scaling) {
+  return GpOutput(posterior.hyperparameters, posterior.inducing, inducing_posterior(posterior),
+                  scaling);
 }
 
 namespace {

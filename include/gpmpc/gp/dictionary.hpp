@@ -44,9 +44,12 @@ enum class DictionaryStop {
   all_points,   ///< Every point is in the dictionary.
   max_size,     ///< At max_size points, before the conditions held.
   time_budget,  ///< Out of time_budget, before the conditions held.
+  /// No dictionary: a sparse GP, whose inducing inputs condition on every row (FitSettings::
+  /// sparse).
+  inducing_points,
 };
 
-/// "conditions", "all_points", "max_size" or "time_budget".
+/// "conditions", "all_points", "max_size", "time_budget" or "inducing_points".
 const char* to_string(DictionaryStop stop);
 
 /// What select_dictionary() chose, and how far the chosen GP's mean is from the reference's.

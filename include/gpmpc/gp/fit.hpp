@@ -4,11 +4,13 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "gpmpc/gp/dictionary.hpp"
 #include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/gp/sparse_training.hpp"
 #include "gpmpc/gp/training.hpp"
 
 namespace gpmpc {
@@ -70,6 +72,13 @@ struct FitProgress {
   const OutputFitReport* report = nullptr;
 };
 
+/// A sparse GP in place of the dictionary (FitSettings::sparse).
+struct SparseFitSettings {
+  SparseApproximation approximation = SparseApproximation::vfe;  ///< VFE or FITC.
+  Index inducing = 100;  ///< M, the inducing inputs of each output (see dictionary_sizes).
+  bool optimize_inducing = false;  ///< Train the inducing inputs too (SparseTrainingSettings).
+};
+
 /// Settings of fit_model(): training settings, dictionary settings, applied to every output.
 struct FitSettings {
   TrainingSettings training;      ///< Hyperparameter training of each output.
@@ -77,8 +86,14 @@ struct FitSettings {
   /// fit_model() only: output i's dictionary takes at most dictionary_sizes[i] points instead
   /// of dictionary.max_size (one entry per output; empty: max_size for every output). With
   /// dictionary.variance_threshold = 0 the sizes are exact (if the data has as many distinct
-  /// points and the time budget is not spent).
+  /// points and the time budget is not spent). With `sparse`, output i has exactly
+  /// dictionary_sizes[i] inducing inputs instead of sparse->inducing.
   std::vector<Index> dictionary_sizes;
+  /// Set: each output is a sparse GP on inducing inputs, trained on every row
+  /// (train_sparse_hyperparameters() with `training`'s bounds), and no dictionary is chosen
+  /// (`dictionary` is unused); the report's dictionary_size is M and its dictionary_stop
+  /// inducing_points. Unset (the default): a dictionary.
+  std::optional<SparseFitSettings> sparse;
   /// Called by fit_model() as each output starts and finishes (setup time, never in a
   /// real-time path); empty: not called.
   std::function<void(const FitProgress&)> progress;

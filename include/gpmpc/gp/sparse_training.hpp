@@ -89,6 +89,16 @@ struct SparsePosterior {
   double predict_variance(const Eigen::Ref<const VectorXd>& w, Noise noise = Noise::exclude) const;
 };
 
+/// The posterior u ~ N(m, S) of the values at the inducing inputs that `posterior` implies,
+/// the form of a sparse GpOutput and of the model file: m = (Kuu + jitter)β and
+/// S = L_uu B⁻¹ L_uuᵀ, whose factor L_S comes from a QR factorisation of L_B⁻¹L_uuᵀ (S is never
+/// formed). O(M³).
+InducingPosterior inducing_posterior(const SparsePosterior& posterior);
+
+/// The sparse GpOutput of `posterior`, with the output scaling `scaling`.
+/// \throws std::invalid_argument as the sparse GpOutput constructor.
+GpOutput to_gp_output(const SparsePosterior& posterior, const OutputScaling& scaling = {});
+
 /// The posterior of the sparse model (SparsePosterior) on all N rows. O(N M² + M³).
 /// \throws as sparse_log_likelihood().
 SparsePosterior sparse_posterior(const Eigen::Ref<const RowMatrixX<double>>& inputs,
