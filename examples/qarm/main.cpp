@@ -66,6 +66,8 @@ int run(const fs::path& out, qarm::Settings settings, const std::vector<std::str
   summary.figures["training_samples"] = double(data.inputs.cols());
   for (Index i = 0; i < 3; ++i)
     summary.figures["dictionary_size_" + std::to_string(i + 1)] = double(model->output(i).size());
+  // Sparse GPs on every sample (their sizes above are the inducing inputs): 1 VFE, 2 FITC.
+  if (fit_options.sparse) summary.figures["sparse"] = 1.0 + double(*fit_options.sparse);
   summary.figures["offline_data_s"] = data_s;
   summary.figures["offline_fit_s"] = fit_s;
   for (const auto& name : controllers) {
@@ -156,6 +158,16 @@ int main(int argc, char** argv) {
                  "of the prior's (0: the paper's 200, 30, 100 points; 1e-2: 200, 11, 8)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
+  std::string sparse;
+  app.add_option("--sparse", sparse,
+                 "fit the three GPs as sparse GPs on all samples (vfe or fitc) instead of "
+                 "dictionaries");
+  std::vector<Index> inducing(fit.inducing_sizes.begin(), fit.inducing_sizes.end());
+  app.add_option("--inducing", inducing, "with --sparse: inducing inputs of the three GPs")
+      ->delimiter(',')
+      ->expected(3)
+      ->check(CLI::Range(Index(1), Index(100000)))
+      ->capture_default_str();
   app.add_option("--training-points", fit.training_points,
                  "subset of the samples for the hyperparameters")
       ->check(CLI::Range(Index(50), Index(100000)))
@@ -206,6 +218,8 @@ int main(int argc, char** argv) {
     if (names.empty()) throw std::invalid_argument("--controllers is empty");
     // Keep the paper's density of waypoints (121 for 5000 samples) for other N.
     data.waypoints = 1 + (data.samples * 120) / 5000;
+    if (!sparse.empty()) fit.sparse = parse_sparse_approximation(sparse);
+    std::copy(inducing.begin(), inducing.end(), fit.inducing_sizes.begin());
     return run(out, settings, names, !no_plots, data, fit);
   } catch (const std::exception& e) {
     std::cerr << "qarm: " << e.what() << '\n';

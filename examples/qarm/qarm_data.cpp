@@ -156,6 +156,12 @@ GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options) {
   // The variance rule alone, which the example's sizes and results are stated for.
   fit.dictionary.accuracy_tolerance = std::numeric_limits<double>::infinity();
   fit.dictionary_sizes.assign(options.dictionary_sizes.begin(), options.dictionary_sizes.end());
+  if (options.sparse) {
+    SparseFitSettings sparse;
+    sparse.approximation = *options.sparse;
+    fit.sparse = sparse;
+    fit.dictionary_sizes.assign(options.inducing_sizes.begin(), options.inducing_sizes.end());
+  }
   return fit_model(data.gp_inputs, data.gp_targets, fit);
 }
 

@@ -8,8 +8,10 @@
 #include <Eigen/Dense>
 #include <array>
 #include <cstdint>
+#include <optional>
 
 #include "gpmpc/gp/gp_model.hpp"
+#include "gpmpc/gp/sparse_training.hpp"
 #include "qarm/qarm_model.hpp"
 
 namespace gpmpc::examples::qarm {
@@ -56,6 +58,10 @@ struct GpFitSettings {
   /// likelihood drives σv to zero, leaving Kᵢ so ill-conditioned that βᵢ = Kᵢ⁻¹Zᵢ and the
   /// exact variance (10b) (a difference of large terms) are dominated by rounding.
   double noise_floor = 1e-2;
+  /// Set: the three GPs are sparse GPs of this approximation on every sample, with
+  /// inducing_sizes inducing inputs, instead of dictionaries (FitSettings::sparse).
+  std::optional<SparseApproximation> sparse;
+  std::array<Index, 3> inducing_sizes{100, 30, 50};  ///< M of the base, shoulder and elbow GPs.
 };
 /// Fits the three GPs (hyperparameters by marginal likelihood, dictionaries by max variance).
 GpModel fit_gp_model(const TrainingData& data, const GpFitSettings& options = {});
