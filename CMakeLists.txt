@@ -57,6 +57,7 @@ set(GPMPC_QP_SOURCES
 list(TRANSFORM GPMPC_QP_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/)
 add_library(gpmpc
   src/gp/training.cpp
+  src/gp/sparse_gp.cpp
   src/gp/sparse_training.cpp
   src/gp/dictionary.cpp
   src/gp/fit.cpp
