@@ -142,3 +142,28 @@ def test_fit_model_refuses_sparse_options_without_sparse():
         gpmpc.fit_model(w, np.sin(w[:, 0]), inducing=5)
     with pytest.raises(ValueError, match="sparse: "):
         gpmpc.fit_model(w, np.sin(w[:, 0]), sparse="svgp")
+
+
+def test_gpytorch_sgpr_mean_and_its_nystrom_variance():
+    """GPyTorch's SGPR is an ExactGP with InducingPointKernel, the Nyström kernel
+    Q(x, x') = k(x, U) Kuu^-1 k(U, x'): its predictive mean is the SGPR (VFE) mean, and its
+    variance Q** - Q*f (Qff + noise^2 I)^-1 Qf* lacks the VFE predictive's
+    signal_std^2 - k^T Kuu^-1 k."""
+    p = Problem(13)
+    _, _, m, ls = collapsed_posterior(p, fitc=False)
+    kuu = p.chol_uu @ p.chol_uu.T
+    kus, kuf = p.kernel(p.u, p.test), p.kernel(p.u, p.x)
+    q_sf = kus.T @ np.linalg.solve(kuu, kuf)
+    q_ff = kuf.T @ np.linalg.solve(kuu, kuf)
+    c = np.linalg.cholesky(q_ff + p.noise_std**2 * np.eye(len(p.y)))
+    a = np.linalg.solve(c, q_sf.T)
+    mean = a.T @ np.linalg.solve(c, p.y)
+    nystrom_var = np.sum(kus * np.linalg.solve(kuu, kus), axis=0) - np.sum(a * a, axis=0)
+    model = gpmpc.GpModel.from_json(
+        sparse_file(p.u, m, ls, p.signal_std, p.lengthscales, p.noise_std))
+    got_mean, got_var = model.predict(p.test)
+    # The dense N x N solve of this reference rounds with cond(Qff + noise^2 I) as well.
+    tol = p.tolerance() + 100 * len(p.y) * np.finfo(float).eps * np.linalg.cond(c) ** 2
+    np.testing.assert_allclose(got_mean[:, 0], mean, rtol=0, atol=tol)
+    gap = p.signal_std**2 - np.sum(kus * np.linalg.solve(kuu, kus), axis=0)
+    np.testing.assert_allclose(got_var[:, 0] - gap, nystrom_var, rtol=0, atol=tol)
