@@ -191,10 +191,12 @@ TEST(LpvQpBuilder, CostAndTightenedRowsFollowTheScheduling) {
     EXPECT_LT(qp.stages[i].u_upper[0], 3.0);
     EXPECT_DOUBLE_EQ(qp.stages[i].x_upper[0], st.tightened_bound(0, s.p.state_cov[i]));
     // The state polytope's rows are general rows (the second bounds x1 and x2).
-    for (Index r = 0; r < st.rows(); ++r)
-      if (st.polytope().axis_of_row(r) < 0)
+    for (Index r = 0; r < st.rows(); ++r) {
+      if (st.polytope().axis_of_row(r) < 0) {
         EXPECT_DOUBLE_EQ(qp.stages[i].upper[qp.stages[i].upper.size() - 1],
                          st.tightened_bound(r, s.p.state_cov[i]));
+      }
+    }
   }
   EXPECT_EQ(builder.chance_level_capped().size(), 11u);
 }

@@ -37,18 +37,26 @@ SeArdHyperparameters hyperparameters(Index dim, double signal_std, double length
   return h;
 }
 
-// M inducing inputs on a jittered grid-like spread in [−1.5, 1.5]^D, a random inducing mean
-// and a random lower-triangular covariance factor with a positive diagonal.
+// M random inducing inputs in [−1.5, 1.5]^D and a posterior of their values in the whitened
+// form an SVGP trains: u = L v, v ~ N(a, T Tᵀ) with L the factor of Kuu + jitter, a random and
+// T random lower triangular, so that m = L a and L_S = L T (the variances stay O(σg²), as a
+// posterior's do).
 GpOutput random_sparse_output(std::mt19937_64& rng, Index dim, Index m, double signal_std = 1.2) {
   RowMatrixX<double> u(m, dim);
   for (Index r = 0; r < m; ++r) u.row(r) = test::random_vector(rng, dim, 1.5).transpose();
+  const SeArdHyperparameters h =
+      hyperparameters(dim, signal_std, 1.0 * std::sqrt(double(dim)), 0.1);
+  MatrixXd kuu(m, m);
+  for (Index r = 0; r < m; ++r)
+    for (Index c = 0; c < m; ++c) kuu(r, c) = se_ard_kernel(h, u.row(r), u.row(c));
+  kuu.diagonal().array() += kInducingJitter * h.signal_variance();
+  const MatrixXd l = Eigen::LLT<MatrixXd>(kuu).matrixL();
+  MatrixXd t = (0.3 * test::random_normal_matrix(rng, m, m)).triangularView<Eigen::Lower>();
+  t.diagonal() = t.diagonal().cwiseAbs();
   InducingPosterior posterior;
-  posterior.mean = test::random_vector(rng, m, 1.0);
-  posterior.cov_cholesky =
-      (0.3 * test::random_normal_matrix(rng, m, m)).triangularView<Eigen::Lower>();
-  posterior.cov_cholesky.diagonal() = posterior.cov_cholesky.diagonal().cwiseAbs();
-  return GpOutput(hyperparameters(dim, signal_std, 1.0 * std::sqrt(double(dim)), 0.1), u,
-                  posterior);
+  posterior.mean = l * test::random_vector(rng, m, 1.0);
+  posterior.cov_cholesky = l * t;
+  return GpOutput(h, u, posterior);
 }
 
 Real kernel(const SeArdHyperparameters& h, const VectorXd& a, const VectorXd& b) {
@@ -226,8 +234,13 @@ TEST(SparseOutput, AutomaticDifferentiationMatchesFiniteDifferences) {
     ASSERT_EQ(ev_ad.evaluate(method, mu_ad, cov_ad, out_ad), MomentStatus::success);
     Moments out = ev.make_result();
     ASSERT_EQ(ev.evaluate(method, mu, cov, out), MomentStatus::success);
-    EXPECT_NEAR(out_ad.cov(0, 0).value(), out.cov(0, 0), 1e-12) << int(method);
-    const double h = 1e-5;
+    // The two paths round differently (the AD one by the reference path): each within the
+    // rounding of the output's variance, amplified by cond(Kuu).
+    const GpOutput& o = model.output(0);
+    const double noise =
+        10 * double(o.size()) * kEps * o.gram_condition() * o.hyperparameters().signal_variance();
+    EXPECT_NEAR(out_ad.cov(0, 0).value(), out.cov(0, 0), noise) << int(method);
+    const double h = 1e-4;
     for (Index d = 0; d < dim; ++d) {
       VectorXd up = mu, down = mu;
       up[d] += h;
@@ -235,11 +248,13 @@ TEST(SparseOutput, AutomaticDifferentiationMatchesFiniteDifferences) {
       Moments a = ev.make_result(), b = ev.make_result();
       ev.evaluate(method, up, cov, a);
       ev.evaluate(method, down, cov, b);
-      // Central differences: truncation O(h²·|∂³|), rounding O(ε/h).
+      // Central differences: truncation h²/6·|∂³| (|∂³| ≲ σg²/ℓ³ with ℓ ≥ 1 here), rounding
+      // noise/h.
+      const double tol = h * h * o.hyperparameters().signal_variance() + noise / h;
       const double fd_var = (a.cov(0, 0) - b.cov(0, 0)) / (2 * h);
       const double fd_mean = (a.mean[0] - b.mean[0]) / (2 * h);
-      EXPECT_NEAR(out_ad.cov(0, 0).derivatives()[d], fd_var, 1e-6) << int(method);
-      EXPECT_NEAR(out_ad.mean[0].derivatives()[d], fd_mean, 1e-6) << int(method);
+      EXPECT_NEAR(out_ad.cov(0, 0).derivatives()[d], fd_var, tol) << int(method);
+      EXPECT_NEAR(out_ad.mean[0].derivatives()[d], fd_mean, tol) << int(method);
     }
   }
 }
