@@ -88,14 +88,15 @@ inline double same_output(const PairOperands& p, const double* w, Index w_stride
     for (Index r = c; r < n; r += lanes) {
       V q[lanes];
       q_tile(p, r, c, q);
+      const Simd::Rows rows = Simd::rows_at(r, n);
       V even = Simd::zero(), odd = Simd::zero();
       for (Index k = 0; k < lanes; k += 2) {
         if (k < nc)
           even = Simd::madd(Simd::mul(q[k], q_col[k]),
-                            Simd::load_rows(w + (c + k) * w_stride, r, n), even);
+                            Simd::load_rows(w + (c + k) * w_stride, rows), even);
         if (k + 1 < nc)
           odd = Simd::madd(Simd::mul(q[k + 1], q_col[k + 1]),
-                           Simd::load_rows(w + (c + k + 1) * w_stride, r, n), odd);
+                           Simd::load_rows(w + (c + k + 1) * w_stride, rows), odd);
       }
       const V tile = Simd::mul(Simd::add(even, odd), Simd::loadu(q_i + r));
       if (r == c)

@@ -38,6 +38,18 @@ struct Simd {
   static GPMPC_SIMD_INLINE V zero() { return _mm_setzero_pd(); }
   static GPMPC_SIMD_INLINE V loadu(const double* p) { return _mm_loadu_pd(p); }
   static GPMPC_SIMD_INLINE void storeu(double* p, V v) { _mm_storeu_pd(p, v); }
+  /// p[0..count) into the first lanes, 0 in the others (0 < count < lanes).
+  static GPMPC_SIMD_INLINE V load_partial(const double* p, Index count) {
+    double x[lanes] = {};
+    for (Index k = 0; k < count; ++k) x[k] = p[k];
+    return loadu(x);
+  }
+  /// The first count lanes of v into p[0..count) (0 < count < lanes).
+  static GPMPC_SIMD_INLINE void store_partial(double* p, V v, Index count) {
+    double x[lanes];
+    storeu(x, v);
+    for (Index k = 0; k < count; ++k) p[k] = x[k];
+  }
   static GPMPC_SIMD_INLINE V add(V a, V b) { return _mm_add_pd(a, b); }
   static GPMPC_SIMD_INLINE V sub(V a, V b) { return _mm_sub_pd(a, b); }
   static GPMPC_SIMD_INLINE V mul(V a, V b) { return _mm_mul_pd(a, b); }
@@ -76,6 +88,18 @@ struct Simd {
   static GPMPC_SIMD_INLINE V zero() { return _mm256_setzero_pd(); }
   static GPMPC_SIMD_INLINE V loadu(const double* p) { return _mm256_loadu_pd(p); }
   static GPMPC_SIMD_INLINE void storeu(double* p, V v) { _mm256_storeu_pd(p, v); }
+  /// p[0..count) into the first lanes, 0 in the others (0 < count < lanes).
+  static GPMPC_SIMD_INLINE V load_partial(const double* p, Index count) {
+    double x[lanes] = {};
+    for (Index k = 0; k < count; ++k) x[k] = p[k];
+    return loadu(x);
+  }
+  /// The first count lanes of v into p[0..count) (0 < count < lanes).
+  static GPMPC_SIMD_INLINE void store_partial(double* p, V v, Index count) {
+    double x[lanes];
+    storeu(x, v);
+    for (Index k = 0; k < count; ++k) p[k] = x[k];
+  }
   static GPMPC_SIMD_INLINE V add(V a, V b) { return _mm256_add_pd(a, b); }
   static GPMPC_SIMD_INLINE V sub(V a, V b) { return _mm256_sub_pd(a, b); }
   static GPMPC_SIMD_INLINE V mul(V a, V b) { return _mm256_mul_pd(a, b); }
@@ -101,12 +125,17 @@ struct Simd {
     const __m128d s = _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
     return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
   }
+  /// The rows r..r+3 of n that hold a row (rows_at()), for load_rows().
+  struct Rows {
+    Index r, n;
+  };
+  static GPMPC_SIMD_INLINE Rows rows_at(Index r, Index n) { return {r, n}; }
   /// column[r..r+3], the entries at or beyond n read as 0 (and not read).
-  static GPMPC_SIMD_INLINE V load_rows(const double* column, Index r, Index n) {
-    if (n - r >= 4) return _mm256_loadu_pd(column + r);
+  static GPMPC_SIMD_INLINE V load_rows(const double* column, const Rows& rows) {
+    if (rows.n - rows.r >= 4) return _mm256_loadu_pd(column + rows.r);
     const __m256i lane = _mm256_set_epi64x(3, 2, 1, 0);
-    const __m256i mask = _mm256_cmpgt_epi64(_mm256_set1_epi64x(n - r), lane);
-    return _mm256_maskload_pd(column + r, mask);
+    const __m256i mask = _mm256_cmpgt_epi64(_mm256_set1_epi64x(rows.n - rows.r), lane);
+    return _mm256_maskload_pd(column + rows.r, mask);
   }
 };
 }  // namespace avx2
@@ -127,6 +156,14 @@ struct Simd {
   static GPMPC_SIMD_INLINE V zero() { return _mm512_setzero_pd(); }
   static GPMPC_SIMD_INLINE V loadu(const double* p) { return _mm512_loadu_pd(p); }
   static GPMPC_SIMD_INLINE void storeu(double* p, V v) { _mm512_storeu_pd(p, v); }
+  /// p[0..count) into the first lanes, 0 in the others (0 < count < lanes).
+  static GPMPC_SIMD_INLINE V load_partial(const double* p, Index count) {
+    return _mm512_maskz_loadu_pd(static_cast<__mmask8>((1u << count) - 1), p);
+  }
+  /// The first count lanes of v into p[0..count) (0 < count < lanes).
+  static GPMPC_SIMD_INLINE void store_partial(double* p, V v, Index count) {
+    _mm512_mask_storeu_pd(p, static_cast<__mmask8>((1u << count) - 1), v);
+  }
   static GPMPC_SIMD_INLINE V add(V a, V b) { return _mm512_add_pd(a, b); }
   static GPMPC_SIMD_INLINE V sub(V a, V b) { return _mm512_sub_pd(a, b); }
   static GPMPC_SIMD_INLINE V mul(V a, V b) { return _mm512_mul_pd(a, b); }
@@ -148,10 +185,17 @@ struct Simd {
   static GPMPC_SIMD_INLINE V power(const Pow2& pow2) { return _mm512_scalef_pd(set1(1.0), pow2.k); }
   /// The sum of the lanes.
   static GPMPC_SIMD_INLINE double reduce_add(V v) { return _mm512_reduce_add_pd(v); }
+  /// The rows r..r+7 of n that hold a row, as a lane mask computed once per tile.
+  struct Rows {
+    Index r;
+    __mmask8 mask;
+  };
+  static GPMPC_SIMD_INLINE Rows rows_at(Index r, Index n) {
+    return {r, n - r >= 8 ? __mmask8(0xFF) : static_cast<__mmask8>((1u << (n - r)) - 1)};
+  }
   /// column[r..r+7], the entries at or beyond n read as 0 (and not read).
-  static GPMPC_SIMD_INLINE V load_rows(const double* column, Index r, Index n) {
-    const __mmask8 m = n - r >= 8 ? __mmask8(0xFF) : static_cast<__mmask8>((1u << (n - r)) - 1);
-    return _mm512_maskz_loadu_pd(m, column + r);
+  static GPMPC_SIMD_INLINE V load_rows(const double* column, const Rows& rows) {
+    return _mm512_maskz_loadu_pd(rows.mask, column + rows.r);
   }
 };
 }  // namespace avx512

@@ -74,8 +74,7 @@ inline V exp_of_sum_at(const double* e, const double* row, V c, Index i) {
 }
 
 /// e[i] ← exp(e[i] + row[i] + c) for 0 ≤ i < n (without row[i] if !WithRow; e^x − 1 if
-/// Minus1): two independent vectors per iteration for ILP, the tail through one padded
-/// vector.
+/// Minus1): two independent vectors per iteration for ILP, the tail through one vector.
 template <bool WithRow, bool Minus1 = false>
 inline void exp_of_sum(double* e, const double* row, double c, Index n) {
   constexpr Index lanes = Simd::lanes;
@@ -89,10 +88,10 @@ inline void exp_of_sum(double* e, const double* row, double c, Index n) {
   }
   for (; i + lanes <= n; i += lanes)
     Simd::storeu(e + i, exp_of_sum_at<WithRow, Minus1>(e, row, cc, i));
-  if (i < n) {
-    double x[lanes] = {};
-    for (Index k = 0; k < n - i; ++k) x[k] = e[i + k] + (WithRow ? row[i + k] : 0.0) + c;
-    Simd::storeu(x, exp_or_expm1<Minus1>(Simd::loadu(x)));
-    for (Index k = 0; k < n - i; ++k) e[i + k] = x[k];
+  if (i < n) {  // the tail through one vector, zero in its unused lanes
+    const Index rest = n - i;
+    V x = Simd::load_partial(e + i, rest);
+    if constexpr (WithRow) x = Simd::add(x, Simd::load_partial(row + i, rest));
+    Simd::store_partial(e + i, exp_or_expm1<Minus1>(Simd::add(x, cc)), rest);
   }
 }
