@@ -108,6 +108,19 @@ std::string accuracy_warning(const OutputFitReport& r) {
 
 namespace {
 
+// output.gram_condition(), which must not exceed kMaxGramCondition: beyond it double precision
+// does not resolve the variance, and the fit is refused as "<what> = c, above …; <remedy>".
+double resolvable_condition(const GpOutput& output, const char* what, const char* remedy) {
+  const double condition = output.gram_condition();
+  if (!(condition <= kMaxGramCondition)) {
+    std::ostringstream message;
+    message << std::setprecision(3) << what << " = " << condition << ", above the "
+            << kMaxGramCondition << " that double precision resolves; " << remedy;
+    throw std::invalid_argument(message.str());
+  }
+  return condition;
+}
+
 // The sparse GP of fit_output(): hyperparameters (and optionally the inducing inputs) by the
 // VFE bound or the FITC likelihood on every row, then the checks of a dictionary's output.
 GpOutput fit_sparse_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
@@ -121,14 +134,8 @@ GpOutput fit_sparse_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
   const SparseTrainingResult trained = train_sparse_hyperparameters(inputs, targets, sparse);
   GpOutput output = to_gp_output(trained.posterior);
   const double far_variance = check_prior_far_from_data(output, trained.signal_std_floor);
-  const double condition = output.gram_condition();
-  if (!(condition <= kMaxGramCondition)) {
-    std::ostringstream message;
-    message << std::setprecision(3) << "the inducing inputs' Kuu has cond(Kuu) = " << condition
-            << ", above the " << kMaxGramCondition
-            << " that double precision resolves; use fewer inducing inputs";
-    throw std::invalid_argument(message.str());
-  }
+  const double condition = resolvable_condition(output, "the inducing inputs' Kuu has cond(Kuu)",
+                                                "use fewer inducing inputs");
   if (report) {
     *report = OutputFitReport{};
     report->hyperparameters = trained.hyperparameters;
@@ -165,14 +172,8 @@ GpOutput fit_output(const Eigen::Ref<const RowMatrixX<double>>& inputs,
   }
   GpOutput output(trained.hyperparameters, std::move(dictionary), std::move(dictionary_targets));
   const double far_variance = check_prior_far_from_data(output, trained.signal_std_floor);
-  const double condition = output.gram_condition();
-  if (!(condition <= kMaxGramCondition)) {
-    std::ostringstream message;
-    message << std::setprecision(3) << "the dictionary's Gram matrix has cond(K) = " << condition
-            << ", above the " << kMaxGramCondition
-            << " that double precision resolves; raise min_noise_ratio or keep fewer points";
-    throw std::invalid_argument(message.str());
-  }
+  const double condition = resolvable_condition(output, "the dictionary's Gram matrix has cond(K)",
+                                                "raise min_noise_ratio or keep fewer points");
   if (report) {
     report->hyperparameters = trained.hyperparameters;
     report->log_marginal_likelihood = trained.log_marginal_likelihood;
